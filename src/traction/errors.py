@@ -1,0 +1,76 @@
+"""Exception hierarchy.
+
+Every error the library raises on purpose derives from :class:`TractionError`, so that the command
+line can print one clear line instead of a traceback. Messages say what is wrong and how to fix it.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+__all__ = [
+    "ConfigError",
+    "LogFormatError",
+    "SimulationError",
+    "TractionError",
+    "UnknownNameError",
+    "close_matches",
+]
+
+
+class TractionError(Exception):
+    """Base class of every error raised on purpose by traction."""
+
+
+class ConfigError(TractionError, ValueError):
+    """A parameter, geometry or scenario field is invalid."""
+
+
+class UnknownNameError(ConfigError, KeyError):
+    """A name (plugin, preset, field) is not known.
+
+    Attributes:
+        name: The name that was asked for.
+        kind: What kind of name it is, for example ``"estimator"``.
+        known: The accepted names.
+    """
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.known = sorted(known)
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        message = f"unknown {self.kind} {self.name!r}"
+        matches = close_matches(self.name, self.known)
+        if matches:
+            message += f"; did you mean {' or '.join(repr(m) for m in matches)}?"
+        if self.known:
+            message += f" (known: {', '.join(self.known)})"
+        return message
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the message
+        return self._message()
+
+
+class LogFormatError(TractionError, ValueError):
+    """A log file given to ``traction estimate`` cannot be used as it is."""
+
+
+class SimulationError(TractionError, RuntimeError):
+    """The simulation was asked to do something it cannot do."""
+
+
+def close_matches(name: str, known: Iterable[str], n: int = 3) -> list[str]:
+    """Return up to ``n`` names in ``known`` that look like ``name``."""
+    known = list(known)
+    lowered = {k.lower(): k for k in known}
+    hits = difflib.get_close_matches(name.lower(), list(lowered), n=n, cutoff=0.5)
+    prefix = [k for k in known if k.lower().startswith(name.lower()) and name]
+    out: list[str] = []
+    for k in [*(lowered[h] for h in hits), *prefix]:
+        if k not in out:
+            out.append(k)
+    return out[:n]

@@ -1,0 +1,56 @@
+"""The pair-estimator interface: one small ABC that every two-wheel estimator implements."""
+
+from __future__ import annotations
+
+import abc
+import math
+
+import numpy as np
+
+from ..errors import ConfigError
+from .log import PairEstimates, PairLog
+from .types import PairEstimate, PairMeasurement, SensorNoise
+
+__all__ = ["PairEstimator"]
+
+
+class PairEstimator(abc.ABC):
+    """Estimates the contact angles of a planar wheel pair from a stream of measurements.
+
+    Subclasses implement :meth:`reset` and :meth:`step`. ``step`` must accept measurements holding
+    NaN (a dropout): it predicts through them, reports ``EstimateStatus.DROPOUT`` and never returns
+    NaN. Time steps are taken from the measurements' time stamps, so irregular logs work.
+
+    Subclasses that take tuning arguments store them before calling ``super().__init__``, which
+    calls :meth:`reset`.
+
+    Args:
+        wheelbase: Wheel-centre distance l in [m].
+        noise: Sensor noise the estimator should assume (its R).
+    """
+
+    #: Registry name of the estimator, set by each subclass.
+    name: str = ""
+
+    def __init__(self, wheelbase: float, noise: SensorNoise) -> None:
+        if not (isinstance(wheelbase, int | float) and math.isfinite(wheelbase) and wheelbase > 0):
+            raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
+        if not isinstance(noise, SensorNoise):
+            raise ConfigError(f"noise must be a SensorNoise, got {type(noise).__name__}")
+        self.wheelbase = float(wheelbase)
+        self.noise = noise
+        self.reset()
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Forget everything: the next :meth:`step` starts a new run."""
+
+    @abc.abstractmethod
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        """Consume one measurement and return the current estimate."""
+
+    def run(self, log: PairLog) -> PairEstimates:
+        """Reset, then run over a whole log."""
+        self.reset()
+        steps = [self.step(m) for m in log.measurements()]
+        return PairEstimates.from_steps(np.asarray(log.t, float), steps)

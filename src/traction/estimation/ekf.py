@@ -1,0 +1,315 @@
+"""The project's contact-angle EKF: kinematic process model, rigidity constraint, terrain memory.
+
+Where the paper's filter treats the contact angles as random walks observed through the closed
+form (whose pitch rate must come from differentiating a noisy pitch), this filter puts the
+kinematics into the model itself:
+
+* **Process.** The pitch is propagated by Eq. (2),
+  ``α̇ = (v2 sin(γ2 − α) − v1 sin(γ1 − α)) / l``, so the pitch measurements inform the contact
+  angles directly and no pitch rate is needed. Each contact angle follows the terrain's curvature,
+  ``γ̇ = κ v``, with the curvature a random walk *in distance travelled* (terrain continuity: a
+  stationary vehicle's angles do not drift). The speeds are random walks.
+* **Rigidity constraint.** Eq. (1), ``v1 cos(γ1 − α) − v2 cos(γ2 − α) = 0``, is a
+  pseudo-measurement of zero: the speed ratio then informs ``|γ − α|`` without any closed form,
+  and no degenerate case needs special handling.
+* **Chord rule.** The pitch is the mean direction of the wheel-centre path between the wheels.
+  Integrating a cubic (Hermite) slope profile through both ends gives
+  ``α ≈ (γ1 + γ2)/2 + l (κ1 − κ2)/12``, a pseudo-measurement that makes the common mode of the
+  two angles observable (without it both angles drift together wherever α̇ ≈ 0 and v2 ≈ v1).
+* **Terrain memory.** A wheel rolls over ground the other wheel crossed one wheelbase of travel
+  earlier. Each wheel's angle estimate is stored against its horizontal position (from odometry);
+  when the other wheel reaches that position the stored angle and curvature become a
+  pseudo-measurement, with an inflated variance because successive stored values are correlated.
+  Reversing works the same way with the roles swapped.
+
+State ``x = [α, v1, v2, γ1, γ2, κ1, κ2]`` in [rad, m/s, m/s, rad, rad, 1/m, 1/m]; measurements
+``[α, v1, v2]``, the measured pitch rate when there is one, the rigidity constraint and the
+chord rule and the terrain-memory pseudo-measurements, stacked into one filterpy update per step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from ..errors import ConfigError
+from .kalman import KalmanPairEstimator, MeasurementStack
+from .types import EstimateStatus, PairMeasurement, SensorNoise
+
+__all__ = ["ContactEKF", "TerrainMemory"]
+
+_A, _V1, _V2, _G1, _G2, _K1, _K2 = range(7)
+_DIM = 7
+
+
+class TerrainMemory:
+    """Contact angles and curvatures remembered against horizontal position, per wheel.
+
+    Positions are binned in cells of ``cell`` metres; a cell keeps the latest value written to
+    it. :meth:`read` returns what the *other* wheel wrote, linearly interpolated between the two
+    nearest written cells around the position (None when the other wheel has not been there).
+
+    Args:
+        cell: Cell length in [m].
+    """
+
+    def __init__(self, cell: float) -> None:
+        self.cell = cell
+        self._cells: tuple[dict[int, tuple[float, float, float, float]], ...] = ({}, {})
+
+    def clear(self) -> None:
+        """Forget everything."""
+        for cells in self._cells:
+            cells.clear()
+
+    def write(
+        self, wheel: int, x: float, gamma: float, gamma_var: float, kappa: float, kappa_var: float
+    ) -> None:
+        """Remember wheel ``wheel``'s (0 rear, 1 front) estimate at position ``x`` [m]."""
+        self._cells[wheel][round(x / self.cell)] = (gamma, gamma_var, kappa, kappa_var)
+
+    def read(self, wheel: int, x: float) -> tuple[float, float, float, float] | None:
+        """The other wheel's remembered ``(γ, var γ, κ, var κ)`` at ``x`` for wheel ``wheel``."""
+        cells = self._cells[1 - wheel]
+        u = x / self.cell
+        lo = math.floor(u)
+        a, b = cells.get(lo), cells.get(lo + 1)
+        if a is None or b is None:
+            return None
+        w = u - lo
+        return (
+            (1 - w) * a[0] + w * b[0],
+            max(a[1], b[1]),
+            (1 - w) * a[2] + w * b[2],
+            max(a[3], b[3]),
+        )
+
+
+class _PropagatedEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with a nonlinear state propagation (its documented extension point)."""
+
+    x: np.ndarray
+
+    def __init__(
+        self, propagate: Callable[[np.ndarray], np.ndarray], dim_x: int, dim_z: int
+    ) -> None:
+        super().__init__(dim_x, dim_z)
+        self._propagate = propagate
+
+    def predict_x(self, u: object = 0) -> None:
+        self.x = self._propagate(self.x)
+
+
+class ContactEKF(KalmanPairEstimator):
+    """The project's best online contact-angle estimator (see the module docstring).
+
+    Args:
+        wheelbase: Wheel-centre distance l in [m].
+        noise: Sensor noise used for R.
+        curvature_psd: Growth of the curvature variance per metre travelled, in [1/m³].
+        angle_psd: Extra growth of the angle variance per metre travelled, in [rad²/m].
+        speed_psd: Spectral density of the speed random walk, in [(m/s)²/s].
+        pitch_psd: Model error of the pitch propagation, in [rad²/s].
+        rigidity_scale: Standard deviation of the rigidity constraint as a multiple of the speed
+            noise (dimensionless). Eq. (1) is exact, but it is nearly quadratic in the angles
+            where γ ≈ α, and a tight linearised constraint can lock the EKF onto the mirrored
+            (wrong-sign) solution; a few σ_v keeps it robust.
+        memory: Whether to use the terrain memory.
+        memory_cell: Terrain-memory cell length in [m].
+        memory_inflation: Factor on the remembered variances (their errors are correlated from
+            one step to the next, so each reading is worth less than its variance says).
+        odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
+        chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
+    """
+
+    name = "ekf"
+    REAR, FRONT = _G1, _G2
+
+    def __init__(
+        self,
+        wheelbase: float,
+        noise: SensorNoise,
+        *,
+        curvature_psd: float = 1.0,
+        angle_psd: float = 1e-4,
+        speed_psd: float = 1e-3,
+        pitch_psd: float = 1e-6,
+        rigidity_scale: float = 3.0,
+        memory: bool = True,
+        memory_cell: float = 0.01,
+        memory_inflation: float = 50.0,
+        odometry_std: float = 0.02,
+        chord_std: float | None = math.radians(2.0),
+    ) -> None:
+        for key, value in (
+            ("curvature_psd", curvature_psd),
+            ("angle_psd", angle_psd),
+            ("speed_psd", speed_psd),
+            ("pitch_psd", pitch_psd),
+            ("memory_cell", memory_cell),
+            ("memory_inflation", memory_inflation),
+            ("odometry_std", odometry_std),
+            ("rigidity_scale", rigidity_scale),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{key} must be > 0, got {value!r}")
+        self.curvature_psd = curvature_psd
+        self.angle_psd = angle_psd
+        self.speed_psd = speed_psd
+        self.pitch_psd = pitch_psd
+        self.rigidity_std = rigidity_scale * noise.speed_std
+        self.use_memory = memory
+        self.memory_inflation = memory_inflation
+        self.odometry_std = odometry_std
+        self.memory = TerrainMemory(memory_cell)
+        self.chord_std = chord_std
+        # Chord rule: the pitch is the mean direction of the centre path between the wheels;
+        # integrating a cubic (Hermite) slope profile gives α ≈ (γ1+γ2)/2 + l (κ1 − κ2)/12.
+        chord = np.zeros(_DIM)
+        chord[_A], chord[_G1], chord[_G2] = -1.0, 0.5, 0.5
+        chord[_K1], chord[_K2] = wheelbase / 12.0, -wheelbase / 12.0
+        self._chord_row = chord
+        self._dt = 0.0
+        super().__init__(wheelbase, noise)
+
+    # -- model -------------------------------------------------------------------------------
+    def rates(self, x: np.ndarray) -> np.ndarray:
+        """Continuous-time state derivative ``ẋ = f(x)`` (column vector)."""
+        a, v1, v2, g1, g2, k1, k2 = x[:, 0]
+        out = np.zeros((_DIM, 1))
+        out[_A, 0] = (v2 * math.sin(g2 - a) - v1 * math.sin(g1 - a)) / self.wheelbase
+        out[_G1, 0] = k1 * v1
+        out[_G2, 0] = k2 * v2
+        return out
+
+    def rates_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """``∂f/∂x`` at ``x``."""
+        a, v1, v2, g1, g2, k1, k2 = x[:, 0]
+        s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
+        s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        inv_l = 1.0 / self.wheelbase
+        A = np.zeros((_DIM, _DIM))
+        A[_A, _A] = (v1 * c1 - v2 * c2) * inv_l
+        A[_A, _V1] = -s1 * inv_l
+        A[_A, _V2] = s2 * inv_l
+        A[_A, _G1] = -v1 * c1 * inv_l
+        A[_A, _G2] = v2 * c2 * inv_l
+        A[_G1, _V1], A[_G1, _K1] = k1, v1
+        A[_G2, _V2], A[_G2, _K2] = k2, v2
+        return A
+
+    def propagate(self, x: np.ndarray) -> np.ndarray:
+        """Advance the state by the current step (midpoint rule)."""
+        dt = self._dt
+        mid = x + 0.5 * dt * self.rates(x)
+        return x + dt * self.rates(mid)
+
+    def process_noise(self, x: np.ndarray, dt: float) -> np.ndarray:
+        """Process noise over ``dt``: curvature and angle noise scale with distance travelled."""
+        Q = np.zeros((_DIM, _DIM))
+        Q[_A, _A] = self.pitch_psd * dt
+        Q[_V1, _V1] = Q[_V2, _V2] = self.speed_psd * dt
+        q = self.curvature_psd
+        for g, k, v in ((_G1, _K1, x[_V1, 0]), (_G2, _K2, x[_V2, 0])):
+            ds = abs(v) * dt
+            sgn = 1.0 if v >= 0 else -1.0
+            Q[g, g] = q * ds**3 / 3.0 + self.angle_psd * ds
+            Q[g, k] = Q[k, g] = sgn * q * ds**2 / 2.0
+            Q[k, k] = q * ds
+        return Q
+
+    # -- measurement model -------------------------------------------------------------------
+    @staticmethod
+    def rigidity(x: np.ndarray) -> float:
+        """Eq. (1) residual ``v1 cos(γ1 − α) − v2 cos(γ2 − α)`` [m/s]."""
+        a, v1, v2, g1, g2 = x[:5, 0]
+        return float(v1 * math.cos(g1 - a) - v2 * math.cos(g2 - a))
+
+    @staticmethod
+    def rigidity_jacobian(x: np.ndarray) -> np.ndarray:
+        """``∂ rigidity / ∂x`` (row of length 7)."""
+        a, v1, v2, g1, g2 = x[:5, 0]
+        s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
+        s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        row = np.zeros(_DIM)
+        row[_A] = v1 * s1 - v2 * s2
+        row[_V1] = c1
+        row[_V2] = -c2
+        row[_G1] = -v1 * s1
+        row[_G2] = v2 * s2
+        return row
+
+    def reset(self) -> None:
+        super().reset()
+        self._x_rear = 0.0
+        self.memory.clear()
+
+    def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
+        kf = _PropagatedEKF(self.propagate, _DIM, 3)
+        kf.x = np.array([[m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]]).T
+        sv = self.noise.speed_std
+        spread = math.radians(20.0)
+        kf.P = np.diag([self.noise.pitch_std**2, sv**2, sv**2, spread**2, spread**2, 1.0, 1.0])
+        return kf
+
+    def predict(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
+        self._dt = dt
+        x = kf.x
+        kf.F = np.eye(_DIM) + dt * self.rates_jacobian(x)
+        kf.Q = self.process_noise(x, dt)
+        kf.predict()
+        self._x_rear += dt * float(kf.x[_V1, 0]) * math.cos(float(kf.x[_G1, 0]))
+        return kf.F
+
+    def _front_position(self, x: np.ndarray) -> float:
+        return self._x_rear + self.wheelbase * math.cos(float(x[_A, 0]))
+
+    def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
+        x = kf.x
+        stack = MeasurementStack(_DIM)
+        sv2 = self.noise.speed_std**2
+        if not math.isnan(m.pitch):
+            stack.direct(_A, m.pitch, x, self.noise.pitch_std**2)
+        if not math.isnan(m.v_rear):
+            stack.direct(_V1, m.v_rear, x, sv2)
+        if not math.isnan(m.v_front):
+            stack.direct(_V2, m.v_front, x, sv2)
+        if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
+            stack.add(
+                self.rates_jacobian(x)[_A],
+                m.pitch_rate,
+                float(self.rates(x)[_A, 0]),
+                self.noise.pitch_rate_std**2,
+            )
+        stack.add(self.rigidity_jacobian(x), 0.0, self.rigidity(x), self.rigidity_std**2)
+        if self.chord_std is not None:
+            chord = self._chord_row
+            stack.add(chord, 0.0, float(chord @ x[:, 0]), self.chord_std**2)
+        if self.use_memory:
+            lag = self.odometry_std * self.wheelbase
+            positions = (self._x_rear, self._front_position(x))
+            for wheel, g, k in ((0, _G1, _K1), (1, _G2, _K2)):
+                seen = self.memory.read(wheel, positions[wheel])
+                if seen is None:
+                    continue
+                gamma, gvar, kappa, kvar = seen
+                inflate = self.memory_inflation
+                stack.direct(g, gamma, x, inflate * gvar + (kappa * lag) ** 2)
+                stack.direct(k, kappa, x, inflate * kvar)
+        stack.apply(kf)
+        if self.use_memory:
+            x, P = kf.x, kf.P
+            positions = (self._x_rear, self._front_position(x))
+            for wheel, g, k in ((0, _G1, _K1), (1, _G2, _K2)):
+                self.memory.write(
+                    wheel,
+                    positions[wheel],
+                    float(x[g, 0]),
+                    float(P[g, g]),
+                    float(x[k, 0]),
+                    float(P[k, k]),
+                )
+        return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT

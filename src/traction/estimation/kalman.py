@@ -1,0 +1,147 @@
+"""Shared machinery of the filterpy-based pair estimators: one step template, one recorder.
+
+A :class:`KalmanPairEstimator` owns one filterpy ``ExtendedKalmanFilter`` and calls only its
+``predict`` and ``update``. Subclasses say how to start the filter, how to predict over a time
+step and which measurements to stack into the update. With recording on, every step's prior,
+posterior and transition matrix are kept, which is what the RTS smoother
+(:mod:`traction.estimation.smoother`) needs.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from .base import PairEstimator
+from .types import EstimateStatus, PairEstimate, PairMeasurement
+
+__all__ = ["KalmanPairEstimator", "KalmanStep", "MeasurementStack"]
+
+#: Standard deviation reported before the filter has started, in [rad].
+UNKNOWN_ANGLE_STD = math.radians(30.0)
+
+
+@dataclass(frozen=True)
+class KalmanStep:
+    """What the filter did at one step (for smoothing).
+
+    Attributes:
+        F: Transition matrix from the previous step (identity when no time passed).
+        x_prior: State after the prediction, shape (n, 1).
+        P_prior: Covariance after the prediction.
+        x_post: State after the update.
+        P_post: Covariance after the update.
+    """
+
+    F: np.ndarray
+    x_prior: np.ndarray
+    P_prior: np.ndarray
+    x_post: np.ndarray
+    P_post: np.ndarray
+
+
+class MeasurementStack:
+    """Rows of one stacked EKF update: ``z ≈ h(x) + v`` linearised as ``H``, with variances ``R``.
+
+    Args:
+        dim_x: State dimension.
+    """
+
+    def __init__(self, dim_x: int) -> None:
+        self.dim_x = dim_x
+        self.rows: list[np.ndarray] = []
+        self.z: list[float] = []
+        self.hx: list[float] = []
+        self.var: list[float] = []
+
+    def add(self, row: np.ndarray, z: float, hx: float, var: float) -> None:
+        """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``."""
+        self.rows.append(row)
+        self.z.append(z)
+        self.hx.append(hx)
+        self.var.append(var)
+
+    def direct(self, index: int, z: float, x: np.ndarray, var: float) -> None:
+        """Add a direct measurement of state component ``index``."""
+        row = np.zeros(self.dim_x)
+        row[index] = 1.0
+        self.add(row, z, float(x[index, 0]), var)
+
+    def apply(self, kf: ExtendedKalmanFilter) -> None:
+        """Run one filterpy update with the stacked rows (no-op when empty)."""
+        if not self.rows:
+            return
+        H = np.array(self.rows)
+        hx = np.array(self.hx).reshape(-1, 1)
+        kf.update(np.array(self.z).reshape(-1, 1), lambda _x: H, lambda _x: hx, R=np.diag(self.var))
+
+
+class KalmanPairEstimator(PairEstimator):
+    """Base of the EKF pair estimators: start, predict, update, report, record.
+
+    Subclasses define ``REAR`` and ``FRONT`` (the state indices of γ1 and γ2) and implement
+    :meth:`start_filter`, :meth:`predict` and :meth:`update`.
+    """
+
+    REAR: int
+    FRONT: int
+    _record_on = False
+
+    def reset(self) -> None:
+        self._kf: ExtendedKalmanFilter | None = None
+        self._t = math.nan
+        #: Every step's prior and posterior since the filter started, when recording is on.
+        self.recording: list[KalmanStep] | None = [] if self._record_on else None
+
+    def record(self, on: bool = True) -> None:
+        """Keep (or stop keeping) every step's prior and posterior; takes effect now."""
+        self._record_on = on
+        self.recording = [] if on else None
+
+    @abc.abstractmethod
+    def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
+        """Create the filter from the first complete measurement."""
+
+    @abc.abstractmethod
+    def predict(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
+        """Set ``kf.F`` and ``kf.Q`` for a step of ``dt`` [s], call ``kf.predict()``; return F."""
+
+    @abc.abstractmethod
+    def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
+        """Stack the available measurements into one ``kf.update``; return the step's status."""
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        m = measurement
+        if self._kf is None:
+            if not m.complete:
+                p = 0.0 if math.isnan(m.pitch) else m.pitch
+                std = UNKNOWN_ANGLE_STD
+                if self.recording is not None:
+                    self.recording.clear()  # a smoother only covers the filtered span
+                return PairEstimate(p, p, std, std, EstimateStatus.DROPOUT)
+            self._kf = self.start_filter(m)
+            self._t = m.t
+        kf = self._kf
+        dt = m.t - self._t
+        self._t = m.t
+        F = self.predict(kf, dt) if dt > 0 else np.eye(kf.dim_x)
+        x_prior, P_prior = kf.x.copy(), kf.P.copy()
+        status = self.update(kf, m)
+        if self.recording is not None:
+            self.recording.append(KalmanStep(F, x_prior, P_prior, kf.x.copy(), kf.P.copy()))
+        return self.report(kf.x, kf.P, status)
+
+    def report(self, x: np.ndarray, P: np.ndarray, status: EstimateStatus) -> PairEstimate:
+        """Estimate from a state and covariance."""
+        r, f = self.REAR, self.FRONT
+        return PairEstimate(
+            float(x[r, 0]),
+            float(x[f, 0]),
+            math.sqrt(max(float(P[r, r]), 0.0)),
+            math.sqrt(max(float(P[f, f]), 0.0)),
+            status,
+        )

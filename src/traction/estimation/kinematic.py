@@ -1,0 +1,158 @@
+"""The closed form applied sample by sample (paper §2), holding the last value when degenerate."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..errors import ConfigError
+from .base import PairEstimator
+from .kinematics import (
+    KinematicStatus,
+    KinematicTolerances,
+    closed_form_jacobian,
+    solve_pair,
+)
+from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
+
+__all__ = ["KinematicEstimator", "LineFit"]
+
+_STATUS = {
+    KinematicStatus.SOLVED: EstimateStatus.OK,
+    KinematicStatus.STATIONARY: EstimateStatus.STATIONARY,
+    KinematicStatus.PIVOT: EstimateStatus.PIVOT,
+    KinematicStatus.EQUAL_ANGLES: EstimateStatus.EQUAL_ANGLES,
+    KinematicStatus.INCONSISTENT: EstimateStatus.INCONSISTENT,
+}
+
+
+class LineFit:
+    """Causal least-squares line through the pitch samples of the last ``window`` seconds.
+
+    Gives the pitch and its rate at the newest sample, and their noise standard deviations for a
+    white pitch noise of ``pitch_std``.
+
+    Args:
+        window: Length of the fit window in [s].
+        pitch_std: Pitch noise standard deviation in [rad].
+    """
+
+    def __init__(self, window: float, pitch_std: float) -> None:
+        self.window = window
+        self.pitch_std = pitch_std
+        self._samples: deque[tuple[float, float]] = deque()
+
+    def clear(self) -> None:
+        """Drop every sample."""
+        self._samples.clear()
+
+    def add(self, t: float, pitch: float) -> None:
+        """Add a sample at time ``t`` [s]; samples older than the window are dropped."""
+        self._samples.append((t, pitch))
+        while self._samples and self._samples[0][0] < t - self.window - 1e-12:
+            self._samples.popleft()
+
+    def fit(self) -> tuple[float, float, float, float] | None:
+        """``(pitch, rate, pitch_std, rate_std)`` at the newest sample, or None below 3 samples."""
+        if len(self._samples) < 3:
+            return None
+        data = np.array(self._samples)
+        t = data[:, 0] - data[-1, 0]
+        y = data[:, 1]
+        tm = t.mean()
+        sxx = float(np.sum((t - tm) ** 2))
+        if sxx <= 0.0:
+            return None
+        slope = float(np.sum((t - tm) * (y - y.mean())) / sxx)
+        value = float(y.mean() + slope * (0.0 - tm))
+        n = t.size
+        rate_std = self.pitch_std / math.sqrt(sxx)
+        value_std = self.pitch_std * math.sqrt(1.0 / n + tm * tm / sxx)
+        return value, slope, value_std, rate_std
+
+
+class KinematicEstimator(PairEstimator):
+    """Signed closed-form solution at every sample; holds the last value in degenerate cases.
+
+    The pitch rate is the gyro's when the measurement carries one. Otherwise pitch and pitch rate
+    come from a causal least-squares line fit over ``rate_window`` seconds of pitch samples.
+    Standard deviations come from linearising the closed form about the sample.
+
+    Args:
+        wheelbase: Wheel-centre distance l in [m].
+        noise: Sensor noise.
+        rate_window: Pitch line-fit window in [s].
+        tolerances: Degenerate-case thresholds; by default a wheel is stopped below 3 σ_v.
+    """
+
+    name = "kinematic"
+
+    def __init__(
+        self,
+        wheelbase: float,
+        noise: SensorNoise,
+        *,
+        rate_window: float = 0.25,
+        tolerances: KinematicTolerances | None = None,
+    ) -> None:
+        if not (math.isfinite(rate_window) and rate_window > 0):
+            raise ConfigError(f"rate_window must be > 0 s, got {rate_window!r}")
+        self.rate_window = rate_window
+        self.tolerances = tolerances or KinematicTolerances(
+            speed=3.0 * noise.speed_std, rate_ratio=1e-3, speed_ratio=1e-3, sine=0.05
+        )
+        self._fit = LineFit(rate_window, noise.pitch_std)
+        super().__init__(wheelbase, noise)
+
+    def reset(self) -> None:
+        self._fit.clear()
+        self._last: PairEstimate | None = None
+
+    def _held(self, status: EstimateStatus, pitch: float) -> PairEstimate:
+        if self._last is None:
+            # Nothing solved yet: the only prior is flat ground under the body.
+            std = math.radians(30.0)
+            return PairEstimate(pitch, pitch, std, std, status)
+        last = self._last
+        return PairEstimate(
+            last.gamma_rear, last.gamma_front, last.gamma_rear_std, last.gamma_front_std, status
+        )
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        m = measurement
+        if not math.isnan(m.pitch):
+            self._fit.add(m.t, m.pitch)
+        fit = self._fit.fit()
+        fallback_pitch = 0.0 if self._last is None else self._last.gamma_rear
+        if not m.complete or fit is None:
+            status = EstimateStatus.DROPOUT if not m.complete else EstimateStatus.STATIONARY
+            return self._held(status, m.pitch if not math.isnan(m.pitch) else fallback_pitch)
+        pitch, rate, pitch_std, rate_std = fit
+        if m.has_pitch_rate:
+            rate, rate_std = m.pitch_rate, self.noise.pitch_rate_std or rate_std
+        g_rear, g_front, kstatus = solve_pair(
+            pitch, rate, m.v_rear, m.v_front, self.wheelbase, self.tolerances
+        )
+        if kstatus != KinematicStatus.SOLVED:
+            held = self._held(_STATUS[kstatus], pitch)
+            if kstatus == KinematicStatus.PIVOT:
+                # One angle is known; the other is held.
+                g_r = g_rear if math.isfinite(g_rear) else held.gamma_rear
+                g_f = g_front if math.isfinite(g_front) else held.gamma_front
+                held = PairEstimate(
+                    g_r, g_f, held.gamma_rear_std, held.gamma_front_std, EstimateStatus.PIVOT
+                )
+            return held
+        jac = closed_form_jacobian(pitch, rate, m.v_rear, m.v_front, self.wheelbase)
+        var_in = np.array(
+            [pitch_std**2, rate_std**2, self.noise.speed_std**2, self.noise.speed_std**2]
+        )
+        var = (jac**2) @ var_in
+        cap = math.radians(90.0)
+        std_r = min(cap, math.sqrt(float(var[0]))) if np.isfinite(var[0]) else cap
+        std_f = min(cap, math.sqrt(float(var[1]))) if np.isfinite(var[1]) else cap
+        est = PairEstimate(g_rear, g_front, std_r, std_f)
+        self._last = est
+        return est

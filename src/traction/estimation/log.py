@@ -1,0 +1,276 @@
+"""Sensor logs of a wheel pair and the estimates made from them, with strict CSV I/O.
+
+The CSV format read by ``traction estimate``:
+
+* required columns ``t`` [s], ``pitch`` [rad], ``v_rear`` and ``v_front`` [m/s];
+* optional ``pitch_rate`` [rad/s];
+* optional truth columns ``gamma_rear`` and ``gamma_front`` [rad], used for scoring only.
+
+Empty cells and ``nan`` mark a dropout. Any other problem raises
+:class:`~traction.errors.LogFormatError` with a one-line message naming the row and column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import LogFormatError
+from .types import PairEstimate, PairMeasurement
+
+__all__ = [
+    "ESTIMATE_COLUMNS",
+    "REQUIRED_COLUMNS",
+    "PairEstimates",
+    "PairLog",
+    "atomic_write_text",
+    "read_log_csv",
+]
+
+FloatArray = NDArray[np.float64]
+
+REQUIRED_COLUMNS = ("t", "pitch", "v_rear", "v_front")
+OPTIONAL_COLUMNS = ("pitch_rate", "gamma_rear", "gamma_front")
+ESTIMATE_COLUMNS = ("t", "gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std", "status")
+_NAN_TOKENS = {"", "nan", "NaN", "NAN", "na", "NA", "null", "NULL"}
+
+
+@dataclass(frozen=True)
+class PairLog:
+    """A sensor log of one wheel pair, one entry per sample.
+
+    Attributes:
+        t: Time stamps in [s], strictly increasing.
+        pitch: Pitch in [rad], NaN on dropout.
+        v_rear: Rear wheel-centre speed in [m/s], NaN on dropout.
+        v_front: Front wheel-centre speed in [m/s], NaN on dropout.
+        pitch_rate: Pitch rate in [rad/s], or None when not measured.
+        gamma_rear: True rear contact angle in [rad], or None when unknown.
+        gamma_front: True front contact angle in [rad], or None when unknown.
+    """
+
+    t: FloatArray
+    pitch: FloatArray
+    v_rear: FloatArray
+    v_front: FloatArray
+    pitch_rate: FloatArray | None = None
+    gamma_rear: FloatArray | None = None
+    gamma_front: FloatArray | None = None
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def has_truth(self) -> bool:
+        """Whether both true contact angles are present."""
+        return self.gamma_rear is not None and self.gamma_front is not None
+
+    @property
+    def dropout(self) -> NDArray[np.bool_]:
+        """Mask of the rows where a sensor value is NaN."""
+        mask = np.isnan(self.pitch) | np.isnan(self.v_rear) | np.isnan(self.v_front)
+        if self.pitch_rate is not None:
+            mask |= np.isnan(self.pitch_rate)
+        return mask
+
+    def measurements(self) -> Iterator[PairMeasurement]:
+        """The log as a sequence of per-step measurements."""
+        rate = self.pitch_rate if self.pitch_rate is not None else np.full(len(self), math.nan)
+        for row in zip(
+            self.t.tolist(),
+            self.pitch.tolist(),
+            self.v_rear.tolist(),
+            self.v_front.tolist(),
+            rate.tolist(),
+            strict=True,
+        ):
+            yield PairMeasurement(*row)
+
+    def columns(self) -> dict[str, FloatArray]:
+        """The non-empty columns by name, in the CSV order."""
+        out = {"t": self.t, "pitch": self.pitch, "v_rear": self.v_rear, "v_front": self.v_front}
+        for name in OPTIONAL_COLUMNS:
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write the log as CSV (atomically)."""
+        cols = self.columns()
+        lines = [",".join(cols)]
+        for row in zip(*cols.values(), strict=True):
+            lines.append(",".join(repr(float(v)) for v in row))
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+@dataclass(frozen=True)
+class PairEstimates:
+    """Estimates over a whole log.
+
+    Attributes:
+        t: Time stamps in [s].
+        gamma_rear: Rear contact angle in [rad].
+        gamma_front: Front contact angle in [rad].
+        gamma_rear_std: Its standard deviation in [rad].
+        gamma_front_std: Its standard deviation in [rad].
+        status: One :class:`EstimateStatus` value (string) per step.
+    """
+
+    t: FloatArray
+    gamma_rear: FloatArray
+    gamma_front: FloatArray
+    gamma_rear_std: FloatArray
+    gamma_front_std: FloatArray
+    status: NDArray[np.str_]
+
+    @classmethod
+    def from_steps(cls, t: FloatArray, steps: list[PairEstimate]) -> PairEstimates:
+        """Stack per-step estimates."""
+        arr = np.array(
+            [(e.gamma_rear, e.gamma_front, e.gamma_rear_std, e.gamma_front_std) for e in steps],
+            dtype=float,
+        ).reshape(-1, 4)
+        status = np.array([e.status.value for e in steps], dtype=np.str_)
+        return cls(np.asarray(t, float), arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], status)
+
+    def rms_error(self, log: PairLog, after: float = 0.0) -> tuple[float, float]:
+        """RMS error (rear, front) in [rad] against the log's truth, over samples with t ≥ after."""
+        if log.gamma_rear is None or log.gamma_front is None:
+            raise LogFormatError("the log has no gamma_rear/gamma_front truth columns to score")
+        keep = self.t >= self.t[0] + after
+        if not np.any(keep):
+            raise LogFormatError(f"no samples after the {after} s transient to score")
+        err_r = self.gamma_rear[keep] - log.gamma_rear[keep]
+        err_f = self.gamma_front[keep] - log.gamma_front[keep]
+        return float(np.sqrt(np.mean(err_r**2))), float(np.sqrt(np.mean(err_f**2)))
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write ``t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status`` (atomically)."""
+        lines = [",".join(ESTIMATE_COLUMNS)]
+        for t, gr, gf, sr, sf, st in zip(
+            self.t.tolist(),
+            self.gamma_rear.tolist(),
+            self.gamma_front.tolist(),
+            self.gamma_rear_std.tolist(),
+            self.gamma_front_std.tolist(),
+            self.status.tolist(),
+            strict=True,
+        ):
+            lines.append(f"{t!r},{gr!r},{gf!r},{sr!r},{sf!r},{st}")
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename, so that a reader never
+    sees a half-written file and an interrupted write leaves any old file intact."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
+            handle.write(text)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _parse_cell(cell: str, row: int, column: str) -> float:
+    text = cell.strip()
+    if text in _NAN_TOKENS:
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise LogFormatError(
+            f"row {row}, column {column!r}: {cell!r} is not a number "
+            "(use an empty cell or 'nan' for a dropout)"
+        ) from None
+
+
+def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
+    """Read and validate a pair log from CSV.
+
+    Raises:
+        LogFormatError: on a missing file or column, an empty file, a non-numeric cell, a missing
+            or non-increasing time stamp, an infinite value, or a pitch beyond ±π (probably
+            degrees). Row numbers count the header as row 1.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise LogFormatError(f"{p}: no such file")
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise LogFormatError(f"{p}: not a UTF-8 text file") from None
+    rows = [r for r in csv.reader(text.splitlines()) if any(c.strip() for c in r)]
+    if not rows:
+        raise LogFormatError(
+            f"{p}: the file is empty; expected a header {','.join(REQUIRED_COLUMNS)}"
+        )
+    header = [h.strip() for h in rows[0]]
+    dupes = sorted({h for h in header if header.count(h) > 1})
+    if dupes:
+        raise LogFormatError(f"{p}: duplicate column(s) {', '.join(dupes)}")
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise LogFormatError(
+            f"{p}: missing column(s) {', '.join(missing)}; the header is {','.join(header)!r} and "
+            f"must hold {', '.join(REQUIRED_COLUMNS)}"
+        )
+    if len(rows) < 2:
+        raise LogFormatError(f"{p}: the file has a header but no data rows")
+    wanted = [c for c in (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS) if c in header]
+    index = {c: header.index(c) for c in wanted}
+    data = {c: np.empty(len(rows) - 1) for c in wanted}
+    for i, row in enumerate(rows[1:]):
+        line = i + 2
+        if len(row) != len(header):
+            raise LogFormatError(
+                f"{p}: row {line} has {len(row)} cells but the header has {len(header)}"
+            )
+        for c in wanted:
+            data[c][i] = _parse_cell(row[index[c]], line, c)
+    for c, values in data.items():
+        bad = np.isinf(values)
+        if np.any(bad):
+            raise LogFormatError(f"{p}: row {int(np.argmax(bad)) + 2}, column {c!r} is infinite")
+    t = data["t"]
+    if np.any(np.isnan(t)):
+        raise LogFormatError(f"{p}: row {int(np.argmax(np.isnan(t))) + 2} has no time stamp t")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0))
+        raise LogFormatError(
+            f"{p}: t is not strictly increasing at row {k + 3} ({t[k + 1]!r} after {t[k]!r})"
+        )
+    pitch = data["pitch"]
+    if np.any(np.abs(pitch[~np.isnan(pitch)]) > math.pi):
+        k = int(np.argmax(np.abs(np.nan_to_num(pitch)) > math.pi))
+        raise LogFormatError(
+            f"{p}: row {k + 2}: |pitch| = {abs(pitch[k]):.3g} exceeds pi; pitch must be in "
+            "radians (the log is probably in degrees)"
+        )
+    for c in ("gamma_rear", "gamma_front"):
+        if c in data and np.any(np.abs(data[c][~np.isnan(data[c])]) > math.pi):
+            raise LogFormatError(f"{p}: column {c!r} exceeds pi; angles must be in radians")
+    if ("gamma_rear" in data) != ("gamma_front" in data):
+        raise LogFormatError(f"{p}: give both truth columns gamma_rear and gamma_front, or neither")
+    return PairLog(
+        t=t,
+        pitch=pitch,
+        v_rear=data["v_rear"],
+        v_front=data["v_front"],
+        pitch_rate=data.get("pitch_rate"),
+        gamma_rear=data.get("gamma_rear"),
+        gamma_front=data.get("gamma_front"),
+    )

@@ -1,0 +1,72 @@
+"""Offline Rauch–Tung–Striebel smoothing of a Kalman pair estimator's run.
+
+The forward pass is the estimator itself (with recording on); the backward pass combines each
+step's posterior with the smoothed next step:
+
+    C_k = P_k Fᵀ_{k+1} (P⁻_{k+1})⁻¹
+    x̂ˢ_k = x̂_k + C_k (x̂ˢ_{k+1} − x̂⁻_{k+1}),   Pˢ_k = P_k + C_k (Pˢ_{k+1} − P⁻_{k+1}) C_kᵀ
+
+Using the whole log, future included, it bounds what an online filter with the same model can
+reach. For the terrain-memory EKF the remembered angles enter as measurements, so the smoother
+treats them as such (an approximation: they are not independent of the state).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError
+from .base import PairEstimator
+from .kalman import KalmanPairEstimator, KalmanStep
+from .log import PairEstimates, PairLog
+
+__all__ = ["rts_smooth", "smooth_steps"]
+
+
+def smooth_steps(steps: list[KalmanStep]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Backward RTS pass over recorded steps; returns smoothed states and covariances."""
+    n = len(steps)
+    xs: list[np.ndarray] = [np.empty(0)] * n
+    Ps: list[np.ndarray] = [np.empty(0)] * n
+    if n == 0:
+        return xs, Ps
+    xs[-1], Ps[-1] = steps[-1].x_post, steps[-1].P_post
+    for k in range(n - 2, -1, -1):
+        nxt = steps[k + 1]
+        cur = steps[k]
+        # Solve instead of inverting: C = P Fᵀ (P⁻)⁻¹  ⇔  P⁻ Cᵀ = F P.
+        C = np.linalg.solve(nxt.P_prior, nxt.F @ cur.P_post).T
+        xs[k] = cur.x_post + C @ (xs[k + 1] - nxt.x_prior)
+        Ps[k] = cur.P_post + C @ (Ps[k + 1] - nxt.P_prior) @ C.T
+    return xs, Ps
+
+
+def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
+    """Run ``estimator`` forward over ``log`` and smooth it backward.
+
+    Raises:
+        ConfigError: if the estimator is not a Kalman filter (``kinematic`` and ``flat`` have no
+            model to smooth with).
+    """
+    if not isinstance(estimator, KalmanPairEstimator):
+        raise ConfigError(
+            f"--smooth needs a Kalman-filter estimator (ekf or ekf-paper); "
+            f"{estimator.name or type(estimator).__name__!r} has no model to smooth with"
+        )
+    estimator.record(True)
+    try:
+        forward = estimator.run(log)
+        steps = list(estimator.recording or [])
+    finally:
+        estimator.record(False)
+    xs, Ps = smooth_steps(steps)
+    gr, gf = forward.gamma_rear.copy(), forward.gamma_front.copy()
+    sr, sf = forward.gamma_rear_std.copy(), forward.gamma_front_std.copy()
+    start = len(log) - len(steps)  # rows before the filter started are left as they were
+    r, f = estimator.REAR, estimator.FRONT
+    for i, (x, P) in enumerate(zip(xs, Ps, strict=True)):
+        k = start + i
+        gr[k], gf[k] = x[r, 0], x[f, 0]
+        sr[k] = np.sqrt(max(P[r, r], 0.0))
+        sf[k] = np.sqrt(max(P[f, f], 0.0))
+    return PairEstimates(forward.t, gr, gf, sr, sf, forward.status)

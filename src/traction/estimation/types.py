@@ -1,0 +1,104 @@
+"""Typed data exchanged with two-wheel (pair) estimators."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+from ..errors import ConfigError
+
+__all__ = ["EstimateStatus", "PairEstimate", "PairMeasurement", "SensorNoise"]
+
+
+class EstimateStatus(StrEnum):
+    """What an estimator could use at a step.
+
+    ``OK`` means every measurement was used. ``DROPOUT`` means some input was NaN and the
+    estimator predicted through it. The closed-form cases (``STATIONARY``, ``PIVOT``,
+    ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was degenerate at this step: the
+    kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
+    """
+
+    OK = "ok"
+    DROPOUT = "dropout"
+    STATIONARY = "stationary"
+    PIVOT = "pivot"
+    EQUAL_ANGLES = "equal-angles"
+    INCONSISTENT = "inconsistent"
+
+
+@dataclass(frozen=True, slots=True)
+class PairMeasurement:
+    """One sample of the sensors of a wheel pair.
+
+    Attributes:
+        t: Time stamp in [s].
+        pitch: Body pitch α in [rad] (rear-to-front centre line from horizontal).
+        v_rear: Signed rear wheel-centre speed in [m/s], typically r·ω from the encoder.
+        v_front: Signed front wheel-centre speed in [m/s].
+        pitch_rate: Measured pitch rate α̇ in [rad/s], or NaN when there is no gyro.
+    """
+
+    t: float
+    pitch: float
+    v_rear: float
+    v_front: float
+    pitch_rate: float = math.nan
+
+    @property
+    def has_pitch_rate(self) -> bool:
+        """Whether a pitch-rate reading is present."""
+        return not math.isnan(self.pitch_rate)
+
+    @property
+    def complete(self) -> bool:
+        """Whether pitch and both speeds are present (no dropout)."""
+        return not (math.isnan(self.pitch) or math.isnan(self.v_rear) or math.isnan(self.v_front))
+
+
+@dataclass(frozen=True, slots=True)
+class PairEstimate:
+    """Contact angles estimated at one step.
+
+    Attributes:
+        gamma_rear: Rear contact angle γ1 in [rad].
+        gamma_front: Front contact angle γ2 in [rad].
+        gamma_rear_std: Standard deviation of γ1 in [rad].
+        gamma_front_std: Standard deviation of γ2 in [rad].
+        status: What the estimator could use at this step.
+    """
+
+    gamma_rear: float
+    gamma_front: float
+    gamma_rear_std: float
+    gamma_front_std: float
+    status: EstimateStatus = EstimateStatus.OK
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of the sensor noise an estimator should assume.
+
+    Attributes:
+        pitch_std: Pitch noise in [rad].
+        speed_std: Wheel-centre speed noise in [m/s] (encoder noise plus slip).
+        pitch_rate_std: Gyro noise in [rad/s]; None when the pitch rate is not measured.
+    """
+
+    pitch_std: float
+    speed_std: float
+    pitch_rate_std: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("pitch_std", "speed_std", "pitch_rate_std"):
+            value = getattr(self, name)
+            if value is None and name == "pitch_rate_std":
+                continue
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a positive number, got {value!r}")
+
+    def scaled(self, factor: float) -> SensorNoise:
+        """The same noise with every standard deviation multiplied by ``factor``."""
+        rate = None if self.pitch_rate_std is None else self.pitch_rate_std * factor
+        return SensorNoise(self.pitch_std * factor, self.speed_std * factor, rate)

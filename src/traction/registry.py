@@ -1,0 +1,121 @@
+"""Plugin registries: built-ins, entry points and ``module:Class`` strings.
+
+A :class:`Registry` maps a name to a factory (usually a class). Names come from three places, in
+this order: the built-ins registered in code, the installed distributions' entry points in the
+registry's group (for example ``traction.estimators``), and ``"package.module:Class"`` strings,
+which are imported on demand. An unknown name raises
+:class:`~traction.errors.UnknownNameError` with close matches.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Iterator, Mapping
+from importlib.metadata import entry_points
+from typing import Any, Generic, TypeVar
+
+from .errors import ConfigError, UnknownNameError
+
+__all__ = ["Registry", "load_object"]
+
+T = TypeVar("T")
+
+
+def load_object(spec: str) -> object:
+    """Import ``"package.module:attribute"`` and return the attribute.
+
+    Raises:
+        ConfigError: if the string is malformed, the module cannot be imported or the attribute is
+            missing.
+    """
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise ConfigError(f"{spec!r} is not of the form 'package.module:Class'")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from exc
+    obj: object = module
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError as exc:
+            raise ConfigError(f"module {module_name!r} has no attribute {attr!r}") from exc
+    return obj
+
+
+class Registry(Generic[T]):
+    """Named factories of one plugin family.
+
+    Args:
+        kind: Human name of the family, used in messages (``"estimator"``).
+        group: Entry-point group scanned for third-party plugins.
+        base: Every factory must return instances of this class (checked on load when the factory
+            is a class).
+        builtins: Built-in names and their factories (``module:Class`` strings are imported
+            lazily, on first use).
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        group: str,
+        base: type[Any],
+        builtins: Mapping[str, str | Callable[..., T]] | None = None,
+    ) -> None:
+        self.kind = kind
+        self.group = group
+        self.base = base
+        self._builtins: dict[str, str | Callable[..., T]] = dict(builtins or {})
+
+    def register(self, name: str, factory: str | Callable[..., T]) -> None:
+        """Register a built-in under ``name``; ``factory`` may be a ``module:Class`` string."""
+        if name in self._builtins:
+            raise ConfigError(f"{self.kind} {name!r} is registered twice")
+        self._builtins[name] = factory
+
+    def _entry_points(self) -> dict[str, object]:
+        return {ep.name: ep for ep in entry_points(group=self.group)}
+
+    def names(self) -> list[str]:
+        """All registered names: built-ins and entry points."""
+        return sorted({*self._builtins, *self._entry_points()})
+
+    def __contains__(self, name: object) -> bool:
+        return isinstance(name, str) and (name in self._builtins or name in self._entry_points())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def get(self, name: str) -> Callable[..., T]:
+        """Return the factory registered under ``name`` (or named by a ``module:Class`` string)."""
+        factory: object
+        if name in self._builtins:
+            entry = self._builtins[name]
+            factory = load_object(entry) if isinstance(entry, str) else entry
+        else:
+            eps = self._entry_points()
+            if name in eps:
+                try:
+                    factory = eps[name].load()  # type: ignore[attr-defined]
+                except Exception as exc:  # a broken third-party plugin
+                    raise ConfigError(
+                        f"{self.kind} plugin {name!r} failed to load from entry point "
+                        f"{eps[name].value!r}: {exc}"  # type: ignore[attr-defined]
+                    ) from exc
+            elif ":" in name:
+                factory = load_object(name)
+            else:
+                raise UnknownNameError(self.kind, name, self.names())
+        if isinstance(factory, type) and not issubclass(factory, self.base):
+            raise ConfigError(
+                f"{self.kind} {name!r} resolves to {factory.__qualname__}, which does not "
+                f"derive from {self.base.__module__}.{self.base.__qualname__}"
+            )
+        if not callable(factory):
+            raise ConfigError(f"{self.kind} {name!r} resolves to a non-callable {factory!r}")
+        return factory
+
+    def make(self, name: str, *args: object, **kwargs: object) -> T:
+        """Build the plugin ``name`` with the given arguments."""
+        return self.get(name)(*args, **kwargs)

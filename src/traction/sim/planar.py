@@ -1,0 +1,232 @@
+"""Exact planar ground truth for a two-wheel vehicle on a terrain profile.
+
+The wheel centres ride the terrain's offset curve ``c(u) = p(u) + r n(u)``, where
+``p(u) = (u, y(u))`` is the contact point at terrain coordinate ``u`` and ``n`` the upward unit
+normal. Its tangent is parallel to the terrain's, ``c'(u) = (1, y')(1 − r κ_y)`` with
+``κ_y = y''/(1+y'²)^{3/2}``, so the contact angle γ = atan(y'(u)) is also the centre path's
+tangent angle. The front centre sits one chord ``l`` ahead of the rear centre on the same curve.
+
+Everything is computed analytically (the rear wheel's progress by a tight ODE solve): pitch, pitch
+rate, both signed centre speeds and both contact angles satisfy the paper's Eqs. (1)–(2) to
+round-off, which is what the estimator tests rely on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from ..errors import ConfigError
+from ..estimation.log import PairLog
+from ..estimation.types import SensorNoise
+from .profiles import Profile
+
+__all__ = ["PairTruth", "PlanarPair", "measure"]
+
+FloatArray = NDArray[np.float64]
+SpeedProfile = float | Callable[[float], float]
+
+
+@dataclass(frozen=True)
+class PairTruth:
+    """Exact trajectory of a planar wheel pair, one entry per sample.
+
+    Attributes:
+        t: Time in [s].
+        u_rear: Terrain coordinate of the rear contact point in [m].
+        u_front: Terrain coordinate of the front contact point in [m].
+        rear_centre: Rear wheel-centre position, shape (n, 2), (x, z) in [m].
+        front_centre: Front wheel-centre position, shape (n, 2), in [m].
+        pitch: Body pitch α in [rad].
+        pitch_rate: Body pitch rate α̇ in [rad/s].
+        v_rear: Signed rear centre speed in [m/s].
+        v_front: Signed front centre speed in [m/s].
+        gamma_rear: Rear contact angle in [rad].
+        gamma_front: Front contact angle in [rad].
+    """
+
+    t: FloatArray
+    u_rear: FloatArray
+    u_front: FloatArray
+    rear_centre: FloatArray
+    front_centre: FloatArray
+    pitch: FloatArray
+    pitch_rate: FloatArray
+    v_rear: FloatArray
+    v_front: FloatArray
+    gamma_rear: FloatArray
+    gamma_front: FloatArray
+
+
+@dataclass(frozen=True)
+class PlanarPair:
+    """A rigid two-wheel vehicle on a terrain profile.
+
+    Attributes:
+        profile: The terrain y(x).
+        wheelbase: Wheel-centre distance l in [m].
+        wheel_radius: Wheel radius r in [m], ``>= 0`` (0 is a point contact).
+    """
+
+    profile: Profile
+    wheelbase: float
+    wheel_radius: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.wheelbase) and self.wheelbase > 0.0):
+            raise ConfigError(f"wheelbase must be > 0 m, got {self.wheelbase!r}")
+        if not (math.isfinite(self.wheel_radius) and self.wheel_radius >= 0.0):
+            raise ConfigError(f"wheel_radius must be >= 0 m, got {self.wheel_radius!r}")
+
+    def centre(self, u: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Wheel-centre position and its derivative w.r.t. the contact coordinate u.
+
+        Returns:
+            ``(c, dc/du)``, each of shape ``(*u.shape, 2)``, in [m] and [m/m].
+        """
+        y, d1, d2 = self.profile.derivatives(u)
+        w = np.sqrt(1.0 + d1 * d1)
+        r = self.wheel_radius
+        c = np.stack([np.asarray(u, dtype=float) - r * d1 / w, y + r / w], axis=-1)
+        factor = 1.0 - r * d2 / w**3
+        dc = np.stack([factor, d1 * factor], axis=-1)
+        return c, dc
+
+    def check_radius(self, u_min: float, u_max: float, samples: int = 4001) -> None:
+        """Raise if the wheel cannot follow the terrain on ``[u_min, u_max]``.
+
+        A wheel of radius r touches a dip at one point only if the terrain's curvature there is
+        below 1/r; beyond that the offset curve folds over and the wheel would touch twice.
+        """
+        if self.wheel_radius == 0.0:
+            return
+        u = np.linspace(u_min, u_max, samples)
+        kappa = self.profile.curvature(u)
+        worst = float(np.max(kappa * self.wheel_radius))
+        if worst >= 0.95:
+            at = float(u[int(np.argmax(kappa))])
+            raise ConfigError(
+                f"the terrain is too sharply curved for wheel radius {self.wheel_radius} m near "
+                f"x = {at:.3f} m (r·κ = {worst:.2f}); use a smaller radius or a smoother terrain"
+            )
+
+    def front_contact(self, u_rear: float) -> float:
+        """Terrain coordinate of the front contact, the point one chord l ahead on the curve."""
+        l, r = self.wheelbase, self.wheel_radius
+        c1 = self.centre(u_rear)[0]
+
+        def gap(u: float) -> float:
+            c2 = self.centre(u)[0]
+            return float(math.hypot(c2[0] - c1[0], c2[1] - c1[1]) - l)
+
+        # The centre's x lies within r of the contact's u, so the root is inside this bracket.
+        hi = u_rear + l + 2.0 * r + 1e-9
+        return float(brentq(gap, u_rear + 1e-12, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps))
+
+    def trajectory(
+        self,
+        t: ArrayLike,
+        v_rear: SpeedProfile,
+        u0: float = 0.0,
+    ) -> PairTruth:
+        """Drive the rear wheel along the terrain and return the exact trajectory.
+
+        Args:
+            t: Increasing sample times in [s], starting at the initial time.
+            v_rear: Signed rear wheel-centre speed in [m/s]: a constant or a function of t.
+            u0: Initial rear contact coordinate in [m].
+        """
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ConfigError("t must be a 1-D array of at least 2 increasing times")
+        speed: Callable[[float], float]
+        if callable(v_rear):
+            speed = v_rear
+        else:
+            constant = float(v_rear)
+            speed = lambda _t: constant  # noqa: E731
+
+        def rhs(tt: float, u: FloatArray) -> list[float]:
+            _, dc = self.centre(u[0])
+            return [speed(tt) / float(np.hypot(dc[0], dc[1]))]
+
+        sol = solve_ivp(rhs, (t[0], t[-1]), [u0], t_eval=t, method="DOP853", rtol=1e-12, atol=1e-13)
+        if not sol.success:  # pragma: no cover - DOP853 on a smooth scalar ODE
+            raise ConfigError(f"rear-wheel integration failed: {sol.message}")
+        u1 = sol.y[0]
+        span = (float(u1.min()), float(u1.max()) + self.wheelbase + 2 * self.wheel_radius)
+        self.check_radius(*span)
+        u2 = np.array([self.front_contact(float(u)) for u in u1])
+
+        c1, dc1 = self.centre(u1)
+        c2, dc2 = self.centre(u2)
+        v1 = np.array([speed(float(tt)) for tt in t])
+        du1 = v1 / np.hypot(dc1[:, 0], dc1[:, 1])
+        d = c2 - c1
+        # Rigidity: d/dt |c2 − c1|² = 0  →  u̇2 = (d·c1') u̇1 / (d·c2').
+        du2 = np.einsum("ij,ij->i", d, dc1) * du1 / np.einsum("ij,ij->i", d, dc2)
+        v2 = du2 * np.hypot(dc2[:, 0], dc2[:, 1])
+        dd = dc2 * du2[:, None] - dc1 * du1[:, None]
+        l2 = np.einsum("ij,ij->i", d, d)
+        pitch = np.arctan2(d[:, 1], d[:, 0])
+        pitch_rate = (d[:, 0] * dd[:, 1] - d[:, 1] * dd[:, 0]) / l2
+        return PairTruth(
+            t=t,
+            u_rear=u1,
+            u_front=u2,
+            rear_centre=c1,
+            front_centre=c2,
+            pitch=pitch,
+            pitch_rate=pitch_rate,
+            v_rear=v1,
+            v_front=v2,
+            gamma_rear=np.asarray(self.profile.angle(u1)),
+            gamma_front=np.asarray(self.profile.angle(u2)),
+        )
+
+
+def measure(
+    truth: PairTruth,
+    noise: SensorNoise,
+    rng: np.random.Generator,
+    *,
+    slip_rear: float = 0.0,
+    slip_front: float = 0.0,
+    include_truth: bool = True,
+) -> PairLog:
+    """Corrupt a true trajectory into a sensor log.
+
+    Args:
+        truth: The exact trajectory.
+        noise: White-noise standard deviations. Pitch rate is logged only when
+            ``noise.pitch_rate_std`` is not None.
+        rng: Source of all randomness.
+        slip_rear: Rear slip ratio s in [0, 1): the encoder reports ``v / (1 − s)``.
+        slip_front: Front slip ratio, likewise.
+        include_truth: Whether to carry the true contact angles in the log (for scoring).
+    """
+    for name, s in (("slip_rear", slip_rear), ("slip_front", slip_front)):
+        if not 0.0 <= s < 1.0:
+            raise ConfigError(f"{name} must be in [0, 1), got {s!r}")
+    n = truth.t.size
+    pitch = truth.pitch + noise.pitch_std * rng.standard_normal(n)
+    v_rear = truth.v_rear / (1.0 - slip_rear) + noise.speed_std * rng.standard_normal(n)
+    v_front = truth.v_front / (1.0 - slip_front) + noise.speed_std * rng.standard_normal(n)
+    pitch_rate = None
+    if noise.pitch_rate_std is not None:
+        pitch_rate = truth.pitch_rate + noise.pitch_rate_std * rng.standard_normal(n)
+    return PairLog(
+        t=truth.t.copy(),
+        pitch=pitch,
+        v_rear=v_rear,
+        v_front=v_front,
+        pitch_rate=pitch_rate,
+        gamma_rear=truth.gamma_rear.copy() if include_truth else None,
+        gamma_front=truth.gamma_front.copy() if include_truth else None,
+    )
