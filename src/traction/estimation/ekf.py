@@ -133,7 +133,7 @@ class ContactEKF(KalmanPairEstimator):
         wheelbase: float,
         noise: SensorNoise,
         *,
-        curvature_psd: float = 1.0,
+        curvature_psd: float = 1.5,
         angle_psd: float = 1e-4,
         speed_psd: float = 1e-3,
         pitch_psd: float = 1e-6,
@@ -172,6 +172,7 @@ class ContactEKF(KalmanPairEstimator):
         chord[_A], chord[_G1], chord[_G2] = -1.0, 0.5, 0.5
         chord[_K1], chord[_K2] = wheelbase / 12.0, -wheelbase / 12.0
         self._chord_row = chord
+        self._stack = MeasurementStack(_DIM)
         self._dt = 0.0
         super().__init__(wheelbase, noise)
 
@@ -264,19 +265,18 @@ class ContactEKF(KalmanPairEstimator):
         self._x_rear += dt * float(kf.x[_V1, 0]) * math.cos(float(kf.x[_G1, 0]))
         return kf.F
 
-    def _front_position(self, x: np.ndarray) -> float:
-        return self._x_rear + self.wheelbase * math.cos(float(x[_A, 0]))
-
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
         x = kf.x
-        stack = MeasurementStack(_DIM)
+        xs = x[:, 0].tolist()
+        stack = self._stack
+        stack.clear()
         sv2 = self.noise.speed_std**2
         if not math.isnan(m.pitch):
-            stack.direct(_A, m.pitch, x, self.noise.pitch_std**2)
+            stack.direct(_A, m.pitch, xs[_A], self.noise.pitch_std**2)
         if not math.isnan(m.v_rear):
-            stack.direct(_V1, m.v_rear, x, sv2)
+            stack.direct(_V1, m.v_rear, xs[_V1], sv2)
         if not math.isnan(m.v_front):
-            stack.direct(_V2, m.v_front, x, sv2)
+            stack.direct(_V2, m.v_front, xs[_V2], sv2)
         if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
             stack.add(
                 self.rates_jacobian(x)[_A],
@@ -290,26 +290,20 @@ class ContactEKF(KalmanPairEstimator):
             stack.add(chord, 0.0, float(chord @ x[:, 0]), self.chord_std**2)
         if self.use_memory:
             lag = self.odometry_std * self.wheelbase
-            positions = (self._x_rear, self._front_position(x))
-            for wheel, g, k in ((0, _G1, _K1), (1, _G2, _K2)):
-                seen = self.memory.read(wheel, positions[wheel])
+            front = self._x_rear + self.wheelbase * math.cos(xs[_A])
+            for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
+                seen = self.memory.read(wheel, pos)
                 if seen is None:
                     continue
                 gamma, gvar, kappa, kvar = seen
                 inflate = self.memory_inflation
-                stack.direct(g, gamma, x, inflate * gvar + (kappa * lag) ** 2)
-                stack.direct(k, kappa, x, inflate * kvar)
+                stack.direct(g, gamma, xs[g], inflate * gvar + (kappa * lag) ** 2)
+                stack.direct(k, kappa, xs[k], inflate * kvar)
         stack.apply(kf)
         if self.use_memory:
-            x, P = kf.x, kf.P
-            positions = (self._x_rear, self._front_position(x))
-            for wheel, g, k in ((0, _G1, _K1), (1, _G2, _K2)):
-                self.memory.write(
-                    wheel,
-                    positions[wheel],
-                    float(x[g, 0]),
-                    float(P[g, g]),
-                    float(x[k, 0]),
-                    float(P[k, k]),
-                )
+            xs = kf.x[:, 0].tolist()
+            var = kf.P.diagonal().tolist()
+            front = self._x_rear + self.wheelbase * math.cos(xs[_A])
+            for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
+                self.memory.write(wheel, pos, xs[g], var[g], xs[k], var[k])
         return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT

@@ -86,6 +86,7 @@ class PaperEKF(KalmanPairEstimator):
         self.tolerances = KinematicTolerances(
             speed=3.0 * noise.speed_std, rate_ratio=1e-3, speed_ratio=1e-3, sine=0.05
         )
+        self._stack = MeasurementStack(6)
         super().__init__(wheelbase, noise)
 
     def transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -117,24 +118,26 @@ class PaperEKF(KalmanPairEstimator):
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
         x = kf.x
-        stack = MeasurementStack(6)
+        xs = x[:, 0].tolist()
+        stack = self._stack
+        stack.clear()
         sv2 = self.noise.speed_std**2
         if not math.isnan(m.pitch):
-            stack.direct(_ALPHA, m.pitch, x, self.noise.pitch_std**2)
+            stack.direct(_ALPHA, m.pitch, xs[_ALPHA], self.noise.pitch_std**2)
         if not math.isnan(m.v_rear):
-            stack.direct(_V1, m.v_rear, x, sv2)
+            stack.direct(_V1, m.v_rear, xs[_V1], sv2)
         if not math.isnan(m.v_front):
-            stack.direct(_V2, m.v_front, x, sv2)
+            stack.direct(_V2, m.v_front, xs[_V2], sv2)
         gyro = m.has_pitch_rate and self.noise.pitch_rate_std is not None
         if gyro:
-            stack.direct(_RATE, m.pitch_rate, x, self.noise.pitch_rate_std**2)  # type: ignore[operator]
+            stack.direct(_RATE, m.pitch_rate, xs[_RATE], self.noise.pitch_rate_std**2)  # type: ignore[operator]
 
         status = EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
         if m.complete:
             if gyro:
                 rate, rate_var = m.pitch_rate, self.noise.pitch_rate_std**2  # type: ignore[operator]
             else:
-                rate, rate_var = float(x[_RATE, 0]), float(kf.P[_RATE, _RATE])
+                rate, rate_var = xs[_RATE], float(kf.P[_RATE, _RATE])
             g_rear, g_front, kstatus = solve_pair(
                 m.pitch, rate, m.v_rear, m.v_front, self.wheelbase, self.tolerances
             )
@@ -147,7 +150,7 @@ class PaperEKF(KalmanPairEstimator):
                     (_G2, g_front, float(pseudo_var[1])),
                 ):
                     if math.isfinite(var) and var <= self.max_pseudo_std**2:
-                        stack.direct(idx, value, x, var)
+                        stack.direct(idx, value, xs[idx], var)
             else:
                 status = _KSTATUS[kstatus]
         stack.apply(kf)

@@ -47,35 +47,53 @@ class KalmanStep:
 class MeasurementStack:
     """Rows of one stacked EKF update: ``z ≈ h(x) + v`` linearised as ``H``, with variances ``R``.
 
+    Reused from step to step (call :meth:`clear` first) so that the per-step cost stays small.
+
     Args:
         dim_x: State dimension.
+        max_rows: Most rows one update may hold.
     """
 
-    def __init__(self, dim_x: int) -> None:
+    def __init__(self, dim_x: int, max_rows: int = 16) -> None:
         self.dim_x = dim_x
-        self.rows: list[np.ndarray] = []
+        self._H = np.zeros((max_rows, dim_x))
+        self._n = 0
         self.z: list[float] = []
         self.hx: list[float] = []
         self.var: list[float] = []
 
+    def __len__(self) -> int:
+        return self._n
+
+    def clear(self) -> None:
+        """Remove every row."""
+        self._H[: self._n] = 0.0
+        self._n = 0
+        self.z.clear()
+        self.hx.clear()
+        self.var.clear()
+
     def add(self, row: np.ndarray, z: float, hx: float, var: float) -> None:
         """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``."""
-        self.rows.append(row)
+        self._H[self._n] = row
+        self._n += 1
         self.z.append(z)
         self.hx.append(hx)
         self.var.append(var)
 
-    def direct(self, index: int, z: float, x: np.ndarray, var: float) -> None:
-        """Add a direct measurement of state component ``index``."""
-        row = np.zeros(self.dim_x)
-        row[index] = 1.0
-        self.add(row, z, float(x[index, 0]), var)
+    def direct(self, index: int, z: float, hx: float, var: float) -> None:
+        """Add a direct measurement of state component ``index`` (currently ``hx``)."""
+        self._H[self._n, index] = 1.0
+        self._n += 1
+        self.z.append(z)
+        self.hx.append(hx)
+        self.var.append(var)
 
     def apply(self, kf: ExtendedKalmanFilter) -> None:
         """Run one filterpy update with the stacked rows (no-op when empty)."""
-        if not self.rows:
+        if not self._n:
             return
-        H = np.array(self.rows)
+        H = self._H[: self._n].copy()
         hx = np.array(self.hx).reshape(-1, 1)
         kf.update(np.array(self.z).reshape(-1, 1), lambda _x: H, lambda _x: hx, R=np.diag(self.var))
 

@@ -32,6 +32,7 @@ __all__ = [
     "PairEstimates",
     "PairLog",
     "atomic_write_text",
+    "estimate_noise",
     "read_log_csv",
 ]
 
@@ -274,3 +275,31 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         gamma_rear=data.get("gamma_rear"),
         gamma_front=data.get("gamma_front"),
     )
+
+
+def _white_noise_std(values: FloatArray, floor: float) -> float:
+    """Robust standard deviation of the white noise on a smooth signal, from second differences.
+
+    For white noise of variance σ², the second difference has variance 6σ² while a smooth signal
+    contributes almost nothing; the median absolute deviation keeps outliers out.
+    """
+    v = values[~np.isnan(values)]
+    if v.size < 5:
+        return floor
+    d2 = v[2:] - 2.0 * v[1:-1] + v[:-2]
+    mad = float(np.median(np.abs(d2 - np.median(d2))))
+    return max(floor, 1.4826 * mad / math.sqrt(6.0))
+
+
+def estimate_noise(log: PairLog) -> SensorNoise:
+    """Estimate the white sensor noise of a log from its own samples.
+
+    Uses second differences (see :func:`_white_noise_std`), which assumes the signals are smooth
+    at the sample rate. Floors of 0.01° and 1e-4 m/s keep exact or quantised logs usable.
+    """
+    pitch = _white_noise_std(log.pitch, math.radians(0.01))
+    speed = max(_white_noise_std(log.v_rear, 1e-4), _white_noise_std(log.v_front, 1e-4))
+    rate = None
+    if log.pitch_rate is not None:
+        rate = _white_noise_std(log.pitch_rate, math.radians(0.01))
+    return SensorNoise(pitch, speed, rate)

@@ -1,0 +1,325 @@
+"""Paper benchmark: the planar two-wheel simulation of paper §4 on a terrain fixed in the repo.
+
+Every estimator runs over the same noisy logs (one per seed) of the exact planar truth; the RMS
+contact-angle error per wheel after the transient is averaged over the seeds (mean ± standard
+deviation), next to the paper's reported 1.60° (front) and 1.65° (rear). Two variants: the
+paper's noise (σ_v = 10 % of the front-wheel speed range) and a harder one (σ_v = 0.02 m/s).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..config import from_mapping, load_toml
+from ..errors import ConfigError
+from ..estimation import PAIR_ESTIMATORS, PairEstimates, PairLog, SensorNoise, rts_smooth
+from ..sim.planar import PairTruth, PlanarPair, measure
+from ..sim.profiles import Sines
+
+__all__ = [
+    "BenchRow",
+    "EstimationBench",
+    "PlanarScenario",
+    "load_planar_scenario",
+    "render_markdown",
+    "run_estimation_bench",
+]
+
+#: Label of the offline smoother row (RTS over the ``ekf`` model).
+SMOOTHER = "ekf + RTS smoother (offline)"
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """wheelbase [m], wheel_radius [m], rear_speed [m/s]."""
+
+    wheelbase: float
+    wheel_radius: float
+    rear_speed: float
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """rate [Hz], duration [s], transient [s] left out of the scores."""
+
+    rate: float
+    duration: float
+    transient: float
+
+    def __post_init__(self) -> None:
+        if not (self.rate > 0 and self.duration > 0 and 0 <= self.transient < self.duration):
+            raise ConfigError("sampling needs rate > 0, duration > 0 and 0 <= transient < duration")
+
+
+@dataclass(frozen=True)
+class TerrainSines:
+    """Parallel lists of amplitudes [m], wavelengths [m] and phases [rad]."""
+
+    amplitudes: tuple[float, ...]
+    wavelengths: tuple[float, ...]
+    phases: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Pitch noise [deg], speed noise as a fraction of the front-speed range, the hard variant's
+    speed noise [m/s] and the factor from true noise to the filters' R."""
+
+    pitch_std_deg: float
+    speed_std_fraction: float
+    hard_speed_std: float
+    r_factor: float
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The paper's reported RMS errors [deg]."""
+
+    paper_rms_front_deg: float
+    paper_rms_rear_deg: float
+
+
+@dataclass(frozen=True)
+class PlanarScenario:
+    """The benchmark scenario (see ``bench/scenarios/paper-planar.toml``)."""
+
+    vehicle: Vehicle
+    sampling: Sampling
+    terrain: TerrainSines
+    noise: NoiseSpec
+    reference: Reference
+    name: str = "paper-planar"
+
+    def profile(self) -> Sines:
+        """The terrain profile."""
+        t = self.terrain
+        return Sines.of(t.amplitudes, t.wavelengths, t.phases)
+
+    def truth(self) -> PairTruth:
+        """The exact trajectory (deterministic)."""
+        pair = PlanarPair(self.profile(), self.vehicle.wheelbase, self.vehicle.wheel_radius)
+        n = round(self.sampling.duration * self.sampling.rate) + 1
+        t = np.arange(n) / self.sampling.rate
+        return pair.trajectory(t, self.vehicle.rear_speed)
+
+    def true_noise(self, truth: PairTruth, variant: str) -> SensorNoise:
+        """The simulated sensor noise of ``variant`` (``"paper"`` or ``"hard"``)."""
+        pitch = math.radians(self.noise.pitch_std_deg)
+        if variant == "paper":
+            return SensorNoise(pitch, self.noise.speed_std_fraction * float(np.ptp(truth.v_front)))
+        if variant == "hard":
+            return SensorNoise(pitch, self.noise.hard_speed_std)
+        raise ConfigError(f"unknown variant {variant!r}; use 'paper' or 'hard'")
+
+
+def load_planar_scenario(path: str | Path | None = None) -> PlanarScenario:
+    """Load the benchmark scenario, by default the one shipped with the package."""
+    if path is None:
+        ref = resources.files("traction.bench") / "scenarios" / "paper-planar.toml"
+        with resources.as_file(ref) as p:
+            data = load_toml(p)
+        name = "paper-planar"
+    else:
+        data = load_toml(path)
+        name = Path(path).stem
+    return from_mapping(PlanarScenario, {**data, "name": name})
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    """One estimator on one variant, over all seeds.
+
+    Attributes:
+        variant: ``"paper"`` or ``"hard"``.
+        estimator: Registry name, or :data:`SMOOTHER`.
+        rear_deg: RMS rear error per seed [deg].
+        front_deg: RMS front error per seed [deg].
+        us_per_step: Wall time per step per seed [µs].
+    """
+
+    variant: str
+    estimator: str
+    rear_deg: tuple[float, ...]
+    front_deg: tuple[float, ...]
+    us_per_step: tuple[float, ...]
+
+    @staticmethod
+    def _ms(values: Sequence[float]) -> tuple[float, float]:
+        mean = statistics.fmean(values)
+        std = statistics.stdev(values) if len(values) > 1 else 0.0
+        return mean, std
+
+    @property
+    def rear(self) -> tuple[float, float]:
+        """Mean and standard deviation over seeds of the rear RMS error [deg]."""
+        return self._ms(self.rear_deg)
+
+    @property
+    def front(self) -> tuple[float, float]:
+        """Mean and standard deviation over seeds of the front RMS error [deg]."""
+        return self._ms(self.front_deg)
+
+    @property
+    def median_us(self) -> float:
+        """Median wall time per step [µs]."""
+        return statistics.median(self.us_per_step)
+
+
+def filterpy_floor_us(dim_x: int = 7, dim_z: int = 6, repeats: int = 3000) -> float:
+    """Median wall time [µs] of one bare filterpy ``predict()`` + ``update()`` of the given
+    dimensions: the cost no estimator wrapping filterpy can go below."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    kf = ExtendedKalmanFilter(dim_x, dim_z)
+    kf.x = np.zeros((dim_x, 1))
+    kf.P = np.eye(dim_x)
+    kf.Q = 1e-3 * np.eye(dim_x)
+    H = np.eye(dim_z, dim_x)
+    R = np.eye(dim_z)
+    z = np.ones((dim_z, 1))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        kf.predict()
+        kf.update(z, lambda _x: H, lambda x: H @ x, R=R)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times) * 1e6
+
+
+@dataclass
+class EstimationBench:
+    """All rows of a benchmark run, plus the logs and estimates of the first seed for plots."""
+
+    scenario: PlanarScenario
+    seeds: int
+    rows: list[BenchRow] = field(default_factory=list)
+    filterpy_us: float = math.nan
+    example_log: dict[str, PairLog] = field(default_factory=dict)
+    example: dict[tuple[str, str], PairEstimates] = field(default_factory=dict)
+
+    def row(self, variant: str, estimator: str) -> BenchRow:
+        """The row of one variant and estimator."""
+        for r in self.rows:
+            if r.variant == variant and r.estimator == estimator:
+                return r
+        raise KeyError((variant, estimator))
+
+
+def run_estimation_bench(
+    scenario: PlanarScenario,
+    seeds: int = 20,
+    estimators: Sequence[str] = ("flat", "kinematic", "ekf-paper", "ekf"),
+    variants: Sequence[str] = ("paper", "hard"),
+    smoother: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> EstimationBench:
+    """Run every estimator over ``seeds`` noisy logs of each variant.
+
+    Args:
+        scenario: The benchmark scenario.
+        seeds: Number of noise seeds (0 … seeds − 1).
+        estimators: Pair-estimator names.
+        variants: Noise variants.
+        smoother: Whether to add the offline RTS smoother over the ``ekf`` model.
+        progress: Called with (done, total) after each run.
+    """
+    if seeds < 1:
+        raise ConfigError(f"seeds must be >= 1, got {seeds}")
+    for name in estimators:
+        PAIR_ESTIMATORS.get(name)  # fail early on an unknown name
+    truth = scenario.truth()
+    l = scenario.vehicle.wheelbase
+    after = scenario.sampling.transient
+    names = [*estimators, *([SMOOTHER] if smoother else [])]
+    bench = EstimationBench(scenario, seeds)
+    total, done = len(variants) * seeds * len(names), 0
+    for variant in variants:
+        true = scenario.true_noise(truth, variant)
+        assumed = true.scaled(scenario.noise.r_factor)
+        per: dict[str, list[tuple[float, float, float]]] = {n: [] for n in names}
+        for seed in range(seeds):
+            log = measure(truth, true, np.random.default_rng(seed))
+            for name in names:
+                est_name = "ekf" if name == SMOOTHER else name
+                estimator = PAIR_ESTIMATORS.make(est_name, l, assumed)
+                start = time.perf_counter()
+                result = rts_smooth(estimator, log) if name == SMOOTHER else estimator.run(log)
+                elapsed = time.perf_counter() - start
+                rear, front = result.rms_error(log, after)
+                per[name].append(
+                    (math.degrees(rear), math.degrees(front), elapsed / len(log) * 1e6)
+                )
+                if seed == 0:
+                    bench.example_log[variant] = log
+                    bench.example[(variant, name)] = result
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+        for name in names:
+            rear_deg, front_deg, us = zip(*per[name], strict=True)
+            bench.rows.append(BenchRow(variant, name, rear_deg, front_deg, us))
+    bench.filterpy_us = filterpy_floor_us()
+    return bench
+
+
+def render_markdown(bench: EstimationBench, command: str, figure: str | None = None) -> str:
+    """The results as a markdown document: settings, one table per variant, the targets."""
+    sc = bench.scenario
+    truth_note = (
+        f"l = {sc.vehicle.wheelbase} m, r = {sc.vehicle.wheel_radius} m, rear speed "
+        f"{sc.vehicle.rear_speed} m/s, {sc.sampling.rate:g} Hz, {sc.sampling.duration:g} s, "
+        f"first {sc.sampling.transient:g} s left out; σα = {sc.noise.pitch_std_deg}°, "
+        f"R = ({sc.noise.r_factor}·σ)², pitch rate not measured; {bench.seeds} seeds."
+    )
+    lines = [
+        "# Contact-angle estimation benchmark (paper §4)",
+        "",
+        "Produced by:",
+        "",
+        "```",
+        command,
+        "```",
+        "",
+        f"Scenario `{sc.name}`: {truth_note}",
+        "",
+    ]
+    for variant, title in (
+        ("paper", "Paper noise: σv = 10 % of the front-speed range"),
+        ("hard", f"Harder: σv = {sc.noise.hard_speed_std} m/s"),
+    ):
+        rows = [r for r in bench.rows if r.variant == variant]
+        if not rows:
+            continue
+        lines += [
+            f"## {title}",
+            "",
+            "| estimator | rear RMS [deg] | front RMS [deg] | median µs/step |",
+            "|---|---|---|---|",
+        ]
+        for r in rows:
+            (rm, rs), (fm, fs) = r.rear, r.front
+            lines.append(
+                f"| {r.estimator} | {rm:.2f} ± {rs:.2f} | {fm:.2f} ± {fs:.2f} | {r.median_us:.0f} |"
+            )
+        lines.append(
+            f"| paper (reported, its own terrain) | {sc.reference.paper_rms_rear_deg:.2f} | "
+            f"{sc.reference.paper_rms_front_deg:.2f} | – |"
+        )
+        lines.append("")
+    lines += [
+        f"A bare filterpy `predict()` + `update()` (7 states, 6 measurements) takes "
+        f"{bench.filterpy_us:.0f} µs per step in the same run: the floor for any estimator "
+        "that wraps filterpy.",
+        "",
+    ]
+    if figure:
+        lines += [f"![Fig. 5 style: actual against estimated contact angles]({figure})", ""]
+    return "\n".join(lines)

@@ -1,0 +1,43 @@
+"""The ``traction`` command line.
+
+Errors raised on purpose (:class:`~traction.errors.TractionError`) become one ``Error: …`` line
+and exit status 1; nothing the user typed should ever produce a traceback.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from ..errors import TractionError
+
+__all__ = ["main"]
+
+
+class _Group(click.Group):
+    """A click group that turns library errors into one-line CLI errors."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except TractionError as exc:
+            raise click.ClickException(str(exc)) from None
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="traction")
+def main() -> None:
+    """Closed-loop traction-control trials for rocker-bogie rovers, with contact-angle
+    estimation."""
+
+
+def _register() -> None:
+    from .bench import bench
+    from .estimate import estimate
+
+    main.add_command(estimate)
+    main.add_command(bench)
+
+
+_register()

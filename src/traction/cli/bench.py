@@ -1,0 +1,61 @@
+"""``traction bench …``: benchmarks that measure and print figures."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import click
+
+from ..estimation.log import atomic_write_text
+from .common import progress_bar, say
+
+__all__ = ["bench"]
+
+
+def _command_line() -> str:
+    return "traction " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+@click.group()
+def bench() -> None:
+    """Benchmarks: figures measured on this machine, written to docs/results/."""
+
+
+@bench.command("estimation")
+@click.option("--seeds", default=20, show_default=True, help="Noise seeds per variant.")
+@click.option(
+    "--scenario",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Scenario TOML [default: the shipped paper-planar scenario].",
+)
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results/estimation.md"),
+    show_default=True,
+    help="Markdown results file; the Fig. 5 plot is written beside it.",
+)
+def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
+    """Paper §4 benchmark: RMS contact-angle error of every estimator over many seeds."""
+    from ..bench.estimation import load_planar_scenario, render_markdown, run_estimation_bench
+    from ..plots import plot_pair_estimates
+
+    sc = load_planar_scenario(scenario)
+    with progress_bar("estimation benchmark", 1) as update:
+        result = run_estimation_bench(sc, seeds=seeds, progress=update)
+    figure = output.with_name(output.stem + "-fig5.png")
+    variant = "paper"
+    plot_pair_estimates(
+        result.example_log[variant],
+        {name: result.example[(variant, name)] for name in ("ekf", "ekf-paper")},
+        figure,
+        title=f"{sc.name}, seed 0, paper noise: actual (black) and estimated",
+        bands=True,
+    )
+    text = render_markdown(result, _command_line(), figure.name)
+    atomic_write_text(output, text + "\n")
+    say(text)
+    say(f"\nwrote {output} and {figure}")

@@ -1,0 +1,146 @@
+"""``traction estimate``: run a pair estimator on a user's own log."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+from ..errors import ConfigError
+from ..estimation import PAIR_ESTIMATORS, SensorNoise, read_log_csv, rts_smooth
+from ..estimation.log import estimate_noise
+from .common import say
+
+__all__ = ["estimate"]
+
+
+@click.command()
+@click.argument("log_path", metavar="LOG.csv", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--estimator",
+    "-e",
+    default="ekf",
+    show_default=True,
+    help="Pair estimator: ekf, ekf-paper, kinematic, flat, or module:Class.",
+)
+@click.option("--wheelbase", "-l", type=float, required=True, help="Wheel-centre distance [m].")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Estimates CSV [default: LOG.<estimator>.csv beside the log].",
+)
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also draw actual against estimated angles to this PNG.",
+)
+@click.option(
+    "--smooth",
+    is_flag=True,
+    help="Offline RTS smoothing (forward-backward) with the estimator's model.",
+)
+@click.option(
+    "--pitch-noise",
+    type=float,
+    metavar="DEG",
+    help="Pitch noise std [deg]; default: estimated from the log.",
+)
+@click.option(
+    "--speed-noise",
+    type=float,
+    metavar="M/S",
+    help="Wheel-speed noise std [m/s]; default: estimated from the log.",
+)
+@click.option(
+    "--pitch-rate-noise",
+    type=float,
+    metavar="DEG/S",
+    help="Gyro noise std [deg/s]; default: estimated from the log.",
+)
+@click.option(
+    "--transient",
+    type=float,
+    default=0.0,
+    show_default=True,
+    metavar="S",
+    help="Seconds left out at the start when scoring against truth columns.",
+)
+def estimate(
+    log_path: Path,
+    estimator: str,
+    wheelbase: float,
+    output: Path | None,
+    plot: Path | None,
+    smooth: bool,
+    pitch_noise: float | None,
+    speed_noise: float | None,
+    pitch_rate_noise: float | None,
+    transient: float,
+) -> None:
+    """Estimate wheel-ground contact angles from a sensor log (CSV).
+
+    LOG.csv holds columns t [s], pitch [rad], v_rear and v_front [m/s], and optionally
+    pitch_rate [rad/s] and the truth columns gamma_rear, gamma_front [rad]. Empty or 'nan'
+    cells are dropouts. The output has one row per input row:
+    t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status.
+    """
+    if not (math.isfinite(wheelbase) and wheelbase > 0):
+        raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
+    factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
+    log = read_log_csv(log_path)
+    guessed = estimate_noise(log)
+    for flag, value in (
+        ("--pitch-noise", pitch_noise),
+        ("--speed-noise", speed_noise),
+        ("--pitch-rate-noise", pitch_rate_noise),
+    ):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number, got {value}")
+    noise = SensorNoise(
+        math.radians(pitch_noise) if pitch_noise is not None else guessed.pitch_std,
+        speed_noise if speed_noise is not None else guessed.speed_std,
+        None
+        if log.pitch_rate is None
+        else (
+            math.radians(pitch_rate_noise)
+            if pitch_rate_noise is not None
+            else guessed.pitch_rate_std
+        ),
+    )
+    dropouts = int(log.dropout.sum())
+    say(
+        f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (NaN) predicted through, "
+        f"pitch rate {'present' if log.pitch_rate is not None else 'absent'}, "
+        f"truth {'present' if log.has_truth else 'absent'}"
+    )
+    source = "given" if pitch_noise is not None and speed_noise is not None else "from the log"
+    rate_text = (
+        ""
+        if noise.pitch_rate_std is None
+        else f", pitch rate {math.degrees(noise.pitch_rate_std):.3g} deg/s"
+    )
+    say(
+        f"noise ({source}): pitch {math.degrees(noise.pitch_std):.3g} deg, "
+        f"speed {noise.speed_std:.3g} m/s{rate_text}"
+    )
+    est = factory(wheelbase, noise)
+    result = rts_smooth(est, log) if smooth else est.run(log)
+    label = f"{estimator}{' + RTS smoother' if smooth else ''}"
+    if log.has_truth:
+        rear, front = result.rms_error(log, transient)
+        say(
+            f"{label}: RMS error rear {math.degrees(rear):.2f} deg, "
+            f"front {math.degrees(front):.2f} deg"
+        )
+    out = output or log_path.with_name(
+        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
+    )
+    result.to_csv(out)
+    say(f"wrote {out}")
+    if plot is not None:
+        from ..plots import plot_pair_estimates
+
+        plot_pair_estimates(log, {label: result}, plot, title=f"{log_path.name}: {label}")
+        say(f"wrote {plot}")

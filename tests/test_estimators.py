@@ -1,0 +1,223 @@
+"""Contract test over every registered pair estimator, plus estimator-specific checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from traction.errors import ConfigError, UnknownNameError
+from traction.estimation import (
+    PAIR_ESTIMATORS,
+    ContactEKF,
+    EstimateStatus,
+    PairLog,
+    PairMeasurement,
+    PaperEKF,
+    make_pair_estimator,
+    rts_smooth,
+)
+from traction.sim.planar import PairTruth, measure
+
+from .conftest import NOISE
+
+
+def _with_dropouts(log: PairLog) -> PairLog:
+    pitch, v_rear, v_front = log.pitch.copy(), log.v_rear.copy(), log.v_front.copy()
+    pitch[100:110] = np.nan  # pitch only
+    v_front[300:305] = np.nan  # one speed
+    pitch[500:520] = v_rear[500:520] = v_front[500:520] = np.nan  # everything
+    return PairLog(log.t, pitch, v_rear, v_front, None, log.gamma_rear, log.gamma_front)
+
+
+@pytest.mark.parametrize("name", PAIR_ESTIMATORS.names())
+def test_contract(name: str, noisy_log: PairLog) -> None:
+    """Same seed → identical output; NaN in → finite out, flagged; right shapes and units."""
+    log = _with_dropouts(noisy_log)
+    first = make_pair_estimator(name, 1.0, NOISE).run(log)
+    second = make_pair_estimator(name, 1.0, NOISE).run(log)
+    for key in ("gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std"):
+        a, b = getattr(first, key), getattr(second, key)
+        assert a.shape == (len(log),)
+        np.testing.assert_array_equal(a, b)
+        assert np.all(np.isfinite(a)), key
+    np.testing.assert_array_equal(first.status, second.status)
+    assert np.all(first.gamma_rear_std >= 0)
+    # radians, not degrees: angles within ±π and typically close to the truth (±0.6 rad here)
+    assert np.max(np.abs(first.gamma_front)) <= math.pi
+    assert np.median(np.abs(first.gamma_front - log.gamma_front)) < 0.5  # type: ignore[operator]
+    dropped = log.dropout
+    assert np.all(first.status[dropped] == EstimateStatus.DROPOUT.value)
+    assert not np.any(first.status[~dropped] == EstimateStatus.DROPOUT.value)
+    # reset() really forgets: a second run on the same object gives the same result
+    est = make_pair_estimator(name, 1.0, NOISE)
+    est.run(log)
+    np.testing.assert_array_equal(est.run(log).gamma_front, first.gamma_front)
+
+
+@pytest.mark.parametrize("name", PAIR_ESTIMATORS.names())
+def test_leading_dropouts_give_finite_output(name: str) -> None:
+    est = make_pair_estimator(name, 1.0, NOISE)
+    out = est.step(PairMeasurement(0.0, math.nan, math.nan, math.nan))
+    assert math.isfinite(out.gamma_rear) and math.isfinite(out.gamma_front_std)
+    assert out.status == EstimateStatus.DROPOUT
+
+
+def _rms_deg(log: PairLog, name: str, **params: object) -> tuple[float, float]:
+    est = make_pair_estimator(name, 1.0, NOISE.scaled(1.5), **params).run(log)
+    rear, front = est.rms_error(log, after=5.0)
+    return math.degrees(rear), math.degrees(front)
+
+
+def test_ekf_beats_the_paper_filter_and_no_estimation(noisy_log: PairLog) -> None:
+    flat = _rms_deg(noisy_log, "flat")
+    paper = _rms_deg(noisy_log, "ekf-paper")
+    ekf = _rms_deg(noisy_log, "ekf")
+    assert ekf[0] < paper[0] < flat[0]
+    assert ekf[1] < paper[1] < flat[1]
+
+
+def test_filters_converge_on_nearly_exact_data(planar_truth: PairTruth) -> None:
+    """With tiny noise, the EKF must track the truth closely: a model error would show here."""
+    tiny = NOISE.scaled(0.01)
+    log = measure(planar_truth, tiny, np.random.default_rng(2))
+    est = ContactEKF(1.0, tiny).run(log)
+    rear, front = est.rms_error(log, after=2.0)
+    assert math.degrees(rear) < 0.5 and math.degrees(front) < 0.5
+
+
+def test_kinematic_estimator_is_exact_on_exact_data_with_a_gyro(planar_truth: PairTruth) -> None:
+    tr = planar_truth
+    log = PairLog(
+        tr.t, tr.pitch, tr.v_rear, tr.v_front, tr.pitch_rate, tr.gamma_rear, tr.gamma_front
+    )
+    noise = NOISE.__class__(1e-6, 1e-9, pitch_rate_std=1e-9)
+    est = make_pair_estimator("kinematic", 1.0, noise, rate_window=0.05).run(log)
+    ok = est.status == EstimateStatus.OK.value
+    assert ok.mean() > 0.95
+    # the pitch is line-fitted over a short window: exact up to curvature within the window
+    np.testing.assert_allclose(est.gamma_front[ok], tr.gamma_front[ok], atol=2e-3)
+
+
+def test_measured_pitch_rate_helps(planar_truth: PairTruth) -> None:
+    gyro = NOISE.__class__(NOISE.pitch_std, NOISE.speed_std, pitch_rate_std=math.radians(0.5))
+    with_gyro = measure(planar_truth, gyro, np.random.default_rng(4))
+    without = PairLog(
+        with_gyro.t,
+        with_gyro.pitch,
+        with_gyro.v_rear,
+        with_gyro.v_front,
+        None,
+        with_gyro.gamma_rear,
+        with_gyro.gamma_front,
+    )
+    for name in ("ekf", "ekf-paper"):
+        a = make_pair_estimator(name, 1.0, gyro).run(with_gyro).rms_error(with_gyro, 5.0)
+        b = make_pair_estimator(name, 1.0, gyro).run(without).rms_error(without, 5.0)
+        assert a[1] < b[1], name
+
+
+def test_smoother_beats_its_filter(noisy_log: PairLog) -> None:
+    filt = PaperEKF(1.0, NOISE).run(noisy_log).rms_error(noisy_log, 5.0)
+    smooth = rts_smooth(PaperEKF(1.0, NOISE), noisy_log).rms_error(noisy_log, 5.0)
+    assert smooth[0] < filt[0] and smooth[1] < filt[1]
+    # The terrain-memory EKF's rear estimate already uses the front's past (a smoother of sorts);
+    # smoothing helps where the online filter lacks the future: the front.
+    filt = ContactEKF(1.0, NOISE).run(noisy_log).rms_error(noisy_log, 5.0)
+    smooth = rts_smooth(ContactEKF(1.0, NOISE), noisy_log).rms_error(noisy_log, 5.0)
+    assert smooth[1] < 0.7 * filt[1]
+    assert smooth[0] < 1.25 * filt[0]
+
+
+def test_smoother_refuses_estimators_without_a_model(noisy_log: PairLog) -> None:
+    with pytest.raises(ConfigError, match="Kalman"):
+        rts_smooth(make_pair_estimator("flat", 1.0, NOISE), noisy_log)
+
+
+def test_ekf_jacobians_match_finite_differences() -> None:
+    est = ContactEKF(1.0, NOISE)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = np.array(
+            [
+                [
+                    rng.uniform(-0.4, 0.4),
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.5, 0.5),
+                    rng.uniform(-0.5, 0.5),
+                    rng.normal(),
+                    rng.normal(),
+                ]
+            ]
+        ).T
+        num_f = np.empty((7, 7))
+        num_r = np.empty(7)
+        for j in range(7):
+            d = np.zeros((7, 1))
+            d[j] = 1e-7
+            num_f[:, j] = ((est.rates(x + d) - est.rates(x - d)) / 2e-7)[:, 0]
+            num_r[j] = (est.rigidity(x + d) - est.rigidity(x - d)) / 2e-7
+        np.testing.assert_allclose(est.rates_jacobian(x), num_f, atol=1e-7)
+        np.testing.assert_allclose(est.rigidity_jacobian(x), num_r, atol=1e-7)
+
+
+def test_ekf_works_reversing(planar_truth: PairTruth) -> None:
+    """Drive the same ground backwards (time reversed, speeds negated)."""
+    tr = planar_truth
+    rev = PairLog(
+        tr.t,
+        tr.pitch[::-1].copy(),
+        -tr.v_rear[::-1],
+        -tr.v_front[::-1],
+        None,
+        tr.gamma_rear[::-1].copy(),
+        tr.gamma_front[::-1].copy(),
+    )
+    noisy = measure(
+        PairTruth(
+            tr.t,
+            tr.u_rear[::-1],
+            tr.u_front[::-1],
+            tr.rear_centre[::-1],
+            tr.front_centre[::-1],
+            rev.pitch,
+            -tr.pitch_rate[::-1],
+            rev.v_rear,
+            rev.v_front,
+            rev.gamma_rear,
+            rev.gamma_front,
+        ),
+        NOISE,
+        np.random.default_rng(6),
+    )
+    ekf = make_pair_estimator("ekf", 1.0, NOISE.scaled(1.5)).run(noisy).rms_error(noisy, 5.0)
+    flat = make_pair_estimator("flat", 1.0, NOISE).run(noisy).rms_error(noisy, 5.0)
+    assert ekf[0] < 0.5 * flat[0] and ekf[1] < 0.5 * flat[1]
+
+
+def test_unknown_estimator_suggests_close_matches() -> None:
+    with pytest.raises(UnknownNameError, match="did you mean 'ekf'"):
+        PAIR_ESTIMATORS.get("ekff")
+
+
+def test_module_class_strings_load() -> None:
+    est = PAIR_ESTIMATORS.make("traction.estimation.flat:FlatEstimator", 1.0, NOISE)
+    assert est.name == "flat"
+    with pytest.raises(ConfigError, match="does not derive"):
+        PAIR_ESTIMATORS.get("traction.errors:ConfigError")
+
+
+@pytest.mark.parametrize(
+    ("params", "match"),
+    [({"curvature_psd": -1.0}, "curvature_psd"), ({"speed_psd": math.nan}, "speed_psd")],
+)
+def test_bad_tuning_is_rejected(params: dict[str, float], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        ContactEKF(1.0, NOISE, **params)  # type: ignore[arg-type]
+
+
+def test_bad_wheelbase_is_rejected() -> None:
+    with pytest.raises(ConfigError, match="wheelbase"):
+        make_pair_estimator("ekf", -1.0, NOISE)
