@@ -102,7 +102,7 @@ def test_measure_is_seeded_and_adds_the_requested_noise(planar_truth: PairTruth)
 )
 def test_profile_derivatives_are_exact(profile: object) -> None:
     x = np.linspace(-1.0, 4.0, 2001) + 1.234e-4  # off the pieces' boundaries (y'' may jump)
-    y, d1, d2 = profile.derivatives(x)  # type: ignore[attr-defined]
+    _, d1, d2 = profile.derivatives(x)  # type: ignore[attr-defined]
     h = 1e-6
     yp, d1p, _ = profile.derivatives(x + h)  # type: ignore[attr-defined]
     ym, d1m, _ = profile.derivatives(x - h)  # type: ignore[attr-defined]

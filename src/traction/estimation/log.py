@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import LogFormatError
-from .types import PairEstimate, PairMeasurement
+from .types import PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = [
     "ESTIMATE_COLUMNS",
