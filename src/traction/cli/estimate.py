@@ -8,7 +8,13 @@ from pathlib import Path
 import click
 
 from ..errors import ConfigError
-from ..estimation import PAIR_ESTIMATORS, SensorNoise, read_log_csv, rts_smooth
+from ..estimation import (
+    PAIR_ESTIMATORS,
+    KalmanPairEstimator,
+    SensorNoise,
+    read_log_csv,
+    rts_smooth,
+)
 from ..estimation.log import estimate_noise
 from .common import say
 
@@ -89,6 +95,11 @@ def estimate(
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
+    if smooth and not (isinstance(factory, type) and issubclass(factory, KalmanPairEstimator)):
+        raise ConfigError(
+            f"--smooth needs a Kalman-filter estimator (ekf or ekf-paper); {estimator!r} has no "
+            "model to smooth with"
+        )
     log = read_log_csv(log_path)
     guessed = estimate_noise(log)
     for flag, value in (

@@ -123,6 +123,8 @@ class ContactEKF(KalmanPairEstimator):
             one step to the next, so each reading is worth less than its variance says).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
+        sign_gate: How strongly the rigidity constraint is weakened while the sign of a relative
+            angle is uncertain (dimensionless, 0 to never weaken it).
     """
 
     name = "ekf"
@@ -143,6 +145,7 @@ class ContactEKF(KalmanPairEstimator):
         memory_inflation: float = 50.0,
         odometry_std: float = 0.02,
         chord_std: float | None = math.radians(2.0),
+        sign_gate: float = 1.0,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -166,6 +169,7 @@ class ContactEKF(KalmanPairEstimator):
         self.odometry_std = odometry_std
         self.memory = TerrainMemory(memory_cell)
         self.chord_std = chord_std
+        self.sign_gate = sign_gate
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
         # integrating a cubic (Hermite) slope profile gives α ≈ (γ1+γ2)/2 + l (κ1 − κ2)/12.
         chord = np.zeros(_DIM)
@@ -243,6 +247,24 @@ class ContactEKF(KalmanPairEstimator):
         row[_G2] = v2 * s2
         return row
 
+    def _rigidity_var(self, xs: list[float], P: np.ndarray) -> float:
+        """Variance of the rigidity pseudo-measurement, inflated while a relative angle's sign is
+        uncertain.
+
+        Eq. (1) depends on the relative angles θ = γ2 − α and β = α − γ1 only through their
+        cosines: it cannot tell θ from −θ. Linearised about an estimate of the wrong sign it pulls
+        the state further onto the mirrored solution, and near θ ≈ 0 a small error decides the
+        sign. So while |θ̂| is within a few of its own standard deviations of zero, the constraint
+        is weakened by ``1 + sign_gate · σ²/θ̂²`` (per wheel), leaving the sign to the pitch
+        dynamics and the chord rule.
+        """
+        inflate = 1.0
+        for g in (_G1, _G2):
+            rel = xs[g] - xs[_A]
+            var = float(P[g, g] + P[_A, _A] - 2.0 * P[g, _A])
+            inflate += self.sign_gate * var / (rel * rel + 1e-12)
+        return self.rigidity_std**2 * min(inflate, 1e6)
+
     def reset(self) -> None:
         super().reset()
         self._x_rear = 0.0
@@ -284,7 +306,7 @@ class ContactEKF(KalmanPairEstimator):
                 float(self.rates(x)[_A, 0]),
                 self.noise.pitch_rate_std**2,
             )
-        stack.add(self.rigidity_jacobian(x), 0.0, self.rigidity(x), self.rigidity_std**2)
+        stack.add(self.rigidity_jacobian(x), 0.0, self.rigidity(x), self._rigidity_var(xs, kf.P))
         if self.chord_std is not None:
             chord = self._chord_row
             stack.add(chord, 0.0, float(chord @ x[:, 0]), self.chord_std**2)

@@ -1,0 +1,162 @@
+"""``traction estimate`` end to end, and every bad input it must reject in one line."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from traction.cli import main
+from traction.errors import LogFormatError
+from traction.estimation import PairLog, read_log_csv
+from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise
+from traction.sim.planar import PairTruth, measure
+
+from .conftest import NOISE
+
+
+def _run(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(main, list(args))
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception  # a traceback would have reached the user
+    return result.exit_code, result.output
+
+
+@pytest.fixture
+def log_csv(tmp_path: Path, noisy_log: PairLog) -> Path:
+    path = tmp_path / "log.csv"
+    noisy_log.to_csv(path)
+    return path
+
+
+def test_estimate_writes_one_row_per_input_row_and_scores(log_csv: Path, tmp_path: Path) -> None:
+    out, png = tmp_path / "est.csv", tmp_path / "est.png"
+    code, text = _run(
+        "estimate",
+        str(log_csv),
+        "-e",
+        "ekf",
+        "-l",
+        "1.0",
+        "-o",
+        str(out),
+        "--plot",
+        str(png),
+        "--transient",
+        "5",
+    )
+    assert code == 0, text
+    assert "RMS error rear" in text
+    rows = list(csv.reader(out.open()))
+    assert tuple(rows[0]) == ESTIMATE_COLUMNS
+    assert len(rows) - 1 == len(read_log_csv(log_csv))
+    assert png.stat().st_size > 10_000
+    rear = float(text.split("rear ")[1].split(" deg")[0])
+    assert rear < 3.0  # scored against the truth columns, in degrees
+
+
+def test_estimate_smooth_and_default_output(log_csv: Path) -> None:
+    code, text = _run("estimate", str(log_csv), "-l", "1.0", "--smooth")
+    assert code == 0, text
+    assert (log_csv.parent / "log.ekf-smooth.csv").exists()
+    assert "RTS smoother" in text
+
+
+def test_estimate_uses_pitch_rate_when_present(tmp_path: Path, planar_truth: PairTruth) -> None:
+    gyro = NOISE.__class__(NOISE.pitch_std, NOISE.speed_std, pitch_rate_std=0.01)
+    log = measure(planar_truth, gyro, np.random.default_rng(0))
+    path = tmp_path / "gyro.csv"
+    log.to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1.0")
+    assert code == 0
+    assert "pitch rate present" in text
+
+
+def test_dropouts_are_counted(tmp_path: Path, noisy_log: PairLog) -> None:
+    pitch = noisy_log.pitch.copy()
+    pitch[[10, 11, 50]] = np.nan
+    log = PairLog(noisy_log.t, pitch, noisy_log.v_rear, noisy_log.v_front)
+    path = tmp_path / "drop.csv"
+    log.to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1.0", "-e", "ekf-paper")
+    assert code == 0
+    assert "3 dropout row(s)" in text
+    out = list(csv.DictReader((tmp_path / "drop.ekf-paper.csv").open()))
+    assert [r["status"] for r in out[10:12]] == ["dropout", "dropout"]
+    assert all(math.isfinite(float(r["gamma_front"])) for r in out)
+
+
+def test_noise_is_estimated_from_the_log(noisy_log: PairLog) -> None:
+    est = estimate_noise(noisy_log)
+    assert est.pitch_std == pytest.approx(NOISE.pitch_std, rel=0.15)
+    assert est.speed_std == pytest.approx(NOISE.speed_std, rel=0.15)
+
+
+HEADER = "t,pitch,v_rear,v_front\n"
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("", "empty"),
+        ("t,pitch,v_rear\n0,0,0.1\n", "missing column(s) v_front"),
+        (HEADER, "no data rows"),
+        (HEADER + "0,0,0.1,0.1\n0,0,0.1,0.1\n", "not strictly increasing at row 3"),
+        (HEADER + "0,0,0.1,0.1\n1,abc,0.1,0.1\n", "row 3, column 'pitch': 'abc' is not a number"),
+        (HEADER + "0,15,0.1,0.1\n", "probably in degrees"),
+        (HEADER + "0,0,0.1\n", "row 2 has 3 cells"),
+        (HEADER + ",0,0.1,0.1\n", "no time stamp"),
+        (HEADER + "0,inf,0.1,0.1\n", "infinite"),
+        ("t,t,pitch,v_rear,v_front\n", "duplicate"),
+        (HEADER.strip() + ",gamma_rear\n0,0,0.1,0.1,0\n", "both truth columns"),
+    ],
+    ids=[
+        "empty",
+        "missing",
+        "no-rows",
+        "non-monotonic",
+        "non-numeric",
+        "degrees",
+        "ragged",
+        "no-time",
+        "inf",
+        "duplicate",
+        "half-truth",
+    ],
+)
+def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(LogFormatError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        read_log_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1.0")
+    assert code == 1
+    lines = text.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: ")
+    assert "Traceback" not in text
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["-l", "0"], "--wheelbase must be a positive"),
+        (["-l", "-1"], "--wheelbase must be a positive"),
+        (["-l", "1", "-e", "ekff"], "did you mean 'ekf'"),
+        (["-l", "1", "--pitch-noise", "-2"], "--pitch-noise must be a positive"),
+        (["-l", "1", "-e", "flat", "--smooth"], "Kalman"),
+    ],
+)
+def test_bad_options_get_one_line_error(log_csv: Path, args: list[str], message: str) -> None:
+    code, text = _run("estimate", str(log_csv), *args)
+    assert code == 1
+    assert message in text
+    assert len(text.strip().splitlines()) == 1
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    code, text = _run("estimate", str(tmp_path / "nope.csv"), "-l", "1")
+    assert code == 1 and "no such file" in text
