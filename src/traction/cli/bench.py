@@ -59,3 +59,34 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     atomic_write_text(output, text + "\n")
     say(text)
     say(f"\nwrote {output} and {figure}")
+
+
+@bench.command("qp")
+@click.option(
+    "--rover", "rover_name", default="fsrl-microrover", show_default=True, help="Rover preset."
+)
+@click.option("--duration", default=20.0, show_default=True, help="Drive duration [s].")
+@click.option("--rate", default=50.0, show_default=True, help="Control rate [Hz].")
+@click.option("--seed", default=0, show_default=True, help="Terrain seed.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results/qp.md"),
+    show_default=True,
+    help="Markdown results file.",
+)
+def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -> None:
+    """Traction optimiser timing in a 50 Hz control loop: warm-started OSQP workspace against
+    qpsolvers, and OSQP's own run time."""
+    from ..bench.qp import render_markdown, run_qp_bench
+    from ..rover import RockerBogie
+
+    rover = RockerBogie.preset(rover_name)
+    steps = max(1, round(duration * rate))
+    with progress_bar("traction QP benchmark", steps) as update:
+        result = run_qp_bench(rover, duration=duration, rate=rate, seed=seed, progress=update)
+    text = render_markdown(result, _command_line())
+    atomic_write_text(output, text + "\n")
+    say(text)
+    say(f"\nwrote {output}")
