@@ -57,7 +57,7 @@ def test_the_benchmark_reports_every_path() -> None:
     calls = 2 * bench.steps
     assert [len(p.us) for p in bench.paths] == [calls] * 4
     assert all(p.found == calls for p in bench.paths)
-    assert bench.max_ratio_gap < 1e-5  # every path reaches the same optimum
+    assert max(p.ratio_gap for p in bench.paths) < 1e-5  # every path reaches the same optimum
     assert bench.paths[0].per_call_ratio >= 1.0  # wall time includes OSQP's own
     text = render_markdown(bench, "traction bench qp --duration 0.2")
     assert "traction bench qp --duration 0.2" in text

@@ -397,6 +397,7 @@ def test_malformed_inputs_raise_config_errors(angles: object) -> None:
         ({"proximal": -1.0}, "proximal"),
         ({"osqp_interface": "fast"}, "osqp_interface"),
         ({"normal_force_cap": 1.0}, "normal_force_cap"),
+        ({"eps_absolute": 1e-5}, "OSQP refused the settings"),
     ],
 )
 def test_invalid_options_say_how_to_fix_them(options: dict[str, object], match: str) -> None:

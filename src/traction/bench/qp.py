@@ -35,7 +35,11 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from ..control.statics import equilibrium
-from ..control.traction_qp import TractionOptimizer, optimize_traction_qpsolvers
+from ..control.traction_qp import (
+    TractionOptimizer,
+    TractionSolution,
+    optimize_traction_qpsolvers,
+)
 from ..errors import ConfigError
 from ..rover import SIDE_NAMES, RockerBogie, SidePose
 from ..sim.planar import PlanarPair
@@ -206,6 +210,7 @@ class PathTimes:
         osqp_us: OSQP's own run time per call in [µs] (empty when not available).
         lps: Subproblems per call (empty when not available).
         found: Calls that found the optimum within every limit.
+        ratio_gap: Largest |ratio − ratio of path (a)| over calls where both found the optimum.
     """
 
     name: str
@@ -213,6 +218,7 @@ class PathTimes:
     osqp_us: tuple[float, ...] = ()
     lps: tuple[int, ...] = ()
     found: int = 0
+    ratio_gap: float = 0.0
 
     @property
     def median(self) -> float:
@@ -250,8 +256,6 @@ class QPBench:
         force_model: Wall time per call of :func:`~traction.control.statics.equilibrium` alone
             (the force model every path starts with) in [µs].
         statuses: Count of status prefixes of the default path.
-        max_ratio_gap: Largest |ratio − ratio of the default path| over calls where both found
-            the optimum, over the other paths.
     """
 
     rover: str
@@ -261,7 +265,6 @@ class QPBench:
     paths: tuple[PathTimes, ...]
     force_model: PathTimes
     statuses: dict[str, int]
-    max_ratio_gap: float
 
 
 def run_qp_bench(
@@ -285,44 +288,46 @@ def run_qp_bench(
         ("(a″) same, OSQP's public Python API only", {"osqp_interface": "public"}),
     ]
     workspaces = [[TractionOptimizer(rover, **kw) for _ in SIDE_NAMES] for _, kw in variants]
-    n = len(variants)
-    us: list[list[float]] = [[] for _ in range(n + 1)]
+    n = len(variants)  # path n is (b), path n + 1 the force model alone
+    us: list[list[float]] = [[] for _ in range(n + 2)]
     osqp_us: list[list[float]] = [[] for _ in range(n)]
     lps: list[list[int]] = [[] for _ in range(n)]
     found = [0] * (n + 1)
-    model_us: list[float] = []
+    gaps = [0.0] * (n + 1)
     statuses: dict[str, int] = {}
-    gap = 0.0
     clock = time.perf_counter
+    order_rng = np.random.default_rng(seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # qpsolvers warns on each OSQP stall of path (b)
         for k, step in enumerate(steps):
             for side in range(len(SIDE_NAMES)):
                 args = (step.poses[side], step.contact_angles[side], step.net_force)
-                start = clock()
-                equilibrium(rover, *args)
-                model_us.append((clock() - start) * 1e6)
-                sols = []
-                for v in range(n):
+                sols: list[TractionSolution | None] = [None] * (n + 1)
+                # A fresh (seeded) order every call: a path's time depends on what ran just
+                # before it (caches, branch predictors), so no path may always follow the same.
+                for v in order_rng.permutation(n + 2).tolist():
                     start = clock()
-                    sol = workspaces[v][side].solve(*args)
+                    if v < n:
+                        sols[v] = workspaces[v][side].solve(*args)
+                    elif v == n:
+                        sols[v] = optimize_traction_qpsolvers(rover, *args)
+                    else:
+                        equilibrium(rover, *args)
                     us[v].append((clock() - start) * 1e6)
-                    osqp_us[v].append(sol.osqp_run_time * 1e6)
-                    lps[v].append(sol.iterations)
-                    sols.append(sol)
-                start = clock()
-                sols.append(optimize_traction_qpsolvers(rover, *args))
-                us[n].append((clock() - start) * 1e6)
-                for v, sol in enumerate(sols):
+                done = [s for s in sols if s is not None]
+                first = done[0]
+                for v, sol in enumerate(done):
                     found[v] += bool(sol.found)
-                    if v and sol.found and sols[0].found:
-                        gap = max(gap, abs(sol.max_ratio - sols[0].max_ratio))
-                key = sols[0].reason
-                statuses[key] = statuses.get(key, 0) + 1
+                    if v < n:
+                        osqp_us[v].append(sol.osqp_run_time * 1e6)
+                        lps[v].append(sol.iterations)
+                    if sol.found and first.found:
+                        gaps[v] = max(gaps[v], abs(sol.max_ratio - first.max_ratio))
+                statuses[first.reason] = statuses.get(first.reason, 0) + 1
             if progress is not None:
                 progress(k + 1, len(steps))
     paths = [
-        PathTimes(name, tuple(us[v]), tuple(osqp_us[v]), tuple(lps[v]), found[v])
+        PathTimes(name, tuple(us[v]), tuple(osqp_us[v]), tuple(lps[v]), found[v], gaps[v])
         for v, (name, _) in enumerate(variants)
     ]
     paths.append(
@@ -330,6 +335,7 @@ def run_qp_bench(
             "(b) qpsolvers.solve_problem with OSQP, LPs built every call",
             tuple(us[n]),
             found=found[n],
+            ratio_gap=gaps[n],
         )
     )
     return QPBench(
@@ -338,9 +344,8 @@ def run_qp_bench(
         rate=rate,
         duration=duration,
         paths=tuple(paths),
-        force_model=PathTimes("force model alone", tuple(model_us)),
+        force_model=PathTimes("force model alone", tuple(us[n + 1])),
         statuses=statuses,
-        max_ratio_gap=gap,
     )
 
 
@@ -364,25 +369,26 @@ def render_markdown(bench: QPBench, command: str) -> str:
         "(the machine is shared: compare figures within this table, not across runs).",
         "",
         "| path | median [µs] | p99 [µs] | OSQP run time (c), median [µs] | wall / (c), "
-        "median per call | LPs per call, mean | optimal calls |",
-        "|---|---|---|---|---|---|---|",
+        "median per call | LPs per call, mean | optimal calls | max \\|ρ − ρ(a)\\| |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for p in bench.paths:
         if p.osqp_us:
-            extra = (
-                f"{p.osqp_median:.0f} | {p.per_call_ratio:.2f} | {np.mean(p.lps):.2f} | "
-                f"{p.found}/{calls}"
-            )
+            extra = f"{p.osqp_median:.0f} | {p.per_call_ratio:.2f} | {np.mean(p.lps):.2f}"
         else:
-            extra = f"– | – | – | {p.found}/{calls}"
-        lines.append(f"| {p.name} | {p.median:.0f} | {p.p99:.0f} | {extra} |")
+            extra = "– | – | –"
+        gap = f"{p.ratio_gap:.1e}" if p is not a else "–"
+        lines.append(
+            f"| {p.name} | {p.median:.0f} | {p.p99:.0f} | {extra} | {p.found}/{calls} | {gap} |"
+        )
     model = bench.force_model
     lines += [
         f"| force model alone: `statics.equilibrium` (in every path) | {model.median:.0f} | "
-        f"{model.p99:.0f} | – | – | – | – |",
+        f"{model.p99:.0f} | – | – | – | – | – |",
         "",
-        "(c) is OSQP's own `info.run_time` (setup-free: matrix update and refactorisation, ADMM "
-        "iterations, polishing) summed over the LPs of one call.",
+        "(c) is OSQP's own `info.run_time` (matrix update and refactorisation, ADMM iterations, "
+        "polishing; no setup) summed over the LPs of one call. The paths run in a fresh random "
+        "order at every call.",
         "",
         "Targets (not asserted in tests): median of (a) ≤ 100 µs: "
         f"**{'met' if a.median <= 100 else 'missed'}** ({a.median:.0f} µs); (a) ≤ 2 × (c): "
@@ -390,8 +396,6 @@ def render_markdown(bench: QPBench, command: str) -> str:
         "",
         f"* (b) / (a), ratio of medians: {b.median / a.median:.0f}.",
         f"* The force model alone takes {model.median / a.median:.0%} of (a)'s median.",
-        f"* Largest |ratio − ratio of (a)| where both found the optimum: "
-        f"{bench.max_ratio_gap:.1e}.",
         f"* Statuses of (a): {', '.join(f'{k} {v}' for k, v in sorted(bench.statuses.items()))}.",
         "",
     ]

@@ -52,10 +52,11 @@ Neglected, and why:
   cm/s, so ``net_force`` is mostly a slow speed-loop correction, and the body dominates the mass.
 * Dynamics (link accelerations, gyroscopic terms), rolling resistance and the wheels' own
   rotational inertia: the rover moves quasi-statically.
-* Lateral effects and any load transfer between the left and right sides: each side is a planar
-  chain loaded with half the body (exact on terrain that is the same under both sides; on
-  asymmetric terrain the differential still shares the pitch moment equally, but the vertical
-  load split is then only approximate).
+* Lateral effects and load transfer between the left and right sides: each side is a planar
+  chain loaded with half the body. The differential shares the pitch moment equally on any
+  terrain; the vertical load splits equally as long as the body's centre of mass stays midway
+  between the pivots, so on terrain that differs between the sides (the body rolls) the split is
+  approximate.
 * Wheel sinkage and compliance: a rigid wheel touches a rigid ground at one point.
 
 For checking that the model does not depend on the frame it is written in, ``gravity_angle``

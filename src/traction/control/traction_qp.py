@@ -19,19 +19,22 @@ algorithm for generalized fractional programs", JOTA 50, 1986). ``|T_i| ≤ ρ N
     min_{x, t}  t   s.t.  ±T_i − ρ_k N_i ≤ t w_i,  A x = b,  bounds          (LP_k)
 
 is a linear program, with ``w_i = N_i`` of the previous iterate (``w = W/3`` on a cold start).
-Its value ``t_k`` is ≥ 0 exactly when no distribution has every ratio below ``ρ_k``, and the
-ratio of its solution, ``ρ_{k+1} = ρ(x_k)``, is an upper bound of the optimum ``ρ*``. The
-normalisation by ``w`` makes the update a Newton step on ``t(ρ)`` (the multipliers of the active
-ratio rows sum to ``1 / w``, so ``dt/dρ ≈ −1``): the iterates decrease monotonically after the
-first, at least linearly and superlinearly near a regular solution. Iterations stop when two
-successive ratios agree to ``tolerance``, which holds only when ``t_k ≈ 0``, i.e. at the exact
-minimax (to the LP's accuracy), not a smoothed or weighted surrogate. The returned ratio is that
-of the returned, feasible distribution, so it never under-reports.
+Its value ``t_k`` is ≥ 0 exactly when no distribution has every ratio strictly below ``ρ_k``,
+and the ratio of its solution, ``ρ_{k+1} = ρ(x_k)``, is an upper bound of the optimum ``ρ*``.
+The normalisation by ``w`` makes the update a Newton step on ``t(ρ)``: by the envelope theorem
+``dt/dρ = −Σ_j μ_j N_j`` while stationarity in ``t`` gives ``Σ_j μ_j w_j = 1`` (``μ_j`` the
+multipliers of the active ratio rows), so ``dt/dρ ≈ −1`` once ``w ≈ N``. After the first step
+the iterates decrease monotonically, at least linearly and superlinearly near a regular solution.
+Iterations stop when two successive ratios agree to ``tolerance``, which happens only when
+``t_k ≈ 0``, i.e. at the exact minimax (to the LP's accuracy), not at a smoothed or weighted
+surrogate. The returned ratio is that of the returned, feasible distribution: it never
+under-reports.
 
 Why this and not the alternatives: bisection over ``ρ`` needs ~20 feasibility solves per call
 for 1e-6; a ratio-weighted least-squares QP minimises a sum of squared ratios, not the largest
 one. In a control loop the optimiser extrapolates ``ρ_0`` from the two previous calls, so a call
-typically takes two LPs: one Newton step from within ~1e-5 of the optimum and one that confirms.
+typically takes two LPs: a Newton step from within ~1e-5 of the optimum and one that confirms it
+(one LP with ``tolerance=1e-4``, still within ~1e-6 of the optimum on smooth inputs).
 
 **OSQP.** :class:`TractionOptimizer` sets the LP up once, in variables scaled by the side's
 weight ``W`` (moment rows divided by ``W`` times the bogie wheelbase, the ratio rows by their
@@ -42,26 +45,30 @@ solution exact at its active set; if polishing fails the LP is solved again at t
 Every solution's residual is checked before use.
 
 ADMM converges slowly on some degenerate LPs (hundreds to thousands of iterations, seen on cold
-starts at extreme poses). When an LP stalls, the optimiser falls back for the rest of the call
-to the *proximal* subproblem ``min t + (ε/2) ‖z − z_{k−1}‖²`` (``z`` the scaled variables, the
-centre the previous iterate): a strongly convex QP on which ADMM is several times faster. For LPs
-this regularisation is exact for small enough ``ε`` (Mangasarian & Meyer, 1979: the QP's solution
-is the LP solution nearest the centre), and whatever ``ε``, a fixed point ``z_k = z_{k−1}`` solves
-LP_k exactly; in proximal mode the iterations therefore also require ``ε ‖z_k − z_{k−1}‖_∞ ≤
-tolerance`` before stopping. ``mode="proximal"`` uses it from the first LP.
+starts at extreme poses). When an LP stalls, the optimiser switches for the rest of the call to
+the *proximal* subproblem ``min t + (ε/2) ‖z − z_{k−1}‖²`` (``z`` the scaled variables, centred
+on the previous iterate): a strongly convex QP on which ADMM is several times faster. For LPs the
+regularisation is exact for small enough ``ε`` (Mangasarian & Meyer, SIAM J. Control Optim. 17,
+1979: the QP's solution is the LP solution nearest the centre), and whatever ``ε`` a fixed point
+``z_k = z_{k−1}`` solves LP_k exactly, so in proximal mode the iterations also require
+``ε ‖z_k − z_{k−1}‖_∞ ≤ tolerance`` before stopping. ``mode="proximal"`` starts with proximal
+subproblems and switches to plain LPs if those stall.
 
 **Failure** never raises inside a control loop (only malformed inputs raise
 :class:`~traction.errors.ConfigError`). When no distribution satisfies the constraints, an
-elastic LP tells why and gives the best effort, with ``found=False`` and a ``status`` beginning:
+elastic LP (slacks ``e_N`` on the normal-force floor and ``e_τ`` on the traction limit, solved by
+proximal-point iterations) tells why and gives the best effort, with ``found=False`` and a
+``status`` beginning:
 
 * ``"loses-contact"``: even with unlimited torque some wheel would need ``N_i < N_min`` (it would
-  lift off); the best effort keeps equilibrium and minimises the largest shortfall.
+  lift off); the best effort keeps equilibrium, minimises the largest shortfall, then the
+  largest torque excess.
 * ``"torque-limit"``: contact can be kept but only with ``|τ_i| > τ_max``; the best effort keeps
   equilibrium and contact and minimises the largest torque excess (the caller saturates).
 * ``"ratio-limit"``: a distribution exists but its least ratio exceeds ``ratio_limit``: slip is
   unavoidable. The solution is the true minimiser.
-* ``"solver: …"``: OSQP did not converge; the last feasible iterate if any, otherwise zero
-  traction and NaN normal forces.
+* ``"solver: …"``: OSQP did not converge (seen only at ratios far beyond any friction
+  coefficient); the last feasible iterate if any, otherwise zero traction and NaN normal forces.
 
 ``"optimal"`` (with ``found=True``) otherwise.
 """
@@ -70,8 +77,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -104,31 +112,37 @@ OPTIMAL, RATIO_LIMIT, TORQUE_LIMIT, LOSES_CONTACT, SOLVER = (
     "solver",
 )
 
-#: OSQP settings used unless overridden. Polishing makes each LP solution exact at its active
-#: set, so the ADMM tolerance only has to be tight enough to find that set; a fixed adaptive-rho
-#: interval keeps runs deterministic.
-DEFAULT_OSQP_SETTINGS: dict[str, Any] = {
-    "verbose": False,
-    "polishing": True,
-    "polish_refine_iter": 3,
-    "eps_abs": 1e-4,
-    "eps_rel": 1e-4,
-    "eps_prim_inf": 1e-6,
-    "eps_dual_inf": 1e-6,
-    "max_iter": 4000,
-    "check_termination": 5,
-    "adaptive_rho_interval": 25,
-    "warm_starting": True,
-}
+#: OSQP settings used unless overridden (read-only). Polishing makes each LP solution exact at
+#: its active set, so the ADMM tolerance only has to be tight enough to find that set; a fixed
+#: adaptive-rho interval keeps runs deterministic.
+DEFAULT_OSQP_SETTINGS: Mapping[str, Any] = MappingProxyType(
+    {
+        "verbose": False,
+        "polishing": True,
+        "polish_refine_iter": 3,
+        "eps_abs": 1e-4,
+        "eps_rel": 1e-4,
+        "eps_prim_inf": 1e-6,
+        "eps_dual_inf": 1e-6,
+        "max_iter": 4000,
+        "check_termination": 5,
+        "adaptive_rho_interval": 25,
+        "warm_starting": True,
+    }
+)
 
 #: Largest residual (equilibrium and bounds, in units of the side's weight) accepted from OSQP.
 _RESIDUAL = 1e-6
 
-_SOLVED = {int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)}
-_INFEASIBLE = {
-    int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE),
-    int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
-}
+_SOLVED = frozenset(
+    {int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)}
+)
+_INFEASIBLE = frozenset(
+    {
+        int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE),
+        int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -458,13 +472,19 @@ class _OsqpLP:
         q: FloatArray,
         l: FloatArray,
         u: FloatArray,
-        settings: dict[str, Any],
+        settings: Mapping[str, Any],
         interface: str,
     ) -> None:
         self.data = pattern.matrix.data.copy()
         self.positions = pattern.positions
         self.solver = osqp.OSQP()
-        self.solver.setup(P, q, pattern.matrix, l, u, **settings)
+        try:
+            self.solver.setup(P, q, pattern.matrix, l, u, **settings)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(
+                f"OSQP refused the settings {sorted(settings)}: {exc}; pass only OSQP 1.x "
+                "settings (see DEFAULT_OSQP_SETTINGS)"
+            ) from exc
         self._eps = (float(settings["eps_abs"]), float(settings["eps_rel"]))
         raw = getattr(self.solver, "_solver", None)
         needed = ("solve", "update_data_mat", "update_data_vec", "info", "solution")
@@ -613,12 +633,12 @@ class TractionOptimizer:
             raise ConfigError(
                 f"osqp_interface must be 'direct' or 'public', got {osqp_interface!r}"
             )
-        self.rover = rover
-        self.ratio_limit = float(ratio_limit)
-        self.tolerance = float(tolerance)
-        self.max_iterations = max_iterations
-        self.mode = mode
-        self.proximal = float(proximal)
+        self._rover = rover
+        self._ratio_limit = float(ratio_limit)
+        self._tolerance = float(tolerance)
+        self._max_iterations = max_iterations
+        self._mode = mode
+        self._proximal = float(proximal)
         self._limits = _Limits.of(rover, normal_force_cap)
         self._settings = {**DEFAULT_OSQP_SETTINGS, **osqp_settings}
         self._interface = osqp_interface
@@ -701,6 +721,37 @@ class TractionOptimizer:
             self._settings,
             self._interface,
         )
+
+    # -- read-only options (the workspace is built from them) -----------------------------------
+    @property
+    def rover(self) -> RockerBogie:
+        """The rover."""
+        return self._rover
+
+    @property
+    def ratio_limit(self) -> float:
+        """Largest acceptable ratio (dimensionless)."""
+        return self._ratio_limit
+
+    @property
+    def tolerance(self) -> float:
+        """Stopping tolerance on the ratio (dimensionless)."""
+        return self._tolerance
+
+    @property
+    def max_iterations(self) -> int:
+        """Largest number of subproblems per attempt."""
+        return self._max_iterations
+
+    @property
+    def mode(self) -> str:
+        """``"lp"`` or ``"proximal"``."""
+        return self._mode
+
+    @property
+    def proximal(self) -> float:
+        """The proximal weight (dimensionless)."""
+        return self._proximal
 
     def reset(self) -> None:
         """Forget the warm start (for example after a jump in the terrain or the pose)."""
@@ -925,6 +976,13 @@ def optimize_traction_qpsolvers(
         )
         tally.iterations += 1
         sol = solve_problem(problem, solver=solver, **solver_options)
+        info = sol.extras.get("info") if solver == "osqp" else None
+        if info is not None and sol.found and getattr(info, "status_polish", 1) != 1:
+            # As in the workspace: an unpolished OSQP solution is only as good as its
+            # tolerances, so solve again, tighter, from there.
+            tight = {**solver_options, "eps_abs": 1e-9, "eps_rel": 1e-9}
+            tally.iterations += 1
+            sol = solve_problem(problem, solver=solver, initvals=sol.x, **tight)
         if not sol.found or sol.x is None:
             return None, f"{solver} found no solution", False
         x = np.array(sol.x[:6], dtype=float)
