@@ -55,13 +55,16 @@ def test_the_benchmark_reports_every_path() -> None:
     rover = RockerBogie.preset("fsrl-microrover")
     bench = run_qp_bench(rover, duration=0.2)
     calls = 2 * bench.steps
-    assert [len(p.us) for p in bench.paths] == [calls] * 4
-    assert all(p.found == calls for p in bench.paths)
-    assert max(p.ratio_gap for p in bench.paths) < 1e-5  # every path reaches the same optimum
-    assert bench.paths[0].per_call_ratio >= 1.0  # wall time includes OSQP's own
+    assert [t.schedule for t in bench.timings] == ["interleaved", "blocked"]
+    for timing in bench.timings:
+        assert [len(p.us) for p in timing.paths] == [calls] * 4
+        assert len(timing.force_model.us) == len(timing.geometry.us) == calls
+        assert all(p.found == calls for p in timing.paths)
+        assert max(p.ratio_gap for p in timing.paths) < 1e-5  # every path, the same optimum
+        assert timing.paths[0].per_call_ratio >= 1.0  # wall time includes OSQP's own
     text = render_markdown(bench, "traction bench qp --duration 0.2")
     assert "traction bench qp --duration 0.2" in text
-    assert text.count("\n| (") == 4
+    assert text.count("\n| (") == 8
 
 
 def test_bench_qp_command_writes_the_results(tmp_path: Path) -> None:

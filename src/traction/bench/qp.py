@@ -3,14 +3,20 @@
 The inputs are what a 50 Hz controller sees while the rover drives over rough ground: both sides
 of the rover are placed exactly on their own seeded fractal terrain (:mod:`traction.sim.profiles`)
 at every sample, which gives slowly varying poses and contact angles, and the speed loop asks for
-a slowly varying net force. Each step solves the left and the right side, three ways side by side:
+a slowly varying net force. Each step solves the left and the right side along every path, in a
+fresh random order per call (what ran just before a path changes its time):
 
 (a) the warm-started :class:`~traction.control.traction_qp.TractionOptimizer` (one per side);
+    (a′) the same with ``tolerance=1e-4``; (a″) the same through OSQP's public Python API only;
 (b) :func:`~traction.control.traction_qp.optimize_traction_qpsolvers` with OSQP, which builds every
     subproblem through :func:`~traction.control.traction_qp.build_traction_problem` and
     :func:`qpsolvers.solve_problem`, as a control loop without a workspace would;
 (c) OSQP's own ``info.run_time`` summed over the solves of each call of (a): the floor that any
-    Python wrapper around this OSQP problem can approach.
+    Python wrapper around this OSQP problem can approach;
+
+and, for the attribution of (a)'s time, the force model alone
+(:func:`~traction.control.statics.equilibrium`) and the geometry inside it
+(:meth:`~traction.rover.RockerBogie.side_geometry`).
 
 Placement. For a middle-wheel contact coordinate ``u`` the front contact lies one bogie wheelbase
 ahead on the terrain's wheel-centre curve (:meth:`~traction.sim.planar.PlanarPair.front_contact`),
@@ -50,6 +56,7 @@ __all__ = [
     "PathTimes",
     "QPBench",
     "SidePlacement",
+    "Timing",
     "drive_sequence",
     "place_side",
     "render_markdown",
@@ -244,6 +251,28 @@ class PathTimes:
 
 
 @dataclass(frozen=True)
+class Timing:
+    """The figures of every path under one way of scheduling them.
+
+    Attributes:
+        schedule: ``"interleaved"`` (every path at every call, in a fresh random order) or
+            ``"blocked"`` (each path over the whole drive, one after the other).
+        paths: (a), (a′), (a″) and (b), in that order.
+        force_model: :func:`~traction.control.statics.equilibrium` alone, the force model every
+            path starts with.
+        geometry: :meth:`~traction.rover.RockerBogie.side_geometry` alone, inside the force
+            model.
+        statuses: Count of the status prefixes of (a).
+    """
+
+    schedule: str
+    paths: tuple[PathTimes, ...]
+    force_model: PathTimes
+    geometry: PathTimes
+    statuses: dict[str, int]
+
+
+@dataclass(frozen=True)
 class QPBench:
     """All figures of one run.
 
@@ -252,19 +281,98 @@ class QPBench:
         steps: Control steps (each solves two sides).
         rate: Control rate in [Hz].
         duration: In [s].
-        paths: The timed paths, in the order of :func:`run_qp_bench`.
-        force_model: Wall time per call of :func:`~traction.control.statics.equilibrium` alone
-            (the force model every path starts with) in [µs].
-        statuses: Count of status prefixes of the default path.
+        timings: The interleaved and the blocked schedules.
     """
 
     rover: str
     steps: int
     rate: float
     duration: float
-    paths: tuple[PathTimes, ...]
-    force_model: PathTimes
-    statuses: dict[str, int]
+    timings: tuple[Timing, ...]
+
+
+#: The optimiser paths: label and :class:`TractionOptimizer` options.
+_VARIANTS: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
+    ("(a) TractionOptimizer.solve, warm-started OSQP workspace", ()),
+    ("(a′) same, tolerance=1e-4", (("tolerance", 1e-4),)),
+    ("(a″) same, OSQP's public Python API only", (("osqp_interface", "public"),)),
+)
+_QPSOLVERS = "(b) qpsolvers.solve_problem with OSQP, LPs built every call"
+
+
+def _time_paths(
+    rover: RockerBogie,
+    steps: list[ControlStep],
+    schedule: str,
+    rng: np.random.Generator,
+    tick: Callable[[], None],
+) -> Timing:
+    n = len(_VARIANTS)  # path n is (b), n + 1 the force model alone, n + 2 the geometry alone
+    workspaces = [[TractionOptimizer(rover, **dict(kw)) for _ in SIDE_NAMES] for _, kw in _VARIANTS]
+    calls = [
+        (step.poses[side], step.contact_angles[side], float(step.net_force), side)
+        for step in steps
+        for side in range(len(SIDE_NAMES))
+    ]
+    us: list[list[float]] = [[] for _ in range(n + 3)]
+    sols: list[list[TractionSolution]] = [[] for _ in range(n + 1)]
+    clock = time.perf_counter
+
+    def run(v: int, pose: SidePose, gamma: FloatArray, force: float, side: int) -> None:
+        sol: TractionSolution | None = None
+        start = clock()
+        if v < n:
+            sol = workspaces[v][side].solve(pose, gamma, force)
+        elif v == n:
+            sol = optimize_traction_qpsolvers(rover, pose, gamma, force)
+        elif v == n + 1:
+            equilibrium(rover, pose, gamma, force)
+        else:
+            rover.side_geometry(pose)
+        us[v].append((clock() - start) * 1e6)
+        if sol is not None:
+            sols[v].append(sol)
+
+    if schedule == "interleaved":
+        for k, call in enumerate(calls):
+            # A fresh order every call: a path's time depends on what ran just before it
+            # (caches, branch predictors), so no path may always follow the same one.
+            for v in rng.permutation(n + 3).tolist():
+                run(v, *call)
+            if k % len(SIDE_NAMES):
+                tick()
+    else:
+        for v in range(n + 3):
+            for k, call in enumerate(calls):
+                run(v, *call)
+                if v == n and k % len(SIDE_NAMES):
+                    tick()
+    reference = sols[0]
+    paths = []
+    for v in range(n + 1):
+        gap = max(
+            (
+                abs(s.max_ratio - r.max_ratio)
+                for s, r in zip(sols[v], reference, strict=True)
+                if s.found and r.found
+            ),
+            default=0.0,
+        )
+        name = _VARIANTS[v][0] if v < n else _QPSOLVERS
+        osqp_us = tuple(s.osqp_run_time * 1e6 for s in sols[v]) if v < n else ()
+        lps = tuple(s.iterations for s in sols[v]) if v < n else ()
+        found = sum(s.found for s in sols[v])
+        paths.append(PathTimes(name, tuple(us[v]), osqp_us, lps, found, gap))
+    statuses: dict[str, int] = {}
+    for s in reference:
+        statuses[s.reason] = statuses.get(s.reason, 0) + 1
+    return Timing(
+        schedule,
+        tuple(paths),
+        PathTimes("force model alone", tuple(us[n + 1])),
+        PathTimes("geometry alone", tuple(us[n + 2])),
+        statuses,
+    )
 
 
 def run_qp_bench(
@@ -274,86 +382,73 @@ def run_qp_bench(
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
 ) -> QPBench:
-    """Time every path side by side (interleaved call by call) over :func:`drive_sequence`.
+    """Time every path over :func:`drive_sequence`, interleaved call by call, then blocked.
 
     Paths: (a) the default :class:`TractionOptimizer`; (a′) the same with ``tolerance=1e-4``
     (the accuracy the controller needs: one LP per call); (a″) the default through OSQP's
     public Python API only; (b) :func:`optimize_traction_qpsolvers` with OSQP. Each optimiser
-    path holds one workspace per side.
+    path holds one fresh workspace per side and schedule.
     """
     steps = drive_sequence(rover, duration, rate, seed)
-    variants: list[tuple[str, dict[str, Any]]] = [
-        ("(a) TractionOptimizer.solve, warm-started OSQP workspace", {}),
-        ("(a′) same, tolerance=1e-4", {"tolerance": 1e-4}),
-        ("(a″) same, OSQP's public Python API only", {"osqp_interface": "public"}),
-    ]
-    workspaces = [[TractionOptimizer(rover, **kw) for _ in SIDE_NAMES] for _, kw in variants]
-    n = len(variants)  # path n is (b), path n + 1 the force model alone
-    us: list[list[float]] = [[] for _ in range(n + 2)]
-    osqp_us: list[list[float]] = [[] for _ in range(n)]
-    lps: list[list[int]] = [[] for _ in range(n)]
-    found = [0] * (n + 1)
-    gaps = [0.0] * (n + 1)
-    statuses: dict[str, int] = {}
-    clock = time.perf_counter
-    order_rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed)
+    done = [0]
+    total = 2 * len(steps)
+
+    def tick() -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # qpsolvers warns on each OSQP stall of path (b)
-        for k, step in enumerate(steps):
-            for side in range(len(SIDE_NAMES)):
-                args = (step.poses[side], step.contact_angles[side], step.net_force)
-                sols: list[TractionSolution | None] = [None] * (n + 1)
-                # A fresh (seeded) order every call: a path's time depends on what ran just
-                # before it (caches, branch predictors), so no path may always follow the same.
-                for v in order_rng.permutation(n + 2).tolist():
-                    start = clock()
-                    if v < n:
-                        sols[v] = workspaces[v][side].solve(*args)
-                    elif v == n:
-                        sols[v] = optimize_traction_qpsolvers(rover, *args)
-                    else:
-                        equilibrium(rover, *args)
-                    us[v].append((clock() - start) * 1e6)
-                done = [s for s in sols if s is not None]
-                first = done[0]
-                for v, sol in enumerate(done):
-                    found[v] += bool(sol.found)
-                    if v < n:
-                        osqp_us[v].append(sol.osqp_run_time * 1e6)
-                        lps[v].append(sol.iterations)
-                    if sol.found and first.found:
-                        gaps[v] = max(gaps[v], abs(sol.max_ratio - first.max_ratio))
-                statuses[first.reason] = statuses.get(first.reason, 0) + 1
-            if progress is not None:
-                progress(k + 1, len(steps))
-    paths = [
-        PathTimes(name, tuple(us[v]), tuple(osqp_us[v]), tuple(lps[v]), found[v], gaps[v])
-        for v, (name, _) in enumerate(variants)
-    ]
-    paths.append(
-        PathTimes(
-            "(b) qpsolvers.solve_problem with OSQP, LPs built every call",
-            tuple(us[n]),
-            found=found[n],
-            ratio_gap=gaps[n],
+        timings = tuple(
+            _time_paths(rover, steps, schedule, rng, tick)
+            for schedule in ("interleaved", "blocked")
         )
-    )
-    return QPBench(
-        rover=rover.name,
-        steps=len(steps),
-        rate=rate,
-        duration=duration,
-        paths=tuple(paths),
-        force_model=PathTimes("force model alone", tuple(us[n + 1])),
-        statuses=statuses,
-    )
+    return QPBench(rover.name, len(steps), rate, duration, timings)
+
+
+def _table(timing: Timing, calls: int) -> list[str]:
+    a = timing.paths[0]
+    lines = [
+        "| path | median [µs] | p99 [µs] | OSQP run time (c), median [µs] | wall / (c), "
+        "median per call | LPs per call, mean | optimal calls | max \\|ρ − ρ(a)\\| |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for p in timing.paths:
+        if p.osqp_us:
+            extra = f"{p.osqp_median:.0f} | {p.per_call_ratio:.2f} | {np.mean(p.lps):.2f}"
+        else:
+            extra = "– | – | –"
+        gap = f"{p.ratio_gap:.1e}" if p is not a else "–"
+        lines.append(
+            f"| {p.name} | {p.median:.0f} | {p.p99:.0f} | {extra} | {p.found}/{calls} | {gap} |"
+        )
+    model, geometry = timing.force_model, timing.geometry
+    lines += [
+        f"| force model alone: `statics.equilibrium` (in every path) | {model.median:.0f} | "
+        f"{model.p99:.0f} | – | – | – | – | – |",
+        f"| of which `RockerBogie.side_geometry` | {geometry.median:.0f} | {geometry.p99:.0f} | "
+        "– | – | – | – | – |",
+        "",
+        "Targets (not asserted in tests): median of (a) ≤ 100 µs: "
+        f"**{'met' if a.median <= 100 else 'missed'}** ({a.median:.0f} µs); (a) ≤ 2 × (c): "
+        f"**{'met' if a.per_call_ratio <= 2 else 'missed'}** ({a.per_call_ratio:.2f}).",
+        "",
+        f"* (b) / (a), ratio of medians: {timing.paths[-1].median / a.median:.0f}.",
+        f"* The force model alone takes {model.median / a.median:.0%} of (a)'s median, "
+        f"`RockerBogie.side_geometry` {geometry.median / a.median:.0%}. Without the force model, "
+        f"(a) would take {a.median - model.median:.0f} µs, "
+        f"{(a.median - model.median) / a.osqp_median:.2f} × (c) (ratio of medians).",
+        f"* Statuses of (a): {', '.join(f'{k} {v}' for k, v in sorted(timing.statuses.items()))}.",
+        "",
+    ]
+    return lines
 
 
 def render_markdown(bench: QPBench, command: str) -> str:
     """The results as a markdown document."""
-    a = bench.paths[0]
-    b = bench.paths[-1]
-    calls = len(a.us)
+    calls = 2 * bench.steps
     lines = [
         "# Traction optimiser benchmark",
         "",
@@ -365,38 +460,20 @@ def render_markdown(bench: QPBench, command: str) -> str:
         "",
         f"Rover `{bench.rover}`, {bench.steps} control steps at {bench.rate:g} Hz "
         f"({bench.duration:g} s at top speed over two seeded fractal terrains), each solving the "
-        f"left and the right side: {calls} calls per path, interleaved call by call in one run "
-        "(the machine is shared: compare figures within this table, not across runs).",
-        "",
-        "| path | median [µs] | p99 [µs] | OSQP run time (c), median [µs] | wall / (c), "
-        "median per call | LPs per call, mean | optimal calls | max \\|ρ − ρ(a)\\| |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for p in bench.paths:
-        if p.osqp_us:
-            extra = f"{p.osqp_median:.0f} | {p.per_call_ratio:.2f} | {np.mean(p.lps):.2f}"
-        else:
-            extra = "– | – | –"
-        gap = f"{p.ratio_gap:.1e}" if p is not a else "–"
-        lines.append(
-            f"| {p.name} | {p.median:.0f} | {p.p99:.0f} | {extra} | {p.found}/{calls} | {gap} |"
-        )
-    model = bench.force_model
-    lines += [
-        f"| force model alone: `statics.equilibrium` (in every path) | {model.median:.0f} | "
-        f"{model.p99:.0f} | – | – | – | – | – |",
+        f"left and the right side: {calls} calls per path. Both tables come from this one run; "
+        "the machine is shared, so compare figures within a table rather than across runs.",
         "",
         "(c) is OSQP's own `info.run_time` (matrix update and refactorisation, ADMM iterations, "
-        "polishing; no setup) summed over the LPs of one call. The paths run in a fresh random "
-        "order at every call.",
-        "",
-        "Targets (not asserted in tests): median of (a) ≤ 100 µs: "
-        f"**{'met' if a.median <= 100 else 'missed'}** ({a.median:.0f} µs); (a) ≤ 2 × (c): "
-        f"**{'met' if a.per_call_ratio <= 2 else 'missed'}** ({a.per_call_ratio:.2f}).",
-        "",
-        f"* (b) / (a), ratio of medians: {b.median / a.median:.0f}.",
-        f"* The force model alone takes {model.median / a.median:.0%} of (a)'s median.",
-        f"* Statuses of (a): {', '.join(f'{k} {v}' for k, v in sorted(bench.statuses.items()))}.",
+        "polishing; no setup) summed over the LPs of one call. (a′) stops at tolerance 1e-4, "
+        "the accuracy the controller needs; (a″) calls OSQP through its public Python API only.",
         "",
     ]
+    titles = {
+        "interleaved": "Interleaved: every path at every call, in a fresh random order (the "
+        "heavy path (b) runs between the others and leaves their caches cold)",
+        "blocked": "Blocked: each path over the whole drive, one after the other (warm caches, "
+        "as in a loop that does little else)",
+    }
+    for timing in bench.timings:
+        lines += [f"## {titles[timing.schedule]}", "", *_table(timing, calls)]
     return "\n".join(lines)
