@@ -1,27 +1,46 @@
-"""Contact-angle estimation: closed-form kinematics, pair estimators, smoothing, CSV logs.
+"""Contact-angle estimation: closed-form kinematics, pair estimators, smoothing, CSV logs, and
+the six-wheel rover estimators.
 
-Pair (two-wheel) estimators are plugins registered in :data:`PAIR_ESTIMATORS`; third-party ones
-load from the ``traction.pair_estimators`` entry-point group or from ``module:Class`` strings.
+Two plugin families:
+
+* :data:`ESTIMATORS` — six-wheel rover estimators (:class:`Estimator`), used by the trials;
+  entry-point group ``traction.estimators``.
+* :data:`PAIR_ESTIMATORS` — two-wheel estimators (:class:`PairEstimator`), used by
+  ``traction estimate`` and inside the rover chain; entry-point group
+  ``traction.pair_estimators``.
+
+Both also accept ``"package.module:Class"`` strings, and suggest close matches for unknown names.
 """
 
 from ..registry import Registry
 from .base import PairEstimator
+from .chain import ChainEstimator, EKFChain, KinematicChain, PaperEKFChain
 from .ekf import ContactEKF
 from .ekf_paper import PaperEKF
+from .estimator import Estimator
 from .flat import FlatEstimator
+from .flat_rover import FlatRoverEstimator
 from .kalman import KalmanPairEstimator
 from .kinematic import KinematicEstimator
 from .kinematics import KinematicSolution, KinematicStatus, contact_angles, contact_angles_acos
 from .log import PairEstimates, PairLog, read_log_csv
+from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .smoother import rts_smooth
+from .truth import TruthEstimator
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = [
+    "ESTIMATORS",
     "PAIR_ESTIMATORS",
+    "ChainEstimator",
     "ContactEKF",
+    "EKFChain",
     "EstimateStatus",
+    "Estimator",
     "FlatEstimator",
+    "FlatRoverEstimator",
     "KalmanPairEstimator",
+    "KinematicChain",
     "KinematicEstimator",
     "KinematicSolution",
     "KinematicStatus",
@@ -31,9 +50,15 @@ __all__ = [
     "PairLog",
     "PairMeasurement",
     "PaperEKF",
+    "PaperEKFChain",
+    "RoverEstimate",
+    "RoverMeasurement",
+    "RoverNoise",
     "SensorNoise",
+    "TruthEstimator",
     "contact_angles",
     "contact_angles_acos",
+    "make_estimator",
     "make_pair_estimator",
     "read_log_csv",
     "rts_smooth",
@@ -58,3 +83,23 @@ def make_pair_estimator(
 ) -> PairEstimator:
     """Build the pair estimator ``name`` for a wheelbase [m] and sensor noise."""
     return PAIR_ESTIMATORS.make(name, wheelbase, noise, **params)
+
+
+#: Six-wheel rover estimators by name.
+ESTIMATORS: Registry[Estimator] = Registry(
+    "estimator",
+    "traction.estimators",
+    Estimator,
+    {
+        "flat": FlatRoverEstimator,
+        "kinematic": KinematicChain,
+        "ekf-paper": PaperEKFChain,
+        "ekf": EKFChain,
+        "truth": TruthEstimator,
+    },
+)
+
+
+def make_estimator(name: str, rover: object, noise: RoverNoise, **params: object) -> Estimator:
+    """Build the rover estimator ``name`` for a :class:`~traction.rover.RockerBogie`."""
+    return ESTIMATORS.make(name, rover, noise, **params)

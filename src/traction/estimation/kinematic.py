@@ -76,8 +76,9 @@ class LineFit:
 class KinematicEstimator(PairEstimator):
     """Signed closed-form solution at every sample; holds the last value in degenerate cases.
 
-    The pitch rate is the gyro's when the measurement carries one. Otherwise pitch and pitch rate
-    come from a causal least-squares line fit over ``rate_window`` seconds of pitch samples.
+    With a gyro (the measurement carries a pitch rate) the closed form runs on the raw sample.
+    Otherwise pitch and pitch rate come from a causal least-squares line fit over
+    ``rate_window`` seconds of pitch samples.
     Standard deviations come from linearising the closed form about the sample.
 
     Args:
@@ -131,6 +132,8 @@ class KinematicEstimator(PairEstimator):
             return self._held(status, m.pitch if not math.isnan(m.pitch) else fallback_pitch)
         pitch, rate, pitch_std, rate_std = fit
         if m.has_pitch_rate:
+            # With a gyro the closed form runs on the raw sample, as in the paper.
+            pitch, pitch_std = m.pitch, self.noise.pitch_std
             rate, rate_std = m.pitch_rate, self.noise.pitch_rate_std or rate_std
         g_rear, g_front, kstatus = solve_pair(
             pitch, rate, m.v_rear, m.v_front, self.wheelbase, self.tolerances

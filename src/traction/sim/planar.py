@@ -24,10 +24,19 @@ from scipy.optimize import brentq
 
 from ..errors import ConfigError
 from ..estimation.log import PairLog
+from ..estimation.rover_types import RoverMeasurement
 from ..estimation.types import SensorNoise
+from ..rover import RockerBogie, SidePose
 from .profiles import Profile
 
-__all__ = ["PairTruth", "PlanarPair", "measure"]
+__all__ = [
+    "PairTruth",
+    "PlanarPair",
+    "PlanarSide",
+    "SideTruth",
+    "measure",
+    "side_measurements",
+]
 
 FloatArray = NDArray[np.float64]
 SpeedProfile = float | Callable[[float], float]
@@ -129,18 +138,13 @@ class PlanarPair:
         hi = u_rear + l + 2.0 * r + 1e-9
         return float(brentq(gap, u_rear + 1e-12, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps))
 
-    def trajectory(
-        self,
-        t: ArrayLike,
-        v_rear: SpeedProfile,
-        u0: float = 0.0,
-    ) -> PairTruth:
-        """Drive the rear wheel along the terrain and return the exact trajectory.
+    def progress(
+        self, t: ArrayLike, v_rear: SpeedProfile, u0: float = 0.0
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Integrate the rear wheel along the terrain (a tight ODE solve of u̇ = v/|c'(u)|).
 
-        Args:
-            t: Increasing sample times in [s], starting at the initial time.
-            v_rear: Signed rear wheel-centre speed in [m/s]: a constant or a function of t.
-            u0: Initial rear contact coordinate in [m].
+        Returns:
+            ``(t, u_rear, v_rear)``: times [s], rear contact coordinates [m], speeds [m/s].
         """
         t = np.asarray(t, dtype=float)
         if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
@@ -160,13 +164,28 @@ class PlanarPair:
         if not sol.success:  # pragma: no cover - DOP853 on a smooth scalar ODE
             raise ConfigError(f"rear-wheel integration failed: {sol.message}")
         u1 = sol.y[0]
+        return t, u1, np.array([speed(float(tt)) for tt in t])
+
+    def trajectory(
+        self,
+        t: ArrayLike,
+        v_rear: SpeedProfile,
+        u0: float = 0.0,
+    ) -> PairTruth:
+        """Drive the rear wheel along the terrain and return the exact trajectory.
+
+        Args:
+            t: Increasing sample times in [s], starting at the initial time.
+            v_rear: Signed rear wheel-centre speed in [m/s]: a constant or a function of t.
+            u0: Initial rear contact coordinate in [m].
+        """
+        t, u1, v1 = self.progress(t, v_rear, u0)
         span = (float(u1.min()), float(u1.max()) + self.wheelbase + 2 * self.wheel_radius)
         self.check_radius(*span)
         u2 = np.array([self.front_contact(float(u)) for u in u1])
 
         c1, dc1 = self.centre(u1)
         c2, dc2 = self.centre(u2)
-        v1 = np.array([speed(float(tt)) for tt in t])
         du1 = v1 / np.hypot(dc1[:, 0], dc1[:, 1])
         d = c2 - c1
         # Rigidity: d/dt |c2 − c1|² = 0  →  u̇2 = (d·c1') u̇1 / (d·c2').
@@ -230,3 +249,188 @@ def measure(
         gamma_rear=truth.gamma_rear.copy() if include_truth else None,
         gamma_front=truth.gamma_front.copy() if include_truth else None,
     )
+
+
+@dataclass(frozen=True)
+class SideTruth:
+    """Exact trajectory of one rocker-bogie side on a profile, one entry per sample.
+
+    The rocker angle relative to the body is zero (both sides on the same profile: the
+    differential holds the body at the rockers' mean), so the body pitch is the rocker pitch.
+
+    Attributes:
+        t: Time in [s].
+        u: Contact coordinates of the rear, middle and front wheels, shape (n, 3), in [m].
+        axles: Axle centres, shape (n, 3, 2), in [m].
+        rocker_pivot: Rocker pivot, shape (n, 2), in [m].
+        body_pitch: In [rad].
+        body_pitch_rate: In [rad/s].
+        bogie_angle: Relative to the rocker, in [rad].
+        bogie_rate: In [rad/s].
+        wheel_speeds: Signed wheel-centre speeds, shape (n, 3), in [m/s].
+        contact_angles: Shape (n, 3), in [rad].
+    """
+
+    t: FloatArray
+    u: FloatArray
+    axles: FloatArray
+    rocker_pivot: FloatArray
+    body_pitch: FloatArray
+    body_pitch_rate: FloatArray
+    bogie_angle: FloatArray
+    bogie_rate: FloatArray
+    wheel_speeds: FloatArray
+    contact_angles: FloatArray
+
+
+@dataclass(frozen=True)
+class PlanarSide:
+    """One side of a rocker-bogie on a terrain profile, all wheels on the ground.
+
+    Attributes:
+        profile: The terrain.
+        rover: The geometry (wheel radius, axle positions).
+    """
+
+    profile: Profile
+    rover: RockerBogie
+
+    @property
+    def bogie(self) -> PlanarPair:
+        """The middle-front wheel pair."""
+        return PlanarPair(self.profile, self.rover.bogie_wheelbase, self.rover.wheel_radius)
+
+    def _bogie_state(self, u_mid: float) -> tuple[FloatArray, float, float]:
+        """Bogie pivot position, bogie pitch and the front contact for a middle contact."""
+        pair = self.bogie
+        u_front = pair.front_contact(u_mid)
+        c_m, c_f = pair.centre(u_mid)[0], pair.centre(u_front)[0]
+        d = c_f - c_m
+        bogie_pitch = math.atan2(d[1], d[0]) - self.rover.bogie_pair_offset
+        pivot = c_m - _rotate(bogie_pitch) @ np.array(self.rover.middle_axle)
+        return pivot, bogie_pitch, u_front
+
+    def middle_contact(self, u_rear: float, hint: float | None = None) -> float:
+        """Middle contact coordinate for a rear contact: the bogie pivot one rocker link away.
+
+        Args:
+            u_rear: Rear contact coordinate [m].
+            hint: A nearby previous solution [m], to bracket the root quickly.
+        """
+        c_r = self.bogie.centre(u_rear)[0]
+        length = self.rover.rear_link_length
+
+        def gap(u: float) -> float:
+            pivot = self._bogie_state(u)[0]
+            return float(math.hypot(*(pivot - c_r)) - length)
+
+        if hint is not None:
+            width = 0.02 * length
+            a, b = hint - width, hint + width
+            if a > u_rear and gap(a) < 0.0 < gap(b):
+                return float(brentq(gap, a, b, xtol=1e-14, rtol=4 * np.finfo(float).eps))
+        lo = u_rear + 1e-9
+        hi = u_rear + length + self.rover.bogie_wheelbase + 4.0 * self.rover.wheel_radius
+        step = (hi - lo) / 64.0
+        a = lo
+        while gap(a) > 0.0 and a < hi:  # start below the link length
+            a += step
+        b = a + step
+        while gap(b) < 0.0:
+            b += step
+            if b > hi + length:
+                raise ConfigError("cannot place the rover on this terrain (no middle contact)")
+        return float(brentq(gap, a, b, xtol=1e-14, rtol=4 * np.finfo(float).eps))
+
+    def trajectory(self, t: ArrayLike, v_rear: SpeedProfile, u0: float = 0.0) -> SideTruth:
+        """Drive the rear wheel along the terrain; exact poses, rates, speeds and angles."""
+        rover = self.rover
+        pair = self.bogie
+        times, u_rear, v_rear_k = pair.progress(t, v_rear, u0)
+        span = (
+            float(u_rear.min()),
+            float(u_rear.max()) + 2.0 * float(np.ptp(rover.side_geometry(SidePose()).axles[:, 0])),
+        )
+        pair.check_radius(*span)
+        n = times.size
+        u = np.empty((n, 3))
+        axles = np.empty((n, 3, 2))
+        pivot = np.empty((n, 2))
+        body_pitch = np.empty(n)
+        body_rate = np.empty(n)
+        bogie_angle = np.empty(n)
+        bogie_rate = np.empty(n)
+        speeds = np.empty((n, 3))
+        J = np.array([[0.0, -1.0], [1.0, 0.0]])
+        p_mid = np.array(rover.middle_axle)
+        u_m: float | None = None
+        for k in range(n):
+            u_r = float(u_rear[k])
+            u_m = self.middle_contact(u_r, hint=u_m)
+            bp, rho_b, u_f = self._bogie_state(u_m)
+            c_r, dc_r = pair.centre(u_r)
+            c_m, dc_m = pair.centre(u_m)
+            c_f, dc_f = pair.centre(u_f)
+            du_r = v_rear_k[k] / float(np.hypot(*dc_r))
+            # Bogie pair: front follows the middle along the chord.
+            d = c_f - c_m
+            duf_dum = float(d @ dc_m) / float(d @ dc_f)
+            dd = dc_f * duf_dum - dc_m
+            drho_b = float(d[0] * dd[1] - d[1] * dd[0]) / float(d @ d)
+            dB = dc_m - drho_b * (J @ (_rotate(rho_b) @ p_mid))  # dB/du_m
+            e = bp - c_r
+            du_m = float(e @ dc_r) * du_r / float(e @ dB)
+            de = dB * du_m - dc_r * du_r
+            rho_r = math.atan2(e[1], e[0]) - rover.rear_link_offset
+            u[k] = (u_r, u_m, u_f)
+            axles[k] = (c_r, c_m, c_f)
+            pivot[k] = c_r - _rotate(rho_r) @ np.array(rover.rear_axle)
+            body_pitch[k] = rho_r
+            body_rate[k] = float(e[0] * de[1] - e[1] * de[0]) / float(e @ e)
+            bogie_angle[k] = rho_b - rho_r
+            bogie_rate[k] = drho_b * du_m - body_rate[k]
+            speeds[k] = (
+                v_rear_k[k],
+                float(np.hypot(*dc_m)) * du_m,
+                float(np.hypot(*dc_f)) * du_m * duf_dum,
+            )
+        return SideTruth(
+            t=times,
+            u=u,
+            axles=axles,
+            rocker_pivot=pivot,
+            body_pitch=body_pitch,
+            body_pitch_rate=body_rate,
+            bogie_angle=bogie_angle,
+            bogie_rate=bogie_rate,
+            wheel_speeds=speeds,
+            contact_angles=np.asarray(self.profile.angle(u)),
+        )
+
+
+def _rotate(angle: float) -> FloatArray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def side_measurements(truth: SideTruth, rover: RockerBogie) -> list[RoverMeasurement]:
+    """Noise-free rover measurements of a symmetric drive (both sides on the same profile),
+    with gyro and encoder rates, and the truth for the oracle."""
+    out = []
+    r = rover.wheel_radius
+    for k in range(truth.t.size):
+        rates = truth.wheel_speeds[k] / r
+        out.append(
+            RoverMeasurement(
+                t=float(truth.t[k]),
+                body_pitch=float(truth.body_pitch[k]),
+                body_pitch_rate=float(truth.body_pitch_rate[k]),
+                rocker_angles=np.zeros(2),
+                bogie_angles=np.full(2, truth.bogie_angle[k]),
+                wheel_rates=np.concatenate([rates, rates]),
+                rocker_rates=np.zeros(2),
+                bogie_rates=np.full(2, truth.bogie_rate[k]),
+                truth_contact_angles=np.concatenate([truth.contact_angles[k]] * 2),
+            )
+        )
+    return out

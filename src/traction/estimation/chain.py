@@ -1,0 +1,381 @@
+"""Six-wheel contact-angle estimation for a rocker-bogie (paper §5, DESIGN.md §3).
+
+Per side, from the IMU pitch and pitch rate, the rocker and bogie encoders and the wheel rates:
+
+* **Front and middle wheels** form a planar pair on the bogie: wheelbase ``l`` = the bogie's
+  axle distance, pitch = body pitch + rocker angle + bogie angle + the axle line's offset, speeds
+  r·ω. Any pair estimator (``ekf``, ``kinematic``, …) gives γ_middle and γ_front.
+* **Rear wheel**: the rear axle and the bogie pivot are both on the rocker. The bogie pivot's
+  velocity follows from the middle axle's (speed along its contact tangent γ_middle) and the
+  bogie's rotation; the rear axle's velocity from the pivot's and the rocker's rotation. Its
+  direction is the rear contact tangent:
+  ``v_R = v_P + α̇_r × (p_R − p_P)``, ``γ_rear = atan2(v_R,z, v_R,x)``.
+  The filtered variant runs a scalar Kalman filter on γ_rear (a random walk per metre travelled)
+  that fuses this direction with the terrain memory: the rear wheel rolls over the ground the
+  middle wheel crossed one axle spacing earlier.
+
+Rates the sensors do not give (joint rates from angle-only encoders, the pitch rate without a
+gyro) come from short causal line fits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from ..rover import FRONT, MIDDLE, REAR, RockerBogie, SidePose, SideRates
+from .base import PairEstimator
+from .ekf import TerrainMemory
+from .estimator import Estimator
+from .kinematic import LineFit
+from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
+from .types import EstimateStatus, PairMeasurement, SensorNoise
+
+__all__ = ["ChainEstimator", "EKFChain", "KinematicChain", "PaperEKFChain", "SideChain"]
+
+PairFactory = Callable[[float, SensorNoise], PairEstimator]
+_RATE_WINDOW = 0.2  # [s] line-fit window for rates the sensors do not give
+
+
+class _Rate:
+    """A measured rate, or a line-fit derivative of the angle when the rate is missing."""
+
+    def __init__(self, angle_std: float) -> None:
+        self._fit = LineFit(_RATE_WINDOW, angle_std)
+        self._last = 0.0
+        self._last_std = angle_std / _RATE_WINDOW
+
+    def clear(self) -> None:
+        self._fit.clear()
+        self._last = 0.0
+
+    def update(
+        self, t: float, angle: float, rate: float, rate_std: float | None
+    ) -> tuple[float, float]:
+        """``(rate, std)`` in [rad/s]; holds the last value when nothing is usable."""
+        if not math.isnan(angle):
+            self._fit.add(t, angle)
+        if not math.isnan(rate) and rate_std is not None:
+            self._last, self._last_std = rate, rate_std
+            return rate, rate_std
+        fit = self._fit.fit()
+        if fit is not None:
+            self._last, self._last_std = fit[1], fit[3]
+        return self._last, self._last_std
+
+
+class SideChain:
+    """Contact angles of the three wheels of one side.
+
+    Args:
+        rover: The geometry.
+        noise: Sensor noise.
+        pair: Builds the bogie pair's estimator from (wheelbase [m], pair noise).
+        rear_filter: Whether to filter the rear wheel's angle (else: raw kinematic direction).
+        angle_psd: Rear filter: growth of the angle variance per metre travelled [rad²/m].
+        memory_cell: Rear filter: terrain-memory cell length [m].
+        memory_inflation: Rear filter: factor on remembered variances.
+    """
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        noise: RoverNoise,
+        pair: PairFactory,
+        rear_filter: bool = True,
+        angle_psd: float = 0.05,
+        memory_cell: float = 0.005,
+        memory_inflation: float = 20.0,
+    ) -> None:
+        self.rover = rover
+        self.noise = noise
+        joint = noise.joint_std
+        rate_std = (
+            None
+            if noise.pitch_rate_std is None
+            else math.hypot(noise.pitch_rate_std, 2.0 * joint / _RATE_WINDOW)
+        )
+        self.pair_noise = SensorNoise(
+            pitch_std=math.sqrt(noise.pitch_std**2 + 2.0 * joint**2),
+            speed_std=math.hypot(rover.wheel_radius * noise.wheel_rate_std, noise.slip_speed_std),
+            pitch_rate_std=rate_std,
+        )
+        self.pair = pair(rover.bogie_wheelbase, self.pair_noise)
+        self.rear_filter = rear_filter
+        self.angle_psd = angle_psd
+        self.memory_inflation = memory_inflation
+        self.memory = TerrainMemory(memory_cell)
+        self._body_rate = _Rate(noise.pitch_std)
+        self._rocker_rate = _Rate(joint)
+        self._bogie_rate = _Rate(joint)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything."""
+        self.pair.reset()
+        self.memory.clear()
+        for r in (self._body_rate, self._rocker_rate, self._bogie_rate):
+            r.clear()
+        self._gamma_rear = math.nan
+        self._var_rear = math.radians(20.0) ** 2
+        self._t = math.nan
+        self._x_mid = 0.0
+
+    def rear_direction(
+        self, pose: SidePose, rates: SideRates, v_mid: float, gamma_mid: float, v_rear: float
+    ) -> float:
+        """Rear contact angle from the direction of the rear axle's velocity [rad]."""
+        mid_velocity = v_mid * np.array([math.cos(gamma_mid), math.sin(gamma_mid)])
+        # Velocities relative to the rocker pivot at rest, then shifted so the middle axle moves
+        # as measured: v_axles(v0) = v_axles(0) + v0.
+        rel = self.rover.axle_velocities(pose, rates)
+        v_rear_axle = rel[REAR] + (mid_velocity - rel[MIDDLE])
+        sign = 1.0 if v_rear >= 0.0 else -1.0
+        return math.atan2(sign * v_rear_axle[1], sign * v_rear_axle[0])
+
+    def step(
+        self,
+        t: float,
+        body_pitch: float,
+        body_pitch_rate: float,
+        rocker_angle: float,
+        bogie_angle: float,
+        rocker_rate: float,
+        bogie_rate: float,
+        wheel_rates: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, tuple[EstimateStatus, EstimateStatus, EstimateStatus]]:
+        """One step; returns (angles (3,), std (3,), statuses) in the wheel order."""
+        r = self.rover.wheel_radius
+        noise = self.noise
+        body_w, body_w_std = self._body_rate.update(
+            t, body_pitch, body_pitch_rate, noise.pitch_rate_std
+        )
+        rock_w, rock_w_std = self._rocker_rate.update(
+            t, rocker_angle, rocker_rate, noise.joint_std / _RATE_WINDOW
+        )
+        bog_w, bog_w_std = self._bogie_rate.update(
+            t, bogie_angle, bogie_rate, noise.joint_std / _RATE_WINDOW
+        )
+        pair_pitch = body_pitch + rocker_angle + bogie_angle + self.rover.bogie_pair_offset
+        pair_rate = (
+            body_pitch_rate + rock_w + bog_w if not math.isnan(body_pitch_rate) else math.nan
+        )
+        v = r * np.asarray(wheel_rates, dtype=float)
+        pair_est = self.pair.step(PairMeasurement(t, pair_pitch, v[MIDDLE], v[FRONT], pair_rate))
+
+        dt = 0.0 if math.isnan(self._t) else t - self._t
+        self._t = t
+        usable = not (
+            math.isnan(body_pitch)
+            or math.isnan(rocker_angle)
+            or math.isnan(bogie_angle)
+            or math.isnan(v[MIDDLE])
+            or math.isnan(v[REAR])
+        )
+        rear_status = EstimateStatus.OK if usable else EstimateStatus.DROPOUT
+        stopped = abs(v[REAR]) < 3.0 * self.pair_noise.speed_std and abs(v[MIDDLE]) < (
+            3.0 * self.pair_noise.speed_std
+        )
+        if usable and stopped:
+            rear_status = EstimateStatus.STATIONARY
+        elif rear_status == EstimateStatus.OK and pair_est.status != EstimateStatus.OK:
+            rear_status = pair_est.status  # the rear angle is built on the middle wheel's
+        measured = math.nan
+        measured_var = math.inf
+        if usable and not stopped:
+            pose = SidePose(body_pitch, rocker_angle, bogie_angle)
+            rates = SideRates(body_w, rock_w, bog_w)
+            measured = self.rear_direction(pose, rates, v[MIDDLE], pair_est.gamma_rear, v[REAR])
+            measured_var = self._direction_variance(
+                pose,
+                rates,
+                v[MIDDLE],
+                pair_est.gamma_rear,
+                v[REAR],
+                (
+                    pair_est.gamma_rear_std,
+                    self.pair_noise.speed_std,
+                    body_w_std,
+                    rock_w_std,
+                    bog_w_std,
+                ),
+            )
+        if not self.rear_filter:
+            if math.isfinite(measured):
+                self._gamma_rear, self._var_rear = measured, measured_var
+        else:
+            self._filter_rear(
+                dt,
+                v,
+                usable,
+                pair_est.gamma_rear,
+                pair_est.gamma_rear_std,
+                body_pitch,
+                rocker_angle,
+                bogie_angle,
+                measured,
+                measured_var,
+            )
+        if math.isnan(self._gamma_rear):
+            self._gamma_rear = 0.0 if math.isnan(body_pitch) else body_pitch
+        angles = np.array([self._gamma_rear, pair_est.gamma_rear, pair_est.gamma_front])
+        std = np.array(
+            [
+                math.sqrt(min(self._var_rear, (0.5 * math.pi) ** 2)),
+                pair_est.gamma_rear_std,
+                pair_est.gamma_front_std,
+            ]
+        )
+        return angles, std, (rear_status, pair_est.status, pair_est.status)
+
+    def _direction_variance(
+        self,
+        pose: SidePose,
+        rates: SideRates,
+        v_mid: float,
+        gamma_mid: float,
+        v_rear: float,
+        stds: tuple[float, float, float, float, float],
+    ) -> float:
+        """Linearised variance of :meth:`rear_direction` (numerical Jacobian)."""
+        base = self.rear_direction(pose, rates, v_mid, gamma_mid, v_rear)
+        var = 0.0
+        args = [gamma_mid, v_mid, rates.body_pitch_rate, rates.rocker_rate, rates.bogie_rate]
+        for i, s in enumerate(stds):
+            h = 1e-6 * max(1.0, abs(args[i]))
+            a = list(args)
+            a[i] += h
+            value = self.rear_direction(pose, SideRates(a[2], a[3], a[4]), a[1], a[0], v_rear)
+            d = (value - base) / h
+            var += (d * s) ** 2
+        return var
+
+    def _filter_rear(
+        self,
+        dt: float,
+        v: np.ndarray,
+        usable: bool,
+        gamma_mid: float,
+        gamma_mid_std: float,
+        body_pitch: float,
+        rocker_angle: float,
+        bogie_angle: float,
+        measured: float,
+        measured_var: float,
+    ) -> None:
+        """Scalar Kalman filter on γ_rear: direction measurement plus terrain memory."""
+        if math.isnan(self._gamma_rear):
+            if not math.isfinite(measured):
+                return
+            self._gamma_rear, self._var_rear = measured, measured_var
+            return
+        if not math.isnan(v[REAR]):
+            self._var_rear += self.angle_psd * abs(v[REAR]) * dt
+        # Odometry of the middle wheel; the rear axle's horizontal position follows from the pose.
+        if usable:
+            self._x_mid += v[MIDDLE] * math.cos(gamma_mid) * dt
+            pose = SidePose(body_pitch, rocker_angle, bogie_angle)
+            axles = self.rover.side_geometry(pose).axles
+            x_rear = self._x_mid + float(axles[REAR, 0] - axles[MIDDLE, 0])
+            self.memory.write(1, self._x_mid, gamma_mid, gamma_mid_std**2, 0.0, 0.0)
+            seen = self.memory.read(0, x_rear)
+            if seen is not None:
+                self._kalman(seen[0], self.memory_inflation * seen[1])
+        if math.isfinite(measured):
+            self._kalman(measured, measured_var)
+
+    def _kalman(self, z: float, var: float) -> None:
+        gain = self._var_rear / (self._var_rear + var)
+        self._gamma_rear += gain * (z - self._gamma_rear)
+        self._var_rear *= 1.0 - gain
+
+
+class ChainEstimator(Estimator):
+    """Six wheels from two :class:`SideChain` s, one per side.
+
+    Class attributes of the named subclasses choose the bogie-pair estimator and whether the rear
+    wheel is filtered; ``pair_params`` are passed to the pair estimator.
+
+    Args:
+        rover: The geometry.
+        noise: Sensor noise.
+        pair: Pair-estimator name (default: the class's).
+        rear_filter: Whether to filter the rear wheel (default: the class's).
+        pair_params: Tuning passed to the pair estimator.
+    """
+
+    pair_name = "ekf"
+    filter_rear = True
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        noise: RoverNoise,
+        *,
+        pair: str | None = None,
+        rear_filter: bool | None = None,
+        pair_params: dict[str, object] | None = None,
+    ) -> None:
+        from . import PAIR_ESTIMATORS
+
+        name = pair or self.pair_name
+        factory = PAIR_ESTIMATORS.get(name)
+        params = dict(pair_params or {})
+
+        def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
+            return factory(wheelbase, pair_noise, **params)
+
+        use_filter = self.filter_rear if rear_filter is None else rear_filter
+        self.sides = tuple(SideChain(rover, noise, build, use_filter) for _ in range(2))
+        super().__init__(rover, noise)
+
+    def reset(self) -> None:
+        for side in self.sides:
+            side.reset()
+
+    def step(self, measurement: RoverMeasurement) -> RoverEstimate:
+        m = measurement
+        angles = np.empty(6)
+        std = np.empty(6)
+        status: list[EstimateStatus] = []
+        for i, side in enumerate(self.sides):
+            a, s, st = side.step(
+                m.t,
+                m.body_pitch,
+                m.body_pitch_rate,
+                float(m.rocker_angles[i]),
+                float(m.bogie_angles[i]),
+                float(m.rocker_rates[i]),
+                float(m.bogie_rates[i]),
+                m.wheel_rates[3 * i : 3 * i + 3],
+            )
+            angles[3 * i : 3 * i + 3] = a
+            std[3 * i : 3 * i + 3] = s
+            status.extend(st)
+        return RoverEstimate(angles, std, tuple(status))
+
+
+class EKFChain(ChainEstimator):
+    """The project's estimator on both sides: ``ekf`` on the bogie pairs, filtered rear wheels."""
+
+    name = "ekf"
+    pair_name = "ekf"
+    filter_rear = True
+
+
+class PaperEKFChain(ChainEstimator):
+    """The paper's EKF on the bogie pairs, filtered rear wheels."""
+
+    name = "ekf-paper"
+    pair_name = "ekf-paper"
+    filter_rear = True
+
+
+class KinematicChain(ChainEstimator):
+    """The closed form on the bogie pairs and the raw rear-axle direction (no filtering)."""
+
+    name = "kinematic"
+    pair_name = "kinematic"
+    filter_rear = False

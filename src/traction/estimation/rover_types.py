@@ -1,0 +1,114 @@
+"""Typed data exchanged with six-wheel (rover) estimators.
+
+Arrays of six follow the package's wheel order: left rear, left middle, left front, right rear,
+right middle, right front. Arrays of two are (left, right).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError
+from .types import EstimateStatus
+
+__all__ = ["RoverEstimate", "RoverMeasurement", "RoverNoise"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _vector(name: str, value: object, size: int) -> FloatArray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (size,):
+        raise ConfigError(f"{name} must have shape ({size},), got {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class RoverMeasurement:
+    """One sample of a rocker-bogie rover's sensors.
+
+    Attributes:
+        t: Time stamp in [s].
+        body_pitch: IMU pitch in [rad] (NaN on dropout).
+        body_pitch_rate: Gyro pitch rate in [rad/s] (NaN when absent).
+        rocker_angles: Rocker encoders (left, right), relative to the body, in [rad].
+        bogie_angles: Bogie encoders (left, right), relative to the rockers, in [rad].
+        wheel_rates: Wheel encoder angular rates ω (six) in [rad/s]; r·ω includes slip.
+        rocker_rates: Rocker encoder rates in [rad/s], NaN when the encoders give angles only.
+        bogie_rates: Bogie encoder rates in [rad/s], NaN when absent.
+        truth_contact_angles: The simulator's true contact angles (six) in [rad], for the
+            ``truth`` oracle estimator only; None on a real robot.
+    """
+
+    t: float
+    body_pitch: float
+    body_pitch_rate: float
+    rocker_angles: FloatArray
+    bogie_angles: FloatArray
+    wheel_rates: FloatArray
+    rocker_rates: FloatArray = field(default_factory=lambda: np.full(2, math.nan))
+    bogie_rates: FloatArray = field(default_factory=lambda: np.full(2, math.nan))
+    truth_contact_angles: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rocker_angles", _vector("rocker_angles", self.rocker_angles, 2))
+        object.__setattr__(self, "bogie_angles", _vector("bogie_angles", self.bogie_angles, 2))
+        object.__setattr__(self, "wheel_rates", _vector("wheel_rates", self.wheel_rates, 6))
+        object.__setattr__(self, "rocker_rates", _vector("rocker_rates", self.rocker_rates, 2))
+        object.__setattr__(self, "bogie_rates", _vector("bogie_rates", self.bogie_rates, 2))
+        if self.truth_contact_angles is not None:
+            object.__setattr__(
+                self,
+                "truth_contact_angles",
+                _vector("truth_contact_angles", self.truth_contact_angles, 6),
+            )
+
+
+@dataclass(frozen=True)
+class RoverEstimate:
+    """Contact angles of all six wheels at one step.
+
+    Attributes:
+        contact_angles: In [rad], six.
+        contact_angle_std: Standard deviations in [rad], six.
+        status: What each wheel's estimator could use at this step.
+    """
+
+    contact_angles: FloatArray
+    contact_angle_std: FloatArray
+    status: tuple[EstimateStatus, ...]
+
+
+@dataclass(frozen=True)
+class RoverNoise:
+    """Sensor noise a rover estimator should assume (standard deviations).
+
+    Attributes:
+        pitch_std: IMU pitch in [rad].
+        pitch_rate_std: Gyro rate in [rad/s]; None when there is no gyro.
+        joint_std: Rocker and bogie encoders in [rad].
+        wheel_rate_std: Wheel encoder ω in [rad/s].
+        slip_speed_std: Extra wheel-centre speed error from slip in [m/s].
+    """
+
+    pitch_std: float
+    pitch_rate_std: float | None
+    joint_std: float
+    wheel_rate_std: float
+    slip_speed_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("pitch_std", "joint_std", "wheel_rate_std"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be > 0, got {v!r}")
+        if self.pitch_rate_std is not None and not (
+            math.isfinite(self.pitch_rate_std) and self.pitch_rate_std > 0
+        ):
+            raise ConfigError(f"pitch_rate_std must be > 0 or None, got {self.pitch_rate_std!r}")
+        if not (math.isfinite(self.slip_speed_std) and self.slip_speed_std >= 0):
+            raise ConfigError(f"slip_speed_std must be >= 0, got {self.slip_speed_std!r}")

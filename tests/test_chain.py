@@ -1,0 +1,118 @@
+"""Six-wheel estimation chain: exactness on exact data, contract over every rover estimator."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from traction.errors import ConfigError, UnknownNameError
+from traction.estimation import ESTIMATORS, EstimateStatus, RoverMeasurement, RoverNoise
+from traction.rover import RockerBogie
+from traction.sim.planar import PlanarSide, SideTruth, side_measurements
+from traction.sim.profiles import Sines
+
+ROVER = RockerBogie.preset("fsrl-microrover")
+EXACT = RoverNoise(pitch_std=1e-6, pitch_rate_std=1e-6, joint_std=1e-6, wheel_rate_std=1e-6)
+NOISY = RoverNoise(
+    pitch_std=math.radians(0.5),
+    pitch_rate_std=math.radians(0.5),
+    joint_std=math.radians(0.1),
+    wheel_rate_std=0.05,
+)
+
+
+@pytest.fixture(scope="module")
+def side_truth() -> SideTruth:
+    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
+    return PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 8.0, 0.02), 0.05)
+
+
+def _noisy(ms: list[RoverMeasurement], seed: int) -> list[RoverMeasurement]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for m in ms:
+        out.append(
+            replace(
+                m,
+                body_pitch=m.body_pitch + NOISY.pitch_std * rng.standard_normal(),
+                body_pitch_rate=m.body_pitch_rate
+                + (NOISY.pitch_rate_std or 0.0) * rng.standard_normal(),
+                rocker_angles=m.rocker_angles + NOISY.joint_std * rng.standard_normal(2),
+                bogie_angles=m.bogie_angles + NOISY.joint_std * rng.standard_normal(2),
+                wheel_rates=m.wheel_rates + NOISY.wheel_rate_std * rng.standard_normal(6),
+                rocker_rates=np.full(2, math.nan),
+                bogie_rates=np.full(2, math.nan),
+            )
+        )
+    return out
+
+
+def test_side_truth_is_consistent(side_truth: SideTruth) -> None:
+    """The poses reproduce the axles, and each axle sits one wheel radius off the ground."""
+    for k in range(0, side_truth.t.size, 37):
+        from traction.rover import SidePose
+
+        pose = SidePose(float(side_truth.body_pitch[k]), 0.0, float(side_truth.bogie_angle[k]))
+        g = ROVER.side_geometry(pose, side_truth.rocker_pivot[k])
+        np.testing.assert_allclose(g.axles, side_truth.axles[k], atol=1e-12)
+    dt = 0.02
+    rates = np.gradient(side_truth.body_pitch, dt)
+    np.testing.assert_allclose(rates[2:-2], side_truth.body_pitch_rate[2:-2], atol=1e-4)
+
+
+def test_kinematic_chain_recovers_exact_angles_wherever_solved(side_truth: SideTruth) -> None:
+    est = ESTIMATORS.make("kinematic", ROVER, EXACT)
+    outs = [est.step(m) for m in side_measurements(side_truth, ROVER)]
+    angles = np.array([o.contact_angles for o in outs])
+    ok = np.array([[s == EstimateStatus.OK for s in o.status] for o in outs])
+    truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
+    assert ok.mean() > 0.95
+    assert np.max(np.abs(angles - truth)[ok]) < 1e-6
+
+
+@pytest.mark.parametrize("name", ESTIMATORS.names())
+def test_contract(name: str, side_truth: SideTruth) -> None:
+    """Same seed → identical output; NaN in → finite out; shapes (6,); radians."""
+    ms = _noisy(side_measurements(side_truth, ROVER), seed=3)
+    ms[50] = replace(ms[50], body_pitch=math.nan, wheel_rates=np.full(6, math.nan))
+    ms[51] = replace(ms[51], bogie_angles=np.array([math.nan, 0.0]))
+    runs = []
+    for _ in range(2):
+        est = ESTIMATORS.make(name, ROVER, NOISY)
+        runs.append([est.step(m) for m in ms])
+    for a, b in zip(*runs, strict=True):
+        assert a.contact_angles.shape == (6,) and a.contact_angle_std.shape == (6,)
+        np.testing.assert_array_equal(a.contact_angles, b.contact_angles)
+        assert np.all(np.isfinite(a.contact_angles)) and np.all(np.isfinite(a.contact_angle_std))
+        assert len(a.status) == 6
+    angles = np.array([e.contact_angles for e in runs[0]])
+    assert np.max(np.abs(angles)) <= math.pi  # radians
+    if name != "truth":
+        assert EstimateStatus.DROPOUT in runs[0][50].status
+
+
+def test_ekf_chain_beats_no_estimation(side_truth: SideTruth) -> None:
+    ms = _noisy(side_measurements(side_truth, ROVER), seed=4)
+    truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
+    rms = {}
+    for name in ("flat", "ekf"):
+        est = ESTIMATORS.make(name, ROVER, NOISY)
+        angles = np.array([est.step(m).contact_angles for m in ms])
+        rms[name] = np.sqrt(np.mean((angles[100:] - truth[100:]) ** 2, axis=0))
+    assert np.all(rms["ekf"] < 0.6 * rms["flat"]), rms
+
+
+def test_truth_refuses_real_data(side_truth: SideTruth) -> None:
+    m = replace(side_measurements(side_truth, ROVER)[0], truth_contact_angles=None)
+    with pytest.raises(ConfigError, match="simulator's ground truth"):
+        ESTIMATORS.make("truth", ROVER, NOISY).step(m)
+
+
+def test_registry_errors() -> None:
+    with pytest.raises(UnknownNameError, match="did you mean 'ekf'"):
+        ESTIMATORS.get("ekf2")
+    with pytest.raises(ConfigError, match="shape"):
+        RoverMeasurement(0.0, 0.0, 0.0, np.zeros(3), np.zeros(2), np.zeros(6))
