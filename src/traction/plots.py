@@ -78,3 +78,113 @@ def plot_pair_estimates(
     if title:
         axes[0].set_title(title)
     return save_figure(fig, path)
+
+
+WHEEL_LABELS = tuple(
+    f"{side} {wheel}" for side in ("left", "right") for wheel in ("rear", "middle", "front")
+)
+
+
+def _per_wheel(
+    t: np.ndarray,
+    path: str | os.PathLike[str],
+    title: str,
+    ylabel: str,
+    curves: Sequence[tuple[str, np.ndarray, dict[str, Any]]],
+) -> Path:
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
+    for w in range(6):
+        ax = axes[w % 3, w // 3]
+        for label, values, style in curves:
+            ax.plot(t, values[:, w], label=label, **style)
+        ax.set_title(WHEEL_LABELS[w], fontsize=9)
+        ax.grid(alpha=0.3)
+        if w // 3 == 0:
+            ax.set_ylabel(ylabel)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title)
+    return save_figure(fig, path)
+
+
+def plot_trial_angles(series: Any, path: str | os.PathLike[str], title: str) -> Path:
+    """Per-wheel true (black) against estimated (grey) contact angles: paper Figs. 5/7."""
+    t = series.array("t")
+    return _per_wheel(
+        t,
+        path,
+        title,
+        "contact angle [deg]",
+        [
+            ("actual", np.degrees(series.array("true_angles")), {"color": "k", "lw": 1.3}),
+            (
+                "estimated",
+                np.degrees(series.array("estimated_angles")),
+                {"color": "0.55", "lw": 1.1},
+            ),
+        ],
+    )
+
+
+def plot_trial_slip(series: Any, path: str | os.PathLike[str], title: str) -> Path:
+    """Per-wheel slip ratio."""
+    return _per_wheel(
+        series.array("t"),
+        path,
+        title,
+        "slip ratio",
+        [("slip", series.array("slip"), {"color": "tab:red", "lw": 1.0})],
+    )
+
+
+def plot_trial_torques(series: Any, path: str | os.PathLike[str], title: str) -> Path:
+    """Per-wheel commanded torque."""
+    return _per_wheel(
+        series.array("t"),
+        path,
+        title,
+        "torque [N·m]",
+        [("torque", series.array("torques"), {"color": "tab:blue", "lw": 1.0})],
+    )
+
+
+def plot_compare(rows: Sequence[Any], path: str | os.PathLike[str], title: str) -> Path:
+    """Bar charts of a comparison: mean slip (95 % CI), success rate, energy."""
+    labels = [r.label.replace(" + ", "\n+ ") for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4))
+    x = np.arange(len(rows))
+    ci = [0.0 if not np.isfinite(r.slip_ci) else r.slip_ci for r in rows]
+    axes[0].bar(x, [r.mean_slip for r in rows], yerr=ci, capsize=4, color="tab:red")
+    axes[0].set_ylabel("mean |slip ratio|")
+    axes[1].bar(x, [100 * r.success_rate for r in rows], color="tab:green")
+    axes[1].set_ylabel("success [%]")
+    axes[1].set_ylim(0, 105)
+    axes[2].bar(x, [r.energy for r in rows], color="tab:blue")
+    axes[2].set_ylabel("energy [J]")
+    for ax in axes:
+        ax.set_xticks(x, labels, fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_sweep(
+    values: Sequence[float],
+    curves: dict[str, Sequence[float]],
+    param: str,
+    path: str | os.PathLike[str],
+    title: str,
+) -> Path:
+    """Success rate against a swept parameter, one line per controller configuration."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, rates in curves.items():
+        ax.plot(values, [100 * r for r in rates], marker="o", label=label)
+    ax.set_xlabel(param)
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(-5, 105)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    return save_figure(fig, path)

@@ -35,8 +35,12 @@ def main() -> None:
 def _register() -> None:
     from .bench import bench
     from .estimate import estimate
+    from .trials import compare, sweep, trial
 
     main.add_command(estimate)
+    main.add_command(trial)
+    main.add_command(compare)
+    main.add_command(sweep)
     main.add_command(bench)
 
 

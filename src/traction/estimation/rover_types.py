@@ -40,6 +40,8 @@ class RoverMeasurement:
         wheel_rates: Wheel encoder angular rates ω (six) in [rad/s]; r·ω includes slip.
         rocker_rates: Rocker encoder rates in [rad/s], NaN when the encoders give angles only.
         bogie_rates: Bogie encoder rates in [rad/s], NaN when absent.
+        body_roll: IMU roll in [rad] (NaN when absent).
+        body_roll_rate: Gyro roll rate in [rad/s] (NaN when absent).
         truth_contact_angles: The simulator's true contact angles (six) in [rad], for the
             ``truth`` oracle estimator only; None on a real robot.
     """
@@ -52,6 +54,8 @@ class RoverMeasurement:
     wheel_rates: FloatArray
     rocker_rates: FloatArray = field(default_factory=lambda: np.full(2, math.nan))
     bogie_rates: FloatArray = field(default_factory=lambda: np.full(2, math.nan))
+    body_roll: float = math.nan
+    body_roll_rate: float = math.nan
     truth_contact_angles: FloatArray | None = None
 
     def __post_init__(self) -> None:

@@ -1,0 +1,314 @@
+"""``traction trial``, ``traction compare`` and ``traction sweep``."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ..errors import ConfigError
+from ..estimation.log import atomic_write_text
+from .common import progress_bar, say
+
+__all__ = ["compare", "sweep", "trial"]
+
+_RUNS = Path("runs")
+
+
+def _backend_options(f: Any) -> Any:
+    f = click.option("--address", default=None, help="Ray cluster address (with --backend ray).")(f)
+    f = click.option(
+        "--backend",
+        type=click.Choice(["local", "ray"]),
+        default="local",
+        show_default=True,
+        help="Where trials run.",
+    )(f)
+    f = click.option(
+        "--workers", "-j", type=int, default=1, show_default=True, help="Local worker processes."
+    )(f)
+    f = click.option("--no-cache", is_flag=True, help="Ignore and do not write the trial cache.")(f)
+    return f
+
+
+def _json_dump(path: Path, data: Any) -> None:
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    atomic_write_text(path, json.dumps(clean(data), indent=2) + "\n")
+
+
+@click.command()
+@click.argument("scenario")
+@click.option("--estimator", "-e", default="ekf", show_default=True, help="Rover estimator.")
+@click.option("--controller", "-c", default="traction-qp", show_default=True, help="Controller.")
+@click.option("--seed", default=0, show_default=True, help="Trial seed.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Run folder [default: runs/<scenario>/<controller>+<estimator>-seed<k>].",
+)
+@click.option("--no-gif", is_flag=True, help="Skip the side-view animation.")
+def trial(
+    scenario: str, estimator: str, controller: str, seed: int, output: Path | None, no_gif: bool
+) -> None:
+    """Run one closed-loop trial and write a run folder: the resolved config, the time series
+    (CSV), the summary (JSON), plots (angles, slip, torques) and a side-view GIF."""
+    from ..animation import animate_trial
+    from ..control import CONTROLLERS
+    from ..estimation import ESTIMATORS
+    from ..plots import plot_trial_angles, plot_trial_slip, plot_trial_torques
+    from ..rover import RockerBogie
+    from ..sim.terrain import build_terrain
+    from ..trials.runner import TrialSpec, run_trial
+    from ..trials.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    ESTIMATORS.get(estimator)
+    CONTROLLERS.get(controller)
+    spec = TrialSpec(sc, estimator, controller, seed)
+    folder = output or _RUNS / sc.name / f"{controller}+{estimator}-seed{seed}"
+    say(f"trial {sc.name}: {controller} + {estimator}, seed {seed}")
+    with progress_bar("simulating", 1) as update:
+        result = run_trial(spec)
+        update(1, 1)
+    s = result.summary
+    series = result.series
+    folder.mkdir(parents=True, exist_ok=True)
+    _json_dump(
+        folder / "config.json",
+        {
+            "scenario": sc.to_dict(),
+            "estimator": estimator,
+            "controller": controller,
+            "seed": seed,
+            "config_hash": spec.config_hash(),
+        },
+    )
+    _json_dump(folder / "summary.json", asdict(s))
+    label = f"{sc.name}: {controller} + {estimator}, seed {seed}"
+    if series is not None and len(series):
+        series.to_csv(folder / "series.csv")
+        plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
+        plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
+        plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
+        if not no_gif:
+            rover = RockerBogie.preset(sc.rover)
+            terrain = build_terrain(sc, rover)
+            animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
+    say(
+        f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
+        f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "
+        f"angle RMS {s.mean_angle_rms_deg:.2f} deg"
+    )
+    say(f"wrote {folder}/")
+
+
+def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
+    from ..trials.runner import TrialSpec
+
+    specs = []
+    for controller, estimator in grid:
+        est = "flat" if estimator == "none" else estimator
+        for seed in range(seeds):
+            specs.append(TrialSpec(sc, est, controller, seed))
+    return specs
+
+
+@click.command()
+@click.argument("scenario")
+@click.option("--seeds", "-n", default=5, show_default=True, help="Trials per configuration.")
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the results as JSON here.",
+)
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Report folder [default: runs/compare-<scenario>].",
+)
+@_backend_options
+def compare(
+    scenario: str,
+    seeds: int,
+    json_path: Path | None,
+    output: Path | None,
+    workers: int,
+    backend: str,
+    address: str | None,
+    no_cache: bool,
+) -> None:
+    """Compare wheel-pi and traction-qp with flat, ekf and truth contact angles.
+
+    Prints the table (success rate, mean slip with a 95 % CI, energy, time, estimator RMS) and
+    writes a report folder with the table, the JSON and a comparison plot.
+    """
+    from ..plots import plot_compare
+    from ..trials.parallel import TrialCache, run_many
+    from ..trials.report import COMPARE_GRID, aggregate, compare_json, markdown_table
+    from ..trials.scenario import load_scenario
+
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    sc = load_scenario(scenario)
+    specs = _grid_specs(sc, seeds, COMPARE_GRID)
+    cache = None if no_cache else TrialCache(_RUNS / "cache")
+    with progress_bar(f"compare {sc.name}", len(specs)) as update:
+        summaries = run_many(
+            specs,
+            workers=workers,
+            backend=backend,  # type: ignore[arg-type]
+            address=address,
+            cache=cache,
+            progress=update,
+        )
+    rows = []
+    for k, (controller, estimator) in enumerate(COMPARE_GRID):
+        rows.append(aggregate(controller, estimator, summaries[k * seeds : (k + 1) * seeds]))
+    table = markdown_table(rows)
+    folder = output or _RUNS / f"compare-{sc.name}"
+    folder.mkdir(parents=True, exist_ok=True)
+    doc = compare_json(sc.name, rows)
+    _json_dump(folder / "compare.json", doc)
+    if json_path is not None:
+        _json_dump(json_path, doc)
+    atomic_write_text(folder / "table.md", f"# {sc.name}, {seeds} seeds\n\n{table}\n")
+    plot_compare(rows, folder / "compare.png", f"{sc.name}: {seeds} seeds per configuration")
+    errors = [s for s in summaries if s.outcome == "error"]
+    say(f"{sc.name} ({sc.description}), {seeds} seeds per configuration\n")
+    say(table)
+    for e in errors[:5]:
+        say(f"error in {e.label} seed {e.seed}: {e.error}")
+    say(f"\nwrote {folder}/" + (f" and {json_path}" if json_path else ""))
+
+
+def _parse_range(text: str) -> tuple[str, list[float]]:
+    name, sep, spec = text.partition("=")
+    if not sep or not name:
+        raise ConfigError(f"--param must look like field=start:stop:step, got {text!r}")
+    parts = spec.split(":")
+    try:
+        if len(parts) == 3:
+            start, stop, step = (float(p) for p in parts)
+            if step <= 0 or stop < start:
+                raise ValueError
+            count = math.floor((stop - start) / step + 1e-9) + 1
+            return name, [round(start + i * step, 10) for i in range(count)]
+        return name, [float(v) for v in spec.split(",")]
+    except ValueError:
+        raise ConfigError(
+            f"--param {text!r}: give start:stop:step with step > 0 and stop >= start, or a "
+            "comma-separated list of values"
+        ) from None
+
+
+@click.command()
+@click.argument("scenario")
+@click.option(
+    "--param",
+    "-p",
+    required=True,
+    help="Swept field and values, e.g. terrain.angle=10:34:2 or goal.distance=1,2.",
+)
+@click.option("--seeds", "-n", default=3, show_default=True, help="Trials per value and config.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Report folder [default: runs/sweep-<scenario>-<field>].",
+)
+@click.option(
+    "--level", default=0.5, show_default=True, help="Success rate that counts as 'climbable'."
+)
+@_backend_options
+def sweep(
+    scenario: str,
+    param: str,
+    seeds: int,
+    output: Path | None,
+    level: float,
+    workers: int,
+    backend: str,
+    address: str | None,
+    no_cache: bool,
+) -> None:
+    """Sweep one scenario field for every configuration of the comparison grid: success rate
+    against the value, with its plot, and the largest value each configuration handles."""
+    from ..plots import plot_sweep
+    from ..trials.parallel import TrialCache, run_many
+    from ..trials.report import COMPARE_GRID, aggregate, max_climbable
+    from ..trials.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    field, values = _parse_range(param)
+    scenarios = [sc.with_params({field: v}) for v in values]
+    specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, COMPARE_GRID)]
+    cache = None if no_cache else TrialCache(_RUNS / "cache")
+    with progress_bar(f"sweep {sc.name} {field}", len(specs)) as update:
+        summaries = run_many(
+            specs,
+            workers=workers,
+            backend=backend,  # type: ignore[arg-type]
+            address=address,
+            cache=cache,
+            progress=update,
+        )
+    per_value = len(COMPARE_GRID) * seeds
+    curves: dict[str, list[float]] = {}
+    table: dict[str, list[Any]] = {}
+    for v_index in range(len(values)):
+        block = summaries[v_index * per_value : (v_index + 1) * per_value]
+        for k, (controller, estimator) in enumerate(COMPARE_GRID):
+            row = aggregate(controller, estimator, block[k * seeds : (k + 1) * seeds])
+            curves.setdefault(row.label, []).append(row.success_rate)
+            table.setdefault(row.label, []).append(row)
+    best = {label: max_climbable(values, rates, level) for label, rates in curves.items()}
+    folder = output or _RUNS / f"sweep-{sc.name}-{field.replace('.', '_')}"
+    folder.mkdir(parents=True, exist_ok=True)
+    plot_sweep(
+        values,
+        curves,
+        field,
+        folder / "sweep.png",
+        f"{sc.name}: success against {field} ({seeds} seeds)",
+    )
+    lines = [f"| {field} | " + " | ".join(curves) + " |", "|---" * (len(curves) + 1) + "|"]
+    for i, v in enumerate(values):
+        lines.append(f"| {v:g} | " + " | ".join(f"{curves[c][i]:.0%}" for c in curves) + " |")
+    lines.append(
+        f"| **max with ≥ {level:.0%} success** | "
+        + " | ".join("–" if math.isnan(best[c]) else f"**{best[c]:g}**" for c in curves)
+        + " |"
+    )
+    text = "\n".join(lines)
+    atomic_write_text(
+        folder / "sweep.md", f"# {sc.name}: sweep of {field}, {seeds} seeds\n\n{text}\n"
+    )
+    _json_dump(
+        folder / "sweep.json",
+        {
+            "scenario": sc.name,
+            "param": field,
+            "values": values,
+            "seeds": seeds,
+            "success_rate": curves,
+            "max": best,
+            "mean_slip": {c: [r.mean_slip for r in rows] for c, rows in table.items()},
+        },
+    )
+    say(text)
+    say(f"\nwrote {folder}/")

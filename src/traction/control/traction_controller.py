@@ -1,0 +1,135 @@
+"""Traction control: a body speed loop whose net force the traction QP distributes over the
+wheels, from the estimated contact angles and the measured pose."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..estimation.rover_types import RoverEstimate, RoverMeasurement
+from ..rover import RockerBogie, SidePose
+from .base import Command, Controller
+from .traction_qp import TractionOptimizer
+
+__all__ = ["TractionQPController"]
+
+
+class TractionQPController(Controller):
+    """Slip-minimising torque distribution (Iagnemma & Dubowsky's traction control).
+
+    Each step:
+
+    1. **Speed loop.** The body speed v̂ is the median of the six r·ω (robust to one slipping
+       wheel). A PI loop turns the speed error into an acceleration demand, and the net
+       horizontal force ``F = m a`` is shared equally by the two sides.
+    2. **Distribution.** Per side, :class:`~traction.control.traction_qp.TractionOptimizer`
+       finds the wheel tractions that hold the quasi-static equilibrium with that net force at
+       the smallest largest traction/normal ratio, using the estimated contact angles and the
+       measured body pitch and joint angles. Torques are r·T.
+    3. **Spin damping.** A small term ``−k_d (ω_i − median ω)`` keeps one wheel from spinning
+       up when its traction was over-estimated; it is zero while no wheel slips.
+    4. **Fallback.** When the QP reports ``found=False`` its best effort is used if finite,
+       else the side's traction demand split equally; either way ``Command.fallback`` is set.
+       The controller never raises for numerical reasons.
+
+    Args:
+        rover: Geometry, masses and motor limit.
+        dt: Control period in [s].
+        speed_kp: Speed-loop proportional gain in [1/s] (acceleration per speed error).
+        speed_ki: Speed-loop integral gain in [1/s²].
+        spin_damping: k_d in [N·m/(rad/s)]; default a tenth of the wheel-PI baseline's gain.
+        max_accel: Clamp on the demanded acceleration in [m/s²].
+    """
+
+    name = "traction-qp"
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        dt: float,
+        *,
+        speed_kp: float = 4.0,
+        speed_ki: float = 4.0,
+        spin_damping: float | None = None,
+        max_accel: float = 2.0,
+    ) -> None:
+        top_rate = rover.top_speed / rover.wheel_radius
+        self.spin_damping = (
+            spin_damping
+            if spin_damping is not None
+            else 0.1 * 0.5 * rover.motor_torque_limit / (0.1 * top_rate)
+        )
+        for key, v in (
+            ("speed_kp", speed_kp),
+            ("speed_ki", speed_ki),
+            ("max_accel", max_accel),
+            ("spin_damping", self.spin_damping),
+        ):
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{key} must be >= 0, got {v!r}")
+        self.speed_kp = speed_kp
+        self.speed_ki = speed_ki
+        self.max_accel = max_accel
+        self._optimizers = (TractionOptimizer(rover), TractionOptimizer(rover))
+        super().__init__(rover, dt)
+
+    def reset(self) -> None:
+        self._integral = 0.0
+
+    def step(
+        self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
+    ) -> Command:
+        m = measurement
+        r = self.rover.wheel_radius
+        rates = m.wheel_rates
+        finite = np.isfinite(rates)
+        omega_ref = float(np.median(rates[finite])) if finite.any() else target_speed / r
+        speed = r * omega_ref
+        error = target_speed - speed
+        accel = self.speed_kp * error + self.speed_ki * self._integral
+        if abs(accel) < self.max_accel or math.copysign(1.0, accel) != math.copysign(1.0, error):
+            self._integral += error * self.dt
+        accel = max(-self.max_accel, min(self.max_accel, accel))
+        side_force = 0.5 * self.rover.total_mass * accel
+
+        torques = np.zeros(6)
+        found = [True, True]
+        status = ["", ""]
+        ratios = [math.nan, math.nan]
+        fallback = False
+        solve_time = 0.0
+        for side, optimizer in enumerate(self._optimizers):
+            pitch = m.body_pitch if math.isfinite(m.body_pitch) else 0.0
+            rocker = float(m.rocker_angles[side])
+            bogie = float(m.bogie_angles[side])
+            pose = SidePose(
+                pitch,
+                rocker if math.isfinite(rocker) else 0.0,
+                bogie if math.isfinite(bogie) else 0.0,
+            )
+            angles = estimate.contact_angles[3 * side : 3 * side + 3]
+            start = time.perf_counter()
+            sol = optimizer.solve(pose, angles, side_force)
+            solve_time += time.perf_counter() - start
+            found[side], status[side], ratios[side] = sol.found, sol.status, sol.max_ratio
+            side_torque = np.asarray(sol.torque, dtype=float)
+            if not sol.found:
+                fallback = True
+                if not np.all(np.isfinite(side_torque)):
+                    demand = side_force + self.rover.side_weight * math.sin(float(np.mean(angles)))
+                    side_torque = np.full(3, r * demand / 3.0)
+            torques[3 * side : 3 * side + 3] = side_torque
+        spin = np.where(finite, rates - omega_ref, 0.0)
+        torques -= self.spin_damping * spin
+        return Command(
+            torques=self.saturate(torques),
+            net_force=2.0 * side_force,
+            qp_found=(found[0], found[1]),
+            qp_status=(status[0], status[1]),
+            max_ratio=(ratios[0], ratios[1]),
+            fallback=fallback,
+            solve_time=solve_time,
+        )

@@ -1,0 +1,167 @@
+"""Simulated sensors: IMU, joint encoders, wheel encoders, with noise, bias and faults.
+
+All randomness comes from the :class:`numpy.random.Generator` passed in, so a seed fixes the
+noise. The wheel encoders measure the wheel spin ω, so r·ω carries the slip error exactly as on a
+real rover.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..estimation.rover_types import RoverMeasurement, RoverNoise
+from .truth import Truth
+
+__all__ = ["FaultSpec", "SensorModel", "SensorSpec"]
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Sensor noise (standard deviations) and biases.
+
+    Attributes:
+        pitch_noise: IMU pitch and roll noise in [deg].
+        pitch_bias: IMU pitch bias in [deg].
+        rate_noise: Gyro noise in [deg/s].
+        gyro: Whether the IMU reports rates.
+        joint_noise: Rocker and bogie encoder noise in [deg].
+        wheel_rate_noise: Wheel encoder noise in [rad/s].
+    """
+
+    pitch_noise: float = 0.5
+    pitch_bias: float = 0.0
+    rate_noise: float = 0.5
+    gyro: bool = True
+    joint_noise: float = 0.1
+    wheel_rate_noise: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("pitch_noise", "rate_noise", "joint_noise", "wheel_rate_noise"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"sensors.{name} must be > 0, got {v}")
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """Injected sensor faults.
+
+    Attributes:
+        dropout_rate: Probability per step that a whole measurement is NaN.
+        spike_rate: Probability per step and channel of a spike.
+        spike_size: Spike magnitude in units of the channel's noise.
+        stuck_encoder: Index (0–5) of a wheel encoder that freezes, or -1 for none.
+        stuck_after: Time after which it freezes, in [s].
+    """
+
+    dropout_rate: float = 0.0
+    spike_rate: float = 0.0
+    spike_size: float = 20.0
+    stuck_encoder: int = -1
+    stuck_after: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("dropout_rate", "spike_rate"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ConfigError(f"faults.{name} must be in [0, 1), got {v}")
+        if not -1 <= self.stuck_encoder <= 5:
+            raise ConfigError(
+                f"faults.stuck_encoder must be -1 (none) or 0..5, got {self.stuck_encoder}"
+            )
+
+
+class SensorModel:
+    """Turns ground truth into a noisy :class:`RoverMeasurement`.
+
+    Args:
+        spec: Noise levels and biases.
+        faults: Injected faults (dropouts, spikes, a stuck encoder).
+        rng: Source of all randomness.
+        oracle: Whether to pass the true contact angles through (for the ``truth`` estimator).
+    """
+
+    def __init__(
+        self, spec: SensorSpec, faults: FaultSpec, rng: np.random.Generator, oracle: bool = True
+    ) -> None:
+        self.spec = spec
+        self.faults = faults
+        self.rng = rng
+        self.oracle = oracle
+        self._stuck_value: float | None = None
+
+    def noise(self) -> RoverNoise:
+        """The noise an estimator should assume for these sensors."""
+        s = self.spec
+        return RoverNoise(
+            pitch_std=math.radians(s.pitch_noise),
+            pitch_rate_std=math.radians(s.rate_noise) if s.gyro else None,
+            joint_std=math.radians(s.joint_noise),
+            wheel_rate_std=s.wheel_rate_noise,
+        )
+
+    def measure(self, truth: Truth) -> RoverMeasurement:
+        """One noisy sample of the sensors at ``truth``."""
+        s, f, rng = self.spec, self.faults, self.rng
+        pitch_std = math.radians(s.pitch_noise)
+        rate_std = math.radians(s.rate_noise)
+        joint_std = math.radians(s.joint_noise)
+        normal = rng.standard_normal(18)
+        pitch = truth.body_pitch + math.radians(s.pitch_bias) + pitch_std * normal[0]
+        roll = truth.body_roll + pitch_std * normal[1]
+        pitch_rate = truth.body_pitch_rate + rate_std * normal[2] if s.gyro else math.nan
+        roll_rate = truth.body_roll_rate + rate_std * normal[3] if s.gyro else math.nan
+        rockers = truth.rocker_angles + joint_std * normal[4:6]
+        bogies = truth.bogie_angles + joint_std * normal[6:8]
+        wheels = truth.wheel_rates + s.wheel_rate_noise * normal[8:14]
+
+        if f.spike_rate > 0.0:
+            spikes = rng.random(4) < f.spike_rate
+            signs = np.where(rng.random(4) < 0.5, -1.0, 1.0)
+            if spikes[0]:
+                pitch += signs[0] * f.spike_size * pitch_std
+            if spikes[1] and s.gyro:
+                pitch_rate += signs[1] * f.spike_size * rate_std
+            if spikes[2]:
+                k = int(rng.integers(6))
+                wheels[k] += signs[2] * f.spike_size * s.wheel_rate_noise
+            if spikes[3]:
+                k = int(rng.integers(2))
+                bogies[k] += signs[3] * f.spike_size * joint_std
+        if 0 <= f.stuck_encoder < 6 and truth.t >= f.stuck_after:
+            if self._stuck_value is None:
+                self._stuck_value = float(wheels[f.stuck_encoder])
+            wheels[f.stuck_encoder] = self._stuck_value
+
+        m = RoverMeasurement(
+            t=truth.t,
+            body_pitch=pitch,
+            body_pitch_rate=pitch_rate,
+            rocker_angles=rockers,
+            bogie_angles=bogies,
+            wheel_rates=wheels,
+            body_roll=roll,
+            body_roll_rate=roll_rate,
+            truth_contact_angles=truth.contact_angles.copy() if self.oracle else None,
+        )
+        if f.dropout_rate > 0.0 and rng.random() < f.dropout_rate:
+            nan2, nan6 = np.full(2, math.nan), np.full(6, math.nan)
+            m = replace(
+                m,
+                body_pitch=math.nan,
+                body_pitch_rate=math.nan,
+                rocker_angles=nan2,
+                bogie_angles=nan2,
+                wheel_rates=nan6,
+                body_roll=math.nan,
+                body_roll_rate=math.nan,
+            )
+        return m
+
+    def reset(self) -> None:
+        """Forget fault state (the stuck encoder's frozen value)."""
+        self._stuck_value = None

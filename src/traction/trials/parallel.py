@@ -1,0 +1,209 @@
+"""Running many trials: in-process, on a local process pool, or on a Ray cluster; with a cache.
+
+Every backend runs the same :func:`~traction.trials.runner.run_trial` on the same specs, so the
+same seeds give identical summaries whichever backend ran them. Completed trials are cached as
+one JSON file per trial, named by the trial's config hash and written atomically, so an
+interrupted sweep resumes where it stopped. A trial whose worker dies is recorded as an error;
+the others finish.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Literal
+
+from ..errors import ConfigError
+from ..estimation.log import atomic_write_text
+from .runner import TrialSpec, TrialSummary, run_trial
+
+__all__ = ["TrialCache", "run_many", "summary_from_dict"]
+
+Backend = Literal["local", "ray"]
+Progress = Callable[[int, int], None]
+
+
+def summary_from_dict(data: dict[str, Any]) -> TrialSummary:
+    """Inverse of ``dataclasses.asdict`` for a summary (JSON turns tuples into lists)."""
+    fields = dict(data)
+    for key in ("mean_slip", "max_slip", "angle_rms_deg"):
+        fields[key] = tuple(math.nan if v is None else float(v) for v in fields[key])
+    for key in ("mean_slip_all", "qp_found_rate", "mean_solve_us"):
+        if fields.get(key) is None:
+            fields[key] = math.nan
+    return TrialSummary(**fields)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+class TrialCache:
+    """Completed trial summaries on disk, one ``<config-hash>.json`` per trial.
+
+    Args:
+        folder: Cache folder (created on first write).
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+
+    def path(self, spec: TrialSpec) -> Path:
+        """Where the spec's summary lives."""
+        return self.folder / f"{spec.config_hash()}.json"
+
+    def get(self, spec: TrialSpec) -> TrialSummary | None:
+        """The cached summary, or None (a corrupt file counts as missing)."""
+        p = self.path(spec)
+        if not p.is_file():
+            return None
+        try:
+            return summary_from_dict(json.loads(p.read_text())["summary"])
+        except (ValueError, KeyError, TypeError):
+            return None
+
+    def put(self, spec: TrialSpec, summary: TrialSummary) -> None:
+        """Store a summary atomically (errors are not cached: they are retried next time)."""
+        if summary.outcome == "error":
+            return
+        record = {
+            "scenario": spec.scenario.name,
+            "estimator": spec.estimator,
+            "controller": spec.controller,
+            "seed": spec.seed,
+            "summary": _jsonable(asdict(summary)),
+        }
+        atomic_write_text(self.path(spec), json.dumps(record, indent=1, sort_keys=True))
+
+
+def _summary_only(spec: TrialSpec) -> TrialSummary:
+    """Top-level (picklable) worker: run a trial, keep only its summary."""
+    return run_trial(spec, record=False).summary
+
+
+def _crashed(spec: TrialSpec, exc: BaseException) -> TrialSummary:
+    nan6 = (math.nan,) * 6
+    return TrialSummary(
+        spec.label(),
+        spec.seed,
+        "error",
+        f"worker failed: {type(exc).__name__}: {exc}",
+        0.0,
+        0.0,
+        nan6,
+        nan6,
+        math.nan,
+        0.0,
+        0.0,
+        nan6,
+        math.nan,
+        0,
+        math.nan,
+        {},
+        0,
+    )
+
+
+def run_many(
+    specs: Sequence[TrialSpec],
+    workers: int = 1,
+    backend: Backend = "local",
+    address: str | None = None,
+    cache: TrialCache | None = None,
+    progress: Progress | None = None,
+) -> list[TrialSummary]:
+    """Run trials and return their summaries in the order of ``specs``.
+
+    Args:
+        specs: The trials.
+        workers: Local processes (1 runs in this process). Ignored with ``backend="ray"``.
+        backend: ``"local"`` or ``"ray"``.
+        address: Ray cluster address (``None`` starts a local Ray instance).
+        cache: Skip trials already in the cache, and store new ones.
+        progress: Called with (done, total) as trials finish.
+    """
+    if workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    results: list[TrialSummary | None] = [None] * len(specs)
+    todo: list[int] = []
+    for i, spec in enumerate(specs):
+        hit = cache.get(spec) if cache is not None else None
+        if hit is not None:
+            results[i] = hit
+        else:
+            todo.append(i)
+    done = len(specs) - len(todo)
+    if progress is not None:
+        progress(done, len(specs))
+
+    def finish(i: int, summary: TrialSummary) -> None:
+        nonlocal done
+        results[i] = summary
+        if cache is not None:
+            cache.put(specs[i], summary)
+        done += 1
+        if progress is not None:
+            progress(done, len(specs))
+
+    if backend == "ray":
+        _run_ray(specs, todo, address, finish)
+    elif backend != "local":
+        raise ConfigError(f"unknown backend {backend!r}; use 'local' or 'ray'")
+    elif workers == 1 or len(todo) <= 1:
+        for i in todo:
+            finish(i, _summary_only(specs[i]))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures: dict[Future[TrialSummary], int] = {
+                pool.submit(_summary_only, specs[i]): i for i in todo
+            }
+            for future in as_completed(futures):
+                i = futures[future]
+                try:
+                    finish(i, future.result())
+                except Exception as exc:  # the worker process died
+                    finish(i, _crashed(specs[i], exc))
+    return [r for r in results if r is not None]
+
+
+def _run_ray(
+    specs: Sequence[TrialSpec],
+    todo: list[int],
+    address: str | None,
+    finish: Callable[[int, TrialSummary], None],
+) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError(
+            "--backend ray needs Ray: pip install 'traction[ray]' (or pip install ray)"
+        ) from None
+    started = False
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        remote = ray.remote(_summary_only)
+        refs = {remote.remote(specs[i]): i for i in todo}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                i = refs[ref]
+                try:
+                    finish(i, ray.get(ref))
+                except Exception as exc:  # a task failed or its worker died
+                    finish(i, _crashed(specs[i], exc))
+    finally:
+        if started:
+            ray.shutdown()

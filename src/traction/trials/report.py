@@ -1,0 +1,180 @@
+"""Aggregating trial summaries into comparison tables (and their JSON)."""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from .runner import TrialSummary
+
+__all__ = ["CompareRow", "aggregate", "compare_json", "markdown_table", "max_climbable"]
+
+#: The comparison grid of ``traction compare``: (controller, estimator).
+COMPARE_GRID: tuple[tuple[str, str], ...] = (
+    ("wheel-pi", "none"),
+    ("traction-qp", "flat"),
+    ("traction-qp", "ekf"),
+    ("traction-qp", "truth"),
+)
+
+# Two-sided 97.5 % Student t quantiles by degrees of freedom (for 95 % confidence intervals).
+_T975 = {
+    1: 12.706,
+    2: 4.303,
+    3: 3.182,
+    4: 2.776,
+    5: 2.571,
+    6: 2.447,
+    7: 2.365,
+    8: 2.306,
+    9: 2.262,
+    10: 2.228,
+    12: 2.179,
+    15: 2.131,
+    20: 2.086,
+    25: 2.060,
+    30: 2.042,
+    40: 2.021,
+    60: 2.000,
+    120: 1.980,
+}
+
+
+def _t975(dof: int) -> float:
+    if dof <= 0:
+        return math.nan
+    keys = sorted(_T975)
+    for k in keys:
+        if dof <= k:
+            return _T975[k]
+    return 1.960
+
+
+@dataclass(frozen=True)
+class CompareRow:
+    """One (controller, estimator) cell of a comparison, over its trials.
+
+    Attributes:
+        controller: Controller name.
+        estimator: Estimator name (``"none"`` for controllers that ignore it).
+        trials: Number of trials (errors included).
+        errors: Trials that ended in an error.
+        success_rate: Share of trials that reached the goal.
+        mean_slip: Mean over trials of the mean |slip ratio|.
+        slip_ci: Half-width of its 95 % confidence interval (Student t over trials).
+        energy: Mean energy ∫Σ|τω|dt in [J].
+        time: Mean time to the goal over successful trials in [s] (NaN if none).
+        angle_rms_deg: Mean estimator RMS error in [deg] (NaN for ``none``).
+        distance: Mean progress in [m].
+    """
+
+    controller: str
+    estimator: str
+    trials: int
+    errors: int
+    success_rate: float
+    mean_slip: float
+    slip_ci: float
+    energy: float
+    time: float
+    angle_rms_deg: float
+    distance: float
+
+    @property
+    def label(self) -> str:
+        """``controller + estimator``."""
+        return (
+            self.controller if self.estimator == "none" else f"{self.controller} + {self.estimator}"
+        )
+
+
+def _mean(values: Sequence[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return statistics.fmean(finite) if finite else math.nan
+
+
+def aggregate(controller: str, estimator: str, summaries: Sequence[TrialSummary]) -> CompareRow:
+    """Reduce one cell's trials to a row."""
+    ok = [s for s in summaries if s.outcome != "error"]
+    slips = [s.mean_slip_all for s in ok if math.isfinite(s.mean_slip_all)]
+    mean_slip = statistics.fmean(slips) if slips else math.nan
+    ci = (
+        _t975(len(slips) - 1) * statistics.stdev(slips) / math.sqrt(len(slips))
+        if len(slips) > 1
+        else math.nan
+    )
+    return CompareRow(
+        controller=controller,
+        estimator=estimator,
+        trials=len(summaries),
+        errors=len(summaries) - len(ok),
+        success_rate=(sum(s.success for s in summaries) / len(summaries)) if summaries else 0.0,
+        mean_slip=mean_slip,
+        slip_ci=ci,
+        energy=_mean([s.energy for s in ok]),
+        time=_mean([s.time for s in ok if s.success]),
+        angle_rms_deg=math.nan
+        if estimator == "none"
+        else _mean([s.mean_angle_rms_deg for s in ok]),
+        distance=_mean([s.distance for s in ok]),
+    )
+
+
+def _fmt(value: float, spec: str) -> str:
+    return "–" if not math.isfinite(value) else format(value, spec)
+
+
+def markdown_table(rows: Sequence[CompareRow]) -> str:
+    """The comparison as a markdown table."""
+    lines = [
+        "| controller + estimator | trials | success | mean slip (95 % CI) | energy [J] | "
+        "time [s] | angle RMS [deg] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        errors = f" ({r.errors} errors)" if r.errors else ""
+        lines.append(
+            f"| {r.label} | {r.trials}{errors} | {r.success_rate:.0%} | "
+            f"{_fmt(r.mean_slip, '.3f')} ± {_fmt(r.slip_ci, '.3f')} | {_fmt(r.energy, '.2f')} | "
+            f"{_fmt(r.time, '.1f')} | {_fmt(r.angle_rms_deg, '.2f')} |"
+        )
+    return "\n".join(lines)
+
+
+def compare_json(scenario: str, rows: Sequence[CompareRow]) -> dict[str, Any]:
+    """The ``--json`` document: ``{"scenario": …, "rows": [{controller, estimator, trials,
+    success_rate, mean_slip, energy, time, angle_rms_deg}, …]}`` (NaN becomes null)."""
+
+    def clean(v: float) -> float | None:
+        return v if math.isfinite(v) else None
+
+    return {
+        "scenario": scenario,
+        "rows": [
+            {
+                "controller": r.controller,
+                "estimator": r.estimator,
+                "trials": r.trials,
+                "success_rate": r.success_rate,
+                "mean_slip": clean(r.mean_slip),
+                "mean_slip_ci95": clean(r.slip_ci),
+                "energy": clean(r.energy),
+                "time": clean(r.time),
+                "angle_rms_deg": clean(r.angle_rms_deg),
+                "errors": r.errors,
+            }
+            for r in rows
+        ],
+    }
+
+
+def max_climbable(values: Sequence[float], success: Sequence[float], level: float = 0.5) -> float:
+    """Largest swept value at which the success rate is at least ``level`` (NaN if none)."""
+    best = math.nan
+    for v, s in zip(values, success, strict=True):
+        if s >= level and (math.isnan(best) or v > best):
+            best = v
+    return best

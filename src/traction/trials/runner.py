@@ -1,0 +1,409 @@
+"""The trial loop, in one visible place: sim → sensors → estimator → controller → sim.
+
+:func:`run_trial` builds the world, the estimator and the controller from a :class:`TrialSpec`,
+runs the closed loop at the scenario's fixed physics and control rates until a stop condition
+(goal reached, time-out, tip-over, stuck), and returns a :class:`TrialResult`: the per-step time
+series and the summary. A plugin that raises ends the trial with outcome ``"error"`` and the
+message recorded; it never takes down a sweep.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control import CONTROLLERS, Command
+from ..estimation import ESTIMATORS, RoverEstimate, RoverMeasurement
+from ..estimation.log import atomic_write_text
+from ..rover import RockerBogie
+from ..sim.truth import Truth
+from .scenario import Scenario
+
+__all__ = ["TrialResult", "TrialSeries", "TrialSpec", "TrialSummary", "run_trial"]
+
+FloatArray = NDArray[np.float64]
+
+OUTCOMES = ("success", "timeout", "tip-over", "stuck", "error")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial: a scenario, an estimator, a controller and a seed.
+
+    Attributes:
+        scenario: The scenario.
+        estimator: Rover-estimator name (registry name or ``module:Class``).
+        controller: Controller name.
+        seed: Trial seed; with the scenario's seed it fixes all randomness.
+        estimator_params: Tuning passed to the estimator.
+        controller_params: Tuning passed to the controller.
+    """
+
+    scenario: Scenario
+    estimator: str
+    controller: str
+    seed: int = 0
+    estimator_params: dict[str, Any] = field(default_factory=dict)
+    controller_params: dict[str, Any] = field(default_factory=dict)
+
+    def config_hash(self) -> str:
+        """Stable identity of the trial, for caching."""
+        return self.scenario.config_hash(
+            self.estimator,
+            self.controller,
+            self.seed,
+            self.estimator_params,
+            self.controller_params,
+        )
+
+    def label(self) -> str:
+        """``controller+estimator`` for tables and plots."""
+        return f"{self.controller}+{self.estimator}"
+
+
+@dataclass
+class TrialSeries:
+    """Per-control-step records. Per-wheel arrays have shape (n, 6), per-side (n, 2)."""
+
+    t: list[float] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    speed: list[float] = field(default_factory=list)
+    body_pitch: list[float] = field(default_factory=list)
+    measured_pitch: list[float] = field(default_factory=list)
+    true_angles: list[FloatArray] = field(default_factory=list)
+    normal_angles: list[FloatArray] = field(default_factory=list)
+    estimated_angles: list[FloatArray] = field(default_factory=list)
+    estimated_std: list[FloatArray] = field(default_factory=list)
+    in_contact: list[NDArray[np.bool_]] = field(default_factory=list)
+    wheel_rates: list[FloatArray] = field(default_factory=list)
+    measured_wheel_rates: list[FloatArray] = field(default_factory=list)
+    torques: list[FloatArray] = field(default_factory=list)
+    slip: list[FloatArray] = field(default_factory=list)
+    normal_force: list[FloatArray] = field(default_factory=list)
+    traction_force: list[FloatArray] = field(default_factory=list)
+    slip_speed: list[FloatArray] = field(default_factory=list)
+    qp_found: list[tuple[bool, bool]] = field(default_factory=list)
+    max_ratio: list[tuple[float, float]] = field(default_factory=list)
+    fallback: list[bool] = field(default_factory=list)
+    qp_status: list[tuple[str, str]] = field(default_factory=list)
+    side_points: list[FloatArray] = field(default_factory=list)
+
+    def record(
+        self,
+        truth: Truth,
+        m: RoverMeasurement,
+        est: RoverEstimate,
+        cmd: Command,
+        side_points: FloatArray,
+        r: float,
+    ) -> None:
+        """Append one step; ``side_points`` (2, 5, 2) are each side's rocker pivot, bogie pivot
+        and rear, middle, front axles in the side view (x, z) [m]."""
+        self.t.append(truth.t)
+        self.x.append(float(truth.body_position[0]))
+        self.speed.append(float(truth.body_velocity[0]))
+        self.body_pitch.append(truth.body_pitch)
+        self.measured_pitch.append(m.body_pitch)
+        self.true_angles.append(truth.contact_angles)
+        self.normal_angles.append(truth.normal_angles)
+        self.estimated_angles.append(est.contact_angles)
+        self.estimated_std.append(est.contact_angle_std)
+        self.in_contact.append(truth.in_contact)
+        self.wheel_rates.append(truth.wheel_rates)
+        self.measured_wheel_rates.append(m.wheel_rates)
+        self.torques.append(cmd.torques)
+        self.slip.append(truth.slip)
+        self.normal_force.append(truth.normal_force)
+        self.traction_force.append(truth.traction_force)
+        tangential = np.linalg.norm(truth.wheel_velocity[:, [0, 2]], axis=1)
+        self.slip_speed.append(
+            np.abs(r * truth.wheel_rates - tangential * np.sign(truth.wheel_rates))
+        )
+        self.qp_found.append(cmd.qp_found)
+        self.max_ratio.append(cmd.max_ratio)
+        self.fallback.append(cmd.fallback)
+        self.qp_status.append(cmd.qp_status)
+        self.side_points.append(side_points)
+
+    def array(self, name: str) -> np.ndarray:
+        """One field as a numpy array."""
+        return np.array(getattr(self, name))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write the series as CSV (atomically): one row per control step, angles in radians.
+
+        Per-wheel columns are suffixed with the wheel (``_lr`` left rear … ``_rf`` right front),
+        per-side ones with ``_l`` / ``_r``.
+        """
+        wheels = ("lr", "lm", "lf", "rr", "rm", "rf")
+        per_wheel = {
+            "gamma_true": "true_angles",
+            "gamma_est": "estimated_angles",
+            "gamma_std": "estimated_std",
+            "in_contact": "in_contact",
+            "omega": "wheel_rates",
+            "omega_meas": "measured_wheel_rates",
+            "torque": "torques",
+            "slip": "slip",
+            "normal": "normal_force",
+            "traction": "traction_force",
+        }
+        columns: dict[str, np.ndarray] = {
+            "t": self.array("t"),
+            "x": self.array("x"),
+            "speed": self.array("speed"),
+            "pitch": self.array("body_pitch"),
+            "pitch_meas": self.array("measured_pitch"),
+        }
+        for prefix, name in per_wheel.items():
+            values = self.array(name).astype(float)
+            for w, suffix in enumerate(wheels):
+                columns[f"{prefix}_{suffix}"] = values[:, w]
+        found = self.array("qp_found").astype(float)
+        ratio = self.array("max_ratio").astype(float)
+        for s, suffix in enumerate(("l", "r")):
+            columns[f"qp_found_{suffix}"] = found[:, s]
+            columns[f"max_ratio_{suffix}"] = ratio[:, s]
+        columns["fallback"] = self.array("fallback").astype(float)
+        lines = [",".join(columns)]
+        for row in zip(*columns.values(), strict=True):
+            lines.append(",".join(f"{v:.6g}" for v in row))
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+@dataclass(frozen=True)
+class TrialSummary:
+    """Scores of one trial.
+
+    Attributes:
+        label: ``controller+estimator``.
+        seed: Trial seed.
+        outcome: One of ``success``, ``timeout``, ``tip-over``, ``stuck``, ``error``.
+        error: The error message when ``outcome == "error"``.
+        time: Simulated time at the end, in [s].
+        distance: Progress along x, in [m].
+        mean_slip: Mean |slip ratio| per wheel over the steps in contact.
+        max_slip: Largest |slip ratio| per wheel.
+        mean_slip_all: Mean |slip ratio| over all wheels and steps in contact.
+        slip_distance: ∫ Σ |rω − v| dt, the distance the wheel rims slid, in [m].
+        energy: ∫ Σ |τ ω| dt in [J].
+        angle_rms_deg: Estimator RMS error per wheel (in contact) in [deg].
+        qp_found_rate: Share of QP solves that found a distribution (1 without a QP).
+        fallback_steps: Steps where a fallback replaced the QP.
+        mean_solve_us: Mean optimiser wall time per step, in [µs].
+        timing: Wall time per part of the loop, in [s] (physics, sensors, estimator,
+            controller).
+        steps: Control steps run.
+    """
+
+    label: str
+    seed: int
+    outcome: str
+    error: str
+    time: float
+    distance: float
+    mean_slip: tuple[float, ...]
+    max_slip: tuple[float, ...]
+    mean_slip_all: float
+    slip_distance: float
+    energy: float
+    angle_rms_deg: tuple[float, ...]
+    qp_found_rate: float
+    fallback_steps: int
+    mean_solve_us: float
+    timing: dict[str, float]
+    steps: int
+
+    @property
+    def success(self) -> bool:
+        """Whether the goal was reached."""
+        return self.outcome == "success"
+
+    @property
+    def mean_angle_rms_deg(self) -> float:
+        """Estimator RMS error averaged over the wheels [deg]."""
+        finite = [v for v in self.angle_rms_deg if math.isfinite(v)]
+        return float(np.mean(finite)) if finite else math.nan
+
+
+@dataclass
+class TrialResult:
+    """A finished trial: its spec, summary and (optionally) its time series."""
+
+    spec: TrialSpec
+    summary: TrialSummary
+    series: TrialSeries | None
+
+
+def _summarise(
+    spec: TrialSpec,
+    series: TrialSeries,
+    outcome: str,
+    error: str,
+    dt: float,
+    timing: dict[str, float],
+    solve_time: float,
+) -> TrialSummary:
+    n = len(series)
+    label = spec.label()
+    if n == 0:
+        nan6 = (math.nan,) * 6
+        return TrialSummary(
+            label,
+            spec.seed,
+            outcome,
+            error,
+            0.0,
+            0.0,
+            nan6,
+            nan6,
+            math.nan,
+            0.0,
+            0.0,
+            nan6,
+            math.nan,
+            0,
+            math.nan,
+            timing,
+            0,
+        )
+    contact = series.array("in_contact").astype(bool)
+    slip = np.abs(series.array("slip"))
+    slip_in = np.where(contact & np.isfinite(slip), slip, np.nan)
+    with np.errstate(invalid="ignore"):
+        mean_slip = (
+            tuple(float(v) for v in np.nanmean(slip_in, axis=0))
+            if np.any(np.isfinite(slip_in))
+            else (math.nan,) * 6
+        )
+        max_slip = tuple(
+            float(v) for v in np.nanmax(np.where(np.isfinite(slip_in), slip_in, 0), axis=0)
+        )
+    mean_all = float(np.nanmean(slip_in)) if np.any(np.isfinite(slip_in)) else math.nan
+    torques = series.array("torques")
+    rates = series.array("wheel_rates")
+    energy = float(np.sum(np.abs(torques * rates)) * dt)
+    slip_distance = float(np.nansum(series.array("slip_speed")) * dt)
+    true = series.array("true_angles")
+    est = series.array("estimated_angles")
+    err = np.where(contact & np.isfinite(true), est - true, np.nan)
+    with np.errstate(invalid="ignore"):
+        rms = (
+            np.sqrt(np.nanmean(err**2, axis=0)) if np.any(np.isfinite(err)) else np.full(6, np.nan)
+        )
+    found = series.array("qp_found")
+    x = series.array("x")
+    return TrialSummary(
+        label=label,
+        seed=spec.seed,
+        outcome=outcome,
+        error=error,
+        time=float(series.t[-1]),
+        distance=float(x[-1] - x[0]),
+        mean_slip=mean_slip,
+        max_slip=max_slip,
+        mean_slip_all=mean_all,
+        slip_distance=slip_distance,
+        energy=energy,
+        angle_rms_deg=tuple(float(np.degrees(v)) for v in rms),
+        qp_found_rate=float(found.mean()),
+        fallback_steps=int(np.sum(series.array("fallback"))),
+        mean_solve_us=solve_time / n * 1e6,
+        timing=timing,
+        steps=n,
+    )
+
+
+def run_trial(
+    spec: TrialSpec,
+    record: bool = True,
+    world_factory: Callable[..., Any] | None = None,
+) -> TrialResult:
+    """Run one closed-loop trial.
+
+    Args:
+        spec: What to run.
+        record: Whether to keep the time series (the summary needs it internally anyway;
+            ``False`` drops it from the result to save memory in sweeps).
+        world_factory: Builds the simulation backend from ``(rover, scenario, seed)``; defaults
+            to the PyBullet :class:`~traction.sim.world.World`.
+
+    Returns:
+        The result. Errors raised by plugins are caught and recorded (outcome ``"error"``).
+    """
+    from ..sim.world import World
+
+    sc = spec.scenario
+    rover = RockerBogie.preset(sc.rover)
+    factory = world_factory or World.from_scenario
+    series = TrialSeries()
+    timing = {"physics": 0.0, "sensors": 0.0, "estimator": 0.0, "controller": 0.0}
+    solve_time = 0.0
+    outcome, error = "timeout", ""
+    dt = 1.0 / sc.rates.control
+    world = None
+    try:
+        world = factory(rover, sc, spec.seed)
+        world.reset(x=sc.start_x)
+        estimator = ESTIMATORS.make(
+            spec.estimator, rover, world.sensor_noise(), **spec.estimator_params
+        )
+        controller = CONTROLLERS.make(spec.controller, rover, dt, **spec.controller_params)
+        goal = sc.goal
+        x0 = float(world.truth().body_position[0])
+        window = max(1, round(goal.stuck_time / dt))
+        tip = math.radians(goal.tip_over)
+        steps = round(goal.timeout / dt)
+        for _ in range(steps):
+            # --- the loop: sim → sensors → estimator → controller → sim ---------------------
+            t0 = time.perf_counter()
+            truth = world.truth()
+            measurement = world.sensors()
+            t1 = time.perf_counter()
+            estimate = estimator.step(measurement)
+            t2 = time.perf_counter()
+            command = controller.step(measurement, estimate, sc.target_speed)
+            t3 = time.perf_counter()
+            world.step(command.torques)
+            t4 = time.perf_counter()
+            # -----------------------------------------------------------------------------
+            timing["sensors"] += t1 - t0
+            timing["estimator"] += t2 - t1
+            timing["controller"] += t3 - t2
+            timing["physics"] += t4 - t3
+            solve_time += command.solve_time
+            series.record(
+                truth, measurement, estimate, command, world.side_points(), rover.wheel_radius
+            )
+            progress = float(truth.body_position[0]) - x0
+            if progress >= goal.distance:
+                outcome = "success"
+                break
+            if abs(truth.body_pitch) > tip or abs(truth.body_roll) > tip:
+                outcome = "tip-over"
+                break
+            if len(series) > window and series.x[-1] - series.x[-1 - window] < goal.stuck_distance:
+                outcome = "stuck"
+                break
+    except Exception as exc:  # a plugin (or the sim) failed: record it, let the sweep go on
+        outcome = "error"
+        error = f"{type(exc).__name__}: {exc}"
+        tb = traceback.extract_tb(exc.__traceback__)
+        if tb:
+            error += f" (at {tb[-1].filename}:{tb[-1].lineno})"
+    finally:
+        if world is not None:
+            world.close()
+    summary = _summarise(spec, series, outcome, error, dt, timing, solve_time)
+    return TrialResult(spec, summary, series if record else None)

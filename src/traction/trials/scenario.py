@@ -1,0 +1,341 @@
+"""Trial scenarios: typed, strictly validated, loaded from TOML (presets or a user's file).
+
+A scenario fixes everything a trial needs except the estimator and controller: the rover preset,
+terrain, friction, target speed, goal, sensor noise and faults, rates and seed. Every unknown
+field, wrong type or out-of-range value is an error naming the field and the accepted values.
+
+Angles in scenario files are in **degrees** (a display edge); they become radians on loading.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from ..config import from_mapping, load_toml, to_mapping
+from ..errors import ConfigError, UnknownNameError, close_matches
+from ..rover import PRESETS
+from ..sim.sensors import FaultSpec, SensorSpec
+
+__all__ = [
+    "PRESET_SCENARIOS",
+    "FaultSpec",
+    "FrictionPatch",
+    "FrictionSpec",
+    "GoalSpec",
+    "RatesSpec",
+    "Scenario",
+    "SensorSpec",
+    "TerrainSpec",
+    "load_scenario",
+    "preset_names",
+]
+
+TerrainKind = Literal["flat", "ramp", "undulating", "step", "bumps", "rough"]
+
+#: Fields each terrain kind accepts (besides ``kind``).
+TERRAIN_FIELDS: dict[str, tuple[str, ...]] = {
+    "flat": (),
+    "ramp": ("angle", "start", "blend", "length"),
+    "undulating": ("amplitudes", "wavelengths", "phases", "start", "fade"),
+    "step": ("height", "start"),
+    "bumps": ("centres", "heights", "widths"),
+    "rough": (
+        "slope_rms",
+        "longest",
+        "shortest",
+        "hurst",
+        "components",
+        "start",
+        "same_tracks",
+        "terrain_seed",
+    ),
+}
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    """Terrain of a scenario. Which fields apply depends on ``kind`` (see TERRAIN_FIELDS).
+
+    Attributes:
+        kind: ``flat``, ``ramp``, ``undulating``, ``step``, ``bumps`` or ``rough``.
+        angle: Ramp incline in [deg].
+        start: Where the feature starts along the path, in [m].
+        blend: Ramp corner rounding length in [m].
+        length: Ramp length in [m] (then a plateau); 0 for no top.
+        height: Step height in [m].
+        amplitudes: Undulating: sine amplitudes in [m].
+        wavelengths: Undulating: wavelengths in [m].
+        phases: Undulating: phases in [rad].
+        fade: Undulating: fade-in length in [m].
+        centres: Bumps: centres in [m].
+        heights: Bumps: heights in [m].
+        widths: Bumps: widths in [m].
+        slope_rms: Rough: RMS slope (dimensionless).
+        longest: Rough: longest wavelength in [m].
+        shortest: Rough: shortest wavelength in [m].
+        hurst: Rough: Hurst exponent.
+        components: Rough: number of sine components.
+        same_tracks: Rough: whether the left and right tracks share one profile.
+        terrain_seed: Rough: seed of the terrain itself (fixed per scenario, not per trial).
+    """
+
+    kind: TerrainKind
+    angle: float = 20.0
+    start: float = 0.3
+    blend: float = 0.05
+    length: float = 0.0
+    height: float = 0.03
+    amplitudes: tuple[float, ...] = ()
+    wavelengths: tuple[float, ...] = ()
+    phases: tuple[float, ...] = ()
+    fade: float = 0.3
+    centres: tuple[float, ...] = ()
+    heights: tuple[float, ...] = ()
+    widths: tuple[float, ...] = ()
+    slope_rms: float = 0.15
+    longest: float = 1.0
+    shortest: float = 0.08
+    hurst: float = 0.8
+    components: int = 24
+    same_tracks: bool = False
+    terrain_seed: int = 0
+
+    @property
+    def angle_rad(self) -> float:
+        """Ramp incline in [rad]."""
+        return math.radians(self.angle)
+
+    def __post_init__(self) -> None:
+        if self.kind == "ramp" and not -60.0 < self.angle < 60.0:
+            raise ConfigError(f"terrain.angle must be in (-60, 60) degrees, got {self.angle}")
+        if self.kind == "step" and not self.height > 0:
+            raise ConfigError(f"terrain.height must be > 0 m, got {self.height}")
+        if self.kind == "undulating" and not (
+            self.amplitudes and len(self.amplitudes) == len(self.wavelengths)
+        ):
+            raise ConfigError(
+                "terrain.amplitudes and terrain.wavelengths must be non-empty lists of equal length"
+            )
+        if self.kind == "bumps" and not (
+            self.centres and len(self.centres) == len(self.heights) == len(self.widths)
+        ):
+            raise ConfigError("terrain.centres, heights and widths must be lists of equal length")
+        for name in ("start", "blend", "length", "fade", "slope_rms", "longest", "shortest"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or (name != "start" and v < 0):
+                raise ConfigError(f"terrain.{name} must be a finite number >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class FrictionPatch:
+    """A region of different friction: ``start`` ≤ x < ``end`` [m] has coefficient ``mu``."""
+
+    start: float
+    end: float
+    mu: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.start) and math.isfinite(self.end) and self.end > self.start):
+            raise ConfigError(f"friction patch needs start < end, got {self.start}, {self.end}")
+        if not (math.isfinite(self.mu) and self.mu > 0):
+            raise ConfigError(f"friction patch mu must be > 0, got {self.mu}")
+
+
+@dataclass(frozen=True)
+class FrictionSpec:
+    """Coulomb friction coefficient of the ground (``default``) and patches of other values."""
+
+    default: float = 0.6
+    patches: tuple[FrictionPatch, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.default) and self.default > 0):
+            raise ConfigError(f"friction.default must be > 0, got {self.default}")
+
+
+@dataclass(frozen=True)
+class GoalSpec:
+    """Stop conditions.
+
+    Attributes:
+        distance: Success when the body has advanced this far along x, in [m].
+        timeout: Failure after this long, in [s].
+        stuck_time: Failure when progress over this window is below ``stuck_distance``, in [s].
+        stuck_distance: In [m].
+        tip_over: Failure beyond this body pitch or roll magnitude, in [deg].
+    """
+
+    distance: float = 1.0
+    timeout: float = 60.0
+    stuck_time: float = 5.0
+    stuck_distance: float = 0.01
+    tip_over: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("distance", "timeout", "stuck_time", "stuck_distance", "tip_over"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"goal.{name} must be > 0, got {v}")
+
+
+@dataclass(frozen=True)
+class RatesSpec:
+    """Physics and control rates in [Hz]; the physics rate must be a multiple of the control."""
+
+    physics: float = 240.0
+    control: float = 50.0
+
+    def __post_init__(self) -> None:
+        if not (self.physics > 0 and self.control > 0):
+            raise ConfigError("rates.physics and rates.control must be > 0 Hz")
+        if self.physics < self.control:
+            raise ConfigError(
+                f"rates.physics ({self.physics} Hz) must be at least rates.control "
+                f"({self.control} Hz): a physics step cannot be longer than a control step"
+            )
+        ratio = self.physics / self.control
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(
+                f"rates.physics ({self.physics} Hz) must be a whole multiple of rates.control "
+                f"({self.control} Hz)"
+            )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a trial needs but the estimator and controller.
+
+    Attributes:
+        name: Scenario name.
+        description: What it tests.
+        rover: Rover preset name.
+        terrain: The ground.
+        friction: Friction map.
+        target_speed: Commanded forward speed in [m/s].
+        start_x: Where the rover starts along the path (rear axle), in [m].
+        goal: Stop conditions.
+        sensors: Noise.
+        faults: Injected faults.
+        rates: Physics and control rates.
+        seed: Base seed of the trial's randomness (sensor noise, faults).
+    """
+
+    name: str
+    terrain: TerrainSpec
+    description: str = ""
+    rover: str = "fsrl-microrover"
+    friction: FrictionSpec = field(default_factory=FrictionSpec)
+    target_speed: float = 0.05
+    start_x: float = 0.0
+    goal: GoalSpec = field(default_factory=GoalSpec)
+    sensors: SensorSpec = field(default_factory=SensorSpec)
+    faults: FaultSpec = field(default_factory=FaultSpec)
+    rates: RatesSpec = field(default_factory=RatesSpec)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.rover not in PRESETS:
+            raise UnknownNameError("rover preset", self.rover, PRESETS)
+        if not (math.isfinite(self.target_speed) and self.target_speed > 0):
+            raise ConfigError(f"target_speed must be > 0 m/s, got {self.target_speed}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (angles in degrees, as in the files)."""
+        data: dict[str, Any] = to_mapping(self)
+        kind = self.terrain.kind
+        data["terrain"] = {
+            k: v for k, v in data["terrain"].items() if k == "kind" or k in TERRAIN_FIELDS[kind]
+        }
+        return data
+
+    def config_hash(self, *extra: object) -> str:
+        """Stable hash of the scenario and ``extra`` items (estimator, controller, seed…)."""
+        blob = json.dumps([self.to_dict(), *map(_jsonable, extra)], sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def with_params(self, assignments: dict[str, Any]) -> Scenario:
+        """A copy with dotted fields replaced, e.g. ``{"terrain.angle": 24.0, "seed": 3}``."""
+        data = self.to_dict()
+        for dotted, value in assignments.items():
+            node = data
+            parts = dotted.split(".")
+            for part in parts[:-1]:
+                if part not in node or not isinstance(node[part], dict):
+                    raise ConfigError(f"unknown scenario field {dotted!r}")
+                node = node[part]
+            node[parts[-1]] = value
+        return scenario_from_dict(data)
+
+
+def _jsonable(obj: object) -> object:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return to_mapping(obj)
+    return obj
+
+
+def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
+    """Validate a parsed scenario mapping (terrain fields are checked per kind)."""
+    terrain = data.get("terrain")
+    if not isinstance(terrain, dict):
+        raise ConfigError(f"{where}missing [terrain] table with a 'kind'")
+    kind = terrain.get("kind")
+    if kind not in TERRAIN_FIELDS:
+        hint = close_matches(str(kind), TERRAIN_FIELDS)
+        raise ConfigError(
+            f"{where}terrain.kind {kind!r} is not accepted; use one of "
+            f"{', '.join(TERRAIN_FIELDS)}" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+        )
+    allowed = TERRAIN_FIELDS[kind]
+    for key in terrain:
+        if key != "kind" and key not in allowed:
+            hint = close_matches(key, allowed)
+            accepted = ", ".join(allowed) if allowed else "none besides 'kind'"
+            raise ConfigError(
+                f"{where}terrain.{key} does not apply to kind {kind!r}"
+                + (f"; did you mean {hint[0]!r}?" if hint else "")
+                + f" (accepted: {accepted})"
+            )
+    try:
+        return from_mapping(Scenario, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}{exc}") from None
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped scenario presets."""
+    folder = resources.files("traction.trials") / "presets"
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+#: Names of the shipped presets, for messages.
+PRESET_SCENARIOS = ("incline-20", "undulating", "step", "rough", "low-friction-patch")
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a preset by name, or a scenario TOML file from a path.
+
+    Raises:
+        UnknownNameError: for an unknown preset name (with close matches).
+        ConfigError: naming the field, for any invalid content.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        data = load_toml(path)
+        data.setdefault("name", path.stem)
+        return scenario_from_dict(data, where=f"{path}: ")
+    names = preset_names()
+    if text not in names:
+        raise UnknownNameError("scenario", text, names)
+    ref = resources.files("traction.trials") / "presets" / f"{text}.toml"
+    with resources.as_file(ref) as p:
+        data = load_toml(p)
+    data.setdefault("name", text)
+    return scenario_from_dict(data, where=f"{text}: ")
