@@ -189,7 +189,7 @@ class GoalSpec:
 class RatesSpec:
     """Physics and control rates in [Hz]; the physics rate must be a multiple of the control."""
 
-    physics: float = 240.0
+    physics: float = 250.0
     control: float = 50.0
 
     def __post_init__(self) -> None:

@@ -1,0 +1,71 @@
+"""Scenario presets and their validation: every bad field gets an error naming it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from traction.errors import ConfigError, UnknownNameError
+from traction.trials.scenario import PRESET_SCENARIOS, load_scenario, preset_names
+
+
+def test_all_presets_ship_and_load() -> None:
+    assert set(PRESET_SCENARIOS) <= set(preset_names())
+    for name in preset_names():
+        sc = load_scenario(name)
+        assert sc.name == name and sc.description
+
+
+def test_unknown_preset_suggests() -> None:
+    with pytest.raises(UnknownNameError, match="did you mean 'incline-20'"):
+        load_scenario("incline20")
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return p
+
+
+BASE = '[terrain]\nkind = "ramp"\nangle = 20.0\n'
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (BASE + "[goal]\ndistanse = 1.0\n", "unknown field goal.distanse; did you mean 'distance'"),
+        ("target_sped = 0.1\n" + BASE, "did you mean 'target_speed'"),
+        ('[terrain]\nkind = "rmap"\n', "terrain.kind 'rmap' is not accepted"),
+        ('[terrain]\nkind = "ramp"\nheight = 0.1\n', "terrain.height does not apply to kind"),
+        ('[terrain]\nkind = "ramp"\nangle = 75.0\n', "terrain.angle must be in"),
+        ('rover = "sojurner"\n' + BASE, "did you mean 'sojourner'"),
+        ("target_speed = -1.0\n" + BASE, "target_speed must be > 0"),
+        (BASE + "[rates]\nphysics = 20.0\ncontrol = 50.0\n", "cannot be longer than a control"),
+        (BASE + "[rates]\nphysics = 240.0\ncontrol = 50.0\n", "whole multiple"),
+        (BASE + "[friction]\ndefault = 0.5\npatches = [{start = 1.0, end = 0.5, mu = 0.3}]\n",
+         "start < end"),
+        (BASE + "[friction]\ndefault = 'high'\n", "friction.default: expected a number"),
+        (BASE + "[faults]\ndropout_rate = 1.5\n", "faults.dropout_rate"),
+        (BASE + "[sensors]\npitch_noise = 0.0\n", "sensors.pitch_noise must be > 0"),
+        ("seed = 1\n", "missing [terrain]"),
+        (BASE + "[goal\n", "invalid TOML"),
+    ],
+)
+def test_bad_fields_are_named(tmp_path: Path, text: str, message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_scenario(_write(tmp_path, text))
+    assert message in str(info.value)
+
+
+def test_user_file_and_overrides(tmp_path: Path) -> None:
+    sc = load_scenario(_write(tmp_path, "seed = 4\n" + BASE))
+    assert sc.name == "s" and sc.seed == 4
+    steeper = sc.with_params({"terrain.angle": 26.0})
+    assert steeper.terrain.angle == 26.0
+    assert steeper.config_hash() != sc.config_hash()
+    assert sc.with_params({}).config_hash() == sc.config_hash()
+    with pytest.raises(ConfigError, match="unknown scenario field"):
+        sc.with_params({"terrian.angle": 3.0})
+    with pytest.raises(ConfigError, match="does not apply"):
+        sc.with_params({"terrain.height": 3.0})
