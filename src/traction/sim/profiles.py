@@ -27,6 +27,7 @@ __all__ = [
     "RampProfile",
     "SineProfile",
     "Sines",
+    "StepProfile",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -334,3 +335,33 @@ class FractalProfile(Profile):
 
     def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         return self.sines.derivatives(x)
+
+
+@dataclass(frozen=True)
+class StepProfile(Profile):
+    """A vertical step of height ``rise`` [m] at ``at`` [m]: ``y = 0`` before, ``y = rise`` from
+    ``at`` on (right-continuous). The one profile here that is not smooth.
+
+    The slope is 0 on both treads. At ``x == at`` exactly it is ``±inf`` (the sign of ``rise``):
+    the face is vertical, so the angle there is ±π/2. A wheel of radius r > 0 touching the top
+    edge has a contact angle set by the wheel, not by this slope: the contact normal points from
+    the edge ``(at, rise)`` to the wheel centre. The second derivative is reported as 0.
+
+    Attributes:
+        rise: Step height in [m]; negative for a step down.
+        at: Horizontal position of the face in [m].
+    """
+
+    rise: float
+    at: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("rise", self.rise)
+        _finite("at", self.at)
+
+    def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        x = np.asarray(x, dtype=float)
+        y = np.where(x >= self.at, self.rise, 0.0)
+        face = math.copysign(math.inf, self.rise) if self.rise != 0.0 else 0.0
+        d1 = np.where(x == self.at, face, 0.0)
+        return y, d1, np.zeros_like(x)
