@@ -144,6 +144,8 @@ class RockerBogie:
         bogie_mass: Each bogie, in [kg].
         wheel_mass: Each wheel, in [kg].
         motor_torque_limit: Largest wheel torque magnitude in [N·m].
+        motor_inertia: Motor rotor inertia reflected at the wheel (rotor inertia times the gear
+            ratio squared) in [kg·m²]; it spins with the wheel.
         min_normal_force: Smallest normal force the traction optimiser allows per wheel, in [N].
         top_speed: Largest forward speed in [m/s].
         gravity: Gravitational acceleration in [m/s²].
@@ -165,6 +167,7 @@ class RockerBogie:
     bogie_mass: float
     wheel_mass: float
     motor_torque_limit: float
+    motor_inertia: float
     min_normal_force: float
     top_speed: float
     gravity: float = 9.81
@@ -180,6 +183,7 @@ class RockerBogie:
             "bogie_mass": self.bogie_mass,
             "wheel_mass": self.wheel_mass,
             "motor_torque_limit": self.motor_torque_limit,
+            "motor_inertia": self.motor_inertia,
             "top_speed": self.top_speed,
             "gravity": self.gravity,
         }
@@ -254,6 +258,12 @@ class RockerBogie:
     def side_weight(self) -> float:
         """Weight carried by one side in [N]."""
         return self.side_mass * self.gravity
+
+    @property
+    def spin_inertia(self) -> float:
+        """Inertia about a wheel's axle, rotor included, in [kg·m²]: what a wheel torque
+        accelerates when the wheel spins free."""
+        return 0.5 * self.wheel_mass * self.wheel_radius**2 + self.motor_inertia
 
     @property
     def bogie_wheelbase(self) -> float:
@@ -395,6 +405,7 @@ def _fsrl_microrover() -> RockerBogie:
         bogie_mass=0.15,
         wheel_mass=0.10,
         motor_torque_limit=0.35,
+        motor_inertia=2e-3,
         min_normal_force=0.5,
         top_speed=0.08,
         notes=(
@@ -402,7 +413,8 @@ def _fsrl_microrover() -> RockerBogie:
             "the front-middle wheelbase (0.14 m) and the top speed (0.08 m/s). Assumed here: "
             "equal axle spacing (rear-middle 0.14 m), wheel radius 35 mm, width 30 mm, track "
             "0.26 m, axles 85 mm below the rocker pivot, total mass 4.4 kg (body 3.0 kg), geared "
-            "DC motors limited to 0.35 N·m at the wheel."
+            "DC motors limited to 0.35 N·m at the wheel, with 2e-3 kg·m² of reflected rotor "
+            "inertia (a 0.5 g·cm² rotor through a 200:1 gearbox)."
         ),
     )
 
@@ -424,6 +436,7 @@ def _sojourner() -> RockerBogie:
         bogie_mass=0.35,
         wheel_mass=0.25,
         motor_torque_limit=1.6,
+        motor_inertia=6e-3,
         min_normal_force=1.0,
         top_speed=0.01,
         notes=(
@@ -432,7 +445,8 @@ def _sojourner() -> RockerBogie:
             "about 1 cm/s. Assumed here: the bogie carries the front and middle wheels (the "
             "Rocky layout this package models), axle spacing 0.27 m rear-middle and 0.23 m "
             "middle-front, 0.41 m track, mass split body 8.2 kg, rockers 0.55 kg, bogies "
-            "0.35 kg, wheels 0.25 kg, and 1.6 N·m per wheel motor. Earth gravity by default; "
+            "0.35 kg, wheels 0.25 kg, and 1.6 N·m per wheel motor with 6e-3 kg·m² of reflected "
+            "rotor inertia. Earth gravity by default; "
             "pass gravity=3.71 for Mars."
         ),
     )

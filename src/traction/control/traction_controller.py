@@ -40,7 +40,8 @@ class TractionQPController(Controller):
         dt: Control period in [s].
         speed_kp: Speed-loop proportional gain in [1/s] (acceleration per speed error).
         speed_ki: Speed-loop integral gain in [1/s²].
-        spin_damping: k_d in [N·m/(rad/s)]; default a tenth of the wheel-PI baseline's gain.
+        spin_damping: k_d in [N·m/(rad/s)]; default ``0.1 I / dt`` (``I`` the wheel's spin
+            inertia), well inside the stable range for the control period.
         max_accel: Clamp on the demanded acceleration in [m/s²].
     """
 

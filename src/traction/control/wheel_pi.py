@@ -20,11 +20,16 @@ class WheelPI(Controller):
     The contact angles are ignored: this is how most rovers drive. Integrators are clamped
     (conditional integration) while the torque is saturated, so they do not wind up.
 
+    The default gains follow from the control period: a torque step on a free-spinning wheel
+    (``rover.spin_inertia``) must not overshoot within one period, so ``kp = 0.25 I / dt``
+    (a quarter of the deadbeat gain), and the integrator's corner sits at 2 rad/s
+    (``ki = 2 kp``).
+
     Args:
-        rover: Geometry and motor limit.
+        rover: Geometry, inertia and motor limit.
         dt: Control period in [s].
-        kp: Proportional gain in [N·m/(rad/s)]; default scales with the rover's torque limit.
-        ki: Integral gain in [N·m/rad]; default ``4 kp`` per second.
+        kp: Proportional gain in [N·m/(rad/s)].
+        ki: Integral gain in [N·m/rad].
     """
 
     name = "wheel-pi"
@@ -32,10 +37,8 @@ class WheelPI(Controller):
     def __init__(
         self, rover: RockerBogie, dt: float, *, kp: float | None = None, ki: float | None = None
     ) -> None:
-        # A wheel lagging by 10 % of the top wheel rate gets half the torque limit.
-        top_rate = rover.top_speed / rover.wheel_radius
-        self.kp = kp if kp is not None else 0.5 * rover.motor_torque_limit / (0.1 * top_rate)
-        self.ki = ki if ki is not None else 4.0 * self.kp
+        self.kp = kp if kp is not None else 0.25 * rover.spin_inertia / dt
+        self.ki = ki if ki is not None else 2.0 * self.kp
         for key, v in (("kp", self.kp), ("ki", self.ki)):
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{key} must be >= 0, got {v!r}")

@@ -162,7 +162,13 @@ class SideChain:
         pair_rate = (
             body_pitch_rate + rock_w + bog_w if not math.isnan(body_pitch_rate) else math.nan
         )
-        v = r * np.asarray(wheel_rates, dtype=float)
+        # Encoders measure the wheel's spin relative to its link; the rolling speed needs the
+        # spin relative to the ground, which adds the link's own rotation (a nose-up pitch is a
+        # rotation about −y, a forward wheel spin about +y).
+        rocker_pitch_rate = body_w + rock_w
+        bogie_pitch_rate = rocker_pitch_rate + bog_w
+        parent = np.array([rocker_pitch_rate, bogie_pitch_rate, bogie_pitch_rate])
+        v = r * (np.asarray(wheel_rates, dtype=float) - parent)
         pair_est = self.pair.step(PairMeasurement(t, pair_pitch, v[MIDDLE], v[FRONT], pair_rate))
 
         dt = 0.0 if math.isnan(self._t) else t - self._t

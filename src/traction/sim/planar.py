@@ -300,8 +300,9 @@ class PlanarSide:
         """The middle-front wheel pair."""
         return PlanarPair(self.profile, self.rover.bogie_wheelbase, self.rover.wheel_radius)
 
-    def _bogie_state(self, u_mid: float) -> tuple[FloatArray, float, float]:
-        """Bogie pivot position, bogie pitch and the front contact for a middle contact."""
+    def bogie_state(self, u_mid: float) -> tuple[FloatArray, float, float]:
+        """Bogie pivot position [m], bogie pitch [rad] and the front contact coordinate [m] for
+        a middle contact coordinate ``u_mid`` [m]."""
         pair = self.bogie
         u_front = pair.front_contact(u_mid)
         c_m, c_f = pair.centre(u_mid)[0], pair.centre(u_front)[0]
@@ -321,7 +322,7 @@ class PlanarSide:
         length = self.rover.rear_link_length
 
         def gap(u: float) -> float:
-            pivot = self._bogie_state(u)[0]
+            pivot = self.bogie_state(u)[0]
             return float(math.hypot(*(pivot - c_r)) - length)
 
         if hint is not None:
@@ -367,7 +368,7 @@ class PlanarSide:
         for k in range(n):
             u_r = float(u_rear[k])
             u_m = self.middle_contact(u_r, hint=u_m)
-            bp, rho_b, u_f = self._bogie_state(u_m)
+            bp, rho_b, u_f = self.bogie_state(u_m)
             c_r, dc_r = pair.centre(u_r)
             c_m, dc_m = pair.centre(u_m)
             c_f, dc_f = pair.centre(u_f)
@@ -415,11 +416,15 @@ def _rotate(angle: float) -> FloatArray:
 
 def side_measurements(truth: SideTruth, rover: RockerBogie) -> list[RoverMeasurement]:
     """Noise-free rover measurements of a symmetric drive (both sides on the same profile),
-    with gyro and encoder rates, and the truth for the oracle."""
+    with gyro and encoder rates, and the truth for the oracle. Wheel rates are what encoders
+    read: the spin relative to the wheel's link."""
     out = []
     r = rover.wheel_radius
     for k in range(truth.t.size):
-        rates = truth.wheel_speeds[k] / r
+        # Encoders read the spin relative to the link: rolling spin plus the link's pitch rate.
+        bogie_pitch_rate = truth.body_pitch_rate[k] + truth.bogie_rate[k]
+        parent = np.array([truth.body_pitch_rate[k], bogie_pitch_rate, bogie_pitch_rate])
+        rates = truth.wheel_speeds[k] / r + parent
         out.append(
             RoverMeasurement(
                 t=float(truth.t[k]),

@@ -200,27 +200,39 @@ class Sines(Profile):
         )
         return cls(comps, start=start, fade=fade)
 
+    @property
+    def _arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+        """Amplitudes, wave numbers and phases as arrays, and the raw height at ``start``
+        (computed once; the dataclass is frozen)."""
+        cached = self.__dict__.get("_cached_arrays")
+        if cached is None:
+            amp = np.array([c.amplitude for c in self.components])
+            k = np.array([2.0 * math.pi / c.wavelength for c in self.components])
+            phase = np.array([c.phase for c in self.components])
+            g0 = float(np.sum(amp * np.sin(k * self.start + phase)))
+            cached = (amp, k, phase, g0)
+            object.__setattr__(self, "_cached_arrays", cached)
+        return cached
+
     def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         x = np.asarray(x, dtype=float)
-        y = np.zeros_like(x)
-        d1 = np.zeros_like(x)
-        d2 = np.zeros_like(x)
-        for c in self.components:
-            k = 2.0 * math.pi / c.wavelength
-            arg = k * x + c.phase
-            s, co = np.sin(arg), np.cos(arg)
-            y += c.amplitude * s
-            d1 += c.amplitude * k * co
-            d2 -= c.amplitude * k * k * s
+        amp, k, phase, g0 = self._arrays
+        # All components at once: (..., n) phases, one sin and one cos call.
+        arg = x[..., None] * k + phase
+        s, co = np.sin(arg), np.cos(arg)
+        y = s @ amp
+        d1 = co @ (amp * k)
+        d2 = -(s @ (amp * k * k))
         if self.fade == 0.0:
             return y, d1, d2
+        if np.all(x >= self.start + self.fade):  # past the fade-in: w = 1, w' = w'' = 0
+            return y - g0, d1, d2
         # w(x): smoothstep (quintic) from 0 at start to 1 at start + fade; f = w·g.
         u = np.clip((x - self.start) / self.fade, 0.0, 1.0)
         w = u**3 * (10 - 15 * u + 6 * u**2)
         w1 = 30 * u**2 * (1 - u) ** 2 / self.fade
         w2 = 60 * u * (1 - u) * (1 - 2 * u) / self.fade**2
         # Subtract g(start) so that the fade starts at height 0 without a step.
-        g0 = self._raw_height_at_start()
         y0 = y - g0
         return w * y0, w1 * y0 + w * d1, w2 * y0 + 2 * w1 * d1 + w * d2
 

@@ -42,8 +42,8 @@ class SensorSpec:
     def __post_init__(self) -> None:
         for name in ("pitch_noise", "rate_noise", "joint_noise", "wheel_rate_noise"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"sensors.{name} must be > 0, got {v}")
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"sensors.{name} must be >= 0, got {v}")
 
 
 @dataclass(frozen=True)
@@ -94,14 +94,23 @@ class SensorModel:
         self.oracle = oracle
         self._stuck_value: float | None = None
 
-    def noise(self) -> RoverNoise:
-        """The noise an estimator should assume for these sensors."""
+    def noise(self, slip_speed_std: float = 0.0) -> RoverNoise:
+        """The noise an estimator should assume for these sensors.
+
+        Args:
+            slip_speed_std: Allowance for wheel slip and contact compliance in the wheel-centre
+                speeds r·ω, in [m/s]; it is a model error, not sensor noise.
+
+        Small floors (0.01°, 0.01°/s, 1e-4 rad/s) keep the estimators' R positive and their
+        models humble when the sensors are noise-free.
+        """
         s = self.spec
         return RoverNoise(
-            pitch_std=math.radians(s.pitch_noise),
-            pitch_rate_std=math.radians(s.rate_noise) if s.gyro else None,
-            joint_std=math.radians(s.joint_noise),
-            wheel_rate_std=s.wheel_rate_noise,
+            pitch_std=max(math.radians(0.01), math.radians(s.pitch_noise)),
+            pitch_rate_std=max(math.radians(0.01), math.radians(s.rate_noise)) if s.gyro else None,
+            joint_std=max(math.radians(0.01), math.radians(s.joint_noise)),
+            wheel_rate_std=max(1e-4, s.wheel_rate_noise),
+            slip_speed_std=slip_speed_std,
         )
 
     def measure(self, truth: Truth) -> RoverMeasurement:

@@ -20,7 +20,7 @@ class Truth:
     Attributes:
         t: Simulated time in [s].
         body_position: Body origin (the rocker pivot axis midpoint) in the world, in [m].
-        body_velocity: Its linear velocity in [m/s].
+        body_velocity: Its linear velocity in [m/s], averaged over the last control period.
         body_pitch: Nose-up pitch in [rad].
         body_roll: Roll (left side up positive) in [rad].
         body_pitch_rate: In [rad/s].
@@ -34,8 +34,11 @@ class Truth:
             the wheel is off the ground).
         normal_angles: Contact angle implied by the contact normal in [rad] (cross-check).
         in_contact: Whether each wheel touches the ground.
-        wheel_velocity: Wheel-centre velocities, shape (6, 3), in [m/s].
-        slip: Slip ratio (DESIGN.md §6), NaN where undefined.
+        wheel_velocity: Wheel-centre velocities, shape (6, 3), in [m/s], averaged over the last
+            control period.
+        slip: Slip ratio (DESIGN.md §6) over the last control period, from the wheel centre's
+            displacement along the contact tangent and the wheel's spin angle relative to the
+            ground; NaN where undefined.
         normal_force: Total normal force on each wheel in [N].
         traction_force: Friction force along the path tangent on each wheel in [N].
         torques: Torques applied over the step in [N·m].

@@ -311,8 +311,16 @@ def rover_urdf(rover: RockerBogie, wheel_collision: WheelCollision = "sphere") -
             _material(el, "body", "0.85 0.75 0.3 1")
 
     r, w, mw = rover.wheel_radius, rover.wheel_width, rover.wheel_mass
+    # The solid cylinder plus the motor rotor's inertia reflected through the gearbox (rotor
+    # inertia times the gear ratio squared), modelled as a thin disc on the axle (transverse
+    # inertia half the axial one) so that the tensor stays physical (triangle inequality).
+    jm = rover.motor_inertia
     wheel_inertia = np.diag(
-        [mw * (3 * r**2 + w**2) / 12, 0.5 * mw * r**2, mw * (3 * r**2 + w**2) / 12]
+        [
+            mw * (3 * r**2 + w**2) / 12 + 0.5 * jm,
+            0.5 * mw * r**2 + jm,
+            mw * (3 * r**2 + w**2) / 12 + 0.5 * jm,
+        ]
     )
 
     for sign, side in zip((1.0, -1.0), SIDE_NAMES, strict=True):

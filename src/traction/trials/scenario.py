@@ -16,12 +16,17 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
 
 from ..config import from_mapping, load_toml, to_mapping
 from ..errors import ConfigError, UnknownNameError, close_matches
-from ..rover import PRESETS
+from ..rover import PRESETS, RockerBogie
 from ..sim.sensors import FaultSpec, SensorSpec
+
+if TYPE_CHECKING:
+    from ..sim.terrain import Terrain
 
 __all__ = [
     "PRESET_SCENARIOS",
@@ -189,7 +194,7 @@ class GoalSpec:
 class RatesSpec:
     """Physics and control rates in [Hz]; the physics rate must be a multiple of the control."""
 
-    physics: float = 250.0
+    physics: float = 200.0
     control: float = 50.0
 
     def __post_init__(self) -> None:
@@ -245,6 +250,51 @@ class Scenario:
             raise UnknownNameError("rover preset", self.rover, PRESETS)
         if not (math.isfinite(self.target_speed) and self.target_speed > 0):
             raise ConfigError(f"target_speed must be > 0 m/s, got {self.target_speed}")
+
+    def build_terrain(self, rover: RockerBogie) -> Terrain:
+        """The simulator terrain of this scenario (with its friction map) for ``rover``."""
+        from ..sim import terrain as T
+
+        spec = self.terrain
+        friction = T.FrictionMap(
+            tuple(T.FrictionRegion(pt.start, pt.end, pt.mu) for pt in self.friction.patches),
+            default=self.friction.default,
+        )
+        common: dict[str, Any] = {"friction_map": friction}
+        if spec.kind == "flat":
+            return T.Flat(**common)
+        if spec.kind == "ramp":
+            length = spec.length if spec.length > 0 else math.inf
+            return T.Ramp(
+                spec.angle_rad, start=spec.start, blend=spec.blend, length=length, **common
+            )
+        if spec.kind == "undulating":
+            phases = spec.phases or (0.0,) * len(spec.amplitudes)
+            return T.Undulating(
+                spec.amplitudes,
+                spec.wavelengths,
+                phases,
+                start=spec.start,
+                fade=spec.fade,
+                **common,
+            )
+        if spec.kind == "step":
+            return T.Step(spec.height, start=spec.start, **common)
+        if spec.kind == "bumps":
+            return T.Bumps(spec.centres, spec.heights, spec.widths, **common)
+        rng = np.random.default_rng(spec.terrain_seed)
+        return T.Rough.generate(
+            rng,
+            spec.slope_rms,
+            independent_sides=not spec.same_tracks,
+            track_half_width=0.5 * rover.track_width,
+            longest=spec.longest,
+            shortest=spec.shortest,
+            hurst=spec.hurst,
+            components=spec.components,
+            start=spec.start,
+            friction_map=friction,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (angles in degrees, as in the files)."""

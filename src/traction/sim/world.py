@@ -1,0 +1,492 @@
+"""The PyBullet rover world: terrain, rover, differential, sensors and ground truth.
+
+Contact models
+    ``"proxy"`` (the default on smooth terrains): each wheel (a sphere of the wheel radius on its
+    axle) collides only with its own thin static box, moved once per physics step so that its top
+    face is the tangent plane of the terrain's exact profile at the wheel's exact contact point
+    (Newton's method on the profile, warm-started). A sphere on a smooth surface whose curvature
+    radius exceeds the wheel's touches at one point with the surface's normal, and the tangent
+    plane there gives the same point and normal, so this is the exact single-point contact. It
+    avoids Bullet's heightfield artefacts (tilted normals at triangle edges, a spurious rolling
+    resistance of ~1 % of the weight; see :mod:`traction.sim.terrain`) and is several times
+    faster. The ground truth contact angle is then exactly the profile's slope angle at the
+    contact point.
+
+    ``"mesh"``: the terrain's own geometry (boxes, heightfields). Always used for :class:`Step`,
+    whose vertical face a tangent plane cannot represent; there the contact angle comes from the
+    contact normal (0 on the treads, the edge-to-centre direction on the edge).
+
+Every PyBullet call passes ``physicsClientId``: worlds in one process do not interact.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+import pybullet as p
+from numpy.typing import NDArray
+
+from ..errors import ConfigError, SimulationError
+from ..estimation.rover_types import RoverMeasurement, RoverNoise
+from ..rover import RockerBogie
+from ..sim.planar import PlanarSide
+from .backend import Backend
+from .sensors import FaultSpec, SensorModel, SensorSpec
+from .terrain import Step, Terrain, TerrainGrid
+from .truth import Truth, slip_ratio
+from .urdf import RoverHandle, load_rover
+
+__all__ = ["World"]
+
+FloatArray = NDArray[np.float64]
+ContactModel = Literal["auto", "proxy", "mesh"]
+
+#: Proxy box half-extents as multiples of the wheel radius (along the tangent, across, thickness).
+_PROXY_HALF = (3.0, 1.5, 0.25)
+
+
+class World(Backend):
+    """A rocker-bogie rover on a terrain, in its own PyBullet client.
+
+    Args:
+        rover: The geometry (URDF generated from it).
+        terrain: The ground.
+        seed: Seed of the sensor noise and faults.
+        gui: Open a window instead of DIRECT mode.
+        physics_dt: Physics step in [s].
+        control_dt: Control period in [s]; a whole multiple of ``physics_dt``.
+        sensors: Sensor noise; defaults to :class:`SensorSpec`.
+        faults: Injected faults; defaults to none.
+        contact: ``"auto"`` (proxy on smooth terrains, mesh for a step), ``"proxy"`` or ``"mesh"``.
+        solver_iterations: Bullet's constraint-solver iterations per step.
+        oracle: Whether measurements carry the true contact angles (for the ``truth`` oracle).
+        x_range: Extent of built terrain geometry along x in [m] (mesh contact).
+
+    Raises:
+        ConfigError: on a physics step longer than the control step, rates that do not divide,
+            or an unknown contact model.
+    """
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        terrain: Terrain,
+        seed: int = 0,
+        gui: bool = False,
+        physics_dt: float = 1.0 / 200.0,
+        control_dt: float = 1.0 / 50.0,
+        sensors: SensorSpec | None = None,
+        faults: FaultSpec | None = None,
+        contact: ContactModel = "auto",
+        solver_iterations: int = 10,
+        oracle: bool = True,
+        x_range: tuple[float, float] = (-1.0, 4.0),
+    ) -> None:
+        if not (math.isfinite(physics_dt) and physics_dt > 0):
+            raise ConfigError(f"physics_dt must be > 0 s, got {physics_dt!r}")
+        if not (math.isfinite(control_dt) and control_dt > 0):
+            raise ConfigError(f"control_dt must be > 0 s, got {control_dt!r}")
+        if physics_dt > control_dt * (1 + 1e-9):
+            raise ConfigError(
+                f"physics_dt ({physics_dt} s) is longer than control_dt ({control_dt} s); the "
+                "physics must take at least one step per control period"
+            )
+        ratio = control_dt / physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ConfigError(
+                f"control_dt ({control_dt} s) must be a whole multiple of physics_dt "
+                f"({physics_dt} s)"
+            )
+        if contact not in ("auto", "proxy", "mesh"):
+            raise ConfigError(f"contact must be 'auto', 'proxy' or 'mesh', got {contact!r}")
+        if not isinstance(terrain, Terrain):
+            raise ConfigError(f"terrain must be a traction.sim.terrain.Terrain, got {terrain!r}")
+        self.rover = rover
+        self.terrain = terrain
+        self.physics_dt = float(physics_dt)
+        self.control_dt = float(control_dt)
+        self.substeps = round(ratio)
+        self.contact = (
+            ("mesh" if isinstance(terrain, Step) else "proxy") if contact == "auto" else contact
+        )
+        if self.contact == "proxy" and isinstance(terrain, Step):
+            raise ConfigError("a Step needs contact='mesh': a tangent plane has no vertical face")
+        self.rng = np.random.default_rng(seed)
+        self.sensor_model = SensorModel(
+            sensors or SensorSpec(), faults or FaultSpec(), self.rng, oracle
+        )
+        self._client = p.connect(p.GUI if gui else p.DIRECT)
+        if self._client < 0:
+            raise SimulationError("PyBullet could not connect (is another GUI already open?)")
+        c = self._client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0.0, 0.0, -rover.gravity, physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.physics_dt,
+            numSolverIterations=solver_iterations,
+            physicsClientId=c,
+        )
+        self._terrain_bodies: list[int] = []
+        self._proxies: list[int] = []
+        if self.contact == "mesh":
+            grid = TerrainGrid.for_rover(rover, *x_range)
+            self._terrain_bodies = terrain.build(c, grid)
+        self._handle: RoverHandle | None = None
+        self._u = np.zeros(6)
+        self._mu = np.full(6, math.nan)
+        self._t = 0.0
+        self._torques = np.zeros(6)
+        self._truth: Truth | None = None
+        self._previous: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
+        self._track_y = np.array([0.5, 0.5, 0.5, -0.5, -0.5, -0.5]) * rover.track_width
+
+    @classmethod
+    def from_scenario(cls, rover: RockerBogie, scenario: Any, seed: int) -> World:
+        """Build the world of a :class:`~traction.trials.scenario.Scenario` for trial ``seed``."""
+        terrain = scenario.build_terrain(rover)
+        seq = np.random.SeedSequence([scenario.seed, seed])
+        return cls(
+            rover,
+            terrain,
+            seed=int(seq.generate_state(1)[0]),
+            physics_dt=1.0 / scenario.rates.physics,
+            control_dt=1.0 / scenario.rates.control,
+            sensors=scenario.sensors,
+            faults=scenario.faults,
+        )
+
+    # -- helpers -----------------------------------------------------------------------------
+    @property
+    def client_id(self) -> int:
+        """The PyBullet client of this world."""
+        return self._client
+
+    @property
+    def handle(self) -> RoverHandle:
+        """The loaded rover (after :meth:`reset`)."""
+        if self._handle is None:
+            raise SimulationError("call World.reset() before using the rover")
+        return self._handle
+
+    def _contact_points(self, centres: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Exact contact coordinates u, heights and slopes under the six wheel centres.
+
+        The contact is the foot of the normal from the wheel centre to the wheel's track
+        profile: Newton on ``(u − cx) + (f(u) − cz) f'(u) = 0``, warm-started from the last
+        contact (the wheels move about a millimetre per control step, so two iterations reach
+        round-off).
+        """
+        u = self._u
+        cx, cz = centres[:, 0], centres[:, 2]
+        groups = ((slice(0, 6), 0),) if self.terrain.is_2d else ((slice(0, 3), 0), (slice(3, 6), 1))
+        heights = np.empty(6)
+        slopes = np.empty(6)
+        for k, side in groups:
+            prof = self.terrain.profile(side)
+            uk = u[k]
+            f, d1, d2 = prof.derivatives(uk)
+            uk = uk - ((uk - cx[k]) + (f - cz[k]) * d1) / (1.0 + d1 * d1 + (f - cz[k]) * d2)
+            f, d1, _ = prof.derivatives(uk)
+            u[k], heights[k], slopes[k] = uk, f, d1
+        return u.copy(), heights, slopes
+
+    def _update_proxies(self) -> None:
+        c, h = self._client, self.handle
+        states = p.getLinkStates(h.body_id, list(h.wheel_joints), physicsClientId=c)
+        centres = np.array([s[4] for s in states])
+        u, heights, slopes = self._contact_points(centres)
+        half = self.rover.wheel_radius * _PROXY_HALF[2]
+        theta = np.arctan(slopes)
+        fmap = self.terrain.friction_map
+        mu = fmap.mu(u) if fmap.regions else np.full(6, fmap.default)
+        for k, body in enumerate(self._proxies):
+            s, co = math.sin(theta[k]), math.cos(theta[k])
+            pos = (u[k] + s * half, float(centres[k, 1]), heights[k] - co * half)
+            quat = (0.0, -math.sin(0.5 * theta[k]), 0.0, math.cos(0.5 * theta[k]))
+            p.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=c)
+            if mu[k] != self._mu[k]:
+                p.changeDynamics(body, -1, lateralFriction=float(mu[k]), physicsClientId=c)
+                self._mu[k] = mu[k]
+
+    def _make_proxies(self) -> None:
+        c, h = self._client, self.handle
+        r = self.rover.wheel_radius
+        shape = p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[r * e for e in _PROXY_HALF], physicsClientId=c
+        )
+        self._proxies = []
+        for link in h.wheel_joints:
+            body = p.createMultiBody(0, shape, basePosition=[0, 0, -10], physicsClientId=c)
+            p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=c)
+            p.setCollisionFilterPair(body, h.body_id, -1, link, 1, physicsClientId=c)
+            self._proxies.append(body)
+        self._mu[:] = math.nan
+
+    # -- Backend API -------------------------------------------------------------------------
+    def reset(self, x: float = 0.0, settle_time: float = 0.6) -> None:
+        """Place the rover with its rear axles over path position ``x`` [m], settled.
+
+        The pose comes from the exact planar solution on each side's profile (rocker pitch,
+        bogie angle), the body pitch is the two rockers' mean (the differential), and the rover
+        then settles under gravity with its wheels braked for ``settle_time`` [s]. The clock
+        restarts at 0 afterwards.
+        """
+        c = self._client
+        if self._handle is not None:
+            p.removeBody(self._handle.body_id, physicsClientId=c)
+            for body in self._proxies:
+                p.removeBody(body, physicsClientId=c)
+            self._handle = None
+        rover = self.rover
+        sides = []
+        contacts = []
+        for side in (0, 1):
+            planar = PlanarSide(self.terrain.profile(side), rover)
+            u_rear = float(x)
+            u_mid = planar.middle_contact(u_rear)
+            pivot, rho_b, u_front = planar.bogie_state(u_mid)
+            contacts += [u_rear, u_mid, u_front]
+            c_rear = planar.bogie.centre(u_rear)[0]
+            e = pivot - c_rear
+            rho_r = math.atan2(e[1], e[0]) - rover.rear_link_offset
+            rot = np.array(
+                [[math.cos(rho_r), -math.sin(rho_r)], [math.sin(rho_r), math.cos(rho_r)]]
+            )
+            origin = c_rear - rot @ np.array(rover.rear_axle)
+            sides.append((rho_r, rho_b, origin))
+        pitch = 0.5 * (sides[0][0] + sides[1][0])
+        origin = 0.5 * (sides[0][2] + sides[1][2])
+        lift = 2e-3
+        quat = p.getQuaternionFromEuler([0.0, -pitch, 0.0])
+        self._handle = load_rover(c, rover, (origin[0], 0.0, origin[1] + lift), quat)
+        h = self._handle
+        for side in (0, 1):
+            rho_r, rho_b, _ = sides[side]
+            p.resetJointState(h.body_id, h.rocker_joints[side], rho_r - pitch, physicsClientId=c)
+            p.resetJointState(h.body_id, h.bogie_joints[side], rho_b - rho_r, physicsClientId=c)
+        self._u = np.array(contacts)
+        if self.contact == "proxy":
+            self._make_proxies()
+        brake = 10.0 * rover.motor_torque_limit
+        for _ in range(max(1, round(settle_time / self.physics_dt))):
+            p.setJointMotorControlArray(
+                h.body_id,
+                list(h.wheel_joints),
+                p.VELOCITY_CONTROL,
+                targetVelocities=[0.0] * 6,
+                forces=[brake] * 6,
+                physicsClientId=c,
+            )
+            self._physics_step()
+        p.setJointMotorControlArray(
+            h.body_id,
+            list(h.wheel_joints),
+            p.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * 6,
+            forces=[0.0] * 6,
+            physicsClientId=c,
+        )
+        self._t = 0.0
+        self._torques = np.zeros(6)
+        self._truth = None
+        self._previous = None
+        self.sensor_model.reset()
+
+    def _physics_step(self) -> None:
+        if self.contact == "proxy":
+            self._update_proxies()
+        p.stepSimulation(physicsClientId=self._client)
+
+    def step(self, torques: NDArray[np.float64]) -> None:
+        """Apply the six wheel torques [N·m], saturated at the motor limit, for one control
+        period of physics steps.
+
+        Raises:
+            ConfigError: if ``torques`` is not six finite numbers.
+        """
+        tau = np.asarray(torques, dtype=float)
+        if tau.shape != (6,):
+            raise ConfigError(f"torques must have shape (6,), got {tau.shape}")
+        if not np.all(np.isfinite(tau)):
+            raise ConfigError(f"torques must be finite, got {tau}")
+        limit = self.rover.motor_torque_limit
+        tau = np.clip(tau, -limit, limit)
+        h, c = self.handle, self._client
+        if self.contact == "proxy":
+            # Once per control period: the wheels move ~1 mm at trial speeds, and a tangent plane
+            # displaced by d along a terrain of curvature κ errs by κ d²/2 (a few µm).
+            self._update_proxies()
+        wheels, forces = list(h.wheel_joints), tau.tolist()
+        for _ in range(self.substeps):
+            # PyBullet clears torque commands after every physics step: apply them each time.
+            p.setJointMotorControlArray(
+                h.body_id, wheels, p.TORQUE_CONTROL, forces=forces, physicsClientId=c
+            )
+            p.stepSimulation(physicsClientId=c)
+        self._t += self.control_dt
+        self._torques = tau
+        self._truth = None
+
+    def sensors(self) -> RoverMeasurement:
+        return self.sensor_model.measure(self.truth())
+
+    def sensor_noise(self) -> RoverNoise:
+        """The sensors' noise, plus a slip allowance of 2 % of the rover's top speed on the
+        wheel-centre speeds (micro-slip and contact compliance make r·ω differ from the true
+        speed even below the friction limit)."""
+        return self.sensor_model.noise(slip_speed_std=0.02 * self.rover.top_speed)
+
+    def truth(self) -> Truth:
+        if self._truth is None:
+            self._truth = self._compute_truth()
+        return self._truth
+
+    def side_points(self) -> FloatArray:
+        h, c = self.handle, self._client
+        links = []
+        for side in (0, 1):
+            links += [
+                h.rocker_joints[side],
+                h.bogie_joints[side],
+                *h.wheel_joints[3 * side : 3 * side + 3],
+            ]
+        states = p.getLinkStates(h.body_id, links, physicsClientId=c)
+        xyz = np.array([s[4] for s in states]).reshape(2, 5, 3)
+        return xyz[:, :, [0, 2]]
+
+    def close(self) -> None:
+        if self._client >= 0:
+            try:
+                p.disconnect(physicsClientId=self._client)
+            except p.error:  # already gone
+                pass
+            self._client = -1
+
+    def __del__(self) -> None:  # pragma: no cover - safety net
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # -- ground truth ------------------------------------------------------------------------
+    def _compute_truth(self) -> Truth:
+        h, c, rover = self.handle, self._client, self.rover
+        pos, quat = p.getBasePositionAndOrientation(h.body_id, physicsClientId=c)
+        lin, ang = p.getBaseVelocity(h.body_id, physicsClientId=c)
+        R = np.array(p.getMatrixFromQuaternion(quat, physicsClientId=c)).reshape(3, 3)
+        pitch = math.asin(max(-1.0, min(1.0, float(R[2, 0]))))
+        roll = math.asin(max(-1.0, min(1.0, float(R[2, 1]))))
+        w_body = R.T @ np.array(ang)
+        pitch_rate, roll_rate = -float(w_body[1]), float(w_body[0])
+        joints = [*h.rocker_joints, *h.bogie_joints, *h.wheel_joints]
+        js = p.getJointStates(h.body_id, joints, physicsClientId=c)
+        q = np.array([s[0] for s in js])
+        qd = np.array([s[1] for s in js])
+        rockers, bogies = q[0:2], q[2:4]
+        rocker_rates, bogie_rates = qd[0:2], qd[2:4]
+        wheel_rates = qd[4:10]
+        states = p.getLinkStates(
+            h.body_id, list(h.wheel_joints), computeLinkVelocity=1, physicsClientId=c
+        )
+        centres = np.array([s[4] for s in states])
+        # Absolute wheel spin angle: the joint angle minus the parent link's pitch (nose-up
+        # pitch is a rotation about −y, a forward wheel spin is about +y).
+        parent_pitch = np.empty(6)
+        parent_rate = np.empty(6)
+        for side in (0, 1):
+            rocker_pitch = pitch + rockers[side]
+            bogie_pitch = rocker_pitch + bogies[side]
+            parent_pitch[3 * side : 3 * side + 3] = (rocker_pitch, bogie_pitch, bogie_pitch)
+            rocker_pitch_rate = pitch_rate + rocker_rates[side]
+            bogie_pitch_rate = rocker_pitch_rate + bogie_rates[side]
+            parent_rate[3 * side : 3 * side + 3] = (
+                rocker_pitch_rate,
+                bogie_pitch_rate,
+                bogie_pitch_rate,
+            )
+        spin_angle = q[4:10] - parent_pitch
+        base = np.array(pos)
+        # Velocities over the last control period, from displacements: Bullet's reported link
+        # velocities include its penetration-recovery push (a steady ~0.4 mm/s "vertical
+        # velocity" of a rover standing still), which would bias the slip.
+        if self._previous is not None and self._t > self._previous[0]:
+            t_prev, centres_prev, spin_prev, base_prev = self._previous
+            span = self._t - t_prev
+            velocity = (centres - centres_prev) / span
+            spin = (spin_angle - spin_prev) / span
+            lin = tuple((base - base_prev) / span)
+        else:
+            velocity = np.array([s[6] for s in states])
+            spin = wheel_rates - parent_rate
+        self._previous = (self._t, centres, spin_angle, base)
+
+        normal = np.zeros(6)
+        traction = np.zeros(6)
+        normal_angles = np.full(6, math.nan)
+        contact_x = centres[:, 0].copy()
+        force = np.zeros((6, 3))
+        n_sum = np.zeros((6, 3))
+        x_weighted = np.zeros(6)
+        wheel_of = {link: k for k, link in enumerate(h.wheel_joints)}
+        ground = set(self._proxies) | set(self._terrain_bodies)
+        # Unfiltered query: points come in Bullet's internal (A, B) order, in which the normal
+        # points from B to A and the reported friction forces act on A. (With a bodyA filter,
+        # PyBullet swaps the bodies and the normal but not the friction directions.)
+        for pt in p.getContactPoints(physicsClientId=c):
+            if pt[1] == h.body_id and pt[3] in wheel_of and pt[2] in ground:
+                k, sign = wheel_of[pt[3]], 1.0  # the wheel is A
+            elif pt[2] == h.body_id and pt[4] in wheel_of and pt[1] in ground:
+                k, sign = wheel_of[pt[4]], -1.0  # the wheel is B
+            else:
+                continue
+            n_vec = sign * np.array(pt[7])  # from the ground to the wheel
+            friction = pt[10] * np.array(pt[11]) + pt[12] * np.array(pt[13])
+            n_sum[k] += pt[9] * n_vec
+            force[k] += pt[9] * n_vec + sign * friction
+            x_weighted[k] += pt[9] * (pt[6][0] if sign > 0 else pt[5][0])
+        for k in range(6):
+            normal[k] = float(np.linalg.norm(n_sum[k]))
+            if normal[k] > 0:
+                n_unit = n_sum[k] / normal[k]
+                normal_angles[k] = math.atan2(-n_unit[0], n_unit[2])
+                contact_x[k] = x_weighted[k] / float(n_sum[k] @ n_unit)
+                tangent = np.array([n_unit[2], 0.0, -n_unit[0]])
+                traction[k] = float(force[k] @ tangent)
+        in_contact = normal > 1e-9
+        if self.contact == "proxy":
+            _, _, slopes = self._contact_points(centres)
+            angles = np.arctan(slopes)
+        elif isinstance(self.terrain, Step):
+            angles = normal_angles.copy()
+        else:
+            angles = np.arctan(self.terrain.slope(contact_x, self._track_y))
+        angles = np.where(in_contact, angles, math.nan)
+        tangent_xz = np.stack(
+            [np.cos(np.nan_to_num(angles)), np.sin(np.nan_to_num(angles))], axis=1
+        )
+        v_t = np.einsum("ij,ij->i", velocity[:, [0, 2]], tangent_xz)
+        slip = np.where(in_contact, slip_ratio(v_t, rover.wheel_radius * spin), math.nan)
+        return Truth(
+            t=self._t,
+            body_position=np.array(pos),
+            body_velocity=np.array(lin),
+            body_pitch=pitch,
+            body_roll=roll,
+            body_pitch_rate=pitch_rate,
+            body_roll_rate=roll_rate,
+            rocker_angles=rockers,
+            bogie_angles=bogies,
+            rocker_rates=rocker_rates,
+            bogie_rates=bogie_rates,
+            wheel_rates=wheel_rates,
+            contact_angles=angles,
+            normal_angles=normal_angles,
+            in_contact=in_contact,
+            wheel_velocity=velocity,
+            slip=slip,
+            normal_force=normal,
+            traction_force=traction,
+            torques=self._torques.copy(),
+        )
