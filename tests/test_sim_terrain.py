@@ -351,9 +351,12 @@ def test_rover_crosses_friction_seams_smoothly(client: int) -> None:
     handle = load_rover(client, MICRO, (0.0, 0.0, pivot_height(MICRO) + 1e-3))
     wheels = list(handle.wheel_joints)
     heights = []
+    # Torque enough to cross every seam in 3 s: the reflected motor inertia (rover.motor_inertia)
+    # triples the rover's effective mass under wheel torque.
+    torque = 0.016
     for step in range(3 * 240):
         p.setJointMotorControlArray(
-            handle.body_id, wheels, p.TORQUE_CONTROL, forces=[0.006] * 6, physicsClientId=client
+            handle.body_id, wheels, p.TORQUE_CONTROL, forces=[torque] * 6, physicsClientId=client
         )
         p.stepSimulation(physicsClientId=client)
         if step > 120:

@@ -131,10 +131,12 @@ def test_masses_and_centres_of_mass_read_back(client: int, name: str, wheel_coll
             assert m == pytest.approx(rover.wheel_mass)
             np.testing.assert_allclose(cg, 0.0, atol=1e-12)
             r, w = rover.wheel_radius, rover.wheel_width
-            transverse = rover.wheel_mass * (3 * r**2 + w**2) / 12
-            np.testing.assert_allclose(
-                inertia, [transverse, 0.5 * rover.wheel_mass * r**2, transverse], rtol=1e-9
-            )
+            # solid cylinder plus the reflected rotor inertia as a thin disc on the axle
+            jm = rover.motor_inertia
+            transverse = rover.wheel_mass * (3 * r**2 + w**2) / 12 + 0.5 * jm
+            axial = 0.5 * rover.wheel_mass * r**2 + jm
+            np.testing.assert_allclose(inertia, [transverse, axial, transverse], rtol=1e-9)
+            assert axial == pytest.approx(rover.spin_inertia)
             total += m
     assert total == pytest.approx(rover.total_mass)
 
