@@ -36,7 +36,7 @@ from .backend import Backend
 from .sensors import FaultSpec, SensorModel, SensorSpec
 from .terrain import Step, Terrain, TerrainGrid
 from .truth import Truth, slip_ratio
-from .urdf import RoverHandle, load_rover
+from .urdf import DifferentialSettings, RoverHandle, load_rover
 
 __all__ = ["World"]
 
@@ -60,9 +60,13 @@ class World(Backend):
         sensors: Sensor noise; defaults to :class:`SensorSpec`.
         faults: Injected faults; defaults to none.
         contact: ``"auto"`` (proxy on smooth terrains, mesh for a step), ``"proxy"`` or ``"mesh"``.
-        solver_iterations: Bullet's constraint-solver iterations per step.
+        solver_iterations: Bullet's constraint-solver iterations per step. At 10 the
+            differential's gear constraint yields ~0.1° under the body's moment on a 20° slope;
+            20 holds it to 0.0001°.
         oracle: Whether measurements carry the true contact angles (for the ``truth`` oracle).
         x_range: Extent of built terrain geometry along x in [m] (mesh contact).
+        differential: The rocker gear constraint; by default ``erp = 0.8``, which settles the
+            rockers' common-mode error within a second of resting on a slope.
 
     Raises:
         ConfigError: on a physics step longer than the control step, rates that do not divide,
@@ -80,9 +84,10 @@ class World(Backend):
         sensors: SensorSpec | None = None,
         faults: FaultSpec | None = None,
         contact: ContactModel = "auto",
-        solver_iterations: int = 10,
+        solver_iterations: int = 20,
         oracle: bool = True,
         x_range: tuple[float, float] = (-1.0, 4.0),
+        differential: DifferentialSettings | None = None,
     ) -> None:
         if not (math.isfinite(physics_dt) and physics_dt > 0):
             raise ConfigError(f"physics_dt must be > 0 s, got {physics_dt!r}")
@@ -105,6 +110,7 @@ class World(Backend):
             raise ConfigError(f"terrain must be a traction.sim.terrain.Terrain, got {terrain!r}")
         self.rover = rover
         self.terrain = terrain
+        self.differential = differential or DifferentialSettings(erp=0.8)
         self.physics_dt = float(physics_dt)
         self.control_dt = float(control_dt)
         self.substeps = round(ratio)
@@ -260,7 +266,9 @@ class World(Backend):
         origin = 0.5 * (sides[0][2] + sides[1][2])
         lift = 2e-3
         quat = p.getQuaternionFromEuler([0.0, -pitch, 0.0])
-        self._handle = load_rover(c, rover, (origin[0], 0.0, origin[1] + lift), quat)
+        self._handle = load_rover(
+            c, rover, (origin[0], 0.0, origin[1] + lift), quat, differential=self.differential
+        )
         h = self._handle
         for side in (0, 1):
             rho_r, rho_b, _ = sides[side]
