@@ -116,3 +116,84 @@ def test_registry_errors() -> None:
         ESTIMATORS.get("ekf2")
     with pytest.raises(ConfigError, match="shape"):
         RoverMeasurement(0.0, 0.0, 0.0, np.zeros(3), np.zeros(2), np.zeros(6))
+
+
+def test_rear_direction_matches_the_rover_kinematics() -> None:
+    """The chain's closed-form rear-axle velocity equals RockerBogie.axle_velocities, and its
+    linearised variance matches finite differences."""
+    from traction.estimation import PAIR_ESTIMATORS
+    from traction.estimation.chain import SideChain
+    from traction.rover import REAR, SidePose, SideRates
+
+    chain = SideChain(ROVER, NOISY, PAIR_ESTIMATORS.get("flat"))
+    rng = np.random.default_rng(9)
+    for _ in range(30):
+        pose = SidePose(*rng.uniform(-0.3, 0.3, 3))
+        rates = SideRates(*rng.uniform(-0.5, 0.5, 3))
+        gamma_mid, v_mid = rng.uniform(-0.4, 0.4), rng.uniform(0.02, 0.08)
+        # reference: velocities from the geometry, shifted so the middle axle moves as given
+        rel = ROVER.axle_velocities(pose, rates)
+        v_m = v_mid * np.array([math.cos(gamma_mid), math.sin(gamma_mid)])
+        v_r = rel[REAR] + v_m - rel[1]
+        args = (
+            pose.rocker_pitch,
+            pose.bogie_pitch,
+            rates.rocker_pitch_rate,
+            rates.bogie_pitch_rate,
+        )
+        gamma, _, offset = chain.rear_direction(*args, v_mid, gamma_mid, 1.0)
+        assert gamma == pytest.approx(math.atan2(v_r[1], v_r[0]), abs=1e-12)
+        axles = ROVER.side_geometry(pose).axles
+        assert offset == pytest.approx(axles[REAR, 0] - axles[1, 0], abs=1e-12)
+        # variance: one input at a time against a numerical derivative
+        stds = (0.01, 0.002, 0.003, 0.004, 0.005)
+        _, var, _ = chain.rear_direction(*args, v_mid, gamma_mid, 1.0, stds)
+        h = 1e-7
+        body, rock, bog = rates.body_pitch_rate, rates.rocker_rate, rates.bogie_rate
+        variants = [
+            (
+                pose.rocker_pitch,
+                pose.bogie_pitch,
+                body + rock,
+                body + rock + bog,
+                v_mid,
+                gamma_mid + h,
+            ),
+            (
+                pose.rocker_pitch,
+                pose.bogie_pitch,
+                body + rock,
+                body + rock + bog,
+                v_mid + h,
+                gamma_mid,
+            ),
+            (
+                pose.rocker_pitch,
+                pose.bogie_pitch,
+                body + h + rock,
+                body + h + rock + bog,
+                v_mid,
+                gamma_mid,
+            ),
+            (
+                pose.rocker_pitch,
+                pose.bogie_pitch,
+                body + rock + h,
+                body + rock + h + bog,
+                v_mid,
+                gamma_mid,
+            ),
+            (
+                pose.rocker_pitch,
+                pose.bogie_pitch,
+                body + rock,
+                body + rock + bog + h,
+                v_mid,
+                gamma_mid,
+            ),
+        ]
+        numeric = sum(
+            (((chain.rear_direction(*v, 1.0)[0] - gamma) / h) * sd) ** 2
+            for v, sd in zip(variants, stds, strict=True)
+        )
+        assert var == pytest.approx(numeric, rel=1e-4)

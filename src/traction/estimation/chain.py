@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..rover import FRONT, MIDDLE, REAR, RockerBogie, SidePose, SideRates
+from ..rover import FRONT, MIDDLE, REAR, RockerBogie
 from .base import PairEstimator
 from .ekf import TerrainMemory
 from .estimator import Estimator
@@ -107,6 +107,13 @@ class SideChain:
         self.angle_psd = angle_psd
         self.memory_inflation = memory_inflation
         self.memory = TerrainMemory(memory_cell)
+        # Rear axle relative to the bogie pivot (rocker frame); middle axle relative to the
+        # bogie pivot (bogie frame).
+        self._rear_link = (
+            rover.rear_axle[0] - rover.bogie_pivot[0],
+            rover.rear_axle[1] - rover.bogie_pivot[1],
+        )
+        self._mid_link = rover.middle_axle
         self._body_rate = _Rate(noise.pitch_std)
         self._rocker_rate = _Rate(joint)
         self._bogie_rate = _Rate(joint)
@@ -124,16 +131,62 @@ class SideChain:
         self._x_mid = 0.0
 
     def rear_direction(
-        self, pose: SidePose, rates: SideRates, v_mid: float, gamma_mid: float, v_rear: float
-    ) -> float:
-        """Rear contact angle from the direction of the rear axle's velocity [rad]."""
-        mid_velocity = v_mid * np.array([math.cos(gamma_mid), math.sin(gamma_mid)])
-        # Velocities relative to the rocker pivot at rest, then shifted so the middle axle moves
-        # as measured: v_axles(v0) = v_axles(0) + v0.
-        rel = self.rover.axle_velocities(pose, rates)
-        v_rear_axle = rel[REAR] + (mid_velocity - rel[MIDDLE])
+        self,
+        rocker_pitch: float,
+        bogie_pitch: float,
+        rocker_pitch_rate: float,
+        bogie_pitch_rate: float,
+        v_mid: float,
+        gamma_mid: float,
+        v_rear: float,
+        stds: tuple[float, float, float, float, float] | None = None,
+    ) -> tuple[float, float, float]:
+        """Rear contact angle from the direction of the rear axle's velocity.
+
+        ``v_R = v_M + α̇_r (p_R − p_P)⊥ − α̇_b (p_M − p_P)⊥`` with ``v_M`` along γ_middle and
+        ``p_P`` the bogie pivot.
+
+        Args:
+            rocker_pitch: In [rad].
+            bogie_pitch: In [rad].
+            rocker_pitch_rate: In [rad/s].
+            bogie_pitch_rate: In [rad/s].
+            v_mid: Middle wheel-centre speed in [m/s].
+            gamma_mid: Middle contact angle in [rad].
+            v_rear: Rear wheel-centre speed in [m/s] (only its sign is used: reversing).
+            stds: Standard deviations of (γ_mid [rad], v_mid [m/s], body, rocker and bogie
+                rates [rad/s]) for the linearised variance; None to skip it.
+
+        Returns:
+            ``(gamma_rear [rad], variance [rad²], x_rear − x_mid [m])``.
+        """
+        cr, sr = math.cos(rocker_pitch), math.sin(rocker_pitch)
+        cb, sb = math.cos(bogie_pitch), math.sin(bogie_pitch)
+        ax, az = self._rear_link
+        bx, bz = self._mid_link
+        A = (cr * ax - sr * az, sr * ax + cr * az)  # p_R − p_P, world
+        B = (cb * bx - sb * bz, sb * bx + cb * bz)  # p_M − p_P, world
+        pa = (-A[1], A[0])
+        pb = (-B[1], B[0])
+        cg, sg = math.cos(gamma_mid), math.sin(gamma_mid)
+        vx = v_mid * cg + rocker_pitch_rate * pa[0] - bogie_pitch_rate * pb[0]
+        vz = v_mid * sg + rocker_pitch_rate * pa[1] - bogie_pitch_rate * pb[1]
         sign = 1.0 if v_rear >= 0.0 else -1.0
-        return math.atan2(sign * v_rear_axle[1], sign * v_rear_axle[0])
+        gamma = math.atan2(sign * vz, sign * vx)
+        var = math.nan
+        if stds is not None:
+            norm2 = vx * vx + vz * vz
+            grads = (
+                (-v_mid * sg, v_mid * cg),  # γ_mid
+                (cg, sg),  # v_mid
+                (pa[0] - pb[0], pa[1] - pb[1]),  # body rate: turns rocker and bogie
+                (pa[0] - pb[0], pa[1] - pb[1]),  # rocker rate: turns rocker and bogie
+                (-pb[0], -pb[1]),  # bogie rate
+            )
+            var = 0.0
+            for (dx, dz), sd in zip(grads, stds, strict=True):
+                var += ((vx * dz - vz * dx) / norm2 * sd) ** 2
+        return gamma, var, A[0] - B[0]
 
     def step(
         self,
@@ -190,24 +243,29 @@ class SideChain:
             rear_status = pair_est.status  # the rear angle is built on the middle wheel's
         measured = math.nan
         measured_var = math.inf
-        if usable and not stopped:
-            pose = SidePose(body_pitch, rocker_angle, bogie_angle)
-            rates = SideRates(body_w, rock_w, bog_w)
-            measured = self.rear_direction(pose, rates, v[MIDDLE], pair_est.gamma_rear, v[REAR])
-            measured_var = self._direction_variance(
-                pose,
-                rates,
+        x_offset = math.nan
+        if usable:
+            rocker_pitch = body_pitch + rocker_angle
+            bogie_pitch = rocker_pitch + bogie_angle
+            stds = (
+                pair_est.gamma_rear_std,
+                self.pair_noise.speed_std,
+                body_w_std,
+                rock_w_std,
+                bog_w_std,
+            )
+            gamma, var, x_offset = self.rear_direction(
+                rocker_pitch,
+                bogie_pitch,
+                rocker_pitch_rate,
+                bogie_pitch_rate,
                 v[MIDDLE],
                 pair_est.gamma_rear,
                 v[REAR],
-                (
-                    pair_est.gamma_rear_std,
-                    self.pair_noise.speed_std,
-                    body_w_std,
-                    rock_w_std,
-                    bog_w_std,
-                ),
+                stds,
             )
+            if not stopped:
+                measured, measured_var = gamma, var
         if not self.rear_filter:
             if math.isfinite(measured):
                 self._gamma_rear, self._var_rear = measured, measured_var
@@ -215,12 +273,9 @@ class SideChain:
             self._filter_rear(
                 dt,
                 v,
-                usable,
+                x_offset,
                 pair_est.gamma_rear,
                 pair_est.gamma_rear_std,
-                body_pitch,
-                rocker_angle,
-                bogie_angle,
                 measured,
                 measured_var,
             )
@@ -236,42 +291,21 @@ class SideChain:
         )
         return angles, std, (rear_status, pair_est.status, pair_est.status)
 
-    def _direction_variance(
-        self,
-        pose: SidePose,
-        rates: SideRates,
-        v_mid: float,
-        gamma_mid: float,
-        v_rear: float,
-        stds: tuple[float, float, float, float, float],
-    ) -> float:
-        """Linearised variance of :meth:`rear_direction` (numerical Jacobian)."""
-        base = self.rear_direction(pose, rates, v_mid, gamma_mid, v_rear)
-        var = 0.0
-        args = [gamma_mid, v_mid, rates.body_pitch_rate, rates.rocker_rate, rates.bogie_rate]
-        for i, s in enumerate(stds):
-            h = 1e-6 * max(1.0, abs(args[i]))
-            a = list(args)
-            a[i] += h
-            value = self.rear_direction(pose, SideRates(a[2], a[3], a[4]), a[1], a[0], v_rear)
-            d = (value - base) / h
-            var += (d * s) ** 2
-        return var
-
     def _filter_rear(
         self,
         dt: float,
         v: np.ndarray,
-        usable: bool,
+        x_offset: float,
         gamma_mid: float,
         gamma_mid_std: float,
-        body_pitch: float,
-        rocker_angle: float,
-        bogie_angle: float,
         measured: float,
         measured_var: float,
     ) -> None:
-        """Scalar Kalman filter on γ_rear: direction measurement plus terrain memory."""
+        """Scalar Kalman filter on γ_rear: direction measurement plus terrain memory.
+
+        ``x_offset`` is the rear axle's horizontal position relative to the middle axle [m]
+        (NaN when the pose is unknown this step).
+        """
         if math.isnan(self._gamma_rear):
             if not math.isfinite(measured):
                 return
@@ -280,13 +314,10 @@ class SideChain:
         if not math.isnan(v[REAR]):
             self._var_rear += self.angle_psd * abs(v[REAR]) * dt
         # Odometry of the middle wheel; the rear axle's horizontal position follows from the pose.
-        if usable:
+        if math.isfinite(x_offset) and not math.isnan(v[MIDDLE]):
             self._x_mid += v[MIDDLE] * math.cos(gamma_mid) * dt
-            pose = SidePose(body_pitch, rocker_angle, bogie_angle)
-            axles = self.rover.side_geometry(pose).axles
-            x_rear = self._x_mid + float(axles[REAR, 0] - axles[MIDDLE, 0])
             self.memory.write(1, self._x_mid, gamma_mid, gamma_mid_std**2, 0.0, 0.0)
-            seen = self.memory.read(0, x_rear)
+            seen = self.memory.read(0, self._x_mid + x_offset)
             if seen is not None:
                 self._kalman(seen[0], self.memory_inflation * seen[1])
         if math.isfinite(measured):

@@ -21,6 +21,7 @@ Every PyBullet call passes ``physicsClientId``: worlds in one process do not int
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Any, Literal
 
@@ -366,17 +367,13 @@ class World(Backend):
 
     def close(self) -> None:
         if self._client >= 0:
-            try:
+            with contextlib.suppress(p.error):  # already gone
                 p.disconnect(physicsClientId=self._client)
-            except p.error:  # already gone
-                pass
             self._client = -1
 
     def __del__(self) -> None:  # pragma: no cover - safety net
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # -- ground truth ------------------------------------------------------------------------
     def _compute_truth(self) -> Truth:

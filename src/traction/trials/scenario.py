@@ -253,24 +253,24 @@ class Scenario:
 
     def build_terrain(self, rover: RockerBogie) -> Terrain:
         """The simulator terrain of this scenario (with its friction map) for ``rover``."""
-        from ..sim import terrain as T
+        from ..sim import terrain as terrains
 
         spec = self.terrain
-        friction = T.FrictionMap(
-            tuple(T.FrictionRegion(pt.start, pt.end, pt.mu) for pt in self.friction.patches),
+        friction = terrains.FrictionMap(
+            tuple(terrains.FrictionRegion(pt.start, pt.end, pt.mu) for pt in self.friction.patches),
             default=self.friction.default,
         )
         common: dict[str, Any] = {"friction_map": friction}
         if spec.kind == "flat":
-            return T.Flat(**common)
+            return terrains.Flat(**common)
         if spec.kind == "ramp":
             length = spec.length if spec.length > 0 else math.inf
-            return T.Ramp(
+            return terrains.Ramp(
                 spec.angle_rad, start=spec.start, blend=spec.blend, length=length, **common
             )
         if spec.kind == "undulating":
             phases = spec.phases or (0.0,) * len(spec.amplitudes)
-            return T.Undulating(
+            return terrains.Undulating(
                 spec.amplitudes,
                 spec.wavelengths,
                 phases,
@@ -279,11 +279,11 @@ class Scenario:
                 **common,
             )
         if spec.kind == "step":
-            return T.Step(spec.height, start=spec.start, **common)
+            return terrains.Step(spec.height, start=spec.start, **common)
         if spec.kind == "bumps":
-            return T.Bumps(spec.centres, spec.heights, spec.widths, **common)
+            return terrains.Bumps(spec.centres, spec.heights, spec.widths, **common)
         rng = np.random.default_rng(spec.terrain_seed)
-        return T.Rough.generate(
+        return terrains.Rough.generate(
             rng,
             spec.slope_rms,
             independent_sides=not spec.same_tracks,
