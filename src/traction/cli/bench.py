@@ -59,3 +59,35 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     atomic_write_text(output, text + "\n")
     say(text)
     say(f"\nwrote {output} and {figure}")
+
+
+@bench.command("sim")
+@click.option(
+    "--rates",
+    default="200,100",
+    show_default=True,
+    help="Physics rates to measure [Hz], comma-separated.",
+)
+@click.option("--seconds", default=12.0, show_default=True, help="Simulated seconds per run.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results/sim.md"),
+    show_default=True,
+)
+def sim(rates: str, seconds: float, output: Path) -> None:
+    """Physics-only real-time factor per terrain (and the slip floor per physics rate)."""
+    from ..bench.sim import render_markdown, run_sim_bench
+    from ..errors import ConfigError
+
+    try:
+        values = [float(v) for v in rates.split(",")]
+    except ValueError:
+        raise ConfigError(f"--rates must be comma-separated numbers, got {rates!r}") from None
+    with progress_bar("sim benchmark", 1) as update:
+        rows = run_sim_bench(values, seconds, progress=update)
+    text = render_markdown(rows, _command_line())
+    atomic_write_text(output, text + "\n")
+    say(text)
+    say(f"\nwrote {output}")
