@@ -29,8 +29,10 @@ class TractionQPController(Controller):
        finds the wheel tractions that hold the quasi-static equilibrium with that net force at
        the smallest largest traction/normal ratio, using the estimated contact angles and the
        measured body pitch and joint angles. Torques are r·T.
-    3. **Spin damping.** A small term ``−k_d (ω_i − median ω)`` keeps one wheel from spinning
-       up when its traction was over-estimated; it is zero while no wheel slips.
+    3. **Wheel feedback.** Each wheel adds ``k_w (v*/r − ω_i)``, a proportional pull towards the
+       common rolling rate (no integrator: the QP's feedforward carries the load). Without it a
+       wheel whose traction the model over-estimates spins up freely; with it, modelling errors
+       are corrected while the distribution of the load stays the QP's.
     4. **Fallback.** When the QP reports ``found=False`` its best effort is used if finite,
        else the side's traction demand split equally; either way ``Command.fallback`` is set.
        The controller never raises for numerical reasons.
@@ -40,8 +42,8 @@ class TractionQPController(Controller):
         dt: Control period in [s].
         speed_kp: Speed-loop proportional gain in [1/s] (acceleration per speed error).
         speed_ki: Speed-loop integral gain in [1/s²].
-        spin_damping: k_d in [N·m/(rad/s)]; default ``0.1 I / dt`` (``I`` the wheel's spin
-            inertia), well inside the stable range for the control period.
+        wheel_gain: k_w in [N·m/(rad/s)]; default ``0.25 I / dt`` (``I`` the wheel's spin
+            inertia), the wheel-PI baseline's proportional gain.
         max_accel: Clamp on the demanded acceleration in [m/s²].
     """
 
@@ -54,20 +56,15 @@ class TractionQPController(Controller):
         *,
         speed_kp: float = 4.0,
         speed_ki: float = 4.0,
-        spin_damping: float | None = None,
+        wheel_gain: float | None = None,
         max_accel: float = 2.0,
     ) -> None:
-        top_rate = rover.top_speed / rover.wheel_radius
-        self.spin_damping = (
-            spin_damping
-            if spin_damping is not None
-            else 0.1 * 0.5 * rover.motor_torque_limit / (0.1 * top_rate)
-        )
+        self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
         for key, v in (
             ("speed_kp", speed_kp),
             ("speed_ki", speed_ki),
             ("max_accel", max_accel),
-            ("spin_damping", self.spin_damping),
+            ("wheel_gain", self.wheel_gain),
         ):
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{key} must be >= 0, got {v!r}")
@@ -123,8 +120,8 @@ class TractionQPController(Controller):
                     demand = side_force + self.rover.side_weight * math.sin(float(np.mean(angles)))
                     side_torque = np.full(3, r * demand / 3.0)
             torques[3 * side : 3 * side + 3] = side_torque
-        spin = np.where(finite, rates - omega_ref, 0.0)
-        torques -= self.spin_damping * spin
+        lag = np.where(finite, target_speed / r - rates, 0.0)
+        torques += self.wheel_gain * lag
         return Command(
             torques=self.saturate(torques),
             net_force=2.0 * side_force,
