@@ -172,7 +172,7 @@ def plot_compare(rows: Sequence[Any], path: str | os.PathLike[str], title: str) 
 
 def plot_sweep(
     values: Sequence[float],
-    curves: dict[str, Sequence[float]],
+    curves: Mapping[str, Sequence[float]],
     param: str,
     path: str | os.PathLike[str],
     title: str,

@@ -122,3 +122,25 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
     atomic_write_text(output, text + "\n")
     say(text)
     say(f"\nwrote {output}")
+
+
+@bench.command("closed-loop")
+@click.option("--scenario", default="incline-20", show_default=True, help="Scenario preset.")
+@click.option("--seeds", default=3, show_default=True, help="Trials per configuration.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results/closed-loop-timing.md"),
+    show_default=True,
+)
+def closed_loop(scenario: str, seeds: int, output: Path) -> None:
+    """Closed-loop real-time factor against physics-only, and the per-step time split."""
+    from ..bench.closed_loop import render_markdown, run_closed_loop_bench
+
+    with progress_bar("closed-loop benchmark", 1) as update:
+        rows = run_closed_loop_bench(scenario, seeds=seeds, progress=update)
+    text = render_markdown(rows, scenario, _command_line())
+    atomic_write_text(output, text + "\n")
+    say(text)
+    say(f"\nwrote {output}")

@@ -70,7 +70,6 @@ def trial(
     from ..estimation import ESTIMATORS
     from ..plots import plot_trial_angles, plot_trial_slip, plot_trial_torques
     from ..rover import RockerBogie
-    from ..sim.terrain import build_terrain
     from ..trials.runner import TrialSpec, run_trial
     from ..trials.scenario import load_scenario
 
@@ -105,7 +104,7 @@ def trial(
         plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
         if not no_gif:
             rover = RockerBogie.preset(sc.rover)
-            terrain = build_terrain(sc, rover)
+            terrain = sc.build_terrain(rover)
             animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
     say(
         f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "

@@ -109,8 +109,12 @@ class ContactEKF(KalmanPairEstimator):
     Args:
         wheelbase: Wheel-centre distance l in [m].
         noise: Sensor noise used for R.
-        curvature_psd: Growth of the curvature variance per metre travelled, in [1/m³].
-        angle_psd: Extra growth of the angle variance per metre travelled, in [rad²/m].
+        curvature_psd: Growth of the curvature variance per distance travelled, in units of the
+            wheelbase: ``curvature_psd / l³`` in [1/m³]. (Terrain features scale with the
+            vehicle: curvature goes as 1/l and distance as l, so one default fits a 1 m test
+            vehicle and a 0.14 m bogie.)
+        angle_psd: Extra growth of the angle variance per distance travelled, in units of the
+            wheelbase: ``angle_psd / l`` in [rad²/m].
         speed_psd: Spectral density of the speed random walk, in [(m/s)²/s].
         pitch_psd: Model error of the pitch propagation, in [rad²/s].
         rigidity_scale: Standard deviation of the rigidity constraint as a multiple of the speed
@@ -118,7 +122,7 @@ class ContactEKF(KalmanPairEstimator):
             where γ ≈ α, and a tight linearised constraint can lock the EKF onto the mirrored
             (wrong-sign) solution; a few σ_v keeps it robust.
         memory: Whether to use the terrain memory.
-        memory_cell: Terrain-memory cell length in [m].
+        memory_cell: Terrain-memory cell length as a fraction of the wheelbase.
         memory_inflation: Factor on the remembered variances (their errors are correlated from
             one step to the next, so each reading is worth less than its variance says).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
@@ -159,15 +163,15 @@ class ContactEKF(KalmanPairEstimator):
         ):
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be > 0, got {value!r}")
-        self.curvature_psd = curvature_psd
-        self.angle_psd = angle_psd
+        self.curvature_psd = curvature_psd / wheelbase**3
+        self.angle_psd = angle_psd / wheelbase
         self.speed_psd = speed_psd
         self.pitch_psd = pitch_psd
         self.rigidity_std = rigidity_scale * noise.speed_std
         self.use_memory = memory
         self.memory_inflation = memory_inflation
         self.odometry_std = odometry_std
-        self.memory = TerrainMemory(memory_cell)
+        self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
         self.sign_gate = sign_gate
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
