@@ -1,0 +1,1 @@
+"""An example traction plugin package: an estimator and a controller."""

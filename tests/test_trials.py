@@ -1,0 +1,258 @@
+"""Trial runner, stop conditions, parallel backends (local pool and Ray), cache, and the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from traction.cli import main
+from traction.control import CONTROLLERS
+from traction.estimation import ESTIMATORS
+from traction.trials.parallel import TrialCache, run_many
+from traction.trials.runner import TrialSpec, run_trial
+from traction.trials.scenario import load_scenario
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "traction-plugin-example" / "src"
+
+
+def short(name: str = "incline-20", **changes: object) -> object:
+    """A preset cut down to a few seconds of simulated time."""
+    base = {"goal.distance": 0.15, "goal.timeout": 8.0, "start_x": 0.25}
+    base.update(changes)
+    return load_scenario(name).with_params(base)
+
+
+def test_trial_reaches_the_goal_and_records_everything() -> None:
+    result = run_trial(TrialSpec(short(), "ekf", "traction-qp", seed=0))
+    s, series = result.summary, result.series
+    assert s.outcome == "success", s.error
+    assert series is not None and len(series) == s.steps > 10
+    assert s.distance >= 0.15
+    assert s.energy > 0 and math.isfinite(s.mean_slip_all)
+    assert all(math.isfinite(v) for v in s.angle_rms_deg)
+    assert s.qp_found_rate > 0.9
+    assert set(s.timing) == {"physics", "sensors", "estimator", "controller"}
+    assert series.array("true_angles").shape == (s.steps, 6)
+    assert series.array("side_points").shape == (s.steps, 2, 5, 2)
+
+
+def test_timeout_and_stuck() -> None:
+    # far goal, short timeout: time-out
+    s = run_trial(
+        TrialSpec(short(**{"goal.distance": 5.0, "goal.timeout": 1.0}), "flat", "wheel-pi")
+    ).summary
+    assert s.outcome == "timeout" and s.time == pytest.approx(1.0, abs=0.03)
+    # far too little friction for the incline: the rover slides, makes no progress: stuck
+    s = run_trial(
+        TrialSpec(
+            short(**{"friction.default": 0.05, "goal.stuck_time": 1.0, "start_x": 0.5}),
+            "flat",
+            "wheel-pi",
+        )
+    ).summary
+    assert s.outcome == "stuck"
+
+
+def test_a_plugin_that_raises_is_recorded_and_the_rest_finish() -> None:
+    specs = [
+        TrialSpec(short(), "tests.plugins:ExplodingEstimator", "traction-qp", 0),
+        TrialSpec(short(), "flat", "wheel-pi", 0),
+    ]
+    out = run_many(specs, workers=2)
+    assert out[0].outcome == "error" and "plugin bug" in out[0].error
+    assert out[1].outcome == "success"
+
+
+def test_same_seeds_same_results_across_local_backends(tmp_path: Path) -> None:
+    specs = [
+        TrialSpec(short(), est, ctl, seed)
+        for est, ctl in (("ekf", "traction-qp"), ("flat", "wheel-pi"))
+        for seed in (0, 1)
+    ]
+    serial = run_many(specs, workers=1)
+    pooled = run_many(specs, workers=2)
+    for a, b in zip(serial, pooled, strict=True):
+        assert (a.outcome, a.time, a.mean_slip_all, a.energy) == (
+            b.outcome,
+            b.time,
+            b.mean_slip_all,
+            b.energy,
+        )
+    # different seeds do differ (sensor noise)
+    assert serial[0].mean_slip_all != serial[1].mean_slip_all
+
+
+def test_ray_backend_gives_identical_results() -> None:
+    pytest.importorskip("ray")  # ray is in the test extra; this guards a bare dev install only
+    specs = [TrialSpec(short(), "ekf", "traction-qp", seed) for seed in (0, 1)]
+    local = run_many(specs, workers=1)
+    remote = run_many(specs, backend="ray")
+    for a, b in zip(local, remote, strict=True):
+        assert (a.outcome, a.time, a.mean_slip_all, a.energy, a.angle_rms_deg) == (
+            b.outcome,
+            b.time,
+            b.mean_slip_all,
+            b.energy,
+            b.angle_rms_deg,
+        )
+
+
+def test_cache_resumes_an_interrupted_sweep(tmp_path: Path) -> None:
+    cache = TrialCache(tmp_path / "cache")
+    specs = [TrialSpec(short(), "flat", "wheel-pi", seed) for seed in range(3)]
+    first = run_many(specs[:2], cache=cache)  # "interrupted" after two trials
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2
+    calls: list[tuple[int, int]] = []
+    resumed = run_many(specs, cache=cache, progress=lambda d, t: calls.append((d, t)))
+    assert calls[0] == (2, 3)  # two came from the cache before anything ran
+    assert [s.mean_slip_all for s in resumed[:2]] == [s.mean_slip_all for s in first]
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 3
+    # a corrupt entry is treated as missing and recomputed
+    victim = cache.path(specs[0])
+    victim.write_text("{not json")
+    again = run_many(specs[:1], cache=cache)
+    assert again[0].mean_slip_all == first[0].mean_slip_all
+
+
+def test_registries_list_builtins_and_load_module_class_plugins() -> None:
+    assert {"flat", "ekf", "truth", "kinematic", "ekf-paper"} <= set(ESTIMATORS.names())
+    assert {"wheel-pi", "traction-qp"} <= set(CONTROLLERS.names())
+    with pytest.raises(Exception, match="did you mean 'wheel-pi'"):
+        CONTROLLERS.get("wheel_pi")
+
+
+def test_example_plugin_package_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    s = run_trial(
+        TrialSpec(
+            short(),
+            "traction_example.estimator:PitchLowPass",
+            "traction_example.controller:EqualTorque",
+            0,
+        )
+    ).summary
+    assert s.outcome in {"success", "timeout", "stuck"}, s.error
+    assert s.steps > 10
+    sys.modules.pop("traction_example", None)
+
+
+def _cli(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(main, list(args))
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return result.exit_code, result.output
+
+
+@pytest.fixture
+def scenario_file(tmp_path: Path) -> Path:
+    text = """
+description = "short incline for tests"
+start_x = 0.25
+[terrain]
+kind = "ramp"
+angle = 20.0
+start = 0.35
+blend = 0.02
+[friction]
+default = 0.38
+[goal]
+distance = 0.12
+timeout = 6.0
+"""
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
+
+
+def test_cli_trial_writes_a_run_folder(tmp_path: Path, scenario_file: Path) -> None:
+    out = tmp_path / "run"
+    code, text = _cli("trial", str(scenario_file), "-e", "ekf", "-c", "traction-qp", "-o", str(out))
+    assert code == 0, text
+    for name in (
+        "config.json",
+        "summary.json",
+        "series.csv",
+        "angles.png",
+        "slip.png",
+        "torques.png",
+        "climb.gif",
+    ):
+        assert (out / name).stat().st_size > 100, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "success"
+    header = (out / "series.csv").read_text().splitlines()[0].split(",")
+    assert {"t", "gamma_true_lf", "gamma_est_lf", "slip_rm", "torque_rr"} <= set(header)
+
+
+def test_cli_compare_writes_the_json(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, text = _cli(
+        "compare", str(scenario_file), "--seeds", "2", "--json", "out.json", "-j", "2"
+    )
+    assert code == 0, text
+    doc = json.loads(Path("out.json").read_text())
+    assert doc["scenario"] == "short"
+    rows = {(r["controller"], r["estimator"]) for r in doc["rows"]}
+    assert rows == {
+        ("wheel-pi", "none"),
+        ("traction-qp", "flat"),
+        ("traction-qp", "ekf"),
+        ("traction-qp", "truth"),
+    }
+    for r in doc["rows"]:
+        assert {
+            "controller",
+            "estimator",
+            "trials",
+            "success_rate",
+            "mean_slip",
+            "energy",
+            "time",
+            "angle_rms_deg",
+        } <= set(r)
+        assert r["trials"] == 2
+    assert (tmp_path / "runs" / "compare-short" / "compare.png").exists()
+    # the second run is served from the cache
+    code, text2 = _cli("compare", str(scenario_file), "--seeds", "2")
+    assert code == 0 and text2.split("\n\n")[1] == text.split("\n\n")[1]
+
+
+def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, text = _cli(
+        "sweep", str(scenario_file), "--param", "terrain.angle=10:20:10", "--seeds", "1", "-j", "2"
+    )
+    assert code == 0, text
+    doc = json.loads((tmp_path / "runs" / "sweep-short-terrain_angle" / "sweep.json").read_text())
+    assert doc["values"] == [10.0, 20.0]
+    assert set(doc["max"]) == {
+        "wheel-pi",
+        "traction-qp + flat",
+        "traction-qp + ekf",
+        "traction-qp + truth",
+    }
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["trial", "incline20"], "did you mean 'incline-20'"),
+        (["trial", "incline-20", "-e", "ekff"], "did you mean 'ekf'"),
+        (["compare", "incline-20", "--seeds", "0"], "--seeds must be >= 1"),
+        (["sweep", "incline-20", "--param", "terrain.angle=10:5:1"], "start:stop:step"),
+        (["sweep", "incline-20", "--param", "terrain.angel=10:12:1"], "does not apply"),
+        (["compare", "incline-20", "--workers", "0"], "--workers must be >= 1"),
+    ],
+)
+def test_cli_errors_are_one_line(args: list[str], message: str) -> None:
+    code, text = _cli(*args)
+    assert code != 0
+    assert message in text
+    assert "Traceback" not in text
