@@ -291,6 +291,20 @@ class RockerBogie:
         return math.atan2(dz, dx)
 
     @property
+    def _rocker_cg(self) -> tuple[float, float]:
+        return (
+            (self.rear_axle[0] + self.bogie_pivot[0]) / 3.0,
+            (self.rear_axle[1] + self.bogie_pivot[1]) / 3.0,
+        )
+
+    @property
+    def _bogie_cg(self) -> tuple[float, float]:
+        return (
+            (self.middle_axle[0] + self.front_axle[0]) / 3.0,
+            (self.middle_axle[1] + self.front_axle[1]) / 3.0,
+        )
+
+    @property
     def rocker_cg_local(self) -> FloatArray:
         """Rocker centre of mass in the rocker frame [m]."""
         return (np.zeros(2) + np.array(self.rear_axle) + np.array(self.bogie_pivot)) / 3.0
@@ -302,26 +316,34 @@ class RockerBogie:
 
     # -- side kinematics -----------------------------------------------------------------------
     def side_geometry(self, pose: SidePose, origin: Any = (0.0, 0.0)) -> SideGeometry:
-        """World-oriented points of one side with the rocker pivot at ``origin`` [m]."""
-        o = np.asarray(origin, dtype=float)
-        r_body = _rot(pose.body_pitch)
-        r_rocker = _rot(pose.rocker_pitch)
-        r_bogie = _rot(pose.bogie_pitch)
-        bogie_pivot = o + r_rocker @ np.array(self.bogie_pivot)
-        axles = np.stack(
-            [
-                o + r_rocker @ np.array(self.rear_axle),
-                bogie_pivot + r_bogie @ np.array(self.middle_axle),
-                bogie_pivot + r_bogie @ np.array(self.front_axle),
-            ]
-        )
+        """World-oriented points of one side with the rocker pivot at ``origin`` [m].
+
+        Computed with scalar math (it runs in every control step's force model); the points are
+        the rover frame's points rotated by the body, rocker and bogie pitches.
+        """
+        ox, oz = float(origin[0]), float(origin[1])
+        cb, sb = math.cos(pose.body_pitch), math.sin(pose.body_pitch)
+        cr, sr = math.cos(pose.rocker_pitch), math.sin(pose.rocker_pitch)
+        cg, sg = math.cos(pose.bogie_pitch), math.sin(pose.bogie_pitch)
+
+        def rocker(p: Any) -> tuple[float, float]:
+            return ox + cr * p[0] - sr * p[1], oz + sr * p[0] + cr * p[1]
+
+        bpx, bpz = rocker(self.bogie_pivot)
+
+        def bogie(p: Any) -> tuple[float, float]:
+            return bpx + cg * p[0] - sg * p[1], bpz + sg * p[0] + cg * p[1]
+
+        bx, bz = self.body_cg
         return SideGeometry(
-            rocker_pivot=o,
-            bogie_pivot=bogie_pivot,
-            axles=axles,
-            body_cg=o + r_body @ np.array(self.body_cg),
-            rocker_cg=o + r_rocker @ self.rocker_cg_local,
-            bogie_cg=bogie_pivot + r_bogie @ self.bogie_cg_local,
+            rocker_pivot=np.array([ox, oz]),
+            bogie_pivot=np.array([bpx, bpz]),
+            axles=np.array(
+                [rocker(self.rear_axle), bogie(self.middle_axle), bogie(self.front_axle)]
+            ),
+            body_cg=np.array([ox + cb * bx - sb * bz, oz + sb * bx + cb * bz]),
+            rocker_cg=np.array(rocker(self._rocker_cg)),
+            bogie_cg=np.array(bogie(self._bogie_cg)),
             rocker_pitch=pose.rocker_pitch,
             bogie_pitch=pose.bogie_pitch,
         )
