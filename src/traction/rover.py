@@ -144,6 +144,8 @@ class RockerBogie:
         bogie_mass: Each bogie, in [kg].
         wheel_mass: Each wheel, in [kg].
         motor_torque_limit: Largest wheel torque magnitude in [N·m].
+        motor_inertia: Motor rotor inertia reflected at the wheel (rotor inertia times the gear
+            ratio squared) in [kg·m²]; it spins with the wheel.
         min_normal_force: Smallest normal force the traction optimiser allows per wheel, in [N].
         top_speed: Largest forward speed in [m/s].
         gravity: Gravitational acceleration in [m/s²].
@@ -165,6 +167,7 @@ class RockerBogie:
     bogie_mass: float
     wheel_mass: float
     motor_torque_limit: float
+    motor_inertia: float
     min_normal_force: float
     top_speed: float
     gravity: float = 9.81
@@ -180,6 +183,7 @@ class RockerBogie:
             "bogie_mass": self.bogie_mass,
             "wheel_mass": self.wheel_mass,
             "motor_torque_limit": self.motor_torque_limit,
+            "motor_inertia": self.motor_inertia,
             "top_speed": self.top_speed,
             "gravity": self.gravity,
         }
@@ -256,6 +260,12 @@ class RockerBogie:
         return self.side_mass * self.gravity
 
     @property
+    def spin_inertia(self) -> float:
+        """Inertia about a wheel's axle, rotor included, in [kg·m²]: what a wheel torque
+        accelerates when the wheel spins free."""
+        return 0.5 * self.wheel_mass * self.wheel_radius**2 + self.motor_inertia
+
+    @property
     def bogie_wheelbase(self) -> float:
         """Middle-to-front axle distance in [m]."""
         return math.dist(self.middle_axle, self.front_axle)
@@ -281,6 +291,20 @@ class RockerBogie:
         return math.atan2(dz, dx)
 
     @property
+    def _rocker_cg(self) -> tuple[float, float]:
+        return (
+            (self.rear_axle[0] + self.bogie_pivot[0]) / 3.0,
+            (self.rear_axle[1] + self.bogie_pivot[1]) / 3.0,
+        )
+
+    @property
+    def _bogie_cg(self) -> tuple[float, float]:
+        return (
+            (self.middle_axle[0] + self.front_axle[0]) / 3.0,
+            (self.middle_axle[1] + self.front_axle[1]) / 3.0,
+        )
+
+    @property
     def rocker_cg_local(self) -> FloatArray:
         """Rocker centre of mass in the rocker frame [m]."""
         return (np.zeros(2) + np.array(self.rear_axle) + np.array(self.bogie_pivot)) / 3.0
@@ -292,26 +316,34 @@ class RockerBogie:
 
     # -- side kinematics -----------------------------------------------------------------------
     def side_geometry(self, pose: SidePose, origin: Any = (0.0, 0.0)) -> SideGeometry:
-        """World-oriented points of one side with the rocker pivot at ``origin`` [m]."""
-        o = np.asarray(origin, dtype=float)
-        r_body = _rot(pose.body_pitch)
-        r_rocker = _rot(pose.rocker_pitch)
-        r_bogie = _rot(pose.bogie_pitch)
-        bogie_pivot = o + r_rocker @ np.array(self.bogie_pivot)
-        axles = np.stack(
-            [
-                o + r_rocker @ np.array(self.rear_axle),
-                bogie_pivot + r_bogie @ np.array(self.middle_axle),
-                bogie_pivot + r_bogie @ np.array(self.front_axle),
-            ]
-        )
+        """World-oriented points of one side with the rocker pivot at ``origin`` [m].
+
+        Computed with scalar math (it runs in every control step's force model); the points are
+        the rover frame's points rotated by the body, rocker and bogie pitches.
+        """
+        ox, oz = float(origin[0]), float(origin[1])
+        cb, sb = math.cos(pose.body_pitch), math.sin(pose.body_pitch)
+        cr, sr = math.cos(pose.rocker_pitch), math.sin(pose.rocker_pitch)
+        cg, sg = math.cos(pose.bogie_pitch), math.sin(pose.bogie_pitch)
+
+        def rocker(p: Any) -> tuple[float, float]:
+            return ox + cr * p[0] - sr * p[1], oz + sr * p[0] + cr * p[1]
+
+        bpx, bpz = rocker(self.bogie_pivot)
+
+        def bogie(p: Any) -> tuple[float, float]:
+            return bpx + cg * p[0] - sg * p[1], bpz + sg * p[0] + cg * p[1]
+
+        bx, bz = self.body_cg
         return SideGeometry(
-            rocker_pivot=o,
-            bogie_pivot=bogie_pivot,
-            axles=axles,
-            body_cg=o + r_body @ np.array(self.body_cg),
-            rocker_cg=o + r_rocker @ self.rocker_cg_local,
-            bogie_cg=bogie_pivot + r_bogie @ self.bogie_cg_local,
+            rocker_pivot=np.array([ox, oz]),
+            bogie_pivot=np.array([bpx, bpz]),
+            axles=np.array(
+                [rocker(self.rear_axle), bogie(self.middle_axle), bogie(self.front_axle)]
+            ),
+            body_cg=np.array([ox + cb * bx - sb * bz, oz + sb * bx + cb * bz]),
+            rocker_cg=np.array(rocker(self._rocker_cg)),
+            bogie_cg=np.array(bogie(self._bogie_cg)),
             rocker_pitch=pose.rocker_pitch,
             bogie_pitch=pose.bogie_pitch,
         )
@@ -395,6 +427,7 @@ def _fsrl_microrover() -> RockerBogie:
         bogie_mass=0.15,
         wheel_mass=0.10,
         motor_torque_limit=0.35,
+        motor_inertia=2e-3,
         min_normal_force=0.5,
         top_speed=0.08,
         notes=(
@@ -402,7 +435,8 @@ def _fsrl_microrover() -> RockerBogie:
             "the front-middle wheelbase (0.14 m) and the top speed (0.08 m/s). Assumed here: "
             "equal axle spacing (rear-middle 0.14 m), wheel radius 35 mm, width 30 mm, track "
             "0.26 m, axles 85 mm below the rocker pivot, total mass 4.4 kg (body 3.0 kg), geared "
-            "DC motors limited to 0.35 N·m at the wheel."
+            "DC motors limited to 0.35 N·m at the wheel, with 2e-3 kg·m² of reflected rotor "
+            "inertia (a 0.5 g·cm² rotor through a 200:1 gearbox)."
         ),
     )
 
@@ -424,6 +458,7 @@ def _sojourner() -> RockerBogie:
         bogie_mass=0.35,
         wheel_mass=0.25,
         motor_torque_limit=1.6,
+        motor_inertia=6e-3,
         min_normal_force=1.0,
         top_speed=0.01,
         notes=(
@@ -432,7 +467,8 @@ def _sojourner() -> RockerBogie:
             "about 1 cm/s. Assumed here: the bogie carries the front and middle wheels (the "
             "Rocky layout this package models), axle spacing 0.27 m rear-middle and 0.23 m "
             "middle-front, 0.41 m track, mass split body 8.2 kg, rockers 0.55 kg, bogies "
-            "0.35 kg, wheels 0.25 kg, and 1.6 N·m per wheel motor. Earth gravity by default; "
+            "0.35 kg, wheels 0.25 kg, and 1.6 N·m per wheel motor with 6e-3 kg·m² of reflected "
+            "rotor inertia. Earth gravity by default; "
             "pass gravity=3.71 for Mars."
         ),
     )

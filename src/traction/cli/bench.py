@@ -61,6 +61,38 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     say(f"\nwrote {output} and {figure}")
 
 
+@bench.command("sim")
+@click.option(
+    "--rates",
+    default="200,100",
+    show_default=True,
+    help="Physics rates to measure [Hz], comma-separated.",
+)
+@click.option("--seconds", default=12.0, show_default=True, help="Simulated seconds per run.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results/sim.md"),
+    show_default=True,
+)
+def sim(rates: str, seconds: float, output: Path) -> None:
+    """Physics-only real-time factor per terrain (and the slip floor per physics rate)."""
+    from ..bench.sim import render_markdown, run_sim_bench
+    from ..errors import ConfigError
+
+    try:
+        values = [float(v) for v in rates.split(",")]
+    except ValueError:
+        raise ConfigError(f"--rates must be comma-separated numbers, got {rates!r}") from None
+    with progress_bar("sim benchmark", 1) as update:
+        rows = run_sim_bench(values, seconds, progress=update)
+    text = render_markdown(rows, _command_line())
+    atomic_write_text(output, text + "\n")
+    say(text)
+    say(f"\nwrote {output}")
+
+
 @bench.command("qp")
 @click.option(
     "--rover", "rover_name", default="fsrl-microrover", show_default=True, help="Rover preset."
@@ -87,6 +119,28 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
     with progress_bar("traction QP benchmark", steps) as update:
         result = run_qp_bench(rover, duration=duration, rate=rate, seed=seed, progress=update)
     text = render_markdown(result, _command_line())
+    atomic_write_text(output, text + "\n")
+    say(text)
+    say(f"\nwrote {output}")
+
+
+@bench.command("closed-loop")
+@click.option("--scenario", default="incline-20", show_default=True, help="Scenario preset.")
+@click.option("--seeds", default=3, show_default=True, help="Trials per configuration.")
+@click.option(
+    "--output",
+    "-o",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results/closed-loop-timing.md"),
+    show_default=True,
+)
+def closed_loop(scenario: str, seeds: int, output: Path) -> None:
+    """Closed-loop real-time factor against physics-only, and the per-step time split."""
+    from ..bench.closed_loop import render_markdown, run_closed_loop_bench
+
+    with progress_bar("closed-loop benchmark", 1) as update:
+        rows = run_closed_loop_bench(scenario, seeds=seeds, progress=update)
+    text = render_markdown(rows, scenario, _command_line())
     atomic_write_text(output, text + "\n")
     say(text)
     say(f"\nwrote {output}")

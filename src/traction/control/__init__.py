@@ -1,20 +1,26 @@
-"""Traction control: the quasi-static force model of a side and the slip-minimising optimiser."""
+"""Control: the quasi-static force model, the traction QP and the controller plugins.
 
-from .statics import contact_points, equilibrium
-from .traction_qp import (
-    TractionOptimizer,
-    TractionSolution,
-    build_traction_problem,
-    optimize_traction,
-    optimize_traction_qpsolvers,
+Controllers are plugins registered in :data:`CONTROLLERS`; third-party ones load from the
+``traction.controllers`` entry-point group or from ``module:Class`` strings.
+"""
+
+from ..registry import Registry
+from .base import Command, Controller
+
+__all__ = ["CONTROLLERS", "Command", "Controller", "make_controller"]
+
+#: Controllers by name (imported lazily: the QP pulls in OSQP).
+CONTROLLERS: Registry[Controller] = Registry(
+    "controller",
+    "traction.controllers",
+    Controller,
+    {
+        "wheel-pi": "traction.control.wheel_pi:WheelPI",
+        "traction-qp": "traction.control.traction_controller:TractionQPController",
+    },
 )
 
-__all__ = [
-    "TractionOptimizer",
-    "TractionSolution",
-    "build_traction_problem",
-    "contact_points",
-    "equilibrium",
-    "optimize_traction",
-    "optimize_traction_qpsolvers",
-]
+
+def make_controller(name: str, rover: object, dt: float, **params: object) -> Controller:
+    """Build the controller ``name`` for a rover and a control period ``dt`` [s]."""
+    return CONTROLLERS.make(name, rover, dt, **params)

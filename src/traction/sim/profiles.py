@@ -27,6 +27,7 @@ __all__ = [
     "RampProfile",
     "SineProfile",
     "Sines",
+    "StepProfile",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -199,27 +200,39 @@ class Sines(Profile):
         )
         return cls(comps, start=start, fade=fade)
 
+    @property
+    def _arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+        """Amplitudes, wave numbers and phases as arrays, and the raw height at ``start``
+        (computed once; the dataclass is frozen)."""
+        cached = self.__dict__.get("_cached_arrays")
+        if cached is None:
+            amp = np.array([c.amplitude for c in self.components])
+            k = np.array([2.0 * math.pi / c.wavelength for c in self.components])
+            phase = np.array([c.phase for c in self.components])
+            g0 = float(np.sum(amp * np.sin(k * self.start + phase)))
+            cached = (amp, k, phase, g0)
+            object.__setattr__(self, "_cached_arrays", cached)
+        return cached
+
     def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         x = np.asarray(x, dtype=float)
-        y = np.zeros_like(x)
-        d1 = np.zeros_like(x)
-        d2 = np.zeros_like(x)
-        for c in self.components:
-            k = 2.0 * math.pi / c.wavelength
-            arg = k * x + c.phase
-            s, co = np.sin(arg), np.cos(arg)
-            y += c.amplitude * s
-            d1 += c.amplitude * k * co
-            d2 -= c.amplitude * k * k * s
+        amp, k, phase, g0 = self._arrays
+        # All components at once: (..., n) phases, one sin and one cos call.
+        arg = x[..., None] * k + phase
+        s, co = np.sin(arg), np.cos(arg)
+        y = s @ amp
+        d1 = co @ (amp * k)
+        d2 = -(s @ (amp * k * k))
         if self.fade == 0.0:
             return y, d1, d2
+        if np.all(x >= self.start + self.fade):  # past the fade-in: w = 1, w' = w'' = 0
+            return y - g0, d1, d2
         # w(x): smoothstep (quintic) from 0 at start to 1 at start + fade; f = w·g.
         u = np.clip((x - self.start) / self.fade, 0.0, 1.0)
         w = u**3 * (10 - 15 * u + 6 * u**2)
         w1 = 30 * u**2 * (1 - u) ** 2 / self.fade
         w2 = 60 * u * (1 - u) * (1 - 2 * u) / self.fade**2
         # Subtract g(start) so that the fade starts at height 0 without a step.
-        g0 = self._raw_height_at_start()
         y0 = y - g0
         return w * y0, w1 * y0 + w * d1, w2 * y0 + 2 * w1 * d1 + w * d2
 
@@ -334,3 +347,33 @@ class FractalProfile(Profile):
 
     def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         return self.sines.derivatives(x)
+
+
+@dataclass(frozen=True)
+class StepProfile(Profile):
+    """A vertical step of height ``rise`` [m] at ``at`` [m]: ``y = 0`` before, ``y = rise`` from
+    ``at`` on (right-continuous). The one profile here that is not smooth.
+
+    The slope is 0 on both treads. At ``x == at`` exactly it is ``±inf`` (the sign of ``rise``):
+    the face is vertical, so the angle there is ±π/2. A wheel of radius r > 0 touching the top
+    edge has a contact angle set by the wheel, not by this slope: the contact normal points from
+    the edge ``(at, rise)`` to the wheel centre. The second derivative is reported as 0.
+
+    Attributes:
+        rise: Step height in [m]; negative for a step down.
+        at: Horizontal position of the face in [m].
+    """
+
+    rise: float
+    at: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("rise", self.rise)
+        _finite("at", self.at)
+
+    def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        x = np.asarray(x, dtype=float)
+        y = np.where(x >= self.at, self.rise, 0.0)
+        face = math.copysign(math.inf, self.rise) if self.rise != 0.0 else 0.0
+        d1 = np.where(x == self.at, face, 0.0)
+        return y, d1, np.zeros_like(x)
