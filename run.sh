@@ -7,6 +7,6 @@ cd "$(dirname "$0")"
 source scripts/venv.sh
 ensure_venv ""
 if [ "$#" -eq 0 ]; then
-  set -- bench estimation
+  set -- compare incline-20 --seeds 5 --workers 2
 fi
 exec "$VENV/bin/traction" "$@"

@@ -395,11 +395,30 @@ class ChainEstimator(Estimator):
 
 
 class EKFChain(ChainEstimator):
-    """The project's estimator on both sides: ``ekf`` on the bogie pairs, filtered rear wheels."""
+    """The project's estimator on both sides: ``ekf`` on the bogie pairs, filtered rear wheels.
+
+    The bogie pair's curvature noise defaults to 0.15 (in wheelbase units, see
+    :class:`~traction.estimation.ekf.ContactEKF`), tuned at rover scale with a gyro on training
+    terrains that are not scenario presets (``scripts/tune_rover_ekf.py``): 0.05–0.5 were
+    within 5 % of each other there, the pair filter's 1.5 (tuned on the 1 m paper benchmark
+    without a gyro) was 10–30 % worse.
+    """
 
     name = "ekf"
     pair_name = "ekf"
     filter_rear = True
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        noise: RoverNoise,
+        *,
+        pair: str | None = None,
+        rear_filter: bool | None = None,
+        pair_params: dict[str, object] | None = None,
+    ) -> None:
+        params = {"curvature_psd": 0.15, **(pair_params or {})}
+        super().__init__(rover, noise, pair=pair, rear_filter=rear_filter, pair_params=params)
 
 
 class PaperEKFChain(ChainEstimator):

@@ -33,6 +33,10 @@ FloatArray = NDArray[np.float64]
 
 OUTCOMES = ("success", "timeout", "tip-over", "stuck", "error")
 
+#: Part of every trial's config hash. Bump it whenever a change to the code changes trial
+#: results (a default, a model), so that cached trials from before are not reused.
+RESULTS_REVISION = 2
+
 
 @dataclass(frozen=True)
 class TrialSpec:
@@ -55,13 +59,18 @@ class TrialSpec:
     controller_params: dict[str, Any] = field(default_factory=dict)
 
     def config_hash(self) -> str:
-        """Stable identity of the trial, for caching."""
+        """Stable identity of the trial, for caching (includes the package version and
+        :data:`RESULTS_REVISION`)."""
+        from .. import __version__
+
         return self.scenario.config_hash(
             self.estimator,
             self.controller,
             self.seed,
             self.estimator_params,
             self.controller_params,
+            __version__,
+            RESULTS_REVISION,
         )
 
     def label(self) -> str:

@@ -1,0 +1,41 @@
+"""The paper benchmark: a short form runs in CI, the full 20 seeds under -m slow."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from traction.bench.estimation import (
+    SMOOTHER,
+    load_planar_scenario,
+    render_markdown,
+    run_estimation_bench,
+)
+
+
+def test_scenario_is_the_papers() -> None:
+    sc = load_planar_scenario()
+    truth = sc.truth()
+    assert sc.vehicle.wheelbase == 1.0 and sc.vehicle.rear_speed == 0.2
+    assert sc.sampling.rate == 50.0
+    assert math.degrees(float(truth.pitch.max() - truth.pitch.min())) == pytest.approx(30, abs=1)
+
+
+def test_short_benchmark_ranks_the_estimators() -> None:
+    bench = run_estimation_bench(load_planar_scenario(), seeds=2, variants=("paper",))
+    ekf, paper, flat = (bench.row("paper", n) for n in ("ekf", "ekf-paper", "flat"))
+    for wheel in ("rear", "front"):
+        assert getattr(ekf, wheel)[0] < getattr(paper, wheel)[0] < getattr(flat, wheel)[0]
+    smoother = bench.row("paper", SMOOTHER)
+    assert smoother.front[0] < ekf.front[0]
+    text = render_markdown(bench, "traction bench estimation --seeds 2")
+    assert "| ekf |" in text and "1.60" in text
+
+
+@pytest.mark.slow
+def test_full_benchmark_over_twenty_seeds() -> None:
+    bench = run_estimation_bench(load_planar_scenario(), seeds=20)
+    for variant in ("paper", "hard"):
+        ekf, paper = bench.row(variant, "ekf"), bench.row(variant, "ekf-paper")
+        assert ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]
