@@ -205,3 +205,8 @@ def test_step_needs_mesh_contact_and_torques_are_checked() -> None:
 def test_bad_terrains(build: object, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         build()  # type: ignore[operator]
+
+
+def test_a_corner_sharper_than_the_wheel_is_rejected() -> None:
+    with pytest.raises(ConfigError, match="too sharply curved"):
+        World(ROVER, Ramp(math.radians(20), start=0.3, blend=0.01))

@@ -137,6 +137,8 @@ class World(Backend):
         )
         self._terrain_bodies: list[int] = []
         self._proxies: list[int] = []
+        if self.contact == "proxy":
+            self._check_curvature(x_range)
         if self.contact == "mesh":
             grid = TerrainGrid.for_rover(rover, *x_range)
             self._terrain_bodies = terrain.build(c, grid)
@@ -165,6 +167,22 @@ class World(Backend):
         )
 
     # -- helpers -----------------------------------------------------------------------------
+    def _check_curvature(self, x_range: tuple[float, float]) -> None:
+        """The tangent-plane contact needs one contact point per wheel: the terrain's concave
+        curvature must stay below 1/r (with a margin)."""
+        x = np.linspace(x_range[0], x_range[1], 20001)
+        r = self.rover.wheel_radius
+        for side in (0, 1):
+            kappa = np.asarray(self.terrain.profile(side).curvature(x))
+            worst = float(np.max(kappa)) * r
+            if worst >= 0.9:
+                at = float(x[int(np.argmax(kappa))])
+                raise ConfigError(
+                    f"the terrain is too sharply curved for the {r} m wheels near x = {at:.3f} m "
+                    f"(r·κ = {worst:.2f} >= 0.9): a wheel would touch it at two points; round "
+                    "the corner more (e.g. a longer ramp blend) or use contact='mesh'"
+                )
+
     @property
     def client_id(self) -> int:
         """The PyBullet client of this world."""
