@@ -10,7 +10,7 @@ import pytest
 from traction.control import make_controller
 from traction.errors import ConfigError
 from traction.estimation import make_estimator
-from traction.rover import RockerBogie
+from traction.rover import RockerBogie, SidePose
 from traction.sim.sensors import FaultSpec, SensorSpec
 from traction.sim.terrain import Flat, Ramp, Step, Undulating
 from traction.sim.world import World
@@ -210,3 +210,27 @@ def test_bad_terrains(build: object, match: str) -> None:
 def test_a_corner_sharper_than_the_wheel_is_rejected() -> None:
     with pytest.raises(ConfigError, match="too sharply curved"):
         World(ROVER, Ramp(math.radians(20), start=0.3, blend=0.01))
+
+
+@pytest.mark.parametrize("preset", ["fsrl-microrover", "sojourner"])
+def test_simulated_normal_forces_match_the_force_model_at_rest(preset: str) -> None:
+    """Issue 4: on flat ground at rest the simulated normal forces match the quasi-static model's
+    lever-arm solution (no traction) within 5 %."""
+    from traction.control.statics import equilibrium
+
+    rover = RockerBogie.preset(preset)
+    with World(rover, Flat()) as w:
+        w.reset(0.0)
+        for _ in range(25):
+            w.step(np.zeros(6))
+        tr = w.truth()
+        side_poses = [
+            SidePose(tr.body_pitch, float(tr.rocker_angles[s]), float(tr.bogie_angles[s]))
+            for s in (0, 1)
+        ]
+    for side, pose in enumerate(side_poses):
+        A, b = equilibrium(rover, pose, np.zeros(3))
+        normal, *_ = np.linalg.lstsq(A[:, 3:], b, rcond=None)  # tractions zero at rest
+        np.testing.assert_allclose(A[:, 3:] @ normal, b, atol=1e-9)  # the lever rule is exact
+        simulated = tr.normal_force[3 * side : 3 * side + 3]
+        np.testing.assert_allclose(simulated, normal, rtol=0.05)
