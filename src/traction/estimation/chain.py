@@ -21,7 +21,8 @@ gyro) come from short causal line fits.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 
 import numpy as np
 
@@ -345,6 +346,8 @@ class ChainEstimator(Estimator):
 
     pair_name = "ekf"
     filter_rear = True
+    #: Tuning passed to the pair estimator unless ``pair_params`` overrides it.
+    default_pair_params: Mapping[str, object] = MappingProxyType({})
 
     def __init__(
         self,
@@ -359,7 +362,7 @@ class ChainEstimator(Estimator):
 
         name = pair or self.pair_name
         factory = PAIR_ESTIMATORS.get(name)
-        params = dict(pair_params or {})
+        params = {**self.default_pair_params, **(pair_params or {})}
 
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
             return factory(wheelbase, pair_noise, **params)
@@ -407,18 +410,7 @@ class EKFChain(ChainEstimator):
     name = "ekf"
     pair_name = "ekf"
     filter_rear = True
-
-    def __init__(
-        self,
-        rover: RockerBogie,
-        noise: RoverNoise,
-        *,
-        pair: str | None = None,
-        rear_filter: bool | None = None,
-        pair_params: dict[str, object] | None = None,
-    ) -> None:
-        params = {"curvature_psd": 0.15, **(pair_params or {})}
-        super().__init__(rover, noise, pair=pair, rear_filter=rear_filter, pair_params=params)
+    default_pair_params: Mapping[str, object] = MappingProxyType({"curvature_psd": 0.15})
 
 
 class PaperEKFChain(ChainEstimator):

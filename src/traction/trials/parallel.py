@@ -92,25 +92,8 @@ def _summary_only(spec: TrialSpec) -> TrialSummary:
 
 
 def _crashed(spec: TrialSpec, exc: BaseException) -> TrialSummary:
-    nan6 = (math.nan,) * 6
-    return TrialSummary(
-        spec.label(),
-        spec.seed,
-        "error",
-        f"worker failed: {type(exc).__name__}: {exc}",
-        0.0,
-        0.0,
-        nan6,
-        nan6,
-        math.nan,
-        0.0,
-        0.0,
-        nan6,
-        math.nan,
-        0,
-        math.nan,
-        {},
-        0,
+    return TrialSummary.empty(
+        spec.label(), spec.seed, "error", f"worker failed: {type(exc).__name__}: {exc}", {}
     )
 
 

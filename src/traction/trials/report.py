@@ -138,7 +138,7 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
         errors = f" ({r.errors} errors)" if r.errors else ""
         lines.append(
             f"| {r.label} | {r.trials}{errors} | {r.success_rate:.0%} | "
-            f"{_fmt(r.mean_slip, '.3f')} ± {_fmt(r.slip_ci, '.3f')} | {_fmt(r.energy, '.2f')} | "
+            f"{_fmt(r.mean_slip, '.4f')} ± {_fmt(r.slip_ci, '.4f')} | {_fmt(r.energy, '.2f')} | "
             f"{_fmt(r.time, '.1f')} | {_fmt(r.angle_rms_deg, '.2f')} |"
         )
     return "\n".join(lines)

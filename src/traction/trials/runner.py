@@ -234,6 +234,32 @@ class TrialSummary:
     timing: dict[str, float]
     steps: int
 
+    @classmethod
+    def empty(
+        cls, label: str, seed: int, outcome: str, error: str, timing: dict[str, float]
+    ) -> TrialSummary:
+        """The summary of a trial that recorded no step (it failed before the first)."""
+        nan6 = (math.nan,) * 6
+        return cls(
+            label,
+            seed,
+            outcome,
+            error,
+            0.0,
+            0.0,
+            nan6,
+            nan6,
+            math.nan,
+            0.0,
+            0.0,
+            nan6,
+            math.nan,
+            0,
+            math.nan,
+            timing,
+            0,
+        )
+
     @property
     def success(self) -> bool:
         """Whether the goal was reached."""
@@ -267,26 +293,7 @@ def _summarise(
     n = len(series)
     label = spec.label()
     if n == 0:
-        nan6 = (math.nan,) * 6
-        return TrialSummary(
-            label,
-            spec.seed,
-            outcome,
-            error,
-            0.0,
-            0.0,
-            nan6,
-            nan6,
-            math.nan,
-            0.0,
-            0.0,
-            nan6,
-            math.nan,
-            0,
-            math.nan,
-            timing,
-            0,
-        )
+        return TrialSummary.empty(label, spec.seed, outcome, error, timing)
     contact = series.array("in_contact").astype(bool)
     slip = np.abs(series.array("slip"))
     slip_in = np.where(contact & np.isfinite(slip), slip, np.nan)
