@@ -270,6 +270,37 @@ def run_estimation_bench(
     return bench
 
 
+def _targets(bench: EstimationBench) -> list[str]:
+    """The issue's targets for ``ekf``, computed from the rows: met or missed, with figures."""
+    out = ["## Targets (paper noise unless stated)", ""]
+    try:
+        ekf = bench.row("paper", "ekf")
+        smooth = bench.row("paper", SMOOTHER)
+    except KeyError:
+        return []
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "**missed**"
+
+    paper = bench.row("paper", "ekf-paper")
+    beats_paper_ekf = ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]
+    worst = max(ekf.rear[0], ekf.front[0])
+    ratio = max(ekf.rear[0] / smooth.rear[0], ekf.front[0] / smooth.front[0])
+    out += [
+        f"* `ekf` ≤ 1.0° RMS on both wheels: {verdict(worst <= 1.0)} (rear {ekf.rear[0]:.2f}°, "
+        f"front {ekf.front[0]:.2f}°).",
+        f"* `ekf` within 1.5× of the smoother: {verdict(ratio <= 1.5)} (worst wheel {ratio:.2f}×).",
+        f"* ≤ 50 µs per step: {verdict(ekf.median_us <= 50)} ({ekf.median_us:.0f} µs median).",
+        f"* Beats `ekf-paper`: {verdict(beats_paper_ekf)}; "
+        f"beats the paper's reported 1.65° rear / 1.60° front: rear "
+        f"{verdict(ekf.rear[0] < bench.scenario.reference.paper_rms_rear_deg)}, front "
+        f"{verdict(ekf.front[0] < bench.scenario.reference.paper_rms_front_deg)} (the paper's "
+        "figures are for its own, unpublished terrain).",
+        "",
+    ]
+    return out
+
+
 def render_markdown(bench: EstimationBench, command: str, figure: str | None = None) -> str:
     """The results as a markdown document: settings, one table per variant, the targets."""
     sc = bench.scenario
@@ -314,6 +345,7 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
             f"{sc.reference.paper_rms_front_deg:.2f} | – |"
         )
         lines.append("")
+    lines += _targets(bench)
     lines += [
         f"A bare filterpy `predict()` + `update()` (7 states, 6 measurements) takes "
         f"{bench.filterpy_us:.0f} µs per step in the same run: the floor for any estimator "

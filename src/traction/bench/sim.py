@@ -28,7 +28,7 @@ def bench_terrains(rover: RockerBogie) -> dict[str, Terrain]:
     """The terrains benchmarked, at the microrover's scale."""
     return {
         "flat": Flat(),
-        "ramp 20°": Ramp(math.radians(20.0), start=0.3, blend=0.02),
+        "ramp 20°": Ramp(math.radians(20.0), start=0.3, blend=0.06),
         "undulating": Undulating(
             (0.0231, 0.0077, 0.00308), (0.84, 0.406, 0.224), (0.0, 1.0, 2.5), start=0.3, fade=0.2
         ),
@@ -99,9 +99,9 @@ def run_sim_bench(
                     start = time.perf_counter()
                     world.step(torques)
                     times.append(time.perf_counter() - start)
-                    slip = truth.slip[truth.in_contact]
+                    slip = truth.slip[truth.in_contact & np.isfinite(truth.slip)]
                     if slip.size:
-                        slips.append(float(np.nanmean(np.abs(slip))))
+                        slips.append(float(np.mean(np.abs(slip))))
                 median = statistics.median(times)
                 rows.append(
                     SimBenchRow(

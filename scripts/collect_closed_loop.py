@@ -1,0 +1,90 @@
+"""Assemble docs/results/closed-loop.md from the report folders the commands wrote.
+
+    python scripts/collect_closed_loop.py
+
+Reads runs/compare-<preset>/compare.json and table.md, runs/sweep-*/sweep.md and
+docs/results/closed-loop-timing.md, and writes docs/results/closed-loop.md with the tables and
+the targets computed from the JSON (nothing is typed in by hand).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+PRESETS = ("incline-20", "undulating", "step", "rough", "low-friction-patch")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _row(doc: dict, controller: str, estimator: str) -> dict:
+    for r in doc["rows"]:
+        if r["controller"] == controller and r["estimator"] == estimator:
+            return r
+    raise KeyError((controller, estimator))
+
+
+def _pct(a: float | None, b: float | None) -> str:
+    if a is None or b is None or b == 0:
+        return "–"
+    return f"{100.0 * (a - b) / b:+.0f} %"
+
+
+def main() -> None:
+    runs = ROOT / "runs"
+    out = ["# Closed-loop results", ""]
+    out += [
+        "All figures measured on this project's shared 2-core machine. Each table comes from the",
+        "command above it; `scripts/collect_closed_loop.py` assembled this page from the",
+        "commands' JSON and markdown output.",
+        "",
+        "## Comparisons over 20 seeds",
+        "",
+        "Mean slip is the mean |slip ratio| over all wheels and the steps in contact, averaged over",
+        "trials, with the 95 % confidence interval of that mean (Student t over the 20 trials).",
+        "Energy is ∫Σ|τω|dt. Time is the mean time to the goal of successful trials. Angle RMS is",
+        "the estimator's RMS contact-angle error (mean over wheels and trials).",
+        "",
+    ]
+    targets = [
+        "| preset | ekf vs flat (target ≤ −30 %) | ekf vs wheel-pi (target ≤ −50 %) | "
+        "ekf vs truth (target ≤ +10 %) |",
+        "|---|---|---|---|",
+    ]
+    for name in PRESETS:
+        folder = runs / f"compare-{name}"
+        doc = json.loads((folder / "compare.json").read_text())
+        table = (folder / "table.md").read_text().split("\n", 2)[2].strip()
+        out += [f"### `{name}`", "", "```", f"traction compare {name} --seeds 20 -j 2", "```", "",
+                table, "", f"![{name}](compare-{name}.png)", ""]
+        ekf = _row(doc, "traction-qp", "ekf")["mean_slip"]
+        flat = _row(doc, "traction-qp", "flat")["mean_slip"]
+        pi = _row(doc, "wheel-pi", "none")["mean_slip"]
+        truth = _row(doc, "traction-qp", "truth")["mean_slip"]
+        targets.append(f"| {name} | {_pct(ekf, flat)} | {_pct(ekf, pi)} | {_pct(ekf, truth)} |")
+        png = folder / "compare.png"
+        if png.exists():
+            (ROOT / "docs" / "results" / f"compare-{name}.png").write_bytes(png.read_bytes())
+    out += ["## Targets: mean slip of traction-qp + ekf relative to the others", ""]
+    out += targets + [""]
+    for sweep in sorted(runs.glob("sweep-incline-20-*")):
+        text = (sweep / "sweep.md").read_text().split("\n", 2)[2].strip()
+        doc = json.loads((sweep / "sweep.json").read_text())
+        values = doc["values"]
+        step = values[1] - values[0] if len(values) > 1 else 0
+        cmd = (f"traction sweep incline-20 --param terrain.angle={values[0]:g}:{values[-1]:g}:"
+               f"{step:g} --seeds {doc['seeds']} -j 2")
+        out += [f"## Max climbable incline ({values[0]:g}–{values[-1]:g}°)", "", "```", cmd,
+                "```", "", text, ""]
+    timing = ROOT / "docs" / "results" / "closed-loop-timing.md"
+    if timing.exists():
+        out += [timing.read_text().strip(), ""]
+    analysis = ROOT / "docs" / "results" / "closed-loop-analysis.md"
+    if analysis.exists():
+        out += [analysis.read_text().strip(), ""]
+    target = ROOT / "docs" / "results" / "closed-loop.md"
+    target.write_text("\n".join(out) + "\n")
+    print(f"wrote {target}")
+
+
+if __name__ == "__main__":
+    main()
