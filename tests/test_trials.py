@@ -157,7 +157,7 @@ start_x = 0.25
 kind = "ramp"
 angle = 20.0
 start = 0.35
-blend = 0.02
+blend = 0.06
 [friction]
 default = 0.38
 [goal]
@@ -256,3 +256,12 @@ def test_cli_errors_are_one_line(args: list[str], message: str) -> None:
     assert code != 0
     assert message in text
     assert "Traceback" not in text
+
+
+def test_cli_trial_reports_a_failed_trial(tmp_path: Path) -> None:
+    bad = tmp_path / "sharp.toml"
+    bad.write_text('[terrain]\nkind = "ramp"\nangle = 20.0\nblend = 0.01\n')
+    code, text = _cli("trial", str(bad), "-o", str(tmp_path / "run"), "--no-gif")
+    assert code == 1
+    assert "the trial failed" in text and "too sharply curved" in text
+    assert (tmp_path / "run" / "summary.json").exists()  # the record is kept

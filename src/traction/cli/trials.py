@@ -112,6 +112,8 @@ def trial(
         f"angle RMS {s.mean_angle_rms_deg:.2f} deg"
     )
     say(f"wrote {folder}/")
+    if s.outcome == "error":
+        raise click.ClickException(f"the trial failed: {s.error}")
 
 
 def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
