@@ -116,6 +116,29 @@ def trial(
         raise click.ClickException(f"the trial failed: {s.error}")
 
 
+def _run(
+    specs: list[Any],
+    label: str,
+    workers: int,
+    backend: str,
+    address: str | None,
+    no_cache: bool,
+) -> list[Any]:
+    """Run trials with a progress bar, through the shared cache unless ``no_cache``."""
+    from ..trials.parallel import TrialCache, run_many
+
+    cache = None if no_cache else TrialCache(_RUNS / "cache")
+    with progress_bar(label, len(specs)) as update:
+        return run_many(
+            specs,
+            workers=workers,
+            backend=backend,  # type: ignore[arg-type]
+            address=address,
+            cache=cache,
+            progress=update,
+        )
+
+
 def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
     from ..trials.runner import TrialSpec
 
@@ -159,7 +182,6 @@ def compare(
     writes a report folder with the table, the JSON and a comparison plot.
     """
     from ..plots import plot_compare
-    from ..trials.parallel import TrialCache, run_many
     from ..trials.report import COMPARE_GRID, aggregate, compare_json, markdown_table
     from ..trials.scenario import load_scenario
 
@@ -167,16 +189,7 @@ def compare(
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     sc = load_scenario(scenario)
     specs = _grid_specs(sc, seeds, COMPARE_GRID)
-    cache = None if no_cache else TrialCache(_RUNS / "cache")
-    with progress_bar(f"compare {sc.name}", len(specs)) as update:
-        summaries = run_many(
-            specs,
-            workers=workers,
-            backend=backend,  # type: ignore[arg-type]
-            address=address,
-            cache=cache,
-            progress=update,
-        )
+    summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
     for k, (controller, estimator) in enumerate(COMPARE_GRID):
         rows.append(aggregate(controller, estimator, summaries[k * seeds : (k + 1) * seeds]))
@@ -250,7 +263,6 @@ def sweep(
     """Sweep one scenario field for every configuration of the comparison grid: success rate
     against the value, with its plot, and the largest value each configuration handles."""
     from ..plots import plot_sweep
-    from ..trials.parallel import TrialCache, run_many
     from ..trials.report import COMPARE_GRID, aggregate, max_climbable
     from ..trials.scenario import load_scenario
 
@@ -258,16 +270,7 @@ def sweep(
     field, values = _parse_range(param)
     scenarios = [sc.with_params({field: v}) for v in values]
     specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, COMPARE_GRID)]
-    cache = None if no_cache else TrialCache(_RUNS / "cache")
-    with progress_bar(f"sweep {sc.name} {field}", len(specs)) as update:
-        summaries = run_many(
-            specs,
-            workers=workers,
-            backend=backend,  # type: ignore[arg-type]
-            address=address,
-            cache=cache,
-            progress=update,
-        )
+    summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
     per_value = len(COMPARE_GRID) * seeds
     curves: dict[str, list[float]] = {}
     table: dict[str, list[Any]] = {}
