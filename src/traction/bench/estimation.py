@@ -23,6 +23,7 @@ from ..errors import ConfigError
 from ..estimation import PAIR_ESTIMATORS, PairEstimates, PairLog, SensorNoise, rts_smooth
 from ..sim.planar import PairTruth, PlanarPair, measure
 from ..sim.profiles import Sines
+from . import markdown_header
 
 __all__ = [
     "BenchRow",
@@ -311,14 +312,7 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         f"R = ({sc.noise.r_factor}·σ)², pitch rate not measured; {bench.seeds} seeds."
     )
     lines = [
-        "# Contact-angle estimation benchmark (paper §4)",
-        "",
-        "Produced by:",
-        "",
-        "```",
-        command,
-        "```",
-        "",
+        *markdown_header("Contact-angle estimation benchmark (paper §4)", command),
         f"Scenario `{sc.name}`: {truth_note}",
         "",
     ]

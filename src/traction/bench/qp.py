@@ -50,6 +50,7 @@ from ..errors import ConfigError
 from ..rover import SIDE_NAMES, RockerBogie, SidePose
 from ..sim.planar import PlanarPair
 from ..sim.profiles import FractalProfile, Profile
+from . import markdown_header
 
 __all__ = [
     "ControlStep",
@@ -450,14 +451,7 @@ def render_markdown(bench: QPBench, command: str) -> str:
     """The results as a markdown document."""
     calls = 2 * bench.steps
     lines = [
-        "# Traction optimiser benchmark",
-        "",
-        "Produced by:",
-        "",
-        "```",
-        command,
-        "```",
-        "",
+        *markdown_header("Traction optimiser benchmark", command),
         f"Rover `{bench.rover}`, {bench.steps} control steps at {bench.rate:g} Hz "
         f"({bench.duration:g} s at top speed over two seeded fractal terrains), each solving the "
         f"left and the right side: {calls} calls per path. Both tables come from this one run; "

@@ -20,6 +20,7 @@ import numpy as np
 from ..rover import RockerBogie
 from ..sim.terrain import Bumps, Flat, Ramp, Rough, Step, Terrain, Undulating
 from ..sim.world import World
+from . import markdown_header
 
 __all__ = ["SimBenchRow", "bench_terrains", "render_markdown", "run_sim_bench"]
 
@@ -124,14 +125,7 @@ def run_sim_bench(
 def render_markdown(rows: Sequence[SimBenchRow], command: str) -> str:
     """The results as markdown."""
     lines = [
-        "# Simulation benchmark: physics-only real-time factor",
-        "",
-        "Produced by:",
-        "",
-        "```",
-        command,
-        "```",
-        "",
+        *markdown_header("Simulation benchmark: physics-only real-time factor", command),
         "`fsrl-microrover` driving at 0.05 m/s, control at 50 Hz; only `World.step` (tangent-plane",
         "contact update + physics substeps) is timed. RTF = control period / median step time, on",
         "one core of a shared 2-core machine. Slip floor: mean |slip ratio| while driving where",
