@@ -7,6 +7,7 @@ import math
 import pytest
 
 from traction.bench.estimation import (
+    MAP_SMOOTHER,
     SMOOTHER,
     load_planar_scenario,
     render_markdown,
@@ -29,8 +30,12 @@ def test_short_benchmark_ranks_the_estimators() -> None:
         assert getattr(ekf, wheel)[0] < getattr(paper, wheel)[0] < getattr(flat, wheel)[0]
     smoother = bench.row("paper", SMOOTHER)
     assert smoother.front[0] < ekf.front[0]
+    mapped, map_smoother = bench.row("paper", "ekf-map"), bench.row("paper", MAP_SMOOTHER)
+    assert mapped.rear[0] < ekf.rear[0]  # the map carries the front's ground to the rear
+    assert mapped.front[0] < paper.front[0]
+    assert map_smoother.front[0] < mapped.front[0]
     text = render_markdown(bench, "traction bench estimation --seeds 2")
-    assert "| ekf |" in text and "1.60" in text
+    assert "| ekf |" in text and "| ekf-map |" in text and "1.60" in text
 
 
 @pytest.mark.slow

@@ -26,6 +26,9 @@ from ..sim.profiles import Sines
 from . import markdown_header
 
 __all__ = [
+    "MAP_SMOOTHER",
+    "SMOOTHER",
+    "SMOOTHERS",
     "BenchRow",
     "EstimationBench",
     "PlanarScenario",
@@ -36,6 +39,10 @@ __all__ = [
 
 #: Label of the offline smoother row (RTS over the ``ekf`` model).
 SMOOTHER = "ekf + RTS smoother (offline)"
+#: Label of the offline smoother row over the terrain-map model.
+MAP_SMOOTHER = "ekf-map + RTS smoother (offline)"
+#: Smoother rows and the estimator each one smooths.
+SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
 
 
 @dataclass(frozen=True)
@@ -140,7 +147,7 @@ class BenchRow:
 
     Attributes:
         variant: ``"paper"`` or ``"hard"``.
-        estimator: Registry name, or :data:`SMOOTHER`.
+        estimator: Registry name, or a smoother label (:data:`SMOOTHERS`).
         rear_deg: RMS rear error per seed [deg].
         front_deg: RMS front error per seed [deg].
         us_per_step: Wall time per step per seed [µs].
@@ -203,8 +210,15 @@ class EstimationBench:
     seeds: int
     rows: list[BenchRow] = field(default_factory=list)
     filterpy_us: float = math.nan
+    #: The bare filterpy step at the size of ``ekf-map``'s filter: (states, measurements, µs).
+    filterpy_ekf: tuple[int, int, float] = (0, 0, math.nan)
     example_log: dict[str, PairLog] = field(default_factory=dict)
     example: dict[tuple[str, str], PairEstimates] = field(default_factory=dict)
+
+    @property
+    def index(self) -> set[tuple[str, str]]:
+        """The (variant, estimator) pairs that have a row."""
+        return {(r.variant, r.estimator) for r in self.rows}
 
     def row(self, variant: str, estimator: str) -> BenchRow:
         """The row of one variant and estimator."""
@@ -217,7 +231,7 @@ class EstimationBench:
 def run_estimation_bench(
     scenario: PlanarScenario,
     seeds: int = 20,
-    estimators: Sequence[str] = ("flat", "kinematic", "ekf-paper", "ekf"),
+    estimators: Sequence[str] = ("flat", "kinematic", "ekf-paper", "ekf", "ekf-map"),
     variants: Sequence[str] = ("paper", "hard"),
     smoother: bool = True,
     progress: Callable[[int, int], None] | None = None,
@@ -229,7 +243,8 @@ def run_estimation_bench(
         seeds: Number of noise seeds (0 … seeds − 1).
         estimators: Pair-estimator names.
         variants: Noise variants.
-        smoother: Whether to add the offline RTS smoother over the ``ekf`` model.
+        smoother: Whether to add the offline RTS smoothers over the ``ekf`` and ``ekf-map``
+            models (each only when its estimator is in ``estimators``).
         progress: Called with (done, total) after each run.
     """
     if seeds < 1:
@@ -239,7 +254,8 @@ def run_estimation_bench(
     truth = scenario.truth()
     l = scenario.vehicle.wheelbase
     after = scenario.sampling.transient
-    names = [*estimators, *([SMOOTHER] if smoother else [])]
+    smoothers = [s for s, e in SMOOTHERS.items() if smoother and e in estimators]
+    names = [*estimators, *smoothers]
     bench = EstimationBench(scenario, seeds)
     total, done = len(variants) * seeds * len(names), 0
     for variant in variants:
@@ -249,10 +265,10 @@ def run_estimation_bench(
         for seed in range(seeds):
             log = measure(truth, true, np.random.default_rng(seed))
             for name in names:
-                est_name = "ekf" if name == SMOOTHER else name
+                est_name = SMOOTHERS.get(name, name)
                 estimator = PAIR_ESTIMATORS.make(est_name, l, assumed)
                 start = time.perf_counter()
-                result = rts_smooth(estimator, log) if name == SMOOTHER else estimator.run(log)
+                result = rts_smooth(estimator, log) if name in SMOOTHERS else estimator.run(log)
                 elapsed = time.perf_counter() - start
                 rear, front = result.rms_error(log, after)
                 per[name].append(
@@ -268,6 +284,10 @@ def run_estimation_bench(
             rear_deg, front_deg, us = zip(*per[name], strict=True)
             bench.rows.append(BenchRow(variant, name, rear_deg, front_deg, us))
     bench.filterpy_us = filterpy_floor_us()
+    if "ekf-map" in estimators:
+        probe = PAIR_ESTIMATORS.make("ekf-map", l, SensorNoise(0.05, 0.01))
+        dims = getattr(probe, "dim", 0), 3
+        bench.filterpy_ekf = (*dims, filterpy_floor_us(*dims))
     return bench
 
 
@@ -297,9 +317,22 @@ def _targets(bench: EstimationBench) -> list[str]:
         f"{verdict(ekf.rear[0] < bench.scenario.reference.paper_rms_rear_deg)}, front "
         f"{verdict(ekf.front[0] < bench.scenario.reference.paper_rms_front_deg)} (the paper's "
         "figures are for its own, unpublished terrain).",
-        "",
     ]
-    return out
+    try:
+        mapped = bench.row("paper", "ekf-map")
+    except KeyError:
+        return [*out, ""]
+    hard = [bench.row("hard", n) for n in ("ekf", "ekf-map") if ("hard", n) in bench.index]
+    line = (
+        f"* `ekf-map` (terrain map) against `ekf`: rear {mapped.rear[0]:.2f}° vs "
+        f"{ekf.rear[0]:.2f}°, front {mapped.front[0]:.2f}° vs {ekf.front[0]:.2f}°"
+    )
+    if len(hard) == 2:
+        line += (
+            f"; harder variant rear {hard[1].rear[0]:.2f}° vs {hard[0].rear[0]:.2f}°, front "
+            f"{hard[1].front[0]:.2f}° vs {hard[0].front[0]:.2f}°"
+        )
+    return [*out, line + ".", ""]
 
 
 def render_markdown(bench: EstimationBench, command: str, figure: str | None = None) -> str:
@@ -346,6 +379,14 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         "that wraps filterpy.",
         "",
     ]
+    n, m, us = bench.filterpy_ekf
+    if n:
+        lines += [
+            f"At the size of `ekf-map`'s filter ({n} states, {m} measurements) the bare step "
+            f"takes {us:.0f} µs; `ekf-map` runs two such filters (the estimate and its "
+            "pitch-only guard).",
+            "",
+        ]
     if figure:
         lines += [f"![Fig. 5 style: actual against estimated contact angles]({figure})", ""]
     return "\n".join(lines)

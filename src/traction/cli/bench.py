@@ -50,7 +50,7 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     variant = "paper"
     plot_pair_estimates(
         result.example_log[variant],
-        {name: result.example[(variant, name)] for name in ("ekf", "ekf-paper")},
+        {name: result.example[(variant, name)] for name in ("ekf", "ekf-map", "ekf-paper")},
         figure,
         title=f"{sc.name}, seed 0, paper noise: actual (black) and estimated",
         bands=True,

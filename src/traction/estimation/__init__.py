@@ -16,6 +16,7 @@ from ..registry import Registry
 from .base import PairEstimator
 from .chain import ChainEstimator, EKFChain, KinematicChain, PaperEKFChain
 from .ekf import ContactEKF
+from .ekf_map import TerrainMapEKF
 from .ekf_paper import PaperEKF
 from .estimator import Estimator
 from .flat import FlatEstimator
@@ -55,6 +56,7 @@ __all__ = [
     "RoverMeasurement",
     "RoverNoise",
     "SensorNoise",
+    "TerrainMapEKF",
     "TruthEstimator",
     "contact_angles",
     "contact_angles_acos",
@@ -74,6 +76,7 @@ PAIR_ESTIMATORS: Registry[PairEstimator] = Registry(
         "kinematic": KinematicEstimator,
         "ekf-paper": PaperEKF,
         "ekf": ContactEKF,
+        "ekf-map": TerrainMapEKF,
     },
 )
 

@@ -35,6 +35,10 @@ class KalmanStep:
         P_prior: Covariance after the prediction.
         x_post: State after the update.
         P_post: Covariance after the update.
+        context: What else the estimator needs to read angles off this step's state (see
+            :meth:`KalmanPairEstimator.angles`); None for most estimators.
+        restart: Whether the filter was restarted at this step (its posterior does not follow
+            from the previous step by ``F``): smoothing does not cross it.
     """
 
     F: np.ndarray
@@ -42,6 +46,8 @@ class KalmanStep:
     P_prior: np.ndarray
     x_post: np.ndarray
     P_post: np.ndarray
+    context: object = None
+    restart: bool = False
 
 
 class MeasurementStack:
@@ -150,16 +156,28 @@ class KalmanPairEstimator(PairEstimator):
         x_prior, P_prior = kf.x.copy(), kf.P.copy()
         status = self.update(kf, m)
         if self.recording is not None:
-            self.recording.append(KalmanStep(F, x_prior, P_prior, kf.x.copy(), kf.P.copy()))
+            self.recording.append(
+                KalmanStep(F, x_prior, P_prior, kf.x.copy(), kf.P.copy(), self.context())
+            )
         return self.report(kf.x, kf.P, status)
 
-    def report(self, x: np.ndarray, P: np.ndarray, status: EstimateStatus) -> PairEstimate:
-        """Estimate from a state and covariance."""
+    def context(self) -> object:
+        """What :meth:`angles` needs besides a state to read the angles off it (recorded per
+        step for smoothing); None unless a subclass needs more."""
+        return None
+
+    def angles(
+        self, x: np.ndarray, P: np.ndarray, context: object = None
+    ) -> tuple[float, float, float, float]:
+        """``(γ1, γ2, σ1, σ2)`` in [rad] of a state and covariance recorded with ``context``."""
         r, f = self.REAR, self.FRONT
-        return PairEstimate(
+        return (
             float(x[r, 0]),
             float(x[f, 0]),
             math.sqrt(max(float(P[r, r]), 0.0)),
             math.sqrt(max(float(P[f, f]), 0.0)),
-            status,
         )
+
+    def report(self, x: np.ndarray, P: np.ndarray, status: EstimateStatus) -> PairEstimate:
+        """Estimate from the current state and covariance."""
+        return PairEstimate(*self.angles(x, P, self.context()), status)

@@ -34,6 +34,9 @@ def smooth_steps(steps: list[KalmanStep]) -> tuple[list[np.ndarray], list[np.nda
     for k in range(n - 2, -1, -1):
         nxt = steps[k + 1]
         cur = steps[k]
+        if nxt.restart:  # the filter restarted at k + 1: step k ends a segment
+            xs[k], Ps[k] = cur.x_post, cur.P_post
+            continue
         # Solve instead of inverting: C = P Fᵀ (P⁻)⁻¹  ⇔  P⁻ Cᵀ = F P.
         C = np.linalg.solve(nxt.P_prior, nxt.F @ cur.P_post).T
         xs[k] = cur.x_post + C @ (xs[k + 1] - nxt.x_prior)
@@ -63,10 +66,7 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
     gr, gf = forward.gamma_rear.copy(), forward.gamma_front.copy()
     sr, sf = forward.gamma_rear_std.copy(), forward.gamma_front_std.copy()
     start = len(log) - len(steps)  # rows before the filter started are left as they were
-    r, f = estimator.REAR, estimator.FRONT
-    for i, (x, P) in enumerate(zip(xs, Ps, strict=True)):
+    for i, (x, P, step) in enumerate(zip(xs, Ps, steps, strict=True)):
         k = start + i
-        gr[k], gf[k] = x[r, 0], x[f, 0]
-        sr[k] = np.sqrt(max(P[r, r], 0.0))
-        sf[k] = np.sqrt(max(P[f, f], 0.0))
+        gr[k], gf[k], sr[k], sf[k] = estimator.angles(x, P, step.context)
     return PairEstimates(forward.t, gr, gf, sr, sf, forward.status)

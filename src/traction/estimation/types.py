@@ -18,6 +18,8 @@ class EstimateStatus(StrEnum):
     estimator predicted through it. The closed-form cases (``STATIONARY``, ``PIVOT``,
     ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was degenerate at this step: the
     kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
+    ``RESTARTED`` means the estimator found itself on the wrong (mirrored) solution and restarted
+    from a more robust twin at this step.
     """
 
     OK = "ok"
@@ -26,6 +28,7 @@ class EstimateStatus(StrEnum):
     PIVOT = "pivot"
     EQUAL_ANGLES = "equal-angles"
     INCONSISTENT = "inconsistent"
+    RESTARTED = "restarted"
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,202 @@
+"""The terrain-map EKF: its prior, its geometry and Jacobians, the sliding window, the guard."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from traction.errors import ConfigError
+from traction.estimation import PairLog, PairMeasurement, SensorNoise, TerrainMapEKF, rts_smooth
+from traction.estimation.ekf_map import _phi, _qbar, bridge_coefficients
+from traction.sim.planar import PairTruth, PlanarPair, measure
+from traction.sim.profiles import Sines
+
+from .conftest import NOISE
+
+
+@pytest.mark.parametrize("order", [3, 4, 5])
+def test_prior_covariance_is_the_integral_of_the_transition(order: int) -> None:
+    """Q(d) = ∫₀ᵈ Φ(s) e eᵀ Φ(s)ᵀ ds for the order-fold integrated white noise."""
+    d = 0.37
+    e = np.zeros(order)
+    e[-1] = 1.0
+    num = np.empty((order, order))
+    for i in range(order):
+        for j in range(order):
+
+            def integrand(s: float, i: int = i, j: int = j) -> float:
+                g = _phi(s, order) @ e
+                return float(g[i] * g[j])
+
+            num[i, j] = quad(integrand, 0, d)[0]
+    np.testing.assert_allclose(_qbar(d, order), num, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_bridge_interpolates_polynomials_exactly(order: int) -> None:
+    """The bridge mean is the two-point Hermite interpolant: exact up to degree 2m − 1."""
+    rng = np.random.default_rng(1)
+    coef = rng.normal(size=2 * order)
+    poly = np.polynomial.Polynomial(coef)
+
+    def node(u: float) -> np.ndarray:
+        return np.array([poly.deriv(k)(u) if k else poly(u) for k in range(order)])
+
+    h = 0.5
+    for tau in (0.0, 0.1, 0.25, 0.4999, h):
+        A, B = bridge_coefficients(tau, h, order)
+        np.testing.assert_allclose(A @ node(0.0) + B @ node(h), node(tau), atol=1e-10)
+
+
+def _on_truth(est: TerrainMapEKF, profile: Sines, r: float, x0: float) -> np.ndarray:
+    """A state whose map is the exact wheel-centre path (its derivatives at the nodes)."""
+    pair = PlanarPair(profile, 1.0, r)
+    x = np.zeros((est.dim, 1))
+    x[0, 0], x[1, 0] = x0, 0.2
+    est._first = math.floor(x0 / est.h) - 1
+    us = np.linspace(x0 - 2.0, x0 + 3.0, 20001)
+    cx, cy = pair.centre(us)[0].T
+    for j in range(est._first, est._first + est.n_nodes):
+        xj = j * est.h
+        # derivatives of y(x) along the centre path by local polynomial fit
+        sel = np.abs(cx - xj) < 0.05
+        fit = np.polynomial.Polynomial.fit(cx[sel] - xj, cy[sel], 7).convert()
+        for k in range(est.order):
+            x[est._slot(j) + k, 0] = fit.deriv(k)(0.0) if k else fit(0.0)
+    return x
+
+
+def test_geometry_matches_the_exact_planar_pair() -> None:
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    pair = PlanarPair(profile, 1.0, 0.1)
+    truth = pair.trajectory(np.arange(0.0, 20.0, 0.5), 0.2)
+    est = TerrainMapEKF(1.0, NOISE, order=4, node_spacing=0.125)
+    for k in range(0, len(truth.t), 5):
+        x1 = float(truth.rear_centre[k, 0])
+        x = _on_truth(est, profile, 0.1, x1)
+        est._alpha = 0.0
+        geo = est.geometry(x)
+        assert geo.alpha == pytest.approx(truth.pitch[k], abs=1e-5)
+        assert geo.gamma_rear == pytest.approx(truth.gamma_rear[k], abs=1e-4)
+        assert geo.gamma_front == pytest.approx(truth.gamma_front[k], abs=1e-4)
+
+
+def test_geometry_gradients_match_finite_differences() -> None:
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    est = TerrainMapEKF(1.0, NOISE)
+    x = _on_truth(est, profile, 0.1, 1.37)
+    rng = np.random.default_rng(2)
+    x[2:] += 0.01 * rng.normal(size=(est.dim - 2, 1))
+    geo = est.geometry(x)
+    for name, grad in (
+        ("alpha", geo.d_alpha),
+        ("gamma_rear", geo.d_gamma_rear),
+        ("gamma_front", geo.d_gamma_front),
+    ):
+        num = np.empty(est.dim)
+        for i in range(est.dim):
+            d = np.zeros((est.dim, 1))
+            d[i] = 1e-6
+            est._alpha = geo.alpha
+            plus = getattr(est.geometry(x + d), name)
+            est._alpha = geo.alpha
+            minus = getattr(est.geometry(x - d), name)
+            num[i] = (plus - minus) / 2e-6
+        # the bridge table is sampled every h/4096: position derivatives are exact to that
+        np.testing.assert_allclose(grad, num, atol=2e-3 * np.abs(grad).max(), err_msg=name)
+
+
+def test_window_slides_by_the_prior_both_ways() -> None:
+    """Driving forward then back: each slide predicts the new node from its neighbour."""
+    est = TerrainMapEKF(1.0, NOISE)
+    est.reset()
+    kf = est.start_filter(_measurement(0.0, 0.05, 0.2))
+    est._kf = kf
+    start = est._first
+    for _ in range(400):  # 0.2 m/s for 8 s: 1.6 m, several node spacings
+        est.predict(kf, 0.02)
+    assert est._first > start
+    P = kf.P
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    assert np.linalg.eigvalsh(P).min() > -1e-12
+    # the front-most node is the prior's prediction from its neighbour
+    j = est._first + est.n_nodes - 1
+    a, b = est._slot(j - 1), est._slot(j)
+    m = est.order
+    np.testing.assert_allclose(kf.x[b : b + m, 0], est._phi_fwd @ kf.x[a : a + m, 0], atol=1e-12)
+    kf.x[1, 0] = -0.2
+    for _ in range(800):
+        est.predict(kf, 0.02)
+    assert est._first < start
+
+
+def _measurement(t: float, pitch: float, v: float) -> PairMeasurement:
+    return PairMeasurement(t, pitch, v, v)
+
+
+def test_tracks_nearly_exact_data(planar_truth: PairTruth) -> None:
+    tiny = NOISE.scaled(0.01)
+    log = measure(planar_truth, tiny, np.random.default_rng(2))
+    rear, front = TerrainMapEKF(1.0, tiny).run(log).rms_error(log, after=2.0)
+    assert math.degrees(rear) < 0.3 and math.degrees(front) < 0.3
+
+
+def test_beats_the_memory_ekf_on_the_rear_wheel(planar_truth: PairTruth) -> None:
+    """The map carries the front wheel's ground, with its correlations, to the rear wheel."""
+    from traction.estimation import ContactEKF
+
+    noise = NOISE.scaled(1.5)
+    for seed in (0, 1):
+        log = measure(planar_truth, NOISE, np.random.default_rng(seed))
+        mapped = TerrainMapEKF(1.0, noise).run(log).rms_error(log, 5.0)
+        memory = ContactEKF(1.0, noise).run(log).rms_error(log, 5.0)
+        assert mapped[0] < 0.75 * memory[0], seed
+
+
+def test_smoother_over_the_map_beats_the_filter(noisy_log: PairLog) -> None:
+    noise = NOISE.scaled(1.5)
+    filt = TerrainMapEKF(1.0, noise).run(noisy_log).rms_error(noisy_log, 5.0)
+    smooth = rts_smooth(TerrainMapEKF(1.0, noise), noisy_log).rms_error(noisy_log, 5.0)
+    assert smooth[1] < 0.6 * filt[1]
+    # The map already holds the front wheel's past for the rear: smoothing adds little there
+    # (on this seed it is within a few per cent either way), but it must not hurt.
+    assert smooth[0] < 1.1 * filt[0]
+
+
+def _hard_terrain() -> PairTruth:
+    """Long waves only (5–7 m for a 1 m wheelbase): the relative angles stay small and the
+    speeds barely change, so with the paper's noise model (σv = 10 % of the front-speed range)
+    Eq. (1) is very sharp and cannot tell the sign. From the tuning script's training family."""
+    profile = Sines.of([0.0963, 0.0706, 0.0752], [6.815, 6.551, 4.961], [2.82, 2.13, 1.75])
+    return PlanarPair(profile, 1.0, 0.1).trajectory(np.arange(0.0, 40.0, 0.02), 0.2)
+
+
+def test_guard_restarts_a_filter_locked_on_the_mirrored_terrain() -> None:
+    truth = _hard_terrain()
+    sv = 0.1 * float(np.ptp(truth.v_front))
+    true = SensorNoise(math.radians(3.0), sv)
+    unguarded, guarded = [], []
+    restarts = 0
+    for seed in range(3):
+        log = measure(truth, true, np.random.default_rng(seed))
+        bare = TerrainMapEKF(1.0, true.scaled(1.5), guard=False)
+        unguarded.append(bare.run(log).rms_error(log, 5.0)[1])
+        est = TerrainMapEKF(1.0, true.scaled(1.5))
+        guarded.append(est.run(log).rms_error(log, 5.0)[1])
+        restarts += est.restarts
+    assert restarts > 0
+    assert max(guarded) < 0.6 * max(unguarded)
+
+
+def test_bad_tuning_is_rejected() -> None:
+    with pytest.raises(ConfigError, match="order"):
+        TerrainMapEKF(1.0, NOISE, order=7)
+    with pytest.raises(ConfigError, match="node_spacing"):
+        TerrainMapEKF(1.0, NOISE, node_spacing=0.8)
+    with pytest.raises(ConfigError, match="curvature_psd"):
+        TerrainMapEKF(1.0, NOISE, curvature_psd=-1.0)
+    with pytest.raises(ConfigError, match="guard_sigmas"):
+        TerrainMapEKF(1.0, NOISE, guard_sigmas=0.0)
