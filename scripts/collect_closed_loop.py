@@ -78,12 +78,43 @@ def main() -> None:
     timing = ROOT / "docs" / "results" / "closed-loop-timing.md"
     if timing.exists():
         out += [timing.read_text().strip(), ""]
+    out += _map_section(runs)
     analysis = ROOT / "docs" / "results" / "closed-loop-analysis.md"
     if analysis.exists():
         out += [analysis.read_text().strip(), ""]
     target = ROOT / "docs" / "results" / "closed-loop.md"
     target.write_text("\n".join(out) + "\n")
     print(f"wrote {target}")
+
+
+MAP_GRID = "flat,ekf,ekf-map,truth"
+
+
+def _map_section(runs: Path) -> list[str]:
+    """The experimental terrain-map rover estimator, where its comparison folders exist."""
+    found = [(n, runs / f"compare-{n}-{MAP_GRID.replace(',', '-')}") for n in PRESETS]
+    found = [(n, f) for n, f in found if (f / "compare.json").exists()]
+    if not found:
+        return []
+    out = [
+        "## Terrain-map estimator (`ekf-map`, experimental)",
+        "",
+        "The same trials with traction-qp + `ekf-map` added (the other rows are the cached trials",
+        "of the standard comparison). Per-trial angle errors show the failure mode: most trials",
+        "track as well as `ekf`, a few diverge on one side (angle RMS of tens of degrees on that",
+        "side's three wheels).",
+        "",
+    ]
+    for name, folder in found:
+        doc = json.loads((folder / "compare.json").read_text())
+        table = (folder / "table.md").read_text().split("\n", 2)[2].strip()
+        mapped = _row(doc, "traction-qp", "ekf-map")["mean_slip"]
+        ekf = _row(doc, "traction-qp", "ekf")["mean_slip"]
+        flat = _row(doc, "traction-qp", "flat")["mean_slip"]
+        out += [f"### `{name}`", "", "```", f"traction compare {name} --seeds 20 -j 2 -e {MAP_GRID}",
+                "```", "", table, "",
+                f"ekf-map vs ekf: {_pct(mapped, ekf)}; ekf-map vs flat: {_pct(mapped, flat)}.", ""]
+    return out
 
 
 if __name__ == "__main__":

@@ -94,15 +94,16 @@ def test_contract(name: str, side_truth: SideTruth) -> None:
         assert EstimateStatus.DROPOUT in runs[0][50].status
 
 
-def test_ekf_chain_beats_no_estimation(side_truth: SideTruth) -> None:
+def test_ekf_chains_beat_no_estimation(side_truth: SideTruth) -> None:
     ms = _noisy(side_measurements(side_truth, ROVER), seed=4)
     truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
     rms = {}
-    for name in ("flat", "ekf"):
+    for name in ("flat", "ekf", "ekf-map"):
         est = ESTIMATORS.make(name, ROVER, NOISY)
         angles = np.array([est.step(m).contact_angles for m in ms])
         rms[name] = np.sqrt(np.mean((angles[100:] - truth[100:]) ** 2, axis=0))
     assert np.all(rms["ekf"] < 0.6 * rms["flat"]), rms
+    assert np.all(rms["ekf-map"] < 0.6 * rms["flat"]), rms
 
 
 def test_truth_refuses_real_data(side_truth: SideTruth) -> None:

@@ -224,6 +224,22 @@ def test_cli_compare_writes_the_json(
     assert code == 0 and text2.split("\n\n")[1] == text.split("\n\n")[1]
 
 
+def test_cli_compare_with_chosen_estimators(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, text = _cli("compare", str(scenario_file), "--seeds", "1", "-e", "flat,ekf-map")
+    assert code == 0, text
+    doc = json.loads(
+        (tmp_path / "runs" / "compare-short-flat-ekf-map" / "compare.json").read_text()
+    )
+    rows = [(r["controller"], r["estimator"]) for r in doc["rows"]]
+    assert rows == [("wheel-pi", "none"), ("traction-qp", "flat"), ("traction-qp", "ekf-map")]
+    assert not (tmp_path / "runs" / "compare-short").exists()  # the standard folder is untouched
+    code, text = _cli("compare", str(scenario_file), "--seeds", "1", "-e", "ekf,ekff")
+    assert code != 0 and "ekff" in text and "ekf" in text
+
+
 def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     code, text = _cli(

@@ -165,36 +165,54 @@ def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
     type=click.Path(file_okay=False, path_type=Path),
     help="Report folder [default: runs/compare-<scenario>].",
 )
+@click.option(
+    "--estimators",
+    "-e",
+    default=",".join(("flat", "ekf", "truth")),
+    show_default=True,
+    help="Rover estimators to run traction-qp with, comma-separated (wheel-pi always runs).",
+)
 @_backend_options
 def compare(
     scenario: str,
     seeds: int,
     json_path: Path | None,
     output: Path | None,
+    estimators: str,
     workers: int,
     backend: str,
     address: str | None,
     no_cache: bool,
 ) -> None:
-    """Compare wheel-pi and traction-qp with flat, ekf and truth contact angles.
+    """Compare wheel-pi and traction-qp with flat, ekf and truth contact angles (or others).
 
     Prints the table (success rate, mean slip with a 95 % CI, energy, time, estimator RMS) and
     writes a report folder with the table, the JSON and a comparison plot.
     """
     from ..plots import plot_compare
-    from ..trials.report import COMPARE_GRID, aggregate, compare_json, markdown_table
+    from ..trials.report import (
+        COMPARE_ESTIMATORS,
+        aggregate,
+        compare_grid,
+        compare_json,
+        markdown_table,
+    )
     from ..trials.scenario import load_scenario
 
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    names = tuple(n.strip() for n in estimators.split(",") if n.strip())
+    grid = compare_grid(names)
     sc = load_scenario(scenario)
-    specs = _grid_specs(sc, seeds, COMPARE_GRID)
+    specs = _grid_specs(sc, seeds, grid)
     summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
-    for k, (controller, estimator) in enumerate(COMPARE_GRID):
+    for k, (controller, estimator) in enumerate(grid):
         rows.append(aggregate(controller, estimator, summaries[k * seeds : (k + 1) * seeds]))
     table = markdown_table(rows)
-    folder = output or _RUNS / f"compare-{sc.name}"
+    # A non-default grid gets its own folder, so it never overwrites the standard comparison.
+    suffix = "" if names == COMPARE_ESTIMATORS else "-" + "-".join(names)
+    folder = output or _RUNS / f"compare-{sc.name}{suffix}"
     folder.mkdir(parents=True, exist_ok=True)
     doc = compare_json(sc.name, rows)
     _json_dump(folder / "compare.json", doc)

@@ -14,7 +14,7 @@ Both also accept ``"package.module:Class"`` strings, and suggest close matches f
 
 from ..registry import Registry
 from .base import PairEstimator
-from .chain import ChainEstimator, EKFChain, KinematicChain, PaperEKFChain
+from .chain import ChainEstimator, EKFChain, EKFMapChain, KinematicChain, PaperEKFChain
 from .ekf import ContactEKF
 from .ekf_map import TerrainMapEKF
 from .ekf_paper import PaperEKF
@@ -36,6 +36,7 @@ __all__ = [
     "ChainEstimator",
     "ContactEKF",
     "EKFChain",
+    "EKFMapChain",
     "EstimateStatus",
     "Estimator",
     "FlatEstimator",
@@ -98,6 +99,7 @@ ESTIMATORS: Registry[Estimator] = Registry(
         "kinematic": KinematicChain,
         "ekf-paper": PaperEKFChain,
         "ekf": EKFChain,
+        "ekf-map": EKFMapChain,
         "truth": TruthEstimator,
     },
 )

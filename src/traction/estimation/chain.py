@@ -413,6 +413,25 @@ class EKFChain(ChainEstimator):
     default_pair_params: Mapping[str, object] = MappingProxyType({"curvature_psd": 0.15})
 
 
+class EKFMapChain(ChainEstimator):
+    """The terrain-map filter (``ekf-map``) on the bogie pairs, filtered rear wheels.
+
+    Experimental: in closed loop most trials match ``ekf``, but some diverge on one side
+    (docs/results/closed-loop.md, "terrain-map estimator"); ``ekf`` stays the default.
+
+    The bogie pair's curvature noise defaults to 20 (wheelbase units, see
+    :class:`~traction.estimation.ekf_map.TerrainMapEKF`), chosen at rover scale with a gyro on
+    the training terrains of ``scripts/tune_rover_ekf.py`` (not scenario presets): mean angle
+    RMS 1.89° over the three, against 2.02° at 10, 2.16° at 5, 2.6° at 0.5 and 2.58° for
+    ``ekf``'s chain.
+    """
+
+    name = "ekf-map"
+    pair_name = "ekf-map"
+    filter_rear = True
+    default_pair_params: Mapping[str, object] = MappingProxyType({"curvature_psd": 20.0})
+
+
 class PaperEKFChain(ChainEstimator):
     """The paper's EKF on the bogie pairs, filtered rear wheels."""
 

@@ -8,9 +8,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from ..errors import ConfigError
 from .runner import TrialSummary
 
-__all__ = ["CompareRow", "aggregate", "compare_json", "markdown_table", "max_climbable"]
+__all__ = [
+    "COMPARE_ESTIMATORS",
+    "COMPARE_GRID",
+    "CompareRow",
+    "aggregate",
+    "compare_grid",
+    "compare_json",
+    "markdown_table",
+    "max_climbable",
+]
 
 #: The comparison grid of ``traction compare``: (controller, estimator).
 COMPARE_GRID: tuple[tuple[str, str], ...] = (
@@ -19,6 +29,21 @@ COMPARE_GRID: tuple[tuple[str, str], ...] = (
     ("traction-qp", "ekf"),
     ("traction-qp", "truth"),
 )
+#: The traction-qp estimators of :data:`COMPARE_GRID`.
+COMPARE_ESTIMATORS: tuple[str, ...] = tuple(e for c, e in COMPARE_GRID if c == "traction-qp")
+
+
+def compare_grid(estimators: tuple[str, ...] = COMPARE_ESTIMATORS) -> tuple[tuple[str, str], ...]:
+    """The wheel-pi baseline, then traction-qp with each of ``estimators`` (rover estimator
+    names, checked against the registry: unknown names fail with close matches)."""
+    from ..estimation import ESTIMATORS
+
+    if not estimators:
+        raise ConfigError("give at least one estimator to compare")
+    for name in estimators:
+        ESTIMATORS.get(name)
+    return (("wheel-pi", "none"), *(("traction-qp", e) for e in estimators))
+
 
 # Two-sided 97.5 % Student t quantiles by degrees of freedom (for 95 % confidence intervals).
 _T975 = {
