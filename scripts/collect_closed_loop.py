@@ -97,12 +97,10 @@ def _map_section(runs: Path) -> list[str]:
     if not found:
         return []
     out = [
-        "## Terrain-map estimator (`ekf-map`, experimental)",
+        "## Terrain-map estimator (`ekf-map`)",
         "",
         "The same trials with traction-qp + `ekf-map` added (the other rows are the cached trials",
-        "of the standard comparison). Per-trial angle errors show the failure mode: most trials",
-        "track as well as `ekf`, a few diverge on one side (angle RMS of tens of degrees on that",
-        "side's three wheels).",
+        "of the standard comparison, identical to the tables above).",
         "",
     ]
     for name, folder in found:

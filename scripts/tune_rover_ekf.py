@@ -6,7 +6,7 @@ Drives the fsrl-microrover with wheel-pi for 1000 control steps (20 s) over thre
 terrains and prints each candidate's contact-angle RMS (all six wheels, after the first 100
 steps). ``ekf``'s chain uses curvature_psd 0.15 from an earlier run
 of this script (0.05–0.5 within 5 %); ``ekf-map``'s chain uses curvature_psd 20 (the best mean
-of 0.5, 2, 5, 10, 20 here).
+of 0.5, 2, 5, 10, 20 in an earlier run) and pitch_rate_model_std 0.05 rad/s (see EKFMapChain).
 """
 
 import math
@@ -23,7 +23,10 @@ from traction.sim.world import World
 rover = RockerBogie.preset("fsrl-microrover")
 candidates = {
     "ekf q0.15": ("ekf", {"curvature_psd": 0.15}),
-    **{f"ekf-map q{q:g}": ("ekf-map", {"curvature_psd": q}) for q in (0.5, 2.0, 5.0, 10.0, 20.0)},
+    **{
+        f"ekf-map q{q:g} r{r:g}": ("ekf-map", {"curvature_psd": q, "pitch_rate_model_std": r})
+        for q, r in ((20.0, 0.0), (20.0, 0.05), (20.0, 0.1), (10.0, 0.05))
+    },
 }
 terrains = {
     "train-rough": Rough.generate(

@@ -200,3 +200,22 @@ def test_bad_tuning_is_rejected() -> None:
         TerrainMapEKF(1.0, NOISE, curvature_psd=-1.0)
     with pytest.raises(ConfigError, match="guard_sigmas"):
         TerrainMapEKF(1.0, NOISE, guard_sigmas=0.0)
+    with pytest.raises(ConfigError, match="pitch_rate_model_std"):
+        TerrainMapEKF(1.0, NOISE, pitch_rate_model_std=-0.1)
+
+
+def test_measured_pitch_rate_helps_the_front_wheel(planar_truth: PairTruth) -> None:
+    gyro = SensorNoise(NOISE.pitch_std, NOISE.speed_std, pitch_rate_std=math.radians(0.5))
+    with_gyro = measure(planar_truth, gyro, np.random.default_rng(4))
+    without = PairLog(
+        with_gyro.t,
+        with_gyro.pitch,
+        with_gyro.v_rear,
+        with_gyro.v_front,
+        None,
+        with_gyro.gamma_rear,
+        with_gyro.gamma_front,
+    )
+    a = TerrainMapEKF(1.0, gyro).run(with_gyro).rms_error(with_gyro, 5.0)
+    b = TerrainMapEKF(1.0, gyro).run(without).rms_error(without, 5.0)
+    assert a[1] < 0.5 * b[1]

@@ -416,20 +416,25 @@ class EKFChain(ChainEstimator):
 class EKFMapChain(ChainEstimator):
     """The terrain-map filter (``ekf-map``) on the bogie pairs, filtered rear wheels.
 
-    Experimental: in closed loop most trials match ``ekf``, but some diverge on one side
-    (docs/results/closed-loop.md, "terrain-map estimator"); ``ekf`` stays the default.
+    In closed loop (docs/results/closed-loop.md, "terrain-map estimator") its angle errors are
+    lower than ``ekf``'s on all five presets and its slip is lower on ``rough``, but its slip is
+    higher on three of the four other presets, so ``ekf`` stays the default.
 
     The bogie pair's curvature noise defaults to 20 (wheelbase units, see
     :class:`~traction.estimation.ekf_map.TerrainMapEKF`), chosen at rover scale with a gyro on
     the training terrains of ``scripts/tune_rover_ekf.py`` (not scenario presets): mean angle
     RMS 1.89° over the three, against 2.02° at 10, 2.16° at 5, 2.6° at 0.5 and 2.58° for
-    ``ekf``'s chain.
+    ``ekf``'s chain. A pitch-rate model error of 0.05 rad/s keeps the map from following the
+    unexplained bogie pitching of a standing start (without it one closed-loop trial's map
+    went to −75° in 0.1 s); it costs accuracy on the training terrains (mean 2.11°).
     """
 
     name = "ekf-map"
     pair_name = "ekf-map"
     filter_rear = True
-    default_pair_params: Mapping[str, object] = MappingProxyType({"curvature_psd": 20.0})
+    default_pair_params: Mapping[str, object] = MappingProxyType(
+        {"curvature_psd": 20.0, "pitch_rate_model_std": 0.05}
+    )
 
 
 class PaperEKFChain(ChainEstimator):

@@ -152,6 +152,11 @@ class TerrainMapEKF(KalmanPairEstimator):
         guard: Whether to run the pitch-only twin that restarts this filter out of a mirror
             lock (see the module docstring).
         guard_sigmas: Width of the twin's confidence interval, in its standard deviations.
+        pitch_rate_model_std: Model error of the Eq. (2) pitch rate, in [rad/s], added to the
+            gyro noise. The map makes the pitch a function of the ground, so pitch motion the
+            kinematics do not explain (soft contacts, wheel slip when starting) must otherwise
+            be explained by the terrain: on a simulated 0.14 m bogie the unexplained rate at
+            start-up pulled the map to −75° without it. 0 for exact kinematics.
 
     The defaults were tuned on random training terrains, not on the benchmark terrain
     (``scripts/tune_pair_ekf.py``).
@@ -176,6 +181,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         front_speed: bool = True,
         guard: bool = True,
         guard_sigmas: float = 3.0,
+        pitch_rate_model_std: float = 0.0,
     ) -> None:
         prior: dict[str, Any] = {  # what the pitch-only twin shares with this filter
             "curvature_psd": curvature_psd,
@@ -185,6 +191,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             "odometry_psd": odometry_psd,
             "initial_slope_std": initial_slope_std,
             "initial_curvature_std": initial_curvature_std,
+            "pitch_rate_model_std": pitch_rate_model_std,
         }
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -223,6 +230,10 @@ class TerrainMapEKF(KalmanPairEstimator):
         if not (math.isfinite(guard_sigmas) and guard_sigmas > 0):
             raise ConfigError(f"guard_sigmas must be > 0, got {guard_sigmas!r}")
         self.guard_sigmas = guard_sigmas
+        if not (math.isfinite(pitch_rate_model_std) and pitch_rate_model_std >= 0):
+            raise ConfigError(f"pitch_rate_model_std must be >= 0, got {pitch_rate_model_std!r}")
+        gyro = noise.pitch_rate_std
+        self._rate_var = math.nan if gyro is None else gyro**2 + pitch_rate_model_std**2
         #: The pitch-only twin that watches for mirror lock (None when not guarded).
         self.guard: TerrainMapEKF | None = None
         if guard and front_speed:
@@ -469,7 +480,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 sd, cd = math.sin(d), math.cos(d)
                 row = (v1 * cd / (l * c2)) * (d_b2 - d_b1) + (v1 * sd * s2 / (l * c2**2)) * d_b2
                 row[_V] += sd / (l * c2)
-                stack.add(row, m.pitch_rate, v1 * sd / (l * c2), self.noise.pitch_rate_std**2)
+                stack.add(row, m.pitch_rate, v1 * sd / (l * c2), self._rate_var)
         stack.apply(kf)
         return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
 
