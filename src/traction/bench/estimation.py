@@ -379,6 +379,13 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         "that wraps filterpy.",
         "",
     ]
+    if any(r.estimator == MAP_SMOOTHER for r in bench.rows):
+        lines += [
+            f"The {MAP_SMOOTHER} does not smooth across the filter's restarts (a restart "
+            "replaces the state by the pitch-only twin's): seeds whose last restart comes near "
+            "the end of the log keep filtered errors there, hence its wide spread.",
+            "",
+        ]
     n, m, us = bench.filterpy_ekf
     if n:
         lines += [
