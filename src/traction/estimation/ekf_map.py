@@ -33,7 +33,8 @@ pseudo-measurements. This one estimates the thing that stays put, the wheel-cent
   relative angle's sign is uncertain (``sign_gate``), and a pitch-only twin of the filter (no
   front speed, so no mirror) runs alongside as a guard: when this filter's angles leave the
   twin's ``guard_sigmas`` confidence interval, it restarts from the twin's state
-  (``EstimateStatus.RESTARTED``). The twin doubles the cost per step.
+  (``EstimateStatus.RESTARTED``). The twin doubles the cost per step; with a gyro it is off
+  by default, since the measured pitch rate (Eq. 2) tells the mirror images apart.
 
 The estimate is ``γ = atan y'`` at each wheel centre, with its standard deviation from the
 linearised covariance.
@@ -150,7 +151,9 @@ class TerrainMapEKF(KalmanPairEstimator):
             relative angle is uncertain (dimensionless; 0 never weakens it).
         front_speed: Whether to use the front speed at all (False for the pitch-only twin).
         guard: Whether to run the pitch-only twin that restarts this filter out of a mirror
-            lock (see the module docstring).
+            lock (see the module docstring). None (the default): only without a gyro. A
+            measured pitch rate tells the mirror images apart by itself (Eq. 2 is odd in
+            ``γ2 − γ1``), and the twin doubles the cost.
         guard_sigmas: Width of the twin's confidence interval, in its standard deviations.
         pitch_rate_model_std: Model error of the Eq. (2) pitch rate, in [rad/s], added to the
             gyro noise. The map makes the pitch a function of the ground, so pitch motion the
@@ -179,7 +182,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         initial_curvature_std: float = 1.0,
         sign_gate: float = 10.0,
         front_speed: bool = True,
-        guard: bool = True,
+        guard: bool | None = None,
         guard_sigmas: float = 3.0,
         pitch_rate_model_std: float = 0.0,
     ) -> None:
@@ -236,6 +239,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         self._rate_var = math.nan if gyro is None else gyro**2 + pitch_rate_model_std**2
         #: The pitch-only twin that watches for mirror lock (None when not guarded).
         self.guard: TerrainMapEKF | None = None
+        if guard is None:
+            guard = noise.pitch_rate_std is None
         if guard and front_speed:
             self.guard = TerrainMapEKF(
                 wheelbase, noise, **{**prior, "front_speed": False, "guard": False}
