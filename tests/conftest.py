@@ -14,6 +14,11 @@ from traction.sim.profiles import Sines
 NOISE = SensorNoise(pitch_std=math.radians(3.0), speed_std=0.002)
 
 
+def without_pitch_rate(log: PairLog) -> PairLog:
+    """The same log with its pitch-rate column dropped (as if there were no gyro)."""
+    return PairLog(log.t, log.pitch, log.v_rear, log.v_front, None, log.gamma_rear, log.gamma_front)
+
+
 @pytest.fixture(scope="session")
 def planar_truth() -> PairTruth:
     """20 s over an undulating terrain at 50 Hz, l = 1 m, r = 0.1 m."""

@@ -14,7 +14,7 @@ from traction.estimation.ekf_map import _phi, _qbar, bridge_coefficients
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 
-from .conftest import NOISE
+from .conftest import NOISE, without_pitch_rate
 
 
 @pytest.mark.parametrize("order", [3, 4, 5])
@@ -207,15 +207,7 @@ def test_bad_tuning_is_rejected() -> None:
 def test_measured_pitch_rate_helps_the_front_wheel(planar_truth: PairTruth) -> None:
     gyro = SensorNoise(NOISE.pitch_std, NOISE.speed_std, pitch_rate_std=math.radians(0.5))
     with_gyro = measure(planar_truth, gyro, np.random.default_rng(4))
-    without = PairLog(
-        with_gyro.t,
-        with_gyro.pitch,
-        with_gyro.v_rear,
-        with_gyro.v_front,
-        None,
-        with_gyro.gamma_rear,
-        with_gyro.gamma_front,
-    )
+    without = without_pitch_rate(with_gyro)
     a = TerrainMapEKF(1.0, gyro).run(with_gyro).rms_error(with_gyro, 5.0)
     b = TerrainMapEKF(1.0, gyro).run(without).rms_error(without, 5.0)
     assert a[1] < 0.5 * b[1]

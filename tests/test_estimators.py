@@ -20,7 +20,7 @@ from traction.estimation import (
 )
 from traction.sim.planar import PairTruth, measure
 
-from .conftest import NOISE
+from .conftest import NOISE, without_pitch_rate
 
 
 def _with_dropouts(log: PairLog) -> PairLog:
@@ -103,15 +103,7 @@ def test_kinematic_estimator_is_exact_on_exact_data_with_a_gyro(planar_truth: Pa
 def test_measured_pitch_rate_helps(planar_truth: PairTruth) -> None:
     gyro = NOISE.__class__(NOISE.pitch_std, NOISE.speed_std, pitch_rate_std=math.radians(0.5))
     with_gyro = measure(planar_truth, gyro, np.random.default_rng(4))
-    without = PairLog(
-        with_gyro.t,
-        with_gyro.pitch,
-        with_gyro.v_rear,
-        with_gyro.v_front,
-        None,
-        with_gyro.gamma_rear,
-        with_gyro.gamma_front,
-    )
+    without = without_pitch_rate(with_gyro)
     for name in ("ekf", "ekf-paper"):
         a = make_pair_estimator(name, 1.0, gyro).run(with_gyro).rms_error(with_gyro, 5.0)
         b = make_pair_estimator(name, 1.0, gyro).run(without).rms_error(without, 5.0)

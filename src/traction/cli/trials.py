@@ -12,6 +12,7 @@ import click
 
 from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
+from ..trials.report import COMPARE_ESTIMATORS
 from .common import progress_bar, say
 
 __all__ = ["compare", "sweep", "trial"]
@@ -168,7 +169,7 @@ def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
 @click.option(
     "--estimators",
     "-e",
-    default=",".join(("flat", "ekf", "truth")),
+    default=",".join(COMPARE_ESTIMATORS),
     show_default=True,
     help="Rover estimators to run traction-qp with, comma-separated (wheel-pi always runs).",
 )
@@ -190,13 +191,7 @@ def compare(
     writes a report folder with the table, the JSON and a comparison plot.
     """
     from ..plots import plot_compare
-    from ..trials.report import (
-        COMPARE_ESTIMATORS,
-        aggregate,
-        compare_grid,
-        compare_json,
-        markdown_table,
-    )
+    from ..trials.report import aggregate, compare_grid, compare_json, markdown_table
     from ..trials.scenario import load_scenario
 
     if seeds < 1:

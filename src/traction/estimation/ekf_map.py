@@ -290,11 +290,13 @@ class TerrainMapEKF(KalmanPairEstimator):
         rows[:, b : b + m] = B
         return A @ x[a : a + m, 0] + B @ x[b : b + m, 0], rows
 
-    def pitch_of(self, x: np.ndarray, guess: float) -> float:
-        """Solve ``y(x1 + l cos α) − y(x1) = l sin α`` for α [rad] by Newton's method."""
+    def pitch_of(self, x: np.ndarray, guess: float, y1: float | None = None) -> float:
+        """Solve ``y(x1 + l cos α) − y(x1) = l sin α`` for α [rad] by Newton's method
+        (``y1``: the height at the rear wheel, when the caller has it already)."""
         l = self.wheelbase
         x1 = float(x[_X, 0])
-        y1 = float(self.path(x, x1)[0])
+        if y1 is None:
+            y1 = float(self.path(x, x1)[0])
         a = guess
         for _ in range(10):
             y2, p2, _k2 = self.path(x, x1 + l * math.cos(a)).tolist()
@@ -308,9 +310,9 @@ class TerrainMapEKF(KalmanPairEstimator):
     def geometry(self, x: np.ndarray) -> Geometry:
         """Pitch and contact angles of state ``x`` [rad], with their gradients."""
         l = self.wheelbase
-        alpha = self.pitch_of(x, self._alpha)
         x1 = float(x[_X, 0])
-        (_y1, p1, k1), rear = self.path_rows(x, x1)
+        (y1, p1, k1), rear = self.path_rows(x, x1)
+        alpha = self.pitch_of(x, self._alpha, float(y1))
         (_y2, p2, k2), front = self.path_rows(x, x1 + l * math.cos(alpha))
         sa, ca = math.sin(alpha), math.cos(alpha)
         # Implicit function: F(α, z, x1) = y(x1 + l cos α) − y(x1) − l sin α = 0, and
@@ -446,13 +448,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                     context=self.context(),
                     restart=True,
                 )
-            return PairEstimate(
-                reference.gamma_rear,
-                reference.gamma_front,
-                reference.gamma_rear_std,
-                reference.gamma_front_std,
-                EstimateStatus.RESTARTED,
-            )
+            return dataclasses.replace(reference, status=EstimateStatus.RESTARTED)
         return estimate
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:

@@ -23,14 +23,12 @@ __all__ = [
 ]
 
 #: The comparison grid of ``traction compare``: (controller, estimator).
+#: The traction-qp estimators of :data:`COMPARE_GRID`.
+COMPARE_ESTIMATORS: tuple[str, ...] = ("flat", "ekf", "truth")
 COMPARE_GRID: tuple[tuple[str, str], ...] = (
     ("wheel-pi", "none"),
-    ("traction-qp", "flat"),
-    ("traction-qp", "ekf"),
-    ("traction-qp", "truth"),
+    *(("traction-qp", e) for e in COMPARE_ESTIMATORS),
 )
-#: The traction-qp estimators of :data:`COMPARE_GRID`.
-COMPARE_ESTIMATORS: tuple[str, ...] = tuple(e for c, e in COMPARE_GRID if c == "traction-qp")
 
 
 def compare_grid(estimators: tuple[str, ...] = COMPARE_ESTIMATORS) -> tuple[tuple[str, str], ...]:
