@@ -155,6 +155,51 @@ def test_ekf_jacobians_match_finite_differences() -> None:
         np.testing.assert_allclose(est.rigidity_jacobian(x), num_r, atol=1e-7)
 
 
+def test_ekf_scalar_step_matches_its_reference_model() -> None:
+    """``predict`` and ``update`` are written out in scalars for speed; they must be the model
+    that ``rates``, ``rates_jacobian``, ``propagate``, ``process_noise``, ``rigidity`` and
+    ``rigidity_jacobian`` define (forward and reversing)."""
+    rng = np.random.default_rng(11)
+    for speed in (0.2, -0.2):
+        est = ContactEKF(1.0, NOISE, memory=False)
+        est.step(PairMeasurement(0.0, 0.1, speed, speed))
+        kf = est._kf
+        assert kf is not None
+        kf.x = np.array([[0.1, speed, 1.05 * speed, 0.02, 0.3, 0.4, -0.6]]).T
+        kf.P = np.diag(rng.uniform(1e-4, 1e-2, 7))
+        x0, P0, dt = kf.x.copy(), kf.P.copy(), 0.02
+        F = est.predict(kf, dt)
+        est._dt = dt
+        F_ref = np.eye(7) + dt * est.rates_jacobian(x0)
+        np.testing.assert_allclose(F, F_ref, atol=1e-15)
+        np.testing.assert_allclose(kf.x, est.propagate(x0), atol=1e-15)
+        P_ref = F_ref @ P0 @ F_ref.T + est.process_noise(x0, dt)
+        np.testing.assert_allclose(kf.P, P_ref, atol=1e-15)
+        x1, P1 = kf.x.copy(), kf.P.copy()
+        m = PairMeasurement(dt, 0.12, speed, 1.04 * speed)
+        est.update(kf, m)
+        # The same update from the reference rows.
+        H = np.zeros((5, 7))
+        H[0, 0], H[1, 1], H[2, 2] = 1.0, 1.0, 1.0
+        H[3] = est.rigidity_jacobian(x1)
+        H[4] = est._chord_row
+        hx = np.array([x1[0, 0], x1[1, 0], x1[2, 0], est.rigidity(x1), est._chord_row @ x1[:, 0]])
+        z = np.array([m.pitch, m.v_rear, m.v_front, 0.0, 0.0])
+        sv2 = NOISE.speed_std**2
+        assert est.chord_std is not None
+        R = np.diag(
+            [
+                NOISE.pitch_std**2,
+                sv2,
+                sv2,
+                est._rigidity_var(x1[:, 0].tolist(), P1),
+                est.chord_std**2,
+            ]
+        )
+        K = P1 @ H.T @ np.linalg.inv(H @ P1 @ H.T + R)
+        np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (z - hx), atol=1e-12)
+
+
 def test_ekf_works_reversing(planar_truth: PairTruth) -> None:
     """Drive the same ground backwards (time reversed, speeds negated)."""
     tr = planar_truth

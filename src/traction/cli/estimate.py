@@ -97,8 +97,8 @@ def estimate(
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
     if smooth and not (isinstance(factory, type) and issubclass(factory, KalmanPairEstimator)):
         raise ConfigError(
-            f"--smooth needs a Kalman-filter estimator (ekf or ekf-paper); {estimator!r} has no "
-            "model to smooth with"
+            f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
+            f"{estimator!r} has no model to smooth with"
         )
     log = read_log_csv(log_path)
     guessed = estimate_noise(log)

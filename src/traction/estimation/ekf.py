@@ -182,6 +182,9 @@ class ContactEKF(KalmanPairEstimator):
         self._chord_row = chord
         self._stack = MeasurementStack(_DIM)
         self._dt = 0.0
+        self._eye = np.eye(_DIM)
+        self._Q = np.zeros((_DIM, _DIM))
+        self._x_next = np.zeros((_DIM, 1))
         super().__init__(wheelbase, noise)
 
     # -- model -------------------------------------------------------------------------------
@@ -275,7 +278,7 @@ class ContactEKF(KalmanPairEstimator):
         self.memory.clear()
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
-        kf = _PropagatedEKF(self.propagate, _DIM, 3)
+        kf = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
         kf.x = np.array([[m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]]).T
         sv = self.noise.speed_std
         spread = math.radians(20.0)
@@ -283,26 +286,56 @@ class ContactEKF(KalmanPairEstimator):
         return kf
 
     def predict(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
-        self._dt = dt
-        x = kf.x
-        kf.F = np.eye(_DIM) + dt * self.rates_jacobian(x)
-        kf.Q = self.process_noise(x, dt)
+        # The same model as rates(), rates_jacobian(), propagate() and process_noise(), written
+        # out in scalars: at this size numpy's per-call overhead, not arithmetic, sets the cost
+        # (tests/test_estimators.py checks the two agree).
+        a, v1, v2, g1, g2, k1, k2 = kf.x[:, 0].tolist()
+        inv_l = 1.0 / self.wheelbase
+        s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
+        s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        F = self._eye.copy()
+        F[_A, _A] += dt * (v1 * c1 - v2 * c2) * inv_l
+        F[_A, _V1] = -dt * s1 * inv_l
+        F[_A, _V2] = dt * s2 * inv_l
+        F[_A, _G1] = -dt * v1 * c1 * inv_l
+        F[_A, _G2] = dt * v2 * c2 * inv_l
+        F[_G1, _V1], F[_G1, _K1] = dt * k1, dt * v1
+        F[_G2, _V2], F[_G2, _K2] = dt * k2, dt * v2
+        # Midpoint rule: only α, γ1 and γ2 move.
+        h = 0.5 * dt
+        am = a + h * (v2 * s2 - v1 * s1) * inv_l
+        g1m, g2m = g1 + h * k1 * v1, g2 + h * k2 * v2
+        a_next = a + dt * (v2 * math.sin(g2m - am) - v1 * math.sin(g1m - am)) * inv_l
+        self._x_next = np.array(
+            [[a_next], [v1], [v2], [g1 + dt * k1 * v1], [g2 + dt * k2 * v2], [k1], [k2]]
+        )
+        Q = self._Q
+        Q[_A, _A] = self.pitch_psd * dt
+        Q[_V1, _V1] = Q[_V2, _V2] = self.speed_psd * dt
+        q = self.curvature_psd
+        for g, k, v in ((_G1, _K1, v1), (_G2, _K2, v2)):
+            ds = abs(v) * dt
+            Q[g, g] = q * ds**3 / 3.0 + self.angle_psd * ds
+            Q[g, k] = Q[k, g] = (q if v >= 0 else -q) * ds**2 / 2.0
+            Q[k, k] = q * ds
+        kf.F, kf.Q = F, Q
         kf.predict()
-        self._x_rear += dt * float(kf.x[_V1, 0]) * math.cos(float(kf.x[_G1, 0]))
-        return kf.F
+        self._x_rear += dt * v1 * math.cos(g1 + dt * k1 * v1)
+        return F
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
-        x = kf.x
+        x, P = kf.x, kf.P
         xs = x[:, 0].tolist()
+        a, v1, v2, g1, g2 = xs[:5]
         stack = self._stack
         stack.clear()
         sv2 = self.noise.speed_std**2
         if not math.isnan(m.pitch):
-            stack.direct(_A, m.pitch, xs[_A], self.noise.pitch_std**2)
+            stack.direct(_A, m.pitch, a, self.noise.pitch_std**2)
         if not math.isnan(m.v_rear):
-            stack.direct(_V1, m.v_rear, xs[_V1], sv2)
+            stack.direct(_V1, m.v_rear, v1, sv2)
         if not math.isnan(m.v_front):
-            stack.direct(_V2, m.v_front, xs[_V2], sv2)
+            stack.direct(_V2, m.v_front, v2, sv2)
         if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
             stack.add(
                 self.rates_jacobian(x)[_A],
@@ -310,13 +343,23 @@ class ContactEKF(KalmanPairEstimator):
                 float(self.rates(x)[_A, 0]),
                 self.noise.pitch_rate_std**2,
             )
-        stack.add(self.rigidity_jacobian(x), 0.0, self.rigidity(x), self._rigidity_var(xs, kf.P))
+        # The rigidity constraint (rigidity() and rigidity_jacobian(), in scalars).
+        s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
+        s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        row = stack.next_row()
+        row[_A] = v1 * s1 - v2 * s2
+        row[_V1] = c1
+        row[_V2] = -c2
+        row[_G1] = -v1 * s1
+        row[_G2] = v2 * s2
+        stack.push(0.0, v1 * c1 - v2 * c2, self._rigidity_var(xs, P))
         if self.chord_std is not None:
-            chord = self._chord_row
-            stack.add(chord, 0.0, float(chord @ x[:, 0]), self.chord_std**2)
+            k1, k2 = xs[_K1], xs[_K2]
+            chord = -a + 0.5 * (g1 + g2) + self.wheelbase * (k1 - k2) / 12.0
+            stack.add(self._chord_row, 0.0, chord, self.chord_std**2)
         if self.use_memory:
             lag = self.odometry_std * self.wheelbase
-            front = self._x_rear + self.wheelbase * math.cos(xs[_A])
+            front = self._x_rear + self.wheelbase * math.cos(a)
             for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
                 seen = self.memory.read(wheel, pos)
                 if seen is None:

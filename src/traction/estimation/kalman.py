@@ -87,6 +87,17 @@ class MeasurementStack:
         self.hx.append(hx)
         self.var.append(var)
 
+    def next_row(self) -> np.ndarray:
+        """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
+        return self._H[self._n]
+
+    def push(self, z: float, hx: float, var: float) -> None:
+        """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
+        self._n += 1
+        self.z.append(z)
+        self.hx.append(hx)
+        self.var.append(var)
+
     def direct(self, index: int, z: float, hx: float, var: float) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
         self._H[self._n, index] = 1.0
@@ -153,10 +164,13 @@ class KalmanPairEstimator(PairEstimator):
         dt = m.t - self._t
         self._t = m.t
         F = self.predict(kf, dt) if dt > 0 else np.eye(kf.dim_x)
-        x_prior, P_prior = kf.x.copy(), kf.P.copy()
-        status = self.update(kf, m)
-        if self.recording is not None:
-            self.recording.append(
+        recording = self.recording
+        if recording is None:
+            status = self.update(kf, m)
+        else:
+            x_prior, P_prior = kf.x.copy(), kf.P.copy()
+            status = self.update(kf, m)
+            recording.append(
                 KalmanStep(F, x_prior, P_prior, kf.x.copy(), kf.P.copy(), self.context())
             )
         return self.report(kf.x, kf.P, status)

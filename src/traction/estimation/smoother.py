@@ -53,7 +53,7 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
     """
     if not isinstance(estimator, KalmanPairEstimator):
         raise ConfigError(
-            f"--smooth needs a Kalman-filter estimator (ekf or ekf-paper); "
+            f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
             f"{estimator.name or type(estimator).__name__!r} has no model to smooth with"
         )
     estimator.record(True)
