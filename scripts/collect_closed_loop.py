@@ -39,8 +39,9 @@ def main() -> None:
         "",
         "## Comparisons over 20 seeds",
         "",
-        "Mean slip is the mean |slip ratio| over all wheels and the steps in contact, averaged over",
-        "trials, with the 95 % confidence interval of that mean (Student t over the 20 trials).",
+        "Mean slip is the mean |slip ratio| over all wheels and the steps in contact, averaged",
+        "over trials, with the 95 % confidence interval of that mean (Student t over the 20",
+        "trials).",
         "Energy is ∫Σ|τω|dt. Time is the mean time to the goal of successful trials. Angle RMS is",
         "the estimator's RMS contact-angle error (mean over wheels and trials).",
         "",
@@ -54,8 +55,18 @@ def main() -> None:
         folder = runs / f"compare-{name}"
         doc = json.loads((folder / "compare.json").read_text())
         table = (folder / "table.md").read_text().split("\n", 2)[2].strip()
-        out += [f"### `{name}`", "", "```", f"traction compare {name} --seeds 20 -j 2", "```", "",
-                table, "", f"![{name}](compare-{name}.png)", ""]
+        out += [
+            f"### `{name}`",
+            "",
+            "```",
+            f"traction compare {name} --seeds 20 -j 2",
+            "```",
+            "",
+            table,
+            "",
+            f"![{name}](compare-{name}.png)",
+            "",
+        ]
         ekf = _row(doc, "traction-qp", "ekf")["mean_slip"]
         flat = _row(doc, "traction-qp", "flat")["mean_slip"]
         pi = _row(doc, "wheel-pi", "none")["mean_slip"]
@@ -65,16 +76,26 @@ def main() -> None:
         if png.exists():
             (ROOT / "docs" / "results" / f"compare-{name}.png").write_bytes(png.read_bytes())
     out += ["## Targets: mean slip of traction-qp + ekf relative to the others", ""]
-    out += targets + [""]
+    out += [*targets, ""]
     for sweep in sorted(runs.glob("sweep-incline-20-*")):
         text = (sweep / "sweep.md").read_text().split("\n", 2)[2].strip()
         doc = json.loads((sweep / "sweep.json").read_text())
         values = doc["values"]
         step = values[1] - values[0] if len(values) > 1 else 0
-        cmd = (f"traction sweep incline-20 --param terrain.angle={values[0]:g}:{values[-1]:g}:"
-               f"{step:g} --seeds {doc['seeds']} -j 2")
-        out += [f"## Max climbable incline ({values[0]:g}–{values[-1]:g}°)", "", "```", cmd,
-                "```", "", text, ""]
+        cmd = (
+            f"traction sweep incline-20 --param terrain.angle={values[0]:g}:{values[-1]:g}:"
+            f"{step:g} --seeds {doc['seeds']} -j 2"
+        )
+        out += [
+            f"## Max climbable incline ({values[0]:g}–{values[-1]:g}°)",
+            "",
+            "```",
+            cmd,
+            "```",
+            "",
+            text,
+            "",
+        ]
     timing = ROOT / "docs" / "results" / "closed-loop-timing.md"
     if timing.exists():
         out += [timing.read_text().strip(), ""]
@@ -109,9 +130,18 @@ def _map_section(runs: Path) -> list[str]:
         mapped = _row(doc, "traction-qp", "ekf-map")["mean_slip"]
         ekf = _row(doc, "traction-qp", "ekf")["mean_slip"]
         flat = _row(doc, "traction-qp", "flat")["mean_slip"]
-        out += [f"### `{name}`", "", "```", f"traction compare {name} --seeds 20 -j 2 -e {MAP_GRID}",
-                "```", "", table, "",
-                f"ekf-map vs ekf: {_pct(mapped, ekf)}; ekf-map vs flat: {_pct(mapped, flat)}.", ""]
+        out += [
+            f"### `{name}`",
+            "",
+            "```",
+            f"traction compare {name} --seeds 20 -j 2 -e {MAP_GRID}",
+            "```",
+            "",
+            table,
+            "",
+            f"ekf-map vs ekf: {_pct(mapped, ekf)}; ekf-map vs flat: {_pct(mapped, flat)}.",
+            "",
+        ]
     return out
 
 

@@ -1,4 +1,4 @@
-"""Prototype, not part of the package: wheel contact on per-wheel tangent planes of the exact profile.
+"""Prototype, not in the package: wheel contact on per-wheel tangent planes of the exact profile.
 
     python scripts/proxy_contact_prototype.py
 

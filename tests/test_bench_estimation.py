@@ -9,10 +9,12 @@ import pytest
 from traction.bench.estimation import (
     MAP_SMOOTHER,
     SMOOTHER,
+    VARIANTS,
     load_planar_scenario,
     render_markdown,
     run_estimation_bench,
 )
+from traction.errors import ConfigError
 
 
 def test_scenario_is_the_papers() -> None:
@@ -38,9 +40,26 @@ def test_short_benchmark_ranks_the_estimators() -> None:
     assert "| ekf |" in text and "| ekf-map |" in text and "1.60" in text
 
 
+def test_a_gyro_improves_the_online_front_wheel() -> None:
+    """The gyro variant (not the paper's setup) measures the pitch rate the front wheel's angle
+    otherwise has to be inferred from by differentiating a 3° noisy pitch."""
+    bench = run_estimation_bench(
+        load_planar_scenario(), seeds=2, estimators=("ekf",), variants=("paper", "gyro")
+    )
+    without, with_gyro = bench.row("paper", "ekf"), bench.row("gyro", "ekf")
+    assert with_gyro.front[0] < 0.6 * without.front[0]
+    text = render_markdown(bench, "traction bench estimation --seeds 2")
+    assert "Paper noise plus a gyro" in text
+
+
+def test_unknown_variant_is_rejected_with_the_choices() -> None:
+    with pytest.raises(ConfigError, match="paper, hard, gyro"):
+        run_estimation_bench(load_planar_scenario(), seeds=1, variants=("papr",))
+
+
 @pytest.mark.slow
 def test_full_benchmark_over_twenty_seeds() -> None:
     bench = run_estimation_bench(load_planar_scenario(), seeds=20)
-    for variant in ("paper", "hard"):
+    for variant in VARIANTS:
         ekf, paper = bench.row(variant, "ekf"), bench.row(variant, "ekf-paper")
         assert ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]

@@ -15,6 +15,7 @@ from traction.estimation import (
     PairLog,
     PairMeasurement,
     PaperEKF,
+    SensorNoise,
     make_pair_estimator,
     rts_smooth,
 )
@@ -158,10 +159,11 @@ def test_ekf_jacobians_match_finite_differences() -> None:
 def test_ekf_scalar_step_matches_its_reference_model() -> None:
     """``predict`` and ``update`` are written out in scalars for speed; they must be the model
     that ``rates``, ``rates_jacobian``, ``propagate``, ``process_noise``, ``rigidity`` and
-    ``rigidity_jacobian`` define (forward and reversing)."""
+    ``rigidity_jacobian`` define (forward and reversing, with and without a gyro)."""
     rng = np.random.default_rng(11)
-    for speed in (0.2, -0.2):
-        est = ContactEKF(1.0, NOISE, memory=False)
+    for speed, gyro in ((0.2, None), (-0.2, None), (0.2, 0.02)):
+        noise = SensorNoise(NOISE.pitch_std, NOISE.speed_std, gyro)
+        est = ContactEKF(1.3, noise, memory=False)
         est.step(PairMeasurement(0.0, 0.1, speed, speed))
         kf = est._kf
         assert kf is not None
@@ -176,28 +178,27 @@ def test_ekf_scalar_step_matches_its_reference_model() -> None:
         P_ref = F_ref @ P0 @ F_ref.T + est.process_noise(x0, dt)
         np.testing.assert_allclose(kf.P, P_ref, atol=1e-15)
         x1, P1 = kf.x.copy(), kf.P.copy()
-        m = PairMeasurement(dt, 0.12, speed, 1.04 * speed)
+        m = PairMeasurement(dt, 0.12, speed, 1.04 * speed, math.nan if gyro is None else 0.05)
         est.update(kf, m)
         # The same update from the reference rows.
-        H = np.zeros((5, 7))
-        H[0, 0], H[1, 1], H[2, 2] = 1.0, 1.0, 1.0
-        H[3] = est.rigidity_jacobian(x1)
-        H[4] = est._chord_row
-        hx = np.array([x1[0, 0], x1[1, 0], x1[2, 0], est.rigidity(x1), est._chord_row @ x1[:, 0]])
-        z = np.array([m.pitch, m.v_rear, m.v_front, 0.0, 0.0])
-        sv2 = NOISE.speed_std**2
+        rows = [np.eye(7)[0], np.eye(7)[1], np.eye(7)[2]]
+        hx = [x1[0, 0], x1[1, 0], x1[2, 0]]
+        z = [m.pitch, m.v_rear, m.v_front]
+        sv2 = noise.speed_std**2
+        var = [noise.pitch_std**2, sv2, sv2]
+        if gyro is not None:
+            rows.append(est.rates_jacobian(x1)[0])
+            hx.append(est.rates(x1)[0, 0])
+            z.append(m.pitch_rate)
+            var.append(gyro**2)
         assert est.chord_std is not None
-        R = np.diag(
-            [
-                NOISE.pitch_std**2,
-                sv2,
-                sv2,
-                est._rigidity_var(x1[:, 0].tolist(), P1),
-                est.chord_std**2,
-            ]
-        )
+        rows += [est.rigidity_jacobian(x1), est._chord_row]
+        hx += [est.rigidity(x1), est._chord_row @ x1[:, 0]]
+        z += [0.0, 0.0]
+        var += [est._rigidity_var(x1[:, 0].tolist(), P1), est.chord_std**2]
+        H, R = np.array(rows), np.diag(var)
         K = P1 @ H.T @ np.linalg.inv(H @ P1 @ H.T + R)
-        np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (z - hx), atol=1e-12)
+        np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (np.array(z) - hx), atol=1e-12)
 
 
 def test_ekf_works_reversing(planar_truth: PairTruth) -> None:

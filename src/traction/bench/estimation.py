@@ -2,8 +2,10 @@
 
 Every estimator runs over the same noisy logs (one per seed) of the exact planar truth; the RMS
 contact-angle error per wheel after the transient is averaged over the seeds (mean ± standard
-deviation), next to the paper's reported 1.60° (front) and 1.65° (rear). Two variants: the
-paper's noise (σ_v = 10 % of the front-wheel speed range) and a harder one (σ_v = 0.02 m/s).
+deviation), next to the paper's reported 1.60° (front) and 1.65° (rear). Three variants: the
+paper's noise (σ_v = 10 % of the front-wheel speed range), a harder one (σ_v = 0.02 m/s) and,
+outside the paper's setup, the paper's noise plus a measured pitch rate (a gyro), which shows
+what the cheapest extra sensor buys.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ __all__ = [
     "MAP_SMOOTHER",
     "SMOOTHER",
     "SMOOTHERS",
+    "VARIANTS",
     "BenchRow",
     "EstimationBench",
     "PlanarScenario",
@@ -43,6 +46,8 @@ SMOOTHER = "ekf + RTS smoother (offline)"
 MAP_SMOOTHER = "ekf-map + RTS smoother (offline)"
 #: Smoother rows and the estimator each one smooths.
 SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
+#: Noise variants: the paper's, a harder speed noise, the paper's plus a gyro.
+VARIANTS = ("paper", "hard", "gyro")
 
 
 @dataclass(frozen=True)
@@ -79,12 +84,14 @@ class TerrainSines:
 @dataclass(frozen=True)
 class NoiseSpec:
     """Pitch noise [deg], speed noise as a fraction of the front-speed range, the hard variant's
-    speed noise [m/s] and the factor from true noise to the filters' R."""
+    speed noise [m/s], the factor from true noise to the filters' R, and the gyro variant's
+    pitch-rate noise [rad/s]."""
 
     pitch_std_deg: float
     speed_std_fraction: float
     hard_speed_std: float
     r_factor: float
+    gyro_std: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -119,13 +126,16 @@ class PlanarScenario:
         return pair.trajectory(t, self.vehicle.rear_speed)
 
     def true_noise(self, truth: PairTruth, variant: str) -> SensorNoise:
-        """The simulated sensor noise of ``variant`` (``"paper"`` or ``"hard"``)."""
+        """The simulated sensor noise of ``variant`` (one of :data:`VARIANTS`)."""
         pitch = math.radians(self.noise.pitch_std_deg)
+        paper_speed = self.noise.speed_std_fraction * float(np.ptp(truth.v_front))
         if variant == "paper":
-            return SensorNoise(pitch, self.noise.speed_std_fraction * float(np.ptp(truth.v_front)))
+            return SensorNoise(pitch, paper_speed)
         if variant == "hard":
             return SensorNoise(pitch, self.noise.hard_speed_std)
-        raise ConfigError(f"unknown variant {variant!r}; use 'paper' or 'hard'")
+        if variant == "gyro":
+            return SensorNoise(pitch, paper_speed, self.noise.gyro_std)
+        raise ConfigError(f"unknown variant {variant!r}; use one of {', '.join(VARIANTS)}")
 
 
 def load_planar_scenario(path: str | Path | None = None) -> PlanarScenario:
@@ -146,7 +156,7 @@ class BenchRow:
     """One estimator on one variant, over all seeds.
 
     Attributes:
-        variant: ``"paper"`` or ``"hard"``.
+        variant: One of :data:`VARIANTS`.
         estimator: Registry name, or a smoother label (:data:`SMOOTHERS`).
         rear_deg: RMS rear error per seed [deg].
         front_deg: RMS front error per seed [deg].
@@ -232,7 +242,7 @@ def run_estimation_bench(
     scenario: PlanarScenario,
     seeds: int = 20,
     estimators: Sequence[str] = ("flat", "kinematic", "ekf-paper", "ekf", "ekf-map"),
-    variants: Sequence[str] = ("paper", "hard"),
+    variants: Sequence[str] = VARIANTS,
     smoother: bool = True,
     progress: Callable[[int, int], None] | None = None,
 ) -> EstimationBench:
@@ -257,9 +267,10 @@ def run_estimation_bench(
     smoothers = [s for s, e in SMOOTHERS.items() if smoother and e in estimators]
     names = [*estimators, *smoothers]
     bench = EstimationBench(scenario, seeds)
+    noises = {v: scenario.true_noise(truth, v) for v in variants}  # unknown variants fail here
     total, done = len(variants) * seeds * len(names), 0
     for variant in variants:
-        true = scenario.true_noise(truth, variant)
+        true = noises[variant]
         assumed = true.scaled(scenario.noise.r_factor)
         per: dict[str, list[tuple[float, float, float]]] = {n: [] for n in names}
         for seed in range(seeds):
@@ -297,13 +308,13 @@ def _targets(bench: EstimationBench) -> list[str]:
     try:
         ekf = bench.row("paper", "ekf")
         smooth = bench.row("paper", SMOOTHER)
-    except KeyError:
+        paper = bench.row("paper", "ekf-paper")
+    except KeyError:  # a partial run (some estimators or variants left out): no verdicts
         return []
 
     def verdict(ok: bool) -> str:
         return "met" if ok else "**missed**"
 
-    paper = bench.row("paper", "ekf-paper")
     beats_paper_ekf = ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]
     worst = max(ekf.rear[0], ekf.front[0])
     ratio = max(ekf.rear[0] / smooth.rear[0], ekf.front[0] / smooth.front[0])
@@ -311,7 +322,9 @@ def _targets(bench: EstimationBench) -> list[str]:
         f"* `ekf` ≤ 1.0° RMS on both wheels: {verdict(worst <= 1.0)} (rear {ekf.rear[0]:.2f}°, "
         f"front {ekf.front[0]:.2f}°).",
         f"* `ekf` within 1.5× of the smoother: {verdict(ratio <= 1.5)} (worst wheel {ratio:.2f}×).",
-        f"* ≤ 50 µs per step: {verdict(ekf.median_us <= 50)} ({ekf.median_us:.0f} µs median).",
+        f"* ≤ 50 µs per step: {verdict(ekf.median_us <= 50)} ({ekf.median_us:.0f} µs median, "
+        f"{ekf.median_us / bench.filterpy_us:.1f}× the bare filterpy step timed in the same "
+        "run).",
         f"* Beats `ekf-paper`: {verdict(beats_paper_ekf)}; "
         f"beats the paper's reported 1.65° rear / 1.60° front: rear "
         f"{verdict(ekf.rear[0] < bench.scenario.reference.paper_rms_rear_deg)}, front "
@@ -332,7 +345,20 @@ def _targets(bench: EstimationBench) -> list[str]:
             f"; harder variant rear {hard[1].rear[0]:.2f}° vs {hard[0].rear[0]:.2f}°, front "
             f"{hard[1].front[0]:.2f}° vs {hard[0].front[0]:.2f}°"
         )
-    return [*out, line + ".", ""]
+    out.append(line + ".")
+    gyro = {n: bench.row("gyro", n) for n in ("ekf", "ekf-map") if ("gyro", n) in bench.index}
+    if gyro:
+        sigma = bench.scenario.noise.gyro_std
+        parts = [
+            f"`{n}` rear {r.rear[0]:.2f}°, front {r.front[0]:.2f}° "
+            f"(≤ 1.0° on both wheels: {verdict(max(r.rear[0], r.front[0]) <= 1.0)})"
+            for n, r in gyro.items()
+        ]
+        out.append(
+            f"* Not the paper's setup: with a gyro (σα̇ = {sigma:g} rad/s) and the paper's other "
+            f"noise, {'; '.join(parts)}."
+        )
+    return [*out, ""]
 
 
 def render_markdown(bench: EstimationBench, command: str, figure: str | None = None) -> str:
@@ -342,7 +368,8 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         f"l = {sc.vehicle.wheelbase} m, r = {sc.vehicle.wheel_radius} m, rear speed "
         f"{sc.vehicle.rear_speed} m/s, {sc.sampling.rate:g} Hz, {sc.sampling.duration:g} s, "
         f"first {sc.sampling.transient:g} s left out; σα = {sc.noise.pitch_std_deg}°, "
-        f"R = ({sc.noise.r_factor}·σ)², pitch rate not measured; {bench.seeds} seeds."
+        f"R = ({sc.noise.r_factor}·σ)², pitch rate not measured (except in the gyro variant); "
+        f"{bench.seeds} seed{'s' if bench.seeds != 1 else ''}."
     )
     lines = [
         *markdown_header("Contact-angle estimation benchmark (paper §4)", command),
@@ -352,6 +379,10 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
     for variant, title in (
         ("paper", "Paper noise: σv = 10 % of the front-speed range"),
         ("hard", f"Harder: σv = {sc.noise.hard_speed_std} m/s"),
+        (
+            "gyro",
+            f"Paper noise plus a gyro: σα̇ = {sc.noise.gyro_std:g} rad/s (not in the paper)",
+        ),
     ):
         rows = [r for r in bench.rows if r.variant == variant]
         if not rows:
@@ -390,8 +421,8 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
     if n:
         lines += [
             f"At the size of `ekf-map`'s filter ({n} states, {m} measurements) the bare step "
-            f"takes {us:.0f} µs; `ekf-map` runs two such filters (the estimate and its "
-            "pitch-only guard).",
+            f"takes {us:.0f} µs; without a gyro `ekf-map` runs two such filters (the estimate "
+            "and its pitch-only guard), with one only the estimate.",
             "",
         ]
     if figure:

@@ -336,16 +336,20 @@ class ContactEKF(KalmanPairEstimator):
             stack.direct(_V1, m.v_rear, v1, sv2)
         if not math.isnan(m.v_front):
             stack.direct(_V2, m.v_front, v2, sv2)
-        if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
-            stack.add(
-                self.rates_jacobian(x)[_A],
-                m.pitch_rate,
-                float(self.rates(x)[_A, 0]),
-                self.noise.pitch_rate_std**2,
-            )
-        # The rigidity constraint (rigidity() and rigidity_jacobian(), in scalars).
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
+            # Eq. (2), the first rows of rates() and rates_jacobian(), in scalars.
+            inv_l = 1.0 / self.wheelbase
+            row = stack.next_row()
+            row[_A] = (v1 * c1 - v2 * c2) * inv_l
+            row[_V1] = -s1 * inv_l
+            row[_V2] = s2 * inv_l
+            row[_G1] = -v1 * c1 * inv_l
+            row[_G2] = v2 * c2 * inv_l
+            rate = (v2 * s2 - v1 * s1) * inv_l
+            stack.push(m.pitch_rate, rate, self.noise.pitch_rate_std**2)
+        # The rigidity constraint (rigidity() and rigidity_jacobian(), in scalars).
         row = stack.next_row()
         row[_A] = v1 * s1 - v2 * s2
         row[_V1] = c1
