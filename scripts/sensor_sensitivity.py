@@ -3,7 +3,8 @@
     python scripts/sensor_sensitivity.py     # writes docs/results/estimation-sensitivity.md
     python scripts/sensor_sensitivity.py --seeds 4 -o /tmp/s.md
 
-Runs ``ekf`` and ``ekf-map`` (their defaults; nothing is tuned here) over the benchmark's terrain
+Runs ``ekf``, ``ekf`` with one hypothesis (its sign gate instead of the sign mixture) and
+``ekf-map`` (their defaults; nothing is tuned here) over the benchmark's terrain
 (``paper-planar``) with the paper's noise, then with one sensor changed at a time: the pitch
 noise scaled down, the speed noise scaled down, and a gyro added. R is 150 % of the true noise
 throughout, as in the benchmark. For each row it also reports the *mirror share*: the fraction
@@ -31,7 +32,12 @@ from traction.estimation import PAIR_ESTIMATORS, SensorNoise
 from traction.estimation.log import atomic_write_text
 from traction.sim.planar import measure
 
-ESTIMATORS = ("ekf", "ekf-map")
+#: Column label -> (registry name, parameters).
+ESTIMATORS: dict[str, tuple[str, dict[str, object]]] = {
+    "ekf": ("ekf", {}),
+    "ekf 1 hyp.": ("ekf", {"sign_hypotheses": False}),
+    "ekf-map": ("ekf-map", {}),
+}
 #: (label, pitch-noise factor, speed-noise factor, gyro σ [rad/s] or None)
 ROWS = (
     ("paper noise (the benchmark)", 1.0, 1.0, None),
@@ -45,19 +51,24 @@ ROWS = (
     ("+ gyro 0.005 rad/s", 1.0, 1.0, 0.005),
 )
 
+#: Everything below this line in the output is hand-written and kept when the script re-runs
+#: (revise it when the figures change).
+MARKER = "<!-- hand-written below: revise when the figures change -->"
+
 Job = tuple[int, str, int]
 
 
 def run_one(job: Job) -> tuple[int, str, float, float, float]:
     """(row, estimator, rear RMS [deg], front RMS [deg], mirror share) of one seed."""
-    row, name, seed = job
+    row, label, seed = job
+    name, params = ESTIMATORS[label]
     sc = load_planar_scenario()
     truth = sc.truth()
     base = sc.true_noise(truth, "paper")
     _, fp, fv, gyro = ROWS[row]
     true = SensorNoise(base.pitch_std * fp, base.speed_std * fv, gyro)
     log = measure(truth, true, np.random.default_rng(seed))
-    est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, true.scaled(sc.noise.r_factor))
+    est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, true.scaled(sc.noise.r_factor), **params)
     result = est.run(log)
     rear, front = result.rms_error(log, sc.sampling.transient)
     keep = truth.t >= sc.sampling.transient
@@ -70,7 +81,7 @@ def run_one(job: Job) -> tuple[int, str, float, float, float]:
         & (np.abs(rel_hat) > math.radians(1.0))
     )
     share = float(np.sum(err[wrong] ** 2) / np.sum(err**2))
-    return row, name, math.degrees(rear), math.degrees(front), share
+    return row, label, math.degrees(rear), math.degrees(front), share
 
 
 def _ms(values: list[float]) -> str:
@@ -94,8 +105,8 @@ def main() -> None:
     with mp.Pool(args.workers) as pool:
         results = pool.map(run_one, jobs)
     cells: dict[tuple[int, str], list[tuple[float, float, float]]] = {}
-    for row, name, rear, front, share in results:
-        cells.setdefault((row, name), []).append((rear, front, share))
+    for index, label, rear_deg, front_deg, mirror in results:
+        cells.setdefault((index, label), []).append((rear_deg, front_deg, mirror))
     sc = load_planar_scenario()
     base = sc.true_noise(sc.truth(), "paper")
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
@@ -109,18 +120,24 @@ def main() -> None:
         "wheel's squared error made on the wrong side of the pitch, which a perfect sign "
         "decision could remove (see the script's docstring).",
         "",
-        "| sensors | ekf rear | ekf front | ekf mirror share | ekf-map rear | ekf-map front "
-        "| ekf-map mirror share |",
-        "|---|---|---|---|---|---|---|",
+        "| sensors | "
+        + " | ".join(f"{n} rear | {n} front | {n} mirror share" for n in ESTIMATORS)
+        + " |",
+        "|---|" + "---|" * (3 * len(ESTIMATORS)),
     ]
     for r, (label, *_rest) in enumerate(ROWS):
-        row = [label]
+        text_cells = [label]
         for name in ESTIMATORS:
             rear, front, share = (list(v) for v in zip(*cells[(r, name)], strict=True))
-            row += [_ms(rear), _ms(front), f"{statistics.fmean(share):.2f}"]
-        lines.append("| " + " | ".join(row) + " |")
+            text_cells += [_ms(rear), _ms(front), f"{statistics.fmean(share):.2f}"]
+        lines.append("| " + " | ".join(text_cells) + " |")
     lines.append("")
     text = "\n".join(lines)
+    # Keep the hand-written reading of the figures (below the marker) across re-runs.
+    if args.output.exists():
+        old = args.output.read_text(encoding="utf-8")
+        if MARKER in old:
+            text += "\n" + MARKER + old.split(MARKER, 1)[1].rstrip("\n")
     atomic_write_text(args.output, text + "\n")
     print(text)
     print(f"\nwrote {args.output}")

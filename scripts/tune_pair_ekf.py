@@ -11,7 +11,8 @@ Noise as in the benchmark: σα = 3°, σv = 10 % of the front-speed range ("pap
 ("hard"), R at 150 %. Prints mean ± std, the worst run and the count of runs over 5° per grid
 point. The defaults of ``TerrainMapEKF`` (``ekf-map``) came from this grid: order 4, node spacing
 0.5, curvature_psd 2, sign_gate 10, guard_sigmas 3: the lowest mean front error among the
-points with no run over 5° in either variant (see docs/results/estimation.md).
+points with no run over 5° in either variant; ``ContactEKF``'s (``ekf``) sign-mixture settings
+came from ``--estimator ekf`` grids (see docs/results/estimation-training.md).
 """
 
 from __future__ import annotations

@@ -22,7 +22,8 @@ from traction.sim.world import World
 
 rover = RockerBogie.preset("fsrl-microrover")
 candidates = {
-    "ekf q0.15": ("ekf", {"curvature_psd": 0.15}),
+    "ekf q0.15": ("ekf", {"curvature_psd": 0.15, "sign_hypotheses": False}),
+    "ekf q0.15 mix": ("ekf", {"curvature_psd": 0.15, "sign_hypotheses": True}),
     **{
         f"ekf-map q{q:g} r{r:g}": ("ekf-map", {"curvature_psd": q, "pitch_rate_model_std": r})
         for q, r in ((20.0, 0.0), (20.0, 0.05), (20.0, 0.1), (10.0, 0.05))

@@ -8,6 +8,7 @@ import pytest
 
 from traction.bench.estimation import (
     MAP_SMOOTHER,
+    SINGLE,
     SMOOTHER,
     VARIANTS,
     load_planar_scenario,
@@ -32,6 +33,7 @@ def test_short_benchmark_ranks_the_estimators() -> None:
         assert getattr(ekf, wheel)[0] < getattr(paper, wheel)[0] < getattr(flat, wheel)[0]
     smoother = bench.row("paper", SMOOTHER)
     assert smoother.front[0] < ekf.front[0]
+    assert ekf.front[0] < bench.row("paper", SINGLE).front[0]  # the sign hypotheses help
     mapped, map_smoother = bench.row("paper", "ekf-map"), bench.row("paper", MAP_SMOOTHER)
     assert mapped.rear[0] < ekf.rear[0]  # the map carries the front's ground to the rear
     assert mapped.front[0] < paper.front[0]

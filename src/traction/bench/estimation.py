@@ -28,7 +28,9 @@ from ..sim.profiles import Sines
 from . import markdown_header
 
 __all__ = [
+    "CONFIGURED",
     "MAP_SMOOTHER",
+    "SINGLE",
     "SMOOTHER",
     "SMOOTHERS",
     "VARIANTS",
@@ -46,6 +48,12 @@ SMOOTHER = "ekf + RTS smoother (offline)"
 MAP_SMOOTHER = "ekf-map + RTS smoother (offline)"
 #: Smoother rows and the estimator each one smooths.
 SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
+#: Label of the row for ``ekf`` without its sign hypotheses (one filter, the sign gate).
+SINGLE = "ekf, one hypothesis (sign gate)"
+#: Extra rows of registered estimators with non-default settings: (name, parameters).
+CONFIGURED: dict[str, tuple[str, dict[str, object]]] = {
+    SINGLE: ("ekf", {"sign_hypotheses": False}),
+}
 #: Noise variants: the paper's, a harder speed noise, the paper's plus a gyro.
 VARIANTS = ("paper", "hard", "gyro")
 
@@ -157,7 +165,7 @@ class BenchRow:
 
     Attributes:
         variant: One of :data:`VARIANTS`.
-        estimator: Registry name, or a smoother label (:data:`SMOOTHERS`).
+        estimator: Registry name, or a label of :data:`SMOOTHERS` or :data:`CONFIGURED`.
         rear_deg: RMS rear error per seed [deg].
         front_deg: RMS front error per seed [deg].
         us_per_step: Wall time per step per seed [µs].
@@ -265,7 +273,10 @@ def run_estimation_bench(
     l = scenario.vehicle.wheelbase
     after = scenario.sampling.transient
     smoothers = [s for s, e in SMOOTHERS.items() if smoother and e in estimators]
-    names = [*estimators, *smoothers]
+    names = [
+        *(n for e in estimators for n in (e, *(c for c, (b, _) in CONFIGURED.items() if b == e))),
+        *smoothers,
+    ]
     bench = EstimationBench(scenario, seeds)
     noises = {v: scenario.true_noise(truth, v) for v in variants}  # unknown variants fail here
     total, done = len(variants) * seeds * len(names), 0
@@ -276,8 +287,8 @@ def run_estimation_bench(
         for seed in range(seeds):
             log = measure(truth, true, np.random.default_rng(seed))
             for name in names:
-                est_name = SMOOTHERS.get(name, name)
-                estimator = PAIR_ESTIMATORS.make(est_name, l, assumed)
+                est_name, params = CONFIGURED.get(name, (SMOOTHERS.get(name, name), {}))
+                estimator = PAIR_ESTIMATORS.make(est_name, l, assumed, **params)
                 start = time.perf_counter()
                 result = rts_smooth(estimator, log) if name in SMOOTHERS else estimator.run(log)
                 elapsed = time.perf_counter() - start
@@ -302,6 +313,17 @@ def run_estimation_bench(
     return bench
 
 
+def _single_cost(bench: EstimationBench) -> str:
+    """The one-hypothesis ``ekf``'s cost, as a clause, when it was run."""
+    if ("paper", SINGLE) not in bench.index:
+        return ""
+    one = bench.row("paper", SINGLE)
+    return (
+        f"; with one hypothesis {one.median_us:.0f} µs, "
+        f"{one.median_us / bench.filterpy_us:.1f}×, at front {one.front[0]:.2f}°"
+    )
+
+
 def _targets(bench: EstimationBench) -> list[str]:
     """The issue's targets for ``ekf``, computed from the rows: met or missed, with figures."""
     out = ["## Targets (paper noise unless stated)", ""]
@@ -324,7 +346,7 @@ def _targets(bench: EstimationBench) -> list[str]:
         f"* `ekf` within 1.5× of the smoother: {verdict(ratio <= 1.5)} (worst wheel {ratio:.2f}×).",
         f"* ≤ 50 µs per step: {verdict(ekf.median_us <= 50)} ({ekf.median_us:.0f} µs median, "
         f"{ekf.median_us / bench.filterpy_us:.1f}× the bare filterpy step timed in the same "
-        "run).",
+        f"run{_single_cost(bench)}).",
         f"* Beats `ekf-paper`: {verdict(beats_paper_ekf)}; "
         f"beats the paper's reported 1.65° rear / 1.60° front: rear "
         f"{verdict(ekf.rear[0] < bench.scenario.reference.paper_rms_rear_deg)}, front "
@@ -410,6 +432,15 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         "that wraps filterpy.",
         "",
     ]
+    if any(r.estimator == SINGLE for r in bench.rows):
+        lines += [
+            "`ekf` runs as a two-component Gaussian sum while the sign of the front wheel's "
+            "relative angle γ2 − α is uncertain (each component linearised on its own side, "
+            "weighted by its measurement likelihood), which doubles its cost while both live; "
+            f"`{SINGLE}` is the same filter with one hypothesis and the sign gate instead, timed "
+            "in the same run.",
+            "",
+        ]
     if any(r.estimator == MAP_SMOOTHER for r in bench.rows):
         lines += [
             f"The {MAP_SMOOTHER} does not smooth across the filter's restarts (a restart "

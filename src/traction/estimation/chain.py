@@ -404,13 +404,17 @@ class EKFChain(ChainEstimator):
     :class:`~traction.estimation.ekf.ContactEKF`), tuned at rover scale with a gyro on training
     terrains that are not scenario presets (``scripts/tune_rover_ekf.py``): 0.05–0.5 were
     within 5 % of each other there, the pair filter's 1.5 (tuned on the 1 m paper benchmark
-    without a gyro) was 10–30 % worse.
+    without a gyro) was 10–30 % worse. The pair filter's sign hypotheses are off: with the
+    rover's gyro they changed the RMS by −1 % to +0.3 % in the same script, for 10–40 % more
+    time, and the closed-loop results in docs/results/ were made without them.
     """
 
     name = "ekf"
     pair_name = "ekf"
     filter_rear = True
-    default_pair_params: Mapping[str, object] = MappingProxyType({"curvature_psd": 0.15})
+    default_pair_params: Mapping[str, object] = MappingProxyType(
+        {"curvature_psd": 0.15, "sign_hypotheses": False}
+    )
 
 
 class EKFMapChain(ChainEstimator):

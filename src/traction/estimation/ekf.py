@@ -22,6 +22,17 @@ kinematics into the model itself:
   pseudo-measurement, with an inflated variance because successive stored values are correlated.
   Reversing works the same way with the roles swapped.
 
+* **Sign hypotheses.** Eq. (1) sees the front relative angle ``θ2 = γ2 − α`` only through its
+  cosine, so where θ2 crosses zero the posterior has two modes, ``±|θ2|``, which only the pitch
+  dynamics tell apart, a little later. One EKF linearised on the wrong mode locks onto the
+  mirror image. So while the sign of θ̂2 is within ``split_sigmas`` standard deviations of
+  uncertain, the filter runs as a two-component Gaussian sum: the prior is split along θ2 into
+  two moment-preserving halves (means ``±split_delta·σ``, variance ``(1 − split_delta²)·σ²``),
+  each component is updated on its own side, the weights follow the measurement likelihoods,
+  and a component is dropped below ``prune_weight`` or merged with the other once both sit on
+  the same side. The estimate is the mixture's mean and spread. Without the split the sign is
+  left to the *sign gate*, which weakens Eq. (1) near θ ≈ 0 instead.
+
 State ``x = [α, v1, v2, γ1, γ2, κ1, κ2]`` in [rad, m/s, m/s, rad, rad, 1/m, 1/m]; measurements
 ``[α, v1, v2]``, the measured pitch rate when there is one, the rigidity constraint and the
 chord rule and the terrain-memory pseudo-measurements, stacked into one filterpy update per step.
@@ -31,13 +42,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError
-from .kalman import KalmanPairEstimator, MeasurementStack
-from .types import EstimateStatus, PairMeasurement, SensorNoise
+from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator, KalmanStep, MeasurementStack
+from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["ContactEKF", "TerrainMemory"]
 
@@ -103,6 +115,15 @@ class _PropagatedEKF(ExtendedKalmanFilter):
         self.x = self._propagate(self.x)
 
 
+@dataclass
+class _Hypothesis:
+    """One component of the sign mixture: its filter, log weight and recorded steps."""
+
+    kf: ExtendedKalmanFilter
+    log_weight: float
+    steps: list[KalmanStep] | None
+
+
 class ContactEKF(KalmanPairEstimator):
     """The project's best online contact-angle estimator (see the module docstring).
 
@@ -128,7 +149,20 @@ class ContactEKF(KalmanPairEstimator):
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         sign_gate: How strongly the rigidity constraint is weakened while the sign of a relative
-            angle is uncertain (dimensionless, 0 to never weaken it).
+            angle is uncertain (dimensionless, 0 to never weaken it). None (the default): 0 with
+            sign hypotheses, 1 without. It must be 0 with sign hypotheses: an inflated R changes
+            a component's likelihood and would bias the weights.
+        sign_hypotheses: Whether to split into two sign hypotheses while the front relative
+            angle's sign is uncertain (see the module docstring); off, the sign gate alone.
+        split_sigmas: Split while ``|θ̂2| < split_sigmas · σ(θ2)`` (dimensionless).
+        split_delta: Offset of the two halves, in σ(θ2), between 0 and 1 (dimensionless).
+        prune_weight: Drop a component whose weight falls below this (dimensionless).
+        merge_sigmas: Merge the two components once they are on the same side of the pitch and
+            closer than this many σ(θ2) (dimensionless).
+
+    The sign-mixture settings were chosen on the random training terrains of
+    ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
+    docs/results/estimation-training.md); the other defaults date from the first version.
     """
 
     name = "ekf"
@@ -149,7 +183,12 @@ class ContactEKF(KalmanPairEstimator):
         memory_inflation: float = 50.0,
         odometry_std: float = 0.02,
         chord_std: float | None = math.radians(2.0),
-        sign_gate: float = 1.0,
+        sign_gate: float | None = None,
+        sign_hypotheses: bool = True,
+        split_sigmas: float = 1.0,
+        split_delta: float = 0.6,
+        prune_weight: float = 1e-7,
+        merge_sigmas: float = 0.5,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -160,9 +199,24 @@ class ContactEKF(KalmanPairEstimator):
             ("memory_inflation", memory_inflation),
             ("odometry_std", odometry_std),
             ("rigidity_scale", rigidity_scale),
+            ("split_sigmas", split_sigmas),
+            ("merge_sigmas", merge_sigmas),
         ):
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be > 0, got {value!r}")
+        if not 0.0 < split_delta < 1.0:
+            raise ConfigError(f"split_delta must be between 0 and 1, got {split_delta!r}")
+        if not 0.0 < prune_weight < 0.5:
+            raise ConfigError(f"prune_weight must be between 0 and 0.5, got {prune_weight!r}")
+        if sign_gate is None:
+            sign_gate = 0.0 if sign_hypotheses else 1.0
+        if not (math.isfinite(sign_gate) and sign_gate >= 0):
+            raise ConfigError(f"sign_gate must be >= 0, got {sign_gate!r}")
+        if sign_hypotheses and sign_gate > 0:
+            raise ConfigError(
+                "sign_gate must be 0 with sign_hypotheses=True (the gate's inflated R would bias "
+                "the hypotheses' weights); leave sign_gate unset or pass sign_hypotheses=False"
+            )
         self.curvature_psd = curvature_psd / wheelbase**3
         self.angle_psd = angle_psd / wheelbase
         self.speed_psd = speed_psd
@@ -174,6 +228,11 @@ class ContactEKF(KalmanPairEstimator):
         self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
         self.sign_gate = sign_gate
+        self.sign_hypotheses = sign_hypotheses
+        self.split_sigmas = split_sigmas
+        self.split_delta = split_delta
+        self.log_prune = math.log(prune_weight)
+        self.merge_sigmas = merge_sigmas
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
         # integrating a cubic (Hermite) slope profile gives α ≈ (γ1+γ2)/2 + l (κ1 − κ2)/12.
         chord = np.zeros(_DIM)
@@ -276,6 +335,16 @@ class ContactEKF(KalmanPairEstimator):
         super().reset()
         self._x_rear = 0.0
         self.memory.clear()
+        self._hypotheses: list[_Hypothesis] = []
+        #: Number of sign splits since the last reset (diagnostics).
+        self.splits = 0
+
+    def record(self, on: bool = True) -> None:
+        super().record(on)
+        for h in self._hypotheses:
+            h.steps = [] if on else None
+        if on and self._hypotheses:
+            self.recording = self._hypotheses[0].steps
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
         kf = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
@@ -286,6 +355,31 @@ class ContactEKF(KalmanPairEstimator):
         return kf
 
     def predict(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
+        F = self._predict_filter(kf, dt)
+        self._x_rear += dt * self._rear_speed_x(kf.x)
+        return F
+
+    def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
+        self._update_filter(kf, m)
+        self._remember(kf.x[:, 0], kf.P.diagonal())
+        return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+
+    @staticmethod
+    def _rear_speed_x(x: np.ndarray) -> float:
+        """Horizontal speed of the rear wheel centre, ``v1 cos γ1`` [m/s], of a state."""
+        return float(x[_V1, 0]) * math.cos(float(x[_G1, 0]))
+
+    def _remember(self, x: np.ndarray, var: np.ndarray) -> None:
+        """Write both wheels' angle and curvature (mean ``x``, variances ``var``) to memory."""
+        if not self.use_memory:
+            return
+        xs, vs = x.tolist(), var.tolist()
+        front = self._x_rear + self.wheelbase * math.cos(xs[_A])
+        for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
+            self.memory.write(wheel, pos, xs[g], vs[g], xs[k], vs[k])
+
+    def _predict_filter(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
+        """Set F and Q for a step of ``dt`` [s] and predict one filter; return F."""
         # The same model as rates(), rates_jacobian(), propagate() and process_noise(), written
         # out in scalars: at this size numpy's per-call overhead, not arithmetic, sets the cost
         # (tests/test_estimators.py checks the two agree).
@@ -320,10 +414,11 @@ class ContactEKF(KalmanPairEstimator):
             Q[k, k] = q * ds
         kf.F, kf.Q = F, Q
         kf.predict()
-        self._x_rear += dt * v1 * math.cos(g1 + dt * k1 * v1)
         return F
 
-    def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
+    def _update_filter(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> int:
+        """Stack every available measurement into one update of ``kf`` (reading, not
+        writing, the terrain memory); return the number of rows."""
         x, P = kf.x, kf.P
         xs = x[:, 0].tolist()
         a, v1, v2, g1, g2 = xs[:5]
@@ -373,10 +468,120 @@ class ContactEKF(KalmanPairEstimator):
                 stack.direct(g, gamma, xs[g], inflate * gvar + (kappa * lag) ** 2)
                 stack.direct(k, kappa, xs[k], inflate * kvar)
         stack.apply(kf)
-        if self.use_memory:
-            xs = kf.x[:, 0].tolist()
-            var = kf.P.diagonal().tolist()
-            front = self._x_rear + self.wheelbase * math.cos(xs[_A])
-            for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
-                self.memory.write(wheel, pos, xs[g], var[g], xs[k], var[k])
-        return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+        return len(stack)
+
+    # -- sign hypotheses ---------------------------------------------------------------------
+    @staticmethod
+    def _front_relative(kf: ExtendedKalmanFilter) -> tuple[float, float]:
+        """``θ̂2 = γ̂2 − α̂`` [rad] and its standard deviation."""
+        x, P = kf.x, kf.P
+        var = float(P[_G2, _G2] + P[_A, _A] - 2.0 * P[_G2, _A])
+        return float(x[_G2, 0] - x[_A, 0]), math.sqrt(max(var, 1e-18))
+
+    def _split(self, h: _Hypothesis) -> list[_Hypothesis]:
+        """Two moment-preserving halves of ``h`` along θ2 (means ``±δσ``, variance
+        ``(1 − δ²)σ²``), each with half the weight."""
+        kf, d = h.kf, self.split_delta
+        Ph = kf.P[:, _G2] - kf.P[:, _A]
+        var = float(Ph[_G2] - Ph[_A])
+        shift = (d / math.sqrt(var)) * Ph.reshape(-1, 1)
+        P = kf.P - (d * d / var) * np.outer(Ph, Ph)
+        halves = []
+        for sign in (1.0, -1.0):
+            child = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
+            child.x, child.P = kf.x + sign * shift, P.copy()
+            steps = None if h.steps is None else (h.steps if sign > 0 else list(h.steps))
+            halves.append(_Hypothesis(child, h.log_weight - math.log(2.0), steps))
+        self.splits += 1
+        return halves
+
+    @staticmethod
+    def _moments(hs: list[_Hypothesis]) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (flat) and covariance of the mixture (weights summing to one)."""
+        w = [math.exp(h.log_weight) for h in hs]
+        x = sum(wi * h.kf.x[:, 0] for wi, h in zip(w, hs, strict=True))
+        P = sum(
+            wi * (h.kf.P + np.outer(h.kf.x[:, 0] - x, h.kf.x[:, 0] - x))
+            for wi, h in zip(w, hs, strict=True)
+        )
+        return np.asarray(x), np.asarray(P)
+
+    @staticmethod
+    def _normalise(hs: list[_Hypothesis]) -> None:
+        top = max(h.log_weight for h in hs)
+        total = top + math.log(sum(math.exp(h.log_weight - top) for h in hs))
+        for h in hs:
+            h.log_weight -= total
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        if not self.sign_hypotheses:
+            return super().step(measurement)
+        m = measurement
+        if not self._hypotheses:
+            if not m.complete:
+                p = 0.0 if math.isnan(m.pitch) else m.pitch
+                if self.recording is not None:
+                    self.recording.clear()
+                return PairEstimate(
+                    p, p, UNKNOWN_ANGLE_STD, UNKNOWN_ANGLE_STD, EstimateStatus.DROPOUT
+                )
+            self._kf = self.start_filter(m)
+            self._t = m.t
+            self._hypotheses = [_Hypothesis(self._kf, 0.0, self.recording)]
+        dt = m.t - self._t
+        self._t = m.t
+        hs = self._hypotheses
+        # Predict every component; the odometry follows the mixture.
+        priors = []
+        speed = 0.0
+        for h in hs:
+            F = self._predict_filter(h.kf, dt) if dt > 0 else np.eye(_DIM)
+            speed += math.exp(h.log_weight) * self._rear_speed_x(h.kf.x)
+            priors.append((F, h.kf.x.copy(), h.kf.P.copy()) if h.steps is not None else None)
+        self._x_rear += dt * speed if dt > 0 else 0.0
+        # Split a lone component whose front sign is uncertain (the halves share its prior).
+        if len(hs) == 1:
+            theta, sd = self._front_relative(hs[0].kf)
+            if abs(theta) < self.split_sigmas * sd:
+                hs = self._split(hs[0])
+                priors = priors * 2
+        # Update each component on its own side; weigh it by its measurement likelihood.
+        for h in hs:
+            if self._update_filter(h.kf, m):
+                kf = h.kf
+                _sign, logdet = np.linalg.slogdet(kf.S)
+                h.log_weight -= 0.5 * (float((kf.y.T @ kf.SI @ kf.y).item()) + logdet)
+        self._normalise(hs)
+        for h, prior in zip(hs, priors, strict=True):
+            if prior is not None and h.steps is not None:
+                h.steps.append(KalmanStep(*prior, h.kf.x.copy(), h.kf.P.copy()))
+        hs = [h for h in hs if h.log_weight >= self.log_prune]
+        if len(hs) == 2:
+            (ta, sa), (tb, sb) = (self._front_relative(h.kf) for h in hs)
+            if ta * tb > 0 and abs(ta - tb) < self.merge_sigmas * max(sa, sb):
+                self._normalise(hs)
+                x, P = self._moments(hs)
+                keep = max(hs, key=lambda h: h.log_weight)
+                keep.kf.x, keep.kf.P, keep.log_weight = x.reshape(-1, 1), P, 0.0
+                if keep.steps:
+                    last = keep.steps[-1]
+                    keep.steps[-1] = KalmanStep(
+                        last.F, last.x_prior, last.P_prior, keep.kf.x.copy(), P.copy()
+                    )
+                hs = [keep]
+        self._normalise(hs)
+        self._hypotheses = hs
+        best = max(hs, key=lambda h: h.log_weight)
+        self._kf = best.kf
+        if best.steps is not None:
+            self.recording = best.steps
+        x, P = self._moments(hs) if len(hs) > 1 else (best.kf.x[:, 0], best.kf.P)
+        self._remember(x, P.diagonal())
+        status = EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+        return PairEstimate(
+            float(x[_G1]),
+            float(x[_G2]),
+            math.sqrt(max(float(P[_G1, _G1]), 0.0)),
+            math.sqrt(max(float(P[_G2, _G2]), 0.0)),
+            status,
+        )
