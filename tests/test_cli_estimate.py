@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from traction.cli import main
+from traction.cli.estimate import parse_params
 from traction.errors import LogFormatError
 from traction.estimation import PairLog, read_log_csv
 from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise
@@ -148,6 +149,12 @@ def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str)
         (["-l", "1", "-e", "ekff"], "did you mean 'ekf'"),
         (["-l", "1", "--pitch-noise", "-2"], "--pitch-noise must be a positive"),
         (["-l", "1", "-e", "flat", "--smooth"], "Kalman"),
+        (["-l", "1", "-p", "curvature_pds=2"], "did you mean 'curvature_psd'"),
+        (["-l", "1", "-p", "sign_hypotheses=yes"], "must be true or false"),
+        (["-l", "1", "-p", "curvature_psd=abc"], "must be a number"),
+        (["-l", "1", "-p", "curvature_psd"], "KEY=VALUE"),
+        (["-l", "1", "-p", "split_delta=2"], "split_delta must be between 0 and 1"),
+        (["-l", "1", "-p", "memory=false", "-p", "memory=true"], "given twice"),
     ],
 )
 def test_bad_options_get_one_line_error(log_csv: Path, args: list[str], message: str) -> None:
@@ -155,6 +162,27 @@ def test_bad_options_get_one_line_error(log_csv: Path, args: list[str], message:
     assert code == 1
     assert message in text
     assert len(text.strip().splitlines()) == 1
+
+
+def test_params_reach_the_estimator(log_csv: Path, tmp_path: Path) -> None:
+    one, two = tmp_path / "one.csv", tmp_path / "two.csv"
+    assert _run("estimate", str(log_csv), "-l", "1", "-o", str(one))[0] == 0
+    code, text = _run(
+        "estimate", str(log_csv), "-l", "1", "-o", str(two), "-p", "sign_hypotheses=false"
+    )
+    assert code == 0, text
+    assert one.read_text() != two.read_text()
+
+
+def test_parse_values() -> None:
+    assert parse_params(("a=true", "b=False", "c=none", "d=3", "e=2.5", "f=text")) == {
+        "a": True,
+        "b": False,
+        "c": None,
+        "d": 3,
+        "e": 2.5,
+        "f": "text",
+    }
 
 
 def test_missing_file(tmp_path: Path) -> None:

@@ -259,3 +259,10 @@ def test_bad_tuning_is_rejected(params: dict[str, float], match: str) -> None:
 def test_bad_wheelbase_is_rejected() -> None:
     with pytest.raises(ConfigError, match="wheelbase"):
         make_pair_estimator("ekf", -1.0, NOISE)
+
+
+def test_unknown_tuning_parameter_is_an_error_with_close_matches() -> None:
+    with pytest.raises(ConfigError, match="did you mean 'curvature_psd'"):
+        PAIR_ESTIMATORS.make("ekf", 1.0, NOISE, curvature_pds=1.0)
+    with pytest.raises(ConfigError, match="has no parameter 'nonsense'"):
+        PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE, nonsense=1)

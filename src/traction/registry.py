@@ -9,14 +9,16 @@ which are imported on demand. An unknown name raises
 
 from __future__ import annotations
 
+import difflib
 import importlib
+import inspect
 from collections.abc import Callable, Iterator, Mapping
 from importlib.metadata import entry_points
 from typing import Any, Generic, TypeVar
 
 from .errors import ConfigError, UnknownNameError
 
-__all__ = ["Registry", "load_object"]
+__all__ = ["Registry", "check_parameters", "load_object"]
 
 T = TypeVar("T")
 
@@ -42,6 +44,34 @@ def load_object(spec: str) -> object:
         except AttributeError as exc:
             raise ConfigError(f"module {module_name!r} has no attribute {attr!r}") from exc
     return obj
+
+
+def check_parameters(
+    what: str, factory: Callable[..., object], kwargs: Mapping[str, object], positional: int = 0
+) -> None:
+    """Raise :class:`ConfigError` if ``factory`` accepts no keyword named like a key of
+    ``kwargs`` (factories taking ``**kwargs``, and those without a signature, accept any).
+    The first ``positional`` parameters are taken by positional arguments and not offered."""
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return
+    params = signature.parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return
+    known = [
+        p.name
+        for i, p in enumerate(params)
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+        or (p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and i >= positional)
+    ]
+    for key in kwargs:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=3)
+            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+            raise ConfigError(
+                f"{what} has no parameter {key!r}{hint} (parameters: {', '.join(known)})"
+            )
 
 
 class Registry(Generic[T]):
@@ -117,5 +147,13 @@ class Registry(Generic[T]):
         return factory
 
     def make(self, name: str, *args: object, **kwargs: object) -> T:
-        """Build the plugin ``name`` with the given arguments."""
-        return self.get(name)(*args, **kwargs)
+        """Build the plugin ``name`` with the given arguments.
+
+        Raises:
+            ConfigError: if a keyword argument is not one of the factory's parameters (with
+                close matches), so that a typo in a tuning parameter is never ignored.
+        """
+        factory = self.get(name)
+        if kwargs:
+            check_parameters(f"{self.kind} {name!r}", factory, kwargs, positional=len(args))
+        return factory(*args, **kwargs)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from pathlib import Path
 
@@ -16,9 +17,58 @@ from ..estimation import (
     rts_smooth,
 )
 from ..estimation.log import estimate_noise
+from ..registry import check_parameters
 from .common import say
 
-__all__ = ["estimate"]
+__all__ = ["estimate", "parse_params"]
+
+
+def parse_value(text: str) -> object:
+    """A ``--param`` value: true/false, none, an int, a float, else the text itself."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low == "none":
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _check_types(name: str, factory: object, settings: dict[str, object]) -> None:
+    """Reject a text or number where the parameter's default is a flag, and text where it is a
+    number (``--param`` values carry no declared type)."""
+    try:
+        signature = inspect.signature(factory)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return
+    for key, value in settings.items():
+        param = signature.parameters.get(key)
+        if param is None or param.default is inspect.Parameter.empty or value is None:
+            continue
+        default = param.default
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise ConfigError(f"--param {key} of {name!r} must be true or false, got {value!r}")
+        number = isinstance(default, int | float) and not isinstance(default, bool)
+        if number and isinstance(value, str | bool):
+            raise ConfigError(f"--param {key} of {name!r} must be a number, got {value!r}")
+
+
+def parse_params(items: tuple[str, ...]) -> dict[str, object]:
+    """``("key=value", …)`` as keyword arguments (a repeated key is an error)."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise ConfigError(f"--param must be KEY=VALUE with KEY a parameter name, got {item!r}")
+        if key in out:
+            raise ConfigError(f"--param {key} is given twice")
+        out[key] = parse_value(value)
+    return out
 
 
 @click.command()
@@ -28,7 +78,7 @@ __all__ = ["estimate"]
     "-e",
     default="ekf",
     show_default=True,
-    help="Pair estimator: ekf, ekf-paper, kinematic, flat, or module:Class.",
+    help="Pair estimator: ekf, ekf-map, ekf-paper, kinematic, flat, or module:Class.",
 )
 @click.option("--wheelbase", "-l", type=float, required=True, help="Wheel-centre distance [m].")
 @click.option(
@@ -66,6 +116,15 @@ __all__ = ["estimate"]
     help="Gyro noise std [deg/s]; default: estimated from the log.",
 )
 @click.option(
+    "--param",
+    "-p",
+    "params",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Estimator setting, repeatable (e.g. -p sign_hypotheses=false -p curvature_psd=2). "
+    "Values: true/false, none, numbers, or text.",
+)
+@click.option(
     "--transient",
     type=float,
     default=0.0,
@@ -83,6 +142,7 @@ def estimate(
     pitch_noise: float | None,
     speed_noise: float | None,
     pitch_rate_noise: float | None,
+    params: tuple[str, ...],
     transient: float,
 ) -> None:
     """Estimate wheel-ground contact angles from a sensor log (CSV).
@@ -95,6 +155,11 @@ def estimate(
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
+    settings = parse_params(params)
+    check_parameters(f"estimator {estimator!r}", factory, settings, positional=2)
+    _check_types(estimator, factory, settings)
+    if settings:  # a bad value fails here, before the log is read
+        factory(wheelbase, SensorNoise(0.01, 0.01), **settings)
     if smooth and not (isinstance(factory, type) and issubclass(factory, KalmanPairEstimator)):
         raise ConfigError(
             f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
@@ -136,7 +201,7 @@ def estimate(
         f"noise ({source}): pitch {math.degrees(noise.pitch_std):.3g} deg, "
         f"speed {noise.speed_std:.3g} m/s{rate_text}"
     )
-    est = factory(wheelbase, noise)
+    est = factory(wheelbase, noise, **settings)
     result = rts_smooth(est, log) if smooth else est.run(log)
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
     if log.has_truth:

@@ -31,7 +31,9 @@ kinematics into the model itself:
   each component is updated on its own side, the weights follow the measurement likelihoods,
   and a component is dropped below ``prune_weight`` or merged with the other once both sit on
   the same side. The estimate is the mixture's mean and spread. Without the split the sign is
-  left to the *sign gate*, which weakens Eq. (1) near θ ≈ 0 instead.
+  left to the *sign gate*, which weakens Eq. (1) near θ ≈ 0 instead. The RTS smoother runs
+  over the history of the component most probable at the end (a split counts as part of that
+  step's update, a merge replaces that step's posterior).
 
 State ``x = [α, v1, v2, γ1, γ2, κ1, κ2]`` in [rad, m/s, m/s, rad, rad, 1/m, 1/m]; measurements
 ``[α, v1, v2]``, the measured pitch rate when there is one, the rigidity constraint and the
