@@ -26,10 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from traction.bench import markdown_header
+from traction.bench import markdown_header, write_keeping_notes
 from traction.bench.estimation import load_planar_scenario
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
-from traction.estimation.log import atomic_write_text
 from traction.sim.planar import measure
 
 #: Column label -> (registry name, parameters).
@@ -50,10 +49,6 @@ ROWS = (
     ("+ gyro 0.01 rad/s", 1.0, 1.0, 0.01),
     ("+ gyro 0.005 rad/s", 1.0, 1.0, 0.005),
 )
-
-#: Everything below this line in the output is hand-written and kept when the script re-runs
-#: (revise it when the figures change).
-MARKER = "<!-- hand-written below: revise when the figures change -->"
 
 Job = tuple[int, str, int]
 
@@ -133,12 +128,7 @@ def main() -> None:
         lines.append("| " + " | ".join(text_cells) + " |")
     lines.append("")
     text = "\n".join(lines)
-    # Keep the hand-written reading of the figures (below the marker) across re-runs.
-    if args.output.exists():
-        old = args.output.read_text(encoding="utf-8")
-        if MARKER in old:
-            text += "\n" + MARKER + old.split(MARKER, 1)[1].rstrip("\n")
-    atomic_write_text(args.output, text + "\n")
+    write_keeping_notes(args.output, text)
     print(text)
     print(f"\nwrote {args.output}")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -52,6 +53,23 @@ def test_a_gyro_improves_the_online_front_wheel() -> None:
     assert with_gyro.front[0] < 0.6 * without.front[0]
     text = render_markdown(bench, "traction bench estimation --seeds 2")
     assert "Paper noise plus a gyro" in text
+
+
+def test_targets_follow_the_scenario_and_survive_a_partial_run() -> None:
+    sc = load_planar_scenario()
+    sc = dataclasses.replace(
+        sc,
+        reference=dataclasses.replace(sc.reference, paper_rms_rear_deg=9.5, paper_rms_front_deg=9),
+        noise=dataclasses.replace(sc.noise, speed_std_fraction=0.07),
+    )
+    bench = run_estimation_bench(
+        sc, seeds=1, estimators=("ekf",), variants=("paper",), smoother=False
+    )
+    text = render_markdown(bench, "test")
+    assert "≤ 1.0° RMS on both wheels" in text  # no smoother row: the other verdicts remain
+    assert "within 1.5× of the smoother" not in text
+    assert "reported 9.50° rear / 9.00° front: rear met, front met" in text
+    assert "1.65" not in text and "σv = 7 % of the front-speed range" in text
 
 
 def test_unknown_variant_is_rejected_with_the_choices() -> None:

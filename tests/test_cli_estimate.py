@@ -11,8 +11,8 @@ import pytest
 from click.testing import CliRunner
 
 from traction.cli import main
-from traction.cli.estimate import parse_params
-from traction.errors import LogFormatError
+from traction.cli.estimate import coerce_value, parse_params
+from traction.errors import ConfigError, LogFormatError
 from traction.estimation import PairLog, read_log_csv
 from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise
 from traction.sim.planar import PairTruth, measure
@@ -155,6 +155,14 @@ def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str)
         (["-l", "1", "-p", "curvature_psd"], "KEY=VALUE"),
         (["-l", "1", "-p", "split_delta=2"], "split_delta must be between 0 and 1"),
         (["-l", "1", "-p", "memory=false", "-p", "memory=true"], "given twice"),
+        (["-l", "1", "-p", "curvature_psd=none"], "cannot be none"),
+        (["-l", "1", "-p", "memory=none"], "cannot be none"),
+        (["-l", "1", "-p", "sign_gate=abc"], "must be a number"),
+        (["-l", "1", "-p", "chord_std=-1"], "chord_std must be a number > 0"),
+        (["-l", "1", "-e", "ekf-map", "-p", "order=4.5"], "must be a whole number"),
+        (["-l", "1", "-e", "ekf-map", "-p", "guard=1"], "must be true or false"),
+        (["-l", "1", "-p", "wheelbase=2"], "give it with --wheelbase"),
+        (["-l", "1", "-e", "flat", "-p", "x=1"], "takes no parameters"),
     ],
 )
 def test_bad_options_get_one_line_error(log_csv: Path, args: list[str], message: str) -> None:
@@ -172,6 +180,25 @@ def test_params_reach_the_estimator(log_csv: Path, tmp_path: Path) -> None:
     )
     assert code == 0, text
     assert one.read_text() != two.read_text()
+
+
+def test_params_are_typed_from_the_annotations(log_csv: Path, tmp_path: Path) -> None:
+    # order is an int: 4.0 is accepted as 4; sign_gate is float | None: none is allowed.
+    for extra in (["-e", "ekf-map", "-p", "order=4.0"], ["-p", "sign_gate=none"]):
+        code, text = _run(
+            "estimate", str(log_csv), "-l", "1", "-o", str(tmp_path / "o.csv"), *extra
+        )
+        assert code == 0, text
+
+
+def test_coerce_value_follows_the_declared_type() -> None:
+    assert coerce_value("k", "4.0", int) == 4 and isinstance(coerce_value("k", "4", int), int)
+    assert coerce_value("k", "3", float) == 3.0 and isinstance(coerce_value("k", "3", float), float)
+    assert coerce_value("k", "False", bool) is False
+    assert coerce_value("k", "none", float | None) is None
+    assert coerce_value("k", "2", str) == "2"
+    with pytest.raises(ConfigError, match="cannot be none"):
+        coerce_value("k", "none", float)
 
 
 def test_parse_values() -> None:

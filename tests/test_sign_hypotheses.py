@@ -15,29 +15,78 @@ from traction.sim.profiles import Sines
 from .conftest import NOISE
 
 
-def _mirror_prone_terrain() -> PairTruth:
+def _mirror_prone_terrain(speed: float = 0.2, start: float = 0.0) -> PairTruth:
     """Terrain 5 of the tuning script's training family (3.5–4.9 m waves, 40 s): with the paper's
     noise model the single filter locks onto the mirror image on most seeds."""
     profile = Sines.of([0.1407, 0.0971, 0.1345], [4.88, 3.484, 3.753], [3.63, 2.62, 0.01])
-    return PlanarPair(profile, 1.0, 0.1).trajectory(np.arange(0.0, 40.0, 0.02), 0.2)
+    return PlanarPair(profile, 1.0, 0.1).trajectory(np.arange(0.0, 40.0, 0.02), speed, start)
 
 
-def test_sign_hypotheses_fix_mirror_locks() -> None:
-    truth = _mirror_prone_terrain()
+def _leading_wheel_errors(truth: PairTruth, wheel: int) -> tuple[list[float], list[float], int]:
+    """RMS error [deg] of ``wheel`` (0 rear, 1 front) over 3 seeds with the paper's noise
+    model: (one hypothesis, sign mixture, total splits of the mixture)."""
     true = SensorNoise(math.radians(3.0), 0.1 * float(np.ptp(truth.v_front)))
     single, mixture = [], []
     splits = 0
     for seed in range(3):
         log = measure(truth, true, np.random.default_rng(seed))
         one = ContactEKF(1.0, true.scaled(1.5), sign_hypotheses=False)
-        single.append(math.degrees(one.run(log).rms_error(log, 5.0)[1]))
+        single.append(math.degrees(one.run(log).rms_error(log, 5.0)[wheel]))
         est = ContactEKF(1.0, true.scaled(1.5))
-        mixture.append(math.degrees(est.run(log).rms_error(log, 5.0)[1]))
+        mixture.append(math.degrees(est.run(log).rms_error(log, 5.0)[wheel]))
         splits += est.splits
+    return single, mixture, splits
+
+
+def test_sign_hypotheses_fix_mirror_locks() -> None:
+    single, mixture, splits = _leading_wheel_errors(_mirror_prone_terrain(), wheel=1)
     assert splits > 0
     assert max(single) > 5.0  # the lock-in this test is about still happens without them
     assert max(mixture) < 2.0
     assert max(mixture) < 0.5 * max(single)
+
+
+def test_reversing_splits_on_the_leading_rear_wheel() -> None:
+    # Reversing, the rear wheel meets new ground and its relative angle carries the mirror
+    # ambiguity; the mixture must protect it as it protects the front wheel going forward.
+    single, mixture, splits = _leading_wheel_errors(_mirror_prone_terrain(-0.2, 8.0), wheel=0)
+    assert splits > 0
+    assert max(single) > 5.0
+    assert max(mixture) < 2.0
+    assert max(mixture) < 0.5 * max(single)
+
+
+def test_both_hypotheses_weigh_the_same_measurements() -> None:
+    # The weights compare likelihoods, which is only fair over the same rows: both components
+    # must read the terrain memory at the same place even where their pitches differ
+    # (reversing, the front wheel's lookup depends on the pitch). Driving back and forth
+    # crosses the edge of the remembered ground, where one component could find a reading
+    # that the other misses.
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    truth = PlanarPair(profile, 1.0, 0.1).trajectory(
+        np.arange(0.0, 40.0, 0.02), lambda t: 0.6 * np.cos(2 * np.pi * t / 20)
+    )
+    noise = SensorNoise(math.radians(3.0), 0.002)
+    log = measure(truth, noise, np.random.default_rng(0))
+    est = ContactEKF(1.0, noise)
+    rows: list[int] = []
+    original = est._update_filter
+
+    def counting(*args: object) -> int:
+        n = original(*args)  # type: ignore[arg-type]
+        rows.append(n)
+        return n
+
+    est._update_filter = counting  # type: ignore[method-assign]
+    est.reset()
+    pairs = 0
+    for m in log.measurements():
+        rows.clear()
+        est.step(m)
+        if len(rows) == 2:
+            pairs += 1
+            assert rows[0] == rows[1], f"t={m.t}: {rows}"
+    assert pairs > 100
 
 
 def test_mixture_is_a_proper_distribution_and_records_one_lineage(
@@ -82,6 +131,9 @@ def test_without_hypotheses_the_sign_gate_defaults_to_one(planar_truth: PairTrut
         ({"prune_weight": 0.0}, "prune_weight"),
         ({"split_sigmas": -1.0}, "split_sigmas"),
         ({"sign_hypotheses": False, "sign_gate": -1.0}, "sign_gate"),
+        ({"chord_std": -1.0}, "chord_std"),
+        ({"curvature_psd": "abc"}, "curvature_psd must be a number"),
+        ({"split_delta": "0.5"}, "split_delta"),
     ],
 )
 def test_bad_mixture_settings_are_rejected(params: dict[str, float], match: str) -> None:

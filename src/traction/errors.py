@@ -63,6 +63,10 @@ class SimulationError(TractionError, RuntimeError):
     """The simulation was asked to do something it cannot do."""
 
 
+class NumericalError(TractionError, RuntimeError):
+    """An estimator's arithmetic broke down (a covariance lost its positive definiteness)."""
+
+
 def close_matches(name: str, known: Iterable[str], n: int = 3) -> list[str]:
     """Return up to ``n`` names in ``known`` that look like ``name``."""
     known = list(known)

@@ -65,8 +65,13 @@ def check_parameters(
         if p.kind is inspect.Parameter.KEYWORD_ONLY
         or (p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and i >= positional)
     ]
+    taken = [p.name for i, p in enumerate(params) if i < positional]
     for key in kwargs:
+        if key in taken:
+            raise ConfigError(f"{what}: {key!r} is given by its own argument, not as a setting")
         if key not in known:
+            if not known:
+                raise ConfigError(f"{what} takes no parameters, got {key!r}")
             close = difflib.get_close_matches(key, known, n=3)
             hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
             raise ConfigError(

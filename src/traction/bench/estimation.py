@@ -13,10 +13,11 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
@@ -51,9 +52,9 @@ SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
 #: Label of the row for ``ekf`` without its sign hypotheses (one filter, the sign gate).
 SINGLE = "ekf, one hypothesis (sign gate)"
 #: Extra rows of registered estimators with non-default settings: (name, parameters).
-CONFIGURED: dict[str, tuple[str, dict[str, object]]] = {
-    SINGLE: ("ekf", {"sign_hypotheses": False}),
-}
+CONFIGURED: Mapping[str, tuple[str, Mapping[str, object]]] = MappingProxyType(
+    {SINGLE: ("ekf", MappingProxyType({"sign_hypotheses": False}))}
+)
 #: Noise variants: the paper's, a harder speed noise, the paper's plus a gyro.
 VARIANTS = ("paper", "hard", "gyro")
 
@@ -228,6 +229,8 @@ class EstimationBench:
     seeds: int
     rows: list[BenchRow] = field(default_factory=list)
     filterpy_us: float = math.nan
+    #: The size (states, measurements) at which ``filterpy_us`` was timed: ``ekf``'s.
+    filterpy_size: tuple[int, int] = (7, 6)
     #: The bare filterpy step at the size of ``ekf-map``'s filter: (states, measurements, µs).
     filterpy_ekf: tuple[int, int, float] = (0, 0, math.nan)
     example_log: dict[str, PairLog] = field(default_factory=dict)
@@ -305,7 +308,7 @@ def run_estimation_bench(
         for name in names:
             rear_deg, front_deg, us = zip(*per[name], strict=True)
             bench.rows.append(BenchRow(variant, name, rear_deg, front_deg, us))
-    bench.filterpy_us = filterpy_floor_us()
+    bench.filterpy_us = filterpy_floor_us(*bench.filterpy_size)
     if "ekf-map" in estimators:
         probe = PAIR_ESTIMATORS.make("ekf-map", l, SensorNoise(0.05, 0.01))
         dims = getattr(probe, "dim", 0), 3
@@ -325,49 +328,63 @@ def _single_cost(bench: EstimationBench) -> str:
 
 
 def _targets(bench: EstimationBench) -> list[str]:
-    """The issue's targets for ``ekf``, computed from the rows: met or missed, with figures."""
-    out = ["## Targets (paper noise unless stated)", ""]
-    try:
-        ekf = bench.row("paper", "ekf")
-        smooth = bench.row("paper", SMOOTHER)
-        paper = bench.row("paper", "ekf-paper")
-    except KeyError:  # a partial run (some estimators or variants left out): no verdicts
+    """The issue's targets for ``ekf``, computed from the rows: met or missed, with figures.
+
+    Each verdict is given when the rows it needs were run (a partial run gives fewer)."""
+    if ("paper", "ekf") not in bench.index:
         return []
+    ekf = bench.row("paper", "ekf")
+    ref = bench.scenario.reference
 
     def verdict(ok: bool) -> str:
         return "met" if ok else "**missed**"
 
-    beats_paper_ekf = ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]
     worst = max(ekf.rear[0], ekf.front[0])
-    ratio = max(ekf.rear[0] / smooth.rear[0], ekf.front[0] / smooth.front[0])
-    out += [
+    out = [
+        "## Targets (paper noise unless stated)",
+        "",
         f"* `ekf` ≤ 1.0° RMS on both wheels: {verdict(worst <= 1.0)} (rear {ekf.rear[0]:.2f}°, "
         f"front {ekf.front[0]:.2f}°).",
-        f"* `ekf` within 1.5× of the smoother: {verdict(ratio <= 1.5)} (worst wheel {ratio:.2f}×).",
+    ]
+    if ("paper", SMOOTHER) in bench.index:
+        smooth = bench.row("paper", SMOOTHER)
+        ratio = max(ekf.rear[0] / smooth.rear[0], ekf.front[0] / smooth.front[0])
+        out.append(
+            f"* `ekf` within 1.5× of the smoother: {verdict(ratio <= 1.5)} "
+            f"(worst wheel {ratio:.2f}×)."
+        )
+    out.append(
         f"* ≤ 50 µs per step: {verdict(ekf.median_us <= 50)} ({ekf.median_us:.0f} µs median, "
         f"{ekf.median_us / bench.filterpy_us:.1f}× the bare filterpy step timed in the same "
-        f"run{_single_cost(bench)}).",
-        f"* Beats `ekf-paper`: {verdict(beats_paper_ekf)}; "
-        f"beats the paper's reported 1.65° rear / 1.60° front: rear "
-        f"{verdict(ekf.rear[0] < bench.scenario.reference.paper_rms_rear_deg)}, front "
-        f"{verdict(ekf.front[0] < bench.scenario.reference.paper_rms_front_deg)} (the paper's "
-        "figures are for its own, unpublished terrain).",
-    ]
-    try:
-        mapped = bench.row("paper", "ekf-map")
-    except KeyError:
-        return [*out, ""]
-    hard = [bench.row("hard", n) for n in ("ekf", "ekf-map") if ("hard", n) in bench.index]
-    line = (
-        f"* `ekf-map` (terrain map) against `ekf`: rear {mapped.rear[0]:.2f}° vs "
-        f"{ekf.rear[0]:.2f}°, front {mapped.front[0]:.2f}° vs {ekf.front[0]:.2f}°"
+        f"run{_single_cost(bench)})."
     )
-    if len(hard) == 2:
-        line += (
-            f"; harder variant rear {hard[1].rear[0]:.2f}° vs {hard[0].rear[0]:.2f}°, front "
-            f"{hard[1].front[0]:.2f}° vs {hard[0].front[0]:.2f}°"
+    beats = []
+    if ("paper", "ekf-paper") in bench.index:
+        paper = bench.row("paper", "ekf-paper")
+        ok = ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]
+        beats.append(f"beats `ekf-paper`: {verdict(ok)}")
+    beats.append(
+        f"beats the paper's reported {ref.paper_rms_rear_deg:.2f}° rear / "
+        f"{ref.paper_rms_front_deg:.2f}° front: rear "
+        f"{verdict(ekf.rear[0] < ref.paper_rms_rear_deg)}, front "
+        f"{verdict(ekf.front[0] < ref.paper_rms_front_deg)} (the paper's figures are for its "
+        "own, unpublished terrain)"
+    )
+    text = "; ".join(beats)
+    out.append(f"* {text[0].upper()}{text[1:]}.")
+    if ("paper", "ekf-map") in bench.index:
+        mapped = bench.row("paper", "ekf-map")
+        hard = [bench.row("hard", n) for n in ("ekf", "ekf-map") if ("hard", n) in bench.index]
+        line = (
+            f"* `ekf-map` (terrain map) against `ekf`: rear {mapped.rear[0]:.2f}° vs "
+            f"{ekf.rear[0]:.2f}°, front {mapped.front[0]:.2f}° vs {ekf.front[0]:.2f}°"
         )
-    out.append(line + ".")
+        if len(hard) == 2:
+            line += (
+                f"; harder variant rear {hard[1].rear[0]:.2f}° vs {hard[0].rear[0]:.2f}°, front "
+                f"{hard[1].front[0]:.2f}° vs {hard[0].front[0]:.2f}°"
+            )
+        out.append(line + ".")
     gyro = {n: bench.row("gyro", n) for n in ("ekf", "ekf-map") if ("gyro", n) in bench.index}
     if gyro:
         sigma = bench.scenario.noise.gyro_std
@@ -399,7 +416,10 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         "",
     ]
     for variant, title in (
-        ("paper", "Paper noise: σv = 10 % of the front-speed range"),
+        (
+            "paper",
+            f"Paper noise: σv = {100 * sc.noise.speed_std_fraction:g} % of the front-speed range",
+        ),
         ("hard", f"Harder: σv = {sc.noise.hard_speed_std} m/s"),
         (
             "gyro",
@@ -427,7 +447,8 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
         lines.append("")
     lines += _targets(bench)
     lines += [
-        f"A bare filterpy `predict()` + `update()` (7 states, 6 measurements) takes "
+        f"A bare filterpy `predict()` + `update()` ({bench.filterpy_size[0]} states, "
+        f"{bench.filterpy_size[1]} measurements) takes "
         f"{bench.filterpy_us:.0f} µs per step in the same run: the floor for any estimator "
         "that wraps filterpy.",
         "",

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-import inspect
 import math
+import types
+import typing
 from pathlib import Path
+from typing import Union
 
 import click
 
-from ..errors import ConfigError
+from ..errors import ConfigError, TractionError
 from ..estimation import (
     PAIR_ESTIMATORS,
     KalmanPairEstimator,
@@ -20,11 +22,12 @@ from ..estimation.log import estimate_noise
 from ..registry import check_parameters
 from .common import say
 
-__all__ = ["estimate", "parse_params"]
+__all__ = ["coerce_value", "estimate", "parse_params"]
 
 
 def parse_value(text: str) -> object:
-    """A ``--param`` value: true/false, none, an int, a float, else the text itself."""
+    """A ``--param`` value whose parameter declares no type: true/false, none, an int, a float,
+    else the text itself."""
     low = text.strip().lower()
     if low in ("true", "false"):
         return low == "true"
@@ -38,27 +41,56 @@ def parse_value(text: str) -> object:
     return text
 
 
-def _check_types(name: str, factory: object, settings: dict[str, object]) -> None:
-    """Reject a text or number where the parameter's default is a flag, and text where it is a
-    number (``--param`` values carry no declared type)."""
+def _declared_types(factory: object) -> dict[str, object]:
+    """The factory's parameter annotations, resolved (empty when they cannot be)."""
+    target = factory.__init__ if isinstance(factory, type) else factory  # type: ignore[misc]
     try:
-        signature = inspect.signature(factory)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return
-    for key, value in settings.items():
-        param = signature.parameters.get(key)
-        if param is None or param.default is inspect.Parameter.empty or value is None:
-            continue
-        default = param.default
-        if isinstance(default, bool) and not isinstance(value, bool):
-            raise ConfigError(f"--param {key} of {name!r} must be true or false, got {value!r}")
-        number = isinstance(default, int | float) and not isinstance(default, bool)
-        if number and isinstance(value, str | bool):
-            raise ConfigError(f"--param {key} of {name!r} must be a number, got {value!r}")
+        return dict(typing.get_type_hints(target))
+    except Exception:  # unresolvable annotations: fall back to untyped parsing
+        return {}
 
 
-def parse_params(items: tuple[str, ...]) -> dict[str, object]:
-    """``("key=value", …)`` as keyword arguments (a repeated key is an error)."""
+def coerce_value(key: str, text: str, hint: object) -> object:
+    """Convert ``--param key=text`` to the type ``hint`` declares (``bool``, ``int``, ``float``,
+    ``str``, or one of them or None); an undeclared or other type is parsed by
+    :func:`parse_value`.
+
+    Raises:
+        ConfigError: if the text is not a value of the declared type.
+    """
+    options = typing.get_args(hint) if typing.get_origin(hint) in (Union, types.UnionType) else ()
+    allow_none = type(None) in options
+    kinds = [k for k in options if k is not type(None)] if options else [hint]
+    if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
+        return parse_value(text)
+    kind = kinds[0]
+    low = text.strip().lower()
+    if low == "none":
+        if allow_none:
+            return None
+        raise ConfigError(f"--param {key} cannot be none: give a {kind.__name__}")
+    if kind is bool:
+        if low in ("true", "false"):
+            return low == "true"
+        raise ConfigError(f"--param {key} must be true or false, got {text!r}")
+    if kind is str:
+        return text
+    try:
+        number = float(text)
+    except ValueError:
+        raise ConfigError(f"--param {key} must be a number, got {text!r}") from None
+    if kind is int:
+        if not number.is_integer():
+            raise ConfigError(f"--param {key} must be a whole number, got {text!r}")
+        return int(number)
+    return number
+
+
+def parse_params(
+    items: tuple[str, ...], declared: typing.Mapping[str, object] | None = None
+) -> dict[str, object]:
+    """``("key=value", …)`` as keyword arguments, each value converted to the type ``declared``
+    gives its key (see :func:`coerce_value`); a repeated key is an error."""
     out: dict[str, object] = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -67,7 +99,8 @@ def parse_params(items: tuple[str, ...]) -> dict[str, object]:
             raise ConfigError(f"--param must be KEY=VALUE with KEY a parameter name, got {item!r}")
         if key in out:
             raise ConfigError(f"--param {key} is given twice")
-        out[key] = parse_value(value)
+        hint = (declared or {}).get(key)
+        out[key] = parse_value(value) if hint is None else coerce_value(key, value, hint)
     return out
 
 
@@ -155,11 +188,20 @@ def estimate(
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
-    settings = parse_params(params)
+    settings = parse_params(params, _declared_types(factory))
+    for key, flag in (("wheelbase", "--wheelbase"), ("noise", "--pitch-noise/--speed-noise")):
+        if key in settings:
+            raise ConfigError(f"--param {key}: give it with {flag}")
     check_parameters(f"estimator {estimator!r}", factory, settings, positional=2)
-    _check_types(estimator, factory, settings)
     if settings:  # a bad value fails here, before the log is read
-        factory(wheelbase, SensorNoise(0.01, 0.01), **settings)
+        try:
+            factory(wheelbase, SensorNoise(0.01, 0.01), **settings)
+        except TractionError:
+            raise
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"--param: estimator {estimator!r} rejects {settings}: {exc}"
+            ) from exc
     if smooth and not (isinstance(factory, type) and issubclass(factory, KalmanPairEstimator)):
         raise ConfigError(
             f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "

@@ -28,9 +28,12 @@ kinematics into the model itself:
   mirror image. So while the sign of θ̂2 is within ``split_sigmas`` standard deviations of
   uncertain, the filter runs as a two-component Gaussian sum: the prior is split along θ2 into
   two moment-preserving halves (means ``±split_delta·σ``, variance ``(1 − split_delta²)·σ²``),
-  each component is updated on its own side, the weights follow the measurement likelihoods,
-  and a component is dropped below ``prune_weight`` or merged with the other once both sit on
-  the same side. The estimate is the mixture's mean and spread. Without the split the sign is
+  each component is updated on its own side (both with the same terrain-memory readings), the
+  weights follow the measurement likelihoods, and a component is dropped below
+  ``prune_weight`` or merged with the other once both sit on the same side and closer than
+  ``merge_sigmas`` σ. The estimate is the mixture's mean and spread. The split is along the
+  *leading* wheel's relative angle: the front wheel's going forward, the rear wheel's
+  reversing (the trailing wheel's sign comes with its terrain memory). Without the split the sign is
   left to the *sign gate*, which weakens Eq. (1) near θ ≈ 0 instead. The RTS smoother runs
   over the history of the component most probable at the end (a split counts as part of that
   step's update, a merge replaces that step's posterior).
@@ -49,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NumericalError
 from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator, KalmanStep, MeasurementStack
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -57,6 +60,14 @@ __all__ = ["ContactEKF", "TerrainMemory"]
 
 _A, _V1, _V2, _G1, _G2, _K1, _K2 = range(7)
 _DIM = 7
+_LOG_2PI = math.log(2.0 * math.pi)
+
+#: One terrain-memory reading: (angle index, curvature index, γ [rad], var γ, κ [1/m], var κ).
+_Reading = tuple[int, int, float, float, float, float]
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 class TerrainMemory:
@@ -203,16 +214,17 @@ class ContactEKF(KalmanPairEstimator):
             ("rigidity_scale", rigidity_scale),
             ("split_sigmas", split_sigmas),
             ("merge_sigmas", merge_sigmas),
+            *((("chord_std", chord_std),) if chord_std is not None else ()),
         ):
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"{key} must be > 0, got {value!r}")
-        if not 0.0 < split_delta < 1.0:
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{key} must be a number > 0, got {value!r}")
+        if not (_is_number(split_delta) and 0.0 < split_delta < 1.0):
             raise ConfigError(f"split_delta must be between 0 and 1, got {split_delta!r}")
-        if not 0.0 < prune_weight < 0.5:
+        if not (_is_number(prune_weight) and 0.0 < prune_weight < 0.5):
             raise ConfigError(f"prune_weight must be between 0 and 0.5, got {prune_weight!r}")
         if sign_gate is None:
             sign_gate = 0.0 if sign_hypotheses else 1.0
-        if not (math.isfinite(sign_gate) and sign_gate >= 0):
+        if not (_is_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
             raise ConfigError(f"sign_gate must be >= 0, got {sign_gate!r}")
         if sign_hypotheses and sign_gate > 0:
             raise ConfigError(
@@ -346,7 +358,7 @@ class ContactEKF(KalmanPairEstimator):
         for h in self._hypotheses:
             h.steps = [] if on else None
         if on and self._hypotheses:
-            self.recording = self._hypotheses[0].steps
+            self.recording = max(self._hypotheses, key=lambda h: h.log_weight).steps
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
         kf = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
@@ -362,7 +374,7 @@ class ContactEKF(KalmanPairEstimator):
         return F
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
-        self._update_filter(kf, m)
+        self._update_filter(kf, m, self._memory_readings(float(kf.x[_A, 0])))
         self._remember(kf.x[:, 0], kf.P.diagonal())
         return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
 
@@ -418,9 +430,29 @@ class ContactEKF(KalmanPairEstimator):
         kf.predict()
         return F
 
-    def _update_filter(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> int:
-        """Stack every available measurement into one update of ``kf`` (reading, not
-        writing, the terrain memory); return the number of rows."""
+    def _memory_readings(self, pitch: float) -> list[_Reading]:
+        """What the terrain memory holds for each wheel's current position, given the pitch
+        [rad] that places the front wheel (empty without memory or before any record)."""
+        if not self.use_memory:
+            return []
+        lag = self.odometry_std * self.wheelbase
+        front = self._x_rear + self.wheelbase * math.cos(pitch)
+        out: list[_Reading] = []
+        for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
+            seen = self.memory.read(wheel, pos)
+            if seen is not None:
+                gamma, gvar, kappa, kvar = seen
+                inflate = self.memory_inflation
+                out.append(
+                    (g, k, gamma, inflate * gvar + (kappa * lag) ** 2, kappa, inflate * kvar)
+                )
+        return out
+
+    def _update_filter(
+        self, kf: ExtendedKalmanFilter, m: PairMeasurement, readings: list[_Reading]
+    ) -> int:
+        """Stack every available measurement and the terrain-memory ``readings`` into one
+        update of ``kf``; return the number of rows."""
         x, P = kf.x, kf.P
         xs = x[:, 0].tolist()
         a, v1, v2, g1, g2 = xs[:5]
@@ -458,34 +490,27 @@ class ContactEKF(KalmanPairEstimator):
             k1, k2 = xs[_K1], xs[_K2]
             chord = -a + 0.5 * (g1 + g2) + self.wheelbase * (k1 - k2) / 12.0
             stack.add(self._chord_row, 0.0, chord, self.chord_std**2)
-        if self.use_memory:
-            lag = self.odometry_std * self.wheelbase
-            front = self._x_rear + self.wheelbase * math.cos(a)
-            for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
-                seen = self.memory.read(wheel, pos)
-                if seen is None:
-                    continue
-                gamma, gvar, kappa, kvar = seen
-                inflate = self.memory_inflation
-                stack.direct(g, gamma, xs[g], inflate * gvar + (kappa * lag) ** 2)
-                stack.direct(k, kappa, xs[k], inflate * kvar)
+        for g, k, gamma, gvar, kappa, kvar in readings:
+            stack.direct(g, gamma, xs[g], gvar)
+            stack.direct(k, kappa, xs[k], kvar)
         stack.apply(kf)
         return len(stack)
 
     # -- sign hypotheses ---------------------------------------------------------------------
     @staticmethod
-    def _front_relative(kf: ExtendedKalmanFilter) -> tuple[float, float]:
-        """``θ̂2 = γ̂2 − α̂`` [rad] and its standard deviation."""
+    def _relative(kf: ExtendedKalmanFilter, g: int) -> tuple[float, float]:
+        """``θ̂ = γ̂ − α̂`` [rad] of the wheel whose angle is state ``g``, and its standard
+        deviation."""
         x, P = kf.x, kf.P
-        var = float(P[_G2, _G2] + P[_A, _A] - 2.0 * P[_G2, _A])
-        return float(x[_G2, 0] - x[_A, 0]), math.sqrt(max(var, 1e-18))
+        var = float(P[g, g] + P[_A, _A] - 2.0 * P[g, _A])
+        return float(x[g, 0] - x[_A, 0]), math.sqrt(max(var, 1e-18))
 
-    def _split(self, h: _Hypothesis) -> list[_Hypothesis]:
-        """Two moment-preserving halves of ``h`` along θ2 (means ``±δσ``, variance
-        ``(1 − δ²)σ²``), each with half the weight."""
+    def _split(self, h: _Hypothesis, g: int) -> list[_Hypothesis]:
+        """Two moment-preserving halves of ``h`` along the relative angle of state ``g``
+        (means ``±δσ``, variance ``(1 − δ²)σ²``), each with half the weight."""
         kf, d = h.kf, self.split_delta
-        Ph = kf.P[:, _G2] - kf.P[:, _A]
-        var = float(Ph[_G2] - Ph[_A])
+        Ph = kf.P[:, g] - kf.P[:, _A]
+        var = max(float(Ph[g] - Ph[_A]), 1e-18)
         shift = (d / math.sqrt(var)) * Ph.reshape(-1, 1)
         P = kf.P - (d * d / var) * np.outer(Ph, Ph)
         halves = []
@@ -510,6 +535,7 @@ class ContactEKF(KalmanPairEstimator):
 
     @staticmethod
     def _normalise(hs: list[_Hypothesis]) -> None:
+        """Rescale the log weights so that the weights sum to one."""
         top = max(h.log_weight for h in hs)
         total = top + math.log(sum(math.exp(h.log_weight - top) for h in hs))
         for h in hs:
@@ -541,25 +567,38 @@ class ContactEKF(KalmanPairEstimator):
             speed += math.exp(h.log_weight) * self._rear_speed_x(h.kf.x)
             priors.append((F, h.kf.x.copy(), h.kf.P.copy()) if h.steps is not None else None)
         self._x_rear += dt * speed if dt > 0 else 0.0
-        # Split a lone component whose front sign is uncertain (the halves share its prior).
+        # The leading wheel meets new ground; the trailing one has the memory to fix its sign.
+        lead = _G2 if speed >= 0 else _G1
+        # Split a lone component whose leading sign is uncertain (the halves share its prior).
         if len(hs) == 1:
-            theta, sd = self._front_relative(hs[0].kf)
+            theta, sd = self._relative(hs[0].kf, lead)
             if abs(theta) < self.split_sigmas * sd:
-                hs = self._split(hs[0])
+                hs = self._split(hs[0], lead)
                 priors = priors * 2
+        # Every component reads the memory at the same place (the mixture's front position), so
+        # that all weigh the same measurements.
+        pitch = sum(math.exp(h.log_weight) * float(h.kf.x[_A, 0]) for h in hs)
+        readings = self._memory_readings(pitch)
         # Update each component on its own side; weigh it by its measurement likelihood.
         for h in hs:
-            if self._update_filter(h.kf, m):
+            rows = self._update_filter(h.kf, m, readings)
+            if rows:
                 kf = h.kf
-                _sign, logdet = np.linalg.slogdet(kf.S)
-                h.log_weight -= 0.5 * (float((kf.y.T @ kf.SI @ kf.y).item()) + logdet)
+                sign, logdet = np.linalg.slogdet(kf.S)
+                if sign <= 0:
+                    raise NumericalError(
+                        "ekf: an innovation covariance is not positive definite; the filter "
+                        "has diverged (check the noise settings against the log)"
+                    )
+                maha = float((kf.y.T @ kf.SI @ kf.y).item())
+                h.log_weight -= 0.5 * (maha + logdet + rows * _LOG_2PI)
         self._normalise(hs)
         for h, prior in zip(hs, priors, strict=True):
             if prior is not None and h.steps is not None:
                 h.steps.append(KalmanStep(*prior, h.kf.x.copy(), h.kf.P.copy()))
         hs = [h for h in hs if h.log_weight >= self.log_prune]
         if len(hs) == 2:
-            (ta, sa), (tb, sb) = (self._front_relative(h.kf) for h in hs)
+            (ta, sa), (tb, sb) = (self._relative(h.kf, lead) for h in hs)
             if ta * tb > 0 and abs(ta - tb) < self.merge_sigmas * max(sa, sb):
                 self._normalise(hs)
                 x, P = self._moments(hs)

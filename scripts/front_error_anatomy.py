@@ -1,0 +1,158 @@
+"""Where does the online front-wheel error come from? Systematic lag against noise.
+
+    python scripts/front_error_anatomy.py     # writes docs/results/estimation-front-error.md
+    python scripts/front_error_anatomy.py --seeds 4 -o /tmp/a.md
+
+On the benchmark's terrain with the paper's noise (``paper-planar``, R = 150 % of the true
+noise), every seed sees the same ground, so the error of an estimator splits exactly into
+
+* a **systematic** part, the error averaged over seeds at each instant (what the estimator does
+  to this terrain whatever the noise: lag, the prior's extrapolation, a mirror lock common to
+  all seeds), and
+* a **random** part, the rest (what the noise does),
+
+with total² = systematic² + random² (RMS over the samples after the transient, pooled over
+seeds). The systematic part is then regressed on the true front angle's rate and acceleration,
+``b(t) ≈ −τ γ̇2(t) − c γ̈2(t)``: τ [s] is the estimator's effective lag, and the share of the
+systematic part that this explains is reported.
+
+The estimators run at their defaults, and ``ekf`` also with its terrain prior's
+``curvature_psd`` scaled (a faster or slower filter), to show the trade-off between the two
+parts. This is a diagnosis on the benchmark terrain, not a tuning: the defaults stay those
+chosen on the training terrains.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing as mp
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from traction.bench import markdown_header, write_keeping_notes
+from traction.bench.estimation import load_planar_scenario
+from traction.estimation import PAIR_ESTIMATORS, rts_smooth
+from traction.sim.planar import measure
+
+#: Row label -> (registry name, parameters, smoothed?).
+ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
+    "ekf (default, curvature_psd 1.5)": ("ekf", {}, False),
+    "ekf, curvature_psd 0.375 (slower)": ("ekf", {"curvature_psd": 0.375}, False),
+    "ekf, curvature_psd 6 (faster)": ("ekf", {"curvature_psd": 6.0}, False),
+    "ekf, curvature_psd 24 (faster still)": ("ekf", {"curvature_psd": 24.0}, False),
+    "ekf, one hypothesis": ("ekf", {"sign_hypotheses": False}, False),
+    "ekf-map (default)": ("ekf-map", {}, False),
+    "ekf + RTS smoother (offline)": ("ekf", {}, True),
+}
+
+
+def run_one(job: tuple[str, int]) -> tuple[str, int, np.ndarray, np.ndarray]:
+    """(row, seed, front error [rad], rear error [rad]) after the transient."""
+    label, seed = job
+    name, params, smooth = ROWS[label]
+    sc = load_planar_scenario()
+    truth = sc.truth()
+    true = sc.true_noise(truth, "paper")
+    log = measure(truth, true, np.random.default_rng(seed))
+    est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, true.scaled(sc.noise.r_factor), **params)
+    result = rts_smooth(est, log) if smooth else est.run(log)
+    keep = truth.t >= truth.t[0] + sc.sampling.transient
+    return (
+        label,
+        seed,
+        (result.gamma_front - truth.gamma_front)[keep],
+        (result.gamma_rear - truth.gamma_rear)[keep],
+    )
+
+
+def anatomy(errors: np.ndarray, rate: np.ndarray, accel: np.ndarray) -> dict[str, float]:
+    """Split errors (seeds × samples, [rad]) into systematic and random parts; fit the lag.
+
+    Args:
+        errors: Estimate minus truth, one row per seed, in [rad].
+        rate: True angle rate at the same samples, in [rad/s].
+        accel: True angle acceleration, in [rad/s²].
+
+    Returns:
+        ``total``, ``systematic``, ``random`` RMS in [rad], ``lag`` τ in [s] and
+        ``explained``, the fraction of the systematic mean square the lag fit removes.
+    """
+    bias = errors.mean(axis=0)
+    total = float(np.sqrt(np.mean(errors**2)))
+    systematic = float(np.sqrt(np.mean(bias**2)))
+    random = float(np.sqrt(np.mean((errors - bias) ** 2)))
+    design = np.column_stack([-rate, -accel])
+    coef, *_ = np.linalg.lstsq(design, bias, rcond=None)
+    resid = bias - design @ coef
+    explained = 1.0 - float(np.mean(resid**2) / np.mean(bias**2)) if systematic > 0 else 0.0
+    return {
+        "total": total,
+        "systematic": systematic,
+        "random": random,
+        "lag": float(coef[0]),
+        "explained": explained,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--workers", "-j", type=int, default=2)
+    ap.add_argument(
+        "--output", "-o", type=Path, default=Path("docs/results/estimation-front-error.md")
+    )
+    args = ap.parse_args()
+    if args.seeds < 2:
+        ap.error("--seeds must be at least 2 (the split needs several seeds)")
+    jobs = [(label, s) for label in ROWS for s in range(args.seeds)]
+    with mp.Pool(args.workers) as pool:
+        results = pool.map(run_one, jobs)
+    sc = load_planar_scenario()
+    truth = sc.truth()
+    keep = truth.t >= truth.t[0] + sc.sampling.transient
+    dt = float(truth.t[1] - truth.t[0])
+    rates = {}
+    for wheel, gamma in (("front", truth.gamma_front), ("rear", truth.gamma_rear)):
+        rate = np.gradient(gamma, dt)
+        rates[wheel] = (rate[keep], np.gradient(rate, dt)[keep])
+    command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
+    lines = [
+        *markdown_header(
+            "Anatomy of the online front-wheel error (benchmark, paper noise)", command
+        ),
+        f"Terrain, vehicle and noise of the benchmark's paper variant (`{sc.name}`, see "
+        f"estimation.md), {args.seeds} seeds. total² = systematic² + random² (see the script's "
+        "docstring): *systematic* is the error common to all seeds at each instant, *random* the "
+        "rest. *Lag* τ and *explained* come from fitting the systematic part with "
+        "−τ γ̇ − c γ̈ of the true angle. RMS in degrees, after the 5 s transient.",
+        "",
+        "| estimator | front total | front systematic | front random | front lag τ [s] "
+        "| lag fit explains | rear total | rear systematic | rear random |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label in ROWS:
+        rows = sorted((r for r in results if r[0] == label), key=lambda r: r[1])
+        front = anatomy(np.array([r[2] for r in rows]), *rates["front"])
+        rear = anatomy(np.array([r[3] for r in rows]), *rates["rear"])
+        lines.append(
+            f"| {label} | {math.degrees(front['total']):.2f} "
+            f"| {math.degrees(front['systematic']):.2f} | {math.degrees(front['random']):.2f} "
+            f"| {front['lag']:.2f} | {100 * front['explained']:.0f} % "
+            f"| {math.degrees(rear['total']):.2f} | {math.degrees(rear['systematic']):.2f} "
+            f"| {math.degrees(rear['random']):.2f} |"
+        )
+    lines.append("")
+    text = "\n".join(lines)
+    write_keeping_notes(args.output, text)
+    print(text)
+    print(f"\nwrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
