@@ -18,8 +18,10 @@ systematic part that this explains is reported.
 
 The estimators run at their defaults, and ``ekf`` also with its terrain prior's
 ``curvature_psd`` scaled (a faster or slower filter), to show the trade-off between the two
-parts. This is a diagnosis on the benchmark terrain, not a tuning: the defaults stay those
-chosen on the training terrains.
+parts. Two *oracle* rows, which are not estimators, give ``ekf`` the true rear contact angle and
+curvature at every step (as a terrain-memory reading of negligible variance): what is left of
+the front error then cannot be blamed on the rear wheel. This is a diagnosis on the benchmark
+terrain, not a tuning: the defaults stay those chosen on the training terrains.
 """
 
 from __future__ import annotations
@@ -30,15 +32,26 @@ import multiprocessing as mp
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from traction.bench import markdown_header, write_keeping_notes
 from traction.bench.estimation import load_planar_scenario
-from traction.estimation import PAIR_ESTIMATORS, rts_smooth
-from traction.sim.planar import measure
+from traction.estimation import (
+    PAIR_ESTIMATORS,
+    ContactEKF,
+    PairEstimate,
+    PairEstimator,
+    PairMeasurement,
+    SensorNoise,
+    rts_smooth,
+)
+from traction.estimation import ekf as ekf_module
+from traction.sim.planar import PairTruth, measure
 
-#: Row label -> (registry name, parameters, smoothed?).
+#: Row label -> (registry name or ORACLE, parameters, smoothed?).
+ORACLE = "ekf given the true rear angle"
 ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
     "ekf (default, curvature_psd 1.5)": ("ekf", {}, False),
     "ekf, curvature_psd 0.375 (slower)": ("ekf", {"curvature_psd": 0.375}, False),
@@ -47,7 +60,39 @@ ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
     "ekf, one hypothesis": ("ekf", {"sign_hypotheses": False}, False),
     "ekf-map (default)": ("ekf-map", {}, False),
     "ekf + RTS smoother (offline)": ("ekf", {}, True),
+    "oracle: ekf given the true rear angle": (ORACLE, {}, False),
+    "oracle: the same without the chord rule": (ORACLE, {"chord_std": None}, False),
 }
+
+
+class RearOracle(ContactEKF):
+    """``ekf`` told the true rear contact angle and curvature at every step (a diagnostic, not
+    an estimator: it reads the truth). It uses ``ContactEKF``'s terrain-memory hook, replacing
+    the rear wheel's remembered reading by the truth with negligible variance.
+
+    Args:
+        truth: The true trajectory, sampled at the log's time stamps.
+        kwargs: ``ContactEKF`` settings.
+    """
+
+    def __init__(self, wheelbase: float, noise: SensorNoise, truth: PairTruth, **kwargs: Any):
+        super().__init__(wheelbase, noise, **kwargs)
+        dt = float(truth.t[1] - truth.t[0])
+        self._truth_t0, self._truth_dt = float(truth.t[0]), dt
+        self._gamma = truth.gamma_rear
+        self._kappa = np.gradient(truth.gamma_rear, dt) / np.maximum(np.abs(truth.v_rear), 1e-9)
+        self._index = 0
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        self._index = round((measurement.t - self._truth_t0) / self._truth_dt)
+        return super().step(measurement)
+
+    def _memory_readings(self, pitch: float) -> list[Any]:
+        rear, kappa = ekf_module._G1, ekf_module._K1
+        out = [r for r in super()._memory_readings(pitch) if r[0] != rear]
+        i = self._index
+        out.append((rear, kappa, float(self._gamma[i]), 1e-10, float(self._kappa[i]), 1e-8))
+        return out
 
 
 def run_one(job: tuple[str, int]) -> tuple[str, int, np.ndarray, np.ndarray]:
@@ -58,7 +103,11 @@ def run_one(job: tuple[str, int]) -> tuple[str, int, np.ndarray, np.ndarray]:
     truth = sc.truth()
     true = sc.true_noise(truth, "paper")
     log = measure(truth, true, np.random.default_rng(seed))
-    est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, true.scaled(sc.noise.r_factor), **params)
+    assumed = true.scaled(sc.noise.r_factor)
+    if name == ORACLE:
+        est: PairEstimator = RearOracle(sc.vehicle.wheelbase, assumed, truth, **params)
+    else:
+        est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, assumed, **params)
     result = rts_smooth(est, log) if smooth else est.run(log)
     keep = truth.t >= truth.t[0] + sc.sampling.transient
     return (
