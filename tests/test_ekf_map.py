@@ -191,6 +191,29 @@ def test_guard_restarts_a_filter_locked_on_the_mirrored_terrain() -> None:
     assert max(guarded) < 0.6 * max(unguarded)
 
 
+def test_guard_leaves_a_filter_that_is_right_alone() -> None:
+    # On the benchmark's terrain with precise speeds the filter keeps the right sign; its
+    # pitch-only twin is the one that strays (by more than its own 3σ). Restarting then would
+    # replace the better estimate by the worse: only the mirror signature may trigger it.
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    truth = PlanarPair(profile, 1.0, 0.1).trajectory(np.arange(0.0, 20.0, 0.02), 0.2)
+    for seed in (1, 3):
+        log = measure(truth, NOISE, np.random.default_rng(seed))
+        est = TerrainMapEKF(1.0, NOISE.scaled(1.5))
+        guarded = est.run(log)
+        bare = TerrainMapEKF(1.0, NOISE.scaled(1.5), guard=False).run(log)
+        assert est.restarts == 0
+        np.testing.assert_allclose(guarded.gamma_front, bare.gamma_front, atol=1e-12)
+
+
+def test_pitch_solve_stays_on_the_front_wheel_side() -> None:
+    # A far-off starting guess must not land on a solution with the front wheel behind.
+    est = TerrainMapEKF(1.0, NOISE, guard=False)
+    x = est.start_filter(PairMeasurement(0.0, 0.1, 0.2, 0.2)).x  # a straight path
+    for guess in (0.1, 0.8, 1.2, 1.45, -1.4):
+        assert est.pitch_of(x, guess) == pytest.approx(0.1, abs=1e-6)
+
+
 def test_bad_tuning_is_rejected() -> None:
     with pytest.raises(ConfigError, match="order"):
         TerrainMapEKF(1.0, NOISE, order=7)
@@ -202,6 +225,15 @@ def test_bad_tuning_is_rejected() -> None:
         TerrainMapEKF(1.0, NOISE, guard_sigmas=0.0)
     with pytest.raises(ConfigError, match="pitch_rate_model_std"):
         TerrainMapEKF(1.0, NOISE, pitch_rate_model_std=-0.1)
+    for key, value in (
+        ("order", 4.0),
+        ("sign_gate", "10"),
+        ("guard_sigmas", "3"),
+        ("pitch_rate_model_std", None),
+        ("curvature_psd", True),
+    ):
+        with pytest.raises(ConfigError, match=key):
+            TerrainMapEKF(1.0, NOISE, **{key: value})
 
 
 def test_measured_pitch_rate_helps_the_front_wheel(planar_truth: PairTruth) -> None:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from traction.errors import ConfigError, UnknownNameError
+from traction.errors import ConfigError, MeasurementError, UnknownNameError
 from traction.estimation import (
     PAIR_ESTIMATORS,
     ContactEKF,
@@ -63,6 +64,23 @@ def test_leading_dropouts_give_finite_output(name: str) -> None:
     out = est.step(PairMeasurement(0.0, math.nan, math.nan, math.nan))
     assert math.isfinite(out.gamma_rear) and math.isfinite(out.gamma_front_std)
     assert out.status == EstimateStatus.DROPOUT
+
+
+@pytest.mark.parametrize("name", [n for n in PAIR_ESTIMATORS.names() if n != "flat"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 0.5])
+def test_bad_time_stamps_are_errors(name: str, bad: float, noisy_log: PairLog) -> None:
+    """Every estimator that integrates over time refuses a stamp that is not finite or goes
+    back, at the first step and later (``flat`` ignores time)."""
+    est = make_pair_estimator(name, 1.0, NOISE)
+    ms = list(noisy_log.measurements())[:60]
+    for m in ms[:50]:
+        est.step(m)
+    with pytest.raises(MeasurementError, match="time stamps must be finite and non-decreasing"):
+        est.step(dataclasses.replace(ms[50], t=bad))
+    if not math.isfinite(bad):
+        est.reset()
+        with pytest.raises(MeasurementError):
+            est.step(dataclasses.replace(ms[0], t=bad))
 
 
 def _rms_deg(log: PairLog, name: str, **params: object) -> tuple[float, float]:

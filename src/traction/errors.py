@@ -12,6 +12,8 @@ from collections.abc import Iterable
 __all__ = [
     "ConfigError",
     "LogFormatError",
+    "MeasurementError",
+    "NumericalError",
     "SimulationError",
     "TractionError",
     "UnknownNameError",
@@ -64,7 +66,12 @@ class SimulationError(TractionError, RuntimeError):
 
 
 class NumericalError(TractionError, RuntimeError):
-    """An estimator's arithmetic broke down (a covariance lost its positive definiteness)."""
+    """An estimator's arithmetic broke down (a covariance lost its positive definiteness, or a
+    geometric solve found no solution)."""
+
+
+class MeasurementError(TractionError, ValueError):
+    """A measurement cannot be used as given (a time stamp that is not finite or goes back)."""
 
 
 def close_matches(name: str, known: Iterable[str], n: int = 3) -> list[str]:

@@ -7,11 +7,21 @@ import math
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, MeasurementError
 from .log import PairEstimates, PairLog
 from .types import PairEstimate, PairMeasurement, SensorNoise
 
-__all__ = ["PairEstimator"]
+__all__ = ["PairEstimator", "check_time_stamp"]
+
+
+def check_time_stamp(previous: float, t: float) -> None:
+    """Raise :class:`MeasurementError` unless ``t`` [s] is finite and not before ``previous``
+    (NaN before the first step)."""
+    if not math.isfinite(t) or t < previous:
+        raise MeasurementError(
+            f"time stamps must be finite and non-decreasing; got t={t!r} after t={previous!r} "
+            "(sort the log by time, drop rows without a time)"
+        )
 
 
 class PairEstimator(abc.ABC):
@@ -19,7 +29,9 @@ class PairEstimator(abc.ABC):
 
     Subclasses implement :meth:`reset` and :meth:`step`. ``step`` must accept measurements holding
     NaN (a dropout): it predicts through them, reports ``EstimateStatus.DROPOUT`` and never returns
-    NaN. Time steps are taken from the measurements' time stamps, so irregular logs work.
+    NaN. Time steps are taken from the measurements' time stamps, so irregular logs work; an
+    estimator that uses them raises :class:`~traction.errors.MeasurementError` on a stamp that is
+    not finite or goes back (see :func:`check_time_stamp`).
 
     Subclasses that take tuning arguments store them before calling ``super().__init__``, which
     calls :meth:`reset`.

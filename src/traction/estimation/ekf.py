@@ -53,6 +53,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
+from .base import check_time_stamp
 from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator, KalmanStep, MeasurementStack
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -546,6 +547,7 @@ class ContactEKF(KalmanPairEstimator):
             return super().step(measurement)
         m = measurement
         if not self._hypotheses:
+            check_time_stamp(math.nan, m.t)
             if not m.complete:
                 p = 0.0 if math.isnan(m.pitch) else m.pitch
                 if self.recording is not None:
@@ -556,8 +558,7 @@ class ContactEKF(KalmanPairEstimator):
             self._kf = self.start_filter(m)
             self._t = m.t
             self._hypotheses = [_Hypothesis(self._kf, 0.0, self.recording)]
-        dt = m.t - self._t
-        self._t = m.t
+        dt = self.elapsed(m.t)
         hs = self._hypotheses
         # Predict every component; the odometry follows the mixture.
         priors = []

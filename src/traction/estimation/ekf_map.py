@@ -12,14 +12,17 @@ pseudo-measurements. This one estimates the thing that stays put, the wheel-cent
 * **Terrain prior.** The ``order``-th derivative of the path is white noise in distance: for
   ``order = 3`` the curvature is a random walk, the continuity prior of
   :class:`~traction.estimation.ekf.ContactEKF`; ``order = 4`` is smoother. Between nodes the
-  path is the prior's bridge (its conditional mean given both end nodes), exact for the prior.
+  path is the prior's bridge: its conditional mean given both end nodes, exact for the prior.
+  (The bridge's own variance is left out: at the default order 4 its slope σ is 0.03°, but at
+  order 3 with node spacing 0.5 it is 0.7°, and the reported σ is then too small.)
 * **Sliding window.** Nodes exist from just behind the rear wheel to just ahead of the front
   wheel. When the rear wheel has advanced a node spacing, the rear-most node is dropped
   (marginalised) and its slot becomes a new front-most node predicted from its neighbour by the
   prior; reversing slides the other way. Both are linear Kalman predictions, so the window moves
-  without approximation. The rear wheel then rolls over ground whose estimate holds everything
-  measured while the front wheel and the body passed over it: the terrain memory is the state
-  itself, correlations included.
+  without approximation; but reversing re-creates a rear node from the prior alone, so what was
+  measured there before it left the window is forgotten. The rear wheel then rolls over ground
+  whose estimate holds everything measured while the front wheel and the body passed over it:
+  the terrain memory is the state itself, correlations included.
 * **Measurements.** The pitch is a function of the map: the front centre sits where the path is
   one wheelbase from the rear centre, ``y(x1 + l cos α) − y(x1) = l sin α`` (solved by Newton's
   method, differentiated implicitly). The rear speed is measured directly, the front speed
@@ -31,10 +34,11 @@ pseudo-measurements. This one estimates the thing that stays put, the wheel-cent
   angles stay small for long (long waves, or speeds so precise that Eq. (1) dominates), an EKF
   can settle on the mirrored map. Two defences: the front-speed measurement is weakened while a
   relative angle's sign is uncertain (``sign_gate``), and a pitch-only twin of the filter (no
-  front speed, so no mirror) runs alongside as a guard: when this filter's angles leave the
-  twin's ``guard_sigmas`` confidence interval, it restarts from the twin's state
-  (``EstimateStatus.RESTARTED``). The twin doubles the cost per step; with a gyro it is off
-  by default, since the measured pitch rate (Eq. 2) tells the mirror images apart.
+  front speed, so no mirror) runs alongside as a guard: when one of this filter's angles leaves
+  the twin's ``guard_sigmas`` confidence interval on the other side of the pitch (the mirror
+  signature: relative angles of opposite signs, the twin's beyond its σ), it restarts from the
+  twin's state (``EstimateStatus.RESTARTED``). The twin doubles the cost per step; with a gyro
+  it is off by default, since the measured pitch rate (Eq. 2) tells the mirror images apart.
 
 The estimate is ``γ = atan y'`` at each wheel centre, with its standard deviation from the
 linearised covariance.
@@ -50,7 +54,7 @@ from typing import Any
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NumericalError
 from .kalman import KalmanPairEstimator, MeasurementStack
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -59,6 +63,10 @@ __all__ = ["Geometry", "TerrainMapEKF", "bridge_coefficients"]
 _X, _V = 0, 1  # rear position [m], rear speed [m/s]
 _NODE0 = 2  # first node slot's index in the state
 _MIN_COS = 0.05  # below this |cos(γ2 − α)| the rigidity rows are left out (near-vertical)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _phi(d: float, order: int) -> np.ndarray:
@@ -204,9 +212,9 @@ class TerrainMapEKF(KalmanPairEstimator):
             ("initial_slope_std", initial_slope_std),
             ("initial_curvature_std", initial_curvature_std),
         ):
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{key} must be > 0, got {value!r}")
-        if order not in range(3, 7):
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{key} must be a number > 0, got {value!r}")
+        if isinstance(order, bool) or not isinstance(order, int) or order not in range(3, 7):
             raise ConfigError(f"order must be 3 to 6 derivatives per node, got {order!r}")
         if node_spacing > 0.5:
             raise ConfigError(
@@ -226,15 +234,16 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.odometry_psd = odometry_psd
         self.initial_slope_std = initial_slope_std
         self.initial_curvature_std = initial_curvature_std / l
-        if not (math.isfinite(sign_gate) and sign_gate >= 0):
-            raise ConfigError(f"sign_gate must be >= 0, got {sign_gate!r}")
+        if not (_is_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
+            raise ConfigError(f"sign_gate must be a number >= 0, got {sign_gate!r}")
         self.sign_gate = sign_gate
         self.front_speed = front_speed
-        if not (math.isfinite(guard_sigmas) and guard_sigmas > 0):
-            raise ConfigError(f"guard_sigmas must be > 0, got {guard_sigmas!r}")
+        if not (_is_number(guard_sigmas) and math.isfinite(guard_sigmas) and guard_sigmas > 0):
+            raise ConfigError(f"guard_sigmas must be a number > 0, got {guard_sigmas!r}")
         self.guard_sigmas = guard_sigmas
-        if not (math.isfinite(pitch_rate_model_std) and pitch_rate_model_std >= 0):
-            raise ConfigError(f"pitch_rate_model_std must be >= 0, got {pitch_rate_model_std!r}")
+        rate_std = pitch_rate_model_std
+        if not (_is_number(rate_std) and math.isfinite(rate_std) and rate_std >= 0):
+            raise ConfigError(f"pitch_rate_model_std must be a number >= 0, got {rate_std!r}")
         gyro = noise.pitch_rate_std
         self._rate_var = math.nan if gyro is None else gyro**2 + pitch_rate_model_std**2
         #: The pitch-only twin that watches for mirror lock (None when not guarded).
@@ -297,15 +306,30 @@ class TerrainMapEKF(KalmanPairEstimator):
         x1 = float(x[_X, 0])
         if y1 is None:
             y1 = float(self.path(x, x1)[0])
-        a = guess
-        for _ in range(10):
-            y2, p2, _k2 = self.path(x, x1 + l * math.cos(a)).tolist()
-            sa, ca = math.sin(a), math.cos(a)
-            step = (y2 - y1 - l * sa) / (-l * (sa * p2 + ca))
-            a -= step
-            if abs(step) < 1e-10:
-                break
-        return a
+        # From the last pitch, then (should that fail) from the chord to the point one
+        # wheelbase ahead along the path, which is within a few degrees on any ground a wheel
+        # can climb.
+        starts = [guess, None]
+        for start in starts:
+            if start is None:
+                start = math.atan2(float(self.path(x, x1 + l)[0]) - y1, l)
+            a, converged = start, False
+            for _ in range(10):
+                y2, p2, _k2 = self.path(x, x1 + l * math.cos(a)).tolist()
+                sa, ca = math.sin(a), math.cos(a)
+                step = (y2 - y1 - l * sa) / (-l * (sa * p2 + ca))
+                a -= step
+                if abs(step) < 1e-10:
+                    converged = True
+                    break
+            # A solution, on the front wheel's side (cos α > 0), near where it started.
+            if converged and math.cos(a) > 0 and abs(a - start) < 0.5 * math.pi:
+                return a
+        raise NumericalError(
+            f"ekf-map: no pitch puts the front wheel on the estimated path (from {guess!r} rad); "
+            "the map has diverged: check the noise settings against the log, or lower "
+            "curvature_psd"
+        )
 
     def geometry(self, x: np.ndarray) -> Geometry:
         """Pitch and contact angles of state ``x`` [rad], with their gradients."""
@@ -334,7 +358,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         super().reset()
         #: How often the guard found this filter on the mirrored terrain and restarted it.
         self.restarts = 0
-        guard = getattr(self, "guard", None)  # None while __init__ runs
+        guard = getattr(self, "guard", None)  # the twin resets itself in its own __init__
         if guard is not None:
             guard.reset()
         self._first = -1  # the rear-most node in the window
@@ -432,10 +456,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         reference = guard.step(measurement)
         if self._kf is None or guard._kf is None:
             return estimate
-        k = self.guard_sigmas
-        if abs(estimate.gamma_front - reference.gamma_front) > k * reference.gamma_front_std or (
-            abs(estimate.gamma_rear - reference.gamma_rear) > k * reference.gamma_rear_std
-        ):
+        if self._mirrored(estimate, reference, guard._alpha):
             self._kf.x, self._kf.P = guard._kf.x.copy(), guard._kf.P.copy()
             self._first, self._alpha = guard._first, guard._alpha
             self.restarts += 1
@@ -450,6 +471,22 @@ class TerrainMapEKF(KalmanPairEstimator):
                 )
             return dataclasses.replace(reference, status=EstimateStatus.RESTARTED)
         return estimate
+
+    def _mirrored(self, est: PairEstimate, ref: PairEstimate, ref_alpha: float) -> bool:
+        """Whether this filter's estimate ``est`` shows the mirror signature against the
+        pitch-only twin's ``ref`` (pitch ``ref_alpha`` [rad]) on either wheel: outside the
+        twin's ``guard_sigmas`` interval *and* on the other side of the pitch, where the twin
+        is sure of the side (its relative angle beyond one of its σ). A disagreement without
+        the sign flip is the twin's own, larger, error, not a lock-in."""
+        k = self.guard_sigmas
+        for gamma, gamma_ref, sd in (
+            (est.gamma_front, ref.gamma_front, ref.gamma_front_std),
+            (est.gamma_rear, ref.gamma_rear, ref.gamma_rear_std),
+        ):
+            rel, rel_ref = gamma - self._alpha, gamma_ref - ref_alpha
+            if abs(gamma - gamma_ref) > k * sd and rel * rel_ref < 0 and abs(rel_ref) > sd:
+                return True
+        return False
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
         x = kf.x
@@ -503,8 +540,9 @@ class TerrainMapEKF(KalmanPairEstimator):
 
     def report(self, x: np.ndarray, P: np.ndarray, status: EstimateStatus) -> PairEstimate:
         """The estimate after an update, with the angles linearised about the prior as in the
-        update itself (``γ⁺ ≈ γ⁻ + ∂γ/∂x (x⁺ − x⁻)``): exact to second order in the correction,
-        and one Newton solve per step cheaper. Smoothing uses the exact :meth:`angles`."""
+        update itself (``γ⁺ ≈ γ⁻ + ∂γ/∂x (x⁺ − x⁻)``): first order in the correction (its error
+        is O(|x⁺ − x⁻|²), at most 0.03° on the benchmark), and one Newton solve per step
+        cheaper. Smoothing uses the exact :meth:`angles`."""
         geo = self._last
         dx = (x - self._x_prior)[:, 0]
         g1, g2 = geo.d_gamma_rear, geo.d_gamma_front

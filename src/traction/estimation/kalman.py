@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from .base import PairEstimator
+from ..errors import ConfigError
+from .base import PairEstimator, check_time_stamp
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
 __all__ = ["KalmanPairEstimator", "KalmanStep", "MeasurementStack"]
@@ -79,8 +80,16 @@ class MeasurementStack:
         self.hx.clear()
         self.var.clear()
 
+    def _check_room(self) -> None:
+        if self._n >= self._H.shape[0]:
+            raise ConfigError(
+                f"a measurement stack of {self._H.shape[0]} rows is full: create it with a "
+                "larger max_rows"
+            )
+
     def add(self, row: np.ndarray, z: float, hx: float, var: float) -> None:
         """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``."""
+        self._check_room()
         self._H[self._n] = row
         self._n += 1
         self.z.append(z)
@@ -89,6 +98,8 @@ class MeasurementStack:
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
+        self._check_room()
+        self._H[self._n] = 0.0  # a row filled before but never pushed
         return self._H[self._n]
 
     def push(self, z: float, hx: float, var: float) -> None:
@@ -100,6 +111,7 @@ class MeasurementStack:
 
     def direct(self, index: int, z: float, hx: float, var: float) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
+        self._check_room()
         self._H[self._n, index] = 1.0
         self._n += 1
         self.z.append(z)
@@ -149,9 +161,21 @@ class KalmanPairEstimator(PairEstimator):
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
         """Stack the available measurements into one ``kf.update``; return the step's status."""
 
+    def elapsed(self, t: float) -> float:
+        """The time [s] since the previous step, which becomes ``t``.
+
+        Raises:
+            MeasurementError: if ``t`` is not finite or earlier than the previous stamp.
+        """
+        check_time_stamp(self._t, t)
+        dt = t - self._t
+        self._t = t
+        return dt
+
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         m = measurement
         if self._kf is None:
+            check_time_stamp(math.nan, m.t)
             if not m.complete:
                 p = 0.0 if math.isnan(m.pitch) else m.pitch
                 std = UNKNOWN_ANGLE_STD
@@ -161,8 +185,7 @@ class KalmanPairEstimator(PairEstimator):
             self._kf = self.start_filter(m)
             self._t = m.t
         kf = self._kf
-        dt = m.t - self._t
-        self._t = m.t
+        dt = self.elapsed(m.t)
         F = self.predict(kf, dt) if dt > 0 else np.eye(kf.dim_x)
         recording = self.recording
         if recording is None:

@@ -8,7 +8,7 @@ from collections import deque
 import numpy as np
 
 from ..errors import ConfigError
-from .base import PairEstimator
+from .base import PairEstimator, check_time_stamp
 from .kinematics import (
     KinematicStatus,
     KinematicTolerances,
@@ -110,6 +110,7 @@ class KinematicEstimator(PairEstimator):
     def reset(self) -> None:
         self._fit.clear()
         self._last: PairEstimate | None = None
+        self._t_last = math.nan
 
     def _held(self, status: EstimateStatus, pitch: float) -> PairEstimate:
         if self._last is None:
@@ -123,6 +124,8 @@ class KinematicEstimator(PairEstimator):
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         m = measurement
+        check_time_stamp(self._t_last, m.t)
+        self._t_last = m.t
         if not math.isnan(m.pitch):
             self._fit.add(m.t, m.pitch)
         fit = self._fit.fit()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NumericalError
 from .base import PairEstimator
 from .kalman import KalmanPairEstimator, KalmanStep
 from .log import PairEstimates, PairLog
@@ -38,7 +38,13 @@ def smooth_steps(steps: list[KalmanStep]) -> tuple[list[np.ndarray], list[np.nda
             xs[k], Ps[k] = cur.x_post, cur.P_post
             continue
         # Solve instead of inverting: C = P Fᵀ (P⁻)⁻¹  ⇔  P⁻ Cᵀ = F P.
-        C = np.linalg.solve(nxt.P_prior, nxt.F @ cur.P_post).T
+        try:
+            C = np.linalg.solve(nxt.P_prior, nxt.F @ cur.P_post).T
+        except np.linalg.LinAlgError as exc:
+            raise NumericalError(
+                f"RTS smoother: the prior covariance of step {k + 1} is singular ({exc}); "
+                "the filter's process noise must keep it positive definite"
+            ) from exc
         xs[k] = cur.x_post + C @ (xs[k + 1] - nxt.x_prior)
         Ps[k] = cur.P_post + C @ (Ps[k + 1] - nxt.P_prior) @ C.T
     return xs, Ps
@@ -56,12 +62,13 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
             f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
             f"{estimator.name or type(estimator).__name__!r} has no model to smooth with"
         )
+    was_recording = estimator.recording is not None
     estimator.record(True)
     try:
         forward = estimator.run(log)
         steps = list(estimator.recording or [])
     finally:
-        estimator.record(False)
+        estimator.record(was_recording)
     xs, Ps = smooth_steps(steps)
     gr, gf = forward.gamma_rear.copy(), forward.gamma_front.copy()
     sr, sf = forward.gamma_rear_std.copy(), forward.gamma_front_std.copy()
