@@ -52,6 +52,15 @@ BASE = '[terrain]\nkind = "ramp"\nangle = 20.0\n'
         (BASE + "[sensors]\npitch_noise = -1.0\n", "sensors.pitch_noise must be >= 0"),
         ("seed = 1\n", "missing [terrain]"),
         (BASE + "[goal\n", "invalid TOML"),
+        ("seed = -1\n" + BASE, "seed must be >= 0"),
+        (BASE + "[rates]\nphysics = inf\ncontrol = 50.0\n", "must be finite and > 0 Hz"),
+        (
+            '[terrain]\nkind = "undulating"\namplitudes = [0.1]\nwavelengths = [0.0]\n',
+            "terrain.wavelengths must hold finite lengths > 0 m",
+        ),
+        ('[terrain]\nkind = "rough"\ncomponents = 0\n', "terrain.components must be >= 1"),
+        ('[terrain]\nkind = "rough"\nterrain_seed = -1\n', "terrain_seed must be >= 0"),
+        ('[terrain]\nkind = "rough"\nshortest = 2.0\n', "below terrain.longest"),
     ],
 )
 def test_bad_fields_are_named(tmp_path: Path, text: str, message: str) -> None:
@@ -71,3 +80,21 @@ def test_user_file_and_overrides(tmp_path: Path) -> None:
         sc.with_params({"terrian.angle": 3.0})
     with pytest.raises(ConfigError, match="does not apply"):
         sc.with_params({"terrain.height": 3.0})
+
+
+def test_a_non_utf8_file_is_a_config_error(tmp_path: Path) -> None:
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'description = "pente \xe0 20\xb0"\n' + BASE.encode())
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_scenario(path)
+
+
+def test_a_folder_is_not_a_scenario_and_presets_win_over_local_names(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "step").mkdir()  # a folder named like a preset does not hide the preset
+    assert load_scenario("step").name == "step"
+    (tmp_path / "sub").mkdir()
+    with pytest.raises(ConfigError, match="is a folder"):
+        load_scenario("sub/")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -261,10 +262,16 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
     [
         (["trial", "incline20"], "did you mean 'incline-20'"),
         (["trial", "incline-20", "-e", "ekff"], "did you mean 'ekf'"),
-        (["compare", "incline-20", "--seeds", "0"], "--seeds must be >= 1"),
+        (["compare", "incline-20", "--seeds", "0"], "0 is not in the range x>=1"),
+        (["sweep", "incline-20", "-p", "terrain.angle=10:12:1", "-n", "0"], "not in the range"),
+        (["trial", "incline-20", "--seed", "-1"], "-1 is not in the range x>=0"),
+        (["sweep", "incline-20", "--param", "terrain.angle=0:inf:1"], "finite start:stop:step"),
+        (["bench", "sim", "--rates", "0"], "--rates must be comma-separated physics rates"),
+        (["bench", "sim", "--seconds", "0"], "not in the range"),
+        (["bench", "closed-loop", "--seeds", "0"], "not in the range"),
         (["sweep", "incline-20", "--param", "terrain.angle=10:5:1"], "start:stop:step"),
         (["sweep", "incline-20", "--param", "terrain.angel=10:12:1"], "does not apply"),
-        (["compare", "incline-20", "--workers", "0"], "--workers must be >= 1"),
+        (["compare", "incline-20", "--workers", "0"], "0 is not in the range x>=1"),
     ],
 )
 def test_cli_errors_are_one_line(args: list[str], message: str) -> None:
@@ -281,3 +288,84 @@ def test_cli_trial_reports_a_failed_trial(tmp_path: Path) -> None:
     assert code == 1
     assert "the trial failed" in text and "too sharply curved" in text
     assert (tmp_path / "run" / "summary.json").exists()  # the record is kept
+
+
+def test_cli_compare_fails_when_a_configuration_errors(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, text = _cli(
+        "compare", str(scenario_file), "--seeds", "1", "-e", "tests.plugins:ExplodingEstimator"
+    )
+    assert code == 1
+    assert "plugin bug" in text and "trials failed" in text
+    assert (tmp_path / "runs").exists()  # the table and JSON are still written
+
+
+def test_integer_fields_can_be_swept() -> None:
+    from traction.cli.trials import _parse_range
+
+    name, values = _parse_range("terrain.components=10:12:2")
+    assert name == "terrain.components" and values == [10, 12]
+    assert all(isinstance(v, int) for v in values)
+    sc = load_scenario("rough").with_params({name: values[1]})
+    assert sc.terrain.components == 12
+    assert _parse_range("terrain.angle=10:11:0.5")[1] == [10.0, 10.5, 11.0]
+
+
+def _slow_stub(spec: TrialSpec) -> object:
+    """Stands in for a trial in the pool: leaves a marker, takes a while."""
+    import time
+
+    from traction.trials.parallel import _crashed
+
+    marker = Path(spec.scenario.description)
+    marker.mkdir(parents=True, exist_ok=True)
+    (marker / f"{spec.seed}").touch()
+    time.sleep(0.3)
+    summary = _crashed(spec, RuntimeError("stub"))
+    return dataclasses.replace(summary, outcome="success", error="")
+
+
+def test_an_interrupted_pool_stops_and_keeps_what_finished(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import multiprocessing
+
+    if multiprocessing.get_start_method() != "fork":
+        pytest.skip("the stub reaches the workers only with the fork start method")
+    import traction.trials.parallel as parallel
+
+    monkeypatch.setattr(parallel, "_summary_only", _slow_stub)
+    markers = tmp_path / "ran"
+    sc = short().with_params({"description": str(markers)})
+    specs = [TrialSpec(sc, "flat", "wheel-pi", seed) for seed in range(30)]
+    cache = TrialCache(tmp_path / "cache")
+
+    def interrupt(done: int, total: int) -> None:
+        if done >= 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_many(specs, workers=2, cache=cache, progress=interrupt)
+    started = len(list(markers.iterdir()))
+    assert started < 10  # the queue was cancelled, not worked through
+    assert len(list((tmp_path / "cache").glob("*.json"))) >= 1  # the finished trial is kept
+
+
+def test_the_cache_key_follows_the_code_and_module_class_plugins(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import traction.trials.runner as runner
+
+    spec = TrialSpec(short(), "flat", "wheel-pi", 0)
+    before = spec.config_hash()
+    monkeypatch.setattr(runner, "code_fingerprint", lambda: "0123456789abcdef")
+    assert spec.config_hash() != before  # an edit to the package gives trials new identities
+    plugin = tmp_path / "my_plugin_mod.py"
+    plugin.write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    first = runner.plugin_fingerprint("my_plugin_mod:X")
+    plugin.write_text("X = 2\n")
+    assert first and runner.plugin_fingerprint("my_plugin_mod:X") != first
+    assert runner.plugin_fingerprint("ekf") == ""

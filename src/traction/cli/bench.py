@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -24,7 +25,13 @@ def bench() -> None:
 
 
 @bench.command("estimation")
-@click.option("--seeds", default=20, show_default=True, help="Noise seeds per variant.")
+@click.option(
+    "--seeds",
+    type=click.IntRange(min=1),
+    default=20,
+    show_default=True,
+    help="Noise seeds per variant.",
+)
 @click.option(
     "--scenario",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -68,7 +75,13 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     show_default=True,
     help="Physics rates to measure [Hz], comma-separated.",
 )
-@click.option("--seconds", default=12.0, show_default=True, help="Simulated seconds per run.")
+@click.option(
+    "--seconds",
+    type=click.FloatRange(min=0, min_open=True, max=3600),
+    default=12.0,
+    show_default=True,
+    help="Simulated seconds per run.",
+)
 @click.option(
     "--output",
     "-o",
@@ -83,8 +96,12 @@ def sim(rates: str, seconds: float, output: Path) -> None:
 
     try:
         values = [float(v) for v in rates.split(",")]
+        if not all(math.isfinite(v) and v > 0 for v in values):
+            raise ValueError
     except ValueError:
-        raise ConfigError(f"--rates must be comma-separated numbers, got {rates!r}") from None
+        raise ConfigError(
+            f"--rates must be comma-separated physics rates > 0 Hz, got {rates!r}"
+        ) from None
     with progress_bar("sim benchmark", 1) as update:
         rows = run_sim_bench(values, seconds, progress=update)
     text = render_markdown(rows, _command_line())
@@ -97,9 +114,23 @@ def sim(rates: str, seconds: float, output: Path) -> None:
 @click.option(
     "--rover", "rover_name", default="fsrl-microrover", show_default=True, help="Rover preset."
 )
-@click.option("--duration", default=20.0, show_default=True, help="Drive duration [s].")
-@click.option("--rate", default=50.0, show_default=True, help="Control rate [Hz].")
-@click.option("--seed", default=0, show_default=True, help="Terrain seed.")
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0, min_open=True),
+    default=20.0,
+    show_default=True,
+    help="Drive duration [s].",
+)
+@click.option(
+    "--rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=50.0,
+    show_default=True,
+    help="Control rate [Hz].",
+)
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Terrain seed."
+)
 @click.option(
     "--output",
     "-o",
@@ -126,7 +157,13 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
 
 @bench.command("closed-loop")
 @click.option("--scenario", default="incline-20", show_default=True, help="Scenario preset.")
-@click.option("--seeds", default=3, show_default=True, help="Trials per configuration.")
+@click.option(
+    "--seeds",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Trials per configuration.",
+)
 @click.option(
     "--output",
     "-o",

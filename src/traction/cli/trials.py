@@ -30,7 +30,12 @@ def _backend_options(f: Any) -> Any:
         help="Where trials run.",
     )(f)
     f = click.option(
-        "--workers", "-j", type=int, default=1, show_default=True, help="Local worker processes."
+        "--workers",
+        "-j",
+        type=click.IntRange(min=1),
+        default=1,
+        show_default=True,
+        help="Local worker processes.",
     )(f)
     f = click.option("--no-cache", is_flag=True, help="Ignore and do not write the trial cache.")(f)
     return f
@@ -53,7 +58,9 @@ def _json_dump(path: Path, data: Any) -> None:
 @click.argument("scenario")
 @click.option("--estimator", "-e", default="ekf", show_default=True, help="Rover estimator.")
 @click.option("--controller", "-c", default="traction-qp", show_default=True, help="Controller.")
-@click.option("--seed", default=0, show_default=True, help="Trial seed.")
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Trial seed."
+)
 @click.option(
     "--output",
     "-o",
@@ -153,7 +160,14 @@ def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
 
 @click.command()
 @click.argument("scenario")
-@click.option("--seeds", "-n", default=5, show_default=True, help="Trials per configuration.")
+@click.option(
+    "--seeds",
+    "-n",
+    type=click.IntRange(min=1),
+    default=5,
+    show_default=True,
+    help="Trials per configuration.",
+)
 @click.option(
     "--json",
     "json_path",
@@ -221,6 +235,11 @@ def compare(
     for e in errors[:5]:
         say(f"error in {e.label} seed {e.seed}: {e.error}")
     say(f"\nwrote {folder}/" + (f" and {json_path}" if json_path else ""))
+    if errors:
+        raise click.ClickException(
+            f"{len(errors)} of {len(summaries)} trials failed (see the errors above and "
+            f"{folder}/compare.json)"
+        )
 
 
 def _parse_range(text: str) -> tuple[str, list[float]]:
@@ -228,18 +247,32 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     if not sep or not name:
         raise ConfigError(f"--param must look like field=start:stop:step, got {text!r}")
     parts = spec.split(":")
+
+    def number(token: str) -> int | float:
+        # Whole numbers stay integers, so that integer fields (seeds, counts) can be swept.
+        try:
+            return int(token)
+        except ValueError:
+            return float(token)
+
     try:
         if len(parts) == 3:
-            start, stop, step = (float(p) for p in parts)
-            if step <= 0 or stop < start:
+            start, stop, step = (number(p) for p in parts)
+            finite = all(math.isfinite(v) for v in (start, stop, step))
+            if not finite or step <= 0 or stop < start:
                 raise ValueError
             count = math.floor((stop - start) / step + 1e-9) + 1
+            if all(isinstance(v, int) for v in (start, stop, step)):
+                return name, [start + i * step for i in range(count)]
             return name, [round(start + i * step, 10) for i in range(count)]
-        return name, [float(v) for v in spec.split(",")]
+        values = [number(v) for v in spec.split(",")]
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError
+        return name, values
     except ValueError:
         raise ConfigError(
-            f"--param {text!r}: give start:stop:step with step > 0 and stop >= start, or a "
-            "comma-separated list of values"
+            f"--param {text!r}: give finite start:stop:step with step > 0 and stop >= start, "
+            "or a comma-separated list of finite values"
         ) from None
 
 
@@ -251,7 +284,14 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     required=True,
     help="Swept field and values, e.g. terrain.angle=10:34:2 or goal.distance=1,2.",
 )
-@click.option("--seeds", "-n", default=3, show_default=True, help="Trials per value and config.")
+@click.option(
+    "--seeds",
+    "-n",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Trials per value and config.",
+)
 @click.option(
     "--output",
     "-o",
@@ -329,3 +369,8 @@ def sweep(
     )
     say(text)
     say(f"\nwrote {folder}/")
+    errors = [s for s in summaries if s.outcome == "error"]
+    for e in errors[:5]:
+        say(f"error in {e.label} seed {e.seed}: {e.error}")
+    if errors:
+        raise click.ClickException(f"{len(errors)} of {len(summaries)} trials failed")

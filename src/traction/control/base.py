@@ -13,7 +13,7 @@ from ..errors import ConfigError
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie
 
-__all__ = ["Command", "Controller"]
+__all__ = ["Command", "Controller", "check_period"]
 
 FloatArray = NDArray[np.float64]
 
@@ -43,6 +43,16 @@ class Command:
     extra: dict[str, float] = field(default_factory=dict)
 
 
+def check_period(dt: object) -> float:
+    """``dt`` as a control period in [s]; raises :class:`ConfigError` unless finite and > 0
+    (subclasses deriving default gains from ``dt`` call it before dividing by it)."""
+    if not (isinstance(dt, int | float) and not isinstance(dt, bool) and math.isfinite(dt)):
+        raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
+    if dt <= 0:
+        raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
+    return float(dt)
+
+
 class Controller(abc.ABC):
     """Turns measurements and contact-angle estimates into wheel torques.
 
@@ -62,10 +72,8 @@ class Controller(abc.ABC):
     def __init__(self, rover: RockerBogie, dt: float) -> None:
         if not isinstance(rover, RockerBogie):
             raise ConfigError(f"rover must be a RockerBogie, got {type(rover).__name__}")
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
         self.rover = rover
-        self.dt = float(dt)
+        self.dt = check_period(dt)
         self.reset()
 
     @abc.abstractmethod

@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie, SidePose
-from .base import Command, Controller
+from .base import Command, Controller, check_period
 from .traction_qp import TractionOptimizer
 
 __all__ = ["TractionQPController"]
@@ -59,6 +59,7 @@ class TractionQPController(Controller):
         wheel_gain: float | None = None,
         max_accel: float = 2.0,
     ) -> None:
+        dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
         for key, v in (
             ("speed_kp", speed_kp),

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie
-from .base import Command, Controller
+from .base import Command, Controller, check_period
 
 __all__ = ["WheelPI"]
 
@@ -37,6 +37,7 @@ class WheelPI(Controller):
     def __init__(
         self, rover: RockerBogie, dt: float, *, kp: float | None = None, ki: float | None = None
     ) -> None:
+        dt = check_period(dt)
         self.kp = kp if kp is not None else 0.25 * rover.spin_inertia / dt
         self.ki = ki if ki is not None else 2.0 * self.kp
         for key, v in (("kp", self.kp), ("ki", self.ki)):

@@ -146,17 +146,48 @@ def run_many(
         for i in todo:
             finish(i, _summary_only(specs[i]))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures: dict[Future[TrialSummary], int] = {
-                pool.submit(_summary_only, specs[i]): i for i in todo
-            }
-            for future in as_completed(futures):
-                i = futures[future]
-                try:
-                    finish(i, future.result())
-                except Exception as exc:  # the worker process died
-                    finish(i, _crashed(specs[i], exc))
+        _run_pool(specs, todo, workers, finish)
+    missing = [i for i, r in enumerate(results) if r is None]
+    if missing:  # every path above finishes every trial or raises
+        raise RuntimeError(f"trials {missing} produced no summary")  # pragma: no cover
     return [r for r in results if r is not None]
+
+
+def _run_pool(
+    specs: Sequence[TrialSpec],
+    todo: list[int],
+    workers: int,
+    finish: Callable[[int, TrialSummary], None],
+) -> None:
+    """Run ``todo`` on a local process pool. On an interrupt (Ctrl-C) or any other exception the
+    queued trials are cancelled, the running ones stopped, and the trials that had finished
+    meanwhile are still kept (cached) before the exception goes on."""
+    pool = ProcessPoolExecutor(max_workers=workers)
+    futures: dict[Future[TrialSummary], int] = {
+        pool.submit(_summary_only, specs[i]): i for i in todo
+    }
+    pending = set(futures)
+    try:
+        for future in as_completed(futures):
+            pending.discard(future)
+            i = futures[future]
+            try:
+                summary = future.result()
+            except Exception as exc:  # the worker process died
+                summary = _crashed(specs[i], exc)
+            finish(i, summary)
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        for future in pending:
+            if future.done() and not future.cancelled() and future.exception() is None:
+                finish(futures[future], future.result())
+        # The executor has no public way to stop running tasks: end its worker processes.
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 def _run_ray(

@@ -9,6 +9,9 @@ message recorded; it never takes down a sweep.
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import importlib.util
 import math
 import time
 import traceback
@@ -27,15 +30,52 @@ from ..rover import RockerBogie
 from ..sim.truth import Truth
 from .scenario import Scenario
 
-__all__ = ["TrialResult", "TrialSeries", "TrialSpec", "TrialSummary", "run_trial"]
+__all__ = [
+    "TrialResult",
+    "TrialSeries",
+    "TrialSpec",
+    "TrialSummary",
+    "code_fingerprint",
+    "plugin_fingerprint",
+    "run_trial",
+]
 
 FloatArray = NDArray[np.float64]
 
 OUTCOMES = ("success", "timeout", "tip-over", "stuck", "error")
 
-#: Part of every trial's config hash. Bump it whenever a change to the code changes trial
-#: results (a default, a model), so that cached trials from before are not reused.
+#: Part of every trial's config hash, besides the code fingerprint (see
+#: :func:`code_fingerprint`): bump it when results change for a reason outside the package's
+#: sources (a dependency's behaviour, say), so that cached trials from before are not reused.
 RESULTS_REVISION = 2
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """SHA-256 (hex, 16 digits) of every Python source of the ``traction`` package: any change
+    to the code gives trials a new identity, so the cache never serves results of older code."""
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(b"\0")
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def plugin_fingerprint(name: str) -> str:
+    """SHA-256 (hex, 16 digits) of the source file of a ``module:Class`` plugin, so that editing
+    it invalidates its cached trials; empty for registry names and modules without a file."""
+    module, sep, _attr = name.partition(":")
+    if not sep:
+        return ""
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return ""
+    if spec is None or not spec.origin or not Path(spec.origin).is_file():
+        return ""
+    return hashlib.sha256(Path(spec.origin).read_bytes()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -59,8 +99,9 @@ class TrialSpec:
     controller_params: dict[str, Any] = field(default_factory=dict)
 
     def config_hash(self) -> str:
-        """Stable identity of the trial, for caching (includes the package version and
-        :data:`RESULTS_REVISION`)."""
+        """Stable identity of the trial, for caching: the scenario, the plugins and their
+        settings, the seed, the package version, :data:`RESULTS_REVISION`, the code fingerprint
+        and the source of any ``module:Class`` plugin."""
         from .. import __version__
 
         return self.scenario.config_hash(
@@ -71,6 +112,9 @@ class TrialSpec:
             self.controller_params,
             __version__,
             RESULTS_REVISION,
+            code_fingerprint(),
+            plugin_fingerprint(self.estimator),
+            plugin_fingerprint(self.controller),
         )
 
     def label(self) -> str:

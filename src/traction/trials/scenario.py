@@ -136,6 +136,22 @@ class TerrainSpec:
             v = getattr(self, name)
             if not math.isfinite(v) or (name != "start" and v < 0):
                 raise ConfigError(f"terrain.{name} must be a finite number >= 0, got {v}")
+        for name in ("amplitudes", "phases", "centres", "heights"):
+            if not all(math.isfinite(v) for v in getattr(self, name)):
+                raise ConfigError(f"terrain.{name} must hold finite numbers")
+        for name in ("wavelengths", "widths"):
+            if not all(math.isfinite(v) and v > 0 for v in getattr(self, name)):
+                raise ConfigError(f"terrain.{name} must hold finite lengths > 0 m")
+        if self.kind == "rough":
+            if self.components < 1:
+                raise ConfigError(f"terrain.components must be >= 1, got {self.components}")
+            if not 0 < self.shortest < self.longest:
+                raise ConfigError(
+                    f"terrain.shortest ({self.shortest} m) must be > 0 and below terrain.longest "
+                    f"({self.longest} m)"
+                )
+        if self.terrain_seed < 0:
+            raise ConfigError(f"terrain.terrain_seed must be >= 0, got {self.terrain_seed}")
 
 
 @dataclass(frozen=True)
@@ -198,8 +214,13 @@ class RatesSpec:
     control: float = 50.0
 
     def __post_init__(self) -> None:
-        if not (self.physics > 0 and self.control > 0):
-            raise ConfigError("rates.physics and rates.control must be > 0 Hz")
+        if not (
+            math.isfinite(self.physics)
+            and math.isfinite(self.control)
+            and self.physics > 0
+            and self.control > 0
+        ):
+            raise ConfigError("rates.physics and rates.control must be finite and > 0 Hz")
         if self.physics < self.control:
             raise ConfigError(
                 f"rates.physics ({self.physics} Hz) must be at least rates.control "
@@ -250,6 +271,10 @@ class Scenario:
             raise UnknownNameError("rover preset", self.rover, PRESETS)
         if not (math.isfinite(self.target_speed) and self.target_speed > 0):
             raise ConfigError(f"target_speed must be > 0 m/s, got {self.target_speed}")
+        if self.seed < 0:
+            raise ConfigError(f"seed must be >= 0, got {self.seed}")
+        if not math.isfinite(self.start_x):
+            raise ConfigError(f"start_x must be a finite position in [m], got {self.start_x}")
 
     def build_terrain(self, rover: RockerBogie) -> Terrain:
         """The simulator terrain of this scenario (with its friction map) for ``rover``."""
@@ -377,11 +402,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     text = str(name_or_path)
     path = Path(text)
-    if path.suffix == ".toml" or path.exists():
+    names = preset_names()
+    # A preset name wins over a file or folder of that name in the working directory; a path
+    # is anything ending in .toml or holding a separator.
+    looks_like_path = path.suffix == ".toml" or "/" in text or "\\" in text
+    if looks_like_path or (text not in names and path.is_file()):
         data = load_toml(path)
         data.setdefault("name", path.stem)
         return scenario_from_dict(data, where=f"{path}: ")
-    names = preset_names()
     if text not in names:
         raise UnknownNameError("scenario", text, names)
     ref = resources.files("traction.trials") / "presets" / f"{text}.toml"
