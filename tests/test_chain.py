@@ -198,3 +198,35 @@ def test_rear_direction_matches_the_rover_kinematics() -> None:
             for v, sd in zip(variants, stds, strict=True)
         )
         assert var == pytest.approx(numeric, rel=1e-4)
+
+
+@pytest.mark.parametrize("dropped", ["everything", "bogie encoders"])
+def test_rear_odometry_covers_dropouts(side_truth: SideTruth, dropped: str) -> None:
+    # The rear filter places the rear wheel on the remembered ground by the middle wheel's
+    # odometry: a dropout (of everything, or of the pose alone) must not lose distance.
+    ms = side_measurements(side_truth, ROVER)
+    true_dx = float(side_truth.axles[-1, 1, 0] - side_truth.axles[0, 1, 0])
+    mask = np.random.default_rng(0).random(len(ms)) < 0.05
+    nan2 = np.full(2, math.nan)
+    if dropped == "everything":
+        drop = {
+            "body_pitch": math.nan,
+            "body_pitch_rate": math.nan,
+            "rocker_angles": nan2,
+            "bogie_angles": nan2,
+            "wheel_rates": np.full(6, math.nan),
+        }
+    else:
+        drop = {"bogie_angles": nan2}
+    est = ESTIMATORS.make("ekf", ROVER, EXACT)
+    for m, d in zip(ms, mask, strict=True):
+        est.step(replace(m, **drop) if d else m)  # type: ignore[arg-type]
+    for side in est.sides:  # type: ignore[attr-defined]
+        assert side._x_mid == pytest.approx(true_dx, abs=2e-3)
+
+
+def test_a_chain_with_another_pair_estimator_gets_none_of_the_class_tuning() -> None:
+    # EKFMapChain's default tuning is for ekf-map; choosing another pair must not pass it on.
+    for name, pair in (("ekf-map", "ekf"), ("ekf", "ekf-map"), ("ekf", "kinematic")):
+        est = ESTIMATORS.make(name, ROVER, EXACT, pair=pair)
+        assert est.sides[0].pair.name == pair  # type: ignore[attr-defined]

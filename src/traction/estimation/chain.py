@@ -34,7 +34,14 @@ from .kinematic import LineFit
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .types import EstimateStatus, PairMeasurement, SensorNoise
 
-__all__ = ["ChainEstimator", "EKFChain", "KinematicChain", "PaperEKFChain", "SideChain"]
+__all__ = [
+    "ChainEstimator",
+    "EKFChain",
+    "EKFMapChain",
+    "KinematicChain",
+    "PaperEKFChain",
+    "SideChain",
+]
 
 PairFactory = Callable[[float, SensorNoise], PairEstimator]
 _RATE_WINDOW = 0.2  # [s] line-fit window for rates the sensors do not give
@@ -130,6 +137,10 @@ class SideChain:
         self._var_rear = math.radians(20.0) ** 2
         self._t = math.nan
         self._x_mid = 0.0
+        # When the middle wheel's distance and the rear angle's variance growth were last
+        # integrated: a step without the speed they need leaves a gap the next one covers.
+        self._t_odometry = math.nan
+        self._t_growth = math.nan
 
     def rear_direction(
         self,
@@ -175,8 +186,8 @@ class SideChain:
         sign = 1.0 if v_rear >= 0.0 else -1.0
         gamma = math.atan2(sign * vz, sign * vx)
         var = math.nan
-        if stds is not None:
-            norm2 = vx * vx + vz * vz
+        norm2 = vx * vx + vz * vz
+        if stds is not None and norm2 > 0.0:
             grads = (
                 (-v_mid * sg, v_mid * cg),  # γ_mid
                 (cg, sg),  # v_mid
@@ -272,6 +283,7 @@ class SideChain:
                 self._gamma_rear, self._var_rear = measured, measured_var
         else:
             self._filter_rear(
+                t,
                 dt,
                 v,
                 x_offset,
@@ -294,6 +306,7 @@ class SideChain:
 
     def _filter_rear(
         self,
+        t: float,
         dt: float,
         v: np.ndarray,
         x_offset: float,
@@ -304,8 +317,9 @@ class SideChain:
     ) -> None:
         """Scalar Kalman filter on γ_rear: direction measurement plus terrain memory.
 
-        ``x_offset`` is the rear axle's horizontal position relative to the middle axle [m]
-        (NaN when the pose is unknown this step).
+        ``t`` is the step's time [s] and ``dt`` the time since the previous step; ``x_offset``
+        is the rear axle's horizontal position relative to the middle axle [m] (NaN when the
+        pose is unknown this step).
         """
         if math.isnan(self._gamma_rear):
             if not math.isfinite(measured):
@@ -313,14 +327,21 @@ class SideChain:
             self._gamma_rear, self._var_rear = measured, measured_var
             return
         if not math.isnan(v[REAR]):
-            self._var_rear += self.angle_psd * abs(v[REAR]) * dt
-        # Odometry of the middle wheel; the rear axle's horizontal position follows from the pose.
-        if math.isfinite(x_offset) and not math.isnan(v[MIDDLE]):
-            self._x_mid += v[MIDDLE] * math.cos(gamma_mid) * dt
-            self.memory.write(1, self._x_mid, gamma_mid, gamma_mid_std**2, 0.0, 0.0)
-            seen = self.memory.read(0, self._x_mid + x_offset)
-            if seen is not None:
-                self._kalman(seen[0], self.memory_inflation * seen[1])
+            since = dt if math.isnan(self._t_growth) else t - self._t_growth
+            self._var_rear += self.angle_psd * abs(v[REAR]) * since
+            self._t_growth = t
+        # Odometry of the middle wheel, over every step since the last one with its speed (a
+        # dropout of the pose alone loses no distance); the rear axle's horizontal position
+        # follows from the pose.
+        if not math.isnan(v[MIDDLE]):
+            since = dt if math.isnan(self._t_odometry) else t - self._t_odometry
+            self._x_mid += v[MIDDLE] * math.cos(gamma_mid) * since
+            self._t_odometry = t
+            if math.isfinite(x_offset):
+                self.memory.write(1, self._x_mid, gamma_mid, gamma_mid_std**2, 0.0, 0.0)
+                seen = self.memory.read(0, self._x_mid + x_offset)
+                if seen is not None:
+                    self._kalman(seen[0], self.memory_inflation * seen[1])
         if math.isfinite(measured):
             self._kalman(measured, measured_var)
 
@@ -362,7 +383,9 @@ class ChainEstimator(Estimator):
 
         name = pair or self.pair_name
         factory = PAIR_ESTIMATORS.get(name)
-        params = {**self.default_pair_params, **(pair_params or {})}
+        # The class's tuning is for its own pair estimator only.
+        defaults = self.default_pair_params if name == self.pair_name else {}
+        params = {**defaults, **(pair_params or {})}
 
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
             return factory(wheelbase, pair_noise, **params)
