@@ -61,6 +61,10 @@ BASE = '[terrain]\nkind = "ramp"\nangle = 20.0\n'
         ('[terrain]\nkind = "rough"\ncomponents = 0\n', "terrain.components must be >= 1"),
         ('[terrain]\nkind = "rough"\nterrain_seed = -1\n', "terrain_seed must be >= 0"),
         ('[terrain]\nkind = "rough"\nshortest = 2.0\n', "below terrain.longest"),
+        (BASE + "[faults]\nstuck_after = nan\n", "faults.stuck_after must be a finite time"),
+        (BASE + "[faults]\nspike_size = nan\n", "faults.spike_size must be a finite"),
+        (BASE + "[faults]\nstuck_encoder = 2.5\n", "expected an integer"),
+        (BASE + "[sensors]\npitch_bias = nan\n", "sensors.pitch_bias must be a finite"),
     ],
 )
 def test_bad_fields_are_named(tmp_path: Path, text: str, message: str) -> None:

@@ -396,6 +396,11 @@ class RockerBogie:
             return float((_rot(rocker_pitch) @ rear)[1] - mid_in_rocker(rocker_pitch)[1])
 
         lo, hi = -1.0, 1.0
+        if (height_gap(lo) > 0) == (height_gap(hi) > 0):
+            raise ConfigError(
+                f"rover {self.name!r}: no rocker pitch within ±1 rad puts the rear axle level with "
+                "the middle one; check rear_axle, bogie_pivot and middle_axle"
+            )
         for _ in range(100):
             mid = 0.5 * (lo + hi)
             if (height_gap(lo) > 0) == (height_gap(mid) > 0):

@@ -44,6 +44,10 @@ class SensorSpec:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"sensors.{name} must be >= 0, got {v}")
+        if not math.isfinite(self.pitch_bias):
+            raise ConfigError(
+                f"sensors.pitch_bias must be a finite angle in [deg], got {self.pitch_bias}"
+            )
 
 
 @dataclass(frozen=True)
@@ -69,7 +73,16 @@ class FaultSpec:
             v = getattr(self, name)
             if not 0.0 <= v < 1.0:
                 raise ConfigError(f"faults.{name} must be in [0, 1), got {v}")
-        if not -1 <= self.stuck_encoder <= 5:
+        if not (math.isfinite(self.spike_size) and self.spike_size >= 0):
+            raise ConfigError(
+                f"faults.spike_size must be a finite number >= 0, got {self.spike_size}"
+            )
+        if not math.isfinite(self.stuck_after):
+            raise ConfigError(
+                f"faults.stuck_after must be a finite time in [s], got {self.stuck_after}"
+            )
+        stuck = self.stuck_encoder
+        if isinstance(stuck, bool) or not isinstance(stuck, int) or not -1 <= stuck <= 5:
             raise ConfigError(
                 f"faults.stuck_encoder must be -1 (none) or 0..5, got {self.stuck_encoder}"
             )

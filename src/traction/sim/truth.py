@@ -19,7 +19,8 @@ class Truth:
 
     Attributes:
         t: Simulated time in [s].
-        body_position: Body origin (the rocker pivot axis midpoint) in the world, in [m].
+        body_position: The body's centre of mass in the world, in [m] (PyBullet's base frame;
+            it sits ``body_cg`` from the rocker pivot, 2 cm above it on the presets).
         body_velocity: Its linear velocity in [m/s], averaged over the last control period.
         body_pitch: Nose-up pitch in [rad].
         body_roll: Roll (left side up positive) in [rad].
