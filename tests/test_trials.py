@@ -188,6 +188,10 @@ def test_cli_trial_writes_a_run_folder(tmp_path: Path, scenario_file: Path) -> N
     assert summary["outcome"] == "success"
     header = (out / "series.csv").read_text().splitlines()[0].split(",")
     assert {"t", "gamma_true_lf", "gamma_est_lf", "slip_rm", "torque_rr"} <= set(header)
+    # A second run into the same folder without the GIF leaves no stale GIF behind.
+    code, text = _cli("trial", str(scenario_file), "-e", "flat", "-o", str(out), "--no-gif")
+    assert code == 0, text
+    assert not (out / "climb.gif").exists() and (out / "series.csv").exists()
 
 
 def test_cli_compare_writes_the_json(
@@ -369,3 +373,11 @@ def test_the_cache_key_follows_the_code_and_module_class_plugins(
     plugin.write_text("X = 2\n")
     assert first and runner.plugin_fingerprint("my_plugin_mod:X") != first
     assert runner.plugin_fingerprint("ekf") == ""
+
+
+def test_confidence_intervals_use_the_exact_student_quantile() -> None:
+    from traction.trials.report import _t975
+
+    assert _t975(19) == pytest.approx(2.0930, abs=1e-4)  # 20 seeds
+    assert _t975(11) == pytest.approx(2.2010, abs=1e-4)  # not rounded to 12's 2.179
+    assert math.isnan(_t975(0))

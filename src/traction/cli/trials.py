@@ -18,6 +18,18 @@ from .common import progress_bar, say
 __all__ = ["compare", "sweep", "trial"]
 
 _RUNS = Path("runs")
+#: Everything ``traction trial`` writes into its run folder.
+_TRIAL_ARTEFACTS = frozenset(
+    {
+        "config.json",
+        "summary.json",
+        "series.csv",
+        "angles.png",
+        "slip.png",
+        "torques.png",
+        "climb.gif",
+    }
+)
 
 
 def _backend_options(f: Any) -> Any:
@@ -105,15 +117,21 @@ def trial(
     )
     _json_dump(folder / "summary.json", asdict(s))
     label = f"{sc.name}: {controller} + {estimator}, seed {seed}"
+    written = {"config.json", "summary.json"}
     if series is not None and len(series):
         series.to_csv(folder / "series.csv")
         plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
         plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
         plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
+        written |= {"series.csv", "angles.png", "slip.png", "torques.png"}
         if not no_gif:
             rover = RockerBogie.preset(sc.rover)
             terrain = sc.build_terrain(rover)
             animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
+            written.add("climb.gif")
+    # An earlier run's artefacts that this run did not rewrite would be mistaken for its own.
+    for name in _TRIAL_ARTEFACTS - written:
+        (folder / name).unlink(missing_ok=True)
     say(
         f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
         f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "

@@ -43,37 +43,14 @@ def compare_grid(estimators: tuple[str, ...] = COMPARE_ESTIMATORS) -> tuple[tupl
     return (("wheel-pi", "none"), *(("traction-qp", e) for e in estimators))
 
 
-# Two-sided 97.5 % Student t quantiles by degrees of freedom (for 95 % confidence intervals).
-_T975 = {
-    1: 12.706,
-    2: 4.303,
-    3: 3.182,
-    4: 2.776,
-    5: 2.571,
-    6: 2.447,
-    7: 2.365,
-    8: 2.306,
-    9: 2.262,
-    10: 2.228,
-    12: 2.179,
-    15: 2.131,
-    20: 2.086,
-    25: 2.060,
-    30: 2.042,
-    40: 2.021,
-    60: 2.000,
-    120: 1.980,
-}
-
-
 def _t975(dof: int) -> float:
+    """The 97.5 % Student t quantile for ``dof`` degrees of freedom (the half-width factor of a
+    95 % confidence interval); NaN without any."""
     if dof <= 0:
         return math.nan
-    keys = sorted(_T975)
-    for k in keys:
-        if dof <= k:
-            return _T975[k]
-    return 1.960
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(0.975, dof))
 
 
 @dataclass(frozen=True)
