@@ -76,3 +76,33 @@ def test_traction_qp_distributes_by_normal_force_on_a_slope() -> None:
     assert cmd.max_ratio[0] == pytest.approx(math.tan(pitch), rel=0.05)
     left = cmd.torques[:3]
     assert left[0] > left[2]  # the rear wheel carries the most load on a climb
+
+
+def test_traction_qp_holds_the_last_pose_through_a_joint_dropout() -> None:
+    # A pose dropout must give the force model the last measured pose, not flat and level.
+    rng = np.random.default_rng(3)
+    first = _measurement(0.0, rng)
+    later = _measurement(0.02, rng)
+    dropped = RoverMeasurement(
+        later.t,
+        math.nan,
+        later.body_pitch_rate,
+        np.full(2, math.nan),
+        np.full(2, math.nan),
+        later.wheel_rates,
+    )
+    held = RoverMeasurement(
+        later.t,
+        first.body_pitch,
+        later.body_pitch_rate,
+        first.rocker_angles,
+        first.bogie_angles,
+        later.wheel_rates,
+    )
+    estimate = _estimate(np.array([0.1, 0.15, 0.2, 0.1, 0.15, 0.2]))
+    out = []
+    for second in (dropped, held):
+        controller = make_controller("traction-qp", ROVER, 0.02)
+        controller.step(first, estimate, 0.05)
+        out.append(controller.step(second, estimate, 0.05).torques)
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-9, atol=1e-12)

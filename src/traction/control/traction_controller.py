@@ -77,6 +77,9 @@ class TractionQPController(Controller):
 
     def reset(self) -> None:
         self._integral = 0.0
+        # The last measured pose per side (body pitch, rocker, bogie) [rad], held through
+        # dropouts; flat and level before the first measurement.
+        self._pose = [SidePose(0.0, 0.0, 0.0), SidePose(0.0, 0.0, 0.0)]
 
     def step(
         self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
@@ -101,14 +104,15 @@ class TractionQPController(Controller):
         fallback = False
         solve_time = 0.0
         for side, optimizer in enumerate(self._optimizers):
-            pitch = m.body_pitch if math.isfinite(m.body_pitch) else 0.0
+            held = self._pose[side]
             rocker = float(m.rocker_angles[side])
             bogie = float(m.bogie_angles[side])
             pose = SidePose(
-                pitch,
-                rocker if math.isfinite(rocker) else 0.0,
-                bogie if math.isfinite(bogie) else 0.0,
+                m.body_pitch if math.isfinite(m.body_pitch) else held.body_pitch,
+                rocker if math.isfinite(rocker) else held.rocker_angle,
+                bogie if math.isfinite(bogie) else held.bogie_angle,
             )
+            self._pose[side] = pose
             angles = estimate.contact_angles[3 * side : 3 * side + 3]
             start = time.perf_counter()
             sol = optimizer.solve(pose, angles, side_force)
