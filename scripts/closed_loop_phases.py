@@ -4,11 +4,13 @@
     python scripts/closed_loop_phases.py --seeds 2 -o /tmp/p.md
 
 Runs traction-qp with the given rover estimators on one preset (default ``incline-20``, the
-paper's experiment) and splits each trial by the rear axle's position ``x`` into phases:
+paper's experiment) and splits each trial by the body's position ``x`` (its centre of mass, as
+recorded in the trial series; on ``incline-20`` it starts at 0.14 m) into phases:
 
 * *start*: the first ``--settle`` metres driven, where the estimators converge from their
-  initial guess;
-* *transition*: from there until every wheel stands on the incline (``--on-incline``);
+  initial guess and the rover accelerates from rest;
+* *transition*: from there until every wheel stands on the incline (body ``x`` of
+  ``--on-incline``; on ``incline-20`` the rear wheels finish crossing the corner at 0.49 m);
 * *incline*: the rest, every wheel on the 20° slope, where the friction margin is tightest
   (tan 20° = 0.96 μ) and most of the climb is spent.
 
@@ -84,10 +86,10 @@ def main() -> None:
     )
     ap.add_argument("--preset", default="incline-20")
     ap.add_argument("--estimators", default="flat,ekf,ekf-map,truth")
-    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--seeds", type=int, default=12)
     ap.add_argument("--settle", type=float, default=0.06, help="start phase length [m]")
     ap.add_argument(
-        "--on-incline", type=float, default=0.52, help="rear-axle x with every wheel on it [m]"
+        "--on-incline", type=float, default=0.52, help="body x with every wheel on it [m]"
     )
     ap.add_argument("--workers", "-j", type=int, default=2)
     ap.add_argument("--output", "-o", type=Path, default=Path("docs/results/closed-loop-phases.md"))
@@ -103,11 +105,11 @@ def main() -> None:
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
     lines = [
         *markdown_header(f"Slip and angle error by phase of the climb ({args.preset})", command),
-        f"traction-qp with each estimator, {args.seeds} seeds; phases by the rear axle's x: "
-        f"*start* the first {args.settle} m, *transition* until x = {args.on_incline} m (every "
-        "wheel on the incline from there), *incline* the rest. Mean |slip| over wheels and "
-        "steps; RMS angle error [deg] per wheel position, both sides pooled; mean ± std over "
-        "seeds (see the script's docstring).",
+        f"traction-qp with each estimator, {args.seeds} seeds; phases by the body's x (centre of "
+        f"mass): *start* the first {args.settle} m driven, *transition* until x = "
+        f"{args.on_incline} m (every wheel on the incline from there), *incline* the rest. "
+        "Mean |slip| over wheels and steps; RMS angle error [deg] per wheel position, both "
+        "sides pooled; mean ± std over seeds (see the script's docstring).",
         "",
         "| estimator | phase | mean slip | rear error | middle error | front error "
         "| error jitter | torque jitter [N·m] |",

@@ -196,7 +196,20 @@ def main() -> None:
             f"| {math.degrees(rear['total']):.2f} | {math.degrees(rear['systematic']):.2f} "
             f"| {math.degrees(rear['random']):.2f} |"
         )
-    lines.append("")
+    # The chord rule's model error along the true trajectory (ContactEKF's cubic rule).
+    k_rear = np.gradient(truth.gamma_rear, dt) / np.maximum(np.abs(truth.v_rear), 1e-9)
+    k_front = np.gradient(truth.gamma_front, dt) / np.maximum(np.abs(truth.v_front), 1e-9)
+    l = sc.vehicle.wheelbase
+    chord = truth.pitch - (
+        0.5 * (truth.gamma_rear + truth.gamma_front) + l * (k_rear - k_front) / 12.0
+    )
+    lines += [
+        "",
+        "The chord rule's exact residual α − [(γ1 + γ2)/2 + l (κ1 − κ2)/12] along the true "
+        f"trajectory: {math.degrees(float(np.sqrt(np.mean(chord[keep] ** 2)))):.2f}° RMS, "
+        f"{math.degrees(float(np.max(np.abs(chord[keep])))):.2f}° at worst.",
+        "",
+    ]
     text = "\n".join(lines)
     write_keeping_notes(args.output, text)
     print(text)

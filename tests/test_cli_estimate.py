@@ -163,6 +163,7 @@ def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str)
         (["-l", "1", "-e", "ekf-map", "-p", "guard=1"], "must be true or false"),
         (["-l", "1", "-p", "wheelbase=2"], "give it with --wheelbase"),
         (["-l", "1", "-e", "flat", "-p", "x=1"], "takes no parameters"),
+        (["-l", "1", "-e", "kinematic", "-p", "tolerances=abc"], "cannot be given on the command"),
     ],
 )
 def test_bad_options_get_one_line_error(log_csv: Path, args: list[str], message: str) -> None:
@@ -215,3 +216,10 @@ def test_parse_values() -> None:
 def test_missing_file(tmp_path: Path) -> None:
     code, text = _run("estimate", str(tmp_path / "nope.csv"), "-l", "1")
     assert code == 1 and "no such file" in text
+
+
+def test_a_diverging_filter_is_a_one_line_error(log_csv: Path) -> None:
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-p", "curvature_psd=1e300")
+    assert code == 1
+    assert "Error: the Kalman update failed" in text and "diverged" in text
+    assert "Traceback" not in text

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from traction.control import CONTROLLERS, make_controller
+from traction.errors import ConfigError
 from traction.estimation import EstimateStatus, RoverEstimate, RoverMeasurement
 from traction.rover import RockerBogie
 
@@ -106,3 +107,11 @@ def test_traction_qp_holds_the_last_pose_through_a_joint_dropout() -> None:
         controller.step(first, estimate, 0.05)
         out.append(controller.step(second, estimate, 0.05).torques)
     np.testing.assert_allclose(out[0], out[1], rtol=1e-9, atol=1e-12)
+
+
+def test_the_control_period_may_be_a_numpy_scalar() -> None:
+    from traction.control.base import check_period
+
+    assert check_period(np.float32(0.02)) == pytest.approx(0.02)
+    with pytest.raises(ConfigError, match="positive period"):
+        check_period(True)

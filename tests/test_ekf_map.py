@@ -225,6 +225,7 @@ def test_bad_tuning_is_rejected() -> None:
         TerrainMapEKF(1.0, NOISE, guard_sigmas=0.0)
     with pytest.raises(ConfigError, match="pitch_rate_model_std"):
         TerrainMapEKF(1.0, NOISE, pitch_rate_model_std=-0.1)
+    TerrainMapEKF(1.0, NOISE, order=np.int64(4), curvature_psd=np.float32(2.0))  # numpy is fine
     for key, value in (
         ("order", 4.0),
         ("sign_gate", "10"),

@@ -139,3 +139,36 @@ def test_without_hypotheses_the_sign_gate_defaults_to_one(planar_truth: PairTrut
 def test_bad_mixture_settings_are_rejected(params: dict[str, float], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         ContactEKF(1.0, NOISE, **params)  # type: ignore[arg-type]
+
+
+def test_a_stop_does_not_flip_the_leading_wheel() -> None:
+    # Stopped, the estimated speed dithers about zero; the leading wheel (and the angle the
+    # hypotheses were split on) must stay the front one, or the mixture merges halves that sit
+    # on opposite sides of the front angle.
+    from traction.estimation.ekf import _G2
+
+    profile = Sines.of([0.1407, 0.0971, 0.1345], [4.88, 3.484, 3.753], [3.63, 2.62, 0.01])
+    truth = PlanarPair(profile, 1.0, 0.1).trajectory(
+        np.arange(0.0, 40.0, 0.02), lambda t: np.where((t > 15) & (t < 25), 0.0, 0.2)
+    )
+    true = SensorNoise(math.radians(3.0), 0.1 * float(np.ptp(truth.v_front)))
+    log = measure(truth, true, np.random.default_rng(1))
+    est = ContactEKF(1.0, true.scaled(1.5))
+    est.reset()
+    leads = []
+    for m in log.measurements():
+        est.step(m)
+        leads.append(est._lead)
+    assert set(leads) == {_G2}
+
+
+def test_numpy_scalars_are_accepted_as_settings() -> None:
+    ContactEKF(1.0, NOISE, curvature_psd=np.float32(1.5), split_delta=np.float64(0.6))
+
+
+def test_a_diverging_filter_raises_a_numerical_error(planar_truth: PairTruth) -> None:
+    from traction.errors import NumericalError
+
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    with pytest.raises(NumericalError, match="diverged"):
+        ContactEKF(1.0, NOISE, curvature_psd=1e300).run(log)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import types
 import typing
@@ -42,18 +43,24 @@ def parse_value(text: str) -> object:
 
 
 def _declared_types(factory: object) -> dict[str, object]:
-    """The factory's parameter annotations, resolved (empty when they cannot be)."""
+    """The factory's parameter types: its resolved annotations or, where they cannot be
+    resolved, the type of a parameter's bool, int, float or str default."""
     target = factory.__init__ if isinstance(factory, type) else factory  # type: ignore[misc]
     try:
         return dict(typing.get_type_hints(target))
-    except Exception:  # unresolvable annotations: fall back to untyped parsing
+    except Exception:  # unresolvable annotations: fall back to the defaults' types
+        pass
+    try:
+        params = inspect.signature(target).parameters.values()  # type: ignore[arg-type]
+    except (TypeError, ValueError):
         return {}
+    return {p.name: type(p.default) for p in params if type(p.default) in (bool, int, float, str)}
 
 
 def coerce_value(key: str, text: str, hint: object) -> object:
     """Convert ``--param key=text`` to the type ``hint`` declares (``bool``, ``int``, ``float``,
-    ``str``, or one of them or None); an undeclared or other type is parsed by
-    :func:`parse_value`.
+    ``str``, or one of them or None); ``Any`` is parsed by :func:`parse_value`, and any other
+    type (an object, a tuple) cannot come from the command line.
 
     Raises:
         ConfigError: if the text is not a value of the declared type.
@@ -61,8 +68,13 @@ def coerce_value(key: str, text: str, hint: object) -> object:
     options = typing.get_args(hint) if typing.get_origin(hint) in (Union, types.UnionType) else ()
     allow_none = type(None) in options
     kinds = [k for k in options if k is not type(None)] if options else [hint]
-    if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
+    if len(kinds) == 1 and kinds[0] in (typing.Any, object):
         return parse_value(text)
+    if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
+        raise ConfigError(
+            f"--param {key} cannot be given on the command line (it takes a "
+            f"{getattr(hint, '__name__', None) or str(hint)}); set it from Python instead"
+        )
     kind = kinds[0]
     low = text.strip().lower()
     if low == "none":

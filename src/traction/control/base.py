@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,7 +47,7 @@ class Command:
 def check_period(dt: object) -> float:
     """``dt`` as a control period in [s]; raises :class:`ConfigError` unless finite and > 0
     (subclasses deriving default gains from ``dt`` call it before dividing by it)."""
-    if not (isinstance(dt, int | float) and not isinstance(dt, bool) and math.isfinite(dt)):
+    if not (isinstance(dt, numbers.Real) and not isinstance(dt, bool) and math.isfinite(dt)):
         raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
     if dt <= 0:
         raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")

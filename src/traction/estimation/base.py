@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 
 import numpy as np
 
@@ -11,7 +12,12 @@ from ..errors import ConfigError, MeasurementError
 from .log import PairEstimates, PairLog
 from .types import PairEstimate, PairMeasurement, SensorNoise
 
-__all__ = ["PairEstimator", "check_time_stamp"]
+__all__ = ["PairEstimator", "check_time_stamp", "is_real_number"]
+
+
+def is_real_number(value: object) -> bool:
+    """Whether ``value`` is a real number (numpy scalars included), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def check_time_stamp(previous: float, t: float) -> None:
@@ -45,7 +51,7 @@ class PairEstimator(abc.ABC):
     name: str = ""
 
     def __init__(self, wheelbase: float, noise: SensorNoise) -> None:
-        if not (isinstance(wheelbase, int | float) and math.isfinite(wheelbase) and wheelbase > 0):
+        if not (is_real_number(wheelbase) and math.isfinite(wheelbase) and wheelbase > 0):
             raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
         if not isinstance(noise, SensorNoise):
             raise ConfigError(f"noise must be a SensorNoise, got {type(noise).__name__}")

@@ -187,7 +187,9 @@ class SideChain:
         gamma = math.atan2(sign * vz, sign * vx)
         var = math.nan
         norm2 = vx * vx + vz * vz
-        if stds is not None and norm2 > 0.0:
+        if stds is not None and norm2 == 0.0:
+            var = math.inf  # no direction at all (both speeds zero): a reading worth nothing
+        elif stds is not None:
             grads = (
                 (-v_mid * sg, v_mid * cg),  # γ_mid
                 (cg, sg),  # v_mid

@@ -46,6 +46,7 @@ chord rule and the terrain-memory pseudo-measurements, stacked into one filterpy
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -68,7 +69,7 @@ _Reading = tuple[int, int, float, float, float, float]
 
 
 def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 class TerrainMemory:
@@ -351,6 +352,11 @@ class ContactEKF(KalmanPairEstimator):
         self._x_rear = 0.0
         self.memory.clear()
         self._hypotheses: list[_Hypothesis] = []
+        #: The leading wheel's angle index (front going forward, rear reversing); it changes
+        #: only once the rear speed is clearly past zero, so a stop does not make it flicker.
+        self._lead = _G2
+        #: The angle index the current pair of hypotheses was split on.
+        self._split_on = _G2
         #: Number of sign splits since the last reset (diagnostics).
         self.splits = 0
 
@@ -569,17 +575,21 @@ class ContactEKF(KalmanPairEstimator):
             priors.append((F, h.kf.x.copy(), h.kf.P.copy()) if h.steps is not None else None)
         self._x_rear += dt * speed if dt > 0 else 0.0
         # The leading wheel meets new ground; the trailing one has the memory to fix its sign.
-        lead = _G2 if speed >= 0 else _G1
-        # Split a lone component whose leading sign is uncertain (the halves share its prior).
-        if len(hs) == 1:
-            theta, sd = self._relative(hs[0].kf, lead)
-            if abs(theta) < self.split_sigmas * sd:
-                hs = self._split(hs[0], lead)
-                priors = priors * 2
+        # Decided on a clear speed only (three speed σ past zero), so a stop does not flip it.
+        if abs(speed) > 3.0 * self.noise.speed_std:
+            self._lead = _G2 if speed > 0 else _G1
         # Every component reads the memory at the same place (the mixture's front position), so
-        # that all weigh the same measurements.
+        # that all weigh the same measurements. (A split preserves the mixture's mean pitch.)
         pitch = sum(math.exp(h.log_weight) * float(h.kf.x[_A, 0]) for h in hs)
         readings = self._memory_readings(pitch)
+        # Split a lone component whose leading sign is uncertain (the halves share its prior),
+        # unless the leading wheel is back on remembered ground, whose reading fixes the sign.
+        if len(hs) == 1 and not any(r[0] == self._lead for r in readings):
+            theta, sd = self._relative(hs[0].kf, self._lead)
+            if abs(theta) < self.split_sigmas * sd:
+                hs = self._split(hs[0], self._lead)
+                self._split_on = self._lead
+                priors = priors * 2
         # Update each component on its own side; weigh it by its measurement likelihood.
         for h in hs:
             rows = self._update_filter(h.kf, m, readings)
@@ -599,7 +609,8 @@ class ContactEKF(KalmanPairEstimator):
                 h.steps.append(KalmanStep(*prior, h.kf.x.copy(), h.kf.P.copy()))
         hs = [h for h in hs if h.log_weight >= self.log_prune]
         if len(hs) == 2:
-            (ta, sa), (tb, sb) = (self._relative(h.kf, lead) for h in hs)
+            # Merge only on the angle the pair was split on.
+            (ta, sa), (tb, sb) = (self._relative(h.kf, self._split_on) for h in hs)
             if ta * tb > 0 and abs(ta - tb) < self.merge_sigmas * max(sa, sb):
                 self._normalise(hs)
                 x, P = self._moments(hs)

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,7 +67,11 @@ _MIN_COS = 0.05  # below this |cos(γ2 − α)| the rigidity rows are left out (
 
 
 def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _is_integer(value: object) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def _phi(d: float, order: int) -> np.ndarray:
@@ -214,17 +219,17 @@ class TerrainMapEKF(KalmanPairEstimator):
         ):
             if not (_is_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
-        if isinstance(order, bool) or not isinstance(order, int) or order not in range(3, 7):
+        if not (_is_integer(order) and 3 <= order <= 6):
             raise ConfigError(f"order must be 3 to 6 derivatives per node, got {order!r}")
         if node_spacing > 0.5:
             raise ConfigError(
                 f"node_spacing must be at most 0.5 wheelbases, got {node_spacing!r}: "
                 "coarser nodes cannot follow the terrain features the body feels"
             )
-        if not (isinstance(wheelbase, int | float) and math.isfinite(wheelbase) and wheelbase > 0):
+        if not (_is_number(wheelbase) and math.isfinite(wheelbase) and wheelbase > 0):
             raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
         l = float(wheelbase)
-        m = order
+        m = int(order)
         self.order = m
         self.q = curvature_psd / l ** (2 * m - 3)
         self.h = h = node_spacing * l

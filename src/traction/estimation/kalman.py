@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NumericalError
 from .base import PairEstimator, check_time_stamp
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
@@ -112,7 +112,9 @@ class MeasurementStack:
     def direct(self, index: int, z: float, hx: float, var: float) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
         self._check_room()
-        self._H[self._n, index] = 1.0
+        row = self._H[self._n]
+        row[:] = 0.0  # a row filled through next_row() but never pushed
+        row[index] = 1.0
         self._n += 1
         self.z.append(z)
         self.hx.append(hx)
@@ -124,7 +126,15 @@ class MeasurementStack:
             return
         H = self._H[: self._n].copy()
         hx = np.array(self.hx).reshape(-1, 1)
-        kf.update(np.array(self.z).reshape(-1, 1), lambda _x: H, lambda _x: hx, R=np.diag(self.var))
+        try:
+            kf.update(
+                np.array(self.z).reshape(-1, 1), lambda _x: H, lambda _x: hx, R=np.diag(self.var)
+            )
+        except (ValueError, np.linalg.LinAlgError) as exc:  # inf/NaN or a singular S
+            raise NumericalError(
+                f"the Kalman update failed ({exc}): the filter has diverged; check the noise "
+                "settings against the log and the estimator's tuning"
+            ) from exc
 
 
 class KalmanPairEstimator(PairEstimator):

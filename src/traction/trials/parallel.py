@@ -179,13 +179,14 @@ def _run_pool(
     except BaseException:
         for future in pending:
             future.cancel()
-        for future in pending:
-            if future.done() and not future.cancelled() and future.exception() is None:
-                finish(futures[future], future.result())
-        # The executor has no public way to stop running tasks: end its worker processes.
+        done = [f for f in pending if f.done() and not f.cancelled() and f.exception() is None]
+        # The executor has no public way to stop running tasks: end its worker processes
+        # first, so that nothing below can leave them running.
         for process in list(getattr(pool, "_processes", {}).values()):
             process.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
+        for future in done:  # keep (cache) what had finished meanwhile
+            finish(futures[future], future.result())
         raise
     pool.shutdown()
 
