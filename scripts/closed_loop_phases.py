@@ -27,14 +27,12 @@ from __future__ import annotations
 import argparse
 import math
 import multiprocessing as mp
-import shlex
 import statistics
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from traction.bench import markdown_header, write_keeping_notes
+from traction.bench import command_line, markdown_header, publish
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
 
@@ -102,7 +100,7 @@ def main() -> None:
     ]
     with mp.Pool(args.workers) as pool:
         results = pool.map(run_one, jobs)
-    command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
+    command = command_line()
     lines = [
         *markdown_header(f"Slip and angle error by phase of the climb ({args.preset})", command),
         f"traction-qp with each estimator, {args.seeds} seeds; phases by the body's x (centre of "
@@ -125,10 +123,7 @@ def main() -> None:
                 + f" | {_ms(list(cols[5]), 4)} |"
             )
     lines.append("")
-    text = "\n".join(lines)
-    write_keeping_notes(args.output, text)
-    print(text)
-    print(f"\nwrote {args.output}")
+    publish(lines, args.output)
 
 
 if __name__ == "__main__":

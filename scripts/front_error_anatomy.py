@@ -26,17 +26,13 @@ terrain, not a tuning: the defaults stay those chosen on the training terrains.
 
 from __future__ import annotations
 
-import argparse
 import math
 import multiprocessing as mp
-import shlex
-import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from traction.bench import markdown_header, write_keeping_notes
+from traction.bench import command_line, markdown_header, publish, study_arguments
 from traction.bench.estimation import load_planar_scenario
 from traction.estimation import (
     PAIR_ESTIMATORS,
@@ -148,17 +144,7 @@ def anatomy(errors: np.ndarray, rate: np.ndarray, accel: np.ndarray) -> dict[str
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--workers", "-j", type=int, default=2)
-    ap.add_argument(
-        "--output", "-o", type=Path, default=Path("docs/results/estimation-front-error.md")
-    )
-    args = ap.parse_args()
-    if args.seeds < 2:
-        ap.error("--seeds must be at least 2 (the split needs several seeds)")
+    args = study_arguments(__doc__, seeds=20, output="docs/results/estimation-front-error.md")
     jobs = [(label, s) for label in ROWS for s in range(args.seeds)]
     with mp.Pool(args.workers) as pool:
         results = pool.map(run_one, jobs)
@@ -170,7 +156,7 @@ def main() -> None:
     for wheel, gamma in (("front", truth.gamma_front), ("rear", truth.gamma_rear)):
         rate = np.gradient(gamma, dt)
         rates[wheel] = (rate[keep], np.gradient(rate, dt)[keep])
-    command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
+    command = command_line()
     lines = [
         *markdown_header(
             "Anatomy of the online front-wheel error (benchmark, paper noise)", command
@@ -210,10 +196,7 @@ def main() -> None:
         f"{math.degrees(float(np.max(np.abs(chord[keep])))):.2f}° at worst.",
         "",
     ]
-    text = "\n".join(lines)
-    write_keeping_notes(args.output, text)
-    print(text)
-    print(f"\nwrote {args.output}")
+    publish(lines, args.output)
 
 
 if __name__ == "__main__":

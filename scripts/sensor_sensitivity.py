@@ -16,17 +16,13 @@ the 5 s transient, in degrees.
 
 from __future__ import annotations
 
-import argparse
 import math
 import multiprocessing as mp
-import shlex
 import statistics
-import sys
-from pathlib import Path
 
 import numpy as np
 
-from traction.bench import markdown_header, write_keeping_notes
+from traction.bench import command_line, markdown_header, publish, study_arguments
 from traction.bench.estimation import load_planar_scenario
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
 from traction.sim.planar import measure
@@ -85,17 +81,7 @@ def _ms(values: list[float]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--workers", "-j", type=int, default=2)
-    ap.add_argument(
-        "--output", "-o", type=Path, default=Path("docs/results/estimation-sensitivity.md")
-    )
-    args = ap.parse_args()
-    if args.seeds < 2:
-        ap.error("--seeds must be at least 2 (the table gives a spread)")
+    args = study_arguments(__doc__, seeds=10, output="docs/results/estimation-sensitivity.md")
     jobs = [(r, n, s) for r in range(len(ROWS)) for n in ESTIMATORS for s in range(args.seeds)]
     with mp.Pool(args.workers) as pool:
         results = pool.map(run_one, jobs)
@@ -104,7 +90,7 @@ def main() -> None:
         cells.setdefault((index, label), []).append((rear_deg, front_deg, mirror))
     sc = load_planar_scenario()
     base = sc.true_noise(sc.truth(), "paper")
-    command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
+    command = command_line()
     lines = [
         *markdown_header("Which sensor limits the online estimate? (sensitivity study)", command),
         f"Terrain and vehicle of the benchmark (`{sc.name}`, see estimation.md); paper noise "
@@ -127,10 +113,7 @@ def main() -> None:
             text_cells += [_ms(rear), _ms(front), f"{statistics.fmean(share):.2f}"]
         lines.append("| " + " | ".join(text_cells) + " |")
     lines.append("")
-    text = "\n".join(lines)
-    write_keeping_notes(args.output, text)
-    print(text)
-    print(f"\nwrote {args.output}")
+    publish(lines, args.output)
 
 
 if __name__ == "__main__":

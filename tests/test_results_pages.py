@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-from traction.bench import NOTES_MARKER, markdown_header, write_keeping_notes
+import pytest
+
+from traction.bench import (
+    NOTES_MARKER,
+    command_line,
+    markdown_header,
+    publish,
+    study_arguments,
+    write_keeping_notes,
+)
 
 
 def test_markdown_header_names_the_command() -> None:
@@ -37,3 +47,18 @@ def test_a_page_without_marker_is_replaced(tmp_path: Path) -> None:
     page.write_text("# old\nno notes here\n", encoding="utf-8")
     write_keeping_notes(page, "# new")
     assert page.read_text(encoding="utf-8") == "# new\n"
+
+
+def test_study_arguments_and_publish(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(sys, "argv", ["study.py", "--seeds", "3", "-o", str(tmp_path / "p.md")])
+    args = study_arguments("A study.", seeds=10, output="docs/results/x.md")
+    assert args.seeds == 3 and args.workers == 2 and args.output == tmp_path / "p.md"
+    assert command_line().startswith("python study.py --seeds 3")
+    publish(["# page", "", "| a |"], args.output)
+    assert (tmp_path / "p.md").read_text(encoding="utf-8") == "# page\n\n| a |\n"
+    assert "wrote" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", ["study.py", "--seeds", "1"])
+    with pytest.raises(SystemExit):
+        study_arguments("A study.", seeds=10, output="x.md")

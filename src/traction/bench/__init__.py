@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import argparse
 import os
+import shlex
+import sys
 from pathlib import Path
 
-__all__ = ["NOTES_MARKER", "markdown_header", "write_keeping_notes"]
+__all__ = [
+    "NOTES_MARKER",
+    "command_line",
+    "markdown_header",
+    "publish",
+    "study_arguments",
+    "write_keeping_notes",
+]
 
 #: Everything below this line in a results page is hand-written and kept when the script that
 #: wrote the page re-runs (revise it when the figures change).
@@ -29,3 +39,39 @@ def write_keeping_notes(path: str | os.PathLike[str], text: str) -> None:
         if NOTES_MARKER in old:
             text += "\n\n" + NOTES_MARKER + old.split(NOTES_MARKER, 1)[1].rstrip("\n")
     atomic_write_text(target, text + "\n")
+
+
+def command_line() -> str:
+    """This process's command line as ``python script args…`` (for a page's header)."""
+    return "python " + " ".join(shlex.quote(a) for a in sys.argv)
+
+
+def study_arguments(doc: str | None, seeds: int, output: str) -> argparse.Namespace:
+    """Parse the options every study script shares: ``--seeds`` (at least 2, for a spread),
+    ``--workers``/``-j`` and ``--output``/``-o``.
+
+    Args:
+        doc: The script's docstring (its ``--help``).
+        seeds: Default number of seeds.
+        output: Default results page, relative to the working directory.
+    """
+    ap = argparse.ArgumentParser(
+        description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--seeds", type=int, default=seeds)
+    ap.add_argument("--workers", "-j", type=int, default=2)
+    ap.add_argument("--output", "-o", type=Path, default=Path(output))
+    args = ap.parse_args()
+    if args.seeds < 2:
+        ap.error("--seeds must be at least 2 (the tables give a spread over seeds)")
+    if args.workers < 1:
+        ap.error("--workers must be at least 1")
+    return args
+
+
+def publish(lines: list[str], output: str | os.PathLike[str]) -> None:
+    """Write a study's page (keeping its hand-written notes) and print it."""
+    text = "\n".join(lines)
+    write_keeping_notes(output, text)
+    print(text)
+    print(f"\nwrote {output}")
