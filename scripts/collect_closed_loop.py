@@ -84,7 +84,7 @@ def main() -> None:
         step = values[1] - values[0] if len(values) > 1 else 0
         cmd = (
             f"traction sweep incline-20 --param terrain.angle={values[0]:g}:{values[-1]:g}:"
-            f"{step:g} --seeds {doc['seeds']} -j 2"
+            f"{step:g} --seeds {doc['seeds']} -j 2 -o runs/{sweep.name}"
         )
         out += [
             f"## Max climbable incline ({values[0]:g}–{values[-1]:g}°)",
