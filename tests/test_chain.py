@@ -230,3 +230,14 @@ def test_a_chain_with_another_pair_estimator_gets_none_of_the_class_tuning() -> 
     for name, pair in (("ekf-map", "ekf"), ("ekf", "ekf-map"), ("ekf", "kinematic")):
         est = ESTIMATORS.make(name, ROVER, EXACT, pair=pair)
         assert est.sides[0].pair.name == pair  # type: ignore[attr-defined]
+
+
+def test_the_initial_spread_reaches_both_filters() -> None:
+    est = ESTIMATORS.make("ekf", ROVER, EXACT)
+    side = est.sides[0]  # type: ignore[attr-defined]
+    assert side.pair.initial_angle_std == pytest.approx(math.radians(10.0))  # EKFChain's
+    assert side.initial_rear_std == pytest.approx(math.radians(10.0))
+    wide = ESTIMATORS.make("ekf", ROVER, EXACT, initial_angle_std=math.radians(20.0))
+    assert wide.sides[0].pair.initial_angle_std == pytest.approx(math.radians(20.0))  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match="initial angle spread"):
+        ESTIMATORS.make("ekf", ROVER, EXACT, initial_angle_std=-1.0)

@@ -20,14 +20,16 @@ gyro) come from short causal line fits.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..rover import FRONT, MIDDLE, REAR, RockerBogie
-from .base import PairEstimator
+from .base import PairEstimator, is_real_number
 from .ekf import TerrainMemory
 from .estimator import Estimator
 from .kinematic import LineFit
@@ -85,6 +87,8 @@ class SideChain:
         angle_psd: Rear filter: growth of the angle variance per metre travelled [rad²/m].
         memory_cell: Rear filter: terrain-memory cell length [m].
         memory_inflation: Rear filter: factor on remembered variances.
+        initial_rear_std: Rear filter: prior standard deviation of the rear angle about the
+            flat-ground guess, in [rad].
     """
 
     def __init__(
@@ -96,7 +100,13 @@ class SideChain:
         angle_psd: float = 0.05,
         memory_cell: float = 0.005,
         memory_inflation: float = 20.0,
+        initial_rear_std: float = math.radians(20.0),
     ) -> None:
+        if not (is_real_number(initial_rear_std) and 0 < initial_rear_std <= 0.5 * math.pi):
+            raise ConfigError(
+                f"the initial angle spread must be in (0, π/2] rad, got {initial_rear_std!r}"
+            )
+        self.initial_rear_std = float(initial_rear_std)
         self.rover = rover
         self.noise = noise
         joint = noise.joint_std
@@ -134,7 +144,7 @@ class SideChain:
         for r in (self._body_rate, self._rocker_rate, self._bogie_rate):
             r.clear()
         self._gamma_rear = math.nan
-        self._var_rear = math.radians(20.0) ** 2
+        self._var_rear = self.initial_rear_std**2
         self._t = math.nan
         self._x_mid = 0.0
         # When the middle wheel's distance and the rear angle's variance growth were last
@@ -365,12 +375,17 @@ class ChainEstimator(Estimator):
         pair: Pair-estimator name (default: the class's).
         rear_filter: Whether to filter the rear wheel (default: the class's).
         pair_params: Tuning passed to the pair estimator.
+        initial_angle_std: Prior standard deviation of the contact angles about the flat-ground
+            guess at the start, in [rad] (default: the class's), for the rear filter and for
+            a pair estimator that takes ``initial_angle_std``.
     """
 
     pair_name = "ekf"
     filter_rear = True
     #: Tuning passed to the pair estimator unless ``pair_params`` overrides it.
     default_pair_params: Mapping[str, object] = MappingProxyType({})
+    #: The initial contact-angle spread [rad] unless ``initial_angle_std`` overrides it.
+    default_initial_angle_std: float = math.radians(20.0)
 
     def __init__(
         self,
@@ -380,6 +395,7 @@ class ChainEstimator(Estimator):
         pair: str | None = None,
         rear_filter: bool | None = None,
         pair_params: dict[str, object] | None = None,
+        initial_angle_std: float | None = None,
     ) -> None:
         from . import PAIR_ESTIMATORS
 
@@ -388,12 +404,21 @@ class ChainEstimator(Estimator):
         # The class's tuning is for its own pair estimator only.
         defaults = self.default_pair_params if name == self.pair_name else {}
         params = {**defaults, **(pair_params or {})}
+        spread = self.default_initial_angle_std if initial_angle_std is None else initial_angle_std
+        try:
+            takes_spread = "initial_angle_std" in inspect.signature(factory).parameters
+        except (TypeError, ValueError):
+            takes_spread = False
+        if takes_spread:
+            params.setdefault("initial_angle_std", spread)
 
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
             return factory(wheelbase, pair_noise, **params)
 
         use_filter = self.filter_rear if rear_filter is None else rear_filter
-        self.sides = tuple(SideChain(rover, noise, build, use_filter) for _ in range(2))
+        self.sides = tuple(
+            SideChain(rover, noise, build, use_filter, initial_rear_std=spread) for _ in range(2)
+        )
         super().__init__(rover, noise)
 
     def reset(self) -> None:
@@ -432,6 +457,13 @@ class EKFChain(ChainEstimator):
     without a gyro) was 10–30 % worse. The pair filter's sign hypotheses are off: with the
     rover's gyro they changed the RMS by −1 % to +0.3 % in the same script, for 10–40 % more
     time, and the closed-loop results in docs/results/ were made without them.
+
+    The filters start from the flat-ground guess with a spread of 10° rather than the pair
+    filter's 20°. Starting from rest, the wheel speeds are a few hundredths of a metre per
+    second and their noise is several per cent of them. A 20° prior let that noise throw the
+    angles 20–45° off on some seeds, and the controller stalled. In closed loop on training
+    terrains (``scripts/tune_rover_start.py``) 10° and 5° gave the same mean slip, 20 % below
+    20°'s.
     """
 
     name = "ekf"
@@ -440,6 +472,7 @@ class EKFChain(ChainEstimator):
     default_pair_params: Mapping[str, object] = MappingProxyType(
         {"curvature_psd": 0.15, "sign_hypotheses": False}
     )
+    default_initial_angle_std = math.radians(10.0)
 
 
 class EKFMapChain(ChainEstimator):

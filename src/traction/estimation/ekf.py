@@ -174,6 +174,8 @@ class ContactEKF(KalmanPairEstimator):
         prune_weight: Drop a component whose weight falls below this (dimensionless).
         merge_sigmas: Merge the two components once they are on the same side of the pitch and
             closer than this many σ(θ2) (dimensionless).
+        initial_angle_std: Prior standard deviation of both contact angles about the pitch when
+            the filter starts (the flat-ground guess), in [rad].
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -204,6 +206,7 @@ class ContactEKF(KalmanPairEstimator):
         split_delta: float = 0.6,
         prune_weight: float = 1e-7,
         merge_sigmas: float = 0.5,
+        initial_angle_std: float = math.radians(20.0),
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -216,6 +219,7 @@ class ContactEKF(KalmanPairEstimator):
             ("rigidity_scale", rigidity_scale),
             ("split_sigmas", split_sigmas),
             ("merge_sigmas", merge_sigmas),
+            ("initial_angle_std", initial_angle_std),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
         ):
             if not (_is_number(value) and math.isfinite(value) and value > 0):
@@ -249,6 +253,7 @@ class ContactEKF(KalmanPairEstimator):
         self.split_delta = split_delta
         self.log_prune = math.log(prune_weight)
         self.merge_sigmas = merge_sigmas
+        self.initial_angle_std = float(initial_angle_std)
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
         # integrating a cubic (Hermite) slope profile gives α ≈ (γ1+γ2)/2 + l (κ1 − κ2)/12.
         chord = np.zeros(_DIM)
@@ -371,7 +376,7 @@ class ContactEKF(KalmanPairEstimator):
         kf = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
         kf.x = np.array([[m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]]).T
         sv = self.noise.speed_std
-        spread = math.radians(20.0)
+        spread = self.initial_angle_std
         kf.P = np.diag([self.noise.pitch_std**2, sv**2, sv**2, spread**2, spread**2, 1.0, 1.0])
         return kf
 
