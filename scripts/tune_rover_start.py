@@ -1,7 +1,7 @@
 """Choose the rover chain's initial contact-angle spread in closed loop, on training terrains.
 
-    python scripts/tune_rover_start.py
-    python scripts/tune_rover_start.py --spreads 20,10,5 --seeds 6
+    python scripts/tune_rover_start.py     # writes docs/results/rover-start-tuning.md
+    python scripts/tune_rover_start.py --spreads 20,10,5 --seeds 2 -o /tmp/t.md
 
 The chain's filters start from the flat-ground guess (each contact angle equal to its wheel
 pair's pitch) with a prior standard deviation, the *spread*. Starting from rest, the wheel
@@ -21,7 +21,9 @@ import argparse
 import math
 import multiprocessing as mp
 import statistics
+from pathlib import Path
 
+from traction.bench import command_line, markdown_header, publish
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import scenario_from_dict
 
@@ -67,23 +69,33 @@ def main() -> None:
     ap.add_argument("--spreads", default="20,10,5", help="candidate spreads [deg]")
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--workers", "-j", type=int, default=2)
+    ap.add_argument("--output", "-o", type=Path, default=Path("docs/results/rover-start-tuning.md"))
     args = ap.parse_args()
     spreads = [float(v) for v in args.spreads.split(",")]
     jobs = [(t, d, s) for d in spreads for t in TRAINING for s in range(args.seeds)]
     with mp.Pool(args.workers) as pool:
         results = pool.map(run_one, jobs)
+    lines = [
+        *markdown_header(
+            "Rover chain: the initial contact-angle spread (training terrains)", command_line()
+        ),
+        "traction-qp + `ekf` in closed loop on three training terrains that are not presets "
+        f"(see the script's docstring), {args.seeds} seeds each; mean |slip| per terrain "
+        "(mean over seeds), overall, and the worst trial's.",
+        "",
+        "| spread | " + " | ".join(TRAINING) + " | mean | worst trial |",
+        "|---|" + "---|" * (len(TRAINING) + 2),
+    ]
     for d in spreads:
         mine = [r for r in results if r[1] == d]
-        per = {
-            t: statistics.fmean(r[3] for r in mine if r[0] == t) for t in TRAINING
-        }
+        per = [statistics.fmean(r[3] for r in mine if r[0] == t) for t in TRAINING]
+        mean = statistics.fmean(r[3] for r in mine)
         worst = max(r[3] for r in mine)
-        print(
-            f"spread {d:4g}°: "
-            + "  ".join(f"{t} {v:.5f}" for t, v in per.items())
-            + f"  mean {statistics.fmean(r[3] for r in mine):.5f}  worst {worst:.5f}",
-            flush=True,
+        lines.append(
+            f"| {d:g}° | " + " | ".join(f"{v:.5f}" for v in per) + f" | {mean:.5f} | {worst:.5f} |"
         )
+    lines.append("")
+    publish(lines, args.output)
 
 
 if __name__ == "__main__":
