@@ -461,9 +461,9 @@ class EKFChain(ChainEstimator):
     The filters start from the flat-ground guess with a spread of 10° rather than the pair
     filter's 20°. Starting from rest, the wheel speeds are a few hundredths of a metre per
     second and their noise is several per cent of them. A 20° prior let that noise throw the
-    angles 20–45° off on some seeds, and the controller stalled. In closed loop on training
-    terrains (``scripts/tune_rover_start.py``, docs/results/rover-start-tuning.md) 10° and 5°
-    gave the same mean slip, 20 % below 20°'s.
+    angles 20–45° off at the worst instants on some seeds, and the controller stalled. In
+    closed loop on training terrains (``scripts/tune_rover_start.py``,
+    docs/results/rover-start-tuning.md) 10° and 5° gave the same mean slip, 20 % below 20°'s.
     """
 
     name = "ekf"
