@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from ..estimation.log import atomic_write_text
-from .common import progress_bar, say
+from .common import count_option, positive_option, progress_bar, say, seed_option
 
 __all__ = ["bench"]
 
@@ -25,13 +25,7 @@ def bench() -> None:
 
 
 @bench.command("estimation")
-@click.option(
-    "--seeds",
-    type=click.IntRange(min=1),
-    default=20,
-    show_default=True,
-    help="Noise seeds per variant.",
-)
+@count_option("--seeds", default=20, help="Noise seeds per variant.")
 @click.option(
     "--scenario",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -114,23 +108,9 @@ def sim(rates: str, seconds: float, output: Path) -> None:
 @click.option(
     "--rover", "rover_name", default="fsrl-microrover", show_default=True, help="Rover preset."
 )
-@click.option(
-    "--duration",
-    type=click.FloatRange(min=0, min_open=True),
-    default=20.0,
-    show_default=True,
-    help="Drive duration [s].",
-)
-@click.option(
-    "--rate",
-    type=click.FloatRange(min=0, min_open=True),
-    default=50.0,
-    show_default=True,
-    help="Control rate [Hz].",
-)
-@click.option(
-    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Terrain seed."
-)
+@positive_option("--duration", default=20.0, help="Drive duration [s].")
+@positive_option("--rate", default=50.0, help="Control rate [Hz].")
+@seed_option("Terrain seed.")
 @click.option(
     "--output",
     "-o",
@@ -157,13 +137,7 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
 
 @bench.command("closed-loop")
 @click.option("--scenario", default="incline-20", show_default=True, help="Scenario preset.")
-@click.option(
-    "--seeds",
-    type=click.IntRange(min=1),
-    default=3,
-    show_default=True,
-    help="Trials per configuration.",
-)
+@count_option("--seeds", default=3, help="Trials per configuration.")
 @click.option(
     "--output",
     "-o",

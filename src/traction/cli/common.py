@@ -4,12 +4,38 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-__all__ = ["progress_bar", "say"]
+__all__ = ["count_option", "positive_option", "progress_bar", "say", "seed_option"]
+
+
+def count_option(*names: str, default: int, help: str) -> Callable[[Any], Any]:
+    """A click option for a count of at least 1 (seeds, workers), its default shown."""
+    return click.option(
+        *names, type=click.IntRange(min=1), default=default, show_default=True, help=help
+    )
+
+
+def positive_option(*names: str, default: float, help: str) -> Callable[[Any], Any]:
+    """A click option for a number > 0 (a duration, a rate), its default shown."""
+    return click.option(
+        *names,
+        type=click.FloatRange(min=0, min_open=True),
+        default=default,
+        show_default=True,
+        help=help,
+    )
+
+
+def seed_option(help: str) -> Callable[[Any], Any]:
+    """``--seed``: a seed of at least 0, by default 0."""
+    return click.option(
+        "--seed", type=click.IntRange(min=0), default=0, show_default=True, help=help
+    )
 
 
 def say(message: str) -> None:

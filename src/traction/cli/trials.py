@@ -13,7 +13,7 @@ import click
 from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
-from .common import progress_bar, say
+from .common import count_option, progress_bar, say, seed_option
 
 __all__ = ["compare", "sweep", "trial"]
 
@@ -41,14 +41,7 @@ def _backend_options(f: Any) -> Any:
         show_default=True,
         help="Where trials run.",
     )(f)
-    f = click.option(
-        "--workers",
-        "-j",
-        type=click.IntRange(min=1),
-        default=1,
-        show_default=True,
-        help="Local worker processes.",
-    )(f)
+    f = count_option("--workers", "-j", default=1, help="Local worker processes.")(f)
     f = click.option("--no-cache", is_flag=True, help="Ignore and do not write the trial cache.")(f)
     return f
 
@@ -70,9 +63,7 @@ def _json_dump(path: Path, data: Any) -> None:
 @click.argument("scenario")
 @click.option("--estimator", "-e", default="ekf", show_default=True, help="Rover estimator.")
 @click.option("--controller", "-c", default="traction-qp", show_default=True, help="Controller.")
-@click.option(
-    "--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Trial seed."
-)
+@seed_option("Trial seed.")
 @click.option(
     "--output",
     "-o",
@@ -178,14 +169,7 @@ def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
 
 @click.command()
 @click.argument("scenario")
-@click.option(
-    "--seeds",
-    "-n",
-    type=click.IntRange(min=1),
-    default=5,
-    show_default=True,
-    help="Trials per configuration.",
-)
+@count_option("--seeds", "-n", default=5, help="Trials per configuration.")
 @click.option(
     "--json",
     "json_path",
@@ -226,8 +210,6 @@ def compare(
     from ..trials.report import aggregate, compare_grid, compare_json, markdown_table
     from ..trials.scenario import load_scenario
 
-    if seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     names = tuple(n.strip() for n in estimators.split(",") if n.strip())
     grid = compare_grid(names)
     sc = load_scenario(scenario)
@@ -302,14 +284,7 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     required=True,
     help="Swept field and values, e.g. terrain.angle=10:34:2 or goal.distance=1,2.",
 )
-@click.option(
-    "--seeds",
-    "-n",
-    type=click.IntRange(min=1),
-    default=3,
-    show_default=True,
-    help="Trials per value and config.",
-)
+@count_option("--seeds", "-n", default=3, help="Trials per value and config.")
 @click.option(
     "--output",
     "-o",

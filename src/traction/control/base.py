@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import abc
 import math
-import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ConfigError
+from ..estimation.base import is_real_number
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie
 
@@ -44,12 +44,10 @@ class Command:
     extra: dict[str, float] = field(default_factory=dict)
 
 
-def check_period(dt: object) -> float:
+def check_period(dt: float) -> float:
     """``dt`` as a control period in [s]; raises :class:`ConfigError` unless finite and > 0
     (subclasses deriving default gains from ``dt`` call it before dividing by it)."""
-    if not (isinstance(dt, numbers.Real) and not isinstance(dt, bool) and math.isfinite(dt)):
-        raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
-    if dt <= 0:
+    if not (is_real_number(dt) and math.isfinite(dt) and dt > 0):
         raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
     return float(dt)
 

@@ -46,7 +46,6 @@ chord rule and the terrain-memory pseudo-measurements, stacked into one filterpy
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -54,7 +53,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
-from .base import check_time_stamp
+from .base import check_time_stamp, is_real_number
 from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator, KalmanStep, MeasurementStack
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -66,10 +65,6 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 #: One terrain-memory reading: (angle index, curvature index, γ [rad], var γ, κ [1/m], var κ).
 _Reading = tuple[int, int, float, float, float, float]
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 class TerrainMemory:
@@ -222,15 +217,15 @@ class ContactEKF(KalmanPairEstimator):
             ("initial_angle_std", initial_angle_std),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
         ):
-            if not (_is_number(value) and math.isfinite(value) and value > 0):
+            if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
-        if not (_is_number(split_delta) and 0.0 < split_delta < 1.0):
+        if not (is_real_number(split_delta) and 0.0 < split_delta < 1.0):
             raise ConfigError(f"split_delta must be between 0 and 1, got {split_delta!r}")
-        if not (_is_number(prune_weight) and 0.0 < prune_weight < 0.5):
+        if not (is_real_number(prune_weight) and 0.0 < prune_weight < 0.5):
             raise ConfigError(f"prune_weight must be between 0 and 0.5, got {prune_weight!r}")
         if sign_gate is None:
             sign_gate = 0.0 if sign_hypotheses else 1.0
-        if not (_is_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
+        if not (is_real_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
             raise ConfigError(f"sign_gate must be >= 0, got {sign_gate!r}")
         if sign_hypotheses and sign_gate > 0:
             raise ConfigError(

@@ -56,6 +56,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
+from .base import is_real_number
 from .kalman import KalmanPairEstimator, MeasurementStack
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -64,10 +65,6 @@ __all__ = ["Geometry", "TerrainMapEKF", "bridge_coefficients"]
 _X, _V = 0, 1  # rear position [m], rear speed [m/s]
 _NODE0 = 2  # first node slot's index in the state
 _MIN_COS = 0.05  # below this |cos(γ2 − α)| the rigidity rows are left out (near-vertical)
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def _is_integer(value: object) -> bool:
@@ -217,7 +214,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             ("initial_slope_std", initial_slope_std),
             ("initial_curvature_std", initial_curvature_std),
         ):
-            if not (_is_number(value) and math.isfinite(value) and value > 0):
+            if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
         if not (_is_integer(order) and 3 <= order <= 6):
             raise ConfigError(f"order must be 3 to 6 derivatives per node, got {order!r}")
@@ -226,7 +223,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 f"node_spacing must be at most 0.5 wheelbases, got {node_spacing!r}: "
                 "coarser nodes cannot follow the terrain features the body feels"
             )
-        if not (_is_number(wheelbase) and math.isfinite(wheelbase) and wheelbase > 0):
+        if not (is_real_number(wheelbase) and math.isfinite(wheelbase) and wheelbase > 0):
             raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
         l = float(wheelbase)
         m = int(order)
@@ -239,15 +236,15 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.odometry_psd = odometry_psd
         self.initial_slope_std = initial_slope_std
         self.initial_curvature_std = initial_curvature_std / l
-        if not (_is_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
+        if not (is_real_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
             raise ConfigError(f"sign_gate must be a number >= 0, got {sign_gate!r}")
         self.sign_gate = sign_gate
         self.front_speed = front_speed
-        if not (_is_number(guard_sigmas) and math.isfinite(guard_sigmas) and guard_sigmas > 0):
+        if not (is_real_number(guard_sigmas) and math.isfinite(guard_sigmas) and guard_sigmas > 0):
             raise ConfigError(f"guard_sigmas must be a number > 0, got {guard_sigmas!r}")
         self.guard_sigmas = guard_sigmas
         rate_std = pitch_rate_model_std
-        if not (_is_number(rate_std) and math.isfinite(rate_std) and rate_std >= 0):
+        if not (is_real_number(rate_std) and math.isfinite(rate_std) and rate_std >= 0):
             raise ConfigError(f"pitch_rate_model_std must be a number >= 0, got {rate_std!r}")
         gyro = noise.pitch_rate_std
         self._rate_var = math.nan if gyro is None else gyro**2 + pitch_rate_model_std**2
@@ -314,27 +311,30 @@ class TerrainMapEKF(KalmanPairEstimator):
         # From the last pitch, then (should that fail) from the chord to the point one
         # wheelbase ahead along the path, which is within a few degrees on any ground a wheel
         # can climb.
-        starts = [guess, None]
-        for start in starts:
-            if start is None:
-                start = math.atan2(float(self.path(x, x1 + l)[0]) - y1, l)
-            a, converged = start, False
-            for _ in range(10):
-                y2, p2, _k2 = self.path(x, x1 + l * math.cos(a)).tolist()
-                sa, ca = math.sin(a), math.cos(a)
-                step = (y2 - y1 - l * sa) / (-l * (sa * p2 + ca))
-                a -= step
-                if abs(step) < 1e-10:
-                    converged = True
-                    break
-            # A solution, on the front wheel's side (cos α > 0), near where it started.
-            if converged and math.cos(a) > 0 and abs(a - start) < 0.5 * math.pi:
-                return a
+        a = self._newton_pitch(x, x1, y1, guess)
+        if a is None:
+            a = self._newton_pitch(x, x1, y1, math.atan2(float(self.path(x, x1 + l)[0]) - y1, l))
+        if a is not None:
+            return a
         raise NumericalError(
             f"ekf-map: no pitch puts the front wheel on the estimated path (from {guess!r} rad); "
             "the map has diverged: check the noise settings against the log, or lower "
             "curvature_psd"
         )
+
+    def _newton_pitch(self, x: np.ndarray, x1: float, y1: float, start: float) -> float | None:
+        """Newton's method for :meth:`pitch_of` from ``start`` [rad]: the solution if it
+        converges on the front wheel's side (cos α > 0) near ``start``, else None."""
+        l = self.wheelbase
+        a = start
+        for _ in range(10):
+            y2, p2, _k2 = self.path(x, x1 + l * math.cos(a)).tolist()
+            sa, ca = math.sin(a), math.cos(a)
+            step = (y2 - y1 - l * sa) / (-l * (sa * p2 + ca))
+            a -= step
+            if abs(step) < 1e-10:
+                return a if math.cos(a) > 0 and abs(a - start) < 0.5 * math.pi else None
+        return None
 
     def geometry(self, x: np.ndarray) -> Geometry:
         """Pitch and contact angles of state ``x`` [rad], with their gradients."""

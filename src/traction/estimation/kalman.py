@@ -65,6 +65,7 @@ class MeasurementStack:
         self.dim_x = dim_x
         self._H = np.zeros((max_rows, dim_x))
         self._n = 0
+        self._pending = False  # next_row() handed out row n, not pushed yet
         self.z: list[float] = []
         self.hx: list[float] = []
         self.var: list[float] = []
@@ -74,51 +75,53 @@ class MeasurementStack:
 
     def clear(self) -> None:
         """Remove every row."""
-        self._H[: self._n] = 0.0
+        self._H[: self._n + self._pending] = 0.0
         self._n = 0
+        self._pending = False
         self.z.clear()
         self.hx.clear()
         self.var.clear()
 
-    def _check_room(self) -> None:
+    def _fresh_row(self) -> np.ndarray:
+        """Row ``n``, all zeros (rows past ``n`` are kept zero, but one that :meth:`next_row`
+        handed out and nobody pushed is zeroed again here)."""
         if self._n >= self._H.shape[0]:
             raise ConfigError(
                 f"a measurement stack of {self._H.shape[0]} rows is full: create it with a "
                 "larger max_rows"
             )
+        row = self._H[self._n]
+        if self._pending:
+            row[:] = 0.0
+            self._pending = False
+        return row
+
+    def _append(self, z: float, hx: float, var: float) -> None:
+        self._n += 1
+        self.z.append(z)
+        self.hx.append(hx)
+        self.var.append(var)
 
     def add(self, row: np.ndarray, z: float, hx: float, var: float) -> None:
         """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``."""
-        self._check_room()
-        self._H[self._n] = row
-        self._n += 1
-        self.z.append(z)
-        self.hx.append(hx)
-        self.var.append(var)
+        self._fresh_row()[:] = row
+        self._append(z, hx, var)
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
-        self._check_room()
-        self._H[self._n] = 0.0  # a row filled before but never pushed
-        return self._H[self._n]
+        row = self._fresh_row()
+        self._pending = True
+        return row
 
     def push(self, z: float, hx: float, var: float) -> None:
         """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
-        self._n += 1
-        self.z.append(z)
-        self.hx.append(hx)
-        self.var.append(var)
+        self._pending = False
+        self._append(z, hx, var)
 
     def direct(self, index: int, z: float, hx: float, var: float) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
-        self._check_room()
-        row = self._H[self._n]
-        row[:] = 0.0  # a row filled through next_row() but never pushed
-        row[index] = 1.0
-        self._n += 1
-        self.z.append(z)
-        self.hx.append(hx)
-        self.var.append(var)
+        self._fresh_row()[index] = 1.0
+        self._append(z, hx, var)
 
     def apply(self, kf: ExtendedKalmanFilter) -> None:
         """Run one filterpy update with the stacked rows (no-op when empty)."""
