@@ -223,3 +223,21 @@ def test_a_diverging_filter_is_a_one_line_error(log_csv: Path) -> None:
     assert code == 1
     assert "Error: the Kalman update failed" in text and "diverged" in text
     assert "Traceback" not in text
+
+
+def test_estimate_reports_outliers_and_can_turn_the_gate_off(
+    tmp_path: Path, planar_truth: PairTruth
+) -> None:
+    path, out = tmp_path / "spiky.csv", tmp_path / "est.csv"
+    measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02).to_csv(path)
+    code, text = _run("estimate", str(path), "-e", "ekf", "-l", "1.0", "-o", str(out))
+    assert code == 0, text
+    reported = int(text.split(" row(s) had a sensor reading left out")[0].split()[-1])
+    statuses = [row[-1] for row in csv.reader(out.open())][1:]
+    assert reported == statuses.count("outlier") > 20
+    code, text = _run(
+        "estimate", str(path), "-e", "ekf", "-l", "1.0", "-o", str(out), "-p", "outlier_sigmas=none"
+    )
+    assert code == 0, text
+    assert "left out as an outlier" not in text
+    assert "outlier" not in [row[-1] for row in csv.reader(out.open())]

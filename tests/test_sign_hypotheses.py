@@ -9,6 +9,7 @@ import pytest
 
 from traction.errors import ConfigError
 from traction.estimation import ContactEKF, SensorNoise, rts_smooth
+from traction.estimation.kalman import MeasurementStack
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 
@@ -70,14 +71,13 @@ def test_both_hypotheses_weigh_the_same_measurements() -> None:
     log = measure(truth, noise, np.random.default_rng(0))
     est = ContactEKF(1.0, noise)
     rows: list[int] = []
-    original = est._update_filter
+    original = est._stack_rows
 
-    def counting(*args: object) -> int:
-        n = original(*args)  # type: ignore[arg-type]
-        rows.append(n)
-        return n
+    def counting(stack: MeasurementStack, *args: object) -> None:
+        original(stack, *args)  # type: ignore[arg-type]
+        rows.append(len(stack))
 
-    est._update_filter = counting  # type: ignore[method-assign]
+    est._stack_rows = counting  # type: ignore[method-assign]
     est.reset()
     pairs = 0
     for m in log.measurements():

@@ -10,10 +10,12 @@ from pathlib import Path
 from typing import Union
 
 import click
+import numpy as np
 
 from ..errors import ConfigError, TractionError
 from ..estimation import (
     PAIR_ESTIMATORS,
+    EstimateStatus,
     KalmanPairEstimator,
     SensorNoise,
     read_log_csv,
@@ -258,6 +260,12 @@ def estimate(
     est = factory(wheelbase, noise, **settings)
     result = rts_smooth(est, log) if smooth else est.run(log)
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
+    outliers = int(np.count_nonzero(result.status == EstimateStatus.OUTLIER.value))
+    if outliers:
+        say(
+            f"{outliers} row(s) had a sensor reading left out as an outlier (status "
+            "'outlier'); -p outlier_sigmas=... widens the gate, -p outlier_sigmas=none turns it off"
+        )
     if log.has_truth:
         rear, front = result.rms_error(log, transient)
         say(

@@ -54,7 +54,14 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import check_time_stamp, is_real_number
-from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator, KalmanStep, MeasurementStack
+from .kalman import (
+    UNKNOWN_ANGLE_STD,
+    KalmanPairEstimator,
+    KalmanStep,
+    MeasurementStack,
+    OutlierGate,
+    Sensor,
+)
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["ContactEKF", "TerrainMemory"]
@@ -171,6 +178,11 @@ class ContactEKF(KalmanPairEstimator):
             closer than this many σ(θ2) (dimensionless).
         initial_angle_std: Prior standard deviation of both contact angles about the pitch when
             the filter starts (the flat-ground guess), in [rad].
+        outlier_sigmas: Leave a sensor reading (pitch, a speed, the pitch rate) out of the
+            update where its innovation exceeds this many of its standard deviations
+            (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
+        outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
+            disagreeing after that is believed again.
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -202,6 +214,8 @@ class ContactEKF(KalmanPairEstimator):
         prune_weight: float = 1e-7,
         merge_sigmas: float = 0.5,
         initial_angle_std: float = math.radians(20.0),
+        outlier_sigmas: float | None = 5.0,
+        outlier_hold: float = 0.5,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -255,7 +269,9 @@ class ContactEKF(KalmanPairEstimator):
         chord[_A], chord[_G1], chord[_G2] = -1.0, 0.5, 0.5
         chord[_K1], chord[_K2] = wheelbase / 12.0, -wheelbase / 12.0
         self._chord_row = chord
-        self._stack = MeasurementStack(_DIM)
+        #: The outlier gate on the sensor readings (its ``rejected`` counts are diagnostics).
+        self.gate = OutlierGate(outlier_sigmas, outlier_hold)
+        self._stacks = (MeasurementStack(_DIM), MeasurementStack(_DIM))  # one per component
         self._dt = 0.0
         self._eye = np.eye(_DIM)
         self._Q = np.zeros((_DIM, _DIM))
@@ -359,6 +375,7 @@ class ContactEKF(KalmanPairEstimator):
         self._split_on = _G2
         #: Number of sign splits since the last reset (diagnostics).
         self.splits = 0
+        self.gate.reset()
 
     def record(self, on: bool = True) -> None:
         super().record(on)
@@ -381,9 +398,13 @@ class ContactEKF(KalmanPairEstimator):
         return F
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
-        self._update_filter(kf, m, self._memory_readings(float(kf.x[_A, 0])))
+        stack = self._stacks[0]
+        self._stack_rows(stack, kf, m, self._memory_readings(float(kf.x[_A, 0])))
+        rejected = self.gate.select(m.t, (stack.innovation_ratios(kf.P),))
+        stack.drop(rejected)
+        stack.apply(kf)
         self._remember(kf.x[:, 0], kf.P.diagonal())
-        return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+        return _status(m, rejected)
 
     @staticmethod
     def _rear_speed_x(x: np.ndarray) -> float:
@@ -455,23 +476,26 @@ class ContactEKF(KalmanPairEstimator):
                 )
         return out
 
-    def _update_filter(
-        self, kf: ExtendedKalmanFilter, m: PairMeasurement, readings: list[_Reading]
-    ) -> int:
-        """Stack every available measurement and the terrain-memory ``readings`` into one
-        update of ``kf``; return the number of rows."""
+    def _stack_rows(
+        self,
+        stack: MeasurementStack,
+        kf: ExtendedKalmanFilter,
+        m: PairMeasurement,
+        readings: list[_Reading],
+    ) -> None:
+        """Stack every available measurement and the terrain-memory ``readings`` for one
+        update of ``kf`` (linearised at its prior) into ``stack``."""
         x, P = kf.x, kf.P
         xs = x[:, 0].tolist()
         a, v1, v2, g1, g2 = xs[:5]
-        stack = self._stack
         stack.clear()
         sv2 = self.noise.speed_std**2
         if not math.isnan(m.pitch):
-            stack.direct(_A, m.pitch, a, self.noise.pitch_std**2)
+            stack.direct(_A, m.pitch, a, self.noise.pitch_std**2, Sensor.PITCH)
         if not math.isnan(m.v_rear):
-            stack.direct(_V1, m.v_rear, v1, sv2)
+            stack.direct(_V1, m.v_rear, v1, sv2, Sensor.V_REAR)
         if not math.isnan(m.v_front):
-            stack.direct(_V2, m.v_front, v2, sv2)
+            stack.direct(_V2, m.v_front, v2, sv2, Sensor.V_FRONT)
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
         if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
@@ -484,7 +508,7 @@ class ContactEKF(KalmanPairEstimator):
             row[_G1] = -v1 * c1 * inv_l
             row[_G2] = v2 * c2 * inv_l
             rate = (v2 * s2 - v1 * s1) * inv_l
-            stack.push(m.pitch_rate, rate, self.noise.pitch_rate_std**2)
+            stack.push(m.pitch_rate, rate, self.noise.pitch_rate_std**2, Sensor.PITCH_RATE)
         # The rigidity constraint (rigidity() and rigidity_jacobian(), in scalars).
         row = stack.next_row()
         row[_A] = v1 * s1 - v2 * s2
@@ -500,8 +524,6 @@ class ContactEKF(KalmanPairEstimator):
         for g, k, gamma, gvar, kappa, kvar in readings:
             stack.direct(g, gamma, xs[g], gvar)
             stack.direct(k, kappa, xs[k], kvar)
-        stack.apply(kf)
-        return len(stack)
 
     # -- sign hypotheses ---------------------------------------------------------------------
     @staticmethod
@@ -590,9 +612,19 @@ class ContactEKF(KalmanPairEstimator):
                 hs = self._split(hs[0], self._lead)
                 self._split_on = self._lead
                 priors = priors * 2
-        # Update each component on its own side; weigh it by its measurement likelihood.
-        for h in hs:
-            rows = self._update_filter(h.kf, m, readings)
+        # Update each component on its own side; weigh it by its measurement likelihood. A
+        # sensor reading is left out only where every component finds it an outlier, so that
+        # all weigh the same rows.
+        stacks = self._stacks[: len(hs)]
+        for h, stack in zip(hs, stacks, strict=True):
+            self._stack_rows(stack, h.kf, m, readings)
+        rejected = self.gate.select(
+            m.t, [stack.innovation_ratios(h.kf.P) for h, stack in zip(hs, stacks, strict=True)]
+        )
+        for h, stack in zip(hs, stacks, strict=True):
+            stack.drop(rejected)
+            stack.apply(h.kf)
+            rows = len(stack)
             if rows:
                 kf = h.kf
                 sign, logdet = np.linalg.slogdet(kf.S)
@@ -630,7 +662,7 @@ class ContactEKF(KalmanPairEstimator):
             self.recording = best.steps
         x, P = self._moments(hs) if len(hs) > 1 else (best.kf.x[:, 0], best.kf.P)
         self._remember(x, P.diagonal())
-        status = EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+        status = _status(m, rejected)
         return PairEstimate(
             float(x[_G1]),
             float(x[_G2]),
@@ -638,3 +670,10 @@ class ContactEKF(KalmanPairEstimator):
             math.sqrt(max(float(P[_G2, _G2]), 0.0)),
             status,
         )
+
+
+def _status(m: PairMeasurement, rejected: frozenset[int]) -> EstimateStatus:
+    """A step's status: an outlier left out, else a dropout, else OK."""
+    if rejected:
+        return EstimateStatus.OUTLIER
+    return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT

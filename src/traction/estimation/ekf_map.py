@@ -57,7 +57,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import is_real_number
-from .kalman import KalmanPairEstimator, MeasurementStack
+from .kalman import KalmanPairEstimator, MeasurementStack, OutlierGate, Sensor
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["Geometry", "TerrainMapEKF", "bridge_coefficients"]
@@ -170,6 +170,11 @@ class TerrainMapEKF(KalmanPairEstimator):
             kinematics do not explain (soft contacts, wheel slip when starting) must otherwise
             be explained by the terrain: on a simulated 0.14 m bogie the unexplained rate at
             start-up pulled the map to −75° without it. 0 for exact kinematics.
+        outlier_sigmas: Leave a sensor reading (pitch, a speed, the pitch rate) out of the
+            update where its innovation exceeds this many of its standard deviations
+            (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
+        outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
+            disagreeing after that is believed again.
 
     The defaults were tuned on random training terrains, not on the benchmark terrain
     (``scripts/tune_pair_ekf.py``).
@@ -195,6 +200,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         guard: bool | None = None,
         guard_sigmas: float = 3.0,
         pitch_rate_model_std: float = 0.0,
+        outlier_sigmas: float | None = 5.0,
+        outlier_hold: float = 0.5,
     ) -> None:
         prior: dict[str, Any] = {  # what the pitch-only twin shares with this filter
             "curvature_psd": curvature_psd,
@@ -205,6 +212,8 @@ class TerrainMapEKF(KalmanPairEstimator):
             "initial_slope_std": initial_slope_std,
             "initial_curvature_std": initial_curvature_std,
             "pitch_rate_model_std": pitch_rate_model_std,
+            "outlier_sigmas": outlier_sigmas,
+            "outlier_hold": outlier_hold,
         }
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -269,6 +278,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         self._C = np.linalg.solve(V, M.reshape(2 * m, -1))  # (2m, 3·2m)
         self._powers = np.arange(2 * m)
         self._stack = MeasurementStack(self.dim, max_rows=4)
+        #: The outlier gate on the sensor readings (its ``rejected`` counts are diagnostics).
+        self.gate = OutlierGate(outlier_sigmas, outlier_hold)
         super().__init__(l, noise)
 
     # -- the map -----------------------------------------------------------------------------
@@ -368,6 +379,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             guard.reset()
         self._first = -1  # the rear-most node in the window
         self._alpha = 0.0
+        self.gate.reset()
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
         kf = _PropagatedEKF(self.dim, 3)
@@ -505,9 +517,9 @@ class TerrainMapEKF(KalmanPairEstimator):
         c1, s1, c2, s2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
         sv2 = self.noise.speed_std**2
         if not math.isnan(m.pitch):
-            stack.add(geo.d_alpha, m.pitch, geo.alpha, self.noise.pitch_std**2)
+            stack.add(geo.d_alpha, m.pitch, geo.alpha, self.noise.pitch_std**2, Sensor.PITCH)
         if not math.isnan(m.v_rear):
-            stack.direct(_V, m.v_rear, v1, sv2)
+            stack.direct(_V, m.v_rear, v1, sv2, Sensor.V_REAR)
         if abs(c2) > _MIN_COS:
             d_b1 = geo.d_gamma_rear - geo.d_alpha
             d_b2 = geo.d_gamma_front - geo.d_alpha
@@ -515,7 +527,8 @@ class TerrainMapEKF(KalmanPairEstimator):
                 # Rigidity, Eq. (1): v2 = v1 cos(γ1 − α) / cos(γ2 − α).
                 row = (-v1 * s1 / c2) * d_b1 + (v1 * c1 * s2 / c2**2) * d_b2
                 row[_V] += c1 / c2
-                stack.add(row, m.v_front, v1 * c1 / c2, sv2 * self._sign_inflation(kf.P, geo))
+                var = sv2 * self._sign_inflation(kf.P, geo)
+                stack.add(row, m.v_front, v1 * c1 / c2, var, Sensor.V_FRONT)
             if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
                 # Eq. (2) with Eq. (1): α̇ = v1 sin(γ2 − γ1) / (l cos(γ2 − α)).
                 l = self.wheelbase
@@ -523,8 +536,13 @@ class TerrainMapEKF(KalmanPairEstimator):
                 sd, cd = math.sin(d), math.cos(d)
                 row = (v1 * cd / (l * c2)) * (d_b2 - d_b1) + (v1 * sd * s2 / (l * c2**2)) * d_b2
                 row[_V] += sd / (l * c2)
-                stack.add(row, m.pitch_rate, v1 * sd / (l * c2), self._rate_var)
+                rate = v1 * sd / (l * c2)
+                stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE)
+        rejected = self.gate.select(m.t, (stack.innovation_ratios(kf.P),))
+        stack.drop(rejected)
         stack.apply(kf)
+        if rejected:
+            return EstimateStatus.OUTLIER
         return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
 
     def _sign_inflation(self, P: np.ndarray, geo: Geometry) -> float:

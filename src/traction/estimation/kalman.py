@@ -11,19 +11,31 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
-from .base import PairEstimator, check_time_stamp
+from .base import PairEstimator, check_time_stamp, is_real_number
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
-__all__ = ["KalmanPairEstimator", "KalmanStep", "MeasurementStack"]
+__all__ = ["KalmanPairEstimator", "KalmanStep", "MeasurementStack", "OutlierGate", "Sensor"]
 
 #: Standard deviation reported before the filter has started, in [rad].
 UNKNOWN_ANGLE_STD = math.radians(30.0)
+
+
+class Sensor(IntEnum):
+    """The raw sensor readings of a pair measurement: the rows an :class:`OutlierGate` may
+    leave out (pseudo-measurements are never gated)."""
+
+    PITCH = 0
+    V_REAR = 1
+    V_FRONT = 2
+    PITCH_RATE = 3
 
 
 @dataclass(frozen=True)
@@ -69,6 +81,9 @@ class MeasurementStack:
         self.z: list[float] = []
         self.hx: list[float] = []
         self.var: list[float] = []
+        #: Per row: the :class:`Sensor` it reads, or -1 for a pseudo-measurement.
+        self.sensor: list[int] = []
+        self._index: list[int] = []  # per row: the state index of a direct row, else -1
 
     def __len__(self) -> int:
         return self._n
@@ -81,6 +96,8 @@ class MeasurementStack:
         self.z.clear()
         self.hx.clear()
         self.var.clear()
+        self.sensor.clear()
+        self._index.clear()
 
     def _fresh_row(self) -> np.ndarray:
         """Row ``n``, all zeros (rows past ``n`` are kept zero, but one that :meth:`next_row`
@@ -96,16 +113,21 @@ class MeasurementStack:
             self._pending = False
         return row
 
-    def _append(self, z: float, hx: float, var: float) -> None:
+    def _append(self, z: float, hx: float, var: float, sensor: int, index: int) -> None:
         self._n += 1
         self.z.append(z)
         self.hx.append(hx)
         self.var.append(var)
+        self.sensor.append(sensor)
+        self._index.append(index)
 
-    def add(self, row: np.ndarray, z: float, hx: float, var: float) -> None:
-        """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``."""
+    def add(
+        self, row: np.ndarray, z: float, hx: float, var: float, sensor: Sensor | None = None
+    ) -> None:
+        """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``;
+        ``sensor`` names the raw reading it is (None for a pseudo-measurement)."""
         self._fresh_row()[:] = row
-        self._append(z, hx, var)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
@@ -113,15 +135,52 @@ class MeasurementStack:
         self._pending = True
         return row
 
-    def push(self, z: float, hx: float, var: float) -> None:
+    def push(self, z: float, hx: float, var: float, sensor: Sensor | None = None) -> None:
         """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
         self._pending = False
-        self._append(z, hx, var)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
 
-    def direct(self, index: int, z: float, hx: float, var: float) -> None:
+    def direct(
+        self, index: int, z: float, hx: float, var: float, sensor: Sensor | None = None
+    ) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
         self._fresh_row()[index] = 1.0
-        self._append(z, hx, var)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), index)
+
+    def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
+        """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,
+        for a prior covariance ``P`` (each row on its own: ``S = h P hᵀ + R``)."""
+        out: dict[int, float] = {}
+        for i, sensor in enumerate(self.sensor):
+            if sensor < 0:
+                continue
+            j = self._index[i]
+            if j >= 0:
+                spread = P.item(j, j)
+            else:
+                h = self._H[i]
+                spread = float(h @ P @ h)
+            y = self.z[i] - self.hx[i]
+            out[sensor] = y * y / (spread + self.var[i])
+        return out
+
+    def drop(self, sensors: Collection[int]) -> None:
+        """Remove the rows of these :class:`Sensor` readings."""
+        if not sensors:
+            return
+        keep = [i for i, sensor in enumerate(self.sensor) if sensor not in sensors]
+        if len(keep) == self._n:
+            return
+        n = len(keep)
+        self._H[:n] = self._H[keep]
+        self._H[n : self._n + self._pending] = 0.0
+        self._pending = False
+        self.z[:] = [self.z[i] for i in keep]
+        self.hx[:] = [self.hx[i] for i in keep]
+        self.var[:] = [self.var[i] for i in keep]
+        self.sensor[:] = [self.sensor[i] for i in keep]
+        self._index[:] = [self._index[i] for i in keep]
+        self._n = n
 
     def apply(self, kf: ExtendedKalmanFilter) -> None:
         """Run one filterpy update with the stacked rows (no-op when empty)."""
@@ -138,6 +197,62 @@ class MeasurementStack:
                 f"the Kalman update failed ({exc}): the filter has diverged; check the noise "
                 "settings against the log and the estimator's tuning"
             ) from exc
+
+
+class OutlierGate:
+    """Leaves a sensor reading out of an update where it disagrees with the prediction.
+
+    A reading whose innovation is more than ``sigmas`` of its own standard deviations
+    (``y² > sigmas² · (h P hᵀ + R)``) is an outlier: a spike from an encoder glitch, a wheel
+    spinning or an impact on the inclinometer, which one EKF update would otherwise take at
+    face value. Each :class:`Sensor` is tested on its own. With several filter components (a
+    Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
+    that all components weigh the same readings. A sensor that keeps disagreeing for longer
+    than ``hold`` is believed again, until it agrees once more: by then the filter, not the
+    sensor, is more likely wrong (a persistent bias cannot be rejected forever).
+
+    Args:
+        sigmas: The gate's width, in innovation standard deviations (dimensionless); None to
+            never leave a reading out.
+        hold: Longest run of one sensor's rejections, in [s].
+    """
+
+    def __init__(self, sigmas: float | None, hold: float) -> None:
+        if sigmas is not None and not (
+            is_real_number(sigmas) and math.isfinite(sigmas) and sigmas > 0
+        ):
+            raise ConfigError(f"outlier_sigmas must be a number > 0 or None, got {sigmas!r}")
+        if not (is_real_number(hold) and math.isfinite(hold) and hold >= 0):
+            raise ConfigError(f"outlier_hold must be a time >= 0 in [s], got {hold!r}")
+        self.sigmas = sigmas
+        self.hold = float(hold)
+        self._threshold = math.inf if sigmas is None else float(sigmas) ** 2
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the rejection runs and counts."""
+        self._since = [math.nan] * len(Sensor)
+        #: Readings left out since the last reset, per :class:`Sensor`.
+        self.rejected = [0] * len(Sensor)
+
+    def select(self, t: float, ratios: Sequence[dict[int, float]]) -> frozenset[int]:
+        """The sensors to leave out at time ``t`` [s], given every component's
+        :meth:`MeasurementStack.innovation_ratios`."""
+        if self._threshold == math.inf or not ratios:
+            return frozenset()
+        threshold = self._threshold
+        out = []
+        for sensor in ratios[0]:
+            if all(r.get(sensor, 0.0) > threshold for r in ratios):
+                since = self._since[sensor]
+                if math.isnan(since):
+                    self._since[sensor] = since = t
+                if t - since <= self.hold:
+                    out.append(sensor)
+                    self.rejected[sensor] += 1
+            else:
+                self._since[sensor] = math.nan
+        return frozenset(out)
 
 
 class KalmanPairEstimator(PairEstimator):

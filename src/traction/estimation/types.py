@@ -19,7 +19,9 @@ class EstimateStatus(StrEnum):
     ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was degenerate at this step: the
     kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
     ``RESTARTED`` means the estimator found itself on the wrong (mirrored) solution and restarted
-    from a more robust twin at this step.
+    from a more robust twin at this step. ``OUTLIER`` means a sensor reading disagreed with the
+    prediction by far more than its noise and was left out (see
+    :class:`~traction.estimation.kalman.OutlierGate`).
     """
 
     OK = "ok"
@@ -29,6 +31,7 @@ class EstimateStatus(StrEnum):
     EQUAL_ANGLES = "equal-angles"
     INCONSISTENT = "inconsistent"
     RESTARTED = "restarted"
+    OUTLIER = "outlier"
 
 
 @dataclass(frozen=True, slots=True)

@@ -218,6 +218,8 @@ def measure(
     slip_rear: float = 0.0,
     slip_front: float = 0.0,
     include_truth: bool = True,
+    spike_rate: float = 0.0,
+    spike_size: float = 20.0,
 ) -> PairLog:
     """Corrupt a true trajectory into a sensor log.
 
@@ -229,10 +231,21 @@ def measure(
         slip_rear: Rear slip ratio s in [0, 1): the encoder reports ``v / (1 − s)``.
         slip_front: Front slip ratio, likewise.
         include_truth: Whether to carry the true contact angles in the log (for scoring).
+        spike_rate: Probability per sample and channel of a spike (an encoder glitch, a wheel
+            spinning for a sample, an impact on the inclinometer), in [0, 1).
+        spike_size: Spike magnitude in units of the channel's noise standard deviation, with a
+            random sign (like ``faults.spike_size`` in the rover scenarios).
+
+    With ``spike_rate`` 0 no extra random numbers are drawn, so the log is the same as without
+    the argument.
     """
     for name, s in (("slip_rear", slip_rear), ("slip_front", slip_front)):
         if not 0.0 <= s < 1.0:
             raise ConfigError(f"{name} must be in [0, 1), got {s!r}")
+    if not 0.0 <= spike_rate < 1.0:
+        raise ConfigError(f"spike_rate must be in [0, 1), got {spike_rate!r}")
+    if not (math.isfinite(spike_size) and spike_size >= 0.0):
+        raise ConfigError(f"spike_size must be a finite number >= 0, got {spike_size!r}")
     n = truth.t.size
     pitch = truth.pitch + noise.pitch_std * rng.standard_normal(n)
     v_rear = truth.v_rear / (1.0 - slip_rear) + noise.speed_std * rng.standard_normal(n)
@@ -240,6 +253,14 @@ def measure(
     pitch_rate = None
     if noise.pitch_rate_std is not None:
         pitch_rate = truth.pitch_rate + noise.pitch_rate_std * rng.standard_normal(n)
+    if spike_rate > 0.0:
+        channels = [(pitch, noise.pitch_std), (v_rear, noise.speed_std), (v_front, noise.speed_std)]
+        if pitch_rate is not None and noise.pitch_rate_std is not None:
+            channels.append((pitch_rate, noise.pitch_rate_std))
+        for values, std in channels:
+            hit = rng.random(n) < spike_rate
+            sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+            values += np.where(hit, sign * spike_size * std, 0.0)
     return PairLog(
         t=truth.t.copy(),
         pitch=pitch,

@@ -1,0 +1,140 @@
+"""The outlier gate: its arithmetic, its rules, and what it saves on spiky logs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from traction.errors import ConfigError
+from traction.estimation import PAIR_ESTIMATORS, EstimateStatus, OutlierGate, PairLog
+from traction.estimation.kalman import MeasurementStack, Sensor
+from traction.sim.planar import PairTruth, measure
+
+from .conftest import NOISE
+
+
+def test_innovation_ratios_follow_the_kalman_formula() -> None:
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((4, 4))
+    P = A @ A.T + np.eye(4)
+    stack = MeasurementStack(4)
+    stack.direct(1, 2.0, 1.5, 0.3, Sensor.V_REAR)
+    row = np.array([0.2, -1.0, 0.5, 3.0])
+    stack.add(row, 0.7, -0.1, 0.2, Sensor.PITCH)
+    stack.direct(2, 9.0, 0.0, 1.0)  # a pseudo-measurement: never gated
+    ratios = stack.innovation_ratios(P)
+    assert set(ratios) == {Sensor.V_REAR, Sensor.PITCH}
+    assert ratios[Sensor.V_REAR] == pytest.approx(0.5**2 / (P[1, 1] + 0.3), rel=1e-12)
+    assert ratios[Sensor.PITCH] == pytest.approx(0.8**2 / (row @ P @ row + 0.2), rel=1e-12)
+
+
+def test_drop_removes_exactly_the_named_rows() -> None:
+    stack = MeasurementStack(3, max_rows=4)
+    stack.direct(0, 1.0, 0.0, 0.1, Sensor.PITCH)
+    stack.direct(1, 2.0, 0.0, 0.2, Sensor.V_REAR)
+    stack.add(np.array([0.0, 0.5, 0.5]), 3.0, 0.0, 0.3)
+    stack.direct(2, 4.0, 0.0, 0.4, Sensor.V_FRONT)
+    stack.drop({Sensor.V_REAR, Sensor.V_FRONT})
+    assert len(stack) == 2
+    assert stack.z == [1.0, 3.0] and stack.var == [0.1, 0.3]
+    assert stack.sensor == [int(Sensor.PITCH), -1]
+    np.testing.assert_array_equal(stack._H[:3], [[1, 0, 0], [0, 0.5, 0.5], [0, 0, 0]])
+    # The freed rows are zero again, so the stack can be refilled after clear().
+    stack.clear()
+    stack.direct(2, 1.0, 0.0, 1.0)
+    np.testing.assert_array_equal(stack._H[:2], [[0, 0, 1], [0, 0, 0]])
+
+
+def test_gate_rejects_only_what_every_component_rejects() -> None:
+    gate = OutlierGate(5.0, hold=0.5)
+    far, near = 26.0, 24.0  # squared ratios either side of 5²
+    assert gate.select(0.0, [{0: far, 1: near}]) == {0}
+    assert gate.select(0.1, [{0: far}, {0: near}]) == frozenset()  # one component explains it
+    assert gate.select(0.2, [{2: far}, {2: far}]) == {2}
+    assert gate.rejected == [1, 0, 1, 0]
+    assert OutlierGate(None, 0.5).select(0.0, [{0: 1e12}]) == frozenset()
+
+
+def test_gate_believes_a_persistent_disagreement_after_its_hold() -> None:
+    gate = OutlierGate(3.0, hold=0.25)
+    out = [gate.select(k * 0.1, [{Sensor.V_FRONT: 100.0}]) for k in range(6)]
+    assert [bool(o) for o in out] == [True, True, True, False, False, False]
+    # Once the reading agrees again, a new run of rejections may start.
+    assert gate.select(0.6, [{Sensor.V_FRONT: 1.0}]) == frozenset()
+    assert gate.select(0.7, [{Sensor.V_FRONT: 100.0}]) == {Sensor.V_FRONT}
+    gate.reset()
+    assert gate.rejected == [0, 0, 0, 0]
+
+
+@pytest.mark.parametrize(
+    ("sigmas", "hold"), [(0.0, 0.5), (-1.0, 0.5), (math.nan, 0.5), ("5", 0.5), (5.0, -1.0)]
+)
+def test_gate_settings_are_checked(sigmas: object, hold: object) -> None:
+    with pytest.raises(ConfigError, match="outlier_"):
+        OutlierGate(sigmas, hold)  # type: ignore[arg-type]
+
+
+def _rms(name: str, log: PairLog, **params: object) -> tuple[float, float, int]:
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5), **params)
+    result = est.run(log)
+    rear, front = result.rms_error(log, 5.0)
+    outliers = int(np.count_nonzero(result.status == EstimateStatus.OUTLIER.value))
+    return math.degrees(rear), math.degrees(front), outliers
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_gate_keeps_spikes_from_wrecking_the_estimate(name: str, planar_truth: PairTruth) -> None:
+    clean_log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    spiky = measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02)
+    clean = _rms(name, clean_log)
+    gated = _rms(name, spiky)
+    ungated = _rms(name, spiky, outlier_sigmas=None)
+    assert clean[2] == 0, "the gate must not fire on Gaussian noise"
+    assert ungated[2] == 0
+    assert gated[2] > 20
+    worst = max(clean[0], clean[1])
+    assert max(gated[0], gated[1]) < 1.3 * worst, (clean, gated)
+    assert max(ungated[0], ungated[1]) > 1.5 * worst, (clean, ungated)
+
+
+def test_gate_does_not_change_a_spike_free_run(planar_truth: PairTruth) -> None:
+    log = measure(planar_truth, NOISE, np.random.default_rng(1))
+    a = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5)).run(log)
+    b = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5), outlier_sigmas=None).run(log)
+    np.testing.assert_array_equal(a.gamma_front, b.gamma_front)
+    np.testing.assert_array_equal(a.gamma_rear_std, b.gamma_rear_std)
+
+
+def test_a_stuck_speed_is_believed_again_after_the_hold(planar_truth: PairTruth) -> None:
+    # The front encoder reads 3x too fast from t = 10 s on: a fault the gate cannot reject
+    # for ever. It is left out for the hold (0.5 s = 25 samples), then believed again. (The
+    # pitch is then left out for a while too, the filter having followed the bad speed: a
+    # gate cannot tell which sensor is wrong. The rejections must end, though.)
+    log = measure(planar_truth, NOISE, np.random.default_rng(2))
+    v_front = np.where(log.t >= 10.0, 3.0 * log.v_front, log.v_front)
+    faulty = dataclasses.replace(log, v_front=v_front)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
+    result = est.run(faulty)
+    flagged = result.t[result.status == EstimateStatus.OUTLIER.value]
+    assert flagged.size > 0 and flagged.min() >= 10.0 and flagged.max() < 12.5
+    assert est.gate.rejected[Sensor.V_FRONT] <= 26
+    assert np.all(np.isfinite(result.gamma_front))
+
+
+def test_spike_arguments_are_checked(planar_truth: PairTruth) -> None:
+    rng = np.random.default_rng(0)
+    with pytest.raises(ConfigError, match="spike_rate"):
+        measure(planar_truth, NOISE, rng, spike_rate=1.0)
+    with pytest.raises(ConfigError, match="spike_size"):
+        measure(planar_truth, NOISE, rng, spike_rate=0.1, spike_size=-1.0)
+    # Spikes are drawn after the noise: the rest of the log is the seed's usual noise.
+    clean = measure(planar_truth, NOISE, np.random.default_rng(5))
+    spiky = measure(planar_truth, NOISE, np.random.default_rng(5), spike_rate=0.05)
+    hit = spiky.pitch != clean.pitch
+    assert 0.02 < hit.mean() < 0.08
+    np.testing.assert_allclose(
+        np.abs(spiky.pitch - clean.pitch)[hit], 20.0 * NOISE.pitch_std, rtol=1e-9
+    )
