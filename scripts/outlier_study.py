@@ -11,8 +11,8 @@ of each channel (pitch, both speeds, and the gyro where there is one) is hit wit
 after the noise, so a seed's noise is the same with and without them). ``ekf`` and ``ekf-map``
 run with their outlier gate (the default, 5σ of the innovation, 0.5 s hold) and without it
 (``outlier_sigmas=None``). Mean ± standard deviation over seeds of the RMS error after the 5 s
-transient, in degrees; "left out" is the gate's rejected readings against the spikes injected,
-summed over seeds.
+transient, in degrees; "rejected / spikes" is the number of readings the gate left out (spikes
+or not) against the number of spikes injected, summed over seeds.
 """
 
 from __future__ import annotations
@@ -96,11 +96,11 @@ def main() -> None:
         f"noise (σα = {sc.noise.pitch_std_deg}°, σv = 10 % of the front-speed range; the gyro "
         f"variant adds a {sc.noise.gyro_std} rad/s gyro), R = (1.5·σ)², spikes as in the "
         f"script's docstring; {args.seeds} seeds; estimator defaults (nothing tuned here). RMS "
-        "error [deg] after the 5 s transient, mean ± std over seeds, rear / front. *Left out*: "
-        "readings the gate rejected / spikes injected, over all seeds.",
+        "error [deg] after the 5 s transient, mean ± std over seeds, rear / front. *Rejected / "
+        "spikes*: readings the gate left out (spikes or not) / spikes injected, over all seeds.",
         "",
-        "| log | " + " | ".join(f"{n} rear | {n} front" for n in ESTIMATORS) + " | left out, "
-        "ekf | left out, ekf-map |",
+        "| log | " + " | ".join(f"{n} rear | {n} front" for n in ESTIMATORS) + " | rejected / "
+        "spikes, ekf | rejected / spikes, ekf-map |",
         "|---|" + "---|" * (2 * len(ESTIMATORS) + 2),
     ]
     for r, (label, *_rest) in enumerate(ROWS):

@@ -106,6 +106,14 @@ def test_ekf_chains_beat_no_estimation(side_truth: SideTruth) -> None:
     assert np.all(rms["ekf-map"] < 0.6 * rms["flat"]), rms
 
 
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_the_outlier_gate_stays_quiet_on_gaussian_noise(name: str, side_truth: SideTruth) -> None:
+    for seed in range(4):
+        est = ESTIMATORS.make(name, ROVER, NOISY)
+        statuses = [est.step(m).status for m in _noisy(side_measurements(side_truth, ROVER), seed)]
+        assert EstimateStatus.OUTLIER not in {s for row in statuses for s in row}, seed
+
+
 def test_truth_refuses_real_data(side_truth: SideTruth) -> None:
     m = replace(side_measurements(side_truth, ROVER)[0], truth_contact_angles=None)
     with pytest.raises(ConfigError, match="simulator's ground truth"):

@@ -232,12 +232,13 @@ def test_estimate_reports_outliers_and_can_turn_the_gate_off(
     measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02).to_csv(path)
     code, text = _run("estimate", str(path), "-e", "ekf", "-l", "1.0", "-o", str(out))
     assert code == 0, text
-    reported = int(text.split(" row(s) had a sensor reading left out")[0].split()[-1])
+    head, tail = text.split(" sensor reading(s) left out as outliers, on ")
+    readings, rows = int(head.split()[-1]), int(tail.split()[0])
     statuses = [row[-1] for row in csv.reader(out.open())][1:]
-    assert reported == statuses.count("outlier") > 20
+    assert readings >= rows == statuses.count("outlier") > 20
     code, text = _run(
         "estimate", str(path), "-e", "ekf", "-l", "1.0", "-o", str(out), "-p", "outlier_sigmas=none"
     )
     assert code == 0, text
-    assert "left out as an outlier" not in text
+    assert "left out as outliers" not in text
     assert "outlier" not in [row[-1] for row in csv.reader(out.open())]

@@ -41,15 +41,28 @@ def test_drop_removes_exactly_the_named_rows() -> None:
     assert len(stack) == 2
     assert stack.z == [1.0, 3.0] and stack.var == [0.1, 0.3]
     assert stack.sensor == [int(Sensor.PITCH), -1]
-    np.testing.assert_array_equal(stack._H[:3], [[1, 0, 0], [0, 0.5, 0.5], [0, 0, 0]])
-    # The freed rows are zero again, so the stack can be refilled after clear().
+    np.testing.assert_array_equal(stack._H[:2], [[1, 0, 0], [0, 0.5, 0.5]])
+    # Every freed row is zero again, so the stack can be refilled after clear().
+    np.testing.assert_array_equal(stack._H[2:], 0.0)
     stack.clear()
     stack.direct(2, 1.0, 0.0, 1.0)
-    np.testing.assert_array_equal(stack._H[:2], [[0, 0, 1], [0, 0, 0]])
+    np.testing.assert_array_equal(stack._H[:1], [[0, 0, 1]])
+    np.testing.assert_array_equal(stack._H[1:], 0.0)
+
+
+def test_drop_zeroes_a_row_handed_out_but_not_pushed() -> None:
+    stack = MeasurementStack(2, max_rows=3)
+    stack.direct(0, 1.0, 0.0, 0.1, Sensor.PITCH)
+    stack.direct(1, 2.0, 0.0, 0.2, Sensor.V_REAR)
+    stack.next_row()[:] = 7.0  # filled, never pushed
+    stack.drop({Sensor.PITCH})
+    assert len(stack) == 1
+    np.testing.assert_array_equal(stack._H, [[0, 1], [0, 0], [0, 0]])
 
 
 def test_gate_rejects_only_what_every_component_rejects() -> None:
     gate = OutlierGate(5.0, hold=0.5)
+    gate.start(-1.0)
     far, near = 26.0, 24.0  # squared ratios either side of 5²
     assert gate.select(0.0, [{0: far, 1: near}]) == {0}
     assert gate.select(0.1, [{0: far}, {0: near}]) == frozenset()  # one component explains it
@@ -60,6 +73,7 @@ def test_gate_rejects_only_what_every_component_rejects() -> None:
 
 def test_gate_believes_a_persistent_disagreement_after_its_hold() -> None:
     gate = OutlierGate(3.0, hold=0.25)
+    gate.start(-1.0)
     out = [gate.select(k * 0.1, [{Sensor.V_FRONT: 100.0}]) for k in range(6)]
     assert [bool(o) for o in out] == [True, True, True, False, False, False]
     # Once the reading agrees again, a new run of rejections may start.
@@ -67,6 +81,38 @@ def test_gate_believes_a_persistent_disagreement_after_its_hold() -> None:
     assert gate.select(0.7, [{Sensor.V_FRONT: 100.0}]) == {Sensor.V_FRONT}
     gate.reset()
     assert gate.rejected == [0, 0, 0, 0]
+
+
+def test_gate_waits_one_hold_after_the_start() -> None:
+    gate = OutlierGate(3.0, hold=0.25)
+    out = [gate.select(k * 0.1, [{Sensor.PITCH: 100.0}]) for k in range(5)]
+    assert [bool(o) for o in out] == [False, False, False, True, True]
+
+
+def test_a_missing_reading_ends_a_run() -> None:
+    gate = OutlierGate(3.0, hold=0.25)
+    gate.start(-1.0)
+    assert gate.select(0.0, [{Sensor.PITCH: 100.0}]) == {Sensor.PITCH}
+    assert gate.select(0.5, [{Sensor.V_REAR: 1.0}]) == frozenset()  # no pitch this step
+    # A fresh spike after the gap starts a new run instead of being believed.
+    assert gate.select(1.0, [{Sensor.PITCH: 100.0}]) == {Sensor.PITCH}
+
+
+def test_a_reading_that_is_not_finite_is_always_left_out() -> None:
+    gate = OutlierGate(3.0, hold=0.25)
+    for k in range(10):  # also while warming up and past the hold
+        assert gate.select(0.1 * k, [{Sensor.V_FRONT: math.inf}]) == {Sensor.V_FRONT}
+    assert OutlierGate(3.0, 0.25).select(0.0, [{0: 1.0}, {0: math.nan}]) == {0}
+
+
+def test_copy_runs_takes_over_the_start_and_the_runs() -> None:
+    a, b = OutlierGate(3.0, hold=0.25), OutlierGate(3.0, hold=0.25)
+    a.start(0.0)
+    b.start(-5.0)
+    b.select(-1.0, [{Sensor.PITCH: 100.0}])
+    a.copy_runs(b)
+    assert a.select(0.1, [{Sensor.PITCH: 100.0}]) == frozenset()  # b's run is past its hold
+    assert a.rejected == [0, 0, 0, 0]  # counts stay a's own
 
 
 @pytest.mark.parametrize(
@@ -85,19 +131,86 @@ def _rms(name: str, log: PairLog, **params: object) -> tuple[float, float, int]:
     return math.degrees(rear), math.degrees(front), outliers
 
 
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [("ekf", {}), ("ekf", {"sign_hypotheses": False}), ("ekf-map", {})],
+    ids=["ekf", "ekf-one-hypothesis", "ekf-map"],
+)
+def test_gate_keeps_spikes_from_wrecking_the_estimate(
+    name: str, params: dict[str, object], planar_truth: PairTruth
+) -> None:
+    clean, gated, ungated = [], [], []
+    for seed in range(3):
+        clean_log = measure(planar_truth, NOISE, np.random.default_rng(seed))
+        spiky = measure(planar_truth, NOISE, np.random.default_rng(seed), spike_rate=0.02)
+        clean.append(_rms(name, clean_log, **params))
+        gated.append(_rms(name, spiky, **params))
+        ungated.append(_rms(name, spiky, **params, outlier_sigmas=None))
+    assert all(c[2] == 0 for c in clean), "the gate must not fire on Gaussian noise"
+    assert all(u[2] == 0 for u in ungated)
+    assert all(g[2] > 20 for g in gated)
+
+    def worst(runs: list[tuple[float, float, int]]) -> float:
+        return max(float(np.mean([r[0] for r in runs])), float(np.mean([r[1] for r in runs])))
+
+    assert worst(gated) < 1.3 * worst(clean), (clean, gated)
+    assert worst(ungated) > 1.5 * worst(clean), (clean, ungated)
+
+
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
-def test_gate_keeps_spikes_from_wrecking_the_estimate(name: str, planar_truth: PairTruth) -> None:
-    clean_log = measure(planar_truth, NOISE, np.random.default_rng(0))
-    spiky = measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02)
-    clean = _rms(name, clean_log)
-    gated = _rms(name, spiky)
-    ungated = _rms(name, spiky, outlier_sigmas=None)
-    assert clean[2] == 0, "the gate must not fire on Gaussian noise"
-    assert ungated[2] == 0
-    assert gated[2] > 20
-    worst = max(clean[0], clean[1])
-    assert max(gated[0], gated[1]) < 1.3 * worst, (clean, gated)
-    assert max(ungated[0], ungated[1]) > 1.5 * worst, (clean, ungated)
+@pytest.mark.parametrize("channel", ["pitch", "v_rear"])
+def test_a_spike_on_the_first_sample_does_not_lock_the_gate(
+    name: str, channel: str, planar_truth: PairTruth
+) -> None:
+    # The filter starts from the first sample; were it gated at once, a spike there would make
+    # every good reading after it look like an outlier.
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    values = getattr(log, channel).copy()
+    values[0] += 20.0 * (NOISE.pitch_std if channel == "pitch" else NOISE.speed_std)
+    spiked = dataclasses.replace(log, **{channel: values})
+    gated = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5)).run(spiked)
+    ungated = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5), outlier_sigmas=None).run(spiked)
+    np.testing.assert_array_equal(gated.gamma_front[:25], ungated.gamma_front[:25])
+    assert max(gated.rms_error(spiked, 5.0)) < 1.05 * max(ungated.rms_error(spiked, 5.0))
+
+
+def test_both_hypotheses_apply_the_same_rows_when_spikes_are_left_out(
+    planar_truth: PairTruth,
+) -> None:
+    log = measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
+    applied: list[tuple[int, ...]] = []
+    for stack in est._stacks:  # type: ignore[attr-defined]
+        original = stack.apply
+
+        def recording(kf: object, stack: MeasurementStack = stack, original=original) -> None:
+            applied.append(tuple(stack.sensor))
+            original(kf)
+
+        stack.apply = recording  # type: ignore[method-assign]
+    before = list(est.gate.rejected)  # type: ignore[attr-defined]
+    shared = 0
+    for m in log.measurements():
+        applied.clear()
+        before = list(est.gate.rejected)  # type: ignore[attr-defined]
+        est.step(m)
+        if len(applied) == 2:
+            assert applied[0] == applied[1], f"t={m.t}: {applied}"
+            shared += est.gate.rejected != before  # type: ignore[attr-defined]
+    assert shared > 0, "no rejection happened while two hypotheses ran"
+
+
+def test_a_dropout_row_reports_dropout_even_with_an_outlier(planar_truth: PairTruth) -> None:
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    pitch, v_front = log.pitch.copy(), log.v_front.copy()
+    pitch[300] += 20.0 * NOISE.pitch_std
+    v_front[300] = math.nan
+    faulty = dataclasses.replace(log, pitch=pitch, v_front=v_front)
+    for name in ("ekf", "ekf-map"):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+        result = est.run(faulty)
+        assert result.status[300] == EstimateStatus.DROPOUT.value
+        assert est.gate.rejected[Sensor.PITCH] == 1  # type: ignore[attr-defined]
 
 
 def test_gate_does_not_change_a_spike_free_run(planar_truth: PairTruth) -> None:

@@ -17,6 +17,7 @@ from ..estimation import (
     PAIR_ESTIMATORS,
     EstimateStatus,
     KalmanPairEstimator,
+    OutlierGate,
     SensorNoise,
     read_log_csv,
     rts_smooth,
@@ -260,11 +261,14 @@ def estimate(
     est = factory(wheelbase, noise, **settings)
     result = rts_smooth(est, log) if smooth else est.run(log)
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
-    outliers = int(np.count_nonzero(result.status == EstimateStatus.OUTLIER.value))
-    if outliers:
+    gate = getattr(est, "gate", None)
+    left_out = sum(gate.rejected) if isinstance(gate, OutlierGate) else 0
+    if left_out:
+        rows = int(np.count_nonzero(result.status == EstimateStatus.OUTLIER.value))
         say(
-            f"{outliers} row(s) had a sensor reading left out as an outlier (status "
-            "'outlier'); -p outlier_sigmas=... widens the gate, -p outlier_sigmas=none turns it off"
+            f"{left_out} sensor reading(s) left out as outliers, on {rows} row(s) "
+            "flagged 'outlier' and on dropout rows; -p outlier_sigmas=... widens the gate, "
+            "-p outlier_sigmas=none turns it off"
         )
     if log.has_truth:
         rear, front = result.rms_error(log, transient)

@@ -61,6 +61,7 @@ from .kalman import (
     MeasurementStack,
     OutlierGate,
     Sensor,
+    step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -404,7 +405,7 @@ class ContactEKF(KalmanPairEstimator):
         stack.drop(rejected)
         stack.apply(kf)
         self._remember(kf.x[:, 0], kf.P.diagonal())
-        return _status(m, rejected)
+        return step_status(m, rejected)
 
     @staticmethod
     def _rear_speed_x(x: np.ndarray) -> float:
@@ -662,7 +663,7 @@ class ContactEKF(KalmanPairEstimator):
             self.recording = best.steps
         x, P = self._moments(hs) if len(hs) > 1 else (best.kf.x[:, 0], best.kf.P)
         self._remember(x, P.diagonal())
-        status = _status(m, rejected)
+        status = step_status(m, rejected)
         return PairEstimate(
             float(x[_G1]),
             float(x[_G2]),
@@ -670,10 +671,3 @@ class ContactEKF(KalmanPairEstimator):
             math.sqrt(max(float(P[_G2, _G2]), 0.0)),
             status,
         )
-
-
-def _status(m: PairMeasurement, rejected: frozenset[int]) -> EstimateStatus:
-    """A step's status: an outlier left out, else a dropout, else OK."""
-    if rejected:
-        return EstimateStatus.OUTLIER
-    return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT

@@ -57,7 +57,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import is_real_number
-from .kalman import KalmanPairEstimator, MeasurementStack, OutlierGate, Sensor
+from .kalman import KalmanPairEstimator, MeasurementStack, OutlierGate, Sensor, step_status
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["Geometry", "TerrainMapEKF", "bridge_coefficients"]
@@ -476,6 +476,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         if self._mirrored(estimate, reference, guard._alpha):
             self._kf.x, self._kf.P = guard._kf.x.copy(), guard._kf.P.copy()
             self._first, self._alpha = guard._first, guard._alpha
+            self.gate.copy_runs(guard.gate)
             self.restarts += 1
             if self.recording:
                 last = self.recording[-1]
@@ -541,9 +542,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         rejected = self.gate.select(m.t, (stack.innovation_ratios(kf.P),))
         stack.drop(rejected)
         stack.apply(kf)
-        if rejected:
-            return EstimateStatus.OUTLIER
-        return EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+        return step_status(m, rejected)
 
     def _sign_inflation(self, P: np.ndarray, geo: Geometry) -> float:
         """Factor on the front-speed variance while a relative angle's sign is uncertain.

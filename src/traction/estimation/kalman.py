@@ -22,7 +22,14 @@ from ..errors import ConfigError, NumericalError
 from .base import PairEstimator, check_time_stamp, is_real_number
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
-__all__ = ["KalmanPairEstimator", "KalmanStep", "MeasurementStack", "OutlierGate", "Sensor"]
+__all__ = [
+    "KalmanPairEstimator",
+    "KalmanStep",
+    "MeasurementStack",
+    "OutlierGate",
+    "Sensor",
+    "step_status",
+]
 
 #: Standard deviation reported before the filter has started, in [rad].
 UNKNOWN_ANGLE_STD = math.radians(30.0)
@@ -149,7 +156,8 @@ class MeasurementStack:
 
     def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
         """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,
-        for a prior covariance ``P`` (each row on its own: ``S = h P hᵀ + R``)."""
+        for a prior covariance ``P`` (each row on its own: ``S = h P hᵀ + R``; the largest
+        where one sensor has several rows)."""
         out: dict[int, float] = {}
         for i, sensor in enumerate(self.sensor):
             if sensor < 0:
@@ -161,7 +169,8 @@ class MeasurementStack:
                 h = self._H[i]
                 spread = float(h @ P @ h)
             y = self.z[i] - self.hx[i]
-            out[sensor] = y * y / (spread + self.var[i])
+            ratio = y * y / (spread + self.var[i])
+            out[sensor] = max(ratio, out.get(sensor, ratio))
         return out
 
     def drop(self, sensors: Collection[int]) -> None:
@@ -208,8 +217,11 @@ class OutlierGate:
     face value. Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
-    than ``hold`` is believed again, until it agrees once more: by then the filter, not the
-    sensor, is more likely wrong (a persistent bias cannot be rejected forever).
+    than ``hold`` is believed again, until it agrees once more or goes missing: by then the
+    filter, not the sensor, is more likely wrong (a persistent bias cannot be rejected
+    forever). Nothing is left out during the first ``hold`` after the filter starts: the filter
+    starts from the first sample, so a spike there would make every good reading after it look
+    like an outlier. A reading that is not finite (an infinite value) is always left out.
 
     Args:
         sigmas: The gate's width, in innovation standard deviations (dimensionless); None to
@@ -230,20 +242,44 @@ class OutlierGate:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the rejection runs and counts."""
+        """Forget the rejection runs and counts, and the filter's start."""
         self._since = [math.nan] * len(Sensor)
+        self._start = math.nan
         #: Readings left out since the last reset, per :class:`Sensor`.
         self.rejected = [0] * len(Sensor)
+
+    def start(self, t: float) -> None:
+        """The filter (re)started at time ``t`` [s]: no gating for the next ``hold``. (The first
+        :meth:`select` after :meth:`reset` calls it.)"""
+        self._start = t
+        self._since = [math.nan] * len(Sensor)
+
+    def copy_runs(self, other: OutlierGate) -> None:
+        """Take over ``other``'s filter start and rejection runs (not its counts): for a
+        filter restarted from ``other``'s filter."""
+        self._start = other._start
+        self._since = list(other._since)
 
     def select(self, t: float, ratios: Sequence[dict[int, float]]) -> frozenset[int]:
         """The sensors to leave out at time ``t`` [s], given every component's
         :meth:`MeasurementStack.innovation_ratios`."""
         if self._threshold == math.inf or not ratios:
             return frozenset()
+        present = set().union(*ratios)
+        for sensor in range(len(Sensor)):
+            if sensor not in present:
+                self._since[sensor] = math.nan  # a missing reading ends a run
+        if math.isnan(self._start):
+            self._start = t  # the first step after a reset starts the filter
         threshold = self._threshold
+        warming = t - self._start < self.hold
         out = []
-        for sensor in ratios[0]:
-            if all(r.get(sensor, 0.0) > threshold for r in ratios):
+        for sensor in present:
+            values = [r.get(sensor, 0.0) for r in ratios]
+            if not all(math.isfinite(v) for v in values):
+                out.append(sensor)
+                self.rejected[sensor] += 1
+            elif not warming and all(v > threshold for v in values):
                 since = self._since[sensor]
                 if math.isnan(since):
                     self._since[sensor] = since = t
@@ -253,6 +289,14 @@ class OutlierGate:
             else:
                 self._since[sensor] = math.nan
         return frozenset(out)
+
+
+def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:
+    """A gated filter step's status: a dropout (some input NaN), else an outlier left out, else
+    OK."""
+    if not m.complete:
+        return EstimateStatus.DROPOUT
+    return EstimateStatus.OUTLIER if rejected else EstimateStatus.OK
 
 
 class KalmanPairEstimator(PairEstimator):

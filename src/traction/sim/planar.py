@@ -23,6 +23,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ..errors import ConfigError
+from ..estimation.base import is_real_number
 from ..estimation.log import PairLog
 from ..estimation.rover_types import RoverMeasurement
 from ..estimation.types import SensorNoise
@@ -242,9 +243,9 @@ def measure(
     for name, s in (("slip_rear", slip_rear), ("slip_front", slip_front)):
         if not 0.0 <= s < 1.0:
             raise ConfigError(f"{name} must be in [0, 1), got {s!r}")
-    if not 0.0 <= spike_rate < 1.0:
+    if not (is_real_number(spike_rate) and 0.0 <= spike_rate < 1.0):
         raise ConfigError(f"spike_rate must be in [0, 1), got {spike_rate!r}")
-    if not (math.isfinite(spike_size) and spike_size >= 0.0):
+    if not (is_real_number(spike_size) and math.isfinite(spike_size) and spike_size >= 0.0):
         raise ConfigError(f"spike_size must be a finite number >= 0, got {spike_size!r}")
     n = truth.t.size
     pitch = truth.pitch + noise.pitch_std * rng.standard_normal(n)
