@@ -249,3 +249,27 @@ def test_the_initial_spread_reaches_both_filters() -> None:
     assert wide.sides[0].pair.initial_angle_std == pytest.approx(math.radians(20.0))  # type: ignore[attr-defined]
     with pytest.raises(ConfigError, match="initial angle spread"):
         ESTIMATORS.make("ekf", ROVER, EXACT, initial_angle_std=-1.0)
+
+
+@pytest.mark.parametrize("gate", [True, False])
+def test_a_joint_encoder_spike_at_the_start_does_not_throw_the_chain(
+    gate: bool, side_truth: SideTruth
+) -> None:
+    # A rate fitted to the first three joint-encoder samples is far noisier than the pair noise
+    # assumes, and a spike in them makes a rate of tens of degrees per second: the pair's pitch
+    # rate and the rear direction wait for a full fit window. Checked without the outlier gate
+    # too, which would otherwise catch it. (The spike also enters the pair pitch the filters start
+    # from, which costs a few degrees for a moment; before the fix it cost 16° with the gate and
+    # 56° without.)
+    clean = _noisy(side_measurements(side_truth, ROVER), seed=0)[:50]
+    bogies = clean[0].bogie_angles.copy()
+    bogies[1] += 20.0 * NOISY.joint_std
+    spiked = [replace(clean[0], bogie_angles=bogies), *clean[1:]]
+    params = {} if gate else {"pair_params": {"outlier_sigmas": None}}
+    truth = np.concatenate([side_truth.contact_angles[:50]] * 2, axis=1)
+    worst = []
+    for ms in (clean, spiked):
+        est = ESTIMATORS.make("ekf", ROVER, NOISY, **params)
+        angles = np.array([est.step(m).contact_angles for m in ms])
+        worst.append(float(np.max(np.abs(angles - truth))))
+    assert worst[1] < worst[0] + math.radians(5.0), np.degrees(worst)

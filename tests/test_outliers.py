@@ -83,10 +83,14 @@ def test_gate_believes_a_persistent_disagreement_after_its_hold() -> None:
     assert gate.rejected == [0, 0, 0, 0]
 
 
-def test_gate_waits_one_hold_after_the_start() -> None:
+def test_gate_waits_one_hold_after_the_start_on_the_readings_the_start_uses() -> None:
     gate = OutlierGate(3.0, hold=0.25)
-    out = [gate.select(k * 0.1, [{Sensor.PITCH: 100.0}]) for k in range(5)]
-    assert [bool(o) for o in out] == [False, False, False, True, True]
+    out = [
+        gate.select(k * 0.1, [{Sensor.PITCH: 100.0, Sensor.PITCH_RATE: 100.0}]) for k in range(5)
+    ]
+    assert [Sensor.PITCH in o for o in out] == [False, False, False, True, True]
+    # The start does not use the pitch rate: it is gated from the first step (for its hold).
+    assert [Sensor.PITCH_RATE in o for o in out] == [True, True, True, False, False]
 
 
 def test_a_missing_reading_ends_a_run() -> None:

@@ -56,10 +56,15 @@ class _Rate:
         self._fit = LineFit(_RATE_WINDOW, angle_std)
         self._last = 0.0
         self._last_std = angle_std / _RATE_WINDOW
+        #: Whether the last value was measured or fitted over a full window (a fit over the
+        #: first few samples is far noisier than the chain's pair noise assumes, and a spike in
+        #: them makes a rate of tens of degrees per second).
+        self.full = False
 
     def clear(self) -> None:
         self._fit.clear()
         self._last = 0.0
+        self.full = False
 
     def update(
         self, t: float, angle: float, rate: float, rate_std: float | None
@@ -69,10 +74,12 @@ class _Rate:
             self._fit.add(t, angle)
         if not math.isnan(rate) and rate_std is not None:
             self._last, self._last_std = rate, rate_std
+            self.full = True
             return rate, rate_std
         fit = self._fit.fit()
         if fit is not None:
             self._last, self._last_std = fit[1], fit[3]
+            self.full = self._fit.span() >= 0.9 * _RATE_WINDOW
         return self._last, self._last_std
 
 
@@ -236,8 +243,12 @@ class SideChain:
             t, bogie_angle, bogie_rate, noise.joint_std / _RATE_WINDOW
         )
         pair_pitch = body_pitch + rocker_angle + bogie_angle + self.rover.bogie_pair_offset
+        # The pair's pitch rate waits for full-window joint-rate fits (the first 0.2 s).
+        rates_full = self._rocker_rate.full and self._bogie_rate.full
         pair_rate = (
-            body_pitch_rate + rock_w + bog_w if not math.isnan(body_pitch_rate) else math.nan
+            body_pitch_rate + rock_w + bog_w
+            if rates_full and not math.isnan(body_pitch_rate)
+            else math.nan
         )
         # Encoders measure the wheel's spin relative to its link; the rolling speed needs the
         # spin relative to the ground, which adds the link's own rotation (a nose-up pitch is a
@@ -288,7 +299,7 @@ class SideChain:
                 v[REAR],
                 stds,
             )
-            if not stopped:
+            if not stopped and rates_full:
                 measured, measured_var = gamma, var
         if not self.rear_filter:
             if math.isfinite(measured):

@@ -208,6 +208,10 @@ class MeasurementStack:
             ) from exc
 
 
+#: The readings a filter's start takes its state from (not gated while it settles).
+_SEEDING = frozenset((Sensor.PITCH, Sensor.V_REAR, Sensor.V_FRONT))
+
+
 class OutlierGate:
     """Leaves a sensor reading out of an update where it disagrees with the prediction.
 
@@ -219,9 +223,11 @@ class OutlierGate:
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
     than ``hold`` is believed again, until it agrees once more or goes missing: by then the
     filter, not the sensor, is more likely wrong (a persistent bias cannot be rejected
-    forever). Nothing is left out during the first ``hold`` after the filter starts: the filter
-    starts from the first sample, so a spike there would make every good reading after it look
-    like an outlier. A reading that is not finite (an infinite value) is always left out.
+    forever). The pitch and the speeds are not gated during the first ``hold`` after the filter
+    starts: the filter takes its first state from them, so a spike in the first sample would
+    make every good reading after it look like an outlier. (The pitch rate, which the start does
+    not use, is gated from the first step.) A reading that is not finite (an infinite value) is
+    always left out.
 
     Args:
         sigmas: The gate's width, in innovation standard deviations (dimensionless); None to
@@ -279,7 +285,7 @@ class OutlierGate:
             if not all(math.isfinite(v) for v in values):
                 out.append(sensor)
                 self.rejected[sensor] += 1
-            elif not warming and all(v > threshold for v in values):
+            elif not (warming and sensor in _SEEDING) and all(v > threshold for v in values):
                 since = self._since[sensor]
                 if math.isnan(since):
                     self._since[sensor] = since = t

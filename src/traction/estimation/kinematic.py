@@ -54,6 +54,12 @@ class LineFit:
         while self._samples and self._samples[0][0] < t - self.window - 1e-12:
             self._samples.popleft()
 
+    def span(self) -> float:
+        """Time between the oldest and the newest sample in [s] (0 below two samples)."""
+        if len(self._samples) < 2:
+            return 0.0
+        return self._samples[-1][0] - self._samples[0][0]
+
     def fit(self) -> tuple[float, float, float, float] | None:
         """``(pitch, rate, pitch_std, rate_std)`` at the newest sample, or None below 3 samples."""
         if len(self._samples) < 3:
