@@ -470,11 +470,11 @@ class EKFChain(ChainEstimator):
     time, and the closed-loop results in docs/results/ were made without them.
 
     The filters start from the flat-ground guess with a spread of 10° rather than the pair
-    filter's 20°. Starting from rest, the wheel speeds are a few hundredths of a metre per
-    second and their noise is several per cent of them. A 20° prior let that noise throw the
-    angles 20–45° off at the worst instants on some seeds, and the controller stalled. In
-    closed loop on training terrains (``scripts/tune_rover_start.py``,
-    docs/results/rover-start-tuning.md) 10° and 5° gave the same mean slip, 20 % below 20°'s.
+    filter's 20°. It was chosen in closed loop on training terrains
+    (``scripts/tune_rover_start.py``, docs/results/rover-start-tuning.md), where a 20° prior
+    had let start-up noise throw the angles 20–45° off on some seeds. Most of that came from
+    the start-up joint-rate fits, which the pair filter no longer sees (see
+    :meth:`SideChain.step`). Since that fix, 20°, 10° and 5° give the same mean slip there.
     """
 
     name = "ekf"
