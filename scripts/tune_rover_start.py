@@ -6,13 +6,14 @@
 The chain's filters start from the flat-ground guess (each contact angle equal to its wheel
 pair's pitch) with a prior standard deviation, the *spread*. Starting from rest, the wheel
 speeds are a few hundredths of a metre per second and their noise is several per cent of them.
-A wide prior lets that noise throw the angles far off (20–45° on some seeds), and the controller
-then stalls. This script runs traction-qp + ``ekf`` closed-loop trials on three training terrains
-that are not scenario presets (those of ``scripts/tune_rover_ekf.py``, as scenarios: a rough
-track, bumps and a 12° ramp, each with a flat start), for each candidate spread (passed to the
-bogie pair filter as ``initial_angle_std`` and to the rear filter). It prints the mean slip per
-terrain and overall, and the worst trial's. The presets are the held-out test: their figures are
-in docs/results/closed-loop.md.
+In session 4 a wide prior let the start-up noise throw the angles far off (20–45° on some seeds)
+and the controller stalled; most of that came from the start-up joint-rate fits, which the pair
+filter no longer sees, and the spread now hardly matters. This script runs traction-qp + ``ekf``
+closed-loop trials on three training terrains that are not scenario presets (those of
+``scripts/tune_rover_ekf.py``, as scenarios: a rough track, bumps and a 12° ramp, each with a
+flat start), for each candidate spread (passed to the bogie pair filter as ``initial_angle_std``
+and to the rear filter). It prints the mean slip per terrain and overall, and the worst trial's.
+The presets are the held-out test: their figures are in docs/results/closed-loop.md.
 """
 
 from __future__ import annotations

@@ -243,7 +243,8 @@ class SideChain:
             t, bogie_angle, bogie_rate, noise.joint_std / _RATE_WINDOW
         )
         pair_pitch = body_pitch + rocker_angle + bogie_angle + self.rover.bogie_pair_offset
-        # The pair's pitch rate waits for full-window joint-rate fits (the first 0.2 s).
+        # The pair's pitch rate waits for joint-rate fits over a full window (0.18 s of the
+        # 0.2 s), the rear direction for the body rate's too (a fit when there is no gyro).
         rates_full = self._rocker_rate.full and self._bogie_rate.full
         pair_rate = (
             body_pitch_rate + rock_w + bog_w
@@ -299,7 +300,7 @@ class SideChain:
                 v[REAR],
                 stds,
             )
-            if not stopped and rates_full:
+            if not stopped and rates_full and self._body_rate.full:
                 measured, measured_var = gamma, var
         if not self.rear_filter:
             if math.isfinite(measured):
@@ -489,9 +490,10 @@ class EKFChain(ChainEstimator):
 class EKFMapChain(ChainEstimator):
     """The terrain-map filter (``ekf-map``) on the bogie pairs, filtered rear wheels.
 
-    In closed loop (docs/results/closed-loop.md, "terrain-map estimator") its angle errors are
-    lower than ``ekf``'s on all five presets and its slip is lower on ``rough``, but its slip is
-    higher on three of the four other presets, so ``ekf`` stays the default.
+    In closed loop (docs/results/closed-loop.md, "terrain-map estimator") its pooled angle
+    errors are lower than ``ekf``'s on ``undulating`` and ``rough``, about equal on
+    ``incline-20`` and higher on ``step`` and ``low-friction-patch``; its slip is lower on
+    ``rough`` but higher on three of the four other presets, so ``ekf`` stays the default.
 
     The bogie pair's curvature noise defaults to 20 (wheelbase units, see
     :class:`~traction.estimation.ekf_map.TerrainMapEKF`), chosen at rover scale with a gyro on

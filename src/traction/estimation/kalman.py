@@ -224,10 +224,10 @@ class OutlierGate:
     than ``hold`` is believed again, until it agrees once more or goes missing: by then the
     filter, not the sensor, is more likely wrong (a persistent bias cannot be rejected
     forever). The pitch and the speeds are not gated during the first ``hold`` after the filter
-    starts: the filter takes its first state from them, so a spike in the first sample would
-    make every good reading after it look like an outlier. (The pitch rate, which the start does
-    not use, is gated from the first step.) A reading that is not finite (an infinite value) is
-    always left out.
+    starts: the filter takes its first state from (some of) them, so a spike in the first sample
+    would make every good reading after it look like an outlier. (The pitch rate, which the
+    start does not use, is gated from the first step.) A reading that is not finite (an
+    infinite value) is always left out.
 
     Args:
         sigmas: The gate's width, in innovation standard deviations (dimensionless); None to
@@ -255,8 +255,9 @@ class OutlierGate:
         self.rejected = [0] * len(Sensor)
 
     def start(self, t: float) -> None:
-        """The filter (re)started at time ``t`` [s]: no gating for the next ``hold``. (The first
-        :meth:`select` after :meth:`reset` calls it.)"""
+        """The filter (re)started at time ``t`` [s]: no gating of the pitch and the speeds for
+        the next ``hold`` (the pitch rate is gated at once). The first :meth:`select` after
+        :meth:`reset` sets the start the same way."""
         self._start = t
         self._since = [math.nan] * len(Sensor)
 
