@@ -10,6 +10,7 @@ import pytest
 
 from traction.errors import ConfigError, UnknownNameError
 from traction.estimation import ESTIMATORS, EstimateStatus, RoverMeasurement, RoverNoise
+from traction.estimation.chain import _Rate
 from traction.rover import RockerBogie
 from traction.sim.planar import PlanarSide, SideTruth, side_measurements
 from traction.sim.profiles import Sines
@@ -252,24 +253,53 @@ def test_the_initial_spread_reaches_both_filters() -> None:
 
 
 @pytest.mark.parametrize("gate", [True, False])
+@pytest.mark.parametrize("sample", [1, 2, 5])
 def test_a_joint_encoder_spike_at_the_start_does_not_throw_the_chain(
-    gate: bool, side_truth: SideTruth
+    gate: bool, sample: int, side_truth: SideTruth
 ) -> None:
     # A rate fitted to the first three joint-encoder samples is far noisier than the pair noise
     # assumes, and a spike in them makes a rate of tens of degrees per second: the pair's pitch
     # rate and the rear direction wait for a full fit window. Checked without the outlier gate
-    # too, which would otherwise catch it. (The spike also enters the pair pitch the filters start
-    # from, which costs a few degrees for a moment; before the fix it cost 16° with the gate and
-    # 56° without.)
-    clean = _noisy(side_measurements(side_truth, ROVER), seed=0)[:50]
-    bogies = clean[0].bogie_angles.copy()
-    bogies[1] += 20.0 * NOISY.joint_std
-    spiked = [replace(clean[0], bogie_angles=bogies), *clean[1:]]
+    # too. Before the fix, a spike at sample 2 (the first three-sample fit) cost 54-82 deg, with
+    # the gate or without; now it costs nothing on these seeds.
     params = {} if gate else {"pair_params": {"outlier_sigmas": None}}
     truth = np.concatenate([side_truth.contact_angles[:50]] * 2, axis=1)
-    worst = []
-    for ms in (clean, spiked):
-        est = ESTIMATORS.make("ekf", ROVER, NOISY, **params)
-        angles = np.array([est.step(m).contact_angles for m in ms])
-        worst.append(float(np.max(np.abs(angles - truth))))
-    assert worst[1] < worst[0] + math.radians(5.0), np.degrees(worst)
+    for seed in range(4):
+        clean = _noisy(side_measurements(side_truth, ROVER), seed=seed)[:50]
+        bogies = clean[sample].bogie_angles.copy()
+        bogies[1] += 20.0 * NOISY.joint_std
+        spiked = list(clean)
+        spiked[sample] = replace(clean[sample], bogie_angles=bogies)
+        worst = []
+        for ms in (clean, spiked):
+            est = ESTIMATORS.make("ekf", ROVER, NOISY, **params)
+            angles = np.array([est.step(m).contact_angles for m in ms])
+            worst.append(float(np.max(np.abs(angles - truth))))
+        assert worst[1] < worst[0] + math.radians(3.0), (seed, np.degrees(worst))
+
+
+@pytest.mark.parametrize("rate", [24.0, 50.0, 100.0])
+def test_a_rate_fit_is_full_once_its_window_has_filled_at_any_rate(rate: float) -> None:
+    fitted = _Rate(math.radians(0.1))
+    dt = 1.0 / rate
+    full = [fitted.update(k * dt, 0.01 * k, math.nan, None) and fitted.full for k in range(40)]
+    first = full.index(True)
+    assert all(full[first:])  # stays full at a steady rate
+    # Not before the window holds as many samples as it ever can (it keeps 0.2 s of them).
+    assert first * dt <= 0.2 + 1e-9 < (first + 1) * dt
+
+
+def test_a_rate_fit_stays_full_under_jitter_and_empties_after_a_dropout() -> None:
+    rng = np.random.default_rng(0)
+    fitted = _Rate(math.radians(0.1))
+    t = 0.02 * np.arange(200) + rng.uniform(-0.003, 0.003, 200)
+    full = [
+        fitted.update(float(tk), 0.01 * k, math.nan, None) and fitted.full for k, tk in enumerate(t)
+    ]
+    assert all(full[20:])
+    # 0.6 s without the angle: the first samples back are too few to fit, so not full.
+    fitted.update(float(t[-1]) + 0.62, 0.0, math.nan, None)
+    assert not fitted.full
+    # A measured rate is always full.
+    fitted.update(float(t[-1]) + 0.64, 0.0, 0.1, 0.01)
+    assert fitted.full

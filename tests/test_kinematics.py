@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from traction.errors import ConfigError
+from traction.estimation.kinematic import LineFit
 from traction.estimation.kinematics import (
     KinematicStatus,
     KinematicTolerances,
@@ -250,3 +251,19 @@ def test_bad_wheelbase_and_tolerances() -> None:
         contact_angles(0.0, 0.1, 0.2, 0.2, 0.0)
     with pytest.raises(ConfigError, match="tolerance speed"):
         KinematicTolerances(speed=-1.0)
+
+
+def test_line_fit_recovers_a_line_and_reports_its_span() -> None:
+    fit = LineFit(window=0.2, pitch_std=0.01)
+    assert fit.fit() is None and fit.span() == 0.0
+    for k in range(20):  # 50 Hz for 0.38 s: the window keeps the last 0.2 s (11 samples)
+        fit.add(0.02 * k, 0.3 + 0.5 * 0.02 * k)
+    value, rate, value_std, rate_std = fit.fit()  # type: ignore[misc]
+    assert value == pytest.approx(0.3 + 0.5 * 0.38) and rate == pytest.approx(0.5)
+    assert fit.span() == pytest.approx(0.2)
+    # Least squares over 11 samples 0.02 s apart: σ_rate = σ / sqrt(Σ (t − t̄)²).
+    t = 0.02 * np.arange(11)
+    assert rate_std == pytest.approx(0.01 / math.sqrt(np.sum((t - t.mean()) ** 2)))
+    assert value_std > 0.01 / math.sqrt(11)  # extrapolated to the newest sample
+    fit.clear()
+    assert fit.span() == 0.0

@@ -56,9 +56,12 @@ class _Rate:
         self._fit = LineFit(_RATE_WINDOW, angle_std)
         self._last = 0.0
         self._last_std = angle_std / _RATE_WINDOW
-        #: Whether the last value was measured or fitted over a full window (a fit over the
+        #: Whether the last value was measured or fitted over a full window: a fit over the
         #: first few samples is far noisier than the chain's pair noise assumes, and a spike in
-        #: them makes a rate of tens of degrees per second).
+        #: them makes a rate of tens of degrees per second. The window is full once its samples
+        #: stand for more than its length (``n · mean spacing``: at any steady rate, once the
+        #: window has filled; at 50 Hz from the 11th sample) and stays full while they stand
+        #: for at least half of it (timestamp jitter); a window too thin to fit is not full.
         self.full = False
 
     def clear(self) -> None:
@@ -77,9 +80,16 @@ class _Rate:
             self.full = True
             return rate, rate_std
         fit = self._fit.fit()
-        if fit is not None:
+        if fit is None:
+            self.full = False  # e.g. just after a dropout: the held rate is stale
+        else:
             self._last, self._last_std = fit[1], fit[3]
-            self.full = self._fit.span() >= 0.9 * _RATE_WINDOW
+            n = len(self._fit)
+            covered = self._fit.span() * n / (n - 1)
+            if self.full:
+                self.full = covered >= 0.5 * _RATE_WINDOW
+            else:
+                self.full = covered > _RATE_WINDOW * (1.0 + 1e-6)
         return self._last, self._last_std
 
 
@@ -243,8 +253,8 @@ class SideChain:
             t, bogie_angle, bogie_rate, noise.joint_std / _RATE_WINDOW
         )
         pair_pitch = body_pitch + rocker_angle + bogie_angle + self.rover.bogie_pair_offset
-        # The pair's pitch rate waits for joint-rate fits over a full window (0.18 s of the
-        # 0.2 s), the rear direction for the body rate's too (a fit when there is no gyro).
+        # The pair's pitch rate waits for joint-rate fits over a full window (see _Rate.full),
+        # the rear direction for the body rate's too (a fit when there is no gyro).
         rates_full = self._rocker_rate.full and self._bogie_rate.full
         pair_rate = (
             body_pitch_rate + rock_w + bog_w
@@ -474,8 +484,9 @@ class EKFChain(ChainEstimator):
     filter's 20°. It was chosen in closed loop on training terrains
     (``scripts/tune_rover_start.py``, docs/results/rover-start-tuning.md), where a 20° prior
     had let start-up noise throw the angles 20–45° off on some seeds. Most of that came from
-    the start-up joint-rate fits, which the pair filter no longer sees (see
-    :meth:`SideChain.step`). Since that fix, 20°, 10° and 5° give the same mean slip there.
+    the start-up joint-rate fits, which the pair filter no longer gets as its pitch rate (see
+    :meth:`SideChain.step`; the wheel-speed correction for the links' rotation still uses
+    them). Since that fix, 20°, 10° and 5° give the same mean slip there.
     """
 
     name = "ekf"

@@ -54,6 +54,9 @@ class LineFit:
         while self._samples and self._samples[0][0] < t - self.window - 1e-12:
             self._samples.popleft()
 
+    def __len__(self) -> int:
+        return len(self._samples)
+
     def span(self) -> float:
         """Time between the oldest and the newest sample in [s] (0 below two samples)."""
         if len(self._samples) < 2:
