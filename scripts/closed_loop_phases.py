@@ -27,12 +27,11 @@ from __future__ import annotations
 import argparse
 import math
 import multiprocessing as mp
-import statistics
 from pathlib import Path
 
 import numpy as np
 
-from traction.bench import command_line, markdown_header, publish
+from traction.bench import command_line, markdown_header, mean_std, publish
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
 
@@ -71,11 +70,6 @@ def run_one(job: Job) -> tuple[str, int, dict[str, Cells]]:
         # (No slip is defined at the first step: nanmean.)
         out[phase] = (float(np.nanmean(slip[m])), *rms, jitter, torque_jitter)
     return estimator, seed, out
-
-
-def _ms(values: list[float], digits: int) -> str:
-    std = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.fmean(values):.{digits}f} ± {std:.{digits}f}"
 
 
 def main() -> None:
@@ -118,9 +112,9 @@ def main() -> None:
         for phase in PHASES:
             cols = list(zip(*(r[phase] for r in rows), strict=True))
             lines.append(
-                f"| {name} | {phase} | {_ms(list(cols[0]), 4)} | "
-                + " | ".join(_ms(list(c), 2) for c in cols[1:5])
-                + f" | {_ms(list(cols[5]), 4)} |"
+                f"| {name} | {phase} | {mean_std(list(cols[0]), 4)} | "
+                + " | ".join(mean_std(list(c), 2) for c in cols[1:5])
+                + f" | {mean_std(list(cols[5]), 4)} |"
             )
     lines.append("")
     publish(lines, args.output)

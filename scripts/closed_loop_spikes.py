@@ -17,7 +17,7 @@ import dataclasses
 import multiprocessing as mp
 import statistics
 
-from traction.bench import command_line, markdown_header, publish, study_arguments
+from traction.bench import command_line, markdown_header, mean_std, publish, study_arguments
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
 
@@ -75,10 +75,9 @@ def main() -> None:
             row = [f"`{preset}`", f"{100 * rate:g} %"]
             for label in CONFIGS:
                 slip, rms, outcome = zip(*cells[(preset, rate, label)], strict=True)
-                std = statistics.stdev(slip) if len(slip) > 1 else 0.0
                 success = sum(o == "success" for o in outcome) / len(outcome)
                 row += [
-                    f"{statistics.fmean(slip):.4f} ± {std:.4f}",
+                    mean_std(slip, 4),
                     f"{statistics.fmean(rms):.2f}",
                     f"{100 * success:.0f} %",
                 ]

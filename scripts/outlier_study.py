@@ -19,11 +19,10 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
-import statistics
 
 import numpy as np
 
-from traction.bench import command_line, markdown_header, publish, study_arguments
+from traction.bench import command_line, markdown_header, mean_std, publish, study_arguments
 from traction.bench.estimation import load_planar_scenario
 from traction.estimation import PAIR_ESTIMATORS
 from traction.estimation.log import PairLog
@@ -75,11 +74,6 @@ def run_one(job: Job) -> tuple[int, str, float, float, int, int]:
     return row, label, math.degrees(rear), math.degrees(front), left_out, _spikes(log, clean)
 
 
-def _ms(values: list[float]) -> str:
-    std = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.fmean(values):.2f} ± {std:.2f}"
-
-
 def main() -> None:
     args = study_arguments(__doc__, seeds=10, output="docs/results/estimation-outliers.md")
     jobs = [(r, n, s) for r in range(len(ROWS)) for n in ESTIMATORS for s in range(args.seeds)]
@@ -107,7 +101,7 @@ def main() -> None:
         text_cells = [label]
         for name in ESTIMATORS:
             rear, front, _, _ = (list(v) for v in zip(*cells[(r, name)], strict=True))
-            text_cells += [_ms(rear), _ms(front)]
+            text_cells += [mean_std(rear), mean_std(front)]
         for name in ("ekf", "ekf-map"):
             left_out = sum(c[2] for c in cells[(r, name)])
             spikes = sum(c[3] for c in cells[(r, name)])

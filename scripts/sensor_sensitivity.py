@@ -22,7 +22,7 @@ import statistics
 
 import numpy as np
 
-from traction.bench import command_line, markdown_header, publish, study_arguments
+from traction.bench import command_line, markdown_header, mean_std, publish, study_arguments
 from traction.bench.estimation import load_planar_scenario
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
 from traction.sim.planar import measure
@@ -75,11 +75,6 @@ def run_one(job: Job) -> tuple[int, str, float, float, float]:
     return row, label, math.degrees(rear), math.degrees(front), share
 
 
-def _ms(values: list[float]) -> str:
-    std = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.fmean(values):.2f} ± {std:.2f}"
-
-
 def main() -> None:
     args = study_arguments(__doc__, seeds=10, output="docs/results/estimation-sensitivity.md")
     jobs = [(r, n, s) for r in range(len(ROWS)) for n in ESTIMATORS for s in range(args.seeds)]
@@ -110,7 +105,7 @@ def main() -> None:
         text_cells = [label]
         for name in ESTIMATORS:
             rear, front, share = (list(v) for v in zip(*cells[(r, name)], strict=True))
-            text_cells += [_ms(rear), _ms(front), f"{statistics.fmean(share):.2f}"]
+            text_cells += [mean_std(rear), mean_std(front), f"{statistics.fmean(share):.2f}"]
         lines.append("| " + " | ".join(text_cells) + " |")
     lines.append("")
     publish(lines, args.output)

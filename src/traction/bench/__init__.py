@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import statistics
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 __all__ = [
     "NOTES_MARKER",
     "command_line",
     "markdown_header",
+    "mean_std",
     "publish",
     "study_arguments",
     "write_keeping_notes",
@@ -20,6 +23,12 @@ __all__ = [
 #: Everything below this line in a results page is hand-written and kept when the script that
 #: wrote the page re-runs (revise it when the figures change).
 NOTES_MARKER = "<!-- hand-written below: revise when the figures change -->"
+
+
+def mean_std(values: Sequence[float], digits: int = 2) -> str:
+    """``mean ± std`` of ``values`` over seeds (std 0 for a single value), to ``digits``."""
+    std = statistics.stdev(values) if len(values) > 1 else 0.0
+    return f"{statistics.fmean(values):.{digits}f} ± {std:.{digits}f}"
 
 
 def markdown_header(title: str, command: str) -> list[str]:

@@ -401,9 +401,7 @@ class ContactEKF(KalmanPairEstimator):
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
         stack = self._stacks[0]
         self._stack_rows(stack, kf, m, self._memory_readings(float(kf.x[_A, 0])))
-        rejected = self.gate.select(m.t, (stack.innovation_ratios(kf.P),))
-        stack.drop(rejected)
-        stack.apply(kf)
+        rejected = self.gate.update(m.t, ((stack, kf),))
         self._remember(kf.x[:, 0], kf.P.diagonal())
         return step_status(m, rejected)
 
@@ -619,12 +617,10 @@ class ContactEKF(KalmanPairEstimator):
         stacks = self._stacks[: len(hs)]
         for h, stack in zip(hs, stacks, strict=True):
             self._stack_rows(stack, h.kf, m, readings)
-        rejected = self.gate.select(
-            m.t, [stack.innovation_ratios(h.kf.P) for h, stack in zip(hs, stacks, strict=True)]
+        rejected = self.gate.update(
+            m.t, [(stack, h.kf) for h, stack in zip(hs, stacks, strict=True)]
         )
         for h, stack in zip(hs, stacks, strict=True):
-            stack.drop(rejected)
-            stack.apply(h.kf)
             rows = len(stack)
             if rows:
                 kf = h.kf

@@ -539,9 +539,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 row[_V] += sd / (l * c2)
                 rate = v1 * sd / (l * c2)
                 stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE)
-        rejected = self.gate.select(m.t, (stack.innovation_ratios(kf.P),))
-        stack.drop(rejected)
-        stack.apply(kf)
+        rejected = self.gate.update(m.t, ((stack, kf),))
         return step_status(m, rejected)
 
     def _sign_inflation(self, P: np.ndarray, geo: Geometry) -> float:

@@ -297,6 +297,17 @@ class OutlierGate:
                 self._since[sensor] = math.nan
         return frozenset(out)
 
+    def update(
+        self, t: float, updates: Sequence[tuple[MeasurementStack, ExtendedKalmanFilter]]
+    ) -> frozenset[int]:
+        """Run each filter's stacked update at time ``t`` [s] without the readings
+        :meth:`select` leaves out (decided on all of them together); return those sensors."""
+        rejected = self.select(t, [stack.innovation_ratios(kf.P) for stack, kf in updates])
+        for stack, kf in updates:
+            stack.drop(rejected)
+            stack.apply(kf)
+        return rejected
+
 
 def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:
     """A gated filter step's status: a dropout (some input NaN), else an outlier left out, else
