@@ -113,6 +113,9 @@ def test_the_outlier_gate_stays_quiet_on_gaussian_noise(name: str, side_truth: S
         est = ESTIMATORS.make(name, ROVER, NOISY)
         statuses = [est.step(m).status for m in _noisy(side_measurements(side_truth, ROVER), seed)]
         assert EstimateStatus.OUTLIER not in {s for row in statuses for s in row}, seed
+        for side in est.sides:  # type: ignore[attr-defined]
+            rates = (side._body_rate, side._rocker_rate, side._bogie_rate)
+            assert [r.spikes for r in rates] == [0, 0, 0], seed
 
 
 def test_truth_refuses_real_data(side_truth: SideTruth) -> None:
@@ -303,3 +306,57 @@ def test_a_rate_fit_stays_full_under_jitter_and_empties_after_a_dropout() -> Non
     # A measured rate is always full.
     fitted.update(float(t[-1]) + 0.64, 0.0, 0.1, 0.01)
     assert fitted.full
+
+
+def _from_rest(t: np.ndarray) -> np.ndarray:
+    """Standing for 0.3 s, then up to 5 cm/s over 0.5 s."""
+    return 0.05 * np.clip((np.asarray(t) - 0.3) / 0.5, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("sample", [1, 3, 8, 15])
+def test_a_bogie_encoder_spike_in_a_standing_start_does_not_throw_the_chain(
+    sample: int,
+) -> None:
+    # At rest nothing corrects a wrong angle quickly. A 20-sigma bogie spike (2 deg) anywhere in
+    # the first 0.3 s went into the bogie rate's line fit and, once the window was full, tilted
+    # the pair's pitch rate and the rear direction for a whole window: 5-13 deg extra error on
+    # average over these seeds, 28 deg at worst. The rate fits now leave such samples out.
+    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
+    truth_side = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 3.0, 0.02), _from_rest)
+    truth = np.concatenate([truth_side.contact_angles] * 2, axis=1)
+    for seed in range(4):
+        clean = _noisy(side_measurements(truth_side, ROVER), seed=seed)
+        bogies = clean[sample].bogie_angles.copy()
+        bogies[1] += 20.0 * NOISY.joint_std
+        spiked = list(clean)
+        spiked[sample] = replace(clean[sample], bogie_angles=bogies)
+        worst = []
+        for ms in (clean, spiked):
+            est = ESTIMATORS.make("ekf", ROVER, NOISY)
+            angles = np.array([est.step(m).contact_angles for m in ms])
+            worst.append(float(np.max(np.abs(angles - truth))))
+        assert worst[1] < worst[0] + math.radians(1.0), (seed, np.degrees(worst))
+        assert est.sides[1]._bogie_rate.spikes == 1  # type: ignore[attr-defined]
+
+
+def test_a_rate_fit_leaves_a_spike_out_and_follows_a_change_of_level() -> None:
+    rng = np.random.default_rng(1)
+    std = math.radians(0.1)
+    t = 0.02 * np.arange(100)
+    angle = 0.2 * np.sin(2.0 * t) + std * rng.standard_normal(t.size)  # 0.4 rad/s at most
+    clean, spiked = _Rate(std), _Rate(std)
+    glitch = angle.copy()
+    glitch[[2, 40]] += 20.0 * std  # one among the first samples, one later on
+    for k in range(t.size):
+        expected, _ = clean.update(float(t[k]), float(angle[k]), math.nan, None)
+        got, _ = spiked.update(float(t[k]), float(glitch[k]), math.nan, None)
+        if k >= 5:  # each window lacks at most the spike: within the fit's noise of the clean
+            assert abs(got - expected) < 0.02, k
+    assert (clean.spikes, spiked.spikes) == (0, 2)
+    # A real change of level (a wheel dropping off a step): after a run of more than two
+    # outlying samples the window restarts from them and follows the new level.
+    level = _Rate(std)
+    for k in range(30):
+        level.update(0.02 * k, 0.0 if k < 15 else 0.1, math.nan, None)
+    assert level.spikes == 0
+    assert level._fit.predict(0.6)[0] == pytest.approx(0.1)  # type: ignore[index]

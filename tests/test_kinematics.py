@@ -267,3 +267,18 @@ def test_line_fit_recovers_a_line_and_reports_its_span() -> None:
     assert value_std > 0.01 / math.sqrt(11)  # extrapolated to the newest sample
     fit.clear()
     assert fit.span() == 0.0
+
+
+def test_line_fit_predicts_a_sample_and_removes_the_one_outlier() -> None:
+    fit = LineFit(window=1.0, pitch_std=0.01)
+    for k in range(6):
+        fit.add(0.1 * k, 0.5 * 0.1 * k + (0.3 if k == 2 else 0.0))
+    assert not fit.remove_outlier(100.0)  # 30 sigma off: not past 100
+    assert fit.remove_outlier(5.0) and len(fit) == 5
+    assert not fit.remove_outlier(5.0)  # the rest lie on the line
+    value, spread = fit.predict(0.6)  # type: ignore[misc]
+    assert value == pytest.approx(0.3)
+    # Exact samples: the spread is the noise, widened by the line's own error at t = 0.6 s.
+    t = 0.1 * np.array([0, 1, 3, 4, 5])
+    expected = 0.01 * math.sqrt(1 + 1 / 5 + (0.6 - t.mean()) ** 2 / np.sum((t - t.mean()) ** 2))
+    assert spread == pytest.approx(expected)

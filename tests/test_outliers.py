@@ -166,16 +166,74 @@ def test_gate_keeps_spikes_from_wrecking_the_estimate(
 def test_a_spike_on_the_first_sample_does_not_lock_the_gate(
     name: str, channel: str, planar_truth: PairTruth
 ) -> None:
-    # The filter starts from the first sample; were it gated at once, a spike there would make
-    # every good reading after it look like an outlier.
+    # The filter starts from the first sample; were it tested against the filter at once, a
+    # spike there would make every good reading after it look like an outlier. While the filter
+    # settles only the median test runs, which leaves out the second reading (it disagrees with
+    # the spiked first) and nothing after it.
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
     values = getattr(log, channel).copy()
     values[0] += 20.0 * (NOISE.pitch_std if channel == "pitch" else NOISE.speed_std)
     spiked = dataclasses.replace(log, **{channel: values})
-    gated = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5)).run(spiked)
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    gated = est.run(spiked)
+    assert sum(est.gate.rejected) <= 1  # type: ignore[attr-defined]
     ungated = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5), outlier_sigmas=None).run(spiked)
-    np.testing.assert_array_equal(gated.gamma_front[:25], ungated.gamma_front[:25])
     assert max(gated.rms_error(spiked, 5.0)) < 1.05 * max(ungated.rms_error(spiked, 5.0))
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+@pytest.mark.parametrize("channel", ["pitch"])
+@pytest.mark.parametrize("sample", [1, 3, 8, 15])
+def test_a_spike_while_the_filter_settles_is_left_out(
+    name: str, channel: str, sample: int, planar_truth: PairTruth
+) -> None:
+    # Before the median test, the pitch and the speeds were not gated at all in the filter's
+    # first 0.5 s, and one 20-sigma pitch spike there cost 9-13 deg of extra error in the
+    # first 5 s on the benchmark terrain. Now the estimate is that of the log with the spiked
+    # reading missing.
+    sensor = Sensor.PITCH
+    for seed in range(3):
+        log = measure(planar_truth, NOISE, np.random.default_rng(seed))
+        values = getattr(log, channel).copy()
+        missing = values.copy()
+        values[sample] += 20.0 * (NOISE.pitch_std if channel == "pitch" else NOISE.speed_std)
+        missing[sample] = math.nan
+        angles = []
+        for run in (
+            dataclasses.replace(log, **{channel: values}),
+            log.__class__(
+                **{
+                    **{f.name: getattr(log, f.name) for f in dataclasses.fields(log)},
+                    channel: missing,
+                }
+            ),
+        ):
+            est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+            result = est.run(run)
+            angles.append(np.array([result.gamma_rear, result.gamma_front]))
+            if len(angles) == 1:
+                assert est.gate.rejected[sensor] == 1, seed  # type: ignore[attr-defined]
+        assert np.max(np.abs(angles[0] - angles[1])) < math.radians(0.5), seed
+
+
+def test_the_median_test_needs_readings_and_compares_the_second_with_the_first() -> None:
+    gate = OutlierGate(5.0, hold=0.5)
+    var = 1.0
+    z = [0.0, 0.5, 100.0, 0.2, 0.1]
+    out = [
+        gate.select(0.02 * k, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (zk, var)})
+        for k, zk in enumerate(z)
+    ]
+    assert [Sensor.PITCH in o for o in out] == [False, False, True, False, False]
+    # The second reading is compared with the first, at 5 sigma of their difference.
+    gate = OutlierGate(5.0, hold=0.5)
+    gate.select(0.0, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (0.0, var)})
+    assert gate.select(0.02, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (7.2, var)}) == {Sensor.PITCH}
+    gate = OutlierGate(5.0, hold=0.5)
+    gate.select(0.0, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (0.0, var)})
+    assert gate.select(0.02, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (7.0, var)}) == frozenset()
+    # Past the hold the filter's own test takes over: the readings no longer matter.
+    assert gate.select(0.6, [{Sensor.PITCH: 30.0}], {Sensor.PITCH: (0.0, var)}) == {Sensor.PITCH}
 
 
 def test_both_hypotheses_apply_the_same_rows_when_spikes_are_left_out(

@@ -47,13 +47,27 @@ __all__ = [
 
 PairFactory = Callable[[float, SensorNoise], PairEstimator]
 _RATE_WINDOW = 0.2  # [s] line-fit window for rates the sensors do not give
+_SPIKE_SIGMAS = 5.0  # an angle this many spreads off the fitted line is a spike
+_SPIKE_MIN_SAMPLES = 5  # fewer samples in the window cannot tell a spike
+_SPIKE_RUN = 2  # longest run of samples left out of a fit as spikes
 
 
 class _Rate:
-    """A measured rate, or a line-fit derivative of the angle when the rate is missing."""
+    """A measured rate, or a line-fit derivative of the angle when the rate is missing.
+
+    An angle sample more than ``_SPIKE_SIGMAS`` spreads off the line fitted to the window
+    before it (see :meth:`LineFit.predict`) is a spike (an encoder glitch) and is left out of
+    the fit: one 2° bogie-encoder spike would otherwise tilt every fitted rate for a whole
+    window, by several degrees per second. A run of more than ``_SPIKE_RUN`` such samples is a
+    real change of level (a wheel dropping off a step): the window restarts from them.
+    """
 
     def __init__(self, angle_std: float) -> None:
         self._fit = LineFit(_RATE_WINDOW, angle_std)
+        self._held: list[tuple[float, float]] = []  # the current run of spikes
+        self._screened = False
+        #: Angle samples left out of the fit as spikes since the last :meth:`clear`.
+        self.spikes = 0
         self._last = 0.0
         self._last_std = angle_std / _RATE_WINDOW
         #: Whether the last value was measured or fitted over a full window: a fit over the
@@ -66,15 +80,45 @@ class _Rate:
 
     def clear(self) -> None:
         self._fit.clear()
+        self._held.clear()
+        self._screened = False  # whether the window's first samples were tested
+        self.spikes = 0
         self._last = 0.0
         self.full = False
+
+    def _add(self, t: float, angle: float) -> None:
+        """Add an angle sample to the fit unless it is a spike."""
+        fit = self._fit
+        fit.expire(t)  # judge against the window ending at t only
+        line = fit.predict(t) if len(fit) >= _SPIKE_MIN_SAMPLES else None
+        if line is not None and abs(angle - line[0]) > _SPIKE_SIGMAS * line[1]:
+            self._held.append((t, angle))
+            self.spikes += 1
+            if len(self._held) <= _SPIKE_RUN:
+                return
+            fit.clear()  # a change of level: start again from the run
+            self.spikes -= len(self._held)
+            for sample in self._held:
+                fit.add(*sample)
+        else:
+            fit.add(t, angle)
+            n = len(fit)
+            if n < _SPIKE_MIN_SAMPLES:
+                self._screened = False
+            elif n == _SPIKE_MIN_SAMPLES and not self._screened:
+                # The first samples of a window (at the start, after a dropout) could not be
+                # tested as they came: test each against the others once, since a spike among
+                # them would set the line that every later test uses.
+                self._screened = True
+                self.spikes += fit.remove_outlier(_SPIKE_SIGMAS)
+        self._held.clear()
 
     def update(
         self, t: float, angle: float, rate: float, rate_std: float | None
     ) -> tuple[float, float]:
         """``(rate, std)`` in [rad/s]; holds the last value when nothing is usable."""
         if not math.isnan(angle):
-            self._fit.add(t, angle)
+            self._add(t, angle)
         if not math.isnan(rate) and rate_std is not None:
             self._last, self._last_std = rate, rate_std
             self.full = True

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import abc
 import math
-from collections.abc import Collection, Sequence
+from collections import deque
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -88,6 +89,8 @@ class MeasurementStack:
         self.z: list[float] = []
         self.hx: list[float] = []
         self.var: list[float] = []
+        #: Per row: the sensor's own noise variance (``var`` before any weakening).
+        self.noise_var: list[float] = []
         #: Per row: the :class:`Sensor` it reads, or -1 for a pseudo-measurement.
         self.sensor: list[int] = []
         self._index: list[int] = []  # per row: the state index of a direct row, else -1
@@ -103,6 +106,7 @@ class MeasurementStack:
         self.z.clear()
         self.hx.clear()
         self.var.clear()
+        self.noise_var.clear()
         self.sensor.clear()
         self._index.clear()
 
@@ -120,21 +124,31 @@ class MeasurementStack:
             self._pending = False
         return row
 
-    def _append(self, z: float, hx: float, var: float, sensor: int, index: int) -> None:
+    def _append(
+        self, z: float, hx: float, var: float, sensor: int, index: int, noise_var: float | None
+    ) -> None:
         self._n += 1
         self.z.append(z)
         self.hx.append(hx)
         self.var.append(var)
+        self.noise_var.append(var if noise_var is None else noise_var)
         self.sensor.append(sensor)
         self._index.append(index)
 
     def add(
-        self, row: np.ndarray, z: float, hx: float, var: float, sensor: Sensor | None = None
+        self,
+        row: np.ndarray,
+        z: float,
+        hx: float,
+        var: float,
+        sensor: Sensor | None = None,
+        noise_var: float | None = None,
     ) -> None:
         """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``;
-        ``sensor`` names the raw reading it is (None for a pseudo-measurement)."""
+        ``sensor`` names the raw reading it is (None for a pseudo-measurement) and
+        ``noise_var`` its own noise variance where ``var`` is weakened (default ``var``)."""
         self._fresh_row()[:] = row
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1, noise_var)
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
@@ -145,14 +159,14 @@ class MeasurementStack:
     def push(self, z: float, hx: float, var: float, sensor: Sensor | None = None) -> None:
         """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
         self._pending = False
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1, None)
 
     def direct(
         self, index: int, z: float, hx: float, var: float, sensor: Sensor | None = None
     ) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
         self._fresh_row()[index] = 1.0
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), index)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), index, None)
 
     def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
         """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,
@@ -173,6 +187,15 @@ class MeasurementStack:
             out[sensor] = max(ratio, out.get(sensor, ratio))
         return out
 
+    def readings(self) -> dict[int, tuple[float, float]]:
+        """The raw reading and its own noise variance of every sensor row, by :class:`Sensor`
+        (the first row where one sensor has several)."""
+        out: dict[int, tuple[float, float]] = {}
+        for i, sensor in enumerate(self.sensor):
+            if sensor >= 0 and sensor not in out:
+                out[sensor] = (self.z[i], self.noise_var[i])
+        return out
+
     def drop(self, sensors: Collection[int]) -> None:
         """Remove the rows of these :class:`Sensor` readings."""
         if not sensors:
@@ -187,6 +210,7 @@ class MeasurementStack:
         self.z[:] = [self.z[i] for i in keep]
         self.hx[:] = [self.hx[i] for i in keep]
         self.var[:] = [self.var[i] for i in keep]
+        self.noise_var[:] = [self.noise_var[i] for i in keep]
         self.sensor[:] = [self.sensor[i] for i in keep]
         self._index[:] = [self._index[i] for i in keep]
         self._n = n
@@ -208,8 +232,11 @@ class MeasurementStack:
             ) from exc
 
 
-#: The readings a filter's start takes its state from (not gated while it settles).
+#: The readings a filter's start takes its state from (not tested against it while it settles).
 _SEEDING = frozenset((Sensor.PITCH, Sensor.V_REAR, Sensor.V_FRONT))
+#: The seeding readings tested against their own recent median instead: the pitch, which
+#: cannot jump, and not the speeds, which do when the wheels start.
+_MEDIAN_TESTED = frozenset((Sensor.PITCH,))
 
 
 class OutlierGate:
@@ -223,10 +250,15 @@ class OutlierGate:
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
     than ``hold`` is believed again, until it agrees once more or goes missing: by then the
     filter, not the sensor, is more likely wrong (a persistent bias cannot be rejected
-    forever). The pitch and the speeds are not gated during the first ``hold`` after the filter
-    starts: the filter takes its first state from (some of) them, so a spike in the first sample
-    would make every good reading after it look like an outlier. (The pitch rate, which the
-    start does not use, is gated from the first step.) A reading that is not finite (an
+    forever). The pitch and the speeds are not tested against the filter during the first
+    ``hold`` after it starts: the filter takes its first state from (some of) them, so a spike in
+    the first sample would make every good reading after it look like an outlier. Instead, while
+    the filter settles, a pitch reading is an outlier where it is more than ``sigmas`` of its own
+    noise (``√R``) from the median of itself and the two pitch readings before it, which a lone
+    spike cannot move (the second reading is compared with the first). The speeds are not
+    tested then: they jump legitimately when the wheels start (a closed-loop trial's wheels
+    reach 0.02 m/s between its second and third samples). The pitch rate, which the start does
+    not use, is tested against the filter from the first step. A reading that is not finite (an
     infinite value) is always left out.
 
     Args:
@@ -251,6 +283,8 @@ class OutlierGate:
         """Forget the rejection runs and counts, and the filter's start."""
         self._since = [math.nan] * len(Sensor)
         self._start = math.nan
+        #: Per sensor, its last two raw readings while the filter settles.
+        self._recent: list[deque[float]] = [deque(maxlen=2) for _ in Sensor]
         #: Readings left out since the last reset, per :class:`Sensor`.
         self.rejected = [0] * len(Sensor)
 
@@ -266,10 +300,18 @@ class OutlierGate:
         filter restarted from ``other``'s filter."""
         self._start = other._start
         self._since = list(other._since)
+        self._recent = [deque(r, maxlen=2) for r in other._recent]
 
-    def select(self, t: float, ratios: Sequence[dict[int, float]]) -> frozenset[int]:
+    def select(
+        self,
+        t: float,
+        ratios: Sequence[dict[int, float]],
+        readings: Mapping[int, tuple[float, float]] | None = None,
+    ) -> frozenset[int]:
         """The sensors to leave out at time ``t`` [s], given every component's
-        :meth:`MeasurementStack.innovation_ratios`."""
+        :meth:`MeasurementStack.innovation_ratios` and the raw ``readings`` with their variances
+        (:meth:`MeasurementStack.readings`; None: the pitch and the speeds are not tested while
+        the filter settles)."""
         if self._threshold == math.inf or not ratios:
             return frozenset()
         present = set().union(*ratios)
@@ -286,7 +328,16 @@ class OutlierGate:
             if not all(math.isfinite(v) for v in values):
                 out.append(sensor)
                 self.rejected[sensor] += 1
-            elif not (warming and sensor in _SEEDING) and all(v > threshold for v in values):
+                continue
+            if warming and sensor in _SEEDING:
+                outlier = (
+                    readings is not None
+                    and sensor in _MEDIAN_TESTED
+                    and self._off_median(sensor, readings.get(sensor))
+                )
+            else:
+                outlier = all(v > threshold for v in values)
+            if outlier:
                 since = self._since[sensor]
                 if math.isnan(since):
                     self._since[sensor] = since = t
@@ -295,14 +346,37 @@ class OutlierGate:
                     self.rejected[sensor] += 1
             else:
                 self._since[sensor] = math.nan
+        if warming and readings is not None:
+            for sensor in _MEDIAN_TESTED:
+                z = readings.get(sensor, (math.nan, 0.0))[0]
+                if math.isfinite(z):
+                    self._recent[sensor].append(z)
         return frozenset(out)
+
+    def _off_median(self, sensor: int, reading: tuple[float, float] | None) -> bool:
+        """Whether ``(z, R)`` lies more than ``sigmas · √R`` from the median of itself and
+        the sensor's two readings before it; with one reading before it, more than
+        ``sigmas · √(2R)`` from that one (which of the two is wrong is unknown, but leaving
+        out a good second reading costs little); False with none before it."""
+        recent = self._recent[sensor]
+        if reading is None or not recent:
+            return False
+        z, var = reading
+        if len(recent) == 1:
+            return (z - recent[0]) ** 2 > 2.0 * self._threshold * var
+        median = sorted((recent[0], recent[1], z))[1]
+        return (z - median) ** 2 > self._threshold * var
 
     def update(
         self, t: float, updates: Sequence[tuple[MeasurementStack, ExtendedKalmanFilter]]
     ) -> frozenset[int]:
         """Run each filter's stacked update at time ``t`` [s] without the readings
         :meth:`select` leaves out (decided on all of them together); return those sensors."""
-        rejected = self.select(t, [stack.innovation_ratios(kf.P) for stack, kf in updates])
+        rejected = self.select(
+            t,
+            [stack.innovation_ratios(kf.P) for stack, kf in updates],
+            updates[0][0].readings() if updates else None,
+        )
         for stack, kf in updates:
             stack.drop(rejected)
             stack.apply(kf)

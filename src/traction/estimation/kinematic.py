@@ -51,6 +51,10 @@ class LineFit:
     def add(self, t: float, pitch: float) -> None:
         """Add a sample at time ``t`` [s]; samples older than the window are dropped."""
         self._samples.append((t, pitch))
+        self.expire(t)
+
+    def expire(self, t: float) -> None:
+        """Drop the samples older than the window before time ``t`` [s]."""
         while self._samples and self._samples[0][0] < t - self.window - 1e-12:
             self._samples.popleft()
 
@@ -80,6 +84,53 @@ class LineFit:
         rate_std = self.pitch_std / math.sqrt(sxx)
         value_std = self.pitch_std * math.sqrt(1.0 / n + tm * tm / sxx)
         return value, slope, value_std, rate_std
+
+    def predict(self, t: float) -> tuple[float, float] | None:
+        """The line's value at time ``t`` [s] and the spread of a new sample about it, or None
+        below 3 samples.
+
+        The spread combines the line's own uncertainty at ``t`` with the larger of the noise
+        ``pitch_std`` and the RMS residual of the samples about the line (so a curving signal,
+        which a line fits less well, gets a wider spread).
+        """
+        if len(self._samples) < 3:
+            return None
+        data = np.array(self._samples)
+        return self._predict(data[:, 0], data[:, 1], t)
+
+    def remove_outlier(self, sigmas: float) -> bool:
+        """Remove the sample farthest off the line through the others, if it is more than
+        ``sigmas`` of :meth:`predict`'s spreads off; return whether one was removed (never
+        below 4 samples)."""
+        n = len(self._samples)
+        if n < 4:
+            return False
+        data = np.array(self._samples)
+        worst, worst_z = -1, sigmas
+        for i in range(n):
+            others = np.delete(data, i, axis=0)
+            line = self._predict(others[:, 0], others[:, 1], float(data[i, 0]))
+            if line is not None:
+                z = abs(float(data[i, 1]) - line[0]) / line[1]
+                if z > worst_z:
+                    worst, worst_z = i, z
+        if worst < 0:
+            return False
+        del self._samples[worst]
+        return True
+
+    def _predict(self, ts: np.ndarray, y: np.ndarray, t: float) -> tuple[float, float] | None:
+        ts = ts - t
+        tm = ts.mean()
+        sxx = float(np.sum((ts - tm) ** 2))
+        if sxx <= 0.0:
+            return None
+        n = ts.size
+        slope = float(np.sum((ts - tm) * (y - y.mean())) / sxx)
+        value = float(y.mean() - slope * tm)
+        residual = y - (value + slope * ts)
+        scatter2 = max(self.pitch_std**2, float(residual @ residual) / max(n - 2, 1))
+        return value, math.sqrt(scatter2 * (1.0 + 1.0 / n + tm * tm / sxx))
 
 
 class KinematicEstimator(PairEstimator):
