@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
+import os
+import re
+import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +119,8 @@ HEADER = "t,pitch,v_rear,v_front\n"
         (HEADER + ",0,0.1,0.1\n", "no time stamp"),
         (HEADER + "0,inf,0.1,0.1\n", "infinite"),
         ("t,t,pitch,v_rear,v_front\n", "duplicate"),
+        (HEADER + "0,0,0.1,0.1\n20,0,0.1,0.1\n40,0,0.1,0.1\n", "milliseconds"),
+        (HEADER + "0,0,0.1,0.1\n\n1,abc,0.1,0.1\n", "bad.csv: row 4, column 'pitch'"),
         (HEADER.strip() + ",gamma_rear\n0,0,0.1,0.1,0\n", "both truth columns"),
     ],
     ids=[
@@ -126,6 +134,8 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "no-time",
         "inf",
         "duplicate",
+        "milliseconds",
+        "line-numbers",
         "half-truth",
     ],
 )
@@ -242,3 +252,129 @@ def test_estimate_reports_outliers_and_can_turn_the_gate_off(
     assert code == 0, text
     assert "left out as outliers" not in text
     assert "outlier" not in [row[-1] for row in csv.reader(out.open())]
+
+
+def test_outputs_that_would_overwrite_the_log_or_each_other_are_refused(
+    log_csv: Path, tmp_path: Path
+) -> None:
+    before = log_csv.read_bytes()
+    out = tmp_path / "est.csv"
+    for args in (
+        ["-o", str(log_csv)],
+        ["-o", str(out), "--plot", str(log_csv)],
+        ["-o", str(out), "--plot", str(out)],
+    ):
+        code, text = _run("estimate", str(log_csv), "-l", "1", *args)
+        assert code == 1 and "same file" in text and len(text.strip().splitlines()) == 1, text
+    assert log_csv.read_bytes() == before and not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["-o", "{log}/x.csv"], "is a file, not a directory"),
+        (["-o", ""], "give a file name"),
+        (["-o", "{tmp}"], "is a directory"),
+        (["--plot", "{tmp}/fig.txt"], "must end in .png, .pdf, .svg"),
+        (["--transient", "-1"], "--transient must be a time >= 0"),
+        (["--transient", "nan"], "--transient must be a time >= 0"),
+    ],
+)
+def test_unusable_outputs_and_transients_fail_before_the_run(
+    log_csv: Path, tmp_path: Path, args: list[str], message: str
+) -> None:
+    args = [a.format(log=log_csv, tmp=tmp_path) for a in args]
+    code, text = _run("estimate", str(log_csv), "-l", "1", *args)
+    assert code in (1, 2) and message in text, text  # 2: click's own usage error
+    assert "rows," not in text  # before the log is even read
+
+
+def test_a_write_failure_is_a_one_line_error(log_csv: Path) -> None:
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-o", "/proc/no/such.csv")
+    assert code == 1 and "Error: cannot write /proc/no/such.csv" in text
+
+
+def test_a_transient_longer_than_the_log_still_writes_the_estimates(
+    log_csv: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "est.csv"
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-o", str(out), "--transient", "100")
+    assert code == 0 and "not scored" in text and out.exists()
+
+
+@pytest.mark.parametrize(
+    ("plugin", "message"),
+    [
+        ("tests.plugins:FailingPairEstimator", "failed on .*ZeroDivisionError: plugin bug"),
+        ("tests.plugins:NaNPairEstimator", "non-finite gamma_rear at row 1"),
+        ("tests.broken_plugin:X", "importing module 'tests.broken_plugin'.*ZeroDivisionError"),
+    ],
+)
+def test_a_broken_plugin_is_a_one_line_error(log_csv: Path, plugin: str, message: str) -> None:
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-e", plugin)
+    assert code == 1
+    error = [line for line in text.splitlines() if line.startswith("Error: ")]
+    assert len(error) == 1 and re.search(message, error[0]), text
+
+
+def test_a_missing_pitch_rate_is_not_a_dropout(tmp_path: Path, planar_truth: PairTruth) -> None:
+    gyro = dataclasses.replace(NOISE, pitch_rate_std=0.01)
+    log = measure(planar_truth, gyro, np.random.default_rng(0))
+    rate = log.pitch_rate.copy()  # type: ignore[union-attr]
+    rate[::10] = math.nan
+    path, out = tmp_path / "rate.csv", tmp_path / "est.csv"
+    dataclasses.replace(log, pitch_rate=rate).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    assert code == 0, text
+    assert "0 dropout row(s)" in text and "pitch rate present (100 empty cell(s))" in text
+    assert {row["status"] for row in csv.DictReader(out.open())} <= {"ok", "outlier"}
+    # A pitch_rate column without a value is no gyro at all.
+    dataclasses.replace(log, pitch_rate=np.full(len(log), math.nan)).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    assert code == 0 and "pitch rate absent" in text and "pitch rate 0" not in text
+
+
+def test_truth_with_gaps_is_scored_where_it_is(tmp_path: Path, noisy_log: PairLog) -> None:
+    truth = noisy_log.gamma_front.copy()  # type: ignore[union-attr]
+    truth[100:120] = math.nan
+    path = tmp_path / "truth.csv"
+    dataclasses.replace(noisy_log, gamma_front=truth).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
+    assert code == 0 and "RMS error rear" in text and "nan" not in text, text
+
+
+def test_a_time_gap_restarts_the_filter_and_is_reported(tmp_path: Path, noisy_log: PairLog) -> None:
+    t = noisy_log.t.copy()
+    t[500:] += 600.0
+    path, out = tmp_path / "gap.csv", tmp_path / "est.csv"
+    dataclasses.replace(noisy_log, t=t).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    assert code == 0 and "started afresh 1 time(s)" in text, text
+    rows = list(csv.DictReader(out.open()))
+    assert rows[500]["status"] == "restarted"
+    assert max(abs(float(r["gamma_front"])) for r in rows) < 0.5 * math.pi
+
+
+def test_outputs_get_ordinary_file_permissions(log_csv: Path, tmp_path: Path) -> None:
+    out, fig = tmp_path / "est.csv", tmp_path / "fig.png"
+    old = os.umask(0o022)
+    try:
+        code, _ = _run("estimate", str(log_csv), "-l", "1", "-o", str(out), "--plot", str(fig))
+    finally:
+        os.umask(old)
+    assert code == 0
+    assert stat.S_IMODE(out.stat().st_mode) == stat.S_IMODE(fig.stat().st_mode) == 0o644
+    out.chmod(0o640)  # a re-run keeps the file's own permissions
+    assert _run("estimate", str(log_csv), "-l", "1", "-o", str(out))[0] == 0
+    assert stat.S_IMODE(out.stat().st_mode) == 0o640
+
+
+def test_a_closed_pipe_does_not_cost_the_output_file(log_csv: Path, tmp_path: Path) -> None:
+    out = tmp_path / "est.csv"
+    command = [sys.executable, "-m", "traction", "estimate", str(log_csv), "-l", "1"]
+    proc = subprocess.Popen([*command, "-o", str(out)], stdout=subprocess.PIPE)
+    assert proc.stdout is not None
+    proc.stdout.readline()
+    proc.stdout.close()  # like `| head -1`
+    assert proc.wait(timeout=120) == 0
+    assert len(out.read_text().splitlines()) == 1001

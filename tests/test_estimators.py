@@ -20,7 +20,8 @@ from traction.estimation import (
     make_pair_estimator,
     rts_smooth,
 )
-from traction.sim.planar import PairTruth, measure
+from traction.sim.planar import PairTruth, PlanarPair, measure
+from traction.sim.profiles import Sines
 
 from .conftest import NOISE, without_pitch_rate
 
@@ -284,3 +285,54 @@ def test_unknown_tuning_parameter_is_an_error_with_close_matches() -> None:
         PAIR_ESTIMATORS.make("ekf", 1.0, NOISE, curvature_pds=1.0)
     with pytest.raises(ConfigError, match="has no parameter 'nonsense'"):
         PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE, nonsense=1)
+
+
+KALMAN = ["ekf", "ekf-map", "ekf-paper"]
+
+
+@pytest.mark.parametrize("name", KALMAN)
+def test_a_time_gap_starts_the_filter_afresh(name: str, planar_truth: PairTruth) -> None:
+    # A log paused for 10 minutes (or a clock jump): predicting over the gap ran the angles
+    # away to thousands of degrees (ekf: 2231 deg RMS) while flagging them 'ok'.
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    t = log.t.copy()
+    t[500:] += 600.0
+    gapped = dataclasses.replace(log, t=t)
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    result = est.run(gapped)
+    assert np.all(np.abs(result.gamma_front) < 0.5 * math.pi)
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    assert result.status[500] == EstimateStatus.RESTARTED.value
+    clean = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5)).run(log)
+    # After the gap the filter settles again as it did from the start.
+    after = slice(750, None)
+    err = np.sqrt(np.mean((result.gamma_front[after] - planar_truth.gamma_front[after]) ** 2))
+    ref = np.sqrt(np.mean((clean.gamma_front[after] - planar_truth.gamma_front[after]) ** 2))
+    assert err < 2.0 * ref + math.radians(1.0), (math.degrees(err), math.degrees(ref))
+
+
+def test_a_diverged_ekf_starts_afresh_and_keeps_its_counters() -> None:
+    # A rear-speed glitch in the first row (1 m/s where 0.2 is normal, 400 sigma), which the
+    # filter starts from, sent ekf's mixture to 12,000 deg with a spread of about 1 deg,
+    # flagged 'ok', for the rest of the log.
+    pair = PlanarPair(Sines.of([0.1, 0.03], [4.0, 1.7]), wheelbase=1.0, wheel_radius=0.1)
+    truth = pair.trajectory(np.arange(0, 20, 0.02), v_rear=0.2)
+    noise = SensorNoise(pitch_std=math.radians(3), speed_std=0.002)
+    log = measure(truth, noise, np.random.default_rng(0), spike_rate=0.01)
+    v_rear = log.v_rear.copy()
+    v_rear[0] = 1.0
+    glitched = dataclasses.replace(log, v_rear=v_rear)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, noise.scaled(1.5))
+    result = est.run(glitched)
+    assert np.all(np.abs(result.gamma_rear) < 0.5 * math.pi)
+    assert np.all(np.abs(result.gamma_front) < 0.5 * math.pi)
+    restarted = result.status == EstimateStatus.RESTARTED.value
+    assert est.fresh_starts == np.count_nonzero(restarted) >= 1  # type: ignore[attr-defined]
+    late = slice(500, None)
+    err = np.sqrt(np.mean((result.gamma_front[late] - truth.gamma_front[late]) ** 2))
+    assert err < math.radians(5.0), math.degrees(err)
+    # The outlier gate's counts and the split count run on across the fresh start.
+    clean = PAIR_ESTIMATORS.make("ekf", 1.0, noise.scaled(1.5))
+    clean.run(log)
+    assert sum(est.gate.rejected) >= 0.8 * sum(clean.gate.rejected) > 0  # type: ignore[attr-defined]
+    assert est.splits >= 0.8 * clean.splits > 0  # type: ignore[attr-defined]

@@ -11,6 +11,7 @@ from collections.abc import Iterable
 
 __all__ = [
     "ConfigError",
+    "EstimatorError",
     "LogFormatError",
     "MeasurementError",
     "NumericalError",
@@ -68,6 +69,11 @@ class SimulationError(TractionError, RuntimeError):
 class NumericalError(TractionError, RuntimeError):
     """An estimator's arithmetic broke down (a covariance lost its positive definiteness, or a
     geometric solve found no solution)."""
+
+
+class EstimatorError(TractionError, RuntimeError):
+    """An estimator failed on a log, or broke its contract (one finite estimate per row): most
+    likely a plugin's own error."""
 
 
 class MeasurementError(TractionError, ValueError):

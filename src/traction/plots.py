@@ -18,19 +18,36 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .estimation.log import PairEstimates, PairLog
+from .errors import ConfigError
+from .estimation.log import PairEstimates, PairLog, give_file_mode
 
 __all__ = ["plot_pair_estimates", "save_figure"]
 
 
+#: The figure formats :func:`save_figure` writes, by file suffix.
+FIGURE_FORMATS = (".png", ".pdf", ".svg")
+
+
 def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
-    """Save ``fig`` atomically as PNG and close it."""
+    """Save ``fig`` atomically in the format its suffix names (:data:`FIGURE_FORMATS`) and
+    close it.
+
+    Raises:
+        ConfigError: for another suffix.
+    """
     target = Path(path)
+    suffix = target.suffix.lower()
+    if suffix not in FIGURE_FORMATS:
+        plt.close(fig)
+        raise ConfigError(
+            f"{target}: a figure must end in {', '.join(FIGURE_FORMATS)} (it names the format)"
+        )
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".png", dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=suffix, dir=target.parent)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=suffix[1:])
+        give_file_mode(tmp, target)
         os.replace(tmp, target)
     finally:
         Path(tmp).unlink(missing_ok=True)

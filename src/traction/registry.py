@@ -37,6 +37,10 @@ def load_object(spec: str) -> object:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ConfigError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from exc
+    except Exception as exc:  # the module's own code failed while importing
+        raise ConfigError(
+            f"importing module {module_name!r} for {spec!r} failed: {type(exc).__name__}: {exc}"
+        ) from exc
     obj: object = module
     for part in attr.split("."):
         try:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -39,8 +41,14 @@ def seed_option(help: str) -> Callable[[Any], Any]:
 
 
 def say(message: str) -> None:
-    """Print a line of normal output."""
-    click.echo(message)
+    """Print a line of normal output. When the reader has gone (``traction … | head``), the
+    rest of the output is dropped and the command carries on, so its files are still written."""
+    try:
+        click.echo(message)
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # later writes and the final flush go nowhere
+        os.close(devnull)
 
 
 @contextmanager

@@ -6,13 +6,15 @@ import inspect
 import math
 import types
 import typing
+import warnings
 from pathlib import Path
 from typing import Union
 
 import click
 import numpy as np
+from scipy.linalg import LinAlgWarning
 
-from ..errors import ConfigError, TractionError
+from ..errors import ConfigError, EstimatorError, LogFormatError, TractionError
 from ..estimation import (
     PAIR_ESTIMATORS,
     EstimateStatus,
@@ -22,7 +24,7 @@ from ..estimation import (
     read_log_csv,
     rts_smooth,
 )
-from ..estimation.log import estimate_noise
+from ..estimation.log import PairEstimates, estimate_noise
 from ..registry import check_parameters
 from .common import say
 
@@ -202,6 +204,15 @@ def estimate(
     """
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
+    if not (math.isfinite(transient) and transient >= 0):
+        raise ConfigError(f"--transient must be a time >= 0 in seconds, got {transient}")
+    for flag, value in (
+        ("--pitch-noise", pitch_noise),
+        ("--speed-noise", speed_noise),
+        ("--pitch-rate-noise", pitch_rate_noise),
+    ):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number, got {value}")
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
     settings = parse_params(params, _declared_types(factory))
     for key, flag in (("wheelbase", "--wheelbase"), ("noise", "--pitch-noise/--speed-noise")):
@@ -222,15 +233,12 @@ def estimate(
             f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
             f"{estimator!r} has no model to smooth with"
         )
+    out = output or log_path.with_name(
+        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
+    )
+    _check_outputs(log_path, out, plot)
     log = read_log_csv(log_path)
     guessed = estimate_noise(log)
-    for flag, value in (
-        ("--pitch-noise", pitch_noise),
-        ("--speed-noise", speed_noise),
-        ("--pitch-rate-noise", pitch_rate_noise),
-    ):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"{flag} must be a positive number, got {value}")
     noise = SensorNoise(
         math.radians(pitch_noise) if pitch_noise is not None else guessed.pitch_std,
         speed_noise if speed_noise is not None else guessed.speed_std,
@@ -242,13 +250,30 @@ def estimate(
             else guessed.pitch_rate_std
         ),
     )
-    dropouts = int(log.dropout.sum())
+    dropouts = int(np.count_nonzero(log.dropout))
+    rate_text = "absent"
+    if log.pitch_rate is not None:
+        gaps = int(np.count_nonzero(np.isnan(log.pitch_rate)))
+        rate_text = f"present ({gaps} empty cell(s))" if gaps else "present"
     say(
-        f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (NaN) predicted through, "
-        f"pitch rate {'present' if log.pitch_rate is not None else 'absent'}, "
+        f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch or speed) "
+        f"predicted through, pitch rate {rate_text}, "
         f"truth {'present' if log.has_truth else 'absent'}"
     )
-    source = "given" if pitch_noise is not None and speed_noise is not None else "from the log"
+    if log.pitch_rate is None and pitch_rate_noise is not None:
+        say("note: --pitch-rate-noise is not used: the log has no pitch_rate values")
+    given = [
+        name
+        for name, value in (("pitch", pitch_noise), ("speed", speed_noise))
+        if value is not None
+    ]
+    source = (
+        "given"
+        if len(given) == 2
+        else f"{' and '.join(given)} given, the rest from the log"
+        if given
+        else "from the log"
+    )
     rate_text = (
         ""
         if noise.pitch_rate_std is None
@@ -258,9 +283,52 @@ def estimate(
         f"noise ({source}): pitch {math.degrees(noise.pitch_std):.3g} deg, "
         f"speed {noise.speed_std:.3g} m/s{rate_text}"
     )
-    est = factory(wheelbase, noise, **settings)
-    result = rts_smooth(est, log) if smooth else est.run(log)
+    try:
+        with warnings.catch_warnings():
+            # filterpy and scipy warn on ill-conditioned steps; the checks below report what
+            # matters (a failed update raises NumericalError, a diverged state restarts).
+            warnings.simplefilter("ignore", RuntimeWarning)
+            warnings.simplefilter("ignore", LinAlgWarning)
+            est = factory(wheelbase, noise, **settings)
+            result = rts_smooth(est, log) if smooth else est.run(log)
+    except TractionError:
+        raise
+    except Exception as exc:  # a plugin's own failure (or, in a built-in, a bug)
+        raise EstimatorError(
+            f"estimator {estimator!r} failed on {log_path}: {type(exc).__name__}: {exc}"
+        ) from exc
+    _check_result(estimator, result, len(log))
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
+    # The files first: a summary line that cannot be printed must not cost the results.
+    _write(result.to_csv, out)
+    if plot is not None:
+        from ..plots import plot_pair_estimates
+
+        _write(
+            lambda path: plot_pair_estimates(
+                log, {label: result}, path, title=f"{log_path.name}: {label}"
+            ),
+            plot,
+        )
+    fresh = getattr(est, "fresh_starts", 0)
+    if fresh:
+        rows = int(np.count_nonzero(result.status == EstimateStatus.RESTARTED.value))
+        say(
+            f"the filter started afresh {fresh} time(s), after a time gap over 1 s or from a "
+            f"diverged state; {rows} row(s) flagged 'restarted'"
+        )
+    wild = int(
+        np.count_nonzero(
+            (np.abs(result.gamma_rear) >= 0.5 * math.pi)
+            | (np.abs(result.gamma_front) >= 0.5 * math.pi)
+        )
+    )
+    if wild:
+        say(
+            f"warning: {wild} row(s) have a contact angle past ±90 deg (beyond vertical ground): "
+            "the estimate has diverged; check the units (t in s, speeds in m/s, --wheelbase "
+            "in m) and the noise settings"
+        )
     gate = getattr(est, "gate", None)
     left_out = sum(gate.rejected) if isinstance(gate, OutlierGate) else 0
     if left_out:
@@ -271,18 +339,72 @@ def estimate(
             "-p outlier_sigmas=none turns it off"
         )
     if log.has_truth:
-        rear, front = result.rms_error(log, transient)
-        say(
-            f"{label}: RMS error rear {math.degrees(rear):.2f} deg, "
-            f"front {math.degrees(front):.2f} deg"
-        )
-    out = output or log_path.with_name(
-        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
-    )
-    result.to_csv(out)
+        try:
+            rear, front = result.rms_error(log, transient)
+        except LogFormatError as exc:
+            say(f"note: not scored: {exc}")
+        else:
+            say(
+                f"{label}: RMS error rear {math.degrees(rear):.2f} deg, "
+                f"front {math.degrees(front):.2f} deg"
+            )
     say(f"wrote {out}")
     if plot is not None:
-        from ..plots import plot_pair_estimates
-
-        plot_pair_estimates(log, {label: result}, plot, title=f"{log_path.name}: {label}")
         say(f"wrote {plot}")
+
+
+def _check_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
+    """Refuse output paths that would overwrite the log or each other, or cannot be files."""
+    named = [("the log", log_path), ("--output", out)]
+    if plot is not None:
+        named.append(("--plot", plot))
+    for flag, path in named[1:]:
+        if str(path) in ("", "."):
+            raise ConfigError(f"{flag}: give a file name")
+        if path.is_dir():
+            raise ConfigError(f"{flag} {path} is a directory: give a file name")
+        for parent in path.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise ConfigError(f"{flag} {path}: {parent} is a file, not a directory")
+                break
+    for i, (flag_a, a) in enumerate(named):
+        for flag_b, b in named[i + 1 :]:
+            if a.resolve() == b.resolve():
+                raise ConfigError(
+                    f"{flag_b} {b} is the same file as {flag_a}: it would be overwritten; "
+                    "give another name"
+                )
+    if plot is not None:
+        from ..plots import FIGURE_FORMATS
+
+        if plot.suffix.lower() not in FIGURE_FORMATS:
+            raise ConfigError(
+                f"--plot {plot}: the name must end in {', '.join(FIGURE_FORMATS)} (it names "
+                "the format)"
+            )
+
+
+def _write(writer: typing.Callable[[Path], object], path: Path) -> None:
+    """Run ``writer(path)``, turning an operating-system failure into a one-line error."""
+    try:
+        writer(path)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {path}: {exc.strerror or exc}") from exc
+
+
+def _check_result(estimator: str, result: PairEstimates, rows: int) -> None:
+    """An estimator's output must have one finite row per input row."""
+    for name in ("gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std", "status"):
+        column = np.asarray(getattr(result, name))
+        if column.shape != (rows,):
+            raise EstimatorError(
+                f"estimator {estimator!r} returned {column.shape[0] if column.ndim else 0} "
+                f"{name} value(s) for {rows} rows"
+            )
+        if name != "status" and not np.all(np.isfinite(column.astype(float))):
+            k = int(np.argmax(~np.isfinite(column.astype(float))))
+            raise EstimatorError(
+                f"estimator {estimator!r} returned a non-finite {name} at row {k + 1} of the "
+                "log's data; estimators must predict through dropouts and never output NaN"
+            )

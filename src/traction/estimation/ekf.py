@@ -192,6 +192,7 @@ class ContactEKF(KalmanPairEstimator):
 
     name = "ekf"
     REAR, FRONT = _G1, _G2
+    KEPT_COUNTERS = ("fresh_starts", "splits")
 
     def __init__(
         self,
@@ -569,9 +570,9 @@ class ContactEKF(KalmanPairEstimator):
         for h in hs:
             h.log_weight -= total
 
-    def step(self, measurement: PairMeasurement) -> PairEstimate:
+    def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         if not self.sign_hypotheses:
-            return super().step(measurement)
+            return super().filter_step(measurement)
         m = measurement
         if not self._hypotheses:
             check_time_stamp(math.nan, m.t)

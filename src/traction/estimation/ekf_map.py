@@ -181,6 +181,7 @@ class TerrainMapEKF(KalmanPairEstimator):
     """
 
     name = "ekf-map"
+    KEPT_COUNTERS = ("fresh_starts", "restarts")
     REAR, FRONT = -1, -1  # the angles are not states: see :meth:`geometry`
 
     def __init__(
@@ -439,6 +440,14 @@ class TerrainMapEKF(KalmanPairEstimator):
         x_next[_X, 0] += dt * v1 / sec
         # Slide the window with the rear wheel: at most one node behind its segment.
         seg = math.floor(float(x_next[_X, 0]) / self.h)
+        if abs(seg - self._first) > self.n_nodes + 2:
+            # Sliding node by node would take (seg − first) iterations: with absurd speeds
+            # (wrong units, a glitch of 1e8 m/s) effectively forever.
+            raise NumericalError(
+                f"ekf-map: the rear wheel would move {dt * v1 / sec:.3g} m in one step of "
+                f"{dt:.3g} s, past its whole terrain window ({self.n_nodes * self.h:.3g} m): "
+                "check that the speeds are in m/s and the times in s"
+            )
         while seg - self._first > 1 or seg < self._first:
             if seg - self._first > 1:  # forward: node `first`'s slot takes node `first + N`
                 src, dst = self._first + self.n_nodes - 1, self._first + self.n_nodes
@@ -461,8 +470,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         kf.predict()
         return F
 
-    def step(self, measurement: PairMeasurement) -> PairEstimate:
-        estimate = super().step(measurement)
+    def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
+        estimate = super().filter_step(measurement)
         guard = self.guard
         if guard is None:
             return estimate

@@ -10,6 +10,7 @@ posterior and transition matrix are kept, which is what the RTS smoother
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Collection, Mapping, Sequence
@@ -401,10 +402,19 @@ class KalmanPairEstimator(PairEstimator):
     REAR: int
     FRONT: int
     _record_on = False
+    #: Longest time step the filter predicts over, in [s]: after a longer gap between two rows
+    #: (a paused log, a clock jump) the filter starts afresh from the next complete row, since
+    #: a prediction over minutes of unknown motion is worth nothing and can run away.
+    MAX_GAP = 1.0
+    #: Diagnostic counters that a fresh start keeps (attribute names).
+    KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
 
     def reset(self) -> None:
         self._kf: ExtendedKalmanFilter | None = None
         self._t = math.nan
+        #: How often the filter started afresh after a time gap or from a diverged state.
+        self.fresh_starts = 0
+        self._starting_afresh = False
         #: Every step's prior and posterior since the filter started, when recording is on.
         self.recording: list[KalmanStep] | None = [] if self._record_on else None
 
@@ -437,6 +447,44 @@ class KalmanPairEstimator(PairEstimator):
         return dt
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
+        """One step, with two safeguards around :meth:`filter_step`: after a time gap longer
+        than :data:`MAX_GAP`, and where the estimate has diverged (a contact angle not finite
+        or past ±90°, where the ground would be beyond vertical), the filter starts afresh from
+        this measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
+        incomplete). Counters (:data:`KEPT_COUNTERS`, the outlier gate's) carry over."""
+        if not self._starting_afresh and measurement.t - self._t > self.MAX_GAP:
+            return self._start_afresh(measurement)
+        estimate = self.filter_step(measurement)
+        if not self._starting_afresh and not (
+            abs(estimate.gamma_rear) < 0.5 * math.pi
+            and abs(estimate.gamma_front) < 0.5 * math.pi
+            and math.isfinite(estimate.gamma_rear_std)
+            and math.isfinite(estimate.gamma_front_std)
+        ):
+            return self._start_afresh(measurement)
+        return estimate
+
+    def _start_afresh(self, measurement: PairMeasurement) -> PairEstimate:
+        kept = {name: getattr(self, name) for name in self.KEPT_COUNTERS}
+        gate = getattr(self, "gate", None)
+        rejected = list(gate.rejected) if isinstance(gate, OutlierGate) else None
+        self.reset()
+        for name, value in kept.items():
+            setattr(self, name, value)
+        if isinstance(gate, OutlierGate) and rejected is not None:
+            gate.rejected = rejected
+        self.fresh_starts += 1
+        self._starting_afresh = True
+        try:
+            estimate = self.filter_step(measurement)
+        finally:
+            self._starting_afresh = False
+        if estimate.status == EstimateStatus.DROPOUT:
+            return estimate
+        return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
+
+    def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
+        """One filter step (what :meth:`step` safeguards; subclasses extend this one)."""
         m = measurement
         if self._kf is None:
             check_time_stamp(math.nan, m.t)

@@ -42,6 +42,9 @@ REQUIRED_COLUMNS = ("t", "pitch", "v_rear", "v_front")
 OPTIONAL_COLUMNS = ("pitch_rate", "gamma_rear", "gamma_front")
 ESTIMATE_COLUMNS = ("t", "gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std", "status")
 _NAN_TOKENS = {"", "nan", "NaN", "NAN", "na", "NA", "null", "NULL"}
+#: A median time step above this, in [s], is taken for a unit mistake (the Kalman filters start
+#: afresh after any gap over 1 s, ``KalmanPairEstimator.MAX_GAP``).
+_MAX_MEDIAN_STEP = 1.0
 
 
 @dataclass(frozen=True)
@@ -76,11 +79,9 @@ class PairLog:
 
     @property
     def dropout(self) -> NDArray[np.bool_]:
-        """Mask of the rows where a sensor value is NaN."""
-        mask = np.isnan(self.pitch) | np.isnan(self.v_rear) | np.isnan(self.v_front)
-        if self.pitch_rate is not None:
-            mask |= np.isnan(self.pitch_rate)
-        return mask
+        """Mask of the dropout rows: the pitch or a speed is NaN (the rows the estimators flag
+        ``dropout``; a missing pitch rate alone is not one, as the gyro is optional)."""
+        return np.isnan(self.pitch) | np.isnan(self.v_rear) | np.isnan(self.v_front)
 
     def measurements(self) -> Iterator[PairMeasurement]:
         """The log as a sequence of per-step measurements."""
@@ -147,9 +148,15 @@ class PairEstimates:
         """RMS error (rear, front) in [rad] against the log's truth, over samples with t ≥ after."""
         if log.gamma_rear is None or log.gamma_front is None:
             raise LogFormatError("the log has no gamma_rear/gamma_front truth columns to score")
-        keep = self.t >= self.t[0] + after
+        keep = (
+            (self.t >= self.t[0] + after)
+            & np.isfinite(log.gamma_rear)
+            & np.isfinite(log.gamma_front)
+        )
         if not np.any(keep):
-            raise LogFormatError(f"no samples after the {after} s transient to score")
+            raise LogFormatError(
+                f"no rows with both truth angles after the {after} s transient to score"
+            )
         err_r = self.gamma_rear[keep] - log.gamma_rear[keep]
         err_f = self.gamma_front[keep] - log.gamma_front[keep]
         return float(np.sqrt(np.mean(err_r**2))), float(np.sqrt(np.mean(err_f**2)))
@@ -179,13 +186,27 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
             handle.write(text)
+        give_file_mode(tmp, target)
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
-def _parse_cell(cell: str, row: int, column: str) -> float:
+def give_file_mode(tmp: str | os.PathLike[str], target: Path) -> None:
+    """Give the temporary file ``tmp`` that replaces ``target`` the permissions an ordinary
+    new file would get (``0o666`` less the umask), or those of the ``target`` it replaces
+    (``mkstemp`` creates it readable by its owner only)."""
+    if target.exists():
+        mode = target.stat().st_mode & 0o777
+    else:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    os.chmod(tmp, mode)
+
+
+def _parse_cell(cell: str, row: int, column: str, path: Path) -> float:
     text = cell.strip()
     if text in _NAN_TOKENS:
         return math.nan
@@ -193,7 +214,7 @@ def _parse_cell(cell: str, row: int, column: str) -> float:
         return float(text)
     except ValueError:
         raise LogFormatError(
-            f"row {row}, column {column!r}: {cell!r} is not a number "
+            f"{path}: row {row}, column {column!r}: {cell!r} is not a number "
             "(use an empty cell or 'nan' for a dropout)"
         ) from None
 
@@ -203,8 +224,11 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
 
     Raises:
         LogFormatError: on a missing file or column, an empty file, a non-numeric cell, a missing
-            or non-increasing time stamp, an infinite value, or a pitch beyond ±π (probably
-            degrees). Row numbers count the header as row 1.
+            or non-increasing time stamp, a median time step over ``MAX_GAP`` (1 s: probably
+            milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
+            numbers are the file's line numbers (the header is line 1 when it is the first).
+
+    A ``pitch_rate`` column without a single value counts as absent.
     """
     p = Path(path)
     if not p.is_file():
@@ -213,13 +237,20 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise LogFormatError(f"{p}: not a UTF-8 text file") from None
-    rows = [r for r in csv.reader(text.splitlines()) if any(c.strip() for c in r)]
+    numbered = [
+        (number, r)
+        for number, r in enumerate(csv.reader(text.splitlines()), start=1)
+        if any(c.strip() for c in r)
+    ]
+    lines = [number for number, _ in numbered]
+    rows = [r for _, r in numbered]
     if not rows:
         raise LogFormatError(
             f"{p}: the file is empty; expected a header {','.join(REQUIRED_COLUMNS)}"
         )
     header = [h.strip() for h in rows[0]]
-    dupes = sorted({h for h in header if header.count(h) > 1})
+    known = (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS)
+    dupes = sorted({h for h in header if h in known and header.count(h) > 1})
     if dupes:
         raise LogFormatError(f"{p}: duplicate column(s) {', '.join(dupes)}")
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
@@ -233,34 +264,43 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     wanted = [c for c in (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS) if c in header]
     index = {c: header.index(c) for c in wanted}
     data = {c: np.empty(len(rows) - 1) for c in wanted}
+    line = lines[1:]  # the file line of each data row
     for i, row in enumerate(rows[1:]):
-        line = i + 2
         if len(row) != len(header):
             raise LogFormatError(
-                f"{p}: row {line} has {len(row)} cells but the header has {len(header)}"
+                f"{p}: row {line[i]} has {len(row)} cells but the header has {len(header)}"
             )
         for c in wanted:
-            data[c][i] = _parse_cell(row[index[c]], line, c)
+            data[c][i] = _parse_cell(row[index[c]], line[i], c, p)
     for c, values in data.items():
         bad = np.isinf(values)
         if np.any(bad):
-            raise LogFormatError(f"{p}: row {int(np.argmax(bad)) + 2}, column {c!r} is infinite")
+            raise LogFormatError(f"{p}: row {line[int(np.argmax(bad))]}, column {c!r} is infinite")
     t = data["t"]
     if np.any(np.isnan(t)):
-        raise LogFormatError(f"{p}: row {int(np.argmax(np.isnan(t))) + 2} has no time stamp t")
+        raise LogFormatError(f"{p}: row {line[int(np.argmax(np.isnan(t)))]} has no time stamp t")
     steps = np.diff(t)
     if np.any(steps <= 0):
         k = int(np.argmax(steps <= 0))
         raise LogFormatError(
-            f"{p}: t is not strictly increasing at row {k + 3} ({t[k + 1]!r} after {t[k]!r})"
+            f"{p}: t is not strictly increasing at row {line[k + 1]} "
+            f"({float(t[k + 1])!r} after {float(t[k])!r})"
+        )
+    if steps.size and float(np.median(steps)) > _MAX_MEDIAN_STEP:
+        raise LogFormatError(
+            f"{p}: the median time step is {float(np.median(steps)):.4g} s; t must be in "
+            f"seconds (is it in milliseconds?), and the filters start afresh after any gap over "
+            f"{_MAX_MEDIAN_STEP:g} s"
         )
     pitch = data["pitch"]
     if np.any(np.abs(pitch[~np.isnan(pitch)]) > math.pi):
         k = int(np.argmax(np.abs(np.nan_to_num(pitch)) > math.pi))
         raise LogFormatError(
-            f"{p}: row {k + 2}: |pitch| = {abs(pitch[k]):.3g} exceeds pi; pitch must be in "
+            f"{p}: row {line[k]}: |pitch| = {abs(pitch[k]):.3g} exceeds pi; pitch must be in "
             "radians (the log is probably in degrees)"
         )
+    if "pitch_rate" in data and np.all(np.isnan(data["pitch_rate"])):
+        del data["pitch_rate"]  # an empty column: no gyro
     for c in ("gamma_rear", "gamma_front"):
         if c in data and np.any(np.abs(data[c][~np.isnan(data[c])]) > math.pi):
             raise LogFormatError(f"{p}: column {c!r} exceeds pi; angles must be in radians")

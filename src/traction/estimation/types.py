@@ -18,8 +18,10 @@ class EstimateStatus(StrEnum):
     estimator predicted through it. The closed-form cases (``STATIONARY``, ``PIVOT``,
     ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was degenerate at this step: the
     kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
-    ``RESTARTED`` means the estimator found itself on the wrong (mirrored) solution and restarted
-    from a more robust twin at this step. ``OUTLIER`` means a sensor reading disagreed with the
+    ``RESTARTED`` means the estimator restarted at this step: ``ekf-map`` found itself on the
+    wrong (mirrored) solution and restarted from a more robust twin, or a Kalman estimator
+    started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP`` or from a diverged
+    state. ``OUTLIER`` means a sensor reading disagreed with the
     prediction by far more than its noise and was left out (see
     :class:`~traction.estimation.kalman.OutlierGate`).
     """
