@@ -20,7 +20,7 @@ from traction.cli import main
 from traction.cli.estimate import coerce_value, parse_params
 from traction.errors import ConfigError, LogFormatError
 from traction.estimation import PairLog, read_log_csv
-from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise
+from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise, unit_warnings
 from traction.sim.planar import PairTruth, measure
 
 from .conftest import NOISE
@@ -378,3 +378,19 @@ def test_a_closed_pipe_does_not_cost_the_output_file(log_csv: Path, tmp_path: Pa
     proc.stdout.close()  # like `| head -1`
     assert proc.wait(timeout=120) == 0
     assert len(out.read_text().splitlines()) == 1001
+
+
+def test_unit_mistakes_the_format_cannot_show_get_warnings(
+    tmp_path: Path, planar_truth: PairTruth
+) -> None:
+    gyro = dataclasses.replace(NOISE, pitch_rate_std=0.01)
+    log = measure(planar_truth, gyro, np.random.default_rng(0))
+    assert unit_warnings(log) == []
+    in_degrees = dataclasses.replace(log, pitch_rate=np.degrees(log.pitch_rate))
+    (warning,) = unit_warnings(in_degrees)
+    assert "pitch_rate looks like deg/s" in warning
+    nothing = np.full(len(log), math.nan)
+    path = tmp_path / "empty.csv"
+    PairLog(log.t, nothing, nothing, nothing).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
+    assert code == 0 and "every row is a dropout and nothing was estimated" in text

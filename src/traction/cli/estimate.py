@@ -14,7 +14,13 @@ import click
 import numpy as np
 from scipy.linalg import LinAlgWarning
 
-from ..errors import ConfigError, EstimatorError, LogFormatError, TractionError
+from ..errors import (
+    ConfigError,
+    EstimatorError,
+    LogFormatError,
+    NumericalError,
+    TractionError,
+)
 from ..estimation import (
     PAIR_ESTIMATORS,
     EstimateStatus,
@@ -24,7 +30,7 @@ from ..estimation import (
     read_log_csv,
     rts_smooth,
 )
-from ..estimation.log import PairEstimates, estimate_noise
+from ..estimation.log import PairEstimates, estimate_noise, unit_warnings
 from ..registry import check_parameters
 from .common import say
 
@@ -260,6 +266,8 @@ def estimate(
         f"predicted through, pitch rate {rate_text}, "
         f"truth {'present' if log.has_truth else 'absent'}"
     )
+    for warning in unit_warnings(log):
+        say(f"warning: {warning}")
     if log.pitch_rate is None and pitch_rate_noise is not None:
         say("note: --pitch-rate-noise is not used: the log has no pitch_rate values")
     given = [
@@ -291,6 +299,13 @@ def estimate(
             warnings.simplefilter("ignore", LinAlgWarning)
             est = factory(wheelbase, noise, **settings)
             result = rts_smooth(est, log) if smooth else est.run(log)
+    except NumericalError as exc:
+        if "units" in str(exc):
+            raise
+        raise NumericalError(
+            f"{exc} (if the log's units may be off: t in s, pitch in rad, speeds in m/s, "
+            "--wheelbase in m)"
+        ) from exc
     except TractionError:
         raise
     except Exception as exc:  # a plugin's own failure (or, in a built-in, a bug)
@@ -313,9 +328,14 @@ def estimate(
     fresh = getattr(est, "fresh_starts", 0)
     if fresh:
         rows = int(np.count_nonzero(result.status == EstimateStatus.RESTARTED.value))
+        hint = (
+            "; so many suggest a unit mistake (speeds in m/s? --wheelbase in m?)"
+            if fresh > 5
+            else ""
+        )
         say(
             f"the filter started afresh {fresh} time(s), after a time gap over 1 s or from a "
-            f"diverged state; {rows} row(s) flagged 'restarted'"
+            f"diverged state; {rows} row(s) flagged 'restarted'{hint}"
         )
     wild = int(
         np.count_nonzero(

@@ -343,3 +343,33 @@ def estimate_noise(log: PairLog) -> SensorNoise:
     if log.pitch_rate is not None:
         rate = _white_noise_std(log.pitch_rate, math.radians(0.01))
     return SensorNoise(pitch, speed, rate)
+
+
+def unit_warnings(log: PairLog) -> list[str]:
+    """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none).
+
+    * A ``pitch_rate`` in deg/s: the pitch rate integrated over the log should follow the pitch;
+      a least-squares gain near 1/57.3 between them says degrees. Judged only where the pitch
+      moves by more than five of its noise standard deviations.
+    """
+    out: list[str] = []
+    if log.pitch_rate is not None:
+        ok = ~(np.isnan(log.pitch) | np.isnan(log.pitch_rate))
+        if np.count_nonzero(ok) >= 10:
+            t, pitch, rate = log.t[ok], log.pitch[ok], log.pitch_rate[ok]
+            turned = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))))
+            moved = pitch - pitch[0]
+            spread = _white_noise_std(log.pitch, math.radians(0.01))
+            # The integral drifts with any gyro bias: fit the change of pitch over a line.
+            A = np.column_stack([turned, np.ones_like(turned), t - t[0]])
+            gain = float(np.linalg.lstsq(A, moved, rcond=None)[0][0])
+            if np.ptp(moved) > 5.0 * spread and 0.005 < gain < 0.05:
+                out.append(
+                    f"pitch_rate looks like deg/s: the pitch changes {gain:.3g} times what "
+                    "pitch_rate integrates to (1 in rad/s, 1/57.3 in deg/s); it must be in rad/s"
+                )
+    if np.all(log.dropout):
+        out.append(
+            "no row has a pitch and both speeds: every row is a dropout and nothing was estimated"
+        )
+    return out
