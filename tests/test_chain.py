@@ -339,6 +339,18 @@ def test_a_bogie_encoder_spike_in_a_standing_start_does_not_throw_the_chain(
         assert est.sides[1]._bogie_rate.spikes == 1  # type: ignore[attr-defined]
 
 
+@pytest.mark.parametrize("rate", [20.0, 24.0, 50.0])
+def test_a_rate_fit_finds_a_spike_down_to_20_hz(rate: float) -> None:
+    std = math.radians(0.1)
+    t = np.arange(0.0, 1.0, 1.0 / rate)
+    angle = 0.05 * t
+    angle[len(t) // 2] += 20.0 * std
+    fitted = _Rate(std)
+    for tk, a in zip(t, angle, strict=True):
+        fitted.update(float(tk), float(a), math.nan, None)
+    assert fitted.spikes == 1
+
+
 def test_a_rate_fit_leaves_a_spike_out_and_follows_a_change_of_level() -> None:
     rng = np.random.default_rng(1)
     std = math.radians(0.1)

@@ -331,8 +331,69 @@ def test_a_diverged_ekf_starts_afresh_and_keeps_its_counters() -> None:
     late = slice(500, None)
     err = np.sqrt(np.mean((result.gamma_front[late] - truth.gamma_front[late]) ** 2))
     assert err < math.radians(5.0), math.degrees(err)
-    # The outlier gate's counts and the split count run on across the fresh start.
-    clean = PAIR_ESTIMATORS.make("ekf", 1.0, noise.scaled(1.5))
-    clean.run(log)
-    assert sum(est.gate.rejected) >= 0.8 * sum(clean.gate.rejected) > 0  # type: ignore[attr-defined]
-    assert est.splits >= 0.8 * clean.splits > 0  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_fresh_start_keeps_the_counters(name: str, planar_truth: PairTruth) -> None:
+    # Restart late, after the gate, the sign splits and ekf-map's guard have counted: the counts
+    # must run on, not start again from zero.
+    log = measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02)
+    t = log.t.copy()
+    t[700:] += 600.0
+    gapped = dataclasses.replace(log, t=t)
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    est.reset()
+    names = ["splits"] if name == "ekf" else ["restarts"]
+    before: dict[str, int] = {}
+    for k, m in enumerate(gapped.measurements()):
+        if k == 700:
+            before = {n: getattr(est, n) for n in names}
+            before["rejected"] = sum(est.gate.rejected)  # type: ignore[attr-defined]
+        est.step(m)
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    assert before["rejected"] > 0 and sum(est.gate.rejected) > before["rejected"]  # type: ignore[attr-defined]
+    for n in names:
+        assert getattr(est, n) >= before[n]
+    if name == "ekf":
+        assert before["splits"] > 0
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_numerical_breakdown_starts_afresh(name: str, planar_truth: PairTruth) -> None:
+    # A speed glitch of 10 km/s while the filter settles (the speeds are not gated then): ekf-map
+    # aborted the whole run ("the rear wheel would move 200 m in one step").
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    v_rear = log.v_rear.copy()
+    v_rear[3] = 1e4
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    result = est.run(dataclasses.replace(log, v_rear=v_rear))
+    assert est.fresh_starts >= 1  # type: ignore[attr-defined]
+    late = slice(500, None)
+    err = np.sqrt(np.mean((result.gamma_front[late] - planar_truth.gamma_front[late]) ** 2))
+    assert err < math.radians(5.0)
+
+
+@pytest.mark.parametrize("name", KALMAN)
+def test_smoothing_covers_every_stretch_between_fresh_starts(
+    name: str, planar_truth: PairTruth
+) -> None:
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    t = log.t.copy()
+    t[500:] += 600.0
+    gapped = dataclasses.replace(log, t=t)
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    forward = est.run(gapped)
+    smoothed = rts_smooth(est, gapped)
+    assert smoothed.status[500] == EstimateStatus.RESTARTED.value
+    # The stretch before the gap is smoothed, as if it were a log of its own.
+    first = dataclasses.replace(
+        log,
+        **{
+            f.name: getattr(log, f.name)[:500]
+            for f in dataclasses.fields(log)
+            if getattr(log, f.name) is not None
+        },
+    )
+    alone = rts_smooth(PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5)), first)
+    np.testing.assert_allclose(smoothed.gamma_front[:500], alone.gamma_front, atol=1e-9)
+    assert not np.allclose(smoothed.gamma_front[:500], forward.gamma_front[:500])

@@ -313,3 +313,29 @@ def test_spike_arguments_are_checked(planar_truth: PairTruth) -> None:
     np.testing.assert_allclose(
         np.abs(spiky.pitch - clean.pitch)[hit], 20.0 * NOISE.pitch_std, rtol=1e-9
     )
+
+
+def test_the_median_test_lets_a_moving_pitch_through() -> None:
+    # A log that starts while the pitch moves: with a smooth IMU pitch (small noise) the change
+    # per sample is many noise deviations, and the median lags it one sample. Before the motion
+    # allowance this left out up to 24 of the first 25 readings at 0.02 deg noise.
+    rng = np.random.default_rng(0)
+    std = math.radians(0.02)
+    gate = OutlierGate(5.0, hold=0.5)
+    pitch = math.radians(10.0) * np.sin(2.0 * 0.02 * np.arange(25)) + std * rng.standard_normal(25)
+    out = [
+        gate.select(0.02 * k, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (float(z), std**2)})
+        for k, z in enumerate(pitch)
+    ]
+    # Only the second reading, compared with the first alone (no motion to allow for yet), may
+    # be left out.
+    assert [k for k, o in enumerate(out) if o] in ([], [1])
+    # ... while a spike on the moving pitch is still left out.
+    gate = OutlierGate(5.0, hold=0.5)
+    spiked = pitch.copy()
+    spiked[12] += math.radians(2.0)
+    out = [
+        gate.select(0.02 * k, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (float(z), std**2)})
+        for k, z in enumerate(spiked)
+    ]
+    assert [k for k, o in enumerate(out) if o] in ([12], [1, 12])

@@ -46,8 +46,13 @@ def say(message: str) -> None:
     try:
         click.echo(message)
     except BrokenPipeError:
+        try:
+            fd = sys.stdout.fileno()
+        except (AttributeError, OSError, ValueError):  # not a real file (io.UnsupportedOperation)
+            sys.stdout = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+            return
         devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())  # later writes and the final flush go nowhere
+        os.dup2(devnull, fd)  # later writes and the final flush go nowhere
         os.close(devnull)
 
 

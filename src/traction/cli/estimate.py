@@ -334,7 +334,7 @@ def estimate(
             else ""
         )
         say(
-            f"the filter started afresh {fresh} time(s), after a time gap over 1 s or from a "
+            f"the filter started afresh {fresh} time(s), after a time gap over 5 s or from a "
             f"diverged state; {rows} row(s) flagged 'restarted'{hint}"
         )
     wild = int(

@@ -48,7 +48,8 @@ __all__ = [
 PairFactory = Callable[[float, SensorNoise], PairEstimator]
 _RATE_WINDOW = 0.2  # [s] line-fit window for rates the sensors do not give
 _SPIKE_SIGMAS = 5.0  # an angle this many spreads off the fitted line is a spike
-_SPIKE_MIN_SAMPLES = 5  # fewer samples in the window cannot tell a spike
+_SPIKE_MIN_SAMPLES = 4  # fewer earlier samples in the window cannot tell a spike (so the test
+# runs at 20 Hz and above, where a 0.2 s window holds at least 4 samples before the newest)
 _SPIKE_RUN = 2  # longest run of samples left out of a fit as spikes
 
 
@@ -103,9 +104,9 @@ class _Rate:
         else:
             fit.add(t, angle)
             n = len(fit)
-            if n < _SPIKE_MIN_SAMPLES:
+            if n <= _SPIKE_MIN_SAMPLES:
                 self._screened = False
-            elif n == _SPIKE_MIN_SAMPLES and not self._screened:
+            elif n == _SPIKE_MIN_SAMPLES + 1 and not self._screened:
                 # The first samples of a window (at the start, after a dropout) could not be
                 # tested as they came: test each against the others once, since a spike among
                 # them would set the line that every later test uses.

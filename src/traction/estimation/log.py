@@ -42,8 +42,7 @@ REQUIRED_COLUMNS = ("t", "pitch", "v_rear", "v_front")
 OPTIONAL_COLUMNS = ("pitch_rate", "gamma_rear", "gamma_front")
 ESTIMATE_COLUMNS = ("t", "gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std", "status")
 _NAN_TOKENS = {"", "nan", "NaN", "NAN", "na", "NA", "null", "NULL"}
-#: A median time step above this, in [s], is taken for a unit mistake (the Kalman filters start
-#: afresh after any gap over 1 s, ``KalmanPairEstimator.MAX_GAP``).
+#: A median time step above this, in [s], is taken for a unit mistake (milliseconds).
 _MAX_MEDIAN_STEP = 1.0
 
 
@@ -197,13 +196,22 @@ def give_file_mode(tmp: str | os.PathLike[str], target: Path) -> None:
     """Give the temporary file ``tmp`` that replaces ``target`` the permissions an ordinary
     new file would get (``0o666`` less the umask), or those of the ``target`` it replaces
     (``mkstemp`` creates it readable by its owner only)."""
-    if target.exists():
-        mode = target.stat().st_mode & 0o777
-    else:
-        umask = os.umask(0)
-        os.umask(umask)
-        mode = 0o666 & ~umask
+    mode = target.stat().st_mode & 0o777 if target.exists() else 0o666 & ~_umask()
     os.chmod(tmp, mode)
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the system says it (Linux); else
+    set and restored at once (``os.umask`` has no read-only form)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return umask
 
 
 def _parse_cell(cell: str, row: int, column: str, path: Path) -> float:
@@ -289,8 +297,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     if steps.size and float(np.median(steps)) > _MAX_MEDIAN_STEP:
         raise LogFormatError(
             f"{p}: the median time step is {float(np.median(steps)):.4g} s; t must be in "
-            f"seconds (is it in milliseconds?), and the filters start afresh after any gap over "
-            f"{_MAX_MEDIAN_STEP:g} s"
+            "seconds (is it in milliseconds?)"
         )
     pitch = data["pitch"]
     if np.any(np.abs(pitch[~np.isnan(pitch)]) > math.pi):

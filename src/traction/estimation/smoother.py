@@ -64,16 +64,35 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
         )
     was_recording = estimator.recording is not None
     estimator.record(True)
+    # Map every recorded step to its row. A fresh start (a time gap, a diverged state, see
+    # KalmanPairEstimator.step) replaces the recording, so each stretch between fresh starts
+    # is a segment of its own, smoothed on its own; rows without a step (before the filter
+    # starts) keep the forward estimate.
+    segments: list[tuple[list[KalmanStep], list[tuple[int, int]]]] = []
+    rows: list[tuple[int, int]] = []  # (row, step index) of the current segment
+    estimates = []
     try:
-        forward = estimator.run(log)
-        steps = list(estimator.recording or [])
+        estimator.reset()
+        for k, m in enumerate(log.measurements()):
+            before = estimator.recording
+            fresh = getattr(estimator, "fresh_starts", 0)
+            estimates.append(estimator.step(m))
+            if getattr(estimator, "fresh_starts", 0) != fresh and before is not None:
+                if rows:
+                    segments.append((before[: rows[-1][1] + 1], rows))
+                rows = []
+            current = estimator.recording or []
+            if current and (not rows or len(current) > rows[-1][1] + 1):
+                rows.append((k, len(current) - 1))
+        if rows:
+            segments.append((list(estimator.recording or []), rows))
     finally:
         estimator.record(was_recording)
-    xs, Ps = smooth_steps(steps)
+    forward = PairEstimates.from_steps(np.asarray(log.t, float), estimates)
     gr, gf = forward.gamma_rear.copy(), forward.gamma_front.copy()
     sr, sf = forward.gamma_rear_std.copy(), forward.gamma_front_std.copy()
-    start = len(log) - len(steps)  # rows before the filter started are left as they were
-    for i, (x, P, step) in enumerate(zip(xs, Ps, steps, strict=True)):
-        k = start + i
-        gr[k], gf[k], sr[k], sf[k] = estimator.angles(x, P, step.context)
+    for steps, mapping in segments:
+        xs, Ps = smooth_steps(steps)
+        for k, i in mapping:
+            gr[k], gf[k], sr[k], sf[k] = estimator.angles(xs[i], Ps[i], steps[i].context)
     return PairEstimates(forward.t, gr, gf, sr, sf, forward.status)
