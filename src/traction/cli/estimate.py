@@ -327,15 +327,15 @@ def estimate(
         )
     fresh = getattr(est, "fresh_starts", 0)
     if fresh:
-        rows = int(np.count_nonzero(result.status == EstimateStatus.RESTARTED.value))
         hint = (
             "; so many suggest a unit mistake (speeds in m/s? --wheelbase in m?)"
             if fresh > 5
             else ""
         )
         say(
-            f"the filter started afresh {fresh} time(s), after a time gap over 5 s or from a "
-            f"diverged state; {rows} row(s) flagged 'restarted'{hint}"
+            f"the filter started afresh {fresh} time(s), after a time gap over 5 s, from a "
+            f"diverged state or after a numerical breakdown (those rows are flagged "
+            f"'restarted'){hint}"
         )
     wild = int(
         np.count_nonzero(
