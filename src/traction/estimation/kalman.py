@@ -255,8 +255,9 @@ class OutlierGate:
     ``hold`` after it starts: the filter takes its first state from (some of) them, so a spike in
     the first sample would make every good reading after it look like an outlier. Instead, while
     the filter settles, a pitch reading is an outlier where it is more than ``sigmas`` of its own
-    noise (``√R``) from the median of itself and the two pitch readings before it, which a lone
-    spike cannot move (the second reading is compared with the first). The speeds are not
+    noise (``√R``), plus an allowance for the pitch's own motion, from the median of itself and
+    the two pitch readings before it, which a lone spike cannot move (the second reading is
+    compared with the first; see :meth:`_off_median`). The speeds are not
     tested then: they jump legitimately when the wheels start (a closed-loop trial's wheels
     reach 0.02 m/s between its second and third samples). The pitch rate, which the start does
     not use, is tested against the filter from the first step. A reading that is not finite (an
