@@ -255,6 +255,26 @@ def test_the_initial_spread_reaches_both_filters() -> None:
         ESTIMATORS.make("ekf", ROVER, EXACT, initial_angle_std=-1.0)
 
 
+def _worst_errors_with_a_bogie_spike(
+    truth: SideTruth, sample: int, seed: int, steps: int | None = None, **params: object
+) -> tuple[list[float], object]:
+    """Worst angle error [rad] of ``ekf`` on the noisy side log (its first ``steps`` samples)
+    without and with a 20-sigma spike on one bogie encoder at ``sample``; and the estimator of
+    the spiked run."""
+    angles_true = np.concatenate([truth.contact_angles[:steps]] * 2, axis=1)
+    clean = _noisy(side_measurements(truth, ROVER), seed=seed)[:steps]
+    bogies = clean[sample].bogie_angles.copy()
+    bogies[1] += 20.0 * NOISY.joint_std
+    spiked = list(clean)
+    spiked[sample] = replace(clean[sample], bogie_angles=bogies)
+    worst = []
+    for ms in (clean, spiked):
+        est = ESTIMATORS.make("ekf", ROVER, NOISY, **params)
+        angles = np.array([est.step(m).contact_angles for m in ms])
+        worst.append(float(np.max(np.abs(angles - angles_true))))
+    return worst, est
+
+
 @pytest.mark.parametrize("gate", [True, False])
 @pytest.mark.parametrize("sample", [1, 2, 5])
 def test_a_joint_encoder_spike_at_the_start_does_not_throw_the_chain(
@@ -266,18 +286,8 @@ def test_a_joint_encoder_spike_at_the_start_does_not_throw_the_chain(
     # too. Before the fix, a spike at sample 2 (the first three-sample fit) cost 54-82 deg, with
     # the gate or without; now it costs nothing on these seeds.
     params = {} if gate else {"pair_params": {"outlier_sigmas": None}}
-    truth = np.concatenate([side_truth.contact_angles[:50]] * 2, axis=1)
     for seed in range(4):
-        clean = _noisy(side_measurements(side_truth, ROVER), seed=seed)[:50]
-        bogies = clean[sample].bogie_angles.copy()
-        bogies[1] += 20.0 * NOISY.joint_std
-        spiked = list(clean)
-        spiked[sample] = replace(clean[sample], bogie_angles=bogies)
-        worst = []
-        for ms in (clean, spiked):
-            est = ESTIMATORS.make("ekf", ROVER, NOISY, **params)
-            angles = np.array([est.step(m).contact_angles for m in ms])
-            worst.append(float(np.max(np.abs(angles - truth))))
+        worst, _ = _worst_errors_with_a_bogie_spike(side_truth, sample, seed, 50, **params)
         assert worst[1] < worst[0] + math.radians(3.0), (seed, np.degrees(worst))
 
 
@@ -323,18 +333,8 @@ def test_a_bogie_encoder_spike_in_a_standing_start_does_not_throw_the_chain(
     # average over these seeds, 28 deg at worst. The rate fits now leave such samples out.
     profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
     truth_side = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 3.0, 0.02), _from_rest)
-    truth = np.concatenate([truth_side.contact_angles] * 2, axis=1)
     for seed in range(4):
-        clean = _noisy(side_measurements(truth_side, ROVER), seed=seed)
-        bogies = clean[sample].bogie_angles.copy()
-        bogies[1] += 20.0 * NOISY.joint_std
-        spiked = list(clean)
-        spiked[sample] = replace(clean[sample], bogie_angles=bogies)
-        worst = []
-        for ms in (clean, spiked):
-            est = ESTIMATORS.make("ekf", ROVER, NOISY)
-            angles = np.array([est.step(m).contact_angles for m in ms])
-            worst.append(float(np.max(np.abs(angles - truth))))
+        worst, est = _worst_errors_with_a_bogie_spike(truth_side, sample, seed)
         assert worst[1] < worst[0] + math.radians(1.0), (seed, np.degrees(worst))
         assert est.sides[1]._bogie_rate.spikes == 1  # type: ignore[attr-defined]
 

@@ -290,14 +290,19 @@ def test_unknown_tuning_parameter_is_an_error_with_close_matches() -> None:
 KALMAN = ["ekf", "ekf-map", "ekf-paper"]
 
 
+def _with_gap(log: PairLog, row: int, seconds: float = 600.0) -> PairLog:
+    """``log`` paused for ``seconds`` before row ``row`` (a clock jump)."""
+    t = log.t.copy()
+    t[row:] += seconds
+    return dataclasses.replace(log, t=t)
+
+
 @pytest.mark.parametrize("name", KALMAN)
 def test_a_time_gap_starts_the_filter_afresh(name: str, planar_truth: PairTruth) -> None:
     # A log paused for 10 minutes (or a clock jump): predicting over the gap ran the angles
     # away to thousands of degrees (ekf: 2231 deg RMS) while flagging them 'ok'.
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
-    t = log.t.copy()
-    t[500:] += 600.0
-    gapped = dataclasses.replace(log, t=t)
+    gapped = _with_gap(log, 500)
     est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
     result = est.run(gapped)
     assert np.all(np.abs(result.gamma_front) < 0.5 * math.pi)
@@ -338,9 +343,7 @@ def test_a_fresh_start_keeps_the_counters(name: str, planar_truth: PairTruth) ->
     # Restart late, after the gate, the sign splits and ekf-map's guard have counted: the counts
     # must run on, not start again from zero.
     log = measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.02)
-    t = log.t.copy()
-    t[700:] += 600.0
-    gapped = dataclasses.replace(log, t=t)
+    gapped = _with_gap(log, 700)
     est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
     est.reset()
     names = ["splits"] if name == "ekf" else ["restarts"]
@@ -378,9 +381,7 @@ def test_smoothing_covers_every_stretch_between_fresh_starts(
     name: str, planar_truth: PairTruth
 ) -> None:
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
-    t = log.t.copy()
-    t[500:] += 600.0
-    gapped = dataclasses.replace(log, t=t)
+    gapped = _with_gap(log, 500)
     est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
     forward = est.run(gapped)
     smoothed = rts_smooth(est, gapped)

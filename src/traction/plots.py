@@ -28,25 +28,38 @@ __all__ = ["plot_pair_estimates", "save_figure"]
 FIGURE_FORMATS = (".png", ".pdf", ".svg")
 
 
+def figure_format(path: str | os.PathLike[str]) -> str:
+    """The format a figure path's suffix names (``"png"``, ``"pdf"``, ``"svg"``).
+
+    Raises:
+        ConfigError: for another suffix.
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix not in FIGURE_FORMATS:
+        raise ConfigError(
+            f"{path}: a figure's name must end in {', '.join(FIGURE_FORMATS)} (it names the format)"
+        )
+    return suffix[1:]
+
+
 def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
-    """Save ``fig`` atomically in the format its suffix names (:data:`FIGURE_FORMATS`) and
+    """Save ``fig`` atomically in the format its suffix names (:func:`figure_format`) and
     close it.
 
     Raises:
         ConfigError: for another suffix.
     """
     target = Path(path)
-    suffix = target.suffix.lower()
-    if suffix not in FIGURE_FORMATS:
+    try:
+        fmt = figure_format(target)
+    except ConfigError:
         plt.close(fig)
-        raise ConfigError(
-            f"{target}: a figure must end in {', '.join(FIGURE_FORMATS)} (it names the format)"
-        )
+        raise
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=suffix, dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".{fmt}", dir=target.parent)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=suffix[1:])
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=fmt)
         give_file_mode(tmp, target)
         os.replace(tmp, target)
     finally:

@@ -396,13 +396,12 @@ def _check_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
                     "give another name"
                 )
     if plot is not None:
-        from ..plots import FIGURE_FORMATS
+        from ..plots import figure_format
 
-        if plot.suffix.lower() not in FIGURE_FORMATS:
-            raise ConfigError(
-                f"--plot {plot}: the name must end in {', '.join(FIGURE_FORMATS)} (it names "
-                "the format)"
-            )
+        try:
+            figure_format(plot)
+        except ConfigError as exc:
+            raise ConfigError(f"--plot {exc}") from None
 
 
 def _write(writer: typing.Callable[[Path], object], path: Path) -> None:

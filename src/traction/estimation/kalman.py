@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import itertools
 import math
 from collections import deque
 from collections.abc import Collection, Mapping, Sequence
@@ -90,8 +91,6 @@ class MeasurementStack:
         self.z: list[float] = []
         self.hx: list[float] = []
         self.var: list[float] = []
-        #: Per row: the sensor's own noise variance (``var`` before any weakening).
-        self.noise_var: list[float] = []
         #: Per row: the :class:`Sensor` it reads, or -1 for a pseudo-measurement.
         self.sensor: list[int] = []
         self._index: list[int] = []  # per row: the state index of a direct row, else -1
@@ -107,7 +106,6 @@ class MeasurementStack:
         self.z.clear()
         self.hx.clear()
         self.var.clear()
-        self.noise_var.clear()
         self.sensor.clear()
         self._index.clear()
 
@@ -125,31 +123,21 @@ class MeasurementStack:
             self._pending = False
         return row
 
-    def _append(
-        self, z: float, hx: float, var: float, sensor: int, index: int, noise_var: float | None
-    ) -> None:
+    def _append(self, z: float, hx: float, var: float, sensor: int, index: int) -> None:
         self._n += 1
         self.z.append(z)
         self.hx.append(hx)
         self.var.append(var)
-        self.noise_var.append(var if noise_var is None else noise_var)
         self.sensor.append(sensor)
         self._index.append(index)
 
     def add(
-        self,
-        row: np.ndarray,
-        z: float,
-        hx: float,
-        var: float,
-        sensor: Sensor | None = None,
-        noise_var: float | None = None,
+        self, row: np.ndarray, z: float, hx: float, var: float, sensor: Sensor | None = None
     ) -> None:
         """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``;
-        ``sensor`` names the raw reading it is (None for a pseudo-measurement) and
-        ``noise_var`` its own noise variance where ``var`` is weakened (default ``var``)."""
+        ``sensor`` names the raw reading it is (None for a pseudo-measurement)."""
         self._fresh_row()[:] = row
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1, noise_var)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
@@ -160,14 +148,14 @@ class MeasurementStack:
     def push(self, z: float, hx: float, var: float, sensor: Sensor | None = None) -> None:
         """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
         self._pending = False
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1, None)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
 
     def direct(
         self, index: int, z: float, hx: float, var: float, sensor: Sensor | None = None
     ) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
         self._fresh_row()[index] = 1.0
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), index, None)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), index)
 
     def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
         """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,
@@ -189,12 +177,12 @@ class MeasurementStack:
         return out
 
     def readings(self) -> dict[int, tuple[float, float]]:
-        """The raw reading and its own noise variance of every sensor row, by :class:`Sensor`
-        (the first row where one sensor has several)."""
+        """The raw reading and its variance ``R`` of every sensor row, by :class:`Sensor` (the
+        first row where one sensor has several)."""
         out: dict[int, tuple[float, float]] = {}
         for i, sensor in enumerate(self.sensor):
             if sensor >= 0 and sensor not in out:
-                out[sensor] = (self.z[i], self.noise_var[i])
+                out[sensor] = (self.z[i], self.var[i])
         return out
 
     def drop(self, sensors: Collection[int]) -> None:
@@ -211,7 +199,6 @@ class MeasurementStack:
         self.z[:] = [self.z[i] for i in keep]
         self.hx[:] = [self.hx[i] for i in keep]
         self.var[:] = [self.var[i] for i in keep]
-        self.noise_var[:] = [self.noise_var[i] for i in keep]
         self.sensor[:] = [self.sensor[i] for i in keep]
         self._index[:] = [self._index[i] for i in keep]
         self._n = n
@@ -236,7 +223,8 @@ class MeasurementStack:
 #: The readings a filter's start takes its state from (not tested against it while it settles).
 _SEEDING = frozenset((Sensor.PITCH, Sensor.V_REAR, Sensor.V_FRONT))
 #: The seeding readings tested against their own recent median instead: the pitch, which
-#: cannot jump, and not the speeds, which do when the wheels start.
+#: cannot jump (and whose R no filter weakens), and not the speeds, which do when the wheels
+#: start.
 _MEDIAN_TESTED = frozenset((Sensor.PITCH,))
 
 
@@ -320,10 +308,10 @@ class OutlierGate:
         for sensor in range(len(Sensor)):
             if sensor not in present:
                 self._since[sensor] = math.nan  # a missing reading ends a run
+        warming = self.settling(t)
         if math.isnan(self._start):
             self._start = t  # the first step after a reset starts the filter
         threshold = self._threshold
-        warming = t - self._start < self.hold
         out = []
         for sensor in present:
             values = [r.get(sensor, 0.0) for r in ratios]
@@ -355,6 +343,11 @@ class OutlierGate:
                     self._recent[sensor].append(z)
         return frozenset(out)
 
+    def settling(self, t: float) -> bool:
+        """Whether the filter is still settling at time ``t`` [s]: the first step after a
+        reset, or less than ``hold`` after its start."""
+        return math.isnan(self._start) or t - self._start < self.hold
+
     def _off_median(self, sensor: int, reading: tuple[float, float] | None) -> bool:
         """Whether ``(z, R)`` lies more than ``sigmas · √R`` plus twice the sensor's recent
         change per reading from the median of itself and the two readings before it.
@@ -373,7 +366,7 @@ class OutlierGate:
         if len(recent) == 1:
             return (z - recent[0]) ** 2 > 2.0 * self._threshold * var
         median = sorted((recent[-2], recent[-1], z))[1]
-        steps = [abs(b - a) for a, b in zip(list(recent)[:-1], list(recent)[1:], strict=True)]
+        steps = [abs(b - a) for a, b in itertools.pairwise(recent)]
         allowance = math.sqrt(self._threshold * var) + 2.0 * min(steps)
         return abs(z - median) > allowance
 
@@ -382,10 +375,12 @@ class OutlierGate:
     ) -> frozenset[int]:
         """Run each filter's stacked update at time ``t`` [s] without the readings
         :meth:`select` leaves out (decided on all of them together); return those sensors."""
+        # The raw readings matter only while the filter settles (the median test).
+        tested = updates and self.sigmas is not None and self.settling(t)
         rejected = self.select(
             t,
             [stack.innovation_ratios(kf.P) for stack, kf in updates],
-            updates[0][0].readings() if updates else None,
+            updates[0][0].readings() if tested else None,
         )
         for stack, kf in updates:
             stack.drop(rejected)

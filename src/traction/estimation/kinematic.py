@@ -72,17 +72,12 @@ class LineFit:
         if len(self._samples) < 3:
             return None
         data = np.array(self._samples)
-        t = data[:, 0] - data[-1, 0]
-        y = data[:, 1]
-        tm = t.mean()
-        sxx = float(np.sum((t - tm) ** 2))
-        if sxx <= 0.0:
+        line = _line(data[:, 0] - data[-1, 0], data[:, 1])
+        if line is None:
             return None
-        slope = float(np.sum((t - tm) * (y - y.mean())) / sxx)
-        value = float(y.mean() + slope * (0.0 - tm))
-        n = t.size
+        value, slope, tm, sxx = line
         rate_std = self.pitch_std / math.sqrt(sxx)
-        value_std = self.pitch_std * math.sqrt(1.0 / n + tm * tm / sxx)
+        value_std = self.pitch_std * math.sqrt(1.0 / len(data) + tm * tm / sxx)
         return value, slope, value_std, rate_std
 
     def predict(self, t: float) -> tuple[float, float] | None:
@@ -121,16 +116,25 @@ class LineFit:
 
     def _predict(self, ts: np.ndarray, y: np.ndarray, t: float) -> tuple[float, float] | None:
         ts = ts - t
-        tm = ts.mean()
-        sxx = float(np.sum((ts - tm) ** 2))
-        if sxx <= 0.0:
+        line = _line(ts, y)
+        if line is None:
             return None
+        value, slope, tm, sxx = line
         n = ts.size
-        slope = float(np.sum((ts - tm) * (y - y.mean())) / sxx)
-        value = float(y.mean() - slope * tm)
         residual = y - (value + slope * ts)
         scatter2 = max(self.pitch_std**2, float(residual @ residual) / max(n - 2, 1))
         return value, math.sqrt(scatter2 * (1.0 + 1.0 / n + tm * tm / sxx))
+
+
+def _line(ts: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float] | None:
+    """Least-squares line through ``(ts, y)``: ``(value at ts = 0, slope, mean of ts,
+    Σ (ts − mean)²)``, or None when the times do not spread."""
+    tm = ts.mean()
+    sxx = float(np.sum((ts - tm) ** 2))
+    if sxx <= 0.0:
+        return None
+    slope = float(np.sum((ts - tm) * (y - y.mean())) / sxx)
+    return float(y.mean() - slope * tm), slope, float(tm), sxx
 
 
 class KinematicEstimator(PairEstimator):

@@ -75,9 +75,9 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
         estimator.reset()
         for k, m in enumerate(log.measurements()):
             before = estimator.recording
-            fresh = getattr(estimator, "fresh_starts", 0)
+            fresh = estimator.fresh_starts
             estimates.append(estimator.step(m))
-            if getattr(estimator, "fresh_starts", 0) != fresh and before is not None:
+            if estimator.fresh_starts != fresh and before is not None:
                 if rows:
                     segments.append((before[: rows[-1][1] + 1], rows))
                 rows = []
