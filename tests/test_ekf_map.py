@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -9,7 +10,14 @@ import pytest
 from scipy.integrate import quad
 
 from traction.errors import ConfigError
-from traction.estimation import PairLog, PairMeasurement, SensorNoise, TerrainMapEKF, rts_smooth
+from traction.estimation import (
+    EstimateStatus,
+    PairLog,
+    PairMeasurement,
+    SensorNoise,
+    TerrainMapEKF,
+    rts_smooth,
+)
 from traction.estimation.ekf_map import _phi, _qbar, bridge_coefficients
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
@@ -244,3 +252,20 @@ def test_measured_pitch_rate_helps_the_front_wheel(planar_truth: PairTruth) -> N
     a = TerrainMapEKF(1.0, gyro).run(with_gyro).rms_error(with_gyro, 5.0)
     b = TerrainMapEKF(1.0, gyro).run(without).rms_error(without, 5.0)
     assert a[1] < 0.5 * b[1]
+
+
+def test_a_guard_restart_on_a_dropout_row_is_flagged_as_a_dropout(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # As for a fresh start: a row whose inputs are incomplete says so, restart or not.
+    truth = _hard_terrain()
+    log = measure(truth, NOISE, np.random.default_rng(0))
+    pitch = log.pitch.copy()
+    pitch[200:205] = np.nan
+    log = dataclasses.replace(log, pitch=pitch)
+    monkeypatch.setattr(TerrainMapEKF, "_mirrored", lambda *_args: True)
+    est = TerrainMapEKF(1.0, NOISE.scaled(1.5))
+    status = est.run(log).status[:400]
+    assert est.restarts > 100
+    assert set(status[200:205]) == {EstimateStatus.DROPOUT.value}
+    assert set(status[1:200]) == {EstimateStatus.RESTARTED.value}

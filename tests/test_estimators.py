@@ -362,6 +362,48 @@ def test_a_fresh_start_keeps_the_counters(name: str, planar_truth: PairTruth) ->
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_step_that_diverges_is_counted_once(
+    name: str, planar_truth: PairTruth, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A step whose estimate diverges is run again on a fresh filter: what the failed attempt
+    # counted (a reading left out, a sign split) must not stay in the counts.
+    log = measure(planar_truth, NOISE, np.random.default_rng(0), spike_rate=0.05)
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    est.reset()
+    gate = est.gate  # type: ignore[attr-defined]
+    measurements = list(log.measurements())
+    k = 0
+    for k, m in enumerate(measurements):
+        before = sum(gate.rejected)
+        est.step(m)
+        if k > 100 and sum(gate.rejected) > before:
+            break  # step k left a reading out
+    assert k < len(measurements) - 1
+    # Replay up to step k, then make step k's attempt diverge after it has counted.
+    est.reset()
+    for m in measurements[:k]:
+        est.step(m)
+    counted = sum(gate.rejected)
+    names = [n for n in est.KEPT_COUNTERS if n != "fresh_starts"]  # type: ignore[attr-defined]
+    kept = {n: getattr(est, n) for n in names}
+    original = type(est).filter_step
+
+    def diverging(self: object, m: object) -> object:
+        estimate = original(self, m)  # type: ignore[arg-type]
+        if not self._starting_afresh:  # type: ignore[attr-defined]
+            return dataclasses.replace(estimate, gamma_front=2.0)
+        return estimate
+
+    monkeypatch.setattr(type(est), "filter_step", diverging)
+    assert est.step(measurements[k]).status == EstimateStatus.RESTARTED
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    # The fresh filter's first step leaves nothing out and splits (or restarts) at most once.
+    assert sum(gate.rejected) == counted
+    for n in names:
+        assert 0 <= getattr(est, n) - kept[n] <= 1, n
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 def test_a_numerical_breakdown_starts_afresh(name: str, planar_truth: PairTruth) -> None:
     # A speed glitch of 10 km/s while the filter settles (the speeds are not gated then): ekf-map
     # aborted the whole run ("the rear wheel would move 200 m in one step").

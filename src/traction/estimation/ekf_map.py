@@ -496,7 +496,9 @@ class TerrainMapEKF(KalmanPairEstimator):
                     context=self.context(),
                     restart=True,
                 )
-            return dataclasses.replace(reference, status=EstimateStatus.RESTARTED)
+            # As for a fresh start, a row with missing inputs stays flagged as a dropout.
+            status = EstimateStatus.RESTARTED if measurement.complete else EstimateStatus.DROPOUT
+            return dataclasses.replace(reference, status=status)
         return estimate
 
     def _mirrored(self, est: PairEstimate, ref: PairEstimate, ref_alpha: float) -> bool:

@@ -462,15 +462,17 @@ class KalmanPairEstimator(PairEstimator):
         this measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
         incomplete). A filter that breaks down within two steps of its start raises (then the
         settings or the log, not one reading, are at fault). Counters
-        (:data:`KEPT_COUNTERS`, the outlier gate's) carry over."""
+        (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before the step
+        that failed (the fresh start's step counts that row once)."""
         if not self._starting_afresh and measurement.t - self._t > self.MAX_GAP:
-            return self._start_afresh(measurement)
+            return self._start_afresh(measurement, self._counters())
+        counters = self._counters()
         try:
             estimate = self.filter_step(measurement)
         except NumericalError:
             if self._starting_afresh or self._age < 2:
                 raise  # a filter fails at once even fresh: the settings or the log are wrong
-            return self._start_afresh(measurement)
+            return self._start_afresh(measurement, counters)
         self._age += 1
         if not self._starting_afresh and not (
             abs(estimate.gamma_rear) < 0.5 * math.pi
@@ -478,16 +480,28 @@ class KalmanPairEstimator(PairEstimator):
             and math.isfinite(estimate.gamma_rear_std)
             and math.isfinite(estimate.gamma_front_std)
         ):
-            return self._start_afresh(measurement)
+            return self._start_afresh(measurement, counters)
         return estimate
 
-    def _start_afresh(self, measurement: PairMeasurement) -> PairEstimate:
-        kept = {name: getattr(self, name) for name in self.KEPT_COUNTERS}
+    def _counters(self) -> tuple[dict[str, int], list[int] | None]:
+        """The diagnostic counters a fresh start keeps: :data:`KEPT_COUNTERS` and the outlier
+        gate's rejections (None without a gate)."""
         gate = getattr(self, "gate", None)
-        rejected = list(gate.rejected) if isinstance(gate, OutlierGate) else None
+        return (
+            {name: getattr(self, name) for name in self.KEPT_COUNTERS},
+            list(gate.rejected) if isinstance(gate, OutlierGate) else None,
+        )
+
+    def _start_afresh(
+        self, measurement: PairMeasurement, counters: tuple[dict[str, int], list[int] | None]
+    ) -> PairEstimate:
+        """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
+        :meth:`_counters`) restored."""
+        kept, rejected = counters
         self.reset()
         for name, value in kept.items():
             setattr(self, name, value)
+        gate = getattr(self, "gate", None)
         if isinstance(gate, OutlierGate) and rejected is not None:
             gate.rejected = rejected
         self.fresh_starts += 1
