@@ -20,6 +20,8 @@ from traction.estimation import (
     make_pair_estimator,
     rts_smooth,
 )
+from traction.estimation.kalman import KalmanStep
+from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 
@@ -140,6 +142,37 @@ def test_smoother_beats_its_filter(noisy_log: PairLog) -> None:
     smooth = rts_smooth(ContactEKF(1.0, NOISE), noisy_log).rms_error(noisy_log, 5.0)
     assert smooth[1] < 0.7 * filt[1]
     assert smooth[0] < 1.25 * filt[0]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map", "ekf-paper"])
+def test_smoothing_frees_the_recording_without_changing_the_result(
+    name: str, noisy_log: PairLog
+) -> None:
+    # rts_smooth consumes its recording as the backward pass goes (long logs); the result
+    # must equal the backward pass over the whole recording, kept (smooth_steps).
+    est = make_pair_estimator(name, 1.0, NOISE)
+    est.record(True)  # type: ignore[attr-defined]
+    est.run(noisy_log)
+    steps = list(est.recording)  # type: ignore[attr-defined]
+    assert len(steps) == len(noisy_log.t)
+    xs, Ps = smooth_steps(steps)
+    assert len(steps) == len(noisy_log.t)  # smooth_steps leaves its input alone
+    want = np.array([est.angles(x, P, s.context) for x, P, s in zip(xs, Ps, steps, strict=True)])  # type: ignore[attr-defined]
+    got = rts_smooth(make_pair_estimator(name, 1.0, NOISE), noisy_log)
+    np.testing.assert_array_equal(got.gamma_rear, want[:, 0])
+    np.testing.assert_array_equal(got.gamma_front, want[:, 1])
+    np.testing.assert_array_equal(got.gamma_front_std, want[:, 3])
+
+
+def test_a_recorded_transition_is_kept_exactly() -> None:
+    rng = np.random.default_rng(0)
+    F = np.eye(7)
+    F[0, 1:5] = rng.normal(size=4)
+    F[3, 5] = -1e-300  # tiny and negative entries survive too
+    step = KalmanStep.of(F, np.zeros((7, 1)), np.eye(7), np.zeros((7, 1)), np.eye(7))
+    assert step.transition.values.size == np.count_nonzero(F)
+    np.testing.assert_array_equal(step.F, F)
+    assert step.F is not step.F  # a new array each time: the record cannot be altered
 
 
 def test_smoother_refuses_estimators_without_a_model(noisy_log: PairLog) -> None:

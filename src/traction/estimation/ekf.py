@@ -636,7 +636,7 @@ class ContactEKF(KalmanPairEstimator):
         self._normalise(hs)
         for h, prior in zip(hs, priors, strict=True):
             if prior is not None and h.steps is not None:
-                h.steps.append(KalmanStep(*prior, h.kf.x.copy(), h.kf.P.copy()))
+                h.steps.append(KalmanStep.of(*prior, h.kf.x.copy(), h.kf.P.copy()))
         hs = [h for h in hs if h.log_weight >= self.log_prune]
         if len(hs) == 2:
             # Merge only on the angle the pair was split on.
@@ -649,7 +649,7 @@ class ContactEKF(KalmanPairEstimator):
                 if keep.steps:
                     last = keep.steps[-1]
                     keep.steps[-1] = KalmanStep(
-                        last.F, last.x_prior, last.P_prior, keep.kf.x.copy(), P.copy()
+                        last.transition, last.x_prior, last.P_prior, keep.kf.x.copy(), P.copy()
                     )
                 hs = [keep]
         self._normalise(hs)

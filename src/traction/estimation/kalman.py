@@ -31,6 +31,7 @@ __all__ = [
     "MeasurementStack",
     "OutlierGate",
     "Sensor",
+    "SparseMatrix",
     "step_status",
 ]
 
@@ -49,11 +50,42 @@ class Sensor(IntEnum):
 
 
 @dataclass(frozen=True)
+class SparseMatrix:
+    """A square matrix kept as its nonzero entries: a recorded transition matrix, which is
+    mostly zeros (ekf-map's 26 × 26 F has about 35 nonzeros), costs a tenth of its dense size.
+    :meth:`dense` gives back exactly the matrix it was made from.
+
+    Attributes:
+        size: Number of rows (and columns).
+        index: Flat (row-major) indices of the nonzero entries.
+        values: The nonzero entries.
+    """
+
+    size: int
+    index: np.ndarray
+    values: np.ndarray
+
+    @classmethod
+    def of(cls, matrix: np.ndarray) -> SparseMatrix:
+        """The nonzero entries of a square ``matrix``."""
+        flat = np.asarray(matrix, dtype=float).ravel()
+        index = np.flatnonzero(flat)
+        return cls(matrix.shape[0], index, flat[index])
+
+    def dense(self) -> np.ndarray:
+        """The matrix, as a new array."""
+        out = np.zeros(self.size * self.size)
+        out[self.index] = self.values
+        return out.reshape(self.size, self.size)
+
+
+@dataclass(frozen=True)
 class KalmanStep:
     """What the filter did at one step (for smoothing).
 
     Attributes:
-        F: Transition matrix from the previous step (identity when no time passed).
+        transition: Transition matrix from the previous step (identity when no time passed),
+            kept sparse; :attr:`F` is the matrix itself.
         x_prior: State after the prediction, shape (n, 1).
         P_prior: Covariance after the prediction.
         x_post: State after the update.
@@ -64,13 +96,31 @@ class KalmanStep:
             from the previous step by ``F``): smoothing does not cross it.
     """
 
-    F: np.ndarray
+    transition: SparseMatrix
     x_prior: np.ndarray
     P_prior: np.ndarray
     x_post: np.ndarray
     P_post: np.ndarray
     context: object = None
     restart: bool = False
+
+    @classmethod
+    def of(
+        cls,
+        F: np.ndarray,
+        x_prior: np.ndarray,
+        P_prior: np.ndarray,
+        x_post: np.ndarray,
+        P_post: np.ndarray,
+        context: object = None,
+    ) -> KalmanStep:
+        """A step with the dense transition matrix ``F`` (stored sparse)."""
+        return cls(SparseMatrix.of(F), x_prior, P_prior, x_post, P_post, context)
+
+    @property
+    def F(self) -> np.ndarray:  # noqa: N802 (the usual symbol)
+        """Transition matrix from the previous step (a new dense array)."""
+        return self.transition.dense()
 
 
 class MeasurementStack:
@@ -537,7 +587,7 @@ class KalmanPairEstimator(PairEstimator):
             x_prior, P_prior = kf.x.copy(), kf.P.copy()
             status = self.update(kf, m)
             recording.append(
-                KalmanStep(F, x_prior, P_prior, kf.x.copy(), kf.P.copy(), self.context())
+                KalmanStep.of(F, x_prior, P_prior, kf.x.copy(), kf.P.copy(), self.context())
             )
         return self.report(kf.x, kf.P, status)
 

@@ -13,6 +13,8 @@ treats them as such (an approximation: they are not independent of the state).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from ..errors import ConfigError, NumericalError
@@ -28,26 +30,42 @@ def smooth_steps(steps: list[KalmanStep]) -> tuple[list[np.ndarray], list[np.nda
     n = len(steps)
     xs: list[np.ndarray] = [np.empty(0)] * n
     Ps: list[np.ndarray] = [np.empty(0)] * n
+    for k, x, P in _backward(steps, consume=False):
+        xs[k], Ps[k] = x, P
+    return xs, Ps
+
+
+def _backward(
+    steps: list[KalmanStep], *, consume: bool
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The RTS backward pass: ``(k, x̂ˢ_k, Pˢ_k)`` for k from the last step down to 0, keeping
+    only the latest smoothed step. With ``consume``, each step is removed from ``steps`` once
+    the pass no longer needs it (a long log's recording is then freed as the pass goes)."""
+    n = len(steps)
     if n == 0:
-        return xs, Ps
-    xs[-1], Ps[-1] = steps[-1].x_post, steps[-1].P_post
+        return
+    x_next, P_next = steps[-1].x_post, steps[-1].P_post
+    yield n - 1, x_next, P_next
     for k in range(n - 2, -1, -1):
         nxt = steps[k + 1]
         cur = steps[k]
         if nxt.restart:  # the filter restarted at k + 1: step k ends a segment
-            xs[k], Ps[k] = cur.x_post, cur.P_post
-            continue
-        # Solve instead of inverting: C = P Fᵀ (P⁻)⁻¹  ⇔  P⁻ Cᵀ = F P.
-        try:
-            C = np.linalg.solve(nxt.P_prior, nxt.F @ cur.P_post).T
-        except np.linalg.LinAlgError as exc:
-            raise NumericalError(
-                f"RTS smoother: the prior covariance of step {k + 1} is singular ({exc}); "
-                "the filter's process noise must keep it positive definite"
-            ) from exc
-        xs[k] = cur.x_post + C @ (xs[k + 1] - nxt.x_prior)
-        Ps[k] = cur.P_post + C @ (Ps[k + 1] - nxt.P_prior) @ C.T
-    return xs, Ps
+            x, P = cur.x_post, cur.P_post
+        else:
+            # Solve instead of inverting: C = P Fᵀ (P⁻)⁻¹  ⇔  P⁻ Cᵀ = F P.
+            try:
+                C = np.linalg.solve(nxt.P_prior, nxt.F @ cur.P_post).T
+            except np.linalg.LinAlgError as exc:
+                raise NumericalError(
+                    f"RTS smoother: the prior covariance of step {k + 1} is singular ({exc}); "
+                    "the filter's process noise must keep it positive definite"
+                ) from exc
+            x = cur.x_post + C @ (x_next - nxt.x_prior)
+            P = cur.P_post + C @ (P_next - nxt.P_prior) @ C.T
+        if consume:
+            del steps[k + 1 :]
+        x_next, P_next = x, P
+        yield k, x, P
 
 
 def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
@@ -91,8 +109,13 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
     forward = PairEstimates.from_steps(np.asarray(log.t, float), estimates)
     gr, gf = forward.gamma_rear.copy(), forward.gamma_front.copy()
     sr, sf = forward.gamma_rear_std.copy(), forward.gamma_front_std.copy()
-    for steps, mapping in segments:
-        xs, Ps = smooth_steps(steps)
-        for k, i in mapping:
-            gr[k], gf[k], sr[k], sf[k] = estimator.angles(xs[i], Ps[i], steps[i].context)
+    # Smooth the segments last first, each freed as the pass goes (a long log's recording is
+    # the bulk of the memory used).
+    while segments:
+        steps, mapping = segments.pop()
+        row_of = {i: row for row, i in mapping}
+        for i, x, P in _backward(steps, consume=True):
+            row = row_of.get(i)
+            if row is not None:
+                gr[row], gf[row], sr[row], sf[row] = estimator.angles(x, P, steps[i].context)
     return PairEstimates(forward.t, gr, gf, sr, sf, forward.status)

@@ -21,9 +21,9 @@ class EstimateStatus(StrEnum):
     ``RESTARTED`` means the estimator restarted at this step: ``ekf-map`` found itself on the
     wrong (mirrored) solution and restarted from a more robust twin, or a Kalman estimator
     started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP`` or from a diverged
-    state (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means a sensor reading disagreed with the
-    prediction by far more than its noise and was left out (see
-    :class:`~traction.estimation.kalman.OutlierGate`).
+    state (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means
+    a sensor reading disagreed with the prediction by far more than its noise and was left out
+    (see :class:`~traction.estimation.kalman.OutlierGate`).
     """
 
     OK = "ok"
