@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from traction.errors import ConfigError
-from traction.estimation.kinematic import LineFit
+from traction.estimation.kinematic import LineFit, _line, _sum
 from traction.estimation.kinematics import (
     KinematicStatus,
     KinematicTolerances,
@@ -282,3 +282,31 @@ def test_line_fit_predicts_a_sample_and_removes_the_one_outlier() -> None:
     t = 0.1 * np.array([0, 1, 3, 4, 5])
     expected = 0.01 * math.sqrt(1 + 1 / 5 + (0.6 - t.mean()) ** 2 / np.sum((t - t.mean()) ** 2))
     assert spread == pytest.approx(expected)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_subnormal=False),
+        min_size=1,
+        max_size=300,
+    )
+)
+def test_the_scalar_sum_adds_in_numpys_order(values: list[float]) -> None:
+    # The line fit runs in scalars for speed; it must give numpy's numbers exactly, so that
+    # its results do not depend on which of the two computed them.
+    assert _sum(values) == float(np.sum(np.array(values)))
+
+
+def test_the_line_fit_agrees_with_numpy_least_squares() -> None:
+    rng = np.random.default_rng(3)
+    for n in (3, 7, 8, 11, 40, 200):
+        t = np.sort(rng.uniform(0.0, 2.0, n))
+        y = rng.normal(size=n)
+        value, slope, tm, sxx = _line(list(t - t[-1]), list(y))  # type: ignore[misc]
+        want_slope, want_value = np.polyfit(t - t[-1], y, 1)
+        assert slope == pytest.approx(want_slope, rel=1e-9)
+        assert value == pytest.approx(want_value, rel=1e-9, abs=1e-12)
+        assert tm == pytest.approx(float(np.mean(t - t[-1])))
+        assert sxx == pytest.approx(float(np.sum((t - t.mean()) ** 2)))
+    assert _line([1.0, 1.0, 1.0], [0.0, 1.0, 2.0]) is None  # the times do not spread

@@ -69,15 +69,16 @@ class LineFit:
 
     def fit(self) -> tuple[float, float, float, float] | None:
         """``(pitch, rate, pitch_std, rate_std)`` at the newest sample, or None below 3 samples."""
-        if len(self._samples) < 3:
+        n = len(self._samples)
+        if n < 3:
             return None
-        data = np.array(self._samples)
-        line = _line(data[:, 0] - data[-1, 0], data[:, 1])
+        last = self._samples[-1][0]
+        line = _line([t - last for t, _ in self._samples], [y for _, y in self._samples])
         if line is None:
             return None
         value, slope, tm, sxx = line
         rate_std = self.pitch_std / math.sqrt(sxx)
-        value_std = self.pitch_std * math.sqrt(1.0 / len(data) + tm * tm / sxx)
+        value_std = self.pitch_std * math.sqrt(1.0 / n + tm * tm / sxx)
         return value, slope, value_std, rate_std
 
     def predict(self, t: float) -> tuple[float, float] | None:
@@ -90,8 +91,7 @@ class LineFit:
         """
         if len(self._samples) < 3:
             return None
-        data = np.array(self._samples)
-        return self._predict(data[:, 0], data[:, 1], t)
+        return self._predict(list(self._samples), t)
 
     def remove_outlier(self, sigmas: float) -> bool:
         """Remove the sample farthest off the line through the others, if it is more than
@@ -100,13 +100,12 @@ class LineFit:
         n = len(self._samples)
         if n < 4:
             return False
-        data = np.array(self._samples)
+        samples = list(self._samples)
         worst, worst_z = -1, sigmas
-        for i in range(n):
-            others = np.delete(data, i, axis=0)
-            line = self._predict(others[:, 0], others[:, 1], float(data[i, 0]))
+        for i, (ti, yi) in enumerate(samples):
+            line = self._predict(samples[:i] + samples[i + 1 :], ti)
             if line is not None:
-                z = abs(float(data[i, 1]) - line[0]) / line[1]
+                z = abs(yi - line[0]) / line[1]
                 if z > worst_z:
                     worst, worst_z = i, z
         if worst < 0:
@@ -114,27 +113,58 @@ class LineFit:
         del self._samples[worst]
         return True
 
-    def _predict(self, ts: np.ndarray, y: np.ndarray, t: float) -> tuple[float, float] | None:
-        ts = ts - t
+    def _predict(self, samples: list[tuple[float, float]], t: float) -> tuple[float, float] | None:
+        ts = [ti - t for ti, _ in samples]
+        y = [yi for _, yi in samples]
         line = _line(ts, y)
         if line is None:
             return None
         value, slope, tm, sxx = line
-        n = ts.size
-        residual = y - (value + slope * ts)
-        scatter2 = max(self.pitch_std**2, float(residual @ residual) / max(n - 2, 1))
+        n = len(ts)
+        residual = [yi - (value + slope * ti) for ti, yi in zip(ts, y, strict=True)]
+        spread2 = float(np.dot(residual, residual))  # the same BLAS sum as on arrays
+        scatter2 = max(self.pitch_std**2, spread2 / max(n - 2, 1))
         return value, math.sqrt(scatter2 * (1.0 + 1.0 / n + tm * tm / sxx))
 
 
-def _line(ts: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float] | None:
+def _sum(values: list[float]) -> float:
+    """``sum(values)`` added in numpy's order (its pairwise summation: one running sum below 8
+    values, else 8 interleaved partial sums, then the rest one by one), so that the scalar
+    line fit below gives the numbers numpy's ``mean`` and ``sum`` give, at a tenth of the cost
+    on a window of a few tens of samples."""
+    n = len(values)
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return total
+    if n > 128:  # numpy splits longer arrays in halves
+        half = (n // 2) - (n // 2) % 8
+        return _sum(values[:half]) + _sum(values[half:])
+    r = values[:8]
+    i = 8
+    while i + 8 <= n:
+        for j in range(8):
+            r[j] += values[i + j]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for v in values[i:]:
+        total += v
+    return total
+
+
+def _line(ts: list[float], y: list[float]) -> tuple[float, float, float, float] | None:
     """Least-squares line through ``(ts, y)``: ``(value at ts = 0, slope, mean of ts,
     Σ (ts − mean)²)``, or None when the times do not spread."""
-    tm = ts.mean()
-    sxx = float(np.sum((ts - tm) ** 2))
+    n = len(ts)
+    tm = _sum(ts) / n
+    d = [t - tm for t in ts]
+    sxx = _sum([v * v for v in d])
     if sxx <= 0.0:
         return None
-    slope = float(np.sum((ts - tm) * (y - y.mean())) / sxx)
-    return float(y.mean() - slope * tm), slope, float(tm), sxx
+    ym = _sum(y) / n
+    slope = _sum([a * (b - ym) for a, b in zip(d, y, strict=True)]) / sxx
+    return ym - slope * tm, slope, tm, sxx
 
 
 class KinematicEstimator(PairEstimator):
