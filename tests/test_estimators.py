@@ -20,7 +20,7 @@ from traction.estimation import (
     make_pair_estimator,
     rts_smooth,
 )
-from traction.estimation.kalman import KalmanStep
+from traction.estimation.kalman import KalmanStep, Sensor
 from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
@@ -473,3 +473,75 @@ def test_smoothing_covers_every_stretch_between_fresh_starts(
     alone = rts_smooth(PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5)), first)
     np.testing.assert_allclose(smoothed.gamma_front[:500], alone.gamma_front, atol=1e-9)
     assert not np.allclose(smoothed.gamma_front[:500], forward.gamma_front[:500])
+
+
+def _stop_and_go(gyro: bool, seed: int, stop: tuple[float, float]) -> tuple[PairTruth, PairLog]:
+    """A 0.3 m rover-scale pair at 0.1 m/s that stands still from ``stop[0]`` to ``stop[1]``
+    [s] (the wheels stop and start at once)."""
+    pair = PlanarPair(Sines.of([0.03, 0.01], [1.2, 0.5]), wheelbase=0.3, wheel_radius=0.05)
+    truth = pair.trajectory(
+        np.arange(0.0, 30.0, 0.02), lambda t: 0.0 if stop[0] <= t < stop[1] else 0.1, 0.5
+    )
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01 if gyro else None)
+    return truth, measure(truth, noise, np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_standing_still_leaves_the_angles_uncertain(name: str) -> None:
+    # Standing still, the speeds and the pitch rate hold no information on the angles (only on
+    # their common mode, through the pitch). Linearised at a speed estimate that is noise, the
+    # gyro's noise was read as information: on seed 3 ekf's rear angle drifted 14 deg while its
+    # sigma shrank from 20 to 8 deg, and the error when the wheels started reached 57 deg.
+    for seed in range(4):
+        truth, log = _stop_and_go(True, seed, (0.0, 5.0))
+        noise = SensorNoise(math.radians(0.5), 0.002, 0.01).scaled(1.5)
+        result = PAIR_ESTIMATORS.make(name, 0.3, noise).run(log)
+        still = slice(50, 250)
+        assert np.min(result.gamma_rear_std[still]) > math.radians(10.0)
+        z = (result.gamma_rear[still] - truth.gamma_rear[still]) / result.gamma_rear_std[still]
+        assert np.max(np.abs(z)) < 3.0
+        moving = slice(750, None)  # 10 s after the start
+        err = np.abs(result.gamma_front[moving] - truth.gamma_front[moving])
+        assert math.degrees(float(np.max(err))) < 10.0
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+@pytest.mark.parametrize("gyro", [False, True])
+def test_wheels_starting_again_are_not_outliers(name: str, gyro: bool) -> None:
+    # The speeds jump from 0 to 0.1 m/s in one sample when the wheels start: off the filter,
+    # but a change of level, not a spike. The gate left both speeds out for its whole 0.5 s
+    # hold (26 readings each), and the front error after the restart reached 25 deg.
+    truth, log = _stop_and_go(gyro, 0, (10.0, 20.0))
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01 if gyro else None).scaled(1.5)
+    est = PAIR_ESTIMATORS.make(name, 0.3, noise)
+    result = est.run(log)
+    rejected = est.gate.rejected  # type: ignore[attr-defined]
+    assert rejected[Sensor.V_REAR] <= 2 and rejected[Sensor.V_FRONT] <= 2, rejected
+    after = slice(1000, 1250)  # the 5 s after the restart
+    err = np.sqrt(np.mean((result.gamma_front[after] - truth.gamma_front[after]) ** 2))
+    assert math.degrees(float(err)) < 4.0
+
+
+@pytest.mark.parametrize("name", KALMAN)
+def test_a_long_run_of_empty_rows_counts_as_a_gap(name: str) -> None:
+    # 10 s of rows with every cell empty: predicting through them (ekf-map reached -85 deg with
+    # a 2 deg sigma, and 60 deg RMS over the log) is worse than starting afresh, which is what a
+    # 10 s gap between two rows gets.
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    truth = PlanarPair(profile, 1.0, 0.1).trajectory(np.arange(0.0, 40.0, 0.02), 0.2)
+    log = measure(truth, NOISE, np.random.default_rng(0))
+    empty = (log.t >= 10.0) & (log.t < 20.0)
+    cells = {}
+    for field in ("pitch", "v_rear", "v_front", "pitch_rate"):
+        if getattr(log, field) is not None:
+            values = getattr(log, field).copy()
+            values[empty] = np.nan
+            cells[field] = values
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    result = est.run(dataclasses.replace(log, **cells))
+    back = int(np.argmax(log.t >= 20.0))
+    # Started afresh at the first row with readings (or earlier, diverged while predicting).
+    assert est.fresh_starts >= 1  # type: ignore[attr-defined]
+    after = slice(back + 250, None)  # 5 s after the data come back
+    err = np.sqrt(np.mean((result.gamma_rear[after] - truth.gamma_rear[after]) ** 2))
+    assert math.degrees(float(err)) < 3.0

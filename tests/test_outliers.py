@@ -232,8 +232,20 @@ def test_the_median_test_needs_readings_and_compares_the_second_with_the_first()
     gate = OutlierGate(5.0, hold=0.5)
     gate.select(0.0, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (0.0, var)})
     assert gate.select(0.02, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (7.0, var)}) == frozenset()
-    # Past the hold the filter's own test takes over: the readings no longer matter.
-    assert gate.select(0.6, [{Sensor.PITCH: 30.0}], {Sensor.PITCH: (0.0, var)}) == {Sensor.PITCH}
+    # Past the hold a reading is left out where it is off the filter and off its own recent
+    # readings: a lone spike is both, a level change only for its first reading.
+    gate = OutlierGate(5.0, hold=0.5)
+    far, near = {Sensor.PITCH: 900.0}, {Sensor.PITCH: 0.0}  # squared innovations, in σ²
+    for k in range(40):
+        assert gate.select(0.02 * k, [near], {Sensor.PITCH: (0.0, var)}) == frozenset()
+    assert gate.select(0.8, [far], {Sensor.PITCH: (50.0, var)}) == {Sensor.PITCH}  # a spike
+    for t in (0.82, 0.84):
+        assert gate.select(t, [near], {Sensor.PITCH: (0.0, var)}) == frozenset()
+    assert gate.select(0.86, [far], {Sensor.PITCH: (20.0, var)}) == {Sensor.PITCH}  # new level
+    assert gate.select(0.88, [far], {Sensor.PITCH: (20.0, var)}) == frozenset()  # it stays
+    assert gate.select(0.9, [far], {Sensor.PITCH: (20.1, var)}) == frozenset()
+    # Without raw readings the filter's test alone decides.
+    assert gate.select(0.92, [far], None) == {Sensor.PITCH}
 
 
 def test_both_hypotheses_apply_the_same_rows_when_spikes_are_left_out(

@@ -184,6 +184,9 @@ class ContactEKF(KalmanPairEstimator):
             (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
         outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
             disagreeing after that is believed again.
+        stop_sigmas: A wheel whose estimated speed is within this many speed σ of zero counts
+            as stopped: the Jacobians are taken at zero speed for it (dimensionless; see
+            :meth:`_linearisation_speed`).
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -218,6 +221,7 @@ class ContactEKF(KalmanPairEstimator):
         initial_angle_std: float = math.radians(20.0),
         outlier_sigmas: float | None = 5.0,
         outlier_hold: float = 0.5,
+        stop_sigmas: float = 3.0,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -231,6 +235,7 @@ class ContactEKF(KalmanPairEstimator):
             ("split_sigmas", split_sigmas),
             ("merge_sigmas", merge_sigmas),
             ("initial_angle_std", initial_angle_std),
+            ("stop_sigmas", stop_sigmas),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
@@ -253,6 +258,7 @@ class ContactEKF(KalmanPairEstimator):
         self.speed_psd = speed_psd
         self.pitch_psd = pitch_psd
         self.rigidity_std = rigidity_scale * noise.speed_std
+        self._stop_speed = stop_sigmas * noise.speed_std
         self.use_memory = memory
         self.memory_inflation = memory_inflation
         self.odometry_std = odometry_std
@@ -429,14 +435,15 @@ class ContactEKF(KalmanPairEstimator):
         inv_l = 1.0 / self.wheelbase
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        j1, j2 = self._linearisation_speed(v1), self._linearisation_speed(v2)
         F = self._eye.copy()
-        F[_A, _A] += dt * (v1 * c1 - v2 * c2) * inv_l
+        F[_A, _A] += dt * (j1 * c1 - j2 * c2) * inv_l
         F[_A, _V1] = -dt * s1 * inv_l
         F[_A, _V2] = dt * s2 * inv_l
-        F[_A, _G1] = -dt * v1 * c1 * inv_l
-        F[_A, _G2] = dt * v2 * c2 * inv_l
-        F[_G1, _V1], F[_G1, _K1] = dt * k1, dt * v1
-        F[_G2, _V2], F[_G2, _K2] = dt * k2, dt * v2
+        F[_A, _G1] = -dt * j1 * c1 * inv_l
+        F[_A, _G2] = dt * j2 * c2 * inv_l
+        F[_G1, _V1], F[_G1, _K1] = dt * k1, dt * j1
+        F[_G2, _V2], F[_G2, _K2] = dt * k2, dt * j2
         # Midpoint rule: only α, γ1 and γ2 move.
         h = 0.5 * dt
         am = a + h * (v2 * s2 - v1 * s1) * inv_l
@@ -457,6 +464,19 @@ class ContactEKF(KalmanPairEstimator):
         kf.F, kf.Q = F, Q
         kf.predict()
         return F
+
+    def _linearisation_speed(self, v: float) -> float:
+        """The wheel speed [m/s] the Jacobians are taken at: the estimate ``v``, or 0 where it
+        is within ``stop_sigmas`` speed σ of zero.
+
+        A stopped wheel's angle cannot be observed: Eq. (1), Eq. (2) and ``γ̇ = κ v`` see it
+        only through ``v``. Linearised at an estimated speed that is noise (a few mm/s either
+        way), the pitch rate's noise would be read as information on the angle, step after
+        step: a gyro-equipped filter standing still for 5 s drifted by 14° while its σ shrank
+        from 20° to 8°. Taken at ``v = 0`` the rows and the propagation leave a stopped
+        wheel's angle alone (the chord rule and the pitch still fix their common mode).
+        """
+        return v if abs(v) >= self._stop_speed else 0.0
 
     def _memory_readings(self, pitch: float) -> list[_Reading]:
         """What the terrain memory holds for each wheel's current position, given the pitch
@@ -498,24 +518,25 @@ class ContactEKF(KalmanPairEstimator):
             stack.direct(_V2, m.v_front, v2, sv2, Sensor.V_FRONT)
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
+        j1, j2 = self._linearisation_speed(v1), self._linearisation_speed(v2)
         if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
             # Eq. (2), the first rows of rates() and rates_jacobian(), in scalars.
             inv_l = 1.0 / self.wheelbase
             row = stack.next_row()
-            row[_A] = (v1 * c1 - v2 * c2) * inv_l
+            row[_A] = (j1 * c1 - j2 * c2) * inv_l
             row[_V1] = -s1 * inv_l
             row[_V2] = s2 * inv_l
-            row[_G1] = -v1 * c1 * inv_l
-            row[_G2] = v2 * c2 * inv_l
+            row[_G1] = -j1 * c1 * inv_l
+            row[_G2] = j2 * c2 * inv_l
             rate = (v2 * s2 - v1 * s1) * inv_l
             stack.push(m.pitch_rate, rate, self.noise.pitch_rate_std**2, Sensor.PITCH_RATE)
         # The rigidity constraint (rigidity() and rigidity_jacobian(), in scalars).
         row = stack.next_row()
-        row[_A] = v1 * s1 - v2 * s2
+        row[_A] = j1 * s1 - j2 * s2
         row[_V1] = c1
         row[_V2] = -c2
-        row[_G1] = -v1 * s1
-        row[_G2] = v2 * s2
+        row[_G1] = -j1 * s1
+        row[_G2] = j2 * s2
         stack.push(0.0, v1 * c1 - v2 * c2, self._rigidity_var(xs, P))
         if self.chord_std is not None:
             k1, k2 = xs[_K1], xs[_K2]

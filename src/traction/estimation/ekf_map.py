@@ -175,6 +175,10 @@ class TerrainMapEKF(KalmanPairEstimator):
             (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
         outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
             disagreeing after that is believed again.
+        stop_sigmas: The rear wheel counts as stopped while its estimated speed is within this
+            many speed σ of zero: the Jacobians are then taken at zero speed, so that the noise
+            in a stopped wheel's speed estimate is not read as motion over the map (as in
+            ``ContactEKF``, whose ``_linearisation_speed`` says why).
 
     The defaults were tuned on random training terrains, not on the benchmark terrain
     (``scripts/tune_pair_ekf.py``).
@@ -203,6 +207,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         pitch_rate_model_std: float = 0.0,
         outlier_sigmas: float | None = 5.0,
         outlier_hold: float = 0.5,
+        stop_sigmas: float = 3.0,
     ) -> None:
         prior: dict[str, Any] = {  # what the pitch-only twin shares with this filter
             "curvature_psd": curvature_psd,
@@ -215,6 +220,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             "pitch_rate_model_std": pitch_rate_model_std,
             "outlier_sigmas": outlier_sigmas,
             "outlier_hold": outlier_hold,
+            "stop_sigmas": stop_sigmas,
         }
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -223,6 +229,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             ("odometry_psd", odometry_psd),
             ("initial_slope_std", initial_slope_std),
             ("initial_curvature_std", initial_curvature_std),
+            ("stop_sigmas", stop_sigmas),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -243,6 +250,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
         self.dim = _NODE0 + m * self.n_nodes
         self.speed_psd = speed_psd
+        self._stop_speed = stop_sigmas * noise.speed_std
         self.odometry_psd = odometry_psd
         self.initial_slope_std = initial_slope_std
         self.initial_curvature_std = initial_curvature_std / l
@@ -431,7 +439,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         # ∂(v1 cos γ1)/∂y'(x1) = −v1 y' / sec³, and y'(x1) depends on the nodes and on x1.
         d_p1 = rows[1]
         d_p1[_X] += k1
-        F[_X] += (dt * (-v1 * p1) / sec**3) * d_p1
+        vj = self._linearisation_speed(v1)
+        F[_X] += (dt * (-vj * p1) / sec**3) * d_p1
         F[_X, _V] += dt / sec
         Q = np.zeros((n, n))
         Q[_V, _V] = self.speed_psd * dt
@@ -525,6 +534,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         stack = self._stack
         stack.clear()
         v1 = float(x[_V, 0])
+        vj = self._linearisation_speed(v1)
         b1, b2 = geo.gamma_rear - geo.alpha, geo.gamma_front - geo.alpha
         c1, s1, c2, s2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
         sv2 = self.noise.speed_std**2
@@ -537,7 +547,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             d_b2 = geo.d_gamma_front - geo.d_alpha
             if self.front_speed and not math.isnan(m.v_front):
                 # Rigidity, Eq. (1): v2 = v1 cos(γ1 − α) / cos(γ2 − α).
-                row = (-v1 * s1 / c2) * d_b1 + (v1 * c1 * s2 / c2**2) * d_b2
+                row = (-vj * s1 / c2) * d_b1 + (vj * c1 * s2 / c2**2) * d_b2
                 row[_V] += c1 / c2
                 var = sv2 * self._sign_inflation(kf.P, geo)
                 stack.add(row, m.v_front, v1 * c1 / c2, var, Sensor.V_FRONT)
@@ -546,12 +556,17 @@ class TerrainMapEKF(KalmanPairEstimator):
                 l = self.wheelbase
                 d = geo.gamma_front - geo.gamma_rear
                 sd, cd = math.sin(d), math.cos(d)
-                row = (v1 * cd / (l * c2)) * (d_b2 - d_b1) + (v1 * sd * s2 / (l * c2**2)) * d_b2
+                row = (vj * cd / (l * c2)) * (d_b2 - d_b1) + (vj * sd * s2 / (l * c2**2)) * d_b2
                 row[_V] += sd / (l * c2)
                 rate = v1 * sd / (l * c2)
                 stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE)
         rejected = self.gate.update(m.t, ((stack, kf),))
         return step_status(m, rejected)
+
+    def _linearisation_speed(self, v: float) -> float:
+        """The rear speed [m/s] the Jacobians are taken at: ``v``, or 0 where it is within
+        ``stop_sigmas`` speed σ of zero (a stopped wheel's estimated speed is noise)."""
+        return v if abs(v) >= self._stop_speed else 0.0
 
     def _sign_inflation(self, P: np.ndarray, geo: Geometry) -> float:
         """Factor on the front-speed variance while a relative angle's sign is uncertain.

@@ -282,9 +282,13 @@ class OutlierGate:
     """Leaves a sensor reading out of an update where it disagrees with the prediction.
 
     A reading whose innovation is more than ``sigmas`` of its own standard deviations
-    (``y² > sigmas² · (h P hᵀ + R)``) is an outlier: a spike from an encoder glitch, a wheel
-    spinning or an impact on the inclinometer, which one EKF update would otherwise take at
-    face value. Each :class:`Sensor` is tested on its own. With several filter components (a
+    (``y² > sigmas² · (h P hᵀ + R)``) *and* that lies off the sensor's own recent readings (the
+    median test below) is an outlier: a spike from an encoder glitch, a wheel spinning or an
+    impact on the inclinometer, which one EKF update would otherwise take at face value. The
+    second condition lets a real change of level through from its second reading: wheels
+    starting from rest jump from 0 to full speed in one sample, which the filter cannot
+    predict, and without it both speeds were left out for the whole ``hold`` after every stop.
+    Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
     than ``hold`` is believed again, until it agrees once more or goes missing: by then the
@@ -298,7 +302,8 @@ class OutlierGate:
     compared with the first; see :meth:`_off_median`). The speeds are not
     tested then: they jump legitimately when the wheels start (a closed-loop trial's wheels
     reach 0.02 m/s between its second and third samples). The pitch rate, which the start does
-    not use, is tested against the filter from the first step. A reading that is not finite (an
+    not use, is tested from the first step (its first reading, with none before it to compare
+    with, passes). A reading that is not finite (an
     infinite value) is always left out.
 
     Args:
@@ -350,8 +355,8 @@ class OutlierGate:
     ) -> frozenset[int]:
         """The sensors to leave out at time ``t`` [s], given every component's
         :meth:`MeasurementStack.innovation_ratios` and the raw ``readings`` with their variances
-        (:meth:`MeasurementStack.readings`; None: the pitch and the speeds are not tested while
-        the filter settles)."""
+        (:meth:`MeasurementStack.readings`; None: no median test, so the pitch and the speeds
+        are not tested while the filter settles and the filter's test alone decides after)."""
         if self._threshold == math.inf or not ratios:
             return frozenset()
         present = set().union(*ratios)
@@ -376,7 +381,12 @@ class OutlierGate:
                     and self._off_median(sensor, readings.get(sensor))
                 )
             else:
-                outlier = all(v > threshold for v in values)
+                # Off the filter, and (where the raw readings are given) off the sensor's own
+                # recent readings too: a lone spike is both, a real change of level (a wheel
+                # starting, the pitch over a step edge) only for its first reading.
+                outlier = all(v > threshold for v in values) and (
+                    readings is None or self._off_median(sensor, readings.get(sensor))
+                )
             if outlier:
                 since = self._since[sensor]
                 if math.isnan(since):
@@ -386,9 +396,8 @@ class OutlierGate:
                     self.rejected[sensor] += 1
             else:
                 self._since[sensor] = math.nan
-        if warming and readings is not None:
-            for sensor in _MEDIAN_TESTED:
-                z = readings.get(sensor, (math.nan, 0.0))[0]
+        if readings is not None:
+            for sensor, (z, _) in readings.items():
                 if math.isfinite(z):
                     self._recent[sensor].append(z)
         return frozenset(out)
@@ -425,8 +434,7 @@ class OutlierGate:
     ) -> frozenset[int]:
         """Run each filter's stacked update at time ``t`` [s] without the readings
         :meth:`select` leaves out (decided on all of them together); return those sensors."""
-        # The raw readings matter only while the filter settles (the median test).
-        tested = updates and self.sigmas is not None and self.settling(t)
+        tested = updates and self.sigmas is not None
         rejected = self.select(
             t,
             [stack.innovation_ratios(kf.P) for stack, kf in updates],
@@ -469,6 +477,7 @@ class KalmanPairEstimator(PairEstimator):
     def reset(self) -> None:
         self._kf: ExtendedKalmanFilter | None = None
         self._t = math.nan
+        self._t_data = math.nan  # time of the last row with any reading
         #: How often the filter started afresh after a time gap or from a diverged state.
         self.fresh_starts = 0
         self._starting_afresh = False
@@ -513,8 +522,26 @@ class KalmanPairEstimator(PairEstimator):
         incomplete). A filter that breaks down within two steps of its start raises (then the
         settings or the log, not one reading, are at fault). Counters
         (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before the step
-        that failed (the fresh start's step counts that row once)."""
-        if not self._starting_afresh and measurement.t - self._t > self.MAX_GAP:
+        that failed (the fresh start's step counts that row once). A run of rows with no
+        reading at all (every cell empty) counts as a gap between the rows around it."""
+        m = measurement
+        has_data = not (
+            math.isnan(m.pitch)
+            and math.isnan(m.v_rear)
+            and math.isnan(m.v_front)
+            and math.isnan(m.pitch_rate)
+        )
+        estimate = self._guarded_step(m, has_data)
+        if has_data:
+            self._t_data = m.t
+        return estimate
+
+    def _guarded_step(self, measurement: PairMeasurement, has_data: bool) -> PairEstimate:
+        """:meth:`step` but for the time of the last row with a reading."""
+        since_data = measurement.t - self._t_data if has_data else 0.0
+        if not self._starting_afresh and (
+            measurement.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP
+        ):
             return self._start_afresh(measurement, self._counters())
         counters = self._counters()
         try:
