@@ -19,7 +19,7 @@ from click.testing import CliRunner
 from traction.cli import main
 from traction.cli.estimate import coerce_value, parse_params
 from traction.errors import ConfigError, LogFormatError
-from traction.estimation import PairLog, read_log_csv
+from traction.estimation import PairLog, SensorNoise, read_log_csv
 from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise, unit_warnings
 from traction.sim.planar import PairTruth, measure
 
@@ -120,6 +120,7 @@ HEADER = "t,pitch,v_rear,v_front\n"
         (HEADER + "0,inf,0.1,0.1\n", "infinite"),
         ("t,t,pitch,v_rear,v_front\n", "duplicate"),
         (HEADER + "0,0,0.1,0.1\n20,0,0.1,0.1\n40,0,0.1,0.1\n", "milliseconds"),
+        (HEADER + "".join(f"{k},0,0.1,0.1\n" for k in range(5)), "milliseconds"),
         (HEADER + "0,0,0.1,0.1\n\n1,abc,0.1,0.1\n", "bad.csv: row 4, column 'pitch'"),
         (HEADER.strip() + ",gamma_rear\n0,0,0.1,0.1,0\n", "both truth columns"),
     ],
@@ -135,6 +136,7 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "inf",
         "duplicate",
         "milliseconds",
+        "milliseconds-at-1-kHz",
         "line-numbers",
         "half-truth",
     ],
@@ -394,3 +396,44 @@ def test_unit_mistakes_the_format_cannot_show_get_warnings(
     PairLog(log.t, nothing, nothing, nothing).to_csv(path)
     code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
     assert code == 0 and "every row is a dropout and nothing was estimated" in text
+
+
+def test_a_pitch_in_degrees_within_pi_gets_a_warning(planar_truth: PairTruth) -> None:
+    # A gentle terrain: every pitch logged in degrees stays under 3.14, so the format check
+    # (|pitch| > pi) cannot see it; the noise (0.5 deg -> "0.5 rad") and a gyro can.
+    gentle = dataclasses.replace(
+        planar_truth, pitch=0.1 * planar_truth.pitch, pitch_rate=0.1 * planar_truth.pitch_rate
+    )
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
+    log = measure(gentle, noise, np.random.default_rng(0))
+    assert unit_warnings(log) == []
+    degrees = dataclasses.replace(log, pitch=np.degrees(log.pitch))
+    assert float(np.max(np.abs(degrees.pitch))) < math.pi
+    warnings = unit_warnings(degrees)
+    assert any("is it in degrees" in w for w in warnings)
+    assert any("pitch looks like degrees" in w for w in warnings)
+    # Both in degrees: the gain is 1 again, but the noise still shows.
+    both = dataclasses.replace(degrees, pitch_rate=np.degrees(log.pitch_rate))
+    assert any("is it in degrees" in w for w in unit_warnings(both))
+
+
+def test_a_short_log_warns_that_its_noise_estimate_is_unreliable(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    short = dataclasses.replace(
+        noisy_log,
+        **{
+            f.name: getattr(noisy_log, f.name)[:20]
+            for f in dataclasses.fields(noisy_log)
+            if getattr(noisy_log, f.name) is not None
+        },
+    )
+    path = tmp_path / "short.csv"
+    short.to_csv(path)
+    out = str(tmp_path / "e.csv")
+    code, text = _run("estimate", str(path), "-l", "1", "-o", out)
+    assert code == 0 and "estimated from only 20 row(s)" in text and "--pitch-noise" in text
+    code, text = _run(
+        "estimate", str(path), "-l", "1", "-o", out, "--pitch-noise", "3", "--speed-noise", "0.002"
+    )
+    assert code == 0 and "estimated from only" not in text

@@ -30,7 +30,7 @@ from ..estimation import (
     read_log_csv,
     rts_smooth,
 )
-from ..estimation.log import PairEstimates, estimate_noise, unit_warnings
+from ..estimation.log import MIN_ROWS_FOR_NOISE, PairEstimates, estimate_noise, unit_warnings
 from ..registry import check_parameters
 from .common import say
 
@@ -268,6 +268,22 @@ def estimate(
     )
     for warning in unit_warnings(log):
         say(f"warning: {warning}")
+    guessing = [
+        option
+        for option, value in (
+            ("--pitch-noise", pitch_noise),
+            ("--speed-noise", speed_noise),
+            *((("--pitch-rate-noise", pitch_rate_noise),) if log.pitch_rate is not None else ()),
+        )
+        if value is None
+    ]
+    usable = int(np.count_nonzero(~np.isnan(log.pitch)))
+    if guessing and usable < MIN_ROWS_FOR_NOISE:
+        say(
+            f"warning: the sensor noise is estimated from only {usable} row(s) with a pitch, "
+            f"too few to trust (the filter may be far too sure of itself); pass "
+            f"{', '.join(guessing)}"
+        )
     if log.pitch_rate is None and pitch_rate_noise is not None:
         say("note: --pitch-rate-noise is not used: the log has no pitch_rate values")
     given = [

@@ -42,8 +42,13 @@ REQUIRED_COLUMNS = ("t", "pitch", "v_rear", "v_front")
 OPTIONAL_COLUMNS = ("pitch_rate", "gamma_rear", "gamma_front")
 ESTIMATE_COLUMNS = ("t", "gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std", "status")
 _NAN_TOKENS = {"", "nan", "NaN", "NAN", "na", "NA", "null", "NULL"}
-#: A median time step above this, in [s], is taken for a unit mistake (milliseconds).
+#: A median time step of this or more, in [s], is taken for a unit mistake (milliseconds: a
+#: 1 kHz log in ms has steps of exactly 1).
 _MAX_MEDIAN_STEP = 1.0
+#: Fewer rows than this make the noise estimated from the log itself unreliable.
+MIN_ROWS_FOR_NOISE = 50
+#: A pitch whose sample-to-sample noise is above this, in [rad], is probably in degrees.
+_MAX_PITCH_NOISE = math.radians(5.0)
 
 
 @dataclass(frozen=True)
@@ -232,7 +237,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
 
     Raises:
         LogFormatError: on a missing file or column, an empty file, a non-numeric cell, a missing
-            or non-increasing time stamp, a median time step over ``MAX_GAP`` (1 s: probably
+            or non-increasing time stamp, a median time step of 1 s or more (probably
             milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
             numbers are the file's line numbers (the header is line 1 when it is the first).
 
@@ -294,10 +299,10 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
             f"{p}: t is not strictly increasing at row {line[k + 1]} "
             f"({float(t[k + 1])!r} after {float(t[k])!r})"
         )
-    if steps.size and float(np.median(steps)) > _MAX_MEDIAN_STEP:
+    if steps.size and float(np.median(steps)) >= _MAX_MEDIAN_STEP:
         raise LogFormatError(
             f"{p}: the median time step is {float(np.median(steps)):.4g} s; t must be in "
-            "seconds (is it in milliseconds?)"
+            "seconds (is it in milliseconds? a log at 1 Hz or slower is too coarse anyway)"
         )
     pitch = data["pitch"]
     if np.any(np.abs(pitch[~np.isnan(pitch)]) > math.pi):
@@ -356,10 +361,19 @@ def unit_warnings(log: PairLog) -> list[str]:
     """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none).
 
     * A ``pitch_rate`` in deg/s: the pitch rate integrated over the log should follow the pitch;
-      a least-squares gain near 1/57.3 between them says degrees. Judged only where the pitch
-      moves by more than five of its noise standard deviations.
+      a least-squares gain near 1/57.3 between them says degrees, a gain near 57.3 says the
+      pitch is in degrees. Judged only where the pitch moves by more than five of its noise
+      standard deviations.
+    * A pitch in degrees that stays within ±π (a gentle terrain), which the format check
+      cannot catch: a sample-to-sample noise above 5° (no inclinometer is that poor).
     """
     out: list[str] = []
+    pitch_noise = _white_noise_std(log.pitch, 0.0)
+    if pitch_noise > _MAX_PITCH_NOISE:
+        out.append(
+            f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg: is it "
+            "in degrees? it must be in radians"
+        )
     if log.pitch_rate is not None:
         ok = ~(np.isnan(log.pitch) | np.isnan(log.pitch_rate))
         if np.count_nonzero(ok) >= 10:
@@ -374,6 +388,12 @@ def unit_warnings(log: PairLog) -> list[str]:
                 out.append(
                     f"pitch_rate looks like deg/s: the pitch changes {gain:.3g} times what "
                     "pitch_rate integrates to (1 in rad/s, 1/57.3 in deg/s); it must be in rad/s"
+                )
+            elif np.ptp(moved) > 5.0 * spread and 20.0 < gain < 200.0:
+                out.append(
+                    f"pitch looks like degrees: it changes {gain:.3g} times what pitch_rate "
+                    "integrates to (1 with both in radians, 57.3 with the pitch in degrees); "
+                    "it must be in radians"
                 )
     if np.all(log.dropout):
         out.append(
