@@ -276,6 +276,10 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["sweep", "incline-20", "--param", "terrain.angle=10:5:1"], "start:stop:step"),
         (["sweep", "incline-20", "--param", "terrain.angel=10:12:1"], "does not apply"),
         (["compare", "incline-20", "--workers", "0"], "0 is not in the range x>=1"),
+        (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "50"], "0<x<=1"),
+        (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "0"], "0<x<=1"),
+        (["compare", "incline-20", "--address", "1.2.3.4:6379"], "needs --backend ray"),
+        (["compare", "incline-20", "-e", "ekf,flat,ekf"], "-e names ekf more than once"),
     ],
 )
 def test_cli_errors_are_one_line(args: list[str], message: str) -> None:

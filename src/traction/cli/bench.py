@@ -82,6 +82,7 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     type=click.Path(dir_okay=False, path_type=Path),
     default=Path("docs/results/sim.md"),
     show_default=True,
+    help="Markdown results file (relative to where you run it).",
 )
 def sim(rates: str, seconds: float, output: Path) -> None:
     """Physics-only real-time factor per terrain (and the slip floor per physics rate)."""
@@ -144,6 +145,7 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
     type=click.Path(dir_okay=False, path_type=Path),
     default=Path("docs/results/closed-loop-timing.md"),
     show_default=True,
+    help="Markdown results file (relative to where you run it).",
 )
 def closed_loop(scenario: str, seeds: int, output: Path) -> None:
     """Closed-loop real-time factor against physics-only, and the per-step time split."""

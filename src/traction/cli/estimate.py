@@ -146,7 +146,7 @@ def parse_params(
 @click.option(
     "--plot",
     type=click.Path(dir_okay=False, path_type=Path),
-    help="Also draw actual against estimated angles to this PNG.",
+    help="Also draw actual against estimated angles to this file (PNG, PDF or SVG by its suffix).",
 )
 @click.option(
     "--smooth",

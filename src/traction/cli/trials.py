@@ -46,6 +46,11 @@ def _backend_options(f: Any) -> Any:
     return f
 
 
+def _seeds(n: int) -> str:
+    """``"1 seed"``, ``"5 seeds"``."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _json_dump(path: Path, data: Any) -> None:
     def clean(v: Any) -> Any:
         if isinstance(v, float) and not math.isfinite(v):
@@ -144,6 +149,8 @@ def _run(
     """Run trials with a progress bar, through the shared cache unless ``no_cache``."""
     from ..trials.parallel import TrialCache, run_many
 
+    if address is not None and backend != "ray":
+        raise click.UsageError("--address is the Ray cluster's: it needs --backend ray")
     cache = None if no_cache else TrialCache(_RUNS / "cache")
     with progress_bar(label, len(specs)) as update:
         return run_many(
@@ -180,7 +187,8 @@ def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
     "--output",
     "-o",
     type=click.Path(file_okay=False, path_type=Path),
-    help="Report folder [default: runs/compare-<scenario>].",
+    help="Report folder [default: runs/compare-<scenario>, with -<estimator>… appended for a "
+    "non-default -e].",
 )
 @click.option(
     "--estimators",
@@ -211,6 +219,9 @@ def compare(
     from ..trials.scenario import load_scenario
 
     names = tuple(n.strip() for n in estimators.split(",") if n.strip())
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise click.UsageError(f"-e names {', '.join(repeated)} more than once")
     grid = compare_grid(names)
     sc = load_scenario(scenario)
     specs = _grid_specs(sc, seeds, grid)
@@ -227,10 +238,10 @@ def compare(
     _json_dump(folder / "compare.json", doc)
     if json_path is not None:
         _json_dump(json_path, doc)
-    atomic_write_text(folder / "table.md", f"# {sc.name}, {seeds} seeds\n\n{table}\n")
-    plot_compare(rows, folder / "compare.png", f"{sc.name}: {seeds} seeds per configuration")
+    atomic_write_text(folder / "table.md", f"# {sc.name}, {_seeds(seeds)}\n\n{table}\n")
+    plot_compare(rows, folder / "compare.png", f"{sc.name}: {_seeds(seeds)} per configuration")
     errors = [s for s in summaries if s.outcome == "error"]
-    say(f"{sc.name} ({sc.description}), {seeds} seeds per configuration\n")
+    say(f"{sc.name} ({sc.description}), {_seeds(seeds)} per configuration\n")
     say(table)
     for e in errors[:5]:
         say(f"error in {e.label} seed {e.seed}: {e.error}")
@@ -292,7 +303,11 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     help="Report folder [default: runs/sweep-<scenario>-<field>].",
 )
 @click.option(
-    "--level", default=0.5, show_default=True, help="Success rate that counts as 'climbable'."
+    "--level",
+    type=click.FloatRange(0.0, 1.0, min_open=True),
+    default=0.5,
+    show_default=True,
+    help="Success rate that counts as 'climbable', a fraction in (0, 1].",
 )
 @_backend_options
 def sweep(
@@ -334,7 +349,7 @@ def sweep(
         curves,
         field,
         folder / "sweep.png",
-        f"{sc.name}: success against {field} ({seeds} seeds)",
+        f"{sc.name}: success against {field} ({_seeds(seeds)})",
     )
     lines = [f"| {field} | " + " | ".join(curves) + " |", "|---" * (len(curves) + 1) + "|"]
     for i, v in enumerate(values):
@@ -346,7 +361,7 @@ def sweep(
     )
     text = "\n".join(lines)
     atomic_write_text(
-        folder / "sweep.md", f"# {sc.name}: sweep of {field}, {seeds} seeds\n\n{text}\n"
+        folder / "sweep.md", f"# {sc.name}: sweep of {field}, {_seeds(seeds)}\n\n{text}\n"
     )
     _json_dump(
         folder / "sweep.json",

@@ -135,7 +135,7 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        errors = f" ({r.errors} errors)" if r.errors else ""
+        errors = f" ({r.errors} error{'' if r.errors == 1 else 's'})" if r.errors else ""
         lines.append(
             f"| {r.label} | {r.trials}{errors} | {r.success_rate:.0%} | "
             f"{_fmt(r.mean_slip, '.4f')} ± {_fmt(r.slip_ci, '.4f')} | {_fmt(r.energy, '.2f')} | "
