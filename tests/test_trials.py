@@ -335,10 +335,12 @@ def _slow_stub(spec: TrialSpec) -> object:
     return dataclasses.replace(summary, outcome="success", error="")
 
 
+@pytest.mark.filterwarnings("error::pytest.PytestUnhandledThreadExceptionWarning")
 def test_an_interrupted_pool_stops_and_keeps_what_finished(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import multiprocessing
+    import threading
 
     if multiprocessing.get_start_method() != "fork":
         pytest.skip("the stub reaches the workers only with the fork start method")
@@ -354,8 +356,14 @@ def test_an_interrupted_pool_stops_and_keeps_what_finished(
         if done >= 1:
             raise KeyboardInterrupt
 
+    thread_errors: list[object] = []
+    monkeypatch.setattr(threading, "excepthook", thread_errors.append)
     with pytest.raises(KeyboardInterrupt):
         run_many(specs, workers=2, cache=cache, progress=interrupt)
+    for thread in threading.enumerate():  # let a pool thread still running finish
+        if thread is not threading.current_thread() and "Manager" in type(thread).__name__:
+            thread.join(timeout=5.0)
+    assert thread_errors == []  # no traceback from the pool's manager thread
     started = len(list(markers.iterdir()))
     assert started < 10  # the queue was cancelled, not worked through
     assert len(list((tmp_path / "cache").glob("*.json"))) >= 1  # the finished trial is kept
@@ -385,3 +393,15 @@ def test_confidence_intervals_use_the_exact_student_quantile() -> None:
     assert _t975(19) == pytest.approx(2.0930, abs=1e-4)  # 20 seeds
     assert _t975(11) == pytest.approx(2.2010, abs=1e-4)  # not rounded to 12's 2.179
     assert math.isnan(_t975(0))
+
+
+def test_ctrl_c_exits_with_status_130(monkeypatch: pytest.MonkeyPatch) -> None:
+    import traction.cli.trials as cli_trials
+
+    def interrupted(*_args: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_trials, "_run", interrupted)
+    result = CliRunner().invoke(main, ["compare", "incline-20", "-n", "1"])
+    assert result.exit_code == 130
+    assert "Aborted!" in result.output and "Traceback" not in result.output

@@ -1,7 +1,8 @@
 """The ``traction`` command line.
 
 Errors raised on purpose (:class:`~traction.errors.TractionError`) become one ``Error: …`` line
-and exit status 1; nothing the user typed should ever produce a traceback.
+and exit status 1; nothing the user typed should ever produce a traceback. Ctrl-C prints
+``Aborted!`` and exits with status 130.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except TractionError as exc:
             raise click.ClickException(str(exc)) from None
+        except KeyboardInterrupt:  # Ctrl-C: the shell's convention, 128 + SIGINT
+            click.echo("Aborted!", err=True)
+            raise click.exceptions.Exit(130) from None
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

@@ -177,14 +177,14 @@ def _run_pool(
                 summary = _crashed(specs[i], exc)
             finish(i, summary)
     except BaseException:
-        for future in pending:
-            future.cancel()
         done = [f for f in pending if f.done() and not f.cancelled() and f.exception() is None]
-        # The executor has no public way to stop running tasks: end its worker processes
-        # first, so that nothing below can leave them running.
+        # The executor has no public way to stop running tasks: end its worker processes. Its
+        # manager thread then fails every queued trial as broken and stops, which the shutdown
+        # waits for. (The futures are not cancelled first: Python 3.11's manager thread would
+        # then try to fail a cancelled future and print an InvalidStateError traceback.)
         for process in list(getattr(pool, "_processes", {}).values()):
             process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        pool.shutdown(wait=True)
         for future in done:  # keep (cache) what had finished meanwhile
             finish(futures[future], future.result())
         raise
