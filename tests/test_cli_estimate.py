@@ -437,3 +437,12 @@ def test_a_short_log_warns_that_its_noise_estimate_is_unreliable(
         "estimate", str(path), "-l", "1", "-o", out, "--pitch-noise", "3", "--speed-noise", "0.002"
     )
     assert code == 0 and "estimated from only" not in text
+
+
+def test_wild_closed_form_rows_are_a_note_not_a_divergence(log_csv: Path, tmp_path: Path) -> None:
+    # The closed form on a noisy log gives some angles past 90 deg: expected, not a unit mistake.
+    code, text = _run(
+        "estimate", str(log_csv), "-l", "1", "-e", "kinematic", "-o", str(tmp_path / "k.csv")
+    )
+    assert code == 0
+    assert "no model to hold it back" in text and "has diverged" not in text

@@ -344,7 +344,7 @@ def estimate(
     fresh = getattr(est, "fresh_starts", 0)
     if fresh:
         hint = (
-            "; so many suggest a unit mistake (speeds in m/s? --wheelbase in m?)"
+            "; so many suggest a unit mistake (pitch in rad? speeds in m/s? --wheelbase in m?)"
             if fresh > 5
             else ""
         )
@@ -359,7 +359,14 @@ def estimate(
             | (np.abs(result.gamma_front) >= 0.5 * math.pi)
         )
     )
-    if wild:
+    if wild and not isinstance(est, KalmanPairEstimator):
+        say(
+            f"note: {wild} row(s) have a contact angle past ±90 deg (beyond vertical ground): "
+            f"{estimator} has no model to hold it back, and on a noisy log such rows are "
+            "expected (a filter such as ekf does far better); if there are many, check the "
+            "units (t in s, speeds in m/s, --wheelbase in m)"
+        )
+    elif wild:
         say(
             f"warning: {wild} row(s) have a contact angle past ±90 deg (beyond vertical ground): "
             "the estimate has diverged; check the units (t in s, speeds in m/s, --wheelbase "
