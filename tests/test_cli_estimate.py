@@ -123,6 +123,8 @@ HEADER = "t,pitch,v_rear,v_front\n"
         (HEADER + "".join(f"{k},0,0.1,0.1\n" for k in range(5)), "milliseconds"),
         (HEADER + "0,0,0.1,0.1\n\n1,abc,0.1,0.1\n", "bad.csv: row 4, column 'pitch'"),
         (HEADER.strip() + ",gamma_rear\n0,0,0.1,0.1,0\n", "both truth columns"),
+        ("t;pitch;v_rear;v_front\n0;0;0.1;0.1\n", "separated by commas"),
+        ("T,Pitch,v_rear,v_front\n0,0,0.1,0.1\n", "column names are lower case"),
     ],
     ids=[
         "empty",
@@ -139,6 +141,8 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "milliseconds-at-1-kHz",
         "line-numbers",
         "half-truth",
+        "semicolons",
+        "capitals",
     ],
 )
 def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str) -> None:
@@ -446,3 +450,11 @@ def test_wild_closed_form_rows_are_a_note_not_a_divergence(log_csv: Path, tmp_pa
     )
     assert code == 0
     assert "no model to hold it back" in text and "has diverged" not in text
+
+
+def test_comment_lines_are_skipped(tmp_path: Path) -> None:
+    path = tmp_path / "commented.csv"
+    rows = "".join(f"{0.02 * k},0.01,0.1,0.1\n" for k in range(30))
+    path.write_text("# logged by rover 7\n# units: s, rad, m/s\nt,pitch,v_rear,v_front\n" + rows)
+    log = read_log_csv(path)
+    assert len(log) == 30 and log.t[1] == pytest.approx(0.02)

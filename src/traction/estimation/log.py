@@ -241,7 +241,8 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
             milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
             numbers are the file's line numbers (the header is line 1 when it is the first).
 
-    A ``pitch_rate`` column without a single value counts as absent.
+    A ``pitch_rate`` column without a single value counts as absent. Blank lines and lines
+    starting with ``#`` (comments, before the header or anywhere after it) are skipped.
     """
     p = Path(path)
     if not p.is_file():
@@ -253,7 +254,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     numbered = [
         (number, r)
         for number, r in enumerate(csv.reader(text.splitlines()), start=1)
-        if any(c.strip() for c in r)
+        if any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
     ]
     lines = [number for number, _ in numbered]
     rows = [r for _, r in numbered]
@@ -268,9 +269,14 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         raise LogFormatError(f"{p}: duplicate column(s) {', '.join(dupes)}")
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
+        hint = ""
+        if len(header) == 1 and any(sep in header[0] for sep in ";\t|"):
+            hint = "; the cells must be separated by commas"
+        elif any(h.lower() in known and h not in known for h in header):
+            hint = "; column names are lower case"
         raise LogFormatError(
             f"{p}: missing column(s) {', '.join(missing)}; the header is {','.join(header)!r} and "
-            f"must hold {', '.join(REQUIRED_COLUMNS)}"
+            f"must hold {', '.join(REQUIRED_COLUMNS)}{hint}"
         )
     if len(rows) < 2:
         raise LogFormatError(f"{p}: the file has a header but no data rows")
