@@ -405,3 +405,13 @@ def test_ctrl_c_exits_with_status_130(monkeypatch: pytest.MonkeyPatch) -> None:
     result = CliRunner().invoke(main, ["compare", "incline-20", "-n", "1"])
     assert result.exit_code == 130
     assert "Aborted!" in result.output and "Traceback" not in result.output
+
+
+@pytest.mark.parametrize("command", ["trial", "compare", "sweep"])
+def test_help_names_every_scenario_preset(command: str) -> None:
+    from traction.trials.scenario import preset_names
+
+    code, text = _cli(command, "--help")
+    assert code == 0 and "TOML" in text
+    for name in preset_names():
+        assert name in text, name

@@ -80,7 +80,11 @@ def trial(
     scenario: str, estimator: str, controller: str, seed: int, output: Path | None, no_gif: bool
 ) -> None:
     """Run one closed-loop trial and write a run folder: the resolved config, the time series
-    (CSV), the summary (JSON), plots (angles, slip, torques) and a side-view GIF."""
+    (CSV), the summary (JSON), plots (angles, slip, torques) and a side-view GIF.
+
+    SCENARIO is a preset (incline-20, low-friction-patch, rough, step, undulating) or the
+    path of a scenario TOML file (see src/traction/trials/presets/ for the format).
+    """
     from ..animation import animate_trial
     from ..control import CONTROLLERS
     from ..estimation import ESTIMATORS
@@ -213,6 +217,9 @@ def compare(
 
     Prints the table (success rate, mean slip with a 95 % CI, energy, time, estimator RMS) and
     writes a report folder with the table, the JSON and a comparison plot.
+
+    SCENARIO is a preset (incline-20, low-friction-patch, rough, step, undulating) or the
+    path of a scenario TOML file (see src/traction/trials/presets/ for the format).
     """
     from ..plots import plot_compare
     from ..trials.report import aggregate, compare_grid, compare_json, markdown_table
@@ -322,7 +329,11 @@ def sweep(
     no_cache: bool,
 ) -> None:
     """Sweep one scenario field for every configuration of the comparison grid: success rate
-    against the value, with its plot, and the largest value each configuration handles."""
+    against the value, with its plot, and the largest value each configuration handles.
+
+    SCENARIO is a preset (incline-20, low-friction-patch, rough, step, undulating) or the
+    path of a scenario TOML file (see src/traction/trials/presets/ for the format).
+    """
     from ..plots import plot_sweep
     from ..trials.report import COMPARE_GRID, aggregate, max_climbable
     from ..trials.scenario import load_scenario
