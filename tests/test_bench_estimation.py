@@ -83,3 +83,13 @@ def test_full_benchmark_over_twenty_seeds() -> None:
     for variant in VARIANTS:
         ekf, paper = bench.row(variant, "ekf"), bench.row(variant, "ekf-paper")
         assert ekf.rear[0] < paper.rear[0] and ekf.front[0] < paper.front[0]
+
+
+def test_a_trial_scenario_given_to_the_benchmark_says_which_format_it_needs() -> None:
+    from importlib import resources
+
+    from traction.errors import ConfigError
+
+    ref = resources.files("traction.trials") / "presets" / "incline-20.toml"
+    with resources.as_file(ref) as path, pytest.raises(ConfigError, match="not a planar benchmark"):
+        load_planar_scenario(path)

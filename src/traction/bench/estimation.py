@@ -157,6 +157,14 @@ def load_planar_scenario(path: str | Path | None = None) -> PlanarScenario:
     else:
         data = load_toml(path)
         name = Path(path).stem
+        try:
+            return from_mapping(PlanarScenario, {**data, "name": name})
+        except ConfigError as exc:
+            raise ConfigError(
+                f"{path}: not a planar benchmark scenario ({exc}); the format is that of "
+                "src/traction/bench/scenarios/paper-planar.toml (a trial scenario TOML is for "
+                "traction trial, compare and sweep)"
+            ) from exc
     return from_mapping(PlanarScenario, {**data, "name": name})
 
 
