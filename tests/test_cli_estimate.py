@@ -347,6 +347,11 @@ def test_truth_with_gaps_is_scored_where_it_is(tmp_path: Path, noisy_log: PairLo
     dataclasses.replace(noisy_log, gamma_front=truth).to_csv(path)
     code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
     assert code == 0 and "RMS error rear" in text and "nan" not in text, text
+    assert "truth present" in text
+    empty = np.full(len(noisy_log), math.nan)
+    dataclasses.replace(noisy_log, gamma_rear=empty, gamma_front=empty).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
+    assert code == 0 and "truth columns present but empty" in text, text
 
 
 def test_a_time_gap_restarts_the_filter_and_is_reported(tmp_path: Path, noisy_log: PairLog) -> None:

@@ -261,10 +261,13 @@ def estimate(
     if log.pitch_rate is not None:
         gaps = int(np.count_nonzero(np.isnan(log.pitch_rate)))
         rate_text = f"present ({gaps} empty cell(s))" if gaps else "present"
+    truth_text = "absent"
+    if log.has_truth:
+        scored = np.isfinite(log.gamma_rear) & np.isfinite(log.gamma_front)  # type: ignore[arg-type]
+        truth_text = "present" if np.any(scored) else "columns present but empty"
     say(
         f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch or speed) "
-        f"predicted through, pitch rate {rate_text}, "
-        f"truth {'present' if log.has_truth else 'absent'}"
+        f"predicted through, pitch rate {rate_text}, truth {truth_text}"
     )
     for warning in unit_warnings(log):
         say(f"warning: {warning}")
