@@ -508,15 +508,16 @@ def test_standing_still_leaves_the_angles_uncertain(name: str) -> None:
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 @pytest.mark.parametrize("gyro", [False, True])
 def test_wheels_starting_again_are_not_outliers(name: str, gyro: bool) -> None:
-    # The speeds jump from 0 to 0.1 m/s in one sample when the wheels start: off the filter,
-    # but a change of level, not a spike. The gate left both speeds out for its whole 0.5 s
-    # hold (26 readings each), and the front error after the restart reached 25 deg.
+    # The speeds jump from 0.1 to 0 m/s and back in one sample when the wheels stop and start:
+    # off the filter, but changes of level, not spikes. The gate left both speeds out for its
+    # whole 0.5 s hold (26 readings each), and the front error after the restart reached
+    # 25 deg. Now each change of level costs two readings per speed.
     truth, log = _stop_and_go(gyro, 0, (10.0, 20.0))
     noise = SensorNoise(math.radians(0.5), 0.002, 0.01 if gyro else None).scaled(1.5)
     est = PAIR_ESTIMATORS.make(name, 0.3, noise)
     result = est.run(log)
     rejected = est.gate.rejected  # type: ignore[attr-defined]
-    assert rejected[Sensor.V_REAR] <= 2 and rejected[Sensor.V_FRONT] <= 2, rejected
+    assert rejected[Sensor.V_REAR] <= 4 and rejected[Sensor.V_FRONT] <= 4, rejected
     after = slice(1000, 1250)  # the 5 s after the restart
     err = np.sqrt(np.mean((result.gamma_front[after] - truth.gamma_front[after]) ** 2))
     assert math.degrees(float(err)) < 4.0

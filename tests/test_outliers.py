@@ -242,10 +242,16 @@ def test_the_median_test_needs_readings_and_compares_the_second_with_the_first()
     for t in (0.82, 0.84):
         assert gate.select(t, [near], {Sensor.PITCH: (0.0, var)}) == frozenset()
     assert gate.select(0.86, [far], {Sensor.PITCH: (20.0, var)}) == {Sensor.PITCH}  # new level
-    assert gate.select(0.88, [far], {Sensor.PITCH: (20.0, var)}) == frozenset()  # it stays
-    assert gate.select(0.9, [far], {Sensor.PITCH: (20.1, var)}) == frozenset()
+    assert gate.select(0.88, [far], {Sensor.PITCH: (20.0, var)}) == {Sensor.PITCH}
+    assert gate.select(0.9, [far], {Sensor.PITCH: (20.1, var)}) == frozenset()  # it stays
+    # A spike two readings after another of the same sign is still caught.
+    for t in (0.92, 0.94, 0.96):
+        gate.select(t, [near], {Sensor.PITCH: (20.0, var)})
+    assert gate.select(0.98, [far], {Sensor.PITCH: (70.0, var)}) == {Sensor.PITCH}
+    assert gate.select(1.0, [near], {Sensor.PITCH: (20.0, var)}) == frozenset()
+    assert gate.select(1.02, [far], {Sensor.PITCH: (70.0, var)}) == {Sensor.PITCH}
     # Without raw readings the filter's test alone decides.
-    assert gate.select(0.92, [far], None) == {Sensor.PITCH}
+    assert gate.select(1.04, [far], None) == {Sensor.PITCH}
 
 
 def test_both_hypotheses_apply_the_same_rows_when_spikes_are_left_out(

@@ -282,12 +282,13 @@ class OutlierGate:
     """Leaves a sensor reading out of an update where it disagrees with the prediction.
 
     A reading whose innovation is more than ``sigmas`` of its own standard deviations
-    (``y² > sigmas² · (h P hᵀ + R)``) *and* that lies off the sensor's own recent readings (the
-    median test below) is an outlier: a spike from an encoder glitch, a wheel spinning or an
-    impact on the inclinometer, which one EKF update would otherwise take at face value. The
-    second condition lets a real change of level through from its second reading: wheels
-    starting from rest jump from 0 to full speed in one sample, which the filter cannot
-    predict, and without it both speeds were left out for the whole ``hold`` after every stop.
+    (``y² > sigmas² · (h P hᵀ + R)``) *and* that lies off the median of the sensor's last three
+    readings (see :meth:`_off_recent`) is an outlier: a spike from an encoder glitch, a wheel
+    spinning or an impact on the inclinometer, which one EKF update would otherwise take at
+    face value. The second condition lets a real change of level through from its third
+    reading: wheels starting from rest jump from 0 to full speed in one sample, which the
+    filter cannot predict, and without it both speeds were left out for the whole ``hold``
+    after every stop.
     Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
@@ -385,7 +386,7 @@ class OutlierGate:
                 # recent readings too: a lone spike is both, a real change of level (a wheel
                 # starting, the pitch over a step edge) only for its first reading.
                 outlier = all(v > threshold for v in values) and (
-                    readings is None or self._off_median(sensor, readings.get(sensor))
+                    readings is None or self._off_recent(sensor, readings.get(sensor))
                 )
             if outlier:
                 since = self._since[sensor]
@@ -427,6 +428,31 @@ class OutlierGate:
         median = sorted((recent[-2], recent[-1], z))[1]
         steps = [abs(b - a) for a, b in itertools.pairwise(recent)]
         allowance = math.sqrt(self._threshold * var) + 2.0 * min(steps)
+        return abs(z - median) > allowance
+
+    def _off_recent(self, sensor: int, reading: tuple[float, float] | None) -> bool:
+        """Whether ``(z, R)`` lies more than ``sigmas · √R`` plus twice the sensor's recent
+        change per reading from the median of the sensor's last three readings (the test
+        after the filter has settled).
+
+        Unlike :meth:`_off_median`, ``z`` is not among the three: a spike one or two readings
+        back cannot then let a second spike of the same sign through (at 5 % spikes per
+        sample that let 5 % of them in). A change of level costs two readings instead of one.
+        Below three readings (a sensor's first after a reset) the reading counts as off them,
+        and the filter's test alone decides.
+        """
+        recent = self._recent[sensor]
+        if reading is None or len(recent) < 3:
+            return True
+        z, var = reading
+        median = sorted(recent)[1]
+        # The motion allowance: on a ramp the median is two steps behind z. The smallest of
+        # the three differences between the readings is one or two steps whichever reading a
+        # spike hit (the smallest step between neighbours is not: a spike in the middle
+        # makes both large, and at 5 % spikes that let 5 % of them through).
+        a, b, c = recent
+        step = min(abs(b - a), abs(c - b), abs(c - a))
+        allowance = math.sqrt(self._threshold * var) + 3.0 * step
         return abs(z - median) > allowance
 
     def update(
