@@ -96,10 +96,26 @@ def test_gate_waits_one_hold_after_the_start_on_the_readings_the_start_uses() ->
 def test_a_missing_reading_ends_a_run() -> None:
     gate = OutlierGate(3.0, hold=0.25)
     gate.start(-1.0)
+    gate.select(-0.1, [{Sensor.PITCH: 0.0}])
     assert gate.select(0.0, [{Sensor.PITCH: 100.0}]) == {Sensor.PITCH}
-    assert gate.select(0.5, [{Sensor.V_REAR: 1.0}]) == frozenset()  # no pitch this step
-    # A fresh spike after the gap starts a new run instead of being believed.
-    assert gate.select(1.0, [{Sensor.PITCH: 100.0}]) == {Sensor.PITCH}
+    assert gate.select(0.1, [{Sensor.V_REAR: 1.0}]) == frozenset()  # no pitch this step
+    # A fresh spike after the missing reading starts a new run instead of being believed
+    # (0.3 s after the first spike, past the 0.25 s hold, it would have been).
+    assert gate.select(0.2, [{Sensor.PITCH: 100.0}]) == {Sensor.PITCH}
+    assert gate.select(0.3, [{Sensor.PITCH: 100.0}]) == {Sensor.PITCH}
+
+
+def test_a_gap_in_the_log_settles_the_gate_afresh() -> None:
+    # After a gap longer than the hold the filter has predicted blind: its first readings are
+    # not tested against it (the pitch only against its own median, as at a start).
+    gate = OutlierGate(5.0, hold=0.5)
+    gate.start(0.0)
+    for k in range(60):
+        gate.select(0.02 * k, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (0.0, 1.0)})
+    assert gate.select(1.22, [{Sensor.PITCH: 900.0}], {Sensor.PITCH: (30.0, 1.0)}) == {Sensor.PITCH}
+    assert not gate.settling(4.3)
+    assert gate.select(4.3, [{Sensor.PITCH: 900.0}], {Sensor.PITCH: (30.0, 1.0)}) == frozenset()
+    assert gate.settling(4.32)  # for the next hold
 
 
 def test_a_reading_that_is_not_finite_is_always_left_out() -> None:
@@ -232,26 +248,31 @@ def test_the_median_test_needs_readings_and_compares_the_second_with_the_first()
     gate = OutlierGate(5.0, hold=0.5)
     gate.select(0.0, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (0.0, var)})
     assert gate.select(0.02, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (7.0, var)}) == frozenset()
-    # Past the hold a reading is left out where it is off the filter and off its own recent
-    # readings: a lone spike is both, a level change only for its first reading.
+    # Past the hold a wheel speed is left out where it is off the filter and off its own recent
+    # readings: a lone spike is both, a change of level only for its first two readings.
     gate = OutlierGate(5.0, hold=0.5)
-    far, near = {Sensor.PITCH: 900.0}, {Sensor.PITCH: 0.0}  # squared innovations, in σ²
+    v = Sensor.V_REAR
+    far, near = {v: 900.0}, {v: 0.0}  # squared innovations, in σ²
     for k in range(40):
-        assert gate.select(0.02 * k, [near], {Sensor.PITCH: (0.0, var)}) == frozenset()
-    assert gate.select(0.8, [far], {Sensor.PITCH: (50.0, var)}) == {Sensor.PITCH}  # a spike
+        assert gate.select(0.02 * k, [near], {v: (0.0, var)}) == frozenset()
+    assert gate.select(0.8, [far], {v: (50.0, var)}) == {v}  # a spike
     for t in (0.82, 0.84):
-        assert gate.select(t, [near], {Sensor.PITCH: (0.0, var)}) == frozenset()
-    assert gate.select(0.86, [far], {Sensor.PITCH: (20.0, var)}) == {Sensor.PITCH}  # new level
-    assert gate.select(0.88, [far], {Sensor.PITCH: (20.0, var)}) == {Sensor.PITCH}
-    assert gate.select(0.9, [far], {Sensor.PITCH: (20.1, var)}) == frozenset()  # it stays
+        assert gate.select(t, [near], {v: (0.0, var)}) == frozenset()
+    assert gate.select(0.86, [far], {v: (20.0, var)}) == {v}  # a new level
+    assert gate.select(0.88, [far], {v: (20.0, var)}) == {v}
+    assert gate.select(0.9, [far], {v: (20.1, var)}) == frozenset()  # it stays
     # A spike two readings after another of the same sign is still caught.
     for t in (0.92, 0.94, 0.96):
-        gate.select(t, [near], {Sensor.PITCH: (20.0, var)})
-    assert gate.select(0.98, [far], {Sensor.PITCH: (70.0, var)}) == {Sensor.PITCH}
-    assert gate.select(1.0, [near], {Sensor.PITCH: (20.0, var)}) == frozenset()
-    assert gate.select(1.02, [far], {Sensor.PITCH: (70.0, var)}) == {Sensor.PITCH}
+        gate.select(t, [near], {v: (20.0, var)})
+    assert gate.select(0.98, [far], {v: (70.0, var)}) == {v}
+    assert gate.select(1.0, [near], {v: (20.0, var)}) == frozenset()
+    assert gate.select(1.02, [far], {v: (70.0, var)}) == {v}
     # Without raw readings the filter's test alone decides.
-    assert gate.select(1.04, [far], None) == {Sensor.PITCH}
+    assert gate.select(1.04, [far], None) == {v}
+    # The pitch (a rigid body's) does not change level: the filter's test alone decides.
+    p = Sensor.PITCH
+    for t in (1.06, 1.08, 1.1):
+        assert gate.select(t, [{p: 900.0}], {p: (20.0, var)}) == {p}
 
 
 def test_both_hypotheses_apply_the_same_rows_when_spikes_are_left_out(

@@ -276,19 +276,25 @@ _SEEDING = frozenset((Sensor.PITCH, Sensor.V_REAR, Sensor.V_FRONT))
 #: cannot jump (and whose R no filter weakens), and not the speeds, which do when the wheels
 #: start.
 _MEDIAN_TESTED = frozenset((Sensor.PITCH,))
+#: The readings that change level legitimately, faster than the filter can follow: the wheel
+#: speeds (wheels starting, stopping, reversing, slipping). Once the filter has settled, an
+#: outlier among them must also lie off its own recent readings. The pitch and the pitch rate
+#: of a rigid body do not jump; where they seem to, the filter's test alone decides (on rough
+#: ground that keeps sharp features the smooth terrain model cannot explain out of it).
+_LEVEL_TESTED = frozenset((Sensor.V_REAR, Sensor.V_FRONT))
 
 
 class OutlierGate:
     """Leaves a sensor reading out of an update where it disagrees with the prediction.
 
     A reading whose innovation is more than ``sigmas`` of its own standard deviations
-    (``y² > sigmas² · (h P hᵀ + R)``) *and* that lies off the median of the sensor's last three
-    readings (see :meth:`_off_recent`) is an outlier: a spike from an encoder glitch, a wheel
+    (``y² > sigmas² · (h P hᵀ + R)``) is an outlier: a spike from an encoder glitch, a wheel
     spinning or an impact on the inclinometer, which one EKF update would otherwise take at
-    face value. The second condition lets a real change of level through from its third
-    reading: wheels starting from rest jump from 0 to full speed in one sample, which the
-    filter cannot predict, and without it both speeds were left out for the whole ``hold``
-    after every stop.
+    face value. A wheel speed must also lie off the median of its last three readings (see
+    :meth:`_off_recent`), which lets a real change of level through from its third reading:
+    wheels starting from rest jump from 0 to full speed in one sample, which the filter cannot
+    predict, and without it both speeds were left out for the whole ``hold`` after every
+    stop.
     Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
@@ -329,7 +335,8 @@ class OutlierGate:
         """Forget the rejection runs and counts, and the filter's start."""
         self._since = [math.nan] * len(Sensor)
         self._start = math.nan
-        #: Per sensor, its last three raw readings while the filter settles.
+        self._last = math.nan  # time of the last step the gate saw
+        #: Per sensor, its last three raw readings.
         self._recent: list[deque[float]] = [deque(maxlen=3) for _ in Sensor]
         #: Readings left out since the last reset, per :class:`Sensor`.
         self.rejected = [0] * len(Sensor)
@@ -345,6 +352,7 @@ class OutlierGate:
         """Take over ``other``'s filter start and rejection runs (not its counts): for a
         filter restarted from ``other``'s filter."""
         self._start = other._start
+        self._last = other._last
         self._since = list(other._since)
         self._recent = [deque(r, maxlen=3) for r in other._recent]
 
@@ -364,6 +372,14 @@ class OutlierGate:
         for sensor in range(len(Sensor)):
             if sensor not in present:
                 self._since[sensor] = math.nan  # a missing reading ends a run
+        if t - self._last > self.hold:
+            # A gap in the log longer than the hold: the filter predicted through it, so its
+            # prediction is no better than at a start. Settle afresh (the readings from
+            # before the gap say nothing about the ones after it).
+            self.start(t)
+            for recent in self._recent:
+                recent.clear()
+        self._last = t
         warming = self.settling(t)
         if math.isnan(self._start):
             self._start = t  # the first step after a reset starts the filter
@@ -386,7 +402,9 @@ class OutlierGate:
                 # recent readings too: a lone spike is both, a real change of level (a wheel
                 # starting, the pitch over a step edge) only for its first reading.
                 outlier = all(v > threshold for v in values) and (
-                    readings is None or self._off_recent(sensor, readings.get(sensor))
+                    readings is None
+                    or sensor not in _LEVEL_TESTED
+                    or self._off_recent(sensor, readings.get(sensor))
                 )
             if outlier:
                 since = self._since[sensor]
