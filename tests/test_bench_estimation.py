@@ -91,5 +91,5 @@ def test_a_trial_scenario_given_to_the_benchmark_says_which_format_it_needs() ->
     from traction.errors import ConfigError
 
     ref = resources.files("traction.trials") / "presets" / "incline-20.toml"
-    with resources.as_file(ref) as path, pytest.raises(ConfigError, match="not a planar benchmark"):
+    with resources.as_file(ref) as path, pytest.raises(ConfigError, match="not a valid planar"):
         load_planar_scenario(path)

@@ -463,3 +463,8 @@ def test_comment_lines_are_skipped(tmp_path: Path) -> None:
     path.write_text("# logged by rover 7\n# units: s, rad, m/s\nt,pitch,v_rear,v_front\n" + rows)
     log = read_log_csv(path)
     assert len(log) == 30 and log.t[1] == pytest.approx(0.02)
+    # After the header a '#' cell is a bad cell, not a comment: no row may vanish.
+    bad = tmp_path / "na.csv"
+    bad.write_text("t,pitch,v_rear,v_front\n0,0.01,0.1,0.1\n#N/A,0.01,0.1,0.1\n")
+    with pytest.raises(LogFormatError, match="row 3"):
+        read_log_csv(bad)

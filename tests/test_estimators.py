@@ -546,3 +546,20 @@ def test_a_long_run_of_empty_rows_counts_as_a_gap(name: str) -> None:
     after = slice(back + 250, None)  # 5 s after the data come back
     err = np.sqrt(np.mean((result.gamma_rear[after] - truth.gamma_rear[after]) ** 2))
     assert math.degrees(float(err)) < 3.0
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_wheel_spinning_alone_stays_an_outlier(name: str) -> None:
+    # The front encoder reads 3x for 0.2 s, eight times (a wheel spinning): its speed changes
+    # level alone, unlike the pair's when it starts or stops, and must stay left out. Believed
+    # after two readings, it took ekf's front error from 2.6 to 25 deg (review).
+    truth, log = _stop_and_go(False, 0, (99.0, 99.0))
+    v_front = log.v_front.copy()
+    for start in range(100, 1500, 175):
+        v_front[start : start + 10] *= 3.0
+    noise = SensorNoise(math.radians(0.5), 0.002).scaled(1.5)
+    est = PAIR_ESTIMATORS.make(name, 0.3, noise)
+    result = est.run(dataclasses.replace(log, v_front=v_front))
+    assert est.gate.rejected[Sensor.V_FRONT] >= 60  # type: ignore[attr-defined]
+    err = np.sqrt(np.mean((result.gamma_front - truth.gamma_front)[250:] ** 2))
+    assert math.degrees(float(err)) < 4.0

@@ -248,30 +248,35 @@ def test_the_median_test_needs_readings_and_compares_the_second_with_the_first()
     gate = OutlierGate(5.0, hold=0.5)
     gate.select(0.0, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (0.0, var)})
     assert gate.select(0.02, [{Sensor.PITCH: 0.0}], {Sensor.PITCH: (7.0, var)}) == frozenset()
-    # Past the hold a wheel speed is left out where it is off the filter and off its own recent
-    # readings: a lone spike is both, a change of level only for its first two readings.
+    # Past the hold a wheel speed off the filter is left out, unless both speeds changed level
+    # (a change of the pair's motion): then each is believed once back in line with its own
+    # recent readings, from the third reading of the new level.
     gate = OutlierGate(5.0, hold=0.5)
-    v = Sensor.V_REAR
-    far, near = {v: 900.0}, {v: 0.0}  # squared innovations, in σ²
+    v1, v2 = Sensor.V_REAR, Sensor.V_FRONT
+
+    def both(t: float, ratio: float, z: float) -> frozenset[int]:
+        return gate.select(t, [{v1: ratio, v2: ratio}], {v1: (z, var), v2: (z, var)})
+
     for k in range(40):
-        assert gate.select(0.02 * k, [near], {v: (0.0, var)}) == frozenset()
-    assert gate.select(0.8, [far], {v: (50.0, var)}) == {v}  # a spike
+        assert both(0.02 * k, 0.0, 0.0) == frozenset()
+    assert both(0.8, 900.0, 50.0) == {v1, v2}  # a spike on both
     for t in (0.82, 0.84):
-        assert gate.select(t, [near], {v: (0.0, var)}) == frozenset()
-    assert gate.select(0.86, [far], {v: (20.0, var)}) == {v}  # a new level
-    assert gate.select(0.88, [far], {v: (20.0, var)}) == {v}
-    assert gate.select(0.9, [far], {v: (20.1, var)}) == frozenset()  # it stays
-    # A spike two readings after another of the same sign is still caught.
-    for t in (0.92, 0.94, 0.96):
-        gate.select(t, [near], {v: (20.0, var)})
-    assert gate.select(0.98, [far], {v: (70.0, var)}) == {v}
-    assert gate.select(1.0, [near], {v: (20.0, var)}) == frozenset()
-    assert gate.select(1.02, [far], {v: (70.0, var)}) == {v}
+        assert both(t, 0.0, 0.0) == frozenset()
+    assert both(0.86, 900.0, 20.0) == {v1, v2}  # a new level
+    assert both(0.88, 900.0, 20.0) == {v1, v2}
+    assert both(0.9, 900.0, 20.1) == frozenset()  # it stays: believed
+    # One wheel alone changing level (spinning) stays left out, up to the hold.
+    for t in (0.92, 0.94, 0.96, 0.98, 1.0, 1.02):
+        assert both(t, 0.0, 20.0) == frozenset()
+    gate._level_at = [math.nan] * len(Sensor)  # forget the change above
+    for k, t in enumerate((1.6, 1.62, 1.64, 1.66, 1.68)):
+        out = gate.select(t, [{v1: 900.0, v2: 0.0}], {v1: (60.0, var), v2: (20.0, var)})
+        assert out == {v1}, k
     # Without raw readings the filter's test alone decides.
-    assert gate.select(1.04, [far], None) == {v}
+    assert gate.select(1.7, [{v1: 900.0}], None) == {v1}
     # The pitch (a rigid body's) does not change level: the filter's test alone decides.
     p = Sensor.PITCH
-    for t in (1.06, 1.08, 1.1):
+    for t in (1.72, 1.74, 1.76):
         assert gate.select(t, [{p: 900.0}], {p: (20.0, var)}) == {p}
 
 

@@ -161,7 +161,7 @@ def load_planar_scenario(path: str | Path | None = None) -> PlanarScenario:
             return from_mapping(PlanarScenario, {**data, "name": name})
         except ConfigError as exc:
             raise ConfigError(
-                f"{path}: not a planar benchmark scenario ({exc}); the format is that of "
+                f"{path}: not a valid planar benchmark scenario ({exc}); the format is that of "
                 "src/traction/bench/scenarios/paper-planar.toml (a trial scenario TOML is for "
                 "traction trial, compare and sweep)"
             ) from exc

@@ -25,6 +25,7 @@ from ..estimation import (
     PAIR_ESTIMATORS,
     EstimateStatus,
     KalmanPairEstimator,
+    KinematicEstimator,
     OutlierGate,
     SensorNoise,
     read_log_csv,
@@ -362,7 +363,7 @@ def estimate(
             | (np.abs(result.gamma_front) >= 0.5 * math.pi)
         )
     )
-    if wild and not isinstance(est, KalmanPairEstimator):
+    if wild and isinstance(est, KinematicEstimator):
         say(
             f"note: {wild} row(s) have a contact angle past ±90 deg (beyond vertical ground): "
             f"{estimator} has no model to hold it back, and on a noisy log such rows are "

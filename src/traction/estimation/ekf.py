@@ -61,6 +61,7 @@ from .kalman import (
     MeasurementStack,
     OutlierGate,
     Sensor,
+    StopDetector,
     step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -184,9 +185,10 @@ class ContactEKF(KalmanPairEstimator):
             (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
         outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
             disagreeing after that is believed again.
-        stop_sigmas: A wheel whose estimated speed is within this many speed σ of zero counts
-            as stopped: the Jacobians are taken at zero speed for it (dimensionless; see
-            :meth:`_linearisation_speed`).
+        stop_sigmas: A wheel whose mean speed reading over the last 0.5 s is within this many
+            of the mean's σ of zero counts as stopped: the Jacobians are taken at zero speed
+            for it (dimensionless, 0 never to; see :meth:`_linearisation_speed` and
+            :class:`~traction.estimation.kalman.StopDetector`).
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -235,7 +237,6 @@ class ContactEKF(KalmanPairEstimator):
             ("split_sigmas", split_sigmas),
             ("merge_sigmas", merge_sigmas),
             ("initial_angle_std", initial_angle_std),
-            ("stop_sigmas", stop_sigmas),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
@@ -258,7 +259,10 @@ class ContactEKF(KalmanPairEstimator):
         self.speed_psd = speed_psd
         self.pitch_psd = pitch_psd
         self.rigidity_std = rigidity_scale * noise.speed_std
-        self._stop_speed = stop_sigmas * noise.speed_std
+        if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):
+            raise ConfigError(f"stop_sigmas must be a number >= 0, got {stop_sigmas!r}")
+        #: Which wheels stand still (from the raw speed readings).
+        self.stops = StopDetector(noise.speed_std, float(stop_sigmas))
         self.use_memory = memory
         self.memory_inflation = memory_inflation
         self.odometry_std = odometry_std
@@ -375,6 +379,7 @@ class ContactEKF(KalmanPairEstimator):
         super().reset()
         self._x_rear = 0.0
         self.memory.clear()
+        self.stops.clear()
         self._hypotheses: list[_Hypothesis] = []
         #: The leading wheel's angle index (front going forward, rear reversing); it changes
         #: only once the rear speed is clearly past zero, so a stop does not make it flicker.
@@ -435,7 +440,7 @@ class ContactEKF(KalmanPairEstimator):
         inv_l = 1.0 / self.wheelbase
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
-        j1, j2 = self._linearisation_speed(v1), self._linearisation_speed(v2)
+        j1, j2 = self._linearisation_speed(v1, 0), self._linearisation_speed(v2, 1)
         F = self._eye.copy()
         F[_A, _A] += dt * (j1 * c1 - j2 * c2) * inv_l
         F[_A, _V1] = -dt * s1 * inv_l
@@ -465,9 +470,9 @@ class ContactEKF(KalmanPairEstimator):
         kf.predict()
         return F
 
-    def _linearisation_speed(self, v: float) -> float:
-        """The wheel speed [m/s] the Jacobians are taken at: the estimate ``v``, or 0 where it
-        is within ``stop_sigmas`` speed σ of zero.
+    def _linearisation_speed(self, v: float, wheel: int) -> float:
+        """The speed [m/s] of wheel ``wheel`` (0 rear, 1 front) the Jacobians are taken at: the
+        estimate ``v``, or 0 where the wheel stands still (:attr:`stops`).
 
         A stopped wheel's angle cannot be observed: Eq. (1), Eq. (2) and ``γ̇ = κ v`` see it
         only through ``v``. Linearised at an estimated speed that is noise (a few mm/s either
@@ -476,7 +481,7 @@ class ContactEKF(KalmanPairEstimator):
         from 20° to 8°. Taken at ``v = 0`` the rows and the propagation leave a stopped
         wheel's angle alone (the chord rule and the pitch still fix their common mode).
         """
-        return v if abs(v) >= self._stop_speed else 0.0
+        return 0.0 if self.stops.stopped(wheel) else v
 
     def _memory_readings(self, pitch: float) -> list[_Reading]:
         """What the terrain memory holds for each wheel's current position, given the pitch
@@ -518,7 +523,7 @@ class ContactEKF(KalmanPairEstimator):
             stack.direct(_V2, m.v_front, v2, sv2, Sensor.V_FRONT)
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
-        j1, j2 = self._linearisation_speed(v1), self._linearisation_speed(v2)
+        j1, j2 = self._linearisation_speed(v1, 0), self._linearisation_speed(v2, 1)
         if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
             # Eq. (2), the first rows of rates() and rates_jacobian(), in scalars.
             inv_l = 1.0 / self.wheelbase
@@ -592,6 +597,7 @@ class ContactEKF(KalmanPairEstimator):
             h.log_weight -= total
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
+        self.stops.add(measurement.t, measurement.v_rear, measurement.v_front)
         if not self.sign_hypotheses:
             return super().filter_step(measurement)
         m = measurement

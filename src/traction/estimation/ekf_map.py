@@ -57,7 +57,14 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import is_real_number
-from .kalman import KalmanPairEstimator, MeasurementStack, OutlierGate, Sensor, step_status
+from .kalman import (
+    KalmanPairEstimator,
+    MeasurementStack,
+    OutlierGate,
+    Sensor,
+    StopDetector,
+    step_status,
+)
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["Geometry", "TerrainMapEKF", "bridge_coefficients"]
@@ -175,10 +182,11 @@ class TerrainMapEKF(KalmanPairEstimator):
             (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
         outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
             disagreeing after that is believed again.
-        stop_sigmas: The rear wheel counts as stopped while its estimated speed is within this
-            many speed σ of zero: the Jacobians are then taken at zero speed, so that the noise
-            in a stopped wheel's speed estimate is not read as motion over the map (as in
-            ``ContactEKF``, whose ``_linearisation_speed`` says why).
+        stop_sigmas: The rear wheel counts as stopped while its mean speed reading over the
+            last 0.5 s is within this many of the mean's σ of zero: the Jacobians are then
+            taken at zero speed, so that the noise in a stopped wheel's speed estimate is not
+            read as motion over the map (as in ``ContactEKF``, whose ``_linearisation_speed``
+            says why; 0 never to).
 
     The defaults were tuned on random training terrains, not on the benchmark terrain
     (``scripts/tune_pair_ekf.py``).
@@ -229,7 +237,6 @@ class TerrainMapEKF(KalmanPairEstimator):
             ("odometry_psd", odometry_psd),
             ("initial_slope_std", initial_slope_std),
             ("initial_curvature_std", initial_curvature_std),
-            ("stop_sigmas", stop_sigmas),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -250,7 +257,10 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
         self.dim = _NODE0 + m * self.n_nodes
         self.speed_psd = speed_psd
-        self._stop_speed = stop_sigmas * noise.speed_std
+        if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):
+            raise ConfigError(f"stop_sigmas must be a number >= 0, got {stop_sigmas!r}")
+        #: Which wheels stand still (from the raw speed readings).
+        self.stops = StopDetector(noise.speed_std, float(stop_sigmas))
         self.odometry_psd = odometry_psd
         self.initial_slope_std = initial_slope_std
         self.initial_curvature_std = initial_curvature_std / l
@@ -383,6 +393,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         super().reset()
         #: How often the guard found this filter on the mirrored terrain and restarted it.
         self.restarts = 0
+        self.stops.clear()
         guard = getattr(self, "guard", None)  # the twin resets itself in its own __init__
         if guard is not None:
             guard.reset()
@@ -480,6 +491,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         return F
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
+        self.stops.add(measurement.t, measurement.v_rear, measurement.v_front)
         estimate = super().filter_step(measurement)
         guard = self.guard
         if guard is None:
@@ -564,9 +576,9 @@ class TerrainMapEKF(KalmanPairEstimator):
         return step_status(m, rejected)
 
     def _linearisation_speed(self, v: float) -> float:
-        """The rear speed [m/s] the Jacobians are taken at: ``v``, or 0 where it is within
-        ``stop_sigmas`` speed σ of zero (a stopped wheel's estimated speed is noise)."""
-        return v if abs(v) >= self._stop_speed else 0.0
+        """The rear speed [m/s] the Jacobians are taken at: ``v``, or 0 where the rear wheel
+        stands still (:attr:`stops`; a stopped wheel's estimated speed is noise)."""
+        return 0.0 if self.stops.stopped(0) else v
 
     def _sign_inflation(self, P: np.ndarray, geo: Geometry) -> float:
         """Factor on the front-speed variance while a relative angle's sign is uncertain.

@@ -32,6 +32,7 @@ __all__ = [
     "OutlierGate",
     "Sensor",
     "SparseMatrix",
+    "StopDetector",
     "step_status",
 ]
 
@@ -282,6 +283,9 @@ _MEDIAN_TESTED = frozenset((Sensor.PITCH,))
 #: of a rigid body do not jump; where they seem to, the filter's test alone decides (on rough
 #: ground that keeps sharp features the smooth terrain model cannot explain out of it).
 _LEVEL_TESTED = frozenset((Sensor.V_REAR, Sensor.V_FRONT))
+#: Shortest time between two steps that counts as a gap in the log for the gate, in [s]: a log
+#: whose median step is 1 s or more is refused, so a regular step is never one.
+_MIN_GAP = 1.0
 
 
 class OutlierGate:
@@ -290,11 +294,13 @@ class OutlierGate:
     A reading whose innovation is more than ``sigmas`` of its own standard deviations
     (``y² > sigmas² · (h P hᵀ + R)``) is an outlier: a spike from an encoder glitch, a wheel
     spinning or an impact on the inclinometer, which one EKF update would otherwise take at
-    face value. A wheel speed must also lie off the median of its last three readings (see
-    :meth:`_off_recent`), which lets a real change of level through from its third reading:
-    wheels starting from rest jump from 0 to full speed in one sample, which the filter cannot
-    predict, and without it both speeds were left out for the whole ``hold`` after every
-    stop.
+    face value. Where both wheel speeds changed level (lay off the median of their last three
+    readings, see :meth:`_off_recent`) within the last ``hold``, a wheel speed back in line with
+    its own recent readings is believed, which lets a real change of level through from its
+    third reading: wheels starting from rest jump from 0
+    to full speed in one sample, which the filter cannot predict, and without it both speeds
+    were left out for the whole ``hold`` after every stop. A wheel spinning or slipping alone
+    is not a change of the pair's motion and stays left out (up to the hold).
     Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
@@ -309,8 +315,7 @@ class OutlierGate:
     compared with the first; see :meth:`_off_median`). The speeds are not
     tested then: they jump legitimately when the wheels start (a closed-loop trial's wheels
     reach 0.02 m/s between its second and third samples). The pitch rate, which the start does
-    not use, is tested from the first step (its first reading, with none before it to compare
-    with, passes). A reading that is not finite (an
+    not use, is tested against the filter from the first step. A reading that is not finite (an
     infinite value) is always left out.
 
     Args:
@@ -336,6 +341,7 @@ class OutlierGate:
         self._since = [math.nan] * len(Sensor)
         self._start = math.nan
         self._last = math.nan  # time of the last step the gate saw
+        self._level_at = [math.nan] * len(Sensor)  # per sensor, its last change of level
         #: Per sensor, its last three raw readings.
         self._recent: list[deque[float]] = [deque(maxlen=3) for _ in Sensor]
         #: Readings left out since the last reset, per :class:`Sensor`.
@@ -353,8 +359,17 @@ class OutlierGate:
         filter restarted from ``other``'s filter."""
         self._start = other._start
         self._last = other._last
+        self._level_at = [
+            theirs if not math.isnan(theirs) else mine
+            for theirs, mine in zip(other._level_at, self._level_at, strict=True)
+        ]
         self._since = list(other._since)
-        self._recent = [deque(r, maxlen=3) for r in other._recent]
+        # A sensor the other filter does not read (a pitch-only twin has no front speed) keeps
+        # its own recent readings.
+        self._recent = [
+            deque(theirs, maxlen=3) if theirs else mine
+            for theirs, mine in zip(other._recent, self._recent, strict=True)
+        ]
 
     def select(
         self,
@@ -372,10 +387,11 @@ class OutlierGate:
         for sensor in range(len(Sensor)):
             if sensor not in present:
                 self._since[sensor] = math.nan  # a missing reading ends a run
-        if t - self._last > self.hold:
-            # A gap in the log longer than the hold: the filter predicted through it, so its
-            # prediction is no better than at a start. Settle afresh (the readings from
-            # before the gap say nothing about the ones after it).
+        if t - self._last > max(self.hold, _MIN_GAP):
+            # A gap in the log longer than the hold (and than any regular step of a log the
+            # reader accepts): the filter predicted through it, so its prediction is no better
+            # than at a start. Settle afresh (the readings from before the gap say nothing
+            # about the ones after it).
             self.start(t)
             for recent in self._recent:
                 recent.clear()
@@ -384,6 +400,14 @@ class OutlierGate:
         if math.isnan(self._start):
             self._start = t  # the first step after a reset starts the filter
         threshold = self._threshold
+        # When did each wheel speed last change level (lie off its own recent readings)?
+        level_changed: dict[int, bool] = {}
+        if readings is not None:
+            for speed in _LEVEL_TESTED:
+                if speed in present:
+                    level_changed[speed] = self._off_recent(speed, readings.get(speed))
+                    if level_changed[speed]:
+                        self._level_at[speed] = t
         out = []
         for sensor in present:
             values = [r.get(sensor, 0.0) for r in ratios]
@@ -398,13 +422,14 @@ class OutlierGate:
                     and self._off_median(sensor, readings.get(sensor))
                 )
             else:
-                # Off the filter, and (where the raw readings are given) off the sensor's own
-                # recent readings too: a lone spike is both, a real change of level (a wheel
-                # starting, the pitch over a step edge) only for its first reading.
+                # Off the filter; a wheel speed also off its own recent readings, unless only
+                # this wheel disagrees with the filter: a rigid pair starts, stops and reverses
+                # as one, while a spinning or slipping wheel changes speed alone.
                 outlier = all(v > threshold for v in values) and (
                     readings is None
                     or sensor not in _LEVEL_TESTED
-                    or self._off_recent(sensor, readings.get(sensor))
+                    or level_changed.get(sensor, True)
+                    or not self._pair_changed(t, present)
                 )
             if outlier:
                 since = self._since[sensor]
@@ -448,10 +473,19 @@ class OutlierGate:
         allowance = math.sqrt(self._threshold * var) + 2.0 * min(steps)
         return abs(z - median) > allowance
 
+    def _pair_changed(self, t: float, present: Collection[int]) -> bool:
+        """Whether every wheel speed read at this step (``present``) changed level within the
+        last ``hold`` before ``t`` [s]: a change of the pair's motion, not one wheel spinning
+        or slipping. (With one speed read, as in a pitch-only twin or while the other drops
+        out, that one decides.)"""
+        return all(
+            t - self._level_at[speed] <= self.hold for speed in _LEVEL_TESTED if speed in present
+        )
+
     def _off_recent(self, sensor: int, reading: tuple[float, float] | None) -> bool:
-        """Whether ``(z, R)`` lies more than ``sigmas · √R`` plus twice the sensor's recent
-        change per reading from the median of the sensor's last three readings (the test
-        after the filter has settled).
+        """Whether ``(z, R)`` lies more than ``sigmas · √R`` plus three times the sensor's
+        recent change per reading from the median of the sensor's last three readings (the
+        wheel speeds' test after the filter has settled).
 
         Unlike :meth:`_off_median`, ``z`` is not among the three: a spike one or two readings
         back cannot then let a second spike of the same sign through (at 5 % spikes per
@@ -488,6 +522,56 @@ class OutlierGate:
             stack.drop(rejected)
             stack.apply(kf)
         return rejected
+
+
+class StopDetector:
+    """Whether each wheel stands still, from the mean of its raw speed readings over the last
+    ``window`` seconds.
+
+    A wheel is stopped while that mean is within ``sigmas`` of its own standard deviation,
+    ``σ_v / √n`` for ``n`` readings, of zero. Averaging is what tells a slow wheel from a
+    stopped one: a single reading (or the filter's speed state, which follows the readings
+    closely) cannot tell 0.025 m/s from 0 with a noise of 0.01 m/s, but the mean of 25 readings
+    can. ``sigmas = 0`` never counts a wheel as stopped.
+
+    Args:
+        speed_std: Speed noise σ_v in [m/s].
+        sigmas: Width of the test, in standard deviations of the mean (dimensionless).
+        window: Averaging window in [s].
+    """
+
+    def __init__(self, speed_std: float, sigmas: float, window: float = 0.5) -> None:
+        self.speed_std = speed_std
+        self.sigmas = sigmas
+        self.window = window
+        self._readings: tuple[deque[tuple[float, float]], ...] = (deque(), deque())
+        self._sums = [0.0, 0.0]
+
+    def clear(self) -> None:
+        """Forget every reading."""
+        for readings in self._readings:
+            readings.clear()
+        self._sums = [0.0, 0.0]
+
+    def add(self, t: float, v_rear: float, v_front: float) -> None:
+        """Take the speed readings [m/s] at time ``t`` [s] (NaN: none for that wheel)."""
+        for wheel, v in enumerate((v_rear, v_front)):
+            readings = self._readings[wheel]
+            if math.isfinite(v):
+                readings.append((t, v))
+                self._sums[wheel] += v
+            while readings and readings[0][0] < t - self.window - 1e-12:
+                self._sums[wheel] -= readings.popleft()[1]
+            if not readings:
+                self._sums[wheel] = 0.0
+
+    def stopped(self, wheel: int) -> bool:
+        """Whether wheel ``wheel`` (0 rear, 1 front) stands still."""
+        n = len(self._readings[wheel])
+        if n == 0:
+            return False
+        mean = self._sums[wheel] / n
+        return abs(mean) < self.sigmas * self.speed_std / math.sqrt(n)
 
 
 def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:

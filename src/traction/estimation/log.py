@@ -241,8 +241,8 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
             milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
             numbers are the file's line numbers (the header is line 1 when it is the first).
 
-    A ``pitch_rate`` column without a single value counts as absent. Blank lines and lines
-    starting with ``#`` (comments, before the header or anywhere after it) are skipped.
+    A ``pitch_rate`` column without a single value counts as absent. Blank lines, and lines
+    starting with ``#`` before the header (comments), are skipped.
     """
     p = Path(path)
     if not p.is_file():
@@ -251,11 +251,13 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise LogFormatError(f"{p}: not a UTF-8 text file") from None
-    numbered = [
-        (number, r)
-        for number, r in enumerate(csv.reader(text.splitlines()), start=1)
-        if any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
-    ]
+    numbered: list[tuple[int, list[str]]] = []
+    for number, r in enumerate(csv.reader(text.splitlines()), start=1):
+        if not any(c.strip() for c in r):
+            continue
+        if not numbered and r[0].lstrip().startswith("#"):
+            continue  # a comment before the header (after it, '#N/A' is a bad cell)
+        numbered.append((number, r))
     lines = [number for number, _ in numbered]
     rows = [r for _, r in numbered]
     if not rows:

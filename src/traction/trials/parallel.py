@@ -160,8 +160,9 @@ def _run_pool(
     finish: Callable[[int, TrialSummary], None],
 ) -> None:
     """Run ``todo`` on a local process pool. On an interrupt (Ctrl-C) or any other exception the
-    queued trials are cancelled, the running ones stopped, and the trials that had finished
-    meanwhile are still kept (cached) before the exception goes on."""
+    worker processes are ended (the queued trials then fail with the pool and never run), and
+    the trials that had finished meanwhile are still kept (cached) before the exception goes
+    on."""
     pool = ProcessPoolExecutor(max_workers=workers)
     futures: dict[Future[TrialSummary], int] = {
         pool.submit(_summary_only, specs[i]): i for i in todo
