@@ -23,6 +23,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import PairEstimator, check_time_stamp, is_real_number
+from .log import MAX_MEDIAN_STEP
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
 __all__ = [
@@ -284,8 +285,8 @@ _MEDIAN_TESTED = frozenset((Sensor.PITCH,))
 #: ground that keeps sharp features the smooth terrain model cannot explain out of it).
 _LEVEL_TESTED = frozenset((Sensor.V_REAR, Sensor.V_FRONT))
 #: Shortest time between two steps that counts as a gap in the log for the gate, in [s]: a log
-#: whose median step is 1 s or more is refused, so a regular step is never one.
-_MIN_GAP = 1.0
+#: whose median step is this or more is refused, so a regular step is never one.
+_MIN_GAP = MAX_MEDIAN_STEP
 
 
 class OutlierGate:
@@ -297,10 +298,10 @@ class OutlierGate:
     face value. Where both wheel speeds changed level (lay off the median of their last three
     readings, see :meth:`_off_recent`) within the last ``hold``, a wheel speed back in line with
     its own recent readings is believed, which lets a real change of level through from its
-    third reading: wheels starting from rest jump from 0
-    to full speed in one sample, which the filter cannot predict, and without it both speeds
-    were left out for the whole ``hold`` after every stop. A wheel spinning or slipping alone
-    is not a change of the pair's motion and stays left out (up to the hold).
+    third reading: wheels starting from rest jump from 0 to full speed in one sample, which the
+    filter cannot predict, and without it both speeds were left out for the whole ``hold`` after
+    every stop. A wheel spinning or slipping alone is not a change of the pair's motion and
+    stays left out (up to the hold).
     Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
@@ -546,12 +547,14 @@ class StopDetector:
         self.window = window
         self._readings: tuple[deque[tuple[float, float]], ...] = (deque(), deque())
         self._sums = [0.0, 0.0]
+        self._stopped = [False, False]
 
     def clear(self) -> None:
         """Forget every reading."""
         for readings in self._readings:
             readings.clear()
         self._sums = [0.0, 0.0]
+        self._stopped = [False, False]
 
     def add(self, t: float, v_rear: float, v_front: float) -> None:
         """Take the speed readings [m/s] at time ``t`` [s] (NaN: none for that wheel)."""
@@ -562,16 +565,17 @@ class StopDetector:
                 self._sums[wheel] += v
             while readings and readings[0][0] < t - self.window - 1e-12:
                 self._sums[wheel] -= readings.popleft()[1]
-            if not readings:
+            n = len(readings)
+            if n == 0:
                 self._sums[wheel] = 0.0
+                self._stopped[wheel] = False
+            else:
+                mean = self._sums[wheel] / n
+                self._stopped[wheel] = abs(mean) < self.sigmas * self.speed_std / math.sqrt(n)
 
     def stopped(self, wheel: int) -> bool:
-        """Whether wheel ``wheel`` (0 rear, 1 front) stands still."""
-        n = len(self._readings[wheel])
-        if n == 0:
-            return False
-        mean = self._sums[wheel] / n
-        return abs(mean) < self.sigmas * self.speed_std / math.sqrt(n)
+        """Whether wheel ``wheel`` (0 rear, 1 front) stands still, as of the last :meth:`add`."""
+        return self._stopped[wheel]
 
 
 def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:

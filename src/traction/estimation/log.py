@@ -44,7 +44,7 @@ ESTIMATE_COLUMNS = ("t", "gamma_rear", "gamma_front", "gamma_rear_std", "gamma_f
 _NAN_TOKENS = {"", "nan", "NaN", "NAN", "na", "NA", "null", "NULL"}
 #: A median time step of this or more, in [s], is taken for a unit mistake (milliseconds: a
 #: 1 kHz log in ms has steps of exactly 1).
-_MAX_MEDIAN_STEP = 1.0
+MAX_MEDIAN_STEP = 1.0
 #: Fewer rows than this make the noise estimated from the log itself unreliable.
 MIN_ROWS_FOR_NOISE = 50
 #: A pitch whose sample-to-sample noise is above this, in [rad], is probably in degrees.
@@ -307,7 +307,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
             f"{p}: t is not strictly increasing at row {line[k + 1]} "
             f"({float(t[k + 1])!r} after {float(t[k])!r})"
         )
-    if steps.size and float(np.median(steps)) >= _MAX_MEDIAN_STEP:
+    if steps.size and float(np.median(steps)) >= MAX_MEDIAN_STEP:
         raise LogFormatError(
             f"{p}: the median time step is {float(np.median(steps)):.4g} s; t must be in "
             "seconds (is it in milliseconds? a log at 1 Hz or slower is too coarse anyway)"
