@@ -8,11 +8,12 @@ The training family: sums of three sines with wavelengths 1.4–7 m, slope ampli
 and random phases, scaled so that the pitch spans 22–38° peak to peak (the benchmark's 30° ± 8°),
 for the paper's 1 m vehicle at 0.2 m/s and 50 Hz; terrains from seed 2026, noise seeds 1000+.
 Noise as in the benchmark: σα = 3°, σv = 10 % of the front-speed range ("paper") or 0.02 m/s
-("hard"), R at 150 %. Prints mean ± std, the worst run and the count of runs over 5° per grid
-point. The defaults of ``TerrainMapEKF`` (``ekf-map``) came from this grid: order 4, node spacing
-0.5, curvature_psd 2, sign_gate 10, guard_sigmas 3: the lowest mean front error among the
-points with no run over 5° in either variant; ``ContactEKF``'s (``ekf``) sign-mixture settings
-came from ``--estimator ekf`` grids (see docs/results/estimation-training.md).
+("hard"), and with ``--variants`` the paper's noise plus a 0.01 rad/s gyro ("gyro"); R at 150 %.
+Prints mean ± std, the worst run and the count of runs over 5° per grid point. The defaults of
+``TerrainMapEKF`` (``ekf-map``) came from this grid: order 4, node spacing 0.5, curvature_psd 2,
+sign_gate 10, guard_sigmas 3: the lowest mean front error among the points with no run over 5° in
+either variant; ``ContactEKF``'s (``ekf``) sign-mixture settings came from ``--estimator ekf``
+grids (see docs/results/estimation-training.md).
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ def training_terrains(n: int, seed: int = 2026) -> list[PairTruth]:
     return out
 
 
+#: The "gyro" variant's pitch-rate noise in [rad/s] (the benchmark's gyro variant).
+GYRO_STD = 0.01
+
 Job = tuple[str, dict[str, object], str, list[PairTruth], int]
 
 
@@ -60,7 +64,7 @@ def evaluate(job: Job) -> tuple[str, np.ndarray]:
     rows = []
     for i, tr in enumerate(terrains):
         sv = 0.02 if variant == "hard" else 0.1 * float(np.ptp(tr.v_front))
-        true = SensorNoise(math.radians(3.0), sv)
+        true = SensorNoise(math.radians(3.0), sv, GYRO_STD if variant == "gyro" else None)
         for s in range(seeds):
             log = measure(tr, true, np.random.default_rng(1000 + 100 * i + s))
             est = PAIR_ESTIMATORS.make(name, 1.0, true.scaled(1.5), **params)
@@ -81,11 +85,21 @@ def main() -> None:
         default='{"curvature_psd": [1, 2, 5], "sign_gate": [4, 10, 25]}',
         help="JSON object: parameter -> list of values",
     )
+    ap.add_argument(
+        "--variants",
+        default="paper,hard",
+        help='noise variants, comma-separated: "paper", "hard", "gyro" (the paper\'s noise '
+        "plus a 0.01 rad/s gyro)",
+    )
     args = ap.parse_args()
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = sorted(set(variants) - {"paper", "hard", "gyro"})
+    if unknown:
+        ap.error(f"unknown variant(s) {', '.join(unknown)}: use paper, hard, gyro")
     grid = json.loads(args.grid)
     terrains = training_terrains(args.terrains)
     combos = [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
-    jobs = [(args.estimator, c, v, terrains, args.seeds) for c in combos for v in ("paper", "hard")]
+    jobs = [(args.estimator, c, v, terrains, args.seeds) for c in combos for v in variants]
     with mp.Pool(args.workers) as pool:
         for job, (variant, rows) in zip(jobs, pool.imap(evaluate, jobs), strict=True):
             rear, front = rows[:, 0], rows[:, 1]

@@ -5,7 +5,9 @@
 Drives the fsrl-microrover with wheel-pi for 1000 control steps (20 s) over three training
 terrains and prints each candidate's contact-angle RMS (all six wheels, after the first 100
 steps). ``ekf``'s chain uses curvature_psd 0.15 from an earlier run
-of this script (0.05–0.5 within 5 %); ``ekf-map``'s chain uses curvature_psd 20 (the best mean
+of this script (0.05–0.5 within 5 %) and chord_length 0.1 (the chord rule's error correlated
+over a tenth of the bogie wheelbase of travel; the "c" candidates, against "white");
+``ekf-map``'s chain uses curvature_psd 20 (the best mean
 of 0.5, 2, 5, 10, 20 in an earlier run) and pitch_rate_model_std 0.05 rad/s (see EKFMapChain).
 """
 
@@ -22,8 +24,21 @@ from traction.sim.world import World
 
 rover = RockerBogie.preset("fsrl-microrover")
 candidates = {
-    "ekf q0.15": ("ekf", {"curvature_psd": 0.15, "sign_hypotheses": False}),
-    "ekf q0.15 mix": ("ekf", {"curvature_psd": 0.15, "sign_hypotheses": True}),
+    "ekf q0.15 white": (
+        "ekf",
+        {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": None},
+    ),
+    **{
+        f"ekf q0.15 c{c:g}": (
+            "ekf",
+            {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": c},
+        )
+        for c in (0.03, 0.1, 0.3, 1.0)
+    },
+    "ekf q0.15 c0.1 mix": (
+        "ekf",
+        {"curvature_psd": 0.15, "sign_hypotheses": True, "chord_length": 0.1},
+    ),
     **{
         f"ekf-map q{q:g} r{r:g}": ("ekf-map", {"curvature_psd": q, "pitch_rate_model_std": r})
         for q, r in ((20.0, 0.0), (20.0, 0.05), (20.0, 0.1), (10.0, 0.05))
@@ -62,7 +77,7 @@ for tname, terrain in terrains.items():
     for key in candidates:
         e = np.degrees(np.array(errors[key])[100:])
         print(
-            f"{tname:12s} {key:14s} RMS {np.sqrt(np.nanmean(e**2)):.3f}°  "
+            f"{tname:12s} {key:20s} RMS {np.sqrt(np.nanmean(e**2)):.3f}°  "
             f"{seconds[key]:.1f} s per 1000 steps",
             flush=True,
         )

@@ -253,6 +253,52 @@ def test_ekf_scalar_step_matches_its_reference_model() -> None:
         np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (np.array(z) - hx), atol=1e-12)
 
 
+def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:
+    std = math.radians(2.0)
+    white = ContactEKF(0.5, NOISE)
+    est = ContactEKF(0.5, NOISE, chord_length=0.1)  # one reading per 0.05 m of travel
+    for e in (white, est):
+        e.step(PairMeasurement(0.0, 0.1, 0.25, 0.25))
+    assert est._chord_var is None and white._chord_var == std**2  # a start has not moved
+    kf = est._kf
+    assert kf is not None
+    t = 0.0
+
+    def after(dt: float, v1: float, v2: float) -> float | None:
+        nonlocal t
+        kf.x[1, 0], kf.x[2, 0] = v1, v2
+        t += dt
+        assert white.elapsed(t) == est.elapsed(t) == pytest.approx(dt)
+        assert white._chord_var == std**2
+        return est._chord_var
+
+    assert after(0.02, 0.25, 0.25) == pytest.approx(10.0 * std**2)  # 5 mm of travel
+    assert after(0.02, 0.2, -0.3) == pytest.approx(10.0 * std**2)  # reversing counts too
+    assert after(0.02, 5.0, 5.0) == pytest.approx(std**2)  # a full reading at most
+    assert after(0.0, 0.25, 0.25) is None  # a repeated time stamp: no travel
+    # Creeping, 0.02 mm per step: no row until 1/100 of the length, then one 1/100 reading.
+    assert [after(0.02, 1e-3, 1e-3) for _ in range(24)] == [None] * 24
+    assert after(0.02, 1e-3, 1e-3) == pytest.approx(100.0 * std**2)
+    with pytest.raises(ConfigError, match="chord_length"):
+        ContactEKF(0.5, NOISE, chord_length=0.0)
+
+
+def test_standing_still_the_correlated_chord_rule_adds_nothing() -> None:
+    # Standing, every step's chord reading repeats the last one's error; counted as white it
+    # shrinks the angles' spread from the 20 deg prior at once and keeps it there.
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
+    spreads = {}
+    for length in (None, 0.1):
+        rng = np.random.default_rng(0)
+        est = ContactEKF(0.3, noise, chord_length=length)
+        for k in range(300):
+            still = 0.002 * rng.standard_normal(2)
+            pitch = 0.1 + noise.pitch_std * rng.standard_normal()
+            e = est.step(PairMeasurement(0.02 * k, pitch, *still, 0.01 * rng.standard_normal()))
+        spreads[length] = math.degrees(e.gamma_rear_std)
+    assert spreads[None] < 15.0 < 19.0 < spreads[0.1]
+
+
 def test_ekf_works_reversing(planar_truth: PairTruth) -> None:
     """Drive the same ground backwards (time reversed, speeds negated)."""
     tr = planar_truth

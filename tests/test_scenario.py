@@ -102,3 +102,17 @@ def test_a_folder_is_not_a_scenario_and_presets_win_over_local_names(
     (tmp_path / "sub").mkdir()
     with pytest.raises(ConfigError, match="is a folder"):
         load_scenario("sub/")
+
+
+def test_presets_have_no_warnings_and_a_speed_past_the_top_speed_warns() -> None:
+    for name in preset_names():
+        assert load_scenario(name).warnings() == [], name
+    fast = load_scenario("incline-20").with_params({"rover": "sojourner"})
+    (warning,) = fast.warnings()
+    assert "target_speed 0.05 m/s is 5 times the sojourner rover's top speed (0.01 m/s)" in warning
+    assert (
+        load_scenario("incline-20")
+        .with_params({"rover": "sojourner", "target_speed": 0.01})
+        .warnings()
+        == []
+    )

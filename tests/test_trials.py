@@ -289,6 +289,19 @@ def test_cli_errors_are_one_line(args: list[str], message: str) -> None:
     assert "Traceback" not in text
 
 
+def test_cli_trial_warns_of_a_speed_past_the_top_speed(tmp_path: Path) -> None:
+    for rover, warns in (("sojourner", True), ("fsrl-microrover", False)):
+        path = tmp_path / f"{rover}.toml"
+        path.write_text(
+            f'rover = "{rover}"\ntarget_speed = 0.05\n[terrain]\nkind = "flat"\n'
+            "[goal]\ntimeout = 0.1\n"
+        )
+        code, text = _cli("trial", str(path), "-o", str(tmp_path / rover), "--no-gif")
+        assert code == 0, text  # a 0.1 s trial that times out
+        warning = "warning: target_speed 0.05 m/s is 5 times the sojourner rover's top speed"
+        assert (warning in text) == warns, text
+
+
 def test_cli_trial_reports_a_failed_trial(tmp_path: Path) -> None:
     bad = tmp_path / "sharp.toml"
     bad.write_text('[terrain]\nkind = "ramp"\nangle = 20.0\nblend = 0.01\n')

@@ -51,6 +51,16 @@ def _seeds(n: int) -> str:
     return f"{n} seed" if n == 1 else f"{n} seeds"
 
 
+def _warn(*scenarios: Any) -> None:
+    """Print each scenario's :meth:`~traction.trials.scenario.Scenario.warnings` once."""
+    seen: list[str] = []
+    for sc in scenarios:
+        for warning in sc.warnings():
+            if warning not in seen:
+                seen.append(warning)
+                say(f"warning: {warning}")
+
+
 def _json_dump(path: Path, data: Any) -> None:
     def clean(v: Any) -> Any:
         if isinstance(v, float) and not math.isfinite(v):
@@ -94,6 +104,7 @@ def trial(
     from ..trials.scenario import load_scenario
 
     sc = load_scenario(scenario)
+    _warn(sc)
     ESTIMATORS.get(estimator)
     CONTROLLERS.get(controller)
     spec = TrialSpec(sc, estimator, controller, seed)
@@ -231,6 +242,7 @@ def compare(
         raise click.UsageError(f"-e names {', '.join(repeated)} more than once")
     grid = compare_grid(names)
     sc = load_scenario(scenario)
+    _warn(sc)
     specs = _grid_specs(sc, seeds, grid)
     summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
@@ -341,6 +353,7 @@ def sweep(
     sc = load_scenario(scenario)
     field, values = _parse_range(param)
     scenarios = [sc.with_params({field: v}) for v in values]
+    _warn(*scenarios)
     specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, COMPARE_GRID)]
     summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
     per_value = len(COMPARE_GRID) * seeds

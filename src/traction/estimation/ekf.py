@@ -16,6 +16,10 @@ kinematics into the model itself:
   Integrating a cubic (Hermite) slope profile through both ends gives
   ``α ≈ (γ1 + γ2)/2 + l (κ1 − κ2)/12``, a pseudo-measurement that makes the common mode of the
   two angles observable (without it both angles drift together wherever α̇ ≈ 0 and v2 ≈ v1).
+  The rule's error is a property of the ground between the wheels (largest where a corner lies
+  between them), which changes only as the vehicle moves. With ``chord_length`` set the rule's
+  information is counted per distance travelled instead of per step, so a vehicle creeping or
+  standing over a corner does not become ever more certain of the rule's wrong answer.
 * **Terrain memory.** A wheel rolls over ground the other wheel crossed one wheelbase of travel
   earlier. Each wheel's angle estimate is stored against its horizontal position (from odometry);
   when the other wheel reaches that position the stored angle and curvature become a
@@ -74,6 +78,11 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 #: One terrain-memory reading: (angle index, curvature index, γ [rad], var γ, κ [1/m], var κ).
 _Reading = tuple[int, int, float, float, float, float]
+
+
+#: The most the chord rule's variance is inflated for a correlation length (see
+#: :meth:`ContactEKF._chord_step`).
+_CHORD_MAX_WEAKENING = 100.0
 
 
 class TerrainMemory:
@@ -167,6 +176,16 @@ class ContactEKF(KalmanPairEstimator):
             one step to the next, so each reading is worth less than its variance says).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
+        chord_length: Correlation length of the chord rule's error, as a fraction of the
+            wheelbase (dimensionless); None to treat it as white. The error depends on the
+            ground between the wheels, so one step's reading repeats the last one's unless
+            the vehicle has moved: with a length set, the rule is read once the travel ``d``
+            [m] since its last reading is at least ``chord_length · l / 100``, with the
+            variance ``chord_std² · max(1, chord_length · l / d)``: one full reading per
+            ``chord_length · l`` of travel, none while standing (see :meth:`_chord_step`).
+            None by default: on the smooth training terrains the white rule was as accurate
+            or better, with and without a gyro; on the rover's rough training terrains 0.1
+            was, and the rover chain sets it (docs/results/estimation-training.md).
         sign_gate: How strongly the rigidity constraint is weakened while the sign of a relative
             angle is uncertain (dimensionless, 0 to never weaken it). None (the default): 0 with
             sign hypotheses, 1 without. It must be 0 with sign hypotheses: an inflated R changes
@@ -224,6 +243,7 @@ class ContactEKF(KalmanPairEstimator):
         outlier_sigmas: float | None = 5.0,
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
+        chord_length: float | None = None,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -238,6 +258,7 @@ class ContactEKF(KalmanPairEstimator):
             ("merge_sigmas", merge_sigmas),
             ("initial_angle_std", initial_angle_std),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
+            *((("chord_length", chord_length),) if chord_length is not None else ()),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -268,6 +289,12 @@ class ContactEKF(KalmanPairEstimator):
         self.odometry_std = odometry_std
         self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
+        #: The chord error's correlation length in [m] (None: white).
+        self.chord_length = None if chord_length is None else float(chord_length) * wheelbase
+        #: Travel [m] since the chord rule was last read (with a correlation length).
+        self._chord_travel = 0.0
+        #: The chord rule's variance [rad²] this step, None where it is not read.
+        self._chord_var: float | None = None
         self.sign_gate = sign_gate
         self.sign_hypotheses = sign_hypotheses
         self.split_sigmas = split_sigmas
@@ -389,6 +416,8 @@ class ContactEKF(KalmanPairEstimator):
         #: Number of sign splits since the last reset (diagnostics).
         self.splits = 0
         self.gate.reset()
+        self._chord_travel = 0.0
+        self._chord_var = None
 
     def record(self, on: bool = True) -> None:
         super().record(on)
@@ -543,13 +572,46 @@ class ContactEKF(KalmanPairEstimator):
         row[_G1] = -j1 * s1
         row[_G2] = j2 * s2
         stack.push(0.0, v1 * c1 - v2 * c2, self._rigidity_var(xs, P))
-        if self.chord_std is not None:
+        if self._chord_var is not None:
             k1, k2 = xs[_K1], xs[_K2]
             chord = -a + 0.5 * (g1 + g2) + self.wheelbase * (k1 - k2) / 12.0
-            stack.add(self._chord_row, 0.0, chord, self.chord_std**2)
+            stack.add(self._chord_row, 0.0, chord, self._chord_var)
         for g, k, gamma, gvar, kappa, kvar in readings:
             stack.direct(g, gamma, xs[g], gvar)
             stack.direct(k, kappa, xs[k], kvar)
+
+    def elapsed(self, t: float) -> float:
+        dt = super().elapsed(t)
+        self._chord_var = self._chord_step(dt)
+        return dt
+
+    def _chord_step(self, dt: float) -> float | None:
+        """The chord rule's variance [rad²] for a step of ``dt`` [s], or None not to read it.
+
+        White, ``chord_std²`` every step, without :attr:`chord_length`. With it, the travel
+        since the last reading, ``d``, grows by ``(|v1| + |v2|) dt / 2`` per step (the current
+        filter's speeds [m/s], zero for a stopped wheel); once ``d`` reaches 1/100 of the
+        length the rule is read with ``chord_std² · max(1, chord_length / d)``, ``d / length``
+        of one reading's information, and ``d`` starts again from zero. So the information
+        per distance is one reading per length at any step size, and no row ever carries
+        less than 1/100 of a reading (a nearly empty row with a huge variance would only make
+        the update's innovation covariance ill-conditioned).
+        """
+        if self.chord_std is None:
+            return None
+        var = self.chord_std**2
+        if self.chord_length is None:
+            return var
+        kf = self._kf
+        if kf is not None and dt > 0:
+            v1 = self._linearisation_speed(float(kf.x[_V1, 0]), 0)
+            v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
+            self._chord_travel += 0.5 * (abs(v1) + abs(v2)) * dt
+        travel = self._chord_travel
+        if travel * _CHORD_MAX_WEAKENING < self.chord_length:
+            return None
+        self._chord_travel = 0.0
+        return var * max(1.0, self.chord_length / travel)
 
     # -- sign hypotheses ---------------------------------------------------------------------
     @staticmethod

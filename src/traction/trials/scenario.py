@@ -276,6 +276,20 @@ class Scenario:
         if not math.isfinite(self.start_x):
             raise ConfigError(f"start_x must be a finite position in [m], got {self.start_x}")
 
+    def warnings(self) -> list[str]:
+        """Settings that are valid but probably not what was meant, one sentence each (the
+        trial commands print them before running)."""
+        out = []
+        top = PRESETS[self.rover].top_speed
+        if self.target_speed > top:
+            out.append(
+                f"target_speed {self.target_speed:g} m/s is {self.target_speed / top:.3g} times "
+                f"the {self.rover} rover's top speed ({top:g} m/s); the simulated motors allow "
+                "it, but the sensor model's slip allowance and the presets' goals assume speeds "
+                "up to the top speed"
+            )
+        return out
+
     def build_terrain(self, rover: RockerBogie) -> Terrain:
         """The simulator terrain of this scenario (with its friction map) for ``rover``."""
         from ..sim import terrain as terrains
