@@ -20,7 +20,7 @@ from traction.estimation import (
     make_pair_estimator,
     rts_smooth,
 )
-from traction.estimation.kalman import KalmanStep, Sensor
+from traction.estimation.kalman import KalmanStep, MeasurementStack, Sensor
 from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
@@ -567,6 +567,31 @@ def test_wheels_starting_again_are_not_outliers(name: str, gyro: bool) -> None:
     after = slice(1000, 1250)  # the 5 s after the restart
     err = np.sqrt(np.mean((result.gamma_front[after] - truth.gamma_front[after]) ** 2))
     assert math.degrees(float(err)) < 4.0
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+@pytest.mark.parametrize("gyro", [False, True])
+def test_a_start_from_rest_costs_two_speed_readings(name: str, gyro: bool) -> None:
+    # Standing for 5 s, then 0.1 m/s from one sample to the next. ekf-map left the rear speed
+    # out for 8-17 readings: the level test compared the front speed's jump with its row's R,
+    # which ekf-map inflates while a sign is uncertain, so the front speed never seemed to
+    # change level and the rear seemed to change alone, like a wheel spinning.
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01 if gyro else None).scaled(1.5)
+    for seed in range(4):
+        _, log = _stop_and_go(gyro, seed, (0.0, 5.0))
+        est = PAIR_ESTIMATORS.make(name, 0.3, noise)
+        est.run(log)
+        rejected = est.gate.rejected  # type: ignore[attr-defined]
+        assert rejected[Sensor.V_REAR] <= 2 and rejected[Sensor.V_FRONT] <= 2, (seed, rejected)
+
+
+def test_the_gate_tests_a_reading_against_the_sensor_noise_not_an_inflated_r() -> None:
+    stack = MeasurementStack(3)
+    stack.add(np.array([1.0, 0.0, 0.0]), 0.5, 0.4, 9.0, Sensor.V_FRONT, noise=1e-4)
+    stack.direct(1, 0.2, 0.1, 4e-4, Sensor.V_REAR)
+    assert stack.readings() == {Sensor.V_FRONT: (0.5, 1e-4), Sensor.V_REAR: (0.2, 4e-4)}
+    stack.drop({Sensor.V_FRONT})
+    assert stack.readings() == {Sensor.V_REAR: (0.2, 4e-4)} and stack.var == [4e-4]
 
 
 @pytest.mark.parametrize("name", KALMAN)

@@ -562,7 +562,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 row = (-vj * s1 / c2) * d_b1 + (vj * c1 * s2 / c2**2) * d_b2
                 row[_V] += c1 / c2
                 var = sv2 * self._sign_inflation(kf.P, geo)
-                stack.add(row, m.v_front, v1 * c1 / c2, var, Sensor.V_FRONT)
+                stack.add(row, m.v_front, v1 * c1 / c2, var, Sensor.V_FRONT, noise=sv2)
             if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
                 # Eq. (2) with Eq. (1): α̇ = v1 sin(γ2 − γ1) / (l cos(γ2 − α)).
                 l = self.wheelbase

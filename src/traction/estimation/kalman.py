@@ -145,6 +145,9 @@ class MeasurementStack:
         self.var: list[float] = []
         #: Per row: the :class:`Sensor` it reads, or -1 for a pseudo-measurement.
         self.sensor: list[int] = []
+        #: Per row: the variance of the sensor's own noise (``var`` unless the row's R is
+        #: inflated beyond it), for the outlier gate's tests against the sensor's own readings.
+        self.noise: list[float] = []
         self._index: list[int] = []  # per row: the state index of a direct row, else -1
 
     def __len__(self) -> int:
@@ -159,6 +162,7 @@ class MeasurementStack:
         self.hx.clear()
         self.var.clear()
         self.sensor.clear()
+        self.noise.clear()
         self._index.clear()
 
     def _fresh_row(self) -> np.ndarray:
@@ -175,21 +179,33 @@ class MeasurementStack:
             self._pending = False
         return row
 
-    def _append(self, z: float, hx: float, var: float, sensor: int, index: int) -> None:
+    def _append(
+        self, z: float, hx: float, var: float, sensor: int, index: int, noise: float
+    ) -> None:
         self._n += 1
         self.z.append(z)
         self.hx.append(hx)
         self.var.append(var)
         self.sensor.append(sensor)
         self._index.append(index)
+        self.noise.append(noise)
 
     def add(
-        self, row: np.ndarray, z: float, hx: float, var: float, sensor: Sensor | None = None
+        self,
+        row: np.ndarray,
+        z: float,
+        hx: float,
+        var: float,
+        sensor: Sensor | None = None,
+        noise: float | None = None,
     ) -> None:
-        """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx``;
-        ``sensor`` names the raw reading it is (None for a pseudo-measurement)."""
+        """Add one scalar measurement with Jacobian ``row``, value ``z``, prediction ``hx`` and
+        variance ``var``; ``sensor`` names the raw reading it is (None for a
+        pseudo-measurement), ``noise`` the variance of that sensor's own noise where ``var``
+        is inflated beyond it (None: ``var``)."""
         self._fresh_row()[:] = row
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
+        sensor_id = -1 if sensor is None else int(sensor)
+        self._append(z, hx, var, sensor_id, -1, var if noise is None else noise)
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
@@ -200,14 +216,14 @@ class MeasurementStack:
     def push(self, z: float, hx: float, var: float, sensor: Sensor | None = None) -> None:
         """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
         self._pending = False
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1, var)
 
     def direct(
         self, index: int, z: float, hx: float, var: float, sensor: Sensor | None = None
     ) -> None:
         """Add a direct measurement of state component ``index`` (currently ``hx``)."""
         self._fresh_row()[index] = 1.0
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), index)
+        self._append(z, hx, var, -1 if sensor is None else int(sensor), index, var)
 
     def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
         """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,
@@ -229,12 +245,15 @@ class MeasurementStack:
         return out
 
     def readings(self) -> dict[int, tuple[float, float]]:
-        """The raw reading and its variance ``R`` of every sensor row, by :class:`Sensor` (the
-        first row where one sensor has several)."""
+        """The raw reading and the variance of the sensor's own noise of every sensor row, by
+        :class:`Sensor` (the first row where one sensor has several). Not the row's ``R``: a
+        filter may inflate that (``ekf-map`` does for the front speed while a sign is
+        uncertain), and a reading's test against the sensor's own recent readings must not
+        widen with it."""
         out: dict[int, tuple[float, float]] = {}
         for i, sensor in enumerate(self.sensor):
             if sensor >= 0 and sensor not in out:
-                out[sensor] = (self.z[i], self.var[i])
+                out[sensor] = (self.z[i], self.noise[i])
         return out
 
     def drop(self, sensors: Collection[int]) -> None:
@@ -252,6 +271,7 @@ class MeasurementStack:
         self.hx[:] = [self.hx[i] for i in keep]
         self.var[:] = [self.var[i] for i in keep]
         self.sensor[:] = [self.sensor[i] for i in keep]
+        self.noise[:] = [self.noise[i] for i in keep]
         self._index[:] = [self._index[i] for i in keep]
         self._n = n
 
