@@ -276,11 +276,31 @@ def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:
     assert after(0.02, 0.2, -0.3) == pytest.approx(10.0 * std**2)  # reversing counts too
     assert after(0.02, 5.0, 5.0) == pytest.approx(std**2)  # a full reading at most
     assert after(0.0, 0.25, 0.25) is None  # a repeated time stamp: no travel
-    # Creeping, 0.02 mm per step: no row until 1/100 of the length, then one 1/100 reading.
-    assert [after(0.02, 1e-3, 1e-3) for _ in range(24)] == [None] * 24
-    assert after(0.02, 1e-3, 1e-3) == pytest.approx(100.0 * std**2)
+    # Creeping, 0.024 mm per step: no row until 1/100 of the length (0.5 mm, after 20.8
+    # steps), then one reading of 0.504 mm's worth.
+    assert [after(0.02, 1.2e-3, 1.2e-3) for _ in range(20)] == [None] * 20
+    assert after(0.02, 1.2e-3, 1.2e-3) == pytest.approx(0.05 / 0.000504 * std**2)
+    # Partial travel does not survive a fresh start (a gap in the log longer than MAX_GAP).
+    after(0.02, 1.2e-3, 1.2e-3)
+    assert est._chord_travel > 0.0
+    est.step(PairMeasurement(t + 10.0, 0.1, 0.25, 0.25))
+    assert est._chord_travel == 0.0 and est._chord_var is None
     with pytest.raises(ConfigError, match="chord_length"):
         ContactEKF(0.5, NOISE, chord_length=0.0)
+
+
+@pytest.mark.parametrize("sign_hypotheses", [True, False])
+def test_a_chord_rule_counted_per_distance_works_with_and_without_the_mixture(
+    sign_hypotheses: bool, noisy_log: PairLog
+) -> None:
+    # The rover chain runs the pair without sign hypotheses; the pair filter's default has
+    # them. Either way the rule, read once per 0.1 wheelbase of travel, keeps the common mode
+    # of the two angles: on this log the rear error is 0.8 deg with it, 2.1-2.6 deg without.
+    result = ContactEKF(1.0, NOISE, chord_length=0.1, sign_hypotheses=sign_hypotheses).run(
+        noisy_log
+    )
+    rear, front = (math.degrees(e) for e in result.rms_error(noisy_log, 5.0))
+    assert np.all(np.isfinite(result.gamma_rear)) and rear < 1.5 and front < 4.0, (rear, front)
 
 
 def test_standing_still_the_correlated_chord_rule_adds_nothing() -> None:

@@ -6,7 +6,7 @@ import json
 import math
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -14,6 +14,9 @@ from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
 from .common import count_option, progress_bar, say, seed_option
+
+if TYPE_CHECKING:
+    from ..trials.scenario import Scenario
 
 __all__ = ["compare", "sweep", "trial"]
 
@@ -51,7 +54,7 @@ def _seeds(n: int) -> str:
     return f"{n} seed" if n == 1 else f"{n} seeds"
 
 
-def _warn(*scenarios: Any) -> None:
+def _warn(*scenarios: Scenario) -> None:
     """Print each scenario's :meth:`~traction.trials.scenario.Scenario.warnings` once."""
     seen: list[str] = []
     for sc in scenarios:
@@ -104,9 +107,9 @@ def trial(
     from ..trials.scenario import load_scenario
 
     sc = load_scenario(scenario)
-    _warn(sc)
     ESTIMATORS.get(estimator)
     CONTROLLERS.get(controller)
+    _warn(sc)
     spec = TrialSpec(sc, estimator, controller, seed)
     folder = output or _RUNS / sc.name / f"{controller}+{estimator}-seed{seed}"
     say(f"trial {sc.name}: {controller} + {estimator}, seed {seed}")

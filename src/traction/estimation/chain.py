@@ -525,12 +525,21 @@ class EKFChain(ChainEstimator):
     rover's gyro they changed the RMS by −1 % to +0.3 % in the same script, for 10–40 % more
     time, and the closed-loop results in docs/results/ were made without them.
 
+    The filters start from the flat-ground guess with a spread of 10° rather than the pair
+    filter's 20°. It was chosen in closed loop on training terrains
+    (``scripts/tune_rover_start.py``, docs/results/rover-start-tuning.md), where a 20° prior
+    had let start-up noise throw the angles 20–45° off on some seeds. Most of that came from
+    the start-up joint-rate fits, which the pair filter no longer gets as its pitch rate (see
+    :meth:`SideChain.step`; the wheel-speed correction for the links' rotation still uses
+    them). Since that fix, 20°, 10° and 5° give the same mean slip there.
+
     The chord rule's error is counted as correlated over a tenth of the bogie wheelbase of
     travel (``chord_length`` 0.1, see :class:`~traction.estimation.ekf.ContactEKF`), chosen in
     the same script: RMS 3.55°, 2.51° and 0.93° on its rough, bumps and ramp terrains against
     4.24°, 2.56° and 0.95° with the white rule (0.03: 3.81°, 2.42°, 0.92°; 0.3: 3.70°, 3.04°,
-    1.00°; 1.0 worse on all three). With the white rule every step repeated the rule's error at
-    the ground in between as if it were new information.
+    1.00°; 1.0 worse than 0.1 on all three). One run per terrain: 0.03 was slightly better on
+    bumps and ramp, so the choice rests mostly on the rough track. With the white rule every
+    step repeated the rule's error at the ground in between as if it were new information.
     """
 
     name = "ekf"

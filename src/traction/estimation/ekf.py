@@ -289,8 +289,9 @@ class ContactEKF(KalmanPairEstimator):
         self.odometry_std = odometry_std
         self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
-        #: The chord error's correlation length in [m] (None: white).
-        self.chord_length = None if chord_length is None else float(chord_length) * wheelbase
+        #: The chord error's correlation length in [m] (``chord_length`` times the
+        #: wheelbase; None: white).
+        self.chord_distance = None if chord_length is None else float(chord_length) * wheelbase
         #: Travel [m] since the chord rule was last read (with a correlation length).
         self._chord_travel = 0.0
         #: The chord rule's variance [rad²] this step, None where it is not read.
@@ -508,7 +509,8 @@ class ContactEKF(KalmanPairEstimator):
         way), the pitch rate's noise would be read as information on the angle, step after
         step: a gyro-equipped filter standing still for 5 s drifted by 14° while its σ shrank
         from 20° to 8°. Taken at ``v = 0`` the rows and the propagation leave a stopped
-        wheel's angle alone (the chord rule and the pitch still fix their common mode).
+        wheel's angle alone (the pitch, and a white chord rule, still fix their common mode;
+        a chord rule counted per distance is not read while standing).
         """
         return 0.0 if self.stops.stopped(wheel) else v
 
@@ -581,6 +583,8 @@ class ContactEKF(KalmanPairEstimator):
             stack.direct(k, kappa, xs[k], kvar)
 
     def elapsed(self, t: float) -> float:
+        """As :meth:`KalmanPairEstimator.elapsed`, and advance the chord rule's travel: call
+        it once per step (both filter-step paths do)."""
         dt = super().elapsed(t)
         self._chord_var = self._chord_step(dt)
         return dt
@@ -588,19 +592,20 @@ class ContactEKF(KalmanPairEstimator):
     def _chord_step(self, dt: float) -> float | None:
         """The chord rule's variance [rad²] for a step of ``dt`` [s], or None not to read it.
 
-        White, ``chord_std²`` every step, without :attr:`chord_length`. With it, the travel
-        since the last reading, ``d``, grows by ``(|v1| + |v2|) dt / 2`` per step (the current
-        filter's speeds [m/s], zero for a stopped wheel); once ``d`` reaches 1/100 of the
-        length the rule is read with ``chord_std² · max(1, chord_length / d)``, ``d / length``
-        of one reading's information, and ``d`` starts again from zero. So the information
-        per distance is one reading per length at any step size, and no row ever carries
+        White, ``chord_std²`` every step, without :attr:`chord_distance`. With it (``L`` [m]),
+        the travel since the last reading, ``d``, grows by ``(|v1| + |v2|) dt / 2`` per step
+        (the current filter's speeds [m/s], zero for a stopped wheel); once ``d`` reaches
+        ``L / 100`` the rule is read with ``chord_std² · max(1, L / d)``, ``d / L`` of one
+        reading's information, and ``d`` starts again from zero. So the information per
+        distance is one reading per ``L`` for steps shorter than ``L`` (a longer step, only
+        possible across a gap in the log, counts as one reading), and no row ever carries
         less than 1/100 of a reading (a nearly empty row with a huge variance would only make
         the update's innovation covariance ill-conditioned).
         """
         if self.chord_std is None:
             return None
         var = self.chord_std**2
-        if self.chord_length is None:
+        if self.chord_distance is None:
             return var
         kf = self._kf
         if kf is not None and dt > 0:
@@ -608,10 +613,10 @@ class ContactEKF(KalmanPairEstimator):
             v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
             self._chord_travel += 0.5 * (abs(v1) + abs(v2)) * dt
         travel = self._chord_travel
-        if travel * _CHORD_MAX_WEAKENING < self.chord_length:
+        if travel * _CHORD_MAX_WEAKENING < self.chord_distance:
             return None
         self._chord_travel = 0.0
-        return var * max(1.0, self.chord_length / travel)
+        return var * max(1.0, self.chord_distance / travel)
 
     # -- sign hypotheses ---------------------------------------------------------------------
     @staticmethod

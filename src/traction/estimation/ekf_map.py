@@ -571,7 +571,8 @@ class TerrainMapEKF(KalmanPairEstimator):
                 row = (vj * cd / (l * c2)) * (d_b2 - d_b1) + (vj * sd * s2 / (l * c2**2)) * d_b2
                 row[_V] += sd / (l * c2)
                 rate = v1 * sd / (l * c2)
-                stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE)
+                gyro_var = self.noise.pitch_rate_std**2
+                stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE, gyro_var)
         rejected = self.gate.update(m.t, ((stack, kf),))
         return step_status(m, rejected)
 

@@ -213,17 +213,34 @@ class MeasurementStack:
         self._pending = True
         return row
 
-    def push(self, z: float, hx: float, var: float, sensor: Sensor | None = None) -> None:
-        """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``."""
+    def push(
+        self,
+        z: float,
+        hx: float,
+        var: float,
+        sensor: Sensor | None = None,
+        noise: float | None = None,
+    ) -> None:
+        """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``
+        (``var``, ``sensor`` and ``noise`` as for :meth:`add`)."""
         self._pending = False
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), -1, var)
+        sensor_id = -1 if sensor is None else int(sensor)
+        self._append(z, hx, var, sensor_id, -1, var if noise is None else noise)
 
     def direct(
-        self, index: int, z: float, hx: float, var: float, sensor: Sensor | None = None
+        self,
+        index: int,
+        z: float,
+        hx: float,
+        var: float,
+        sensor: Sensor | None = None,
+        noise: float | None = None,
     ) -> None:
-        """Add a direct measurement of state component ``index`` (currently ``hx``)."""
+        """Add a direct measurement of state component ``index`` (currently ``hx``; ``var``,
+        ``sensor`` and ``noise`` as for :meth:`add`)."""
         self._fresh_row()[index] = 1.0
-        self._append(z, hx, var, -1 if sensor is None else int(sensor), index, var)
+        sensor_id = -1 if sensor is None else int(sensor)
+        self._append(z, hx, var, sensor_id, index, var if noise is None else noise)
 
     def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
         """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,

@@ -279,7 +279,7 @@ class Scenario:
     def warnings(self) -> list[str]:
         """Settings that are valid but probably not what was meant, one sentence each (the
         trial commands print them before running)."""
-        out = []
+        out: list[str] = []
         top = PRESETS[self.rover].top_speed
         if self.target_speed > top:
             out.append(
