@@ -180,15 +180,21 @@ class MeasurementStack:
         return row
 
     def _append(
-        self, z: float, hx: float, var: float, sensor: int, index: int, noise: float
+        self,
+        z: float,
+        hx: float,
+        var: float,
+        sensor: Sensor | None,
+        noise: float | None,
+        index: int = -1,
     ) -> None:
         self._n += 1
         self.z.append(z)
         self.hx.append(hx)
         self.var.append(var)
-        self.sensor.append(sensor)
+        self.sensor.append(-1 if sensor is None else int(sensor))
         self._index.append(index)
-        self.noise.append(noise)
+        self.noise.append(var if noise is None else noise)
 
     def add(
         self,
@@ -204,8 +210,7 @@ class MeasurementStack:
         pseudo-measurement), ``noise`` the variance of that sensor's own noise where ``var``
         is inflated beyond it (None: ``var``)."""
         self._fresh_row()[:] = row
-        sensor_id = -1 if sensor is None else int(sensor)
-        self._append(z, hx, var, sensor_id, -1, var if noise is None else noise)
+        self._append(z, hx, var, sensor, noise)
 
     def next_row(self) -> np.ndarray:
         """The (zeroed) Jacobian row the next :meth:`push` will add, to fill in place."""
@@ -224,8 +229,7 @@ class MeasurementStack:
         """Add the row filled through :meth:`next_row`, with value ``z`` and prediction ``hx``
         (``var``, ``sensor`` and ``noise`` as for :meth:`add`)."""
         self._pending = False
-        sensor_id = -1 if sensor is None else int(sensor)
-        self._append(z, hx, var, sensor_id, -1, var if noise is None else noise)
+        self._append(z, hx, var, sensor, noise)
 
     def direct(
         self,
@@ -239,8 +243,7 @@ class MeasurementStack:
         """Add a direct measurement of state component ``index`` (currently ``hx``; ``var``,
         ``sensor`` and ``noise`` as for :meth:`add`)."""
         self._fresh_row()[index] = 1.0
-        sensor_id = -1 if sensor is None else int(sensor)
-        self._append(z, hx, var, sensor_id, index, var if noise is None else noise)
+        self._append(z, hx, var, sensor, noise, index)
 
     def innovation_ratios(self, P: np.ndarray) -> dict[int, float]:
         """Squared normalised innovation ``y² / S`` of every sensor row, by :class:`Sensor`,
