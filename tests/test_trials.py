@@ -273,6 +273,7 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["bench", "sim", "--rates", "0"], "--rates must be comma-separated physics rates"),
         (["bench", "sim", "--seconds", "0"], "not in the range"),
         (["bench", "closed-loop", "--seeds", "0"], "not in the range"),
+        (["bench", "closed-loop", "--scenario", "incline20"], "did you mean 'incline-20'"),
         (["sweep", "incline-20", "--param", "terrain.angle=10:5:1"], "start:stop:step"),
         (["sweep", "incline-20", "--param", "terrain.angel=10:12:1"], "does not apply"),
         (["compare", "incline-20", "--workers", "0"], "0 is not in the range x>=1"),
@@ -300,6 +301,21 @@ def test_cli_trial_warns_of_a_speed_past_the_top_speed(tmp_path: Path) -> None:
         assert code == 0, text  # a 0.1 s trial that times out
         warning = "warning: target_speed 0.05 m/s is 5 times the sojourner rover's top speed"
         assert (warning in text) == warns, text
+
+
+def test_cli_bench_closed_loop_warns_of_a_speed_past_the_top_speed(tmp_path: Path) -> None:
+    path = tmp_path / "sojourner.toml"
+    path.write_text(
+        'rover = "sojourner"\ntarget_speed = 0.05\n[terrain]\nkind = "flat"\n'
+        "[goal]\ntimeout = 0.1\n"
+    )
+    out = tmp_path / "timing.md"
+    code, text = _cli(
+        "bench", "closed-loop", "--scenario", str(path), "--seeds", "1", "-o", str(out)
+    )
+    assert code == 0, text
+    assert "warning: target_speed 0.05 m/s is 5 times the sojourner rover's top speed" in text
+    assert out.exists()
 
 
 def test_cli_trial_reports_a_failed_trial(tmp_path: Path) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from ..estimation.log import atomic_write_text
-from .common import count_option, positive_option, progress_bar, say, seed_option
+from .common import count_option, positive_option, progress_bar, say, seed_option, warn_scenarios
 
 __all__ = ["bench"]
 
@@ -150,7 +150,9 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
 def closed_loop(scenario: str, seeds: int, output: Path) -> None:
     """Closed-loop real-time factor against physics-only, and the per-step time split."""
     from ..bench.closed_loop import render_markdown, run_closed_loop_bench
+    from ..trials.scenario import load_scenario
 
+    warn_scenarios(load_scenario(scenario))  # an unknown name fails here, before any trial
     with progress_bar("closed-loop benchmark", 1) as update:
         rows = run_closed_loop_bench(scenario, seeds=seeds, progress=update)
     text = render_markdown(rows, scenario, _command_line())

@@ -6,11 +6,14 @@ import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+if TYPE_CHECKING:
+    from ..trials.scenario import Scenario
 
 __all__ = ["count_option", "positive_option", "progress_bar", "say", "seed_option"]
 
@@ -54,6 +57,16 @@ def say(message: str) -> None:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, fd)  # later writes and the final flush go nowhere
         os.close(devnull)
+
+
+def warn_scenarios(*scenarios: Scenario) -> None:
+    """Print each scenario's :meth:`~traction.trials.scenario.Scenario.warnings` once."""
+    seen: list[str] = []
+    for sc in scenarios:
+        for warning in sc.warnings():
+            if warning not in seen:
+                seen.append(warning)
+                say(f"warning: {warning}")
 
 
 @contextmanager

@@ -6,17 +6,14 @@ import json
 import math
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import click
 
 from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
-from .common import count_option, progress_bar, say, seed_option
-
-if TYPE_CHECKING:
-    from ..trials.scenario import Scenario
+from .common import count_option, progress_bar, say, seed_option, warn_scenarios
 
 __all__ = ["compare", "sweep", "trial"]
 
@@ -52,16 +49,6 @@ def _backend_options(f: Any) -> Any:
 def _seeds(n: int) -> str:
     """``"1 seed"``, ``"5 seeds"``."""
     return f"{n} seed" if n == 1 else f"{n} seeds"
-
-
-def _warn(*scenarios: Scenario) -> None:
-    """Print each scenario's :meth:`~traction.trials.scenario.Scenario.warnings` once."""
-    seen: list[str] = []
-    for sc in scenarios:
-        for warning in sc.warnings():
-            if warning not in seen:
-                seen.append(warning)
-                say(f"warning: {warning}")
 
 
 def _json_dump(path: Path, data: Any) -> None:
@@ -109,7 +96,7 @@ def trial(
     sc = load_scenario(scenario)
     ESTIMATORS.get(estimator)
     CONTROLLERS.get(controller)
-    _warn(sc)
+    warn_scenarios(sc)
     spec = TrialSpec(sc, estimator, controller, seed)
     folder = output or _RUNS / sc.name / f"{controller}+{estimator}-seed{seed}"
     say(f"trial {sc.name}: {controller} + {estimator}, seed {seed}")
@@ -245,7 +232,7 @@ def compare(
         raise click.UsageError(f"-e names {', '.join(repeated)} more than once")
     grid = compare_grid(names)
     sc = load_scenario(scenario)
-    _warn(sc)
+    warn_scenarios(sc)
     specs = _grid_specs(sc, seeds, grid)
     summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
@@ -356,7 +343,7 @@ def sweep(
     sc = load_scenario(scenario)
     field, values = _parse_range(param)
     scenarios = [sc.with_params({field: v}) for v in values]
-    _warn(*scenarios)
+    warn_scenarios(*scenarios)
     specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, COMPARE_GRID)]
     summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
     per_value = len(COMPARE_GRID) * seeds
