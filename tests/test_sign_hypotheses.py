@@ -166,6 +166,11 @@ def test_numpy_scalars_are_accepted_as_settings() -> None:
     ContactEKF(1.0, NOISE, curvature_psd=np.float32(1.5), split_delta=np.float64(0.6))
 
 
+# The forced divergence overflows on the way to the check: numpy and scipy warn
+# (overflow, ill-conditioned S) before NumericalError is raised. Those warnings
+# are the point of the test, not noise from it.
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
 def test_a_diverging_filter_raises_a_numerical_error(planar_truth: PairTruth) -> None:
     from traction.errors import NumericalError
 
