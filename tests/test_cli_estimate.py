@@ -237,7 +237,9 @@ def test_missing_file(tmp_path: Path) -> None:
 def test_a_diverging_filter_is_a_one_line_error(log_csv: Path) -> None:
     code, text = _run("estimate", str(log_csv), "-l", "1", "-p", "curvature_psd=1e300")
     assert code == 1
-    assert "Error: the Kalman update failed" in text and "diverged" in text
+    # Since session 9 a standard deviation past 90 deg counts as diverged, which this filter
+    # reaches (after every fresh start) before its update fails numerically.
+    assert "Error: the estimate diverged" in text and "fresh starts in a row" in text
     assert "Traceback" not in text
 
 
@@ -278,7 +280,7 @@ def test_outputs_that_would_overwrite_the_log_or_each_other_are_refused(
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["-o", "{log}/x.csv"], "is a file, not a directory"),
+        (["-o", "{log}/x.csv"], "is a file, not a folder"),
         (["-o", ""], "give a file name"),
         (["-o", "{tmp}"], "is a directory"),
         (["--plot", "{tmp}/fig.txt"], "must end in .png, .pdf, .svg"),
@@ -468,3 +470,64 @@ def test_comment_lines_are_skipped(tmp_path: Path) -> None:
     bad.write_text("t,pitch,v_rear,v_front\n0,0.01,0.1,0.1\n#N/A,0.01,0.1,0.1\n")
     with pytest.raises(LogFormatError, match="row 3"):
         read_log_csv(bad)
+
+
+def test_an_output_through_a_symbolic_link_keeps_the_link(log_csv: Path, tmp_path: Path) -> None:
+    # The write through a temporary file and a rename replaced the link by a file.
+    target, link = tmp_path / "target.csv", tmp_path / "link.csv"
+    target.write_text("old\n")
+    link.symlink_to(target)
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-e", "flat", "-o", str(link))
+    assert code == 0, text
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert target.read_text().startswith(",".join(ESTIMATE_COLUMNS))
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes (POSIX)")
+def test_an_output_that_is_a_pipe_or_a_device_is_refused(log_csv: Path, tmp_path: Path) -> None:
+    # A named pipe given as --output was replaced by a file (its reader then blocked for
+    # ever); as root, -o /dev/stdout would have replaced the system's /dev/stdout.
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for out in (fifo, Path(os.devnull)):
+        code, text = _run("estimate", str(log_csv), "-l", "1", "-e", "flat", "-o", str(out))
+        assert code == 1 and "is not a regular file" in text, text
+        assert "rows," not in text  # refused before the log is read
+    assert stat.S_ISFIFO(fifo.stat().st_mode)
+
+
+def test_a_huge_cell_or_header_gives_a_short_one_line_error(tmp_path: Path) -> None:
+    # A cell past the csv module's 131072-character limit was a traceback; a non-CSV file
+    # echoed its whole first line into the error.
+    huge = tmp_path / "huge.csv"
+    huge.write_text('t,pitch,v_rear,v_front,note\n0,0,0,0,"' + "x" * 200_000 + '"\n')
+    code, text = _run("estimate", str(huge), "-l", "1")
+    assert code == 1 and "line 2 cannot be read as CSV" in text, text
+    wide = tmp_path / "wide.csv"
+    wide.write_text('{"a": "' + "y" * 5000 + '"}\n')
+    code, text = _run("estimate", str(wide), "-l", "1")
+    assert code == 1 and "missing column(s)" in text and "…" in text
+    assert len(text) < 600
+
+
+def test_a_comment_after_the_header_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "c.csv"
+    path.write_text("t,pitch,v_rear,v_front\n0,0,0,0\n# pause\n0.02,0,0,0\n")
+    code, text = _run("estimate", str(path), "-l", "1")
+    assert code == 1 and "only skipped before the header" in text, text
+
+
+def test_the_noise_param_points_to_the_noise_options(log_csv: Path) -> None:
+    # The value was type-checked first, so the hint never showed.
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-p", "noise=1")
+    assert code == 1 and "give it with --pitch-noise/--speed-noise" in text, text
+
+
+def test_kinematic_flags_its_warm_up_rows_as_such(log_csv: Path, tmp_path: Path) -> None:
+    # They were flagged 'stationary' while the rover moved at 0.2 m/s.
+    out = tmp_path / "k.csv"
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-e", "kinematic", "-o", str(out))
+    assert code == 0, text
+    with out.open() as f:
+        statuses = [row["status"] for row in csv.DictReader(f)]
+    assert statuses[0] == "warm-up" and "stationary" not in statuses[:5]

@@ -504,13 +504,20 @@ def test_a_step_that_diverges_is_counted_once(
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 def test_a_numerical_breakdown_starts_afresh(name: str, planar_truth: PairTruth) -> None:
-    # A speed glitch of 10 km/s while the filter settles (the speeds are not gated then): ekf-map
-    # aborted the whole run ("the rear wheel would move 200 m in one step").
+    # A speed glitch of 10 km/s while the filter settles, which reaches the filter with the gate
+    # off: ekf-map aborted the whole run ("the rear wheel would move 200 m in one step"). With
+    # the gate on (since session 9 it tests the speeds while the filter settles too) the
+    # glitch is left out and nothing restarts.
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
     v_rear = log.v_rear.copy()
     v_rear[3] = 1e4
-    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
-    result = est.run(dataclasses.replace(log, v_rear=v_rear))
+    glitched = dataclasses.replace(log, v_rear=v_rear)
+    gated = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    gated.run(glitched)
+    assert gated.fresh_starts == 0  # type: ignore[attr-defined]
+    assert gated.gate.rejected[Sensor.V_REAR] >= 1  # type: ignore[attr-defined]
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5), outlier_sigmas=None)
+    result = est.run(glitched)
     assert est.fresh_starts >= 1  # type: ignore[attr-defined]
     late = slice(500, None)
     err = np.sqrt(np.mean((result.gamma_front[late] - planar_truth.gamma_front[late]) ** 2))

@@ -198,16 +198,18 @@ def test_a_spike_on_the_first_sample_does_not_lock_the_gate(
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
-@pytest.mark.parametrize("channel", ["pitch"])
+@pytest.mark.parametrize("channel", ["pitch", "v_rear", "v_front"])
 @pytest.mark.parametrize("sample", [1, 3, 8, 15])
 def test_a_spike_while_the_filter_settles_is_left_out(
     name: str, channel: str, sample: int, planar_truth: PairTruth
 ) -> None:
     # Before the median test, the pitch and the speeds were not gated at all in the filter's
     # first 0.5 s, and one 20-sigma pitch spike there cost 9-13 deg of extra error in the
-    # first 5 s on the benchmark terrain. Now the estimate is that of the log with the spiked
-    # reading missing.
-    sensor = Sensor.PITCH
+    # first 5 s on the benchmark terrain (the speeds were left untested until session 9, when
+    # one wheel speed of 10x its neighbours there sent ekf to 78 deg for a second and its
+    # smoother to 128 deg). Now the estimate is that of the log with the spiked reading
+    # missing.
+    sensor = {"pitch": Sensor.PITCH, "v_rear": Sensor.V_REAR, "v_front": Sensor.V_FRONT}[channel]
     for seed in range(3):
         log = measure(planar_truth, NOISE, np.random.default_rng(seed))
         values = getattr(log, channel).copy()
@@ -341,6 +343,13 @@ def test_a_stuck_speed_is_believed_again_after_the_hold(planar_truth: PairTruth)
     assert flagged.size > 0 and flagged.min() >= 10.0 and flagged.max() < 12.5
     assert est.gate.rejected[Sensor.V_FRONT] <= 26
     assert np.all(np.isfinite(result.gamma_front))
+    # No rigid pair has one wheel three times as fast as the other: once the fault is believed
+    # the filter cannot run, and (since session 9) the rows say so, reporting the pitch with
+    # the unknown-angle spread, flagged 'restarted', where they had reported standard
+    # deviations of 100-260 deg flagged 'ok'.
+    assert np.all(result.gamma_front_std < 0.5 * math.pi)
+    late = result.t >= 11.0
+    assert np.all(result.status[late] == EstimateStatus.RESTARTED.value)
 
 
 def test_spike_arguments_are_checked(planar_truth: PairTruth) -> None:
@@ -383,3 +392,52 @@ def test_the_median_test_lets_a_moving_pitch_through() -> None:
         for k, z in enumerate(spiked)
     ]
     assert [k for k, o in enumerate(out) if o] in ([12], [1, 12])
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map", "ekf-paper"])
+@pytest.mark.parametrize(("channel", "sample"), [("v_rear", 0), ("v_front", 1), ("v_rear", 11)])
+@pytest.mark.parametrize("smooth", [False, True], ids=["filter", "smoother"])
+def test_a_wild_speed_at_the_start_never_gives_a_wild_estimate(
+    name: str, channel: str, sample: int, smooth: bool, planar_truth: PairTruth
+) -> None:
+    # A wheel speed of 2 m/s among readings of 0.2 m/s in the first 0.5 s: the filter had
+    # started from it (sample 0), or restarted from it after diverging, and reported angles
+    # of up to 23 rad, or a standard deviation of 1600 deg flagged 'ok' (a review scanned
+    # such spikes over the first 25 rows: 84 of 192 logs gave rows past +-90 deg).
+    from traction.estimation.smoother import rts_smooth
+
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    values = getattr(log, channel).copy()
+    values[sample] = 2.0
+    spiked = dataclasses.replace(log, **{channel: values})
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+    result = rts_smooth(est, spiked) if smooth else est.run(spiked)
+    for column in (result.gamma_rear, result.gamma_front):
+        assert np.all(np.abs(column) < 0.5 * math.pi)
+    for column in (result.gamma_rear_std, result.gamma_front_std):
+        assert np.all(column < 0.5 * math.pi)
+    if name != "ekf-paper":  # the gated filters lose nothing after the start
+        clean = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+        reference = rts_smooth(clean, log) if smooth else clean.run(log)
+        assert max(result.rms_error(spiked, 5.0)) < 1.05 * max(reference.rms_error(log, 5.0))
+
+
+def test_a_fresh_start_from_a_wild_row_waits_for_the_next_row() -> None:
+    # The filter restarts from the row on which it diverged; where that start is no better
+    # (the row itself is wild), the row reports its pitch with the unknown-angle spread and the
+    # filter starts from the next complete row.
+    from traction.estimation.kalman import UNKNOWN_ANGLE_STD
+    from traction.estimation.types import PairMeasurement
+
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5), outlier_sigmas=None)
+    est.reset()
+    for k in range(5):
+        est.step(PairMeasurement(0.02 * k, 0.05, 0.2, 0.2))
+    wild = est.step(PairMeasurement(0.1, 0.05, 20.0, -20.0))
+    assert wild.status == EstimateStatus.RESTARTED
+    assert (wild.gamma_rear, wild.gamma_front) == (0.05, 0.05)
+    assert wild.gamma_rear_std == wild.gamma_front_std == UNKNOWN_ANGLE_STD
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    after = est.step(PairMeasurement(0.12, 0.05, 0.2, 0.2))
+    assert after.status == EstimateStatus.OK
+    assert abs(after.gamma_rear - 0.05) < 0.1 and abs(after.gamma_front - 0.05) < 0.1

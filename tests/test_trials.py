@@ -7,6 +7,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -444,3 +445,142 @@ def test_help_names_every_scenario_preset(command: str) -> None:
     assert code == 0 and "TOML" in text
     for name in preset_names():
         assert name in text, name
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["trial", "incline-20", "-o", "{file}/run"], "is a file, not a folder"),
+        (["compare", "incline-20", "-n", "1", "-o", "{file}/rep"], "is a file, not a folder"),
+        (["compare", "incline-20", "-n", "1", "--json", "{file}/x.json"], "not a folder"),
+        (["sweep", "incline-20", "-p", "seed=1,2", "-n", "1", "-o", "{file}/s"], "not a folder"),
+        (["bench", "sim", "--seconds", "0.5", "-o", "{file}/x.md"], "is a file, not a folder"),
+    ],
+)
+def test_an_unwritable_output_fails_before_any_simulation(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, args: list[str], message: str
+) -> None:
+    # Each of these used to simulate everything, then die with a NotADirectoryError traceback
+    # (and a trial's run was lost).
+    import traction.cli.trials as cli_trials
+    import traction.trials.runner as runner
+
+    def no_simulation(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("simulated before checking the output path")
+
+    monkeypatch.setattr(cli_trials, "_run", no_simulation)
+    monkeypatch.setattr(runner, "run_trial", no_simulation)
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    code, text = _cli(*(a.format(file=afile) for a in args))
+    assert code == 1 and message in text, text
+    assert "Traceback" not in text and afile.read_text() == "mine"
+
+
+def test_a_file_system_error_on_a_named_file_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    import traction.cli.trials as cli_trials
+
+    def full_disk(*_args: object) -> None:
+        raise OSError(28, "No space left on device", "runs/cache/x.json")
+
+    monkeypatch.setattr(cli_trials, "_run", full_disk)
+    result = CliRunner().invoke(main, ["compare", "incline-20", "-n", "1"])
+    assert result.exit_code == 1
+    assert "Error: runs/cache/x.json: No space left on device" in result.output
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ('name = "../../escaped"\n', "name must be a plain word"),
+        ('name = ""\n', "name must be a plain word"),
+        ("[goal]\ntimeout = 0.001\n", "shorter than one control step"),
+        ("[rates]\nphysics = 200.0\ncontrol = 0.01\n", "shorter than one control step"),
+    ],
+)
+def test_scenario_names_and_timeouts_are_checked(tmp_path: Path, extra: str, message: str) -> None:
+    from traction.errors import ConfigError
+    from traction.trials.scenario import load_scenario
+
+    path = tmp_path / "s.toml"
+    terrain = '[terrain]\nkind = "flat"\n'
+    # Top-level keys before the first table.
+    path.write_text(extra + terrain if not extra.startswith("[") else terrain + extra)
+    with pytest.raises(ConfigError, match=message):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    ("terrain", "message"),
+    [
+        ('kind = "rough"\nhurst = -50.0\n', "hurst"),
+        ('kind = "undulating"\namplitudes = [0.1]\nwavelengths = [1.0]\nphases = [0.0, 1.0]\n', ""),
+    ],
+)
+def test_what_only_the_terrain_model_checks_fails_at_load(
+    tmp_path: Path, terrain: str, message: str
+) -> None:
+    # These loaded, then every trial ended as an error.
+    from traction.errors import ConfigError
+    from traction.trials.scenario import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text("[terrain]\n" + terrain)
+    with pytest.raises(ConfigError, match=r"\[terrain\] or \[friction\].*" + message):
+        load_scenario(path)
+
+
+def test_overlapping_friction_patches_fail_at_load(tmp_path: Path) -> None:
+    from traction.errors import ConfigError
+    from traction.trials.scenario import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text(
+        '[terrain]\nkind = "flat"\n[friction]\npatches = '
+        "[{start = 0.1, end = 0.3, mu = 0.3}, {start = 0.2, end = 0.4, mu = 0.9}]\n"
+    )
+    with pytest.raises(ConfigError, match="overlap"):
+        load_scenario(path)
+
+
+def test_a_start_far_from_the_origin_is_warned_of() -> None:
+    from traction.trials.scenario import load_scenario
+
+    sc = load_scenario("incline-20")
+    assert not sc.warnings()
+    far = sc.with_params({"start_x": 1000.0})
+    assert any("far from the origin" in w for w in far.warnings())
+
+
+def test_sweep_takes_one_param_and_a_bounded_number_of_values() -> None:
+    code, text = _cli("sweep", "incline-20", "-p", "seed=1,2", "-p", "target_speed=0.04")
+    assert code == 2 and "sweep takes one --param" in text
+    code, text = _cli("sweep", "incline-20", "-p", "terrain.angle=1:2:1e-6")
+    assert code == 1 and "1000001 values; at most 1000" in text
+
+
+def test_sweep_marks_trials_that_failed_with_an_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A crashed trial showed as 0 % success, the same as a rover that could not climb.
+    import traction.cli.trials as cli_trials
+    from traction.trials.runner import TrialSummary
+
+    def half_crashed(specs: list[Any], *_args: object) -> list[TrialSummary]:
+        return [
+            TrialSummary.empty(
+                s.label(), s.seed, "error" if s.scenario.seed == 2 else "timeout", "boom", {}
+            )
+            for s in specs
+        ]
+
+    monkeypatch.setattr(cli_trials, "_run", half_crashed)
+    monkeypatch.chdir(tmp_path)
+    code, text = _cli("sweep", "incline-20", "-p", "seed=1,2", "-n", "2", "-o", "out")
+    assert code == 1 and "8 of 16 trials failed" in text, text
+    table = (tmp_path / "out" / "sweep.md").read_text()
+    assert "| 1 | 0% | 0% | 0% | 0% |" in table
+    assert "| 2 | 0% (2 errors) |" in table and "trials ended in an error" in table
+    doc = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert all(counts == [0, 2] for counts in doc["errors"].values())
+    assert len(doc["error_messages"]) == 8

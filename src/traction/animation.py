@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Circle
 
+from .estimation.log import replaceable_target
 from .rover import RockerBogie
 from .sim.profiles import Profile
 
@@ -42,7 +43,7 @@ def animate_trial(
         fps: Frames per second of the GIF.
         max_frames: Frames are subsampled evenly to at most this many.
     """
-    target = Path(path)
+    target = replaceable_target(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     points = series.array("side_points")[:, 0]  # left side: (n, 5, 2)
     true = series.array("true_angles")[:, :3]

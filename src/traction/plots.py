@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .errors import ConfigError
-from .estimation.log import PairEstimates, PairLog, give_file_mode
+from .estimation.log import PairEstimates, PairLog, give_file_mode, replaceable_target
 
 __all__ = ["plot_pair_estimates", "save_figure"]
 
@@ -49,10 +49,10 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
     Raises:
         ConfigError: for another suffix.
     """
-    target = Path(path)
     try:
-        fmt = figure_format(target)
-    except ConfigError:
+        fmt = figure_format(Path(path))
+        target = replaceable_target(path)
+    except (ConfigError, OSError):
         plt.close(fig)
         raise
     target.parent.mkdir(parents=True, exist_ok=True)

@@ -1,8 +1,8 @@
 """The ``traction`` command line.
 
-Errors raised on purpose (:class:`~traction.errors.TractionError`) become one ``Error: …`` line
-and exit status 1; nothing the user typed should ever produce a traceback. Ctrl-C prints
-``Aborted!`` and exits with status 130.
+Errors raised on purpose (:class:`~traction.errors.TractionError`), and file-system errors on a
+named file, become one ``Error: …`` line and exit status 1; nothing the user typed should ever
+produce a traceback. Ctrl-C prints ``Aborted!`` and exits with status 130.
 """
 
 from __future__ import annotations
@@ -24,6 +24,12 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except TractionError as exc:
             raise click.ClickException(str(exc)) from None
+        except OSError as exc:
+            if exc.filename is None:
+                raise  # not a file the user named: a bug, shown in full
+            # The commands check their output paths before they start; this is the last
+            # resort for a file system that changes under them (a full disk, a folder removed).
+            raise click.ClickException(f"{exc.filename}: {exc.strerror or exc}") from None
         except KeyboardInterrupt:  # Ctrl-C: the shell's convention, 128 + SIGINT
             click.echo("Aborted!", err=True)
             raise click.exceptions.Exit(130) from None

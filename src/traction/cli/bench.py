@@ -10,7 +10,15 @@ from pathlib import Path
 import click
 
 from ..estimation.log import atomic_write_text
-from .common import count_option, positive_option, progress_bar, say, seed_option, warn_scenarios
+from .common import (
+    check_output_file,
+    count_option,
+    positive_option,
+    progress_bar,
+    say,
+    seed_option,
+    warn_scenarios,
+)
 
 __all__ = ["bench"]
 
@@ -41,6 +49,7 @@ def bench() -> None:
 )
 def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
     """Paper §4 benchmark: RMS contact-angle error of every estimator over many seeds."""
+    check_output_file("--output", output)  # before the run, not after it
     from ..bench.estimation import load_planar_scenario, render_markdown, run_estimation_bench
     from ..plots import plot_pair_estimates
 
@@ -86,6 +95,7 @@ def estimation(seeds: int, scenario: Path | None, output: Path) -> None:
 )
 def sim(rates: str, seconds: float, output: Path) -> None:
     """Physics-only real-time factor per terrain (and the slip floor per physics rate)."""
+    check_output_file("--output", output)  # before the run, not after it
     from ..bench.sim import render_markdown, run_sim_bench
     from ..errors import ConfigError
 
@@ -123,6 +133,7 @@ def sim(rates: str, seconds: float, output: Path) -> None:
 def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -> None:
     """Traction optimiser timing in a 50 Hz control loop: warm-started OSQP workspace against
     qpsolvers, and OSQP's own run time."""
+    check_output_file("--output", output)  # before the run, not after it
     from ..bench.qp import render_markdown, run_qp_bench
     from ..rover import RockerBogie
 
@@ -149,6 +160,7 @@ def qp(rover_name: str, duration: float, rate: float, seed: int, output: Path) -
 )
 def closed_loop(scenario: str, seeds: int, output: Path) -> None:
     """Closed-loop real-time factor against physics-only, and the per-step time split."""
+    check_output_file("--output", output)  # before the run, not after it
     from ..bench.closed_loop import render_markdown, run_closed_loop_bench
     from ..trials.scenario import load_scenario
 

@@ -6,16 +6,27 @@ import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from ..errors import ConfigError
+
 if TYPE_CHECKING:
     from ..trials.scenario import Scenario
 
-__all__ = ["count_option", "positive_option", "progress_bar", "say", "seed_option"]
+__all__ = [
+    "check_output_file",
+    "check_output_folder",
+    "count_option",
+    "positive_option",
+    "progress_bar",
+    "say",
+    "seed_option",
+]
 
 
 def count_option(*names: str, default: int, help: str) -> Callable[[Any], Any]:
@@ -88,3 +99,54 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int, int], 
             progress.update(task, completed=done, total=total_)
 
         yield update
+
+
+def _check_writable_folder(flag: str, path: Path, folder: Path) -> None:
+    """``folder`` (an existing ``path`` or its nearest existing parent) must be a folder we may
+    write in (the missing ones below it are created when the output is written)."""
+    if not folder.is_dir():
+        raise ConfigError(f"{flag} {path}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: cannot write in {folder} (permission denied)")
+
+
+def _check_writable_parent(flag: str, path: Path) -> None:
+    """The nearest existing folder above ``path`` must be one we may write in."""
+    for parent in path.absolute().parents:
+        if parent.exists():
+            _check_writable_folder(flag, path, parent)
+            return
+
+
+def check_output_file(flag: str, path: Path) -> None:
+    """Refuse, before any work is done, an output file that could not be written: no name, a
+    folder, something other than a regular file (a pipe or a device: outputs are written to a
+    temporary file and renamed over the target, which would replace it), a parent that is a
+    file, or a folder without write permission. A symbolic link to a regular file is written
+    through.
+
+    Raises:
+        ConfigError: naming ``flag`` and the problem.
+    """
+    if str(path) in ("", "."):
+        raise ConfigError(f"{flag}: give a file name")
+    if path.is_dir():
+        raise ConfigError(f"{flag} {path} is a folder: give a file name")
+    if path.exists() and not path.is_file():
+        raise ConfigError(
+            f"{flag} {path} is not a regular file (a pipe or a device?): give a file name"
+        )
+    _check_writable_parent(flag, path.resolve() if path.is_symlink() else path)
+
+
+def check_output_folder(flag: str, path: Path) -> None:
+    """Refuse, before any work is done, an output folder that could not be written: a file, a
+    parent that is a file, or no write permission.
+
+    Raises:
+        ConfigError: naming ``flag`` and the problem.
+    """
+    if path.exists():
+        _check_writable_folder(flag, path, path)
+    else:
+        _check_writable_parent(flag, path)

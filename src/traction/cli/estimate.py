@@ -33,7 +33,7 @@ from ..estimation import (
 )
 from ..estimation.log import MIN_ROWS_FOR_NOISE, PairEstimates, estimate_noise, unit_warnings
 from ..registry import check_parameters
-from .common import say
+from .common import check_output_file, say
 
 __all__ = ["coerce_value", "estimate", "parse_params"]
 
@@ -221,10 +221,11 @@ def estimate(
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ConfigError(f"{flag} must be a positive number, got {value}")
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
-    settings = parse_params(params, _declared_types(factory))
+    keys = {text.partition("=")[0].strip() for text in params}
     for key, flag in (("wheelbase", "--wheelbase"), ("noise", "--pitch-noise/--speed-noise")):
-        if key in settings:
+        if key in keys:  # before the value is parsed: its type is not the point
             raise ConfigError(f"--param {key}: give it with {flag}")
+    settings = parse_params(params, _declared_types(factory))
     check_parameters(f"estimator {estimator!r}", factory, settings, positional=2)
     if settings:  # a bad value fails here, before the log is read
         try:
@@ -348,7 +349,8 @@ def estimate(
     fresh = getattr(est, "fresh_starts", 0)
     if fresh:
         hint = (
-            "; so many suggest a unit mistake (pitch in rad? speeds in m/s? --wheelbase in m?)"
+            "; so many suggest a unit mistake (pitch in rad? speeds in m/s? --wheelbase in m?) "
+            "or a sensor gone wrong (rows the filter cannot start from report the pitch)"
             if fresh > 5
             else ""
         )
@@ -406,15 +408,7 @@ def _check_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
     if plot is not None:
         named.append(("--plot", plot))
     for flag, path in named[1:]:
-        if str(path) in ("", "."):
-            raise ConfigError(f"{flag}: give a file name")
-        if path.is_dir():
-            raise ConfigError(f"{flag} {path} is a directory: give a file name")
-        for parent in path.parents:
-            if parent.exists():
-                if not parent.is_dir():
-                    raise ConfigError(f"{flag} {path}: {parent} is a file, not a directory")
-                break
+        check_output_file(flag, path)
     for i, (flag_a, a) in enumerate(named):
         for flag_b, b in named[i + 1 :]:
             if a.resolve() == b.resolve():

@@ -13,7 +13,15 @@ import click
 from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
-from .common import count_option, progress_bar, say, seed_option, warn_scenarios
+from .common import (
+    check_output_file,
+    check_output_folder,
+    count_option,
+    progress_bar,
+    say,
+    seed_option,
+    warn_scenarios,
+)
 
 __all__ = ["compare", "sweep", "trial"]
 
@@ -99,6 +107,7 @@ def trial(
     warn_scenarios(sc)
     spec = TrialSpec(sc, estimator, controller, seed)
     folder = output or _RUNS / sc.name / f"{controller}+{estimator}-seed{seed}"
+    check_output_folder("--output", folder)  # before the simulation, not after it
     say(f"trial {sc.name}: {controller} + {estimator}, seed {seed}")
     with progress_bar("simulating", 1) as update:
         result = run_trial(spec)
@@ -233,15 +242,18 @@ def compare(
     grid = compare_grid(names)
     sc = load_scenario(scenario)
     warn_scenarios(sc)
+    # A non-default grid gets its own folder, so it never overwrites the standard comparison.
+    suffix = "" if names == COMPARE_ESTIMATORS else "-" + "-".join(names)
+    folder = output or _RUNS / f"compare-{sc.name}{suffix}"
+    check_output_folder("--output", folder)  # before the trials, not after them
+    if json_path is not None:
+        check_output_file("--json", json_path)
     specs = _grid_specs(sc, seeds, grid)
     summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
     for k, (controller, estimator) in enumerate(grid):
         rows.append(aggregate(controller, estimator, summaries[k * seeds : (k + 1) * seeds]))
     table = markdown_table(rows)
-    # A non-default grid gets its own folder, so it never overwrites the standard comparison.
-    suffix = "" if names == COMPARE_ESTIMATORS else "-" + "-".join(names)
-    folder = output or _RUNS / f"compare-{sc.name}{suffix}"
     folder.mkdir(parents=True, exist_ok=True)
     doc = compare_json(sc.name, rows)
     _json_dump(folder / "compare.json", doc)
@@ -260,6 +272,10 @@ def compare(
             f"{len(errors)} of {len(summaries)} trials failed (see the errors above and "
             f"{folder}/compare.json)"
         )
+
+
+#: Most values one sweep takes (each runs every configuration of the grid, seeds times).
+MAX_SWEEP_VALUES = 1000
 
 
 def _parse_range(text: str) -> tuple[str, list[float]]:
@@ -282,13 +298,24 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
             if not finite or step <= 0 or stop < start:
                 raise ValueError
             count = math.floor((stop - start) / step + 1e-9) + 1
+            if count > MAX_SWEEP_VALUES:
+                raise ConfigError(
+                    f"--param {text!r} gives {count} values; at most {MAX_SWEEP_VALUES} (each "
+                    "runs every configuration): take a larger step"
+                )
             if all(isinstance(v, int) for v in (start, stop, step)):
                 return name, [start + i * step for i in range(count)]
             return name, [round(start + i * step, 10) for i in range(count)]
         values = [number(v) for v in spec.split(",")]
+        if len(values) > MAX_SWEEP_VALUES:
+            raise ConfigError(
+                f"--param {text!r} gives {len(values)} values; at most {MAX_SWEEP_VALUES}"
+            )
         if not all(math.isfinite(v) for v in values):
             raise ValueError
         return name, values
+    except ConfigError:
+        raise
     except ValueError:
         raise ConfigError(
             f"--param {text!r}: give finite start:stop:step with step > 0 and stop >= start, "
@@ -301,8 +328,10 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
 @click.option(
     "--param",
     "-p",
+    "params",
     required=True,
-    help="Swept field and values, e.g. terrain.angle=10:34:2 or goal.distance=1,2.",
+    multiple=True,
+    help="Swept field and values, e.g. terrain.angle=10:34:2 or goal.distance=1,2 (one field).",
 )
 @count_option("--seeds", "-n", default=3, help="Trials per value and config.")
 @click.option(
@@ -321,7 +350,7 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
 @_backend_options
 def sweep(
     scenario: str,
-    param: str,
+    params: tuple[str, ...],
     seeds: int,
     output: Path | None,
     level: float,
@@ -340,10 +369,17 @@ def sweep(
     from ..trials.report import COMPARE_GRID, aggregate, max_climbable
     from ..trials.scenario import load_scenario
 
+    if len(params) != 1:
+        raise click.UsageError(
+            f"sweep takes one --param (one field), got {len(params)}: {', '.join(params)}; "
+            "run one sweep per field"
+        )
     sc = load_scenario(scenario)
-    field, values = _parse_range(param)
+    field, values = _parse_range(params[0])
     scenarios = [sc.with_params({field: v}) for v in values]
     warn_scenarios(*scenarios)
+    folder = output or _RUNS / f"sweep-{sc.name}-{field.replace('.', '_')}"
+    check_output_folder("--output", folder)  # before the trials, not after them
     specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, COMPARE_GRID)]
     summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
     per_value = len(COMPARE_GRID) * seeds
@@ -356,7 +392,6 @@ def sweep(
             curves.setdefault(row.label, []).append(row.success_rate)
             table.setdefault(row.label, []).append(row)
     best = {label: max_climbable(values, rates, level) for label, rates in curves.items()}
-    folder = output or _RUNS / f"sweep-{sc.name}-{field.replace('.', '_')}"
     folder.mkdir(parents=True, exist_ok=True)
     plot_sweep(
         values,
@@ -366,13 +401,24 @@ def sweep(
         f"{sc.name}: success against {field} ({_seeds(seeds)})",
     )
     lines = [f"| {field} | " + " | ".join(curves) + " |", "|---" * (len(curves) + 1) + "|"]
+
+    def cell(row: Any) -> str:
+        errors = f" ({row.errors} error{'' if row.errors == 1 else 's'})" if row.errors else ""
+        return f"{row.success_rate:.0%}{errors}"
+
     for i, v in enumerate(values):
-        lines.append(f"| {v:g} | " + " | ".join(f"{curves[c][i]:.0%}" for c in curves) + " |")
+        lines.append(f"| {v:g} | " + " | ".join(cell(table[c][i]) for c in curves) + " |")
     lines.append(
         f"| **max with ≥ {level:.0%} success** | "
         + " | ".join("–" if math.isnan(best[c]) else f"**{best[c]:g}**" for c in curves)
         + " |"
     )
+    errors = [s for s in summaries if s.outcome == "error"]
+    if errors:
+        lines.append(
+            f"\n{len(errors)} of {len(summaries)} trials ended in an error (marked above): "
+            "they count as failures in the success rates and the max; see sweep.json"
+        )
     text = "\n".join(lines)
     atomic_write_text(
         folder / "sweep.md", f"# {sc.name}: sweep of {field}, {_seeds(seeds)}\n\n{text}\n"
@@ -387,11 +433,14 @@ def sweep(
             "success_rate": curves,
             "max": best,
             "mean_slip": {c: [r.mean_slip for r in rows] for c, rows in table.items()},
+            "errors": {c: [r.errors for r in rows] for c, rows in table.items()},
+            "error_messages": [
+                {"label": e.label, "seed": e.seed, "error": e.error} for e in errors
+            ],
         },
     )
     say(text)
     say(f"\nwrote {folder}/")
-    errors = [s for s in summaries if s.outcome == "error"]
     for e in errors[:5]:
         say(f"error in {e.label} seed {e.seed}: {e.error}")
     if errors:

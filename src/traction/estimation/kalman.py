@@ -314,10 +314,10 @@ class MeasurementStack:
 
 #: The readings a filter's start takes its state from (not tested against it while it settles).
 _SEEDING = frozenset((Sensor.PITCH, Sensor.V_REAR, Sensor.V_FRONT))
-#: The seeding readings tested against their own recent median instead: the pitch, which
-#: cannot jump (and whose R no filter weakens), and not the speeds, which do when the wheels
-#: start.
-_MEDIAN_TESTED = frozenset((Sensor.PITCH,))
+#: The seeding readings tested against their own recent median instead, all of them: a lone
+#: spike cannot move the median of three, and a real change of level (wheels starting from
+#: rest in one sample) costs one reading, believed from the second.
+_MEDIAN_TESTED = _SEEDING
 #: The readings that change level legitimately, faster than the filter can follow: the wheel
 #: speeds (wheels starting, stopping, reversing, slipping). Once the filter has settled, an
 #: outlier among them must also lie off its own recent readings. The pitch and the pitch rate
@@ -350,13 +350,14 @@ class OutlierGate:
     forever). The pitch and the speeds are not tested against the filter during the first
     ``hold`` after it starts: the filter takes its first state from (some of) them, so a spike in
     the first sample would make every good reading after it look like an outlier. Instead, while
-    the filter settles, a pitch reading is an outlier where it is more than ``sigmas`` of its own
-    noise (``√R``), plus an allowance for the pitch's own motion, from the median of itself and
-    the two pitch readings before it, which a lone spike cannot move (the second reading is
-    compared with the first; see :meth:`_off_median`). The speeds are not
-    tested then: they jump legitimately when the wheels start (a closed-loop trial's wheels
-    reach 0.02 m/s between its second and third samples). The pitch rate, which the start does
-    not use, is tested against the filter from the first step. A reading that is not finite (an
+    the filter settles, a pitch or speed reading is an outlier where it is more than ``sigmas``
+    of its own noise (``√R``), plus an allowance for the sensor's own motion, from the median of
+    itself and the two readings before it, which a lone spike cannot move (the second reading
+    is compared with the first; see :meth:`_off_median`). A real change of level (wheels
+    jumping from rest to full speed in one sample) costs one reading: the median has caught up
+    by the second. (Until session 9 the speeds were not tested then, and one speed spike of
+    ten times its neighbours sent ``ekf`` to 78° for a second.) The pitch rate, which the start
+    does not use, is tested against the filter from the first step. A reading that is not finite (an
     infinite value) is always left out.
 
     Args:
@@ -618,6 +619,24 @@ class StopDetector:
         return self._stopped[wheel]
 
 
+#: Fresh starts in a row whose estimate diverges within two steps before a Kalman pair
+#: estimator gives up (raises :class:`~traction.errors.NumericalError`).
+_MAX_QUICK_DIVERGENCES = 3
+
+
+def _plausible(estimate: PairEstimate) -> bool:
+    """Whether ``estimate`` has not diverged: both contact angles within ±90° (ground not
+    beyond vertical) and their standard deviations finite and under 90° (a Gaussian-sum
+    filter's components can run off to either side of a sane-looking mean)."""
+    limit = 0.5 * math.pi
+    return (
+        abs(estimate.gamma_rear) < limit
+        and abs(estimate.gamma_front) < limit
+        and estimate.gamma_rear_std < limit
+        and estimate.gamma_front_std < limit
+    )
+
+
 def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:
     """A gated filter step's status: a dropout (some input NaN), else an outlier left out, else
     OK."""
@@ -654,6 +673,8 @@ class KalmanPairEstimator(PairEstimator):
         self.fresh_starts = 0
         self._starting_afresh = False
         self._age = 0  # steps since the filter's (fresh) start
+        self._quick_divergences = 0  # fresh starts in a row that diverged within two steps
+        self._ran_sanely = False  # whether any start has run sanely past its first two steps
         #: Every step's prior and posterior since the filter started, when recording is on.
         self.recording: list[KalmanStep] | None = [] if self._record_on else None
 
@@ -688,14 +709,19 @@ class KalmanPairEstimator(PairEstimator):
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         """One step, with safeguards around :meth:`filter_step`: after a time gap longer than
         :data:`MAX_GAP`, where the estimate has diverged (a contact angle not finite or past
-        ±90°, where the ground would be beyond vertical), and where the step's arithmetic
-        broke down (:class:`~traction.errors.NumericalError`), the filter starts afresh from
-        this measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
-        incomplete). A filter that breaks down within two steps of its start raises (then the
-        settings or the log, not one reading, are at fault). Counters
-        (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before the step
-        that failed (the fresh start's step counts that row once). A run of rows with no
-        reading at all (every cell empty) counts as a gap between the rows around it."""
+        ±90°, where the ground would be beyond vertical, or its standard deviation past 90°),
+        and where the step's arithmetic broke down (:class:`~traction.errors.NumericalError`),
+        the filter starts afresh from this measurement and the row is flagged ``restarted``
+        (``dropout`` if its inputs are incomplete). Where the fresh start is no better (the
+        row itself is wild: an angle past ±90° or a standard deviation past 90° after it), the
+        row reports its pitch as both angles, with :data:`UNKNOWN_ANGLE_STD`, and the filter
+        starts from the next complete row. A filter that breaks down within two steps of its
+        start, or diverges within two steps of three (fresh) starts in a row before any start
+        has run sanely, raises (then the settings or the log, not one reading, are at fault).
+        Counters (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before
+        the step that failed (the fresh start's step counts that row once). A run of rows
+        with no reading at all (every cell empty) counts as a gap between the rows around
+        it."""
         m = measurement
         has_data = not (
             math.isnan(m.pitch)
@@ -723,13 +749,25 @@ class KalmanPairEstimator(PairEstimator):
                 raise  # a filter fails at once even fresh: the settings or the log are wrong
             return self._start_afresh(measurement, counters)
         self._age += 1
-        if not self._starting_afresh and not (
-            abs(estimate.gamma_rear) < 0.5 * math.pi
-            and abs(estimate.gamma_front) < 0.5 * math.pi
-            and math.isfinite(estimate.gamma_rear_std)
-            and math.isfinite(estimate.gamma_front_std)
-        ):
+        if self._starting_afresh:
+            return estimate
+        if not _plausible(estimate):
+            # Diverging within two steps of every start, again and again, before the filter
+            # ever ran sanely, is no wild reading: the settings or the log are wrong (a wild
+            # row costs one such start; see _start_afresh). Once it has run sanely, a sensor
+            # gone wrong for good (a wheel speed of three times the other's, which no rigid
+            # pair can have) gives rows flagged 'restarted' with the pitch, not an abort.
+            self._quick_divergences = self._quick_divergences + 1 if self._age <= 2 else 0
+            if self._quick_divergences >= _MAX_QUICK_DIVERGENCES and not self._ran_sanely:
+                raise NumericalError(
+                    f"the estimate diverged within two steps of {_MAX_QUICK_DIVERGENCES} "
+                    "fresh starts in a row (an angle or its standard deviation past 90 deg): "
+                    "check the noise settings against the log and the estimator's tuning"
+                )
             return self._start_afresh(measurement, counters)
+        if self._age > 2:
+            self._quick_divergences = 0
+            self._ran_sanely = True
         return estimate
 
     def _counters(self) -> tuple[dict[str, int], list[int] | None]:
@@ -746,13 +784,7 @@ class KalmanPairEstimator(PairEstimator):
     ) -> PairEstimate:
         """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
         :meth:`_counters`) restored."""
-        kept, rejected = counters
-        self.reset()
-        for name, value in kept.items():
-            setattr(self, name, value)
-        gate = getattr(self, "gate", None)
-        if isinstance(gate, OutlierGate) and rejected is not None:
-            gate.rejected = rejected
+        self._restore(counters)
         self.fresh_starts += 1
         self._starting_afresh = True
         try:
@@ -761,7 +793,29 @@ class KalmanPairEstimator(PairEstimator):
             self._starting_afresh = False
         if estimate.status == EstimateStatus.DROPOUT:
             return estimate
+        if not _plausible(estimate):
+            # The row itself is wild (a spike the fresh filter started from and believed, say
+            # a wheel speed ten times its neighbours' in the first steps, before the gate
+            # tests speeds): report the pitch, as before any start, and start the filter
+            # from the next complete row instead.
+            self._restore(self._counters())
+            p = 0.0 if math.isnan(measurement.pitch) else measurement.pitch
+            return PairEstimate(
+                p, p, UNKNOWN_ANGLE_STD, UNKNOWN_ANGLE_STD, EstimateStatus.RESTARTED
+            )
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
+
+    def _restore(self, counters: tuple[dict[str, int], list[int] | None]) -> None:
+        """Reset the filter, keeping the diagnostic ``counters`` (from :meth:`_counters`)."""
+        kept, rejected = counters
+        quick, sane = self._quick_divergences, self._ran_sanely
+        self.reset()
+        self._quick_divergences, self._ran_sanely = quick, sane
+        for name, value in kept.items():
+            setattr(self, name, value)
+        gate = getattr(self, "gate", None)
+        if isinstance(gate, OutlierGate) and rejected is not None:
+            gate.rejected = rejected
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         """One filter step (what :meth:`step` safeguards; subclasses extend this one)."""

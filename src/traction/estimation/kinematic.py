@@ -225,7 +225,7 @@ class KinematicEstimator(PairEstimator):
         fit = self._fit.fit()
         fallback_pitch = 0.0 if self._last is None else self._last.gamma_rear
         if not m.complete or fit is None:
-            status = EstimateStatus.DROPOUT if not m.complete else EstimateStatus.STATIONARY
+            status = EstimateStatus.DROPOUT if not m.complete else EstimateStatus.WARM_UP
             return self._held(status, m.pitch if not math.isnan(m.pitch) else fallback_pitch)
         pitch, rate, pitch_std, rate_std = fit
         if m.has_pitch_rate:

@@ -13,6 +13,7 @@ Empty cells and ``nan`` mark a dropout. Any other problem raises
 from __future__ import annotations
 
 import csv
+import errno
 import math
 import os
 import tempfile
@@ -183,8 +184,14 @@ class PairEstimates:
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename, so that a reader never
-    sees a half-written file and an interrupted write leaves any old file intact."""
-    target = Path(path)
+    sees a half-written file and an interrupted write leaves any old file intact. A symbolic
+    link is written through (its target is replaced, the link kept).
+
+    Raises:
+        OSError: where ``path`` exists and is not a regular file (a pipe, a device, a folder),
+            which the rename would replace, or where the file system refuses the write.
+    """
+    target = replaceable_target(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
@@ -195,6 +202,22 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def replaceable_target(path: str | os.PathLike[str]) -> Path:
+    """The file that writing ``path`` by a temporary file and a rename replaces: ``path``, or
+    the target of a symbolic link (so the link is kept).
+
+    Raises:
+        OSError: where it exists and is not a regular file (a pipe, a device, a folder): the
+            rename would replace it.
+    """
+    target = Path(os.path.realpath(path)) if Path(path).is_symlink() else Path(path)
+    if target.exists() and not target.is_file():
+        raise OSError(
+            errno.EEXIST, "not a regular file (a pipe, device or folder): give a file name", path
+        )
+    return target
 
 
 def give_file_mode(tmp: str | os.PathLike[str], target: Path) -> None:
@@ -227,9 +250,14 @@ def _parse_cell(cell: str, row: int, column: str, path: Path) -> float:
         return float(text)
     except ValueError:
         raise LogFormatError(
-            f"{path}: row {row}, column {column!r}: {cell!r} is not a number "
+            f"{path}: row {row}, column {column!r}: {_shorten(cell, 60)!r} is not a number "
             "(use an empty cell or 'nan' for a dropout)"
         ) from None
+
+
+def _shorten(text: str, limit: int = 200) -> str:
+    """``text``, cut to ``limit`` characters with an ellipsis (for error messages)."""
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
@@ -252,12 +280,18 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     except UnicodeDecodeError:
         raise LogFormatError(f"{p}: not a UTF-8 text file") from None
     numbered: list[tuple[int, list[str]]] = []
-    for number, r in enumerate(csv.reader(text.splitlines()), start=1):
-        if not any(c.strip() for c in r):
-            continue
-        if not numbered and r[0].lstrip().startswith("#"):
-            continue  # a comment before the header (after it, '#N/A' is a bad cell)
-        numbered.append((number, r))
+    reader = csv.reader(text.splitlines())
+    try:
+        for number, r in enumerate(reader, start=1):
+            if not any(c.strip() for c in r):
+                continue
+            if not numbered and r[0].lstrip().startswith("#"):
+                continue  # a comment before the header (after it, '#N/A' is a bad cell)
+            numbered.append((number, r))
+    except csv.Error as exc:  # a cell past the csv module's size limit, a stray NUL byte
+        raise LogFormatError(
+            f"{p}: line {reader.line_num} cannot be read as CSV ({exc}); is it a log of numbers?"
+        ) from None
     lines = [number for number, _ in numbered]
     rows = [r for _, r in numbered]
     if not rows:
@@ -277,7 +311,8 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         elif any(h.lower() in known and h not in known for h in header):
             hint = "; column names are lower case"
         raise LogFormatError(
-            f"{p}: missing column(s) {', '.join(missing)}; the header is {','.join(header)!r} and "
+            f"{p}: missing column(s) {', '.join(missing)}; the header is "
+            f"{_shorten(','.join(header))!r} and "
             f"must hold {', '.join(REQUIRED_COLUMNS)}{hint}"
         )
     if len(rows) < 2:
@@ -288,8 +323,13 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     line = lines[1:]  # the file line of each data row
     for i, row in enumerate(rows[1:]):
         if len(row) != len(header):
+            comment = (
+                " (a comment: lines starting with # are only skipped before the header)"
+                if row[0].lstrip().startswith("#")
+                else ""
+            )
             raise LogFormatError(
-                f"{p}: row {line[i]} has {len(row)} cells but the header has {len(header)}"
+                f"{p}: row {line[i]} has {len(row)} cells but the header has {len(header)}{comment}"
             )
         for c in wanted:
             data[c][i] = _parse_cell(row[index[c]], line[i], c, p)

@@ -15,6 +15,7 @@ import importlib.util
 import math
 import time
 import traceback
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -341,7 +342,10 @@ def _summarise(
     contact = series.array("in_contact").astype(bool)
     slip = np.abs(series.array("slip"))
     slip_in = np.where(contact & np.isfinite(slip), slip, np.nan)
-    with np.errstate(invalid="ignore"):
+    # A wheel never in contact has an all-NaN column: its mean is NaN, without numpy's
+    # "Mean of empty slice" warning on the terminal.
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         mean_slip = (
             tuple(float(v) for v in np.nanmean(slip_in, axis=0))
             if np.any(np.isfinite(slip_in))
@@ -358,7 +362,8 @@ def _summarise(
     true = series.array("true_angles")
     est = series.array("estimated_angles")
     err = np.where(contact & np.isfinite(true), est - true, np.nan)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         rms = (
             np.sqrt(np.nanmean(err**2, axis=0)) if np.any(np.isfinite(err)) else np.full(6, np.nan)
         )

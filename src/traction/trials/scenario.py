@@ -234,6 +234,10 @@ class RatesSpec:
             )
 
 
+#: Largest |start_x| [m] that gets no warning (see :meth:`Scenario.warnings`).
+_FAR_START = 100.0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Everything a trial needs but the estimator and controller.
@@ -267,8 +271,24 @@ class Scenario:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if (
+            not self.name.strip()
+            or self.name in (".", "..")
+            or any(c in self.name for c in "/\\\0")
+        ):
+            raise ConfigError(
+                f"name must be a plain word, without / or \\ (it names the run folders under "
+                f"runs/), got {self.name!r}"
+            )
         if self.rover not in PRESETS:
             raise UnknownNameError("rover preset", self.rover, PRESETS)
+        step = 1.0 / self.rates.control
+        if self.goal.timeout < step:
+            raise ConfigError(
+                f"goal.timeout ({self.goal.timeout:g} s) is shorter than one control step "
+                f"({step:g} s at rates.control = {self.rates.control:g} Hz): the trial would "
+                "end before its first step"
+            )
         if not (math.isfinite(self.target_speed) and self.target_speed > 0):
             raise ConfigError(f"target_speed must be > 0 m/s, got {self.target_speed}")
         if self.seed < 0:
@@ -287,6 +307,12 @@ class Scenario:
                 f"the {self.rover} rover's top speed ({top:g} m/s); the simulated motors allow "
                 "it, but the sensor model's slip allowance and the presets' goals assume speeds "
                 "up to the top speed"
+            )
+        if abs(self.start_x) > _FAR_START:
+            out.append(
+                f"start_x {self.start_x:g} m is far from the origin, where the physics "
+                "engine's contact precision degrades (on flat ground a review measured mean "
+                "slip 0.026 at 1000 m against 0.015 near 0); start within 100 m"
             )
         return out
 
@@ -392,9 +418,16 @@ def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
                 + f" (accepted: {accepted})"
             )
     try:
-        return from_mapping(Scenario, data)
+        scenario = from_mapping(Scenario, data)
     except ConfigError as exc:
         raise ConfigError(f"{where}{exc}") from None
+    # What only the terrain model checks (a Hurst exponent, phases per amplitude, overlapping
+    # friction patches, bumps too sharp for a wheel) fails here, not in every trial.
+    try:
+        scenario.build_terrain(RockerBogie.preset(scenario.rover))
+    except ConfigError as exc:
+        raise ConfigError(f"{where}[terrain] or [friction]: {exc}") from None
+    return scenario
 
 
 def preset_names() -> list[str]:
