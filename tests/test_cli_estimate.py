@@ -239,7 +239,7 @@ def test_a_diverging_filter_is_a_one_line_error(log_csv: Path) -> None:
     assert code == 1
     # Since session 9 a standard deviation past 90 deg counts as diverged, which this filter
     # reaches (after every fresh start) before its update fails numerically.
-    assert "Error: the estimate diverged" in text and "fresh starts in a row" in text
+    assert "Error: the estimate diverged" in text and "never ran sanely" in text
     assert "Traceback" not in text
 
 
@@ -531,3 +531,11 @@ def test_kinematic_flags_its_warm_up_rows_as_such(log_csv: Path, tmp_path: Path)
     with out.open() as f:
         statuses = [row["status"] for row in csv.DictReader(f)]
     assert statuses[0] == "warm-up" and "stationary" not in statuses[:5]
+
+
+def test_a_loop_of_links_as_the_output_is_a_one_line_error(log_csv: Path, tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-e", "flat", "-o", str(a))
+    assert code == 1 and "cannot be followed" in text, text

@@ -441,3 +441,44 @@ def test_a_fresh_start_from_a_wild_row_waits_for_the_next_row() -> None:
     after = est.step(PairMeasurement(0.12, 0.05, 0.2, 0.2))
     assert after.status == EstimateStatus.OK
     assert abs(after.gamma_rear - 0.05) < 0.1 and abs(after.gamma_front - 0.05) < 0.1
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map", "ekf-paper"])
+@pytest.mark.parametrize(
+    "fault",
+    ["rear reads 0 for 3 samples", "front reads 0 for 5 samples", "rear slips 50 % for 1 s"],
+)
+def test_wheels_disagreeing_at_the_start_cost_those_rows_only(
+    name: str, fault: str, planar_truth: PairTruth
+) -> None:
+    # A review found the first version of the session-9 safeguards aborting the whole run
+    # here (three quick divergences in a row raised NumericalError); the rows the filter
+    # cannot start from must report the pitch instead, and the rest of the log be estimated.
+    from traction.estimation.smoother import rts_smooth
+
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    v_rear, v_front = log.v_rear.copy(), log.v_front.copy()
+    if fault.startswith("rear reads"):
+        v_rear[:3] = 0.0
+    elif fault.startswith("front"):
+        v_front[:5] = 0.0
+    else:
+        v_rear[:50] *= 2.0
+    faulty = dataclasses.replace(log, v_rear=v_rear, v_front=v_front)
+    late = log.t >= 5.0
+
+    def front_error(run: PairLog, smooth: bool) -> float:
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
+        result = rts_smooth(est, run) if smooth else est.run(run)
+        for column in (result.gamma_rear, result.gamma_front):
+            assert np.all(np.abs(column) < 0.5 * math.pi)
+        diff = result.gamma_front[late] - planar_truth.gamma_front[late]
+        return float(np.sqrt(np.mean(diff**2)))
+
+    for smooth in (False, True):
+        faulty_error, clean_error = front_error(faulty, smooth), front_error(log, smooth)
+        assert faulty_error < 1.1 * clean_error + math.radians(0.5), (
+            smooth,
+            math.degrees(faulty_error),
+            math.degrees(clean_error),
+        )

@@ -584,3 +584,21 @@ def test_sweep_marks_trials_that_failed_with_an_error(
     doc = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert all(counts == [0, 2] for counts in doc["errors"].values())
     assert len(doc["error_messages"]) == 8
+    assert {m["value"] for m in doc["error_messages"]} == {2}
+    assert "error at seed = 2 in" in text
+
+
+def test_a_dangling_link_as_the_output_folder_fails_before_the_trial(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # It passed the check (the path does not "exist"), and the trial ran, then failed on mkdir.
+    import traction.trials.runner as runner
+
+    def no_simulation(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("simulated before checking the output path")
+
+    monkeypatch.setattr(runner, "run_trial", no_simulation)
+    link = tmp_path / "dl"
+    link.symlink_to(tmp_path / "nowhere" / "runs")
+    code, text = _cli("trial", "incline-20", "--no-gif", "-o", str(link))
+    assert code == 1 and "which does not exist" in text, text

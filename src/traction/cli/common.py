@@ -118,6 +118,18 @@ def _check_writable_parent(flag: str, path: Path) -> None:
             return
 
 
+def _link_target(flag: str, path: Path) -> Path:
+    """Where the symbolic link ``path`` leads (it need not exist).
+
+    Raises:
+        ConfigError: for a loop of links.
+    """
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError) as exc:  # RuntimeError: Python 3.11's "Symlink loop"
+        raise ConfigError(f"{flag} {path}: the symbolic link cannot be followed ({exc})") from None
+
+
 def check_output_file(flag: str, path: Path) -> None:
     """Refuse, before any work is done, an output file that could not be written: no name, a
     folder, something other than a regular file (a pipe or a device: outputs are written to a
@@ -136,7 +148,7 @@ def check_output_file(flag: str, path: Path) -> None:
         raise ConfigError(
             f"{flag} {path} is not a regular file (a pipe or a device?): give a file name"
         )
-    _check_writable_parent(flag, path.resolve() if path.is_symlink() else path)
+    _check_writable_parent(flag, _link_target(flag, path) if path.is_symlink() else path)
 
 
 def check_output_folder(flag: str, path: Path) -> None:
@@ -146,6 +158,12 @@ def check_output_folder(flag: str, path: Path) -> None:
     Raises:
         ConfigError: naming ``flag`` and the problem.
     """
+    if path.is_symlink() and not path.exists():
+        target = _link_target(flag, path)
+        raise ConfigError(
+            f"{flag} {path} is a symbolic link to {target}, which does not exist: create that "
+            "folder or give another"
+        )
     if path.exists():
         _check_writable_folder(flag, path, path)
     else:

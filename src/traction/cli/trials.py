@@ -435,13 +435,21 @@ def sweep(
             "mean_slip": {c: [r.mean_slip for r in rows] for c, rows in table.items()},
             "errors": {c: [r.errors for r in rows] for c, rows in table.items()},
             "error_messages": [
-                {"label": e.label, "seed": e.seed, "error": e.error} for e in errors
+                {
+                    "value": values[i // per_value],
+                    "label": s.label,
+                    "seed": s.seed,
+                    "error": s.error,
+                }
+                for i, s in enumerate(summaries)
+                if s.outcome == "error"
             ],
         },
     )
     say(text)
     say(f"\nwrote {folder}/")
-    for e in errors[:5]:
-        say(f"error in {e.label} seed {e.seed}: {e.error}")
+    failed = [(values[i // per_value], s) for i, s in enumerate(summaries) if s.outcome == "error"]
+    for value, e in failed[:5]:
+        say(f"error at {field} = {value:g} in {e.label} seed {e.seed}: {e.error}")
     if errors:
         raise click.ClickException(f"{len(errors)} of {len(summaries)} trials failed")

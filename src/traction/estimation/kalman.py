@@ -23,7 +23,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import PairEstimator, check_time_stamp, is_real_number
-from .log import MAX_MEDIAN_STEP
+from .log import MAX_MEDIAN_STEP, PairEstimates, PairLog
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
 __all__ = [
@@ -619,11 +619,6 @@ class StopDetector:
         return self._stopped[wheel]
 
 
-#: Fresh starts in a row whose estimate diverges within two steps before a Kalman pair
-#: estimator gives up (raises :class:`~traction.errors.NumericalError`).
-_MAX_QUICK_DIVERGENCES = 3
-
-
 def _plausible(estimate: PairEstimate) -> bool:
     """Whether ``estimate`` has not diverged: both contact angles within ±90° (ground not
     beyond vertical) and their standard deviations finite and under 90° (a Gaussian-sum
@@ -673,10 +668,39 @@ class KalmanPairEstimator(PairEstimator):
         self.fresh_starts = 0
         self._starting_afresh = False
         self._age = 0  # steps since the filter's (fresh) start
-        self._quick_divergences = 0  # fresh starts in a row that diverged within two steps
         self._ran_sanely = False  # whether any start has run sanely past its first two steps
         #: Every step's prior and posterior since the filter started, when recording is on.
         self.recording: list[KalmanStep] | None = [] if self._record_on else None
+
+    #: Fresh starts after which a run in which no start got past its first two steps
+    #: sanely is an error (:meth:`check_run`).
+    GIVE_UP_STARTS = 3
+
+    def check_run(self) -> None:
+        """Raise where the run so far never got going: :data:`GIVE_UP_STARTS` fresh starts or
+        more and no start (the first included) that ran sanely past its first two steps.
+        Rows the filter cannot start from (one wheel's speed far off the other's: a wheel
+        slipping or an encoder reading zero for a few samples) report the pitch, flagged
+        ``restarted``; a filter that diverges from every row is misconfigured, or the log's
+        units are off. :meth:`run` and :func:`~traction.estimation.smoother.rts_smooth` call
+        this at the end; a closed loop stepping the filter does not (it keeps the pitch rows).
+
+        Raises:
+            NumericalError: naming the count.
+        """
+        if self.fresh_starts >= self.GIVE_UP_STARTS and not self._ran_sanely:
+            raise NumericalError(
+                f"the estimate diverged (an angle or its standard deviation past 90 deg) after "
+                f"each of {self.fresh_starts} fresh starts and never ran sanely: check the noise "
+                "settings against the log and the estimator's tuning, or whether the wheel "
+                "speeds disagree throughout the log"
+            )
+
+    def run(self, log: PairLog) -> PairEstimates:
+        """Reset, run over a whole log, then :meth:`check_run`."""
+        result = super().run(log)
+        self.check_run()
+        return result
 
     def record(self, on: bool = True) -> None:
         """Keep (or stop keeping) every step's prior and posterior; takes effect now."""
@@ -716,8 +740,8 @@ class KalmanPairEstimator(PairEstimator):
         row itself is wild: an angle past ±90° or a standard deviation past 90° after it), the
         row reports its pitch as both angles, with :data:`UNKNOWN_ANGLE_STD`, and the filter
         starts from the next complete row. A filter that breaks down within two steps of its
-        start, or diverges within two steps of three (fresh) starts in a row before any start
-        has run sanely, raises (then the settings or the log, not one reading, are at fault).
+        start raises (then the settings or the log, not one reading, are at fault); so does
+        :meth:`run` where the filter never ran sanely (see :meth:`check_run`).
         Counters (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before
         the step that failed (the fresh start's step counts that row once). A run of rows
         with no reading at all (every cell empty) counts as a gap between the rows around
@@ -752,21 +776,8 @@ class KalmanPairEstimator(PairEstimator):
         if self._starting_afresh:
             return estimate
         if not _plausible(estimate):
-            # Diverging within two steps of every start, again and again, before the filter
-            # ever ran sanely, is no wild reading: the settings or the log are wrong (a wild
-            # row costs one such start; see _start_afresh). Once it has run sanely, a sensor
-            # gone wrong for good (a wheel speed of three times the other's, which no rigid
-            # pair can have) gives rows flagged 'restarted' with the pitch, not an abort.
-            self._quick_divergences = self._quick_divergences + 1 if self._age <= 2 else 0
-            if self._quick_divergences >= _MAX_QUICK_DIVERGENCES and not self._ran_sanely:
-                raise NumericalError(
-                    f"the estimate diverged within two steps of {_MAX_QUICK_DIVERGENCES} "
-                    "fresh starts in a row (an angle or its standard deviation past 90 deg): "
-                    "check the noise settings against the log and the estimator's tuning"
-                )
             return self._start_afresh(measurement, counters)
         if self._age > 2:
-            self._quick_divergences = 0
             self._ran_sanely = True
         return estimate
 
@@ -808,9 +819,9 @@ class KalmanPairEstimator(PairEstimator):
     def _restore(self, counters: tuple[dict[str, int], list[int] | None]) -> None:
         """Reset the filter, keeping the diagnostic ``counters`` (from :meth:`_counters`)."""
         kept, rejected = counters
-        quick, sane = self._quick_divergences, self._ran_sanely
+        sane = self._ran_sanely
         self.reset()
-        self._quick_divergences, self._ran_sanely = quick, sane
+        self._ran_sanely = sane
         for name, value in kept.items():
             setattr(self, name, value)
         gate = getattr(self, "gate", None)

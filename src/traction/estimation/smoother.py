@@ -106,6 +106,7 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
             segments.append((list(estimator.recording or []), rows))
     finally:
         estimator.record(was_recording)
+    estimator.check_run()
     forward = PairEstimates.from_steps(np.asarray(log.t, float), estimates)
     gr, gf = forward.gamma_rear.copy(), forward.gamma_front.copy()
     sr, sf = forward.gamma_rear_std.copy(), forward.gamma_front_std.copy()
