@@ -482,3 +482,21 @@ def test_wheels_disagreeing_at_the_start_cost_those_rows_only(
             math.degrees(faulty_error),
             math.degrees(clean_error),
         )
+
+
+def test_the_smoother_never_runs_off_past_vertical_ground(planar_truth: PairTruth) -> None:
+    # A front speed of 1.5x the rear's throughout (no rigid pair can do that): the filtered
+    # rows stayed within 90 deg, the smoothed ones reached 152 deg (a review, session 9).
+    from traction.estimation.smoother import rts_smooth
+
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    faulty = dataclasses.replace(log, v_front=1.5 * log.v_front)
+    for name in ("ekf", "ekf-map"):
+        result = rts_smooth(PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5)), faulty)
+        for column in (
+            result.gamma_rear,
+            result.gamma_front,
+            result.gamma_rear_std,
+            result.gamma_front_std,
+        ):
+            assert np.all(np.abs(column) < 0.5 * math.pi), name

@@ -13,6 +13,7 @@ treats them as such (an approximation: they are not independent of the state).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 
 import numpy as np
@@ -68,12 +69,23 @@ def _backward(
         yield k, x, P
 
 
+#: Largest smoothed contact angle or standard deviation [rad] a row takes (else it keeps the
+#: forward estimate): 90°, ground beyond vertical, as for the filters' divergence check.
+_LIMIT = 0.5 * math.pi
+
+
 def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
     """Run ``estimator`` forward over ``log`` and smooth it backward.
+
+    A row whose smoothed contact angle or standard deviation would pass ±90° keeps the
+    forward estimate (the backward pass linearises about the forward states, which on a log
+    no rigid pair can produce may be far off).
 
     Raises:
         ConfigError: if the estimator is not a Kalman filter (``kinematic`` and ``flat`` have no
             model to smooth with).
+        NumericalError: where the forward run never got going
+            (:meth:`~traction.estimation.kalman.KalmanPairEstimator.check_run`).
     """
     if not isinstance(estimator, KalmanPairEstimator):
         raise ConfigError(
@@ -118,5 +130,10 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
         for i, x, P in _backward(steps, consume=True):
             row = row_of.get(i)
             if row is not None:
-                gr[row], gf[row], sr[row], sf[row] = estimator.angles(x, P, steps[i].context)
+                angles = estimator.angles(x, P, steps[i].context)
+                # Where the backward pass runs off past ±90° (its linearisation about the
+                # forward states fails, on logs no rigid pair can produce, e.g. a front speed
+                # of 1.5x the rear's throughout), the row keeps the forward estimate.
+                if all(abs(a) < _LIMIT for a in angles):
+                    gr[row], gf[row], sr[row], sf[row] = angles
     return PairEstimates(forward.t, gr, gf, sr, sf, forward.status)
