@@ -602,3 +602,15 @@ def test_a_dangling_link_as_the_output_folder_fails_before_the_trial(
     link.symlink_to(tmp_path / "nowhere" / "runs")
     code, text = _cli("trial", "incline-20", "--no-gif", "-o", str(link))
     assert code == 1 and "which does not exist" in text, text
+
+
+def test_a_sweep_that_warns_at_every_value_prints_a_few_warnings(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from traction.cli.common import warn_scenarios
+    from traction.trials.scenario import load_scenario
+
+    sc = load_scenario("incline-20")
+    warn_scenarios(*(sc.with_params({"start_x": 200.0 + k}) for k in range(40)))
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 6 and "35 more like these" in lines[-1]

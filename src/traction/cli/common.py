@@ -70,14 +70,19 @@ def say(message: str) -> None:
         os.close(devnull)
 
 
-def warn_scenarios(*scenarios: Scenario) -> None:
-    """Print each scenario's :meth:`~traction.trials.scenario.Scenario.warnings` once."""
+def warn_scenarios(*scenarios: Scenario, shown: int = 5) -> None:
+    """Print each scenario's :meth:`~traction.trials.scenario.Scenario.warnings` once, the
+    first ``shown`` of them in full and then how many more there are (a sweep over a field
+    that warns at every value would otherwise print a line per value)."""
     seen: list[str] = []
     for sc in scenarios:
         for warning in sc.warnings():
             if warning not in seen:
                 seen.append(warning)
-                say(f"warning: {warning}")
+    for warning in seen[:shown]:
+        say(f"warning: {warning}")
+    if len(seen) > shown:
+        say(f"warning: … and {len(seen) - shown} more like these, for other values")
 
 
 @contextmanager
