@@ -31,6 +31,7 @@ from ..estimation import (
     read_log_csv,
     rts_smooth,
 )
+from ..estimation.kalman import DIVERGED
 from ..estimation.log import MIN_ROWS_FOR_NOISE, PairEstimates, estimate_noise, unit_warnings
 from ..registry import check_parameters
 from .common import check_output_file, say
@@ -361,8 +362,7 @@ def estimate(
         )
     wild = int(
         np.count_nonzero(
-            (np.abs(result.gamma_rear) >= 0.5 * math.pi)
-            | (np.abs(result.gamma_front) >= 0.5 * math.pi)
+            (np.abs(result.gamma_rear) >= DIVERGED) | (np.abs(result.gamma_front) >= DIVERGED)
         )
     )
     if wild and isinstance(est, KinematicEstimator):

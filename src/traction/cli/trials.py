@@ -366,7 +366,7 @@ def sweep(
     path of a scenario TOML file (see src/traction/trials/presets/ for the format).
     """
     from ..plots import plot_sweep
-    from ..trials.report import COMPARE_GRID, aggregate, max_climbable
+    from ..trials.report import COMPARE_GRID, aggregate, error_note, max_climbable
     from ..trials.scenario import load_scenario
 
     if len(params) != 1:
@@ -401,22 +401,21 @@ def sweep(
         f"{sc.name}: success against {field} ({_seeds(seeds)})",
     )
     lines = [f"| {field} | " + " | ".join(curves) + " |", "|---" * (len(curves) + 1) + "|"]
-
-    def cell(row: Any) -> str:
-        errors = f" ({row.errors} error{'' if row.errors == 1 else 's'})" if row.errors else ""
-        return f"{row.success_rate:.0%}{errors}"
-
     for i, v in enumerate(values):
-        lines.append(f"| {v:g} | " + " | ".join(cell(table[c][i]) for c in curves) + " |")
+        cells = (
+            f"{r.success_rate:.0%}{error_note(r.errors)}" for r in (table[c][i] for c in curves)
+        )
+        lines.append(f"| {v:g} | " + " | ".join(cells) + " |")
     lines.append(
         f"| **max with ≥ {level:.0%} success** | "
         + " | ".join("–" if math.isnan(best[c]) else f"**{best[c]:g}**" for c in curves)
         + " |"
     )
-    errors = [s for s in summaries if s.outcome == "error"]
-    if errors:
+    # Each errored trial with its swept value.
+    failed = [(values[i // per_value], s) for i, s in enumerate(summaries) if s.outcome == "error"]
+    if failed:
         lines.append(
-            f"\n{len(errors)} of {len(summaries)} trials ended in an error (marked above): "
+            f"\n{len(failed)} of {len(summaries)} trials ended in an error (marked above): "
             "they count as failures in the success rates and the max; see sweep.json"
         )
     text = "\n".join(lines)
@@ -435,21 +434,14 @@ def sweep(
             "mean_slip": {c: [r.mean_slip for r in rows] for c, rows in table.items()},
             "errors": {c: [r.errors for r in rows] for c, rows in table.items()},
             "error_messages": [
-                {
-                    "value": values[i // per_value],
-                    "label": s.label,
-                    "seed": s.seed,
-                    "error": s.error,
-                }
-                for i, s in enumerate(summaries)
-                if s.outcome == "error"
+                {"value": value, "label": e.label, "seed": e.seed, "error": e.error}
+                for value, e in failed
             ],
         },
     )
     say(text)
     say(f"\nwrote {folder}/")
-    failed = [(values[i // per_value], s) for i, s in enumerate(summaries) if s.outcome == "error"]
     for value, e in failed[:5]:
         say(f"error at {field} = {value:g} in {e.label} seed {e.seed}: {e.error}")
-    if errors:
-        raise click.ClickException(f"{len(errors)} of {len(summaries)} trials failed")
+    if failed:
+        raise click.ClickException(f"{len(failed)} of {len(summaries)} trials failed")

@@ -619,17 +619,35 @@ class StopDetector:
         return self._stopped[wheel]
 
 
-def _plausible(estimate: PairEstimate) -> bool:
-    """Whether ``estimate`` has not diverged: both contact angles within ±90° (ground not
-    beyond vertical) and their standard deviations finite and under 90° (a Gaussian-sum
-    filter's components can run off to either side of a sane-looking mean)."""
-    limit = 0.5 * math.pi
+#: Contact angle and standard deviation [rad] at which an estimate counts as diverged: 90°,
+#: ground beyond vertical (the filters restart there, the smoother keeps the forward row).
+DIVERGED = 0.5 * math.pi
+
+
+def plausible(gamma_rear: float, gamma_front: float, rear_std: float, front_std: float) -> bool:
+    """Whether an estimate has not diverged: both contact angles within ±:data:`DIVERGED` and
+    their standard deviations finite and under it (a Gaussian-sum filter's components can run
+    off to either side of a sane-looking mean). NaN counts as diverged."""
     return (
-        abs(estimate.gamma_rear) < limit
-        and abs(estimate.gamma_front) < limit
-        and estimate.gamma_rear_std < limit
-        and estimate.gamma_front_std < limit
+        abs(gamma_rear) < DIVERGED
+        and abs(gamma_front) < DIVERGED
+        and rear_std < DIVERGED
+        and front_std < DIVERGED
     )
+
+
+def _plausible(estimate: PairEstimate) -> bool:
+    """:func:`plausible` of a :class:`PairEstimate`."""
+    return plausible(
+        estimate.gamma_rear, estimate.gamma_front, estimate.gamma_rear_std, estimate.gamma_front_std
+    )
+
+
+def _pitch_only(m: PairMeasurement, status: EstimateStatus) -> PairEstimate:
+    """The estimate before any filter runs: the pitch (0 if missing) as both angles, with
+    :data:`UNKNOWN_ANGLE_STD`."""
+    p = 0.0 if math.isnan(m.pitch) else m.pitch
+    return PairEstimate(p, p, UNKNOWN_ANGLE_STD, UNKNOWN_ANGLE_STD, status)
 
 
 def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:
@@ -659,6 +677,9 @@ class KalmanPairEstimator(PairEstimator):
     MAX_GAP = 5.0
     #: Diagnostic counters that a fresh start keeps (attribute names).
     KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
+    #: Fresh starts after which a run in which no start got past its first two steps
+    #: sanely is an error (:meth:`check_run`).
+    GIVE_UP_STARTS = 3
 
     def reset(self) -> None:
         self._kf: ExtendedKalmanFilter | None = None
@@ -671,10 +692,6 @@ class KalmanPairEstimator(PairEstimator):
         self._ran_sanely = False  # whether any start has run sanely past its first two steps
         #: Every step's prior and posterior since the filter started, when recording is on.
         self.recording: list[KalmanStep] | None = [] if self._record_on else None
-
-    #: Fresh starts after which a run in which no start got past its first two steps
-    #: sanely is an error (:meth:`check_run`).
-    GIVE_UP_STARTS = 3
 
     def check_run(self) -> None:
         """Raise where the run so far never got going: :data:`GIVE_UP_STARTS` fresh starts or
@@ -805,15 +822,11 @@ class KalmanPairEstimator(PairEstimator):
         if estimate.status == EstimateStatus.DROPOUT:
             return estimate
         if not _plausible(estimate):
-            # The row itself is wild (a spike the fresh filter started from and believed, say
-            # a wheel speed ten times its neighbours' in the first steps, before the gate
-            # tests speeds): report the pitch, as before any start, and start the filter
+            # The row itself is wild (one wheel's speed far off the other's, which no rigid
+            # pair can have): report the pitch, as before any start, and start the filter
             # from the next complete row instead.
             self._restore(self._counters())
-            p = 0.0 if math.isnan(measurement.pitch) else measurement.pitch
-            return PairEstimate(
-                p, p, UNKNOWN_ANGLE_STD, UNKNOWN_ANGLE_STD, EstimateStatus.RESTARTED
-            )
+            return _pitch_only(measurement, EstimateStatus.RESTARTED)
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
 
     def _restore(self, counters: tuple[dict[str, int], list[int] | None]) -> None:
@@ -834,11 +847,9 @@ class KalmanPairEstimator(PairEstimator):
         if self._kf is None:
             check_time_stamp(math.nan, m.t)
             if not m.complete:
-                p = 0.0 if math.isnan(m.pitch) else m.pitch
-                std = UNKNOWN_ANGLE_STD
                 if self.recording is not None:
                     self.recording.clear()  # a smoother only covers the filtered span
-                return PairEstimate(p, p, std, std, EstimateStatus.DROPOUT)
+                return _pitch_only(m, EstimateStatus.DROPOUT)
             self._kf = self.start_filter(m)
             self._t = m.t
         kf = self._kf

@@ -13,14 +13,13 @@ treats them as such (an approximation: they are not independent of the state).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 
 import numpy as np
 
 from ..errors import ConfigError, NumericalError
 from .base import PairEstimator
-from .kalman import KalmanPairEstimator, KalmanStep
+from .kalman import KalmanPairEstimator, KalmanStep, plausible
 from .log import PairEstimates, PairLog
 
 __all__ = ["rts_smooth", "smooth_steps"]
@@ -67,11 +66,6 @@ def _backward(
             del steps[k + 1 :]
         x_next, P_next = x, P
         yield k, x, P
-
-
-#: Largest smoothed contact angle or standard deviation [rad] a row takes (else it keeps the
-#: forward estimate): 90°, ground beyond vertical, as for the filters' divergence check.
-_LIMIT = 0.5 * math.pi
 
 
 def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
@@ -134,6 +128,6 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
                 # Where the backward pass runs off past ±90° (its linearisation about the
                 # forward states fails, on logs no rigid pair can produce, e.g. a front speed
                 # of 1.5x the rear's throughout), the row keeps the forward estimate.
-                if all(abs(a) < _LIMIT for a in angles):
+                if plausible(*angles):
                     gr[row], gf[row], sr[row], sf[row] = angles
     return PairEstimates(forward.t, gr, gf, sr, sf, forward.status)

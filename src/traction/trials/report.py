@@ -18,6 +18,7 @@ __all__ = [
     "aggregate",
     "compare_grid",
     "compare_json",
+    "error_note",
     "markdown_table",
     "max_climbable",
 ]
@@ -127,6 +128,11 @@ def _fmt(value: float, spec: str) -> str:
     return "–" if not math.isfinite(value) else format(value, spec)
 
 
+def error_note(errors: int) -> str:
+    """`` (N errors)`` after a table cell with trials that ended in an error, else nothing."""
+    return f" ({errors} error{'' if errors == 1 else 's'})" if errors else ""
+
+
 def markdown_table(rows: Sequence[CompareRow]) -> str:
     """The comparison as a markdown table."""
     lines = [
@@ -135,9 +141,8 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        errors = f" ({r.errors} error{'' if r.errors == 1 else 's'})" if r.errors else ""
         lines.append(
-            f"| {r.label} | {r.trials}{errors} | {r.success_rate:.0%} | "
+            f"| {r.label} | {r.trials}{error_note(r.errors)} | {r.success_rate:.0%} | "
             f"{_fmt(r.mean_slip, '.4f')} ± {_fmt(r.slip_ci, '.4f')} | {_fmt(r.energy, '.2f')} | "
             f"{_fmt(r.time, '.1f')} | {_fmt(r.angle_rms_deg, '.2f')} |"
         )
