@@ -179,6 +179,7 @@ def test_cli_trial_writes_a_run_folder(tmp_path: Path, scenario_file: Path) -> N
         "config.json",
         "summary.json",
         "series.csv",
+        "sensors.csv",
         "angles.png",
         "slip.png",
         "torques.png",

@@ -20,6 +20,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .estimation.log import PairEstimates, PairLog, give_file_mode, replaceable_target
+from .estimation.rover_log import RoverEstimates, RoverLog
 
 __all__ = ["plot_pair_estimates", "save_figure"]
 
@@ -121,10 +122,13 @@ def _per_wheel(
     title: str,
     ylabel: str,
     curves: Sequence[tuple[str, np.ndarray, dict[str, Any]]],
+    bands: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> Path:
     fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
     for w in range(6):
         ax = axes[w % 3, w // 3]
+        for low, high in bands:
+            ax.fill_between(t, low[:, w], high[:, w], color="0.88", lw=0)
         for label, values, style in curves:
             ax.plot(t, values[:, w], label=label, **style)
         ax.set_title(WHEEL_LABELS[w], fontsize=9)
@@ -155,6 +159,22 @@ def plot_trial_angles(series: Any, path: str | os.PathLike[str], title: str) -> 
             ),
         ],
     )
+
+
+def plot_rover_estimates(
+    log: RoverLog, estimates: RoverEstimates, path: str | os.PathLike[str], title: str
+) -> Path:
+    """Per-wheel estimated contact angles (grey, with a ±2σ band) and, where the log holds
+    them, the actual ones (black)."""
+    value = np.degrees(estimates.contact_angles)
+    sd = np.degrees(estimates.contact_angle_std)
+    curves: list[tuple[str, np.ndarray, dict[str, Any]]] = [
+        ("estimated", value, {"color": "0.45", "lw": 1.1})
+    ]
+    if log.contact_angles is not None:
+        curves.append(("actual", np.degrees(log.contact_angles), {"color": "k", "lw": 1.3}))
+    bands = [(value - 2 * sd, value + 2 * sd)]
+    return _per_wheel(estimates.t, path, title, "contact angle [deg]", curves, bands)
 
 
 def plot_trial_slip(series: Any, path: str | os.PathLike[str], title: str) -> Path:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 
 from .errors import ConfigError, UnknownNameError
 
-__all__ = ["PRESETS", "RockerBogie", "SideGeometry", "SidePose", "SideRates"]
+__all__ = ["PRESETS", "RockerBogie", "SideGeometry", "SidePose", "SideRates", "load_rover"]
 
 FloatArray = NDArray[np.float64]
 Point = tuple[float, float]
@@ -483,3 +484,41 @@ def _sojourner() -> RockerBogie:
 PRESETS: Mapping[str, RockerBogie] = MappingProxyType(
     {r.name: r for r in (_fsrl_microrover(), _sojourner())}
 )
+
+
+def load_rover(spec: str) -> RockerBogie:
+    """A rover by preset name, or from a TOML file describing your own.
+
+    The file holds :class:`RockerBogie`'s fields (lengths in [m], masses in [kg]; points as
+    ``[x, z]``), optionally on top of a preset named by ``preset``, whose fields it then
+    replaces: for example ``preset = "fsrl-microrover"``, ``wheel_radius = 0.1``,
+    ``front_axle = [0.2, -0.1]``. ``name`` defaults to the file's stem.
+
+    Raises:
+        UnknownNameError: for a name that is neither a preset nor a file ending in ``.toml``.
+        ConfigError: for an unreadable file, an unknown field (with close matches), a missing
+            one, a wrong type or an impossible geometry.
+    """
+    if spec in PRESETS:
+        return PRESETS[spec]
+    path = Path(spec)
+    if path.suffix.lower() != ".toml":
+        raise UnknownNameError("rover preset (or a rover .toml file)", spec, PRESETS)
+    from .config import from_mapping, load_toml, to_mapping
+
+    data = load_toml(path)
+    base = data.pop("preset", None)
+    merged: dict[str, Any] = {"name": path.stem}
+    if base is not None:
+        if not isinstance(base, str):
+            raise ConfigError(f"{path}: preset must be a preset name, got {base!r}")
+        if base not in PRESETS:
+            raise ConfigError(f"{path}: {UnknownNameError('rover preset', base, PRESETS)}")
+        merged.update(to_mapping(PRESETS[base]))
+        merged["name"] = path.stem
+        merged["notes"] = f"{path}, on top of the {base} preset"  # not the preset's sources
+    merged.update(data)
+    try:
+        return from_mapping(RockerBogie, merged)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

@@ -45,9 +45,11 @@ def main() -> None:
 def _register() -> None:
     from .bench import bench
     from .estimate import estimate
+    from .estimate_rover import estimate_rover
     from .trials import compare, sweep, trial
 
     main.add_command(estimate)
+    main.add_command(estimate_rover)
     main.add_command(trial)
     main.add_command(compare)
     main.add_command(sweep)

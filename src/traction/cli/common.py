@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -19,13 +20,17 @@ if TYPE_CHECKING:
     from ..trials.scenario import Scenario
 
 __all__ = [
+    "check_log_numbers",
+    "check_log_outputs",
     "check_output_file",
     "check_output_folder",
     "count_option",
+    "log_options",
     "positive_option",
     "progress_bar",
     "say",
     "seed_option",
+    "write_named",
 ]
 
 
@@ -45,6 +50,58 @@ def positive_option(*names: str, default: float, help: str) -> Callable[[Any], A
         show_default=True,
         help=help,
     )
+
+
+def log_options(what: str, params_help: str) -> Callable[[Any], Any]:
+    """The options every log-estimating command shares: ``--output``, ``--plot``, ``--param``
+    and ``--transient`` (``what`` names what the plot draws)."""
+
+    def apply(f: Any) -> Any:
+        for option in reversed(
+            (
+                click.option(
+                    "--output",
+                    "-o",
+                    type=click.Path(dir_okay=False, path_type=Path),
+                    help="Estimates CSV [default: LOG.<estimator>.csv beside the log].",
+                ),
+                click.option(
+                    "--plot",
+                    type=click.Path(dir_okay=False, path_type=Path),
+                    help=f"Also draw {what} to this file (PNG, PDF or SVG by its suffix).",
+                ),
+                click.option(
+                    "--param",
+                    "-p",
+                    "params",
+                    multiple=True,
+                    metavar="KEY=VALUE",
+                    help=params_help,
+                ),
+                click.option(
+                    "--transient",
+                    type=float,
+                    default=0.0,
+                    show_default=True,
+                    metavar="S",
+                    help="Seconds left out at the start when scoring against truth columns.",
+                ),
+            )
+        ):
+            f = option(f)
+        return f
+
+    return apply
+
+
+def check_log_numbers(transient: float, noise: Mapping[str, float | None]) -> None:
+    """Refuse a negative or non-finite ``--transient`` and a noise option (by flag) that is
+    given and not a positive number."""
+    if not (math.isfinite(transient) and transient >= 0):
+        raise ConfigError(f"--transient must be a time >= 0 in seconds, got {transient}")
+    for flag, value in noise.items():
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"{flag} must be a positive number, got {value}")
 
 
 def seed_option(help: str) -> Callable[[Any], Any]:
@@ -173,3 +230,34 @@ def check_output_folder(flag: str, path: Path) -> None:
         _check_writable_folder(flag, path, path)
     else:
         _check_writable_parent(flag, path)
+
+
+def check_log_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
+    """Refuse output paths that would overwrite the log or each other, or cannot be files."""
+    named = [("the log", log_path), ("--output", out)]
+    if plot is not None:
+        named.append(("--plot", plot))
+    for flag, path in named[1:]:
+        check_output_file(flag, path)
+    for i, (flag_a, a) in enumerate(named):
+        for flag_b, b in named[i + 1 :]:
+            if a.resolve() == b.resolve():
+                raise ConfigError(
+                    f"{flag_b} {b} is the same file as {flag_a}: it would be overwritten; "
+                    "give another name"
+                )
+    if plot is not None:
+        from ..plots import figure_format
+
+        try:
+            figure_format(plot)
+        except ConfigError as exc:
+            raise ConfigError(f"--plot {exc}") from None
+
+
+def write_named(writer: Callable[[Path], object], path: Path) -> None:
+    """Run ``writer(path)``, turning an operating-system failure into a one-line error."""
+    try:
+        writer(path)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {path}: {exc.strerror or exc}") from exc

@@ -34,9 +34,9 @@ from ..estimation import (
 from ..estimation.kalman import DIVERGED
 from ..estimation.log import MIN_ROWS_FOR_NOISE, PairEstimates, estimate_noise, unit_warnings
 from ..registry import check_parameters
-from .common import check_output_file, say
+from .common import check_log_numbers, check_log_outputs, log_options, say, write_named
 
-__all__ = ["coerce_value", "estimate", "parse_params"]
+__all__ = ["coerce_value", "declared_types", "estimate", "parse_params", "probe_settings"]
 
 
 def parse_value(text: str) -> object:
@@ -55,7 +55,7 @@ def parse_value(text: str) -> object:
     return text
 
 
-def _declared_types(factory: object) -> dict[str, object]:
+def declared_types(factory: object) -> dict[str, object]:
     """The factory's parameter types: its resolved annotations or, where they cannot be
     resolved, the type of a parameter's bool, int, float or str default."""
     target = factory.__init__ if isinstance(factory, type) else factory  # type: ignore[misc]
@@ -111,6 +111,28 @@ def coerce_value(key: str, text: str, hint: object) -> object:
     return number
 
 
+def probe_settings(
+    estimator: str,
+    factory: typing.Callable[..., object],
+    settings: dict[str, object],
+    *args: object,
+) -> None:
+    """Build ``factory(*args, **settings)`` once, so that a bad ``--param`` value fails before
+    the log is read (with the estimator's own message).
+
+    Raises:
+        ConfigError: where the factory rejects a value.
+    """
+    if not settings:
+        return
+    try:
+        factory(*args, **settings)
+    except TractionError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"--param: estimator {estimator!r} rejects {settings}: {exc}") from exc
+
+
 def parse_params(
     items: tuple[str, ...], declared: typing.Mapping[str, object] | None = None
 ) -> dict[str, object]:
@@ -140,17 +162,6 @@ def parse_params(
 )
 @click.option("--wheelbase", "-l", type=float, required=True, help="Wheel-centre distance [m].")
 @click.option(
-    "--output",
-    "-o",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Estimates CSV [default: LOG.<estimator>.csv beside the log].",
-)
-@click.option(
-    "--plot",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Also draw actual against estimated angles to this file (PNG, PDF or SVG by its suffix).",
-)
-@click.option(
     "--smooth",
     is_flag=True,
     help="Offline RTS smoothing (forward-backward) with the estimator's model.",
@@ -173,22 +184,10 @@ def parse_params(
     metavar="DEG/S",
     help="Gyro noise std [deg/s]; default: estimated from the log.",
 )
-@click.option(
-    "--param",
-    "-p",
-    "params",
-    multiple=True,
-    metavar="KEY=VALUE",
-    help="Estimator setting, repeatable (e.g. -p sign_hypotheses=false -p curvature_psd=2). "
+@log_options(
+    "actual against estimated angles",
+    "Estimator setting, repeatable (e.g. -p sign_hypotheses=false -p curvature_psd=2). "
     "Values: true/false, none, numbers, or text.",
-)
-@click.option(
-    "--transient",
-    type=float,
-    default=0.0,
-    show_default=True,
-    metavar="S",
-    help="Seconds left out at the start when scoring against truth columns.",
 )
 def estimate(
     log_path: Path,
@@ -212,31 +211,22 @@ def estimate(
     """
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
-    if not (math.isfinite(transient) and transient >= 0):
-        raise ConfigError(f"--transient must be a time >= 0 in seconds, got {transient}")
-    for flag, value in (
-        ("--pitch-noise", pitch_noise),
-        ("--speed-noise", speed_noise),
-        ("--pitch-rate-noise", pitch_rate_noise),
-    ):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise ConfigError(f"{flag} must be a positive number, got {value}")
+    check_log_numbers(
+        transient,
+        {
+            "--pitch-noise": pitch_noise,
+            "--speed-noise": speed_noise,
+            "--pitch-rate-noise": pitch_rate_noise,
+        },
+    )
     factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
     keys = {text.partition("=")[0].strip() for text in params}
     for key, flag in (("wheelbase", "--wheelbase"), ("noise", "--pitch-noise/--speed-noise")):
         if key in keys:  # before the value is parsed: its type is not the point
             raise ConfigError(f"--param {key}: give it with {flag}")
-    settings = parse_params(params, _declared_types(factory))
+    settings = parse_params(params, declared_types(factory))
     check_parameters(f"estimator {estimator!r}", factory, settings, positional=2)
-    if settings:  # a bad value fails here, before the log is read
-        try:
-            factory(wheelbase, SensorNoise(0.01, 0.01), **settings)
-        except TractionError:
-            raise
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(
-                f"--param: estimator {estimator!r} rejects {settings}: {exc}"
-            ) from exc
+    probe_settings(estimator, factory, settings, wheelbase, SensorNoise(0.01, 0.01))
     if smooth and not (isinstance(factory, type) and issubclass(factory, KalmanPairEstimator)):
         raise ConfigError(
             f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
@@ -245,7 +235,7 @@ def estimate(
     out = output or log_path.with_name(
         f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
     )
-    _check_outputs(log_path, out, plot)
+    check_log_outputs(log_path, out, plot)
     log = read_log_csv(log_path)
     guessed = estimate_noise(log)
     noise = SensorNoise(
@@ -337,11 +327,11 @@ def estimate(
     _check_result(estimator, result, len(log))
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
     # The files first: a summary line that cannot be printed must not cost the results.
-    _write(result.to_csv, out)
+    write_named(result.to_csv, out)
     if plot is not None:
         from ..plots import plot_pair_estimates
 
-        _write(
+        write_named(
             lambda path: plot_pair_estimates(
                 log, {label: result}, path, title=f"{log_path.name}: {label}"
             ),
@@ -400,37 +390,6 @@ def estimate(
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")
-
-
-def _check_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
-    """Refuse output paths that would overwrite the log or each other, or cannot be files."""
-    named = [("the log", log_path), ("--output", out)]
-    if plot is not None:
-        named.append(("--plot", plot))
-    for flag, path in named[1:]:
-        check_output_file(flag, path)
-    for i, (flag_a, a) in enumerate(named):
-        for flag_b, b in named[i + 1 :]:
-            if a.resolve() == b.resolve():
-                raise ConfigError(
-                    f"{flag_b} {b} is the same file as {flag_a}: it would be overwritten; "
-                    "give another name"
-                )
-    if plot is not None:
-        from ..plots import figure_format
-
-        try:
-            figure_format(plot)
-        except ConfigError as exc:
-            raise ConfigError(f"--plot {exc}") from None
-
-
-def _write(writer: typing.Callable[[Path], object], path: Path) -> None:
-    """Run ``writer(path)``, turning an operating-system failure into a one-line error."""
-    try:
-        writer(path)
-    except OSError as exc:
-        raise ConfigError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
 
 def _check_result(estimator: str, result: PairEstimates, rows: int) -> None:

@@ -32,6 +32,7 @@ _TRIAL_ARTEFACTS = frozenset(
         "config.json",
         "summary.json",
         "series.csv",
+        "sensors.csv",
         "angles.png",
         "slip.png",
         "torques.png",
@@ -88,7 +89,9 @@ def trial(
     scenario: str, estimator: str, controller: str, seed: int, output: Path | None, no_gif: bool
 ) -> None:
     """Run one closed-loop trial and write a run folder: the resolved config, the time series
-    (CSV), the summary (JSON), plots (angles, slip, torques) and a side-view GIF.
+    (CSV), the sensor log the estimator was given (sensors.csv, with the true contact angles;
+    traction estimate-rover reads it), the summary (JSON), plots (angles, slip, torques) and a
+    side-view GIF.
 
     SCENARIO is a preset (incline-20, low-friction-patch, rough, step, undulating) or the
     path of a scenario TOML file (see src/traction/trials/presets/ for the format).
@@ -130,10 +133,11 @@ def trial(
     written = {"config.json", "summary.json"}
     if series is not None and len(series):
         series.to_csv(folder / "series.csv")
+        series.sensor_log().to_csv(folder / "sensors.csv")
         plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
         plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
         plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
-        written |= {"series.csv", "angles.png", "slip.png", "torques.png"}
+        written |= {"series.csv", "sensors.csv", "angles.png", "slip.png", "torques.png"}
         if not no_gif:
             rover = RockerBogie.preset(sc.rover)
             terrain = sc.build_terrain(rover)

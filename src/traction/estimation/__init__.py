@@ -25,6 +25,13 @@ from .kalman import KalmanPairEstimator, OutlierGate
 from .kinematic import KinematicEstimator
 from .kinematics import KinematicSolution, KinematicStatus, contact_angles, contact_angles_acos
 from .log import PairEstimates, PairLog, read_log_csv
+from .rover_log import (
+    RoverEstimates,
+    RoverLog,
+    estimate_rover_noise,
+    read_rover_log_csv,
+    run_rover_estimator,
+)
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .smoother import rts_smooth
 from .truth import TruthEstimator
@@ -55,6 +62,8 @@ __all__ = [
     "PaperEKF",
     "PaperEKFChain",
     "RoverEstimate",
+    "RoverEstimates",
+    "RoverLog",
     "RoverMeasurement",
     "RoverNoise",
     "SensorNoise",
@@ -62,10 +71,13 @@ __all__ = [
     "TruthEstimator",
     "contact_angles",
     "contact_angles_acos",
+    "estimate_rover_noise",
     "make_estimator",
     "make_pair_estimator",
     "read_log_csv",
+    "read_rover_log_csv",
     "rts_smooth",
+    "run_rover_estimator",
 ]
 
 #: Two-wheel estimators by name.

@@ -260,17 +260,33 @@ def _shorten(text: str, limit: int = 200) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
-def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
-    """Read and validate a pair log from CSV.
+@dataclass(frozen=True)
+class CsvTable:
+    """The numeric columns of a log CSV that passed the format checks shared by every log.
+
+    Attributes:
+        columns: The wanted columns found in the header, by name, as floats (NaN for empty or
+            ``nan`` cells); ``t`` is always there, finite and strictly increasing.
+        lines: The file's line number of each data row (for messages).
+    """
+
+    columns: dict[str, FloatArray]
+    lines: list[int]
+
+
+def read_csv_table(
+    path: str | os.PathLike[str], required: tuple[str, ...], optional: tuple[str, ...]
+) -> CsvTable:
+    """Read a log CSV: the ``required`` and ``optional`` columns, as numbers.
+
+    ``required`` must start with ``t``. Checks what every log must satisfy: a readable UTF-8
+    file, a header holding the required names once each, rows as wide as the header, numeric
+    or empty cells, no infinities, time stamps that are present and strictly increasing and a
+    median time step below 1 s.
 
     Raises:
-        LogFormatError: on a missing file or column, an empty file, a non-numeric cell, a missing
-            or non-increasing time stamp, a median time step of 1 s or more (probably
-            milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
+        LogFormatError: naming the file, and the row and column where there is one. Row
             numbers are the file's line numbers (the header is line 1 when it is the first).
-
-    A ``pitch_rate`` column without a single value counts as absent. Blank lines, and lines
-    starting with ``#`` before the header (comments), are skipped.
     """
     p = Path(path)
     if not p.is_file():
@@ -295,15 +311,13 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     lines = [number for number, _ in numbered]
     rows = [r for _, r in numbered]
     if not rows:
-        raise LogFormatError(
-            f"{p}: the file is empty; expected a header {','.join(REQUIRED_COLUMNS)}"
-        )
+        raise LogFormatError(f"{p}: the file is empty; expected a header {','.join(required)}")
     header = [h.strip() for h in rows[0]]
-    known = (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS)
+    known = (*required, *optional)
     dupes = sorted({h for h in header if h in known and header.count(h) > 1})
     if dupes:
         raise LogFormatError(f"{p}: duplicate column(s) {', '.join(dupes)}")
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    missing = [c for c in required if c not in header]
     if missing:
         hint = ""
         if len(header) == 1 and any(sep in header[0] for sep in ";\t|"):
@@ -313,11 +327,11 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         raise LogFormatError(
             f"{p}: missing column(s) {', '.join(missing)}; the header is "
             f"{_shorten(','.join(header))!r} and "
-            f"must hold {', '.join(REQUIRED_COLUMNS)}{hint}"
+            f"must hold {', '.join(required)}{hint}"
         )
     if len(rows) < 2:
         raise LogFormatError(f"{p}: the file has a header but no data rows")
-    wanted = [c for c in (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS) if c in header]
+    wanted = [c for c in known if c in header]
     index = {c: header.index(c) for c in wanted}
     data = {c: np.empty(len(rows) - 1) for c in wanted}
     line = lines[1:]  # the file line of each data row
@@ -352,13 +366,43 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
             f"{p}: the median time step is {float(np.median(steps)):.4g} s; t must be in "
             "seconds (is it in milliseconds? a log at 1 Hz or slower is too coarse anyway)"
         )
-    pitch = data["pitch"]
-    if np.any(np.abs(pitch[~np.isnan(pitch)]) > math.pi):
-        k = int(np.argmax(np.abs(np.nan_to_num(pitch)) > math.pi))
+    return CsvTable(data, line)
+
+
+def check_radians(table: CsvTable, column: str, path: str | os.PathLike[str]) -> None:
+    """Refuse an angle column of ``table`` (if present) with a value beyond ±π.
+
+    Raises:
+        LogFormatError: naming the first such row: the log is probably in degrees.
+    """
+    values = table.columns.get(column)
+    if values is None:
+        return
+    beyond = np.abs(np.nan_to_num(values)) > math.pi
+    if np.any(beyond):
+        k = int(np.argmax(beyond))
         raise LogFormatError(
-            f"{p}: row {line[k]}: |pitch| = {abs(pitch[k]):.3g} exceeds pi; pitch must be in "
-            "radians (the log is probably in degrees)"
+            f"{Path(path)}: row {table.lines[k]}: |{column}| = {abs(values[k]):.3g} exceeds pi; "
+            f"{column} must be in radians (the log is probably in degrees)"
         )
+
+
+def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
+    """Read and validate a pair log from CSV.
+
+    Raises:
+        LogFormatError: on a missing file or column, an empty file, a non-numeric cell, a missing
+            or non-increasing time stamp, a median time step of 1 s or more (probably
+            milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
+            numbers are the file's line numbers (the header is line 1 when it is the first).
+
+    A ``pitch_rate`` column without a single value counts as absent. Blank lines, and lines
+    starting with ``#`` before the header (comments), are skipped.
+    """
+    p = Path(path)
+    table = read_csv_table(p, REQUIRED_COLUMNS, OPTIONAL_COLUMNS)
+    data = table.columns
+    check_radians(table, "pitch", p)
     if "pitch_rate" in data and np.all(np.isnan(data["pitch_rate"])):
         del data["pitch_rate"]  # an empty column: no gyro
     for c in ("gamma_rear", "gamma_front"):
@@ -367,8 +411,8 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     if ("gamma_rear" in data) != ("gamma_front" in data):
         raise LogFormatError(f"{p}: give both truth columns gamma_rear and gamma_front, or neither")
     return PairLog(
-        t=t,
-        pitch=pitch,
+        t=data["t"],
+        pitch=data["pitch"],
         v_rear=data["v_rear"],
         v_front=data["v_front"],
         pitch_rate=data.get("pitch_rate"),
@@ -377,7 +421,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     )
 
 
-def _white_noise_std(values: FloatArray, floor: float) -> float:
+def white_noise_std(values: FloatArray, floor: float) -> float:
     """Robust standard deviation of the white noise on a smooth signal, from second differences.
 
     For white noise of variance σ², the second difference has variance 6σ² while a smooth signal
@@ -394,14 +438,14 @@ def _white_noise_std(values: FloatArray, floor: float) -> float:
 def estimate_noise(log: PairLog) -> SensorNoise:
     """Estimate the white sensor noise of a log from its own samples.
 
-    Uses second differences (see :func:`_white_noise_std`), which assumes the signals are smooth
+    Uses second differences (see :func:`white_noise_std`), which assumes the signals are smooth
     at the sample rate. Floors of 0.01° and 1e-4 m/s keep exact or quantised logs usable.
     """
-    pitch = _white_noise_std(log.pitch, math.radians(0.01))
-    speed = max(_white_noise_std(log.v_rear, 1e-4), _white_noise_std(log.v_front, 1e-4))
+    pitch = white_noise_std(log.pitch, math.radians(0.01))
+    speed = max(white_noise_std(log.v_rear, 1e-4), white_noise_std(log.v_front, 1e-4))
     rate = None
     if log.pitch_rate is not None:
-        rate = _white_noise_std(log.pitch_rate, math.radians(0.01))
+        rate = white_noise_std(log.pitch_rate, math.radians(0.01))
     return SensorNoise(pitch, speed, rate)
 
 
@@ -416,7 +460,7 @@ def unit_warnings(log: PairLog) -> list[str]:
       cannot catch: a sample-to-sample noise above 5° (no inclinometer is that poor).
     """
     out: list[str] = []
-    pitch_noise = _white_noise_std(log.pitch, 0.0)
+    pitch_noise = white_noise_std(log.pitch, 0.0)
     if pitch_noise > _MAX_PITCH_NOISE:
         out.append(
             f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg: is it "
@@ -428,7 +472,7 @@ def unit_warnings(log: PairLog) -> list[str]:
             t, pitch, rate = log.t[ok], log.pitch[ok], log.pitch_rate[ok]
             turned = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))))
             moved = pitch - pitch[0]
-            spread = _white_noise_std(log.pitch, math.radians(0.01))
+            spread = white_noise_std(log.pitch, math.radians(0.01))
             # The integral drifts with any gyro bias: fit the change of pitch over a line.
             A = np.column_stack([turned, np.ones_like(turned), t - t[0]])
             gain = float(np.linalg.lstsq(A, moved, rcond=None)[0][0])

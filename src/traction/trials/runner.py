@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import CONTROLLERS, Command
-from ..estimation import ESTIMATORS, RoverEstimate, RoverMeasurement
+from ..estimation import ESTIMATORS, RoverEstimate, RoverLog, RoverMeasurement
 from ..estimation.log import atomic_write_text
 from ..rover import RockerBogie
 from ..sim.truth import Truth
@@ -149,6 +149,7 @@ class TrialSeries:
     fallback: list[bool] = field(default_factory=list)
     qp_status: list[tuple[str, str]] = field(default_factory=list)
     side_points: list[FloatArray] = field(default_factory=list)
+    measurements: list[RoverMeasurement] = field(default_factory=list)
 
     def record(
         self,
@@ -186,6 +187,7 @@ class TrialSeries:
         self.fallback.append(cmd.fallback)
         self.qp_status.append(cmd.qp_status)
         self.side_points.append(side_points)
+        self.measurements.append(m)
 
     def array(self, name: str) -> np.ndarray:
         """One field as a numpy array."""
@@ -193,6 +195,13 @@ class TrialSeries:
 
     def __len__(self) -> int:
         return len(self.t)
+
+    def sensor_log(self) -> RoverLog:
+        """What the estimator was given, step by step, as a rover log (the format of
+        ``traction estimate-rover``), with the true contact angles where a wheel touched the
+        ground as its truth."""
+        truth = np.where(self.array("in_contact"), self.array("true_angles"), math.nan)
+        return RoverLog.from_measurements(self.measurements, truth.reshape(-1, 6))
 
     def to_csv(self, path: str | Path) -> None:
         """Write the series as CSV (atomically): one row per control step, angles in radians.
