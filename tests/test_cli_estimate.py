@@ -402,6 +402,9 @@ def test_unit_mistakes_the_format_cannot_show_get_warnings(
     in_degrees = dataclasses.replace(log, pitch_rate=np.degrees(log.pitch_rate))
     (warning,) = unit_warnings(in_degrees)
     assert "pitch_rate looks like deg/s" in warning
+    flipped = dataclasses.replace(log, pitch_rate=-log.pitch_rate)  # or a pitch nose-down
+    (warning,) = unit_warnings(flipped)
+    assert "pitch and pitch_rate disagree in sign" in warning
     nothing = np.full(len(log), math.nan)
     path = tmp_path / "empty.csv"
     PairLog(log.t, nothing, nothing, nothing).to_csv(path)

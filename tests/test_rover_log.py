@@ -12,9 +12,19 @@ import pytest
 from click.testing import CliRunner
 
 from traction.cli import main
-from traction.errors import ConfigError, LogFormatError, UnknownNameError
+from traction.cli.estimate_rover import noise_flags
+from traction.errors import (
+    ConfigError,
+    EstimatorError,
+    LogFormatError,
+    MeasurementError,
+    UnknownNameError,
+)
 from traction.estimation import (
     ESTIMATORS,
+    EstimateStatus,
+    RoverEstimate,
+    RoverEstimates,
     RoverLog,
     RoverMeasurement,
     estimate_rover_noise,
@@ -37,9 +47,16 @@ def _cli(*args: str) -> tuple[int, str]:
 
 @pytest.fixture(scope="module")
 def trial() -> TrialResult:
-    """A short closed-loop climb of incline-20 with ekf (a gyro; joint rates not measured)."""
+    """A short closed-loop climb of incline-20 with ekf (a gyro; joint rates not measured),
+    with 10 % of the samples dropped (all channels NaN) and 1 % spikes."""
     sc = load_scenario("incline-20").with_params(
-        {"goal.distance": 0.15, "goal.timeout": 8.0, "start_x": 0.25}
+        {
+            "goal.distance": 0.15,
+            "goal.timeout": 8.0,
+            "start_x": 0.25,
+            "faults.dropout_rate": 0.1,
+            "faults.spike_rate": 0.01,
+        }
     )
     result = run_trial(TrialSpec(sc, "ekf", "traction-qp", seed=3))
     assert result.summary.outcome == "success", result.summary.error
@@ -72,6 +89,7 @@ def test_replaying_a_trials_sensor_log_gives_its_estimates_exactly(
     log = read_rover_log_csv(sensors_csv)
     assert len(log) == trial.summary.steps
     assert log.pitch_rate is not None and log.rocker_rates is None and log.has_truth
+    assert np.count_nonzero(log.dropout) > 5  # the dropouts are replayed too
     est = ESTIMATORS.make("ekf", PRESETS["fsrl-microrover"], _world_noise(trial))
     result = run_rover_estimator(est, log)
     np.testing.assert_array_equal(result.contact_angles, trial.series.array("estimated_angles"))
@@ -108,6 +126,34 @@ def test_a_rover_log_round_trips_through_csv(tmp_path: Path) -> None:
         np.testing.assert_array_equal(getattr(back, name), getattr(log, name), err_msg=name)
     np.testing.assert_array_equal(back.contact_angles, truth)  # NaN in the same place
     assert back.pitch_rate is None and back.rocker_rates is None and back.roll is None
+
+
+def test_the_cli_with_the_trials_noise_flags_replays_it_exactly(
+    trial: TrialResult, sensors_csv: Path, tmp_path: Path
+) -> None:
+    """The options a trial's sensors.csv names (its comment line) make the command assume the
+    trial's noise to the last bit."""
+    assert trial.series is not None and trial.series.sensor_noise is not None
+    flags = noise_flags(trial.series.sensor_noise).split()
+    assert flags[::2] == [
+        "--pitch-noise",
+        "--pitch-rate-noise",
+        "--joint-noise",
+        "--wheel-rate-noise",
+        "--slip-noise",
+    ]
+    out = tmp_path / "replay.csv"
+    code, text = _cli(
+        "estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-o", str(out), *flags
+    )
+    assert code == 0, text
+    assert "noise (given)" in text and "top speed" not in text
+    _, rows = _header_and_rows(out)
+    angles = np.array([[float(v) for v in r[1:7]] for r in rows])
+    std = np.array([[float(v) for v in r[7:13]] for r in rows])
+    np.testing.assert_array_equal(angles, trial.series.array("estimated_angles"))
+    np.testing.assert_array_equal(std, trial.series.array("estimated_std"))
+    assert {r[13] for r in rows} >= {"ok", "dropout"}
 
 
 def _header_and_rows(path: Path) -> tuple[list[str], list[list[str]]]:
@@ -153,13 +199,89 @@ def test_the_reader_refuses_bad_logs_in_one_line(sensors_csv: Path, tmp_path: Pa
         read_rover_log_csv(_write(tmp_path / "e.csv", header, back))
 
 
-def test_an_empty_optional_group_counts_as_absent(sensors_csv: Path, tmp_path: Path) -> None:
+def _blank(header: list[str], rows: list[list[str]], *columns: str) -> list[list[str]]:
+    """``rows`` with every cell of ``columns`` emptied."""
+    ks = {header.index(c) for c in columns}
+    return [["" if i in ks else v for i, v in enumerate(r)] for r in rows]
+
+
+def test_empty_columns_are_absent_sensors_or_errors(sensors_csv: Path, tmp_path: Path) -> None:
     header, rows = _header_and_rows(sensors_csv)
-    k = header.index("pitch_rate")
-    blank = [[*r[:k], "", *r[k + 1 :]] for r in rows[:30]]
-    log = read_rover_log_csv(_write(tmp_path / "f.csv", header, blank))
-    assert log.pitch_rate is None
+    rows = rows[:30]
     assert set(ROVER_REQUIRED_COLUMNS) <= set(header)
+    # An optional sensor logged without a value: absent.
+    log = read_rover_log_csv(_write(tmp_path / "f.csv", header, _blank(header, rows, "pitch_rate")))
+    assert log.pitch_rate is None
+    # All six truth columns empty: no truth; one of them empty: that wheel never touched.
+    gammas = [f"gamma_{w}" for w in WHEELS]
+    log = read_rover_log_csv(_write(tmp_path / "g.csv", header, _blank(header, rows, *gammas)))
+    assert log.contact_angles is None
+    log = read_rover_log_csv(_write(tmp_path / "h.csv", header, _blank(header, rows, "gamma_rf")))
+    assert log.contact_angles is not None and np.all(np.isnan(log.contact_angles[:, 5]))
+    assert np.all(np.isfinite(log.contact_angles[:, :5]))
+    # A required sensor without a single value is an error, not 30 dropouts.
+    with pytest.raises(LogFormatError, match="column omega_lr has no values; is that sensor"):
+        read_rover_log_csv(_write(tmp_path / "i.csv", header, _blank(header, rows, "omega_lr")))
+    # Half of a rate group empty, the other half with values.
+    rated = [*header, "bogie_rate_l", "bogie_rate_r"]
+    half = [[*r, "0.1", ""] for r in rows]
+    with pytest.raises(LogFormatError, match="bogie_rate_r has no values while bogie_rate_l"):
+        read_rover_log_csv(_write(tmp_path / "j.csv", rated, half))
+    # One column of a group, left empty: absent, like the whole group empty.
+    lone = _write(tmp_path / "k.csv", [*header, "rocker_rate_l"], [[*r, ""] for r in rows])
+    assert read_rover_log_csv(lone).rocker_rates is None
+    # Both halves with values: read, and reported to the user.
+    both = _write(tmp_path / "l.csv", rated, [[*r, "0.1", "-0.1"] for r in rows])
+    log = read_rover_log_csv(both)
+    assert log.bogie_rates is not None and log.bogie_rates.shape == (30, 2)
+    code, text = _cli("estimate-rover", str(both), "-r", "fsrl-microrover")
+    assert code == 0 and "joint rates" in text.splitlines()[0] and "no pitch rate" not in text
+
+
+def test_a_log_built_in_python_is_checked() -> None:
+    six = np.zeros((3, 6))
+    two = np.zeros((3, 2))
+    with pytest.raises(MeasurementError, match="strictly increasing"):
+        RoverLog(np.array([0.0, 0.02, 0.01]), np.zeros(3), two, two, six)
+    with pytest.raises(MeasurementError, match="strictly increasing"):
+        RoverLog(np.array([0.0, math.nan, 0.04]), np.zeros(3), two, two, six)
+    with pytest.raises(MeasurementError, match=r"wheel_rates must have shape \(3, 6\)"):
+        RoverLog(np.array([0.0, 0.02, 0.04]), np.zeros(3), two, two, np.zeros((3, 5)))
+
+
+def test_estimates_are_checked_and_scored_honestly() -> None:
+    t = np.array([0.0, 0.02, 0.04])
+    ok = RoverEstimate(np.zeros(6), np.ones(6), (EstimateStatus.OK,) * 6)
+    short = RoverEstimate(np.zeros(3), np.ones(3), (EstimateStatus.OK,) * 3)
+    with pytest.raises(EstimatorError, match="row 2 does not hold six wheels"):
+        RoverEstimates.from_steps(t[:2], [ok, short])
+    with pytest.raises(EstimatorError, match="2 estimate"):
+        RoverEstimates.from_steps(t, [ok, ok])
+    truth = np.full((3, 6), 0.1)
+    truth[:, 5] = math.nan  # never on the ground
+    two = np.zeros((3, 2))
+    log = RoverLog(t, np.zeros(3), two, two, np.zeros((3, 6)), contact_angles=truth)
+    est = RoverEstimates.from_steps(t, [ok, ok, ok])
+    np.testing.assert_allclose(est.rms_error(log)[:5], 0.1)
+    assert math.isnan(est.rms_error(log)[5])
+    # After the transient only the last row counts.
+    late = RoverEstimates(
+        t, np.array([[9.0] * 6, [9.0] * 6, [0.1] * 6]), np.ones((3, 6)), est.status
+    )
+    np.testing.assert_allclose(late.rms_error(log, after=0.03)[:5], 0.0)
+    # A non-finite estimate where the truth is known is not skipped.
+    holes = RoverEstimates(
+        t,
+        np.where(np.arange(3)[:, None] < 2, math.nan, 0.1) * np.ones((3, 6)),
+        np.ones((3, 6)),
+        est.status,
+    )
+    assert np.all(np.isnan(holes.rms_error(log)))
+    other = RoverLog(
+        t[:2], np.zeros(2), two[:2], two[:2], np.zeros((2, 6)), contact_angles=truth[:2]
+    )
+    with pytest.raises(LogFormatError, match="score estimates against the log they were made"):
+        est.rms_error(other)
 
 
 def test_the_noise_is_estimated_from_the_log_itself() -> None:
@@ -207,7 +329,7 @@ def test_estimate_rover_scores_a_trials_log_and_writes_its_files(
         repr(noise.wheel_rate_std),  # type: ignore[attr-defined]
     )
     assert code == 0, text
-    assert "noise (given)" in text and "(2 % of the top speed" in text
+    assert "noise (given)" in text and "(2% of the top speed, 0.08 m/s; --slip-noise)" in text
     line = next(s for s in text.splitlines() if s.startswith("ekf: RMS error"))
     printed = [float(v) for v in line.split("]")[1].split(";")[0].replace(",", " ").split()[1::2]]
     np.testing.assert_allclose(printed, trial.summary.angle_rms_deg, atol=0.006)
@@ -254,7 +376,15 @@ def test_pair_settings_reach_the_bogie_filter(sensors_csv: Path, tmp_path: Path)
             "--param pair_params.curvature_psd must be a number",
         ),
         (("-r", "fsrl-microrover", "-e", "flat", "-p", "pair_params.a=1"), "no pair estimator"),
-        (("-r", "fsrl-microrover", "-e", "truth"), "use it only in simulated trials"),
+        (("-r", "fsrl-microrover", "-e", "truth"), "'truth' is the simulator's oracle"),
+        (
+            ("-r", "fsrl-microrover", "-e", "traction.estimation.ekf:ContactEKF"),
+            "is a pair estimator (ContactEKF): run it on a pair log with traction estimate",
+        ),
+        (
+            ("-r", "fsrl-microrover", "-p", "pair_params.=3"),
+            "--param must be pair_params.KEY=VALUE with KEY a parameter of the pair estimator",
+        ),
         (("-r", "fsrl-microrover", "--joint-noise", "-1"), "--joint-noise must be a positive"),
         ((), "Missing option '--rover'"),
     ],
@@ -266,6 +396,83 @@ def test_estimate_rover_refuses_bad_input_in_one_line(
     assert code != 0
     assert message in text, text
     assert "Traceback" not in text
+
+
+def _scaled(sensors_csv: Path, path: Path, factors: dict[str, float]) -> Path:
+    """The log with some columns multiplied (a unit or sign mistake)."""
+    header, rows = _header_and_rows(sensors_csv)
+    ks = {header.index(c): f for c, f in factors.items()}
+    out = [[repr(float(v) * ks[i]) if i in ks and v else v for i, v in enumerate(r)] for r in rows]
+    return _write(path, header, out)
+
+
+@pytest.mark.parametrize(
+    ("factors", "message"),
+    [
+        ({"pitch_rate": 180 / math.pi}, "pitch_rate looks like deg/s"),
+        ({"pitch": -1.0}, "pitch and pitch_rate disagree in sign"),
+        ({f"omega_{w}": 60 / (2 * math.pi) for w in WHEELS}, "are they in rpm or deg/s?"),
+        # Past ±π in degrees is a read error; this is degrees on gentler ground (10×, < π).
+        ({"bogie_l": 10.0}, "bogie_l's largest value is"),
+    ],
+)
+def test_probable_unit_mistakes_are_warned_about(
+    sensors_csv: Path, tmp_path: Path, factors: dict[str, float], message: str
+) -> None:
+    wrong = _scaled(sensors_csv, tmp_path / "wrong.csv", factors)
+    code, text = _cli("estimate-rover", str(wrong), "-r", "fsrl-microrover")
+    assert message in text, text
+    # The log as written has none of them.
+    code, text = _cli("estimate-rover", str(sensors_csv), "-r", "fsrl-microrover")
+    assert code == 0 and "warning" not in text, text
+
+
+def test_a_diverged_estimate_is_warned_about(sensors_csv: Path, tmp_path: Path) -> None:
+    # Joint rates in deg/s, with the noise of a rate in rad/s: no rigid rover moves like that.
+    header, rows = _header_and_rows(sensors_csv)
+    k = header.index("bogie_l")
+    rated = [*header, "bogie_rate_l", "bogie_rate_r"]
+    values = [float(r[k]) if r[k] else math.nan for r in rows]
+    rate = np.gradient(np.nan_to_num(values), 0.02) * 180 / math.pi
+    fast = [[*r, repr(float(w)), repr(float(w))] for r, w in zip(rows, rate, strict=True)]
+    path = _write(tmp_path / "fast.csv", rated, fast)
+    code, text = _cli(
+        "estimate-rover", str(path), "-r", "fsrl-microrover", "--joint-rate-noise", "0.5"
+    )
+    assert code == 0, text
+    assert "past ±90 deg (beyond vertical ground): the estimate has diverged" in text, text
+
+
+def test_joint_rate_noise_is_estimated_or_given(sensors_csv: Path, tmp_path: Path) -> None:
+    header, rows = _header_and_rows(sensors_csv)
+    rng = np.random.default_rng(0)
+    rated = [*header, "rocker_rate_l", "rocker_rate_r", "bogie_rate_l", "bogie_rate_r"]
+    noisy = [[*r, *(repr(float(v)) for v in rng.normal(0, 0.05, 4))] for r in rows]
+    path = _write(tmp_path / "rates.csv", rated, noisy)
+    code, text = _cli(
+        "estimate-rover", str(path), "-r", "fsrl-microrover", "-o", str(tmp_path / "a.csv")
+    )
+    assert code == 0, text
+    line = next(s for s in text.splitlines() if s.startswith("noise ("))
+    estimated = float(line.split("joint rates ")[1].split()[0])
+    # 0.05 rad/s = 2.86°/s; the largest of four encoders' estimates from 195 rows.
+    assert estimated == pytest.approx(math.degrees(0.05), rel=0.2), line
+    code, text = _cli(
+        "estimate-rover",
+        str(path),
+        "-r",
+        "fsrl-microrover",
+        "--joint-rate-noise",
+        "1.5",
+        "-o",
+        str(tmp_path / "b.csv"),
+    )
+    assert code == 0 and "joint rates 1.5 deg/s" in text, text
+    assert (tmp_path / "a.csv").read_text() != (tmp_path / "b.csv").read_text()
+    code, text = _cli(
+        "estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "--joint-rate-noise", "1"
+    )
+    assert "note: --joint-rate-noise is not used: the log has no joint-rate values" in text
 
 
 def test_estimate_rover_refuses_a_log_of_another_format(tmp_path: Path) -> None:
@@ -302,3 +509,11 @@ def test_a_rover_of_your_own_from_toml(tmp_path: Path) -> None:
         load_rover(str(impossible))
     with pytest.raises(UnknownNameError):
         load_rover("no-such-rover")
+    mm = tmp_path / "mm.toml"
+    mm.write_text('preset = "sojourner"\nwheel_radius = 65.0\nwheel_width = 80.0\n')
+    with pytest.raises(ConfigError, match="lengths are in metres"):
+        load_rover(str(mm))
+    number = tmp_path / "number.toml"
+    number.write_text("preset = 3\n")
+    with pytest.raises(ConfigError, match="preset must be a preset name, got 3"):
+        load_rover(str(number))

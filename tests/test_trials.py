@@ -188,6 +188,9 @@ def test_cli_trial_writes_a_run_folder(tmp_path: Path, scenario_file: Path) -> N
         assert (out / name).stat().st_size > 100, name
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "success"
+    sensors = (out / "sensors.csv").read_text().splitlines()
+    assert sensors[1].startswith("# the estimator assumed: --pitch-noise ")
+    assert sensors[2].startswith("t,pitch,rocker_l,rocker_r,bogie_l,bogie_r,omega_lr")
     header = (out / "series.csv").read_text().splitlines()[0].split(",")
     assert {"t", "gamma_true_lf", "gamma_est_lf", "slip_rm", "torque_rr"} <= set(header)
     # A second run into the same folder without the GIF leaves no stale GIF behind.

@@ -486,18 +486,26 @@ PRESETS: Mapping[str, RockerBogie] = MappingProxyType(
 )
 
 
+#: A wheel radius past this, in [m], in a rover file is taken for a unit mistake (millimetres).
+_MAX_WHEEL_RADIUS = 2.0
+
+
 def load_rover(spec: str) -> RockerBogie:
     """A rover by preset name, or from a TOML file describing your own.
 
     The file holds :class:`RockerBogie`'s fields (lengths in [m], masses in [kg]; points as
     ``[x, z]``), optionally on top of a preset named by ``preset``, whose fields it then
-    replaces: for example ``preset = "fsrl-microrover"``, ``wheel_radius = 0.1``,
-    ``front_axle = [0.2, -0.1]``. ``name`` defaults to the file's stem.
+    replaces: for example ``preset = "fsrl-microrover"``, ``wheel_radius = 0.06``,
+    ``front_axle = [0.09, -0.06]``. ``name`` defaults to the file's stem. Without a preset
+    every field must be given, the masses and motor figures too (the simulation and the force
+    model use them; the estimators use the lengths, and ``traction estimate-rover`` takes its
+    default slip noise from ``top_speed``).
 
     Raises:
         UnknownNameError: for a name that is neither a preset nor a file ending in ``.toml``.
         ConfigError: for an unreadable file, an unknown field (with close matches), a missing
-            one, a wrong type or an impossible geometry.
+            one, a wrong type, an impossible geometry or a wheel radius over 2 m (probably
+            millimetres).
     """
     if spec in PRESETS:
         return PRESETS[spec]
@@ -518,6 +526,12 @@ def load_rover(spec: str) -> RockerBogie:
         merged["name"] = path.stem
         merged["notes"] = f"{path}, on top of the {base} preset"  # not the preset's sources
     merged.update(data)
+    radius = merged.get("wheel_radius")
+    if isinstance(radius, int | float) and radius > _MAX_WHEEL_RADIUS:  # before the geometry
+        raise ConfigError(
+            f"{path}: wheel_radius is {radius:g} m; lengths are in metres (is the file in "
+            "millimetres?)"
+        )
     try:
         return from_mapping(RockerBogie, merged)
     except ConfigError as exc:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -17,27 +18,50 @@ from ..estimation import (
     PAIR_ESTIMATORS,
     ChainEstimator,
     EstimateStatus,
+    Estimator,
     RoverEstimates,
     RoverNoise,
     estimate_rover_noise,
     read_rover_log_csv,
     run_rover_estimator,
 )
-from ..estimation.log import MIN_ROWS_FOR_NOISE, white_noise_std
-from ..estimation.rover_log import WHEELS, RoverLog
+from ..estimation.kalman import DIVERGED
+from ..estimation.log import MIN_ROWS_FOR_NOISE, pitch_unit_warnings, white_noise_std
+from ..estimation.rover_log import SIDES, WHEELS, RoverLog
+from ..estimation.truth import TruthEstimator
 from ..registry import check_parameters
 from ..rover import RockerBogie, load_rover
 from .common import check_log_numbers, check_log_outputs, log_options, say, write_named
 from .estimate import declared_types, parse_params, probe_settings
 
-__all__ = ["estimate_rover"]
+__all__ = ["estimate_rover", "noise_flags"]
 
 #: The share of the rover's top speed taken as the wheel-centre speed error from slip, by
 #: default: what the simulated trials give their estimators (``World.sensor_noise``).
 SLIP_SHARE_OF_TOP_SPEED = 0.02
 #: An angle channel whose sample-to-sample noise is above this, in [rad], is probably in degrees.
 _MAX_ANGLE_NOISE = math.radians(5.0)
+#: A joint angle past this, in [rad], is probably in degrees.
+_MAX_JOINT_ANGLE = 1.0
+#: A median wheel speed past this many times the rover's top speed says a unit mistake.
+_MAX_SPEED_RATIO = 3.0
 _PAIR_PREFIX = "pair_params."
+
+
+def noise_flags(noise: RoverNoise) -> str:
+    """The ``traction estimate-rover`` options that make it assume ``noise`` (in their units,
+    to 12 significant digits: a value set in whole degrees comes back exactly)."""
+    flags = [f"--pitch-noise {math.degrees(noise.pitch_std):.12g}"]
+    if noise.pitch_rate_std is not None:
+        flags.append(f"--pitch-rate-noise {math.degrees(noise.pitch_rate_std):.12g}")
+    flags += [
+        f"--joint-noise {math.degrees(noise.joint_std):.12g}",
+        f"--wheel-rate-noise {noise.wheel_rate_std:.12g}",
+        f"--slip-noise {noise.slip_speed_std:.12g}",
+    ]
+    if noise.joint_rate_std is not None:
+        flags.append(f"--joint-rate-noise {math.degrees(noise.joint_rate_std):.12g}")
+    return " ".join(flags)
 
 
 def _settings(estimator: str, factory: object, items: tuple[str, ...]) -> dict[str, object]:
@@ -45,6 +69,12 @@ def _settings(estimator: str, factory: object, items: tuple[str, ...]) -> dict[s
     collected into ``pair_params`` and typed by the chain's pair estimator."""
     own = tuple(i for i in items if not i.strip().startswith(_PAIR_PREFIX))
     nested = tuple(i.strip()[len(_PAIR_PREFIX) :] for i in items if i not in own)
+    for item in nested:
+        if not item.partition("=")[0].strip().isidentifier() or "=" not in item:
+            raise ConfigError(
+                f"--param must be {_PAIR_PREFIX}KEY=VALUE with KEY a parameter of the pair "
+                f"estimator, got {_PAIR_PREFIX + item!r}"
+            )
     settings = parse_params(own, declared_types(factory))
     if "pair_params" in settings:
         raise ConfigError(
@@ -73,59 +103,89 @@ def _settings(estimator: str, factory: object, items: tuple[str, ...]) -> dict[s
 
 
 def _noise(
-    log: RoverLog,
-    rover: RockerBogie,
-    pitch_noise: float | None,
-    pitch_rate_noise: float | None,
-    joint_noise: float | None,
-    wheel_rate_noise: float | None,
-    slip_noise: float | None,
-) -> tuple[RoverNoise, list[str]]:
-    """The noise to assume: given values ([deg], [deg/s], [rad/s], [m/s]) or the log's own;
-    and the options left to the log."""
+    log: RoverLog, rover: RockerBogie, given: dict[str, float | None], slip_noise: float | None
+) -> tuple[RoverNoise, str, list[str]]:
+    """The noise to assume, and a note of where it comes from: the options ``given`` (by
+    flag, in their units: deg, deg/s, rad/s) or else the log's own, the slip ``slip_noise``
+    [m/s] or else a share of the rover's top speed."""
     guessed = estimate_rover_noise(log)
-    guessing = [
-        flag
-        for flag, value in (
-            ("--pitch-noise", pitch_noise),
-            *((("--pitch-rate-noise", pitch_rate_noise),) if log.pitch_rate is not None else ()),
-            ("--joint-noise", joint_noise),
-            ("--wheel-rate-noise", wheel_rate_noise),
-        )
-        if value is None
-    ]
+    usable = {
+        "--pitch-noise": True,
+        "--pitch-rate-noise": log.pitch_rate is not None,
+        "--joint-noise": True,
+        "--joint-rate-noise": guessed.joint_rate_std is not None,
+        "--wheel-rate-noise": True,
+    }
+    from_log = [flag for flag, used in usable.items() if used and given[flag] is None]
+
+    def pick(flag: str, guess: float | None, to_si: float = 1.0) -> float | None:
+        value = given[flag]
+        if not usable[flag]:
+            return None
+        return guess if value is None else value * to_si
+
+    deg = math.pi / 180.0
     noise = RoverNoise(
-        pitch_std=math.radians(pitch_noise) if pitch_noise is not None else guessed.pitch_std,
-        pitch_rate_std=None
-        if log.pitch_rate is None
-        else (
-            math.radians(pitch_rate_noise)
-            if pitch_rate_noise is not None
-            else guessed.pitch_rate_std
-        ),
-        joint_std=math.radians(joint_noise) if joint_noise is not None else guessed.joint_std,
-        wheel_rate_std=wheel_rate_noise if wheel_rate_noise is not None else guessed.wheel_rate_std,
+        pitch_std=pick("--pitch-noise", guessed.pitch_std, deg),  # type: ignore[arg-type]
+        pitch_rate_std=pick("--pitch-rate-noise", guessed.pitch_rate_std, deg),
+        joint_std=pick("--joint-noise", guessed.joint_std, deg),  # type: ignore[arg-type]
+        wheel_rate_std=pick("--wheel-rate-noise", guessed.wheel_rate_std),  # type: ignore[arg-type]
         slip_speed_std=slip_noise
         if slip_noise is not None
         else SLIP_SHARE_OF_TOP_SPEED * rover.top_speed,
+        joint_rate_std=pick("--joint-rate-noise", guessed.joint_rate_std, deg),
     )
-    return noise, guessing
+    names = [flag[2:].removesuffix("-noise").replace("-", " ") for flag in from_log]
+    if not from_log:
+        source = "given"
+    elif len(from_log) == sum(usable.values()):
+        source = "from the log"
+    else:
+        source = f"{', '.join(names)} from the log, the rest given"
+    return noise, source, from_log
 
 
-def _unit_warnings(log: RoverLog) -> list[str]:
-    """Angle channels whose sample-to-sample noise says degrees, as sentences."""
-    channels = {"pitch": log.pitch}
-    for k, side in enumerate(("l", "r")):
-        channels[f"rocker_{side}"] = log.rocker_angles[:, k]
-        channels[f"bogie_{side}"] = log.bogie_angles[:, k]
-    out = []
-    for name, values in channels.items():
-        spread = white_noise_std(values, 0.0)
-        if spread > _MAX_ANGLE_NOISE:
+def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
+    """Signs of a unit or sign mistake the format checks cannot catch, as sentences.
+
+    * The pitch's (see :func:`~traction.estimation.log.pitch_unit_warnings`).
+    * A joint angle in degrees: a sample-to-sample noise above 5°, or an angle past
+      ±1 rad (57°), which a rocker-bogie's joints do not reach on terrain it can cross.
+    * Wheel rates in rpm or deg/s: a median wheel speed ``r·|ω|`` (the fastest wheel of each
+      row) above three times the rover's top speed.
+    * No complete row at all.
+    """
+    out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
+    for k, side in enumerate(SIDES):
+        for name, values in (
+            (f"rocker_{side}", log.rocker_angles[:, k]),
+            (f"bogie_{side}", log.bogie_angles[:, k]),
+        ):
+            spread = white_noise_std(values, 0.0)
+            top = float(np.nanmax(np.abs(values))) if np.any(np.isfinite(values)) else 0.0
+            if spread > _MAX_ANGLE_NOISE or top > _MAX_JOINT_ANGLE:
+                why = (
+                    f"sample-to-sample noise is {math.degrees(spread):.3g} deg"
+                    if spread > _MAX_ANGLE_NOISE
+                    else f"largest value is {top:.3g} rad ({math.degrees(top):.0f} deg)"
+                )
+                out.append(f"{name}'s {why}: is it in degrees? it must be in radians")
+    fastest = np.nanmax(np.abs(log.wheel_rates), axis=1, initial=0.0)
+    moving = fastest[np.isfinite(fastest)]
+    if moving.size:
+        speed = rover.wheel_radius * float(np.median(moving))
+        if speed > _MAX_SPEED_RATIO * rover.top_speed:
             out.append(
-                f"{name}'s sample-to-sample noise is {math.degrees(spread):.3g} deg: is it in "
-                "degrees? it must be in radians"
+                f"the wheel rates give a median wheel speed of {speed:.3g} m/s, "
+                f"{speed / rover.top_speed:.0f} times the {rover.name} rover's top speed "
+                f"({rover.top_speed:g} m/s): are they in rpm or deg/s? they must be in rad/s "
+                "(or is --rover's wheel_radius, in metres, wrong?)"
             )
+    if np.all(log.dropout):
+        out.append(
+            "no row has a pitch, all four joint angles and all six wheel rates: every row is a "
+            "dropout and nothing was estimated"
+        )
     return out
 
 
@@ -166,6 +226,13 @@ def _unit_warnings(log: RoverLog) -> list[str]:
     help="Rocker/bogie encoder noise std [deg] [default: from the log].",
 )
 @click.option(
+    "--joint-rate-noise",
+    type=float,
+    metavar="DEG/S",
+    help="Joint encoder rate noise std [deg/s], for logs with rocker_rate/bogie_rate columns "
+    "[default: from the log].",
+)
+@click.option(
     "--wheel-rate-noise",
     type=float,
     metavar="RAD/S",
@@ -191,6 +258,7 @@ def estimate_rover(
     pitch_noise: float | None,
     pitch_rate_noise: float | None,
     joint_noise: float | None,
+    joint_rate_noise: float | None,
     wheel_rate_noise: float | None,
     slip_noise: float | None,
     params: tuple[str, ...],
@@ -204,69 +272,62 @@ def estimate_rover(
     gamma_lr … gamma_rf [rad]. A traction trial's run folder holds one: sensors.csv. The output
     has one row per input row: t, gamma_<wheel>, gamma_std_<wheel>, status_<wheel>.
     """
-    check_log_numbers(
-        transient,
-        {
-            "--pitch-noise": pitch_noise,
-            "--pitch-rate-noise": pitch_rate_noise,
-            "--joint-noise": joint_noise,
-            "--wheel-rate-noise": wheel_rate_noise,
-        },
-    )
+    given = {
+        "--pitch-noise": pitch_noise,
+        "--pitch-rate-noise": pitch_rate_noise,
+        "--joint-noise": joint_noise,
+        "--joint-rate-noise": joint_rate_noise,
+        "--wheel-rate-noise": wheel_rate_noise,
+    }
+    check_log_numbers(transient, given)
     if slip_noise is not None and not (math.isfinite(slip_noise) and slip_noise >= 0):
         raise ConfigError(f"--slip-noise must be a number >= 0, got {slip_noise}")
     rover = load_rover(rover_spec)
-    factory = ESTIMATORS.get(estimator)  # unknown names fail before reading the log
+    factory = _rover_estimator(estimator)  # unknown names fail before reading the log
     settings = _settings(estimator, factory, params)
     probe_settings(estimator, factory, settings, rover, RoverNoise(0.01, None, 0.01, 0.01))
     out = output or log_path.with_name(f"{log_path.stem}.{estimator.replace(':', '_')}.csv")
     check_log_outputs(log_path, out, plot)
     log = read_rover_log_csv(log_path)
-    noise, guessing = _noise(
-        log, rover, pitch_noise, pitch_rate_noise, joint_noise, wheel_rate_noise, slip_noise
-    )
-    present = [
-        name
-        for name, value in (
-            ("pitch rate", log.pitch_rate),
-            ("joint rates", log.rocker_rates),
-            ("truth", log.contact_angles),
-        )
-        if value is not None
-    ]
+    noise, source, from_log = _noise(log, rover, given, slip_noise)
     dropouts = int(np.count_nonzero(log.dropout))
     say(
         f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch, joint or wheel "
-        f"reading) predicted through; rover {rover.name}; "
-        f"{', '.join(present) + ' present' if present else 'no pitch rate, joint rates or truth'}"
+        f"reading) predicted through; rover {rover.name}; {_channels(log)}"
     )
-    for warning in _unit_warnings(log):
+    for warning in _unit_warnings(log, rover):
         say(f"warning: {warning}")
     usable = int(np.count_nonzero(~np.isnan(log.pitch)))
-    if guessing and usable < MIN_ROWS_FOR_NOISE:
+    if from_log and usable < MIN_ROWS_FOR_NOISE:
         say(
             f"warning: the sensor noise is estimated from only {usable} row(s) with a pitch, "
-            f"too few to trust; pass {', '.join(guessing)}"
+            f"too few to trust; pass {', '.join(from_log)}"
         )
-    if log.pitch_rate is None and pitch_rate_noise is not None:
-        say("note: --pitch-rate-noise is not used: the log has no pitch_rate values")
-    rate_text = (
-        ""
-        if noise.pitch_rate_std is None
-        else f", pitch rate {math.degrees(noise.pitch_rate_std):.3g} deg/s"
-    )
-    from_log = [flag[2:].removesuffix("-noise").replace("-", " ") for flag in guessing]
-    source = (
-        "given"
-        if not guessing
-        else f"{', '.join(from_log)} from the log"
-        + ("" if len(guessing) == 3 + (log.pitch_rate is not None) else ", the rest given")
+    for flag, present in (
+        ("--pitch-rate-noise", log.pitch_rate is not None),
+        ("--joint-rate-noise", noise.joint_rate_std is not None),
+    ):
+        if given[flag] is not None and not present:
+            column = "pitch_rate" if flag == "--pitch-rate-noise" else "joint-rate"
+            say(f"note: {flag} is not used: the log has no {column} values")
+    rates = [
+        f"pitch rate {math.degrees(noise.pitch_rate_std):.3g} deg/s"
+        if noise.pitch_rate_std is not None
+        else "",
+        f"joint rates {math.degrees(noise.joint_rate_std):.3g} deg/s"
+        if noise.joint_rate_std is not None
+        else "",
+    ]
+    slip_source = (
+        f" ({SLIP_SHARE_OF_TOP_SPEED:.0%} of the top speed, {rover.top_speed:g} m/s; --slip-noise)"
+        if slip_noise is None
+        else ""
     )
     say(
-        f"noise ({source}): pitch {math.degrees(noise.pitch_std):.3g} deg{rate_text}, joints "
-        f"{math.degrees(noise.joint_std):.3g} deg, wheel rates {noise.wheel_rate_std:.3g} "
-        f"rad/s, slip {noise.slip_speed_std:.3g} m/s"
-        f"{' (2 % of the top speed; --slip-noise)' if slip_noise is None else ''}"
+        f"noise ({source}): pitch {math.degrees(noise.pitch_std):.3g} deg, "
+        + "".join(f"{r}, " for r in rates if r)
+        + f"joints {math.degrees(noise.joint_std):.3g} deg, wheel rates "
+        f"{noise.wheel_rate_std:.3g} rad/s, slip {noise.slip_speed_std:.3g} m/s{slip_source}"
     )
     try:
         with warnings.catch_warnings():
@@ -274,6 +335,8 @@ def estimate_rover(
             warnings.simplefilter("ignore", LinAlgWarning)
             est = factory(rover, noise, **settings)
             result = run_rover_estimator(est, log)
+    except EstimatorError as exc:
+        raise EstimatorError(f"estimator {estimator!r}: {exc}") from exc
     except TractionError:
         raise
     except Exception as exc:  # a plugin's own failure (or, in a built-in, a bug)
@@ -291,12 +354,73 @@ def estimate_rover(
             ),
             plot,
         )
+    _report(estimator, log, result, transient)
+    say(f"wrote {out}")
+    if plot is not None:
+        say(f"wrote {plot}")
+
+
+def _rover_estimator(name: str) -> Callable[..., Estimator]:
+    """The rover estimator ``name``, refusing oracles and pair estimators with a pointer."""
+    try:
+        factory = ESTIMATORS.get(name)
+    except ConfigError as exc:
+        try:
+            pair = PAIR_ESTIMATORS.get(name)
+        except ConfigError:
+            raise exc from None
+        raise ConfigError(
+            f"{name!r} is a pair estimator ({getattr(pair, '__qualname__', pair)}): run it on "
+            "a pair log with traction estimate, or as the bogie pair's filter here with "
+            f"-p pair={name}"
+        ) from None
+    oracle = isinstance(factory, type) and issubclass(factory, TruthEstimator)
+    if oracle:
+        raise ConfigError(
+            f"estimator {name!r} is the simulator's oracle: it reads the true contact angles, "
+            "which a log does not give it; use it in traction trial and compare"
+        )
+    return factory
+
+
+def _channels(log: RoverLog) -> str:
+    """Which optional channels the log holds, for the summary line."""
+    parts = []
+    if log.pitch_rate is not None:
+        gaps = int(np.count_nonzero(np.isnan(log.pitch_rate)))
+        parts.append(f"pitch rate ({gaps} empty cell(s))" if gaps else "pitch rate")
+    if log.rocker_rates is not None or log.bogie_rates is not None:
+        parts.append("joint rates")
+    if log.contact_angles is not None:
+        parts.append("truth")
+    return f"{', '.join(parts)} present" if parts else "no pitch rate, joint rates or truth"
+
+
+def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: float) -> None:
+    """Print what the statuses say, a divergence warning and the scores against truth."""
     counts = Counter(result.status.ravel().tolist())
     unusual = {k: v for k, v in counts.items() if k != EstimateStatus.OK.value}
     if unusual:
         say(
             "wheel-steps not 'ok': "
             + ", ".join(f"{v} {k}" for k, v in sorted(unusual.items(), key=lambda kv: -kv[1]))
+        )
+    if unusual.get(EstimateStatus.RESTARTED.value):
+        say(
+            "'restarted': a bogie filter started afresh, after a time gap over 5 s, from a "
+            "diverged state or after a numerical breakdown"
+        )
+    if unusual.get(EstimateStatus.OUTLIER.value):
+        say(
+            "'outlier': a reading was left out of that step's update, more than 5 sigma off "
+            "the prediction; -p pair_params.outlier_sigmas=... widens the gate"
+        )
+    wild = int(np.count_nonzero(np.abs(result.contact_angles) >= DIVERGED))
+    if wild:
+        say(
+            f"warning: {wild} wheel-step(s) have a contact angle past ±90 deg (beyond vertical "
+            "ground): the estimate has diverged; check the units (t in s, angles in rad, "
+            "rates in rad/s), the signs, --rover's geometry and the noise settings"
         )
     if log.has_truth:
         rms = np.degrees(result.rms_error(log, transient))
@@ -311,9 +435,6 @@ def estimate_rover(
                 f"{estimator}: RMS error [deg] {cells}; mean {float(np.nanmean(rms)):.2f} "
                 "(rows where the wheel touches the ground)"
             )
-    say(f"wrote {out}")
-    if plot is not None:
-        say(f"wrote {plot}")
 
 
 def _check_result(estimator: str, result: RoverEstimates, rows: int) -> None:

@@ -103,6 +103,7 @@ def trial(
     from ..rover import RockerBogie
     from ..trials.runner import TrialSpec, run_trial
     from ..trials.scenario import load_scenario
+    from .estimate_rover import noise_flags
 
     sc = load_scenario(scenario)
     ESTIMATORS.get(estimator)
@@ -133,7 +134,13 @@ def trial(
     written = {"config.json", "summary.json"}
     if series is not None and len(series):
         series.to_csv(folder / "series.csv")
-        series.sensor_log().to_csv(folder / "sensors.csv")
+        comments = [
+            f"traction trial {sc.name}, {controller} + {estimator}, seed {seed}, rover "
+            f"{sc.rover} (estimate-rover --rover {sc.rover})"
+        ]
+        if series.sensor_noise is not None:
+            comments.append("the estimator assumed: " + noise_flags(series.sensor_noise))
+        series.sensor_log().to_csv(folder / "sensors.csv", comments)
         plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
         plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
         plot_trial_torques(series, folder / "torques.png", f"{label} — torques")

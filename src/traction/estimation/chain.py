@@ -172,10 +172,14 @@ class SideChain:
         self.rover = rover
         self.noise = noise
         joint = noise.joint_std
+        #: The std [rad/s] of a measured joint rate.
+        self._joint_rate_std = (
+            joint / _RATE_WINDOW if noise.joint_rate_std is None else noise.joint_rate_std
+        )
         rate_std = (
             None
             if noise.pitch_rate_std is None
-            else math.hypot(noise.pitch_rate_std, 2.0 * joint / _RATE_WINDOW)
+            else math.hypot(noise.pitch_rate_std, 2.0 * self._joint_rate_std)
         )
         self.pair_noise = SensorNoise(
             pitch_std=math.sqrt(noise.pitch_std**2 + 2.0 * joint**2),
@@ -292,11 +296,9 @@ class SideChain:
             t, body_pitch, body_pitch_rate, noise.pitch_rate_std
         )
         rock_w, rock_w_std = self._rocker_rate.update(
-            t, rocker_angle, rocker_rate, noise.joint_std / _RATE_WINDOW
+            t, rocker_angle, rocker_rate, self._joint_rate_std
         )
-        bog_w, bog_w_std = self._bogie_rate.update(
-            t, bogie_angle, bogie_rate, noise.joint_std / _RATE_WINDOW
-        )
+        bog_w, bog_w_std = self._bogie_rate.update(t, bogie_angle, bogie_rate, self._joint_rate_std)
         pair_pitch = body_pitch + rocker_angle + bogie_angle + self.rover.bogie_pair_offset
         # The pair's pitch rate waits for joint-rate fits over a full window (see _Rate.full),
         # the rear direction for the body rate's too (a fit when there is no gyro).

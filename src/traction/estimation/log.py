@@ -17,7 +17,7 @@ import errno
 import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -270,7 +270,7 @@ class CsvTable:
         lines: The file's line number of each data row (for messages).
     """
 
-    columns: dict[str, FloatArray]
+    columns: Mapping[str, FloatArray]
     lines: list[int]
 
 
@@ -288,6 +288,8 @@ def read_csv_table(
         LogFormatError: naming the file, and the row and column where there is one. Row
             numbers are the file's line numbers (the header is line 1 when it is the first).
     """
+    if not required or required[0] != "t":
+        raise ValueError(f"required columns must start with 't', got {required!r}")
     p = Path(path)
     if not p.is_file():
         raise LogFormatError(f"{p}: no such file")
@@ -401,7 +403,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     """
     p = Path(path)
     table = read_csv_table(p, REQUIRED_COLUMNS, OPTIONAL_COLUMNS)
-    data = table.columns
+    data = dict(table.columns)
     check_radians(table, "pitch", p)
     if "pitch_rate" in data and np.all(np.isnan(data["pitch_rate"])):
         del data["pitch_rate"]  # an empty column: no gyro
@@ -450,45 +452,65 @@ def estimate_noise(log: PairLog) -> SensorNoise:
 
 
 def unit_warnings(log: PairLog) -> list[str]:
-    """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none).
+    """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none):
+    those of :func:`pitch_unit_warnings`, and a log without a single complete row."""
+    out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
+    if np.all(log.dropout):
+        out.append(
+            "no row has a pitch and both speeds: every row is a dropout and nothing was estimated"
+        )
+    return out
 
-    * A ``pitch_rate`` in deg/s: the pitch rate integrated over the log should follow the pitch;
-      a least-squares gain near 1/57.3 between them says degrees, a gain near 57.3 says the
-      pitch is in degrees. Judged only where the pitch moves by more than five of its noise
-      standard deviations.
+
+def pitch_unit_warnings(
+    t: FloatArray, pitch: FloatArray, pitch_rate: FloatArray | None
+) -> list[str]:
+    """Signs of a unit or sign mistake in a log's pitch [rad] and pitch rate [rad/s] over time
+    stamps ``t`` [s], as sentences (empty if none).
+
     * A pitch in degrees that stays within ±π (a gentle terrain), which the format check
       cannot catch: a sample-to-sample noise above 5° (no inclinometer is that poor).
+    * A ``pitch_rate`` in deg/s: the pitch rate integrated over the log should follow the pitch;
+      a least-squares gain near 1/57.3 between them says degrees, a gain near 57.3 says the
+      pitch is in degrees, and a gain near −1 says that one of them has the wrong sign. Judged
+      only where the pitch moves by more than five of its noise standard deviations.
     """
     out: list[str] = []
-    pitch_noise = white_noise_std(log.pitch, 0.0)
+    pitch_noise = white_noise_std(pitch, 0.0)
     if pitch_noise > _MAX_PITCH_NOISE:
         out.append(
             f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg: is it "
             "in degrees? it must be in radians"
         )
-    if log.pitch_rate is not None:
-        ok = ~(np.isnan(log.pitch) | np.isnan(log.pitch_rate))
-        if np.count_nonzero(ok) >= 10:
-            t, pitch, rate = log.t[ok], log.pitch[ok], log.pitch_rate[ok]
-            turned = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))))
-            moved = pitch - pitch[0]
-            spread = white_noise_std(log.pitch, math.radians(0.01))
-            # The integral drifts with any gyro bias: fit the change of pitch over a line.
-            A = np.column_stack([turned, np.ones_like(turned), t - t[0]])
-            gain = float(np.linalg.lstsq(A, moved, rcond=None)[0][0])
-            if np.ptp(moved) > 5.0 * spread and 0.005 < gain < 0.05:
-                out.append(
-                    f"pitch_rate looks like deg/s: the pitch changes {gain:.3g} times what "
-                    "pitch_rate integrates to (1 in rad/s, 1/57.3 in deg/s); it must be in rad/s"
-                )
-            elif np.ptp(moved) > 5.0 * spread and 20.0 < gain < 200.0:
-                out.append(
-                    f"pitch looks like degrees: it changes {gain:.3g} times what pitch_rate "
-                    "integrates to (1 with both in radians, 57.3 with the pitch in degrees); "
-                    "it must be in radians"
-                )
-    if np.all(log.dropout):
+    if pitch_rate is None:
+        return out
+    ok = ~(np.isnan(pitch) | np.isnan(pitch_rate))
+    if np.count_nonzero(ok) < 10:
+        return out
+    tt, pp, rate = t[ok], pitch[ok], pitch_rate[ok]
+    turned = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(tt))))
+    moved = pp - pp[0]
+    spread = white_noise_std(pitch, math.radians(0.01))
+    if np.ptp(moved) <= 5.0 * spread:
+        return out
+    # The integral drifts with any gyro bias: fit the change of pitch over a line.
+    A = np.column_stack([turned, np.ones_like(turned), tt - tt[0]])
+    gain = float(np.linalg.lstsq(A, moved, rcond=None)[0][0])
+    if 0.005 < gain < 0.05:
         out.append(
-            "no row has a pitch and both speeds: every row is a dropout and nothing was estimated"
+            f"pitch_rate looks like deg/s: the pitch changes {gain:.3g} times what "
+            "pitch_rate integrates to (1 in rad/s, 1/57.3 in deg/s); it must be in rad/s"
+        )
+    elif 20.0 < gain < 200.0:
+        out.append(
+            f"pitch looks like degrees: it changes {gain:.3g} times what pitch_rate "
+            "integrates to (1 with both in radians, 57.3 with the pitch in degrees); "
+            "it must be in radians"
+        )
+    elif -1.5 < gain < -0.5:
+        out.append(
+            f"pitch and pitch_rate disagree in sign: the pitch changes {gain:.3g} times what "
+            "pitch_rate integrates to (1 when they agree); the pitch must be positive nose up "
+            "(the front higher) and pitch_rate its rate of change"
         )
     return out

@@ -21,14 +21,15 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import LogFormatError
+from ..errors import EstimatorError, LogFormatError, MeasurementError
 from .estimator import Estimator
 from .log import atomic_write_text, check_radians, read_csv_table, white_noise_std
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
@@ -57,19 +58,21 @@ def _per(prefix: str, suffixes: tuple[str, ...]) -> tuple[str, ...]:
 
 
 #: (attribute of :class:`RoverLog`, its CSV columns); a single column is a 1-D array.
-_LAYOUT: dict[str, tuple[str, ...]] = {
-    "t": ("t",),
-    "pitch": ("pitch",),
-    "rocker_angles": _per("rocker", SIDES),
-    "bogie_angles": _per("bogie", SIDES),
-    "wheel_rates": _per("omega", WHEELS),
-    "pitch_rate": ("pitch_rate",),
-    "roll": ("roll",),
-    "roll_rate": ("roll_rate",),
-    "rocker_rates": _per("rocker_rate", SIDES),
-    "bogie_rates": _per("bogie_rate", SIDES),
-    "contact_angles": _per("gamma", WHEELS),
-}
+_LAYOUT: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        "t": ("t",),
+        "pitch": ("pitch",),
+        "rocker_angles": _per("rocker", SIDES),
+        "bogie_angles": _per("bogie", SIDES),
+        "wheel_rates": _per("omega", WHEELS),
+        "pitch_rate": ("pitch_rate",),
+        "roll": ("roll",),
+        "roll_rate": ("roll_rate",),
+        "rocker_rates": _per("rocker_rate", SIDES),
+        "bogie_rates": _per("bogie_rate", SIDES),
+        "contact_angles": _per("gamma", WHEELS),
+    }
+)
 _REQUIRED_FIELDS = ("t", "pitch", "rocker_angles", "bogie_angles", "wheel_rates")
 ROVER_REQUIRED_COLUMNS = tuple(c for f in _REQUIRED_FIELDS for c in _LAYOUT[f])
 _OPTIONAL_COLUMNS = tuple(
@@ -83,7 +86,7 @@ _ANGLE_COLUMNS = (
     *_LAYOUT["contact_angles"],
 )
 #: Wheel-rate noise floor of the estimate from a log, in [rad/s] (exact or quantised logs).
-_WHEEL_RATE_FLOOR = 1e-3
+_WHEEL_RATE_FLOOR = 1e-4
 _ANGLE_FLOOR = math.radians(0.01)
 
 
@@ -119,7 +122,15 @@ class RoverLog:
     contact_angles: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        n = len(self.t)
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size == 0:
+            raise MeasurementError(f"RoverLog.t must be a 1-D array of time stamps, got {t.shape}")
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise MeasurementError(
+                "RoverLog.t must be finite and strictly increasing [s]; sort the samples and "
+                "drop those without a time stamp"
+            )
+        n = t.size
         for f in fields(self):
             value = getattr(self, f.name)
             if value is None:
@@ -128,7 +139,10 @@ class RoverLog:
             arr = np.asarray(value, dtype=float)
             shape = (n,) if width == 1 else (n, width)
             if arr.shape != shape:
-                raise LogFormatError(f"RoverLog.{f.name} must have shape {shape}, got {arr.shape}")
+                raise MeasurementError(
+                    f"RoverLog.{f.name} must have shape {shape} (one row per time stamp), "
+                    f"got {arr.shape}"
+                )
             object.__setattr__(self, f.name, arr)
 
     def __len__(self) -> int:
@@ -220,10 +234,17 @@ class RoverLog:
                 out.update({c: value[:, k] for k, c in enumerate(cols)})
         return out
 
-    def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write the log as CSV (atomically), every value exactly (``repr``), NaN as empty."""
+    def to_csv(self, path: str | os.PathLike[str], comments: Sequence[str] = ()) -> None:
+        """Write the log as CSV (atomically), every value exactly (``repr``), NaN as empty.
+
+        Args:
+            path: The file.
+            comments: Lines written before the header, each after ``# `` (the reader skips
+                them).
+        """
         cols = self.columns()
-        lines = [",".join(cols)]
+        lines = [f"# {c}" for c in comments]
+        lines.append(",".join(cols))
         for row in zip(*(c.tolist() for c in cols.values()), strict=True):
             lines.append(",".join("" if math.isnan(v) else repr(v) for v in row))
         atomic_write_text(path, "\n".join(lines) + "\n")
@@ -248,37 +269,53 @@ class RoverEstimates:
 
     @classmethod
     def from_steps(cls, t: FloatArray, steps: Sequence[RoverEstimate]) -> RoverEstimates:
-        """Stack per-step estimates.
+        """Stack per-step estimates, one per time stamp of ``t`` [s].
 
         Raises:
-            LogFormatError: where a step's arrays are not six values each.
+            EstimatorError: where there is not one estimate per time stamp, or an estimate
+                does not hold six angles, six standard deviations and six statuses.
         """
-        try:
-            angles = np.array([e.contact_angles for e in steps], dtype=float).reshape(-1, 6)
-            std = np.array([e.contact_angle_std for e in steps], dtype=float).reshape(-1, 6)
-            status = np.array(
-                [[getattr(s, "value", s) for s in e.status] for e in steps], dtype=np.str_
-            ).reshape(-1, 6)
-        except ValueError as exc:
-            raise LogFormatError(f"an estimate does not hold six wheels: {exc}") from None
-        return cls(np.asarray(t, float), angles, std, status)
+        times = np.asarray(t, dtype=float)
+        if len(steps) != times.size:
+            raise EstimatorError(f"{len(steps)} estimate(s) for {times.size} time stamp(s)")
+        for k, e in enumerate(steps):
+            shapes = (np.shape(e.contact_angles), np.shape(e.contact_angle_std), len(e.status))
+            if shapes != ((6,), (6,), 6):
+                raise EstimatorError(
+                    f"the estimate at row {k + 1} does not hold six wheels (angles "
+                    f"{shapes[0]}, standard deviations {shapes[1]}, {shapes[2]} statuses); a "
+                    "rover estimator must return six of each"
+                )
+        angles = np.array([e.contact_angles for e in steps], dtype=float).reshape(-1, 6)
+        std = np.array([e.contact_angle_std for e in steps], dtype=float).reshape(-1, 6)
+        status = np.array(
+            [[getattr(s, "value", s) for s in e.status] for e in steps], dtype=np.str_
+        ).reshape(-1, 6)
+        return cls(times, angles, std, status)
 
     def rms_error(self, log: RoverLog, after: float = 0.0) -> FloatArray:
         """RMS error per wheel in [rad] against the log's truth, over the rows with t ≥ ``t[0]``
-        + ``after`` where that wheel's truth is known (NaN for a wheel with no such row).
+        + ``after`` [s] where that wheel's truth is known: NaN for a wheel with no such row,
+        and for one whose estimate is not finite on any of them.
 
         Raises:
-            LogFormatError: where the log has no truth columns.
+            LogFormatError: where the log has no truth columns, or is not the log these
+                estimates were made from (another length).
         """
-        if log.contact_angles is None:
+        truth = log.contact_angles
+        if truth is None:
             raise LogFormatError("the log has no gamma_lr … gamma_rf truth columns to score")
-        late = (self.t >= self.t[0] + after)[:, None]
-        err = np.where(late & np.isfinite(log.contact_angles), self.contact_angles, np.nan)
-        err = err - log.contact_angles
-        counts = np.count_nonzero(np.isfinite(err), axis=0)
-        sums = np.nansum(err**2, axis=0)
+        if truth.shape != self.contact_angles.shape:
+            raise LogFormatError(
+                f"the log has {truth.shape[0]} rows but the estimates {self.t.size}: score "
+                "estimates against the log they were made from"
+            )
+        scored = (self.t >= self.t[0] + after)[:, None] & np.isfinite(truth)
+        sq = np.where(scored, self.contact_angles - np.where(scored, truth, 0.0), 0.0) ** 2
+        counts = np.count_nonzero(scored, axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(counts > 0, np.sqrt(sums / np.maximum(counts, 1)), np.nan)
+            rms = np.sqrt(sq.sum(axis=0) / counts)  # NaN: no rows, or a non-finite estimate
+        return np.where(counts > 0, rms, np.nan)
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write ``t``, ``gamma_<w>``, ``gamma_std_<w>``, ``status_<w>`` per wheel (atomically)."""
@@ -300,11 +337,13 @@ def read_rover_log_csv(path: str | os.PathLike[str]) -> RoverLog:
 
     Raises:
         LogFormatError: on everything :func:`~traction.estimation.log.read_csv_table` checks,
-            an angle beyond ±π (probably degrees), or a per-side or per-wheel group of optional
-            columns given in part (``rocker_rate_l`` without ``rocker_rate_r``, five of the six
-            truth columns).
+            an angle beyond ±π (probably degrees), a required column without a single value,
+            or a per-side or per-wheel group of optional columns given in part
+            (``rocker_rate_l`` without ``rocker_rate_r``, five of the six truth columns, a
+            ``rocker_rate_r`` column left empty beside a ``rocker_rate_l`` with values).
 
-    An optional group without a single value counts as absent.
+    An optional group without a single value counts as absent. A truth column may be empty
+    while the others are not: that wheel never touched the ground.
     """
     p = Path(path)
     table = read_csv_table(p, ROVER_REQUIRED_COLUMNS, _OPTIONAL_COLUMNS)
@@ -314,8 +353,14 @@ def read_rover_log_csv(path: str | os.PathLike[str]) -> RoverLog:
     values: dict[str, FloatArray | None] = {}
     for name, cols in _LAYOUT.items():
         present = [c for c in cols if c in data]
-        if not present:
-            values[name] = None
+        empty = [c for c in present if np.all(np.isnan(data[c]))]
+        if name in _REQUIRED_FIELDS and empty:
+            raise LogFormatError(
+                f"{p}: column {empty[0]} has no values; is that sensor logged? (an empty cell "
+                "is a dropout, an empty column a missing sensor)"
+            )
+        if len(empty) == len(present):
+            values[name] = None  # absent, or present without a single value
             continue
         if len(present) != len(cols):
             absent = [c for c in cols if c not in data]
@@ -323,9 +368,14 @@ def read_rover_log_csv(path: str | os.PathLike[str]) -> RoverLog:
                 f"{p}: column(s) {', '.join(present)} given without {', '.join(absent)}; "
                 f"give all of {', '.join(cols)} or none"
             )
+        if empty and name != "contact_angles":
+            full = [c for c in present if c not in empty]
+            raise LogFormatError(
+                f"{p}: column {empty[0]} has no values while {full[0]} has; give all of "
+                f"{', '.join(cols)} or none"
+            )
         block = np.column_stack([data[c] for c in cols]) if len(cols) > 1 else data[cols[0]]
-        optional = name not in _REQUIRED_FIELDS
-        values[name] = None if optional and np.all(np.isnan(block)) else block
+        values[name] = block
     return RoverLog(**values)  # type: ignore[arg-type]
 
 
@@ -334,8 +384,9 @@ def estimate_rover_noise(log: RoverLog, slip_speed_std: float = 0.0) -> RoverNoi
 
     Second differences of each channel (see :func:`~traction.estimation.log.white_noise_std`),
     which assumes the signals are smooth at the sample rate; the joint and wheel-rate figures
-    are the largest over their encoders. Floors of 0.01° (angles, gyro) and 1e-3 rad/s (wheel
-    rates) keep exact or quantised logs usable.
+    are the largest over their encoders; the joint-rate figure (None without rate columns)
+    the largest over the logged joint rates. Floors of 0.01° (angles, rates) and 1e-4 rad/s
+    (wheel rates) keep exact or quantised logs usable.
 
     Args:
         log: The log.
@@ -346,7 +397,13 @@ def estimate_rover_noise(log: RoverLog, slip_speed_std: float = 0.0) -> RoverNoi
     joint = max(white_noise_std(joints[:, k], _ANGLE_FLOOR) for k in range(4))
     wheel = max(white_noise_std(log.wheel_rates[:, k], _WHEEL_RATE_FLOOR) for k in range(6))
     rate = None if log.pitch_rate is None else white_noise_std(log.pitch_rate, _ANGLE_FLOOR)
-    return RoverNoise(pitch, rate, joint, wheel, slip_speed_std)
+    rates = [r for r in (log.rocker_rates, log.bogie_rates) if r is not None]
+    joint_rate = (
+        max(white_noise_std(r[:, k], _ANGLE_FLOOR) for r in rates for k in range(2))
+        if rates
+        else None
+    )
+    return RoverNoise(pitch, rate, joint, wheel, slip_speed_std, joint_rate)
 
 
 def run_rover_estimator(estimator: Estimator, log: RoverLog) -> RoverEstimates:

@@ -97,6 +97,9 @@ class RoverNoise:
         joint_std: Rocker and bogie encoders in [rad].
         wheel_rate_std: Wheel encoder ω in [rad/s].
         slip_speed_std: Extra wheel-centre speed error from slip in [m/s].
+        joint_rate_std: Rocker and bogie encoder *rates* in [rad/s], where the encoders give
+            them (``RoverMeasurement.rocker_rates``); None to take ``joint_std`` over the
+            0.2 s window the estimators fit missing rates over.
     """
 
     pitch_std: float
@@ -104,6 +107,7 @@ class RoverNoise:
     joint_std: float
     wheel_rate_std: float
     slip_speed_std: float = 0.0
+    joint_rate_std: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("pitch_std", "joint_std", "wheel_rate_std"):
@@ -114,5 +118,9 @@ class RoverNoise:
             math.isfinite(self.pitch_rate_std) and self.pitch_rate_std > 0
         ):
             raise ConfigError(f"pitch_rate_std must be > 0 or None, got {self.pitch_rate_std!r}")
+        if self.joint_rate_std is not None and not (
+            math.isfinite(self.joint_rate_std) and self.joint_rate_std > 0
+        ):
+            raise ConfigError(f"joint_rate_std must be > 0 or None, got {self.joint_rate_std!r}")
         if not (math.isfinite(self.slip_speed_std) and self.slip_speed_std >= 0):
             raise ConfigError(f"slip_speed_std must be >= 0, got {self.slip_speed_std!r}")

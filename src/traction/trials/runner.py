@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import CONTROLLERS, Command
-from ..estimation import ESTIMATORS, RoverEstimate, RoverLog, RoverMeasurement
+from ..estimation import ESTIMATORS, RoverEstimate, RoverLog, RoverMeasurement, RoverNoise
 from ..estimation.log import atomic_write_text
 from ..rover import RockerBogie
 from ..sim.truth import Truth
@@ -150,6 +150,8 @@ class TrialSeries:
     qp_status: list[tuple[str, str]] = field(default_factory=list)
     side_points: list[FloatArray] = field(default_factory=list)
     measurements: list[RoverMeasurement] = field(default_factory=list)
+    #: The noise the estimator was built with (set once the simulation is up).
+    sensor_noise: RoverNoise | None = None
 
     def record(
         self,
@@ -430,8 +432,9 @@ def run_trial(
     try:
         world = factory(rover, sc, spec.seed)
         world.reset(x=sc.start_x)
+        series.sensor_noise = world.sensor_noise()
         estimator = ESTIMATORS.make(
-            spec.estimator, rover, world.sensor_noise(), **spec.estimator_params
+            spec.estimator, rover, series.sensor_noise, **spec.estimator_params
         )
         controller = CONTROLLERS.make(spec.controller, rover, dt, **spec.controller_params)
         goal = sc.goal
