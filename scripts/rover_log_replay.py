@@ -12,6 +12,9 @@ For each preset and seed, one closed-loop trial (traction-qp + ekf) is run and i
 * ``ekf`` and ``ekf-map`` with the noise ``traction estimate-rover`` assumes when none is given:
   estimated from the log (:func:`~traction.estimation.estimate_rover_noise`), slip 2 % of the top
   speed;
+* ``ekf`` and ``ekf-map`` smoothed offline (``traction estimate-rover --smooth``, the same noise
+  from the log): the bogie pairs RTS-smoothed, the rear wheels built on the smoothed middle
+  ones;
 * ``flat`` (γ = the bogie's or rocker's pitch), the no-estimation baseline.
 
 The angle error is the RMS over the rows where a wheel touches the ground, averaged over the
@@ -28,19 +31,26 @@ import numpy as np
 
 from traction.bench import command_line, markdown_header, mean_std, publish, study_arguments
 from traction.cli.estimate_rover import SLIP_SHARE_OF_TOP_SPEED
-from traction.estimation import ESTIMATORS, estimate_rover_noise, run_rover_estimator
+from traction.estimation import (
+    ESTIMATORS,
+    estimate_rover_noise,
+    rts_smooth_rover,
+    run_rover_estimator,
+)
 from traction.rover import PRESETS
 from traction.sim.world import World
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
 
 SCENARIOS = ("incline-20", "undulating", "low-friction-patch", "rough")
-#: Column label -> (estimator, noise: "trial" or "log").
+#: Column label -> (estimator, noise: "trial" or "log", smoothed).
 ROWS = {
-    "ekf, the trial's noise (replay)": ("ekf", "trial"),
-    "ekf, noise from the log": ("ekf", "log"),
-    "ekf-map, noise from the log": ("ekf-map", "log"),
-    "flat": ("flat", "log"),
+    "ekf, the trial's noise (replay)": ("ekf", "trial", False),
+    "ekf, noise from the log": ("ekf", "log", False),
+    "ekf-map, noise from the log": ("ekf-map", "log", False),
+    "ekf + RTS smoother (offline)": ("ekf", "log", True),
+    "ekf-map + RTS smoother (offline)": ("ekf-map", "log", True),
+    "flat": ("flat", "log", False),
 }
 CHANNELS = ("pitch", "pitch rate", "joints", "wheel rates")
 
@@ -66,11 +76,12 @@ def run_one(job: Job) -> tuple[str, int, dict[str, float], int, tuple[float, ...
     guessed = estimate_rover_noise(log, SLIP_SHARE_OF_TOP_SPEED * rover.top_speed)
     rms: dict[str, float] = {}
     differing = 0
-    for label, (estimator, noise_from) in ROWS.items():
+    for label, (estimator, noise_from, smooth) in ROWS.items():
         noise = true_noise if noise_from == "trial" else guessed
-        est = run_rover_estimator(ESTIMATORS.make(estimator, rover, noise), log)
+        chain = ESTIMATORS.make(estimator, rover, noise)
+        est = rts_smooth_rover(chain, log) if smooth else run_rover_estimator(chain, log)
         rms[label] = float(np.nanmean(np.degrees(est.rms_error(log))))
-        if noise_from == "trial" and estimator == "ekf":
+        if noise_from == "trial" and estimator == "ekf" and not smooth:
             closed = series.array("estimated_angles")
             differing = int(np.count_nonzero(np.any(est.contact_angles != closed, axis=1)))
     ratios = (

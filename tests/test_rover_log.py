@@ -29,6 +29,7 @@ from traction.estimation import (
     RoverMeasurement,
     estimate_rover_noise,
     read_rover_log_csv,
+    rts_smooth_rover,
     run_rover_estimator,
 )
 from traction.estimation.rover_log import ROVER_REQUIRED_COLUMNS, WHEELS
@@ -517,3 +518,42 @@ def test_a_rover_of_your_own_from_toml(tmp_path: Path) -> None:
     number.write_text("preset = 3\n")
     with pytest.raises(ConfigError, match="preset must be a preset name, got 3"):
         load_rover(str(number))
+
+
+def test_smoothing_a_rover_log_beats_filtering_it(trial: TrialResult, sensors_csv: Path) -> None:
+    assert trial.series is not None and trial.series.sensor_noise is not None
+    log = read_rover_log_csv(sensors_csv)
+    est = ESTIMATORS.make("ekf", PRESETS["fsrl-microrover"], trial.series.sensor_noise)
+    filtered = run_rover_estimator(est, log)
+    smoothed = rts_smooth_rover(est, log)
+    assert np.all(np.isfinite(smoothed.contact_angles))
+    assert np.all(np.isfinite(smoothed.contact_angle_std))
+    f, s = filtered.rms_error(log), smoothed.rms_error(log)
+    bogie = [1, 2, 4, 5]  # the middle and front wheels, which the pair smoother smooths
+    assert np.mean(s[bogie]) < np.mean(f[bogie]), (np.degrees(f), np.degrees(s))
+    # The front wheels, whose online estimate lags the most, gain the most (here 16 % and 21 %
+    # on a 4 s log; a replay of the filtered pair would gain nothing).
+    assert np.all(s[[2, 5]] < 0.9 * f[[2, 5]]), (np.degrees(f), np.degrees(s))
+    # The smoother's spread is the smaller one too, and the estimator is left as it was.
+    assert np.all(
+        smoothed.contact_angle_std[:, bogie] <= filtered.contact_angle_std[:, bogie] + 1e-12
+    )
+    again = run_rover_estimator(est, log)
+    np.testing.assert_array_equal(again.contact_angles, filtered.contact_angles)
+
+
+def test_estimate_rover_smooth(sensors_csv: Path, tmp_path: Path) -> None:
+    code, text = _cli("estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "--smooth")
+    assert code == 0, text
+    assert "ekf + RTS smoother: RMS error" in text
+    assert sensors_csv.with_name("sensors.ekf-smooth.csv").exists()
+    for extra in (("-e", "kinematic"), ("-p", "pair=kinematic")):
+        code, text = _cli(
+            "estimate-rover",
+            str(tmp_path / "absent.csv"),
+            "-r",
+            "fsrl-microrover",
+            "--smooth",
+            *extra,
+        )
+        assert code == 1 and "--smooth needs" in text and "no model to smooth with" in text, text

@@ -23,11 +23,13 @@ from ..estimation import (
     RoverNoise,
     estimate_rover_noise,
     read_rover_log_csv,
+    rts_smooth_rover,
     run_rover_estimator,
 )
 from ..estimation.kalman import DIVERGED
 from ..estimation.log import MIN_ROWS_FOR_NOISE, pitch_unit_warnings, white_noise_std
 from ..estimation.rover_log import SIDES, WHEELS, RoverLog
+from ..estimation.rover_smoother import check_smoothable
 from ..estimation.truth import TruthEstimator
 from ..registry import check_parameters
 from ..rover import RockerBogie, load_rover
@@ -208,6 +210,12 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
     help="Rover estimator: ekf, ekf-map, ekf-paper, kinematic, flat, or module:Class.",
 )
 @click.option(
+    "--smooth",
+    is_flag=True,
+    help="Offline: RTS-smooth the bogie pairs (middle and front wheels) and build the rear "
+    "wheels on the smoothed middle ones.",
+)
+@click.option(
     "--pitch-noise",
     type=float,
     metavar="DEG",
@@ -255,6 +263,7 @@ def estimate_rover(
     estimator: str,
     output: Path | None,
     plot: Path | None,
+    smooth: bool,
     pitch_noise: float | None,
     pitch_rate_noise: float | None,
     joint_noise: float | None,
@@ -285,8 +294,13 @@ def estimate_rover(
     rover = load_rover(rover_spec)
     factory = _rover_estimator(estimator)  # unknown names fail before reading the log
     settings = _settings(estimator, factory, params)
-    probe_settings(estimator, factory, settings, rover, RoverNoise(0.01, None, 0.01, 0.01))
-    out = output or log_path.with_name(f"{log_path.stem}.{estimator.replace(':', '_')}.csv")
+    probe = RoverNoise(0.01, None, 0.01, 0.01)
+    probe_settings(estimator, factory, settings, rover, probe)
+    if smooth:
+        check_smoothable(factory(rover, probe, **settings))
+    out = output or log_path.with_name(
+        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
+    )
     check_log_outputs(log_path, out, plot)
     log = read_rover_log_csv(log_path)
     noise, source, from_log = _noise(log, rover, given, slip_noise)
@@ -334,7 +348,7 @@ def estimate_rover(
             warnings.simplefilter("ignore", RuntimeWarning)
             warnings.simplefilter("ignore", LinAlgWarning)
             est = factory(rover, noise, **settings)
-            result = run_rover_estimator(est, log)
+            result = rts_smooth_rover(est, log) if smooth else run_rover_estimator(est, log)
     except EstimatorError as exc:
         raise EstimatorError(f"estimator {estimator!r}: {exc}") from exc
     except TractionError:
@@ -350,11 +364,15 @@ def estimate_rover(
 
         write_named(
             lambda path: plot_rover_estimates(
-                log, result, path, title=f"{log_path.name}: {estimator} on {rover.name}"
+                log,
+                result,
+                path,
+                title=f"{log_path.name}: {estimator}{' + RTS smoother' if smooth else ''} on "
+                f"{rover.name}",
             ),
             plot,
         )
-    _report(estimator, log, result, transient)
+    _report(f"{estimator}{' + RTS smoother' if smooth else ''}", log, result, transient)
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")

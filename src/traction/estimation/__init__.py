@@ -32,6 +32,7 @@ from .rover_log import (
     read_rover_log_csv,
     run_rover_estimator,
 )
+from .rover_smoother import rts_smooth_rover
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .smoother import rts_smooth
 from .truth import TruthEstimator
@@ -77,6 +78,7 @@ __all__ = [
     "read_log_csv",
     "read_rover_log_csv",
     "rts_smooth",
+    "rts_smooth_rover",
     "run_rover_estimator",
 ]
 

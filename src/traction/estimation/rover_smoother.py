@@ -1,0 +1,130 @@
+"""Offline smoothing of a six-wheel chain estimator's run over a rover log.
+
+Each side's bogie pair is smoothed with the RTS smoother of its pair filter
+(:func:`~traction.estimation.smoother.rts_smooth`): the pair's inputs (its pitch, the two
+wheel-centre speeds and its pitch rate) come from the sensors and the chain's rate fits only,
+never from the pair's own output, so a first forward pass records them and the smoother runs
+on them afterwards. A second forward pass then runs the chain again with the smoothed middle
+and front angles in place of the filtered ones, so that the rear wheel's direction and its
+terrain memory (the ground the middle wheel crossed) are built on them. The rear wheel's own
+filter stays causal: it is a scalar filter on top of the pair, with no model to smooth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError, EstimatorError
+from .base import PairEstimator
+from .chain import ChainEstimator
+from .estimator import Estimator
+from .kalman import KalmanPairEstimator
+from .log import PairEstimates, PairLog
+from .rover_log import RoverEstimates, RoverLog, run_rover_estimator
+from .smoother import rts_smooth
+from .types import EstimateStatus, PairEstimate, PairMeasurement
+
+__all__ = ["check_smoothable", "rts_smooth_rover"]
+
+
+class _Recorder(PairEstimator):
+    """A pair estimator that passes every step on to ``inner`` and keeps its measurements."""
+
+    def __init__(self, inner: PairEstimator) -> None:
+        self.inner = inner
+        self.seen: list[PairMeasurement] = []
+        super().__init__(inner.wheelbase, inner.noise)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.seen = []
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        self.seen.append(measurement)
+        return self.inner.step(measurement)
+
+    def pair_log(self) -> PairLog:
+        """The recorded measurements as a pair log."""
+        rate = np.array([m.pitch_rate for m in self.seen], dtype=float)
+        return PairLog(
+            t=np.array([m.t for m in self.seen], dtype=float),
+            pitch=np.array([m.pitch for m in self.seen], dtype=float),
+            v_rear=np.array([m.v_rear for m in self.seen], dtype=float),
+            v_front=np.array([m.v_front for m in self.seen], dtype=float),
+            pitch_rate=None if np.all(np.isnan(rate)) else rate,
+        )
+
+
+class _Replay(PairEstimator):
+    """A pair estimator that returns precomputed estimates, one per step, in order."""
+
+    def __init__(self, inner: PairEstimator, estimates: PairEstimates) -> None:
+        self.estimates = estimates
+        super().__init__(inner.wheelbase, inner.noise)
+
+    def reset(self) -> None:
+        self._k = 0
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        e, k = self.estimates, self._k
+        if k >= e.t.size or e.t[k] != measurement.t:
+            raise EstimatorError(
+                "the smoothed bogie pair is out of step with the log (a bug: the chain fed its "
+                "pair other measurements in the second pass)"
+            )
+        self._k += 1
+        return PairEstimate(
+            float(e.gamma_rear[k]),
+            float(e.gamma_front[k]),
+            float(e.gamma_rear_std[k]),
+            float(e.gamma_front_std[k]),
+            EstimateStatus(str(e.status[k])),
+        )
+
+
+def check_smoothable(estimator: object) -> ChainEstimator:
+    """``estimator``, checked to be what :func:`rts_smooth_rover` can smooth.
+
+    Raises:
+        ConfigError: if the estimator is not a six-wheel chain of Kalman pair filters
+            (``ekf``, ``ekf-map``, ``ekf-paper``; ``kinematic`` and ``flat`` have no model to
+            smooth with).
+    """
+    if not isinstance(estimator, ChainEstimator):
+        raise ConfigError(
+            f"--smooth needs a six-wheel chain estimator (ekf, ekf-map or ekf-paper), got "
+            f"{type(estimator).__name__}, which has no model to smooth with"
+        )
+    pairs = [side.pair for side in estimator.sides]
+    if not all(isinstance(p, KalmanPairEstimator) for p in pairs):
+        raise ConfigError(
+            f"--smooth needs Kalman-filter bogie pairs (ekf, ekf-map or ekf-paper); "
+            f"{type(pairs[0]).__name__} has no model to smooth with"
+        )
+    return estimator
+
+
+def rts_smooth_rover(estimator: Estimator, log: RoverLog) -> RoverEstimates:
+    """Run ``estimator`` over ``log`` with its bogie pairs RTS-smoothed (see the module
+    docstring): the middle and front wheels smoothed, the rear wheels filtered forward on the
+    smoothed middle wheels.
+
+    Raises:
+        ConfigError: if the estimator is not a six-wheel chain of Kalman pair filters
+            (``ekf``, ``ekf-map``, ``ekf-paper``; ``kinematic`` and ``flat`` have no model to
+            smooth with).
+    """
+    chain = check_smoothable(estimator)
+    pairs = [side.pair for side in chain.sides]
+    try:
+        recorders = [_Recorder(p) for p in pairs]
+        for side, recorder in zip(chain.sides, recorders, strict=True):
+            side.pair = recorder
+        run_rover_estimator(chain, log)
+        for side, pair, recorder in zip(chain.sides, pairs, recorders, strict=True):
+            side.pair = _Replay(pair, rts_smooth(pair, recorder.pair_log()))
+        return run_rover_estimator(chain, log)
+    finally:
+        for side, pair in zip(chain.sides, pairs, strict=True):
+            side.pair = pair
+        chain.reset()
