@@ -661,3 +661,39 @@ def test_a_wheel_spinning_alone_stays_an_outlier(name: str) -> None:
     assert est.gate.rejected[Sensor.V_FRONT] >= 60  # type: ignore[attr-defined]
     err = np.sqrt(np.mean((result.gamma_front - truth.gamma_front)[250:] ** 2))
     assert math.degrees(float(err)) < 4.0
+
+
+def _rms_at(rate_hz: float, memory_rate: float | None, seeds: int = 2) -> np.ndarray:
+    """Mean RMS error (rear, front) [deg] after 5 s of ``ekf`` with the rover chain's pair
+    settings, on a 30 s log sampled at ``rate_hz``."""
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    truth = PlanarPair(profile, wheelbase=1.0, wheel_radius=0.1).trajectory(
+        np.arange(0.0, 30.0, 1.0 / rate_hz), 0.2
+    )
+    noise = dataclasses.replace(NOISE, pitch_rate_std=0.01)
+    out = []
+    for seed in range(seeds):
+        log = measure(truth, noise, np.random.default_rng(seed))
+        est = PAIR_ESTIMATORS.make(
+            "ekf",
+            1.0,
+            noise.scaled(1.5),
+            curvature_psd=0.15,
+            sign_hypotheses=False,
+            chord_length=0.1,
+            memory_rate=memory_rate,
+        )
+        out.append(np.degrees(est.run(log).rms_error(log, 5.0)))
+    return np.mean(out, axis=0)
+
+
+def test_a_faster_log_is_not_estimated_worse() -> None:
+    """Terrain-memory readings repeat the same remembered ground from sample to sample; read
+    in full at every sample, a 200 Hz log leaned four times as hard on them as a 50 Hz one and
+    came out worse (1.41°/1.49° against 0.86°/1.07°, this setup). Weighted per second, the
+    four times more samples help."""
+    at_50 = _rms_at(50.0, 50.0)
+    np.testing.assert_array_equal(at_50, _rms_at(50.0, None))  # nothing changes at 50 Hz
+    at_200 = _rms_at(200.0, 50.0)
+    assert np.all(at_200 < at_50), (at_50, at_200)
+    assert np.all(_rms_at(200.0, None) > at_50)  # what the weighting fixes

@@ -428,6 +428,31 @@ def test_probable_unit_mistakes_are_warned_about(
     assert code == 0 and "warning" not in text, text
 
 
+@pytest.mark.parametrize("wrapped", [False, True])
+def test_wheel_angles_logged_as_rates_are_warned_about(
+    sensors_csv: Path, tmp_path: Path, wrapped: bool
+) -> None:
+    header, rows = _header_and_rows(sensors_csv)
+    ks = [header.index(f"omega_{w}") for w in WHEELS]
+    rates = np.array([[float(r[k]) if r[k] else 0.0 for k in ks] for r in rows])
+    angles = np.cumsum(rates * 0.02, axis=0)  # what an encoder's count gives
+    if wrapped:
+        angles = np.mod(angles, 2 * math.pi)  # an absolute encoder
+    out = [r.copy() for r in rows]
+    for i, r in enumerate(out):
+        for j, k in enumerate(ks):
+            r[k] = repr(float(angles[i, j]))
+    path = _write(tmp_path / "angles.csv", header, out)
+    _code, text = _cli("estimate-rover", str(path), "-r", "fsrl-microrover")
+    assert "are the encoders logging positions?" in text, text
+
+
+def test_a_side_whose_wheels_do_not_turn_is_warned_about(sensors_csv: Path, tmp_path: Path) -> None:
+    still = _scaled(sensors_csv, tmp_path / "still.csv", {f"omega_{w}": 0.0 for w in WHEELS[3:]})
+    _code, text = _cli("estimate-rover", str(still), "-r", "fsrl-microrover")
+    assert "the right wheels barely turn" in text, text
+
+
 def test_a_diverged_estimate_is_warned_about(sensors_csv: Path, tmp_path: Path) -> None:
     # Joint rates in deg/s, with the noise of a rate in rad/s: no rigid rover moves like that.
     header, rows = _header_and_rows(sensors_csv)
@@ -557,3 +582,16 @@ def test_estimate_rover_smooth(sensors_csv: Path, tmp_path: Path) -> None:
             *extra,
         )
         assert code == 1 and "--smooth needs" in text and "no model to smooth with" in text, text
+
+
+def test_plots_break_their_lines_at_a_gap_in_the_log() -> None:
+    from traction.plots import _broken_at_gaps
+
+    t = np.array([0.0, 0.02, 0.04, 8.0, 8.02])
+    values = np.arange(30.0).reshape(5, 6)
+    t2, ((_, v2, _),), ((low, _high),) = _broken_at_gaps(t, [("x", values, {})], [(values, values)])
+    assert t2.tolist() == [0.0, 0.02, 0.04, 4.02, 8.0, 8.02]
+    assert np.all(np.isnan(v2[3])) and np.all(np.isnan(low[3]))
+    np.testing.assert_array_equal(np.delete(v2, 3, axis=0), values)
+    same, _, _ = _broken_at_gaps(t[:3], [("x", values[:3], {})], [])
+    assert same.tolist() == t[:3].tolist()

@@ -116,6 +116,33 @@ WHEEL_LABELS = tuple(
 )
 
 
+def _broken_at_gaps(
+    t: np.ndarray,
+    curves: Sequence[tuple[str, np.ndarray, dict[str, Any]]],
+    bands: Sequence[tuple[np.ndarray, np.ndarray]],
+) -> tuple[
+    np.ndarray,
+    list[tuple[str, np.ndarray, dict[str, Any]]],
+    list[tuple[np.ndarray, np.ndarray]],
+]:
+    """The series with a NaN row inserted in every gap longer than five median time steps, so
+    that a plot breaks its lines there instead of joining the two sides."""
+    t = np.asarray(t, dtype=float)
+    steps = np.diff(t)
+    gaps = np.flatnonzero(steps > 5.0 * np.median(steps)) + 1 if steps.size else steps
+    if gaps.size == 0:
+        return t, list(curves), list(bands)
+
+    def cut(values: np.ndarray) -> np.ndarray:
+        return np.insert(np.asarray(values, dtype=float), gaps, np.nan, axis=0)
+
+    return (
+        np.insert(t, gaps, t[gaps - 1] + 0.5 * steps[gaps - 1]),
+        [(label, cut(values), style) for label, values, style in curves],
+        [(cut(low), cut(high)) for low, high in bands],
+    )
+
+
 def _per_wheel(
     t: np.ndarray,
     path: str | os.PathLike[str],
@@ -124,6 +151,7 @@ def _per_wheel(
     curves: Sequence[tuple[str, np.ndarray, dict[str, Any]]],
     bands: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> Path:
+    t, curves, bands = _broken_at_gaps(t, curves, bands)
     fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
     for w in range(6):
         ax = axes[w % 3, w // 3]

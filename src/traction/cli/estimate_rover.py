@@ -47,6 +47,15 @@ _MAX_ANGLE_NOISE = math.radians(5.0)
 _MAX_JOINT_ANGLE = 1.0
 #: A median wheel speed past this many times the rover's top speed says a unit mistake.
 _MAX_SPEED_RATIO = 3.0
+#: Four or more wheel columns changing one way at this share of the samples look like angles.
+_ONE_WAY_SHARE = 0.95
+_MIN_ONE_WAY_WHEELS = 4
+#: A side is still if its median wheel rate is under this share of the other side's, and the
+#: other side moves at more than this wheel speed [m/s].
+_STILL_SHARE = 0.05
+_MOVING = 0.005
+#: Wheel-steps past ±90° up to this share of all are isolated spikes, not a diverged run.
+_ISOLATED = 0.001
 _PAIR_PREFIX = "pair_params."
 
 
@@ -147,6 +156,18 @@ def _noise(
     return noise, source, from_log
 
 
+def _one_way(values: np.ndarray) -> bool:
+    """Whether a wheel column changes in one direction from almost every sample to the next
+    (steps of more than π back, an absolute encoder wrapping, left out), over 20 steps or
+    more."""
+    steps = np.diff(values[np.isfinite(values)])
+    steps = steps[(np.abs(steps) < math.pi) & (steps != 0.0)]
+    if steps.size < 20:
+        return False
+    up = float(np.mean(steps > 0))
+    return max(up, 1.0 - up) > _ONE_WAY_SHARE
+
+
 def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
     """Signs of a unit or sign mistake the format checks cannot catch, as sentences.
 
@@ -155,6 +176,11 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
       ±1 rad (57°), which a rocker-bogie's joints do not reach on terrain it can cross.
     * Wheel rates in rpm or deg/s: a median wheel speed ``r·|ω|`` (the fastest wheel of each
       row) above three times the rover's top speed.
+    * Wheel *angles* logged instead of rates: four or more wheel columns that change in one
+      direction from almost every sample to the next (95 %; a step back by about 2π, an
+      absolute encoder wrapping, does not count), which the noise on a rate never does.
+    * One side's wheels standing still (a median speed under 5 % of the other side's) while
+      the other side drives: a side's encoders reading zero or not logged.
     * No complete row at all.
     """
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
@@ -182,6 +208,27 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                 f"{speed / rover.top_speed:.0f} times the {rover.name} rover's top speed "
                 f"({rover.top_speed:g} m/s): are they in rpm or deg/s? they must be in rad/s "
                 "(or is --rover's wheel_radius, in metres, wrong?)"
+            )
+    positions = [w for k, w in enumerate(WHEELS) if _one_way(log.wheel_rates[:, k])]
+    if len(positions) >= _MIN_ONE_WAY_WHEELS:
+        out.append(
+            f"omega_{', omega_'.join(positions)} change in one direction at almost every "
+            "sample, as wheel angles do and noisy rates never do: are the encoders logging "
+            "positions? they must be rates in rad/s (differentiate the angles over time)"
+        )
+    sides = [
+        float(np.nanmedian(np.abs(log.wheel_rates[:, 3 * k : 3 * k + 3])))
+        if np.any(np.isfinite(log.wheel_rates[:, 3 * k : 3 * k + 3]))
+        else 0.0
+        for k in range(2)
+    ]
+    for k, side in enumerate(("left", "right")):
+        other = sides[1 - k]
+        if other * rover.wheel_radius > _MOVING and sides[k] < _STILL_SHARE * other:
+            out.append(
+                f"the {side} wheels barely turn (median |omega| {sides[k]:.3g} rad/s) while the "
+                f"other side's turn at {other:.3g} rad/s: are the {side} encoders logged, and "
+                "in the right columns (_l… left, _r… right)?"
             )
     if np.all(log.dropout):
         out.append(
@@ -297,7 +344,7 @@ def estimate_rover(
     probe = RoverNoise(0.01, None, 0.01, 0.01)
     probe_settings(estimator, factory, settings, rover, probe)
     if smooth:
-        check_smoothable(factory(rover, probe, **settings))
+        check_smoothable(factory(rover, probe, **settings), estimator)
     out = output or log_path.with_name(
         f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
     )
@@ -434,11 +481,17 @@ def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: fl
             "the prediction; -p pair_params.outlier_sigmas=... widens the gate"
         )
     wild = int(np.count_nonzero(np.abs(result.contact_angles) >= DIVERGED))
-    if wild:
+    if wild > _ISOLATED * result.contact_angles.size:
         say(
             f"warning: {wild} wheel-step(s) have a contact angle past ±90 deg (beyond vertical "
             "ground): the estimate has diverged; check the units (t in s, angles in rad, "
             "rates in rad/s), the signs, --rover's geometry and the noise settings"
+        )
+    elif wild:
+        say(
+            f"note: {wild} isolated wheel-step(s) of {result.contact_angles.size} have a "
+            "contact angle past ±90 deg (beyond vertical ground): a spike the estimate "
+            "recovered from"
         )
     if log.has_truth:
         rms = np.degrees(result.rms_error(log, transient))

@@ -66,6 +66,7 @@ from .kalman import (
     OutlierGate,
     Sensor,
     StopDetector,
+    reading_weakening,
     step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -174,6 +175,11 @@ class ContactEKF(KalmanPairEstimator):
         memory_cell: Terrain-memory cell length as a fraction of the wheelbase.
         memory_inflation: Factor on the remembered variances (their errors are correlated from
             one step to the next, so each reading is worth less than its variance says).
+        memory_rate: Most independent memory readings per second, in [Hz]: at a higher sample
+            rate each reading's variance is scaled by ``rate / memory_rate`` (see
+            :func:`~traction.estimation.kalman.reading_weakening`), so the memory weighs as
+            much per second as at this rate, where ``memory_inflation`` was tuned; None to
+            read every sample fully.
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -231,6 +237,7 @@ class ContactEKF(KalmanPairEstimator):
         memory: bool = True,
         memory_cell: float = 0.01,
         memory_inflation: float = 50.0,
+        memory_rate: float | None = 50.0,
         odometry_std: float = 0.02,
         chord_std: float | None = math.radians(2.0),
         sign_gate: float | None = None,
@@ -259,6 +266,7 @@ class ContactEKF(KalmanPairEstimator):
             ("initial_angle_std", initial_angle_std),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
             *((("chord_length", chord_length),) if chord_length is not None else ()),
+            *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -286,6 +294,9 @@ class ContactEKF(KalmanPairEstimator):
         self.stops = StopDetector(noise.speed_std, float(stop_sigmas))
         self.use_memory = memory
         self.memory_inflation = memory_inflation
+        self.memory_rate = memory_rate
+        #: This step's factor on the remembered variances (:func:`reading_weakening`).
+        self._memory_weakening = 1.0
         self.odometry_std = odometry_std
         self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
@@ -526,10 +537,9 @@ class ContactEKF(KalmanPairEstimator):
             seen = self.memory.read(wheel, pos)
             if seen is not None:
                 gamma, gvar, kappa, kvar = seen
-                inflate = self.memory_inflation
-                out.append(
-                    (g, k, gamma, inflate * gvar + (kappa * lag) ** 2, kappa, inflate * kvar)
-                )
+                inflate, weaken = self.memory_inflation, self._memory_weakening
+                gvar = weaken * (inflate * gvar + (kappa * lag) ** 2)
+                out.append((g, k, gamma, gvar, kappa, weaken * (inflate * kvar)))
         return out
 
     def _stack_rows(
@@ -587,6 +597,7 @@ class ContactEKF(KalmanPairEstimator):
         it once per step (both filter-step paths do)."""
         dt = super().elapsed(t)
         self._chord_var = self._chord_step(dt)
+        self._memory_weakening = reading_weakening(dt, self.memory_rate)
         return dt
 
     def _chord_step(self, dt: float) -> float | None:

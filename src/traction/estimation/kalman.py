@@ -312,6 +312,25 @@ class MeasurementStack:
             ) from exc
 
 
+#: A step within 0.1 % of ``1 / rate`` counts as a whole reading (see :func:`reading_weakening`).
+_WHOLE_STEP = 0.999
+
+
+def reading_weakening(dt: float, rate: float | None) -> float:
+    """The factor on the variance of a reading whose error is correlated from step to step
+    (the terrain memory's), so that it carries at most ``rate`` [Hz] independent readings per
+    second: ``1 / (rate · dt)`` for a step of ``dt`` [s] shorter than ``1 / rate``, else 1
+    (and 1 always for ``rate`` None, or before the first step).
+
+    Read every sample as if independent, such a reading would be worth more the faster the
+    log: a 200 Hz log would lean four times as hard on the memory as a 50 Hz one of the same
+    run, and came out worse (docs/results/rover-log-replay.md).
+    """
+    if rate is None or dt <= 0.0 or rate * dt >= _WHOLE_STEP:
+        return 1.0
+    return 1.0 / (rate * dt)
+
+
 #: The readings a filter's start takes its state from (not tested against it while it settles).
 _SEEDING = frozenset((Sensor.PITCH, Sensor.V_REAR, Sensor.V_FRONT))
 #: The seeding readings tested against their own recent median instead, all of them: a lone

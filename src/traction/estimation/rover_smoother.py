@@ -82,8 +82,9 @@ class _Replay(PairEstimator):
         )
 
 
-def check_smoothable(estimator: object) -> ChainEstimator:
-    """``estimator``, checked to be what :func:`rts_smooth_rover` can smooth.
+def check_smoothable(estimator: object, name: str = "") -> ChainEstimator:
+    """``estimator``, checked to be what :func:`rts_smooth_rover` can smooth (``name``: what
+    the user called it, for the message).
 
     Raises:
         ConfigError: if the estimator is not a six-wheel chain of Kalman pair filters
@@ -92,14 +93,15 @@ def check_smoothable(estimator: object) -> ChainEstimator:
     """
     if not isinstance(estimator, ChainEstimator):
         raise ConfigError(
-            f"--smooth needs a six-wheel chain estimator (ekf, ekf-map or ekf-paper), got "
-            f"{type(estimator).__name__}, which has no model to smooth with"
+            f"--smooth needs a six-wheel chain estimator (ekf, ekf-map or ekf-paper); "
+            f"{name or type(estimator).__name__!r} has no model to smooth with"
         )
     pairs = [side.pair for side in estimator.sides]
     if not all(isinstance(p, KalmanPairEstimator) for p in pairs):
         raise ConfigError(
             f"--smooth needs Kalman-filter bogie pairs (ekf, ekf-map or ekf-paper); "
-            f"{type(pairs[0]).__name__} has no model to smooth with"
+            f"{getattr(pairs[0], 'name', '') or type(pairs[0]).__name__!r} has no model to "
+            "smooth with"
         )
     return estimator
 
