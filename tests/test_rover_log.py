@@ -595,3 +595,72 @@ def test_plots_break_their_lines_at_a_gap_in_the_log() -> None:
     np.testing.assert_array_equal(np.delete(v2, 3, axis=0), values)
     same, _, _ = _broken_at_gaps(t[:3], [("x", values[:3], {})], [])
     assert same.tolist() == t[:3].tolist()
+
+
+def test_a_rover_speeding_up_is_not_taken_for_wheel_angles(
+    sensors_csv: Path, tmp_path: Path
+) -> None:
+    # Clean rates rising all log long (a rover speeding up, a filtered rate), within what the
+    # motors can do: they change one way at every sample but are rates.
+    header, rows = _header_and_rows(sensors_csv)
+    ramp = np.linspace(0.2, 2.0, len(rows))
+    ks = [header.index(f"omega_{w}") for w in WHEELS]
+    out = [
+        [repr(float(ramp[i])) if j in ks else v for j, v in enumerate(r)]
+        for i, r in enumerate(rows)
+    ]
+    path = _write(tmp_path / "ramp.csv", header, out)
+    code, text = _cli("estimate-rover", str(path), "-r", "fsrl-microrover")
+    assert code == 0 and "logging positions" not in text, text
+
+
+def test_only_short_runs_past_vertical_count_as_isolated_spikes() -> None:
+    from traction.cli.estimate_rover import _isolated
+
+    past = np.zeros((10, 6), dtype=bool)
+    past[3, 1] = past[6:8, 4] = True
+    assert _isolated(past)
+    past[6:9, 4] = True  # three rows in a row
+    assert not _isolated(past)
+    end = np.zeros((10, 6), dtype=bool)
+    end[-1, 0] = True  # still past vertical at the end: not recovered
+    assert not _isolated(end)
+
+
+def test_the_smoothed_replay_refuses_other_measurements() -> None:
+    from traction.estimation import PAIR_ESTIMATORS
+    from traction.estimation.log import PairEstimates
+    from traction.estimation.rover_smoother import _Replay
+    from traction.estimation.types import PairMeasurement, SensorNoise
+
+    pair = PAIR_ESTIMATORS.make("ekf", 0.14, SensorNoise(0.01, 0.001))
+    m = PairMeasurement(0.0, 0.1, 0.05, 0.05, math.nan)
+    est = PairEstimates(
+        np.array([0.0]),
+        np.array([0.1]),
+        np.array([0.1]),
+        np.array([0.2]),
+        np.array([0.2]),
+        np.array(["ok"]),
+    )
+    replay = _Replay(pair, est, [m])
+    assert replay.step(m).gamma_front == 0.1
+    assert replay.gate is pair.gate  # the wrapped filter's attributes show through
+    replay.reset()
+    with pytest.raises(EstimatorError, match="other measurements in the second pass"):
+        replay.step(PairMeasurement(0.0, 0.1, 0.06, 0.05, math.nan))
+
+
+def test_a_repeated_time_stamp_reads_no_memory() -> None:
+    from traction.estimation import PAIR_ESTIMATORS
+    from traction.estimation.types import PairMeasurement, SensorNoise
+
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, SensorNoise(0.05, 0.002))
+    est.reset()
+    for k in range(5):
+        est.step(PairMeasurement(0.02 * k, 0.1, 0.2, 0.2, math.nan))
+        assert est._memory_weakening == 1.0
+    est.step(PairMeasurement(0.08, 0.1, 0.2, 0.2, math.nan))  # the last stamp again
+    assert est._memory_weakening is None
+    est.step(PairMeasurement(0.085, 0.1, 0.2, 0.2, math.nan))  # a quarter step: 1/4 reading
+    assert est._memory_weakening == pytest.approx(4.0)

@@ -50,12 +50,17 @@ _MAX_SPEED_RATIO = 3.0
 #: Four or more wheel columns changing one way at this share of the samples look like angles.
 _ONE_WAY_SHARE = 0.95
 _MIN_ONE_WAY_WHEELS = 4
+#: A one-way wheel column whose range passes this many times the top wheel rate is an angle.
+_ANGLE_RANGE = 1.5
+#: A step within this of ±2π [rad] is an absolute wheel encoder wrapping.
+_WRAP_TOLERANCE = 0.5
 #: A side is still if its median wheel rate is under this share of the other side's, and the
 #: other side moves at more than this wheel speed [m/s].
 _STILL_SHARE = 0.05
 _MOVING = 0.005
-#: Wheel-steps past ±90° up to this share of all are isolated spikes, not a diverged run.
-_ISOLATED = 0.001
+#: Runs of at most this many rows past ±90° on a wheel, none of them on the last row, are
+#: isolated spikes the estimate recovered from, not a diverged run.
+_SPIKE_ROWS = 2
 _PAIR_PREFIX = "pair_params."
 
 
@@ -156,16 +161,23 @@ def _noise(
     return noise, source, from_log
 
 
-def _one_way(values: np.ndarray) -> bool:
-    """Whether a wheel column changes in one direction from almost every sample to the next
-    (steps of more than π back, an absolute encoder wrapping, left out), over 20 steps or
-    more."""
-    steps = np.diff(values[np.isfinite(values)])
+def _looks_like_angles(values: np.ndarray, top_rate: float) -> bool:
+    """Whether a wheel column [rad/s] looks like the wheel's angle [rad] instead of its rate:
+    it changes in one direction from almost every sample to the next (over 20 steps or more;
+    steps back by about 2π, an absolute encoder wrapping, left out), *and* either runs over a
+    range past 1.5 times ``top_rate`` [rad/s] (the fastest the wheels turn) or wraps by 2π
+    twice or more. A rate can change one way for a while (a rover speeding up, a filtered or
+    quantised rate), but not past what the motors can do, and does not wrap."""
+    finite = values[np.isfinite(values)]
+    steps = np.diff(finite)
+    wraps = int(np.count_nonzero(np.abs(np.abs(steps) - 2.0 * math.pi) < _WRAP_TOLERANCE))
     steps = steps[(np.abs(steps) < math.pi) & (steps != 0.0)]
     if steps.size < 20:
         return False
     up = float(np.mean(steps > 0))
-    return max(up, 1.0 - up) > _ONE_WAY_SHARE
+    if max(up, 1.0 - up) <= _ONE_WAY_SHARE:
+        return False
+    return float(np.ptp(finite)) > _ANGLE_RANGE * top_rate or wraps >= 2
 
 
 def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
@@ -174,11 +186,10 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
     * The pitch's (see :func:`~traction.estimation.log.pitch_unit_warnings`).
     * A joint angle in degrees: a sample-to-sample noise above 5°, or an angle past
       ±1 rad (57°), which a rocker-bogie's joints do not reach on terrain it can cross.
-    * Wheel rates in rpm or deg/s: a median wheel speed ``r·|ω|`` (the fastest wheel of each
-      row) above three times the rover's top speed.
-    * Wheel *angles* logged instead of rates: four or more wheel columns that change in one
-      direction from almost every sample to the next (95 %; a step back by about 2π, an
-      absolute encoder wrapping, does not count), which the noise on a rate never does.
+    * Wheel *angles* logged instead of rates: four or more wheel columns that
+      :func:`_looks_like_angles`.
+    * Otherwise, wheel rates in rpm or deg/s: a median wheel speed ``r·|ω|`` (the fastest
+      wheel of each row with a wheel rate) above three times the rover's top speed.
     * One side's wheels standing still (a median speed under 5 % of the other side's) while
       the other side drives: a side's encoders reading zero or not logged.
     * No complete row at all.
@@ -198,24 +209,29 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                     else f"largest value is {top:.3g} rad ({math.degrees(top):.0f} deg)"
                 )
                 out.append(f"{name}'s {why}: is it in degrees? it must be in radians")
-    fastest = np.nanmax(np.abs(log.wheel_rates), axis=1, initial=0.0)
-    moving = fastest[np.isfinite(fastest)]
-    if moving.size:
-        speed = rover.wheel_radius * float(np.median(moving))
-        if speed > _MAX_SPEED_RATIO * rover.top_speed:
-            out.append(
-                f"the wheel rates give a median wheel speed of {speed:.3g} m/s, "
-                f"{speed / rover.top_speed:.0f} times the {rover.name} rover's top speed "
-                f"({rover.top_speed:g} m/s): are they in rpm or deg/s? they must be in rad/s "
-                "(or is --rover's wheel_radius, in metres, wrong?)"
-            )
-    positions = [w for k, w in enumerate(WHEELS) if _one_way(log.wheel_rates[:, k])]
+    top_rate = rover.top_speed / rover.wheel_radius  # [rad/s]
+    positions = [
+        w for k, w in enumerate(WHEELS) if _looks_like_angles(log.wheel_rates[:, k], top_rate)
+    ]
     if len(positions) >= _MIN_ONE_WAY_WHEELS:
         out.append(
             f"omega_{', omega_'.join(positions)} change in one direction at almost every "
-            "sample, as wheel angles do and noisy rates never do: are the encoders logging "
-            "positions? they must be rates in rad/s (differentiate the angles over time)"
+            "sample and run past any rate the rover can turn its wheels at, as wheel angles "
+            "do: are the encoders logging positions? they must be rates in rad/s "
+            "(differentiate the angles over time)"
         )
+    else:
+        logged = np.any(np.isfinite(log.wheel_rates), axis=1)
+        if np.any(logged):
+            fastest = np.nanmax(np.abs(log.wheel_rates[logged]), axis=1)
+            speed = rover.wheel_radius * float(np.median(fastest))
+            if speed > _MAX_SPEED_RATIO * rover.top_speed:
+                out.append(
+                    f"the wheel rates give a median wheel speed of {speed:.3g} m/s, "
+                    f"{speed / rover.top_speed:.0f} times the {rover.name} rover's top speed "
+                    f"({rover.top_speed:g} m/s): are they in rpm or deg/s? they must be in "
+                    "rad/s (or is --rover's wheel_radius, in metres, wrong?)"
+                )
     sides = [
         float(np.nanmedian(np.abs(log.wheel_rates[:, 3 * k : 3 * k + 3])))
         if np.any(np.isfinite(log.wheel_rates[:, 3 * k : 3 * k + 3]))
@@ -461,6 +477,20 @@ def _channels(log: RoverLog) -> str:
     return f"{', '.join(parts)} present" if parts else "no pitch rate, joint rates or truth"
 
 
+def _isolated(past: np.ndarray) -> bool:
+    """Whether the wheel-steps flagged in ``past`` (rows × wheels) are isolated spikes: runs
+    of at most ``_SPIKE_ROWS`` rows on each wheel, and none on the last row."""
+    if np.any(past[-1]):
+        return False
+    for column in past.T:
+        run = 0
+        for flagged in column.tolist():
+            run = run + 1 if flagged else 0
+            if run > _SPIKE_ROWS:
+                return False
+    return True
+
+
 def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: float) -> None:
     """Print what the statuses say, a divergence warning and the scores against truth."""
     counts = Counter(result.status.ravel().tolist())
@@ -480,8 +510,9 @@ def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: fl
             "'outlier': a reading was left out of that step's update, more than 5 sigma off "
             "the prediction; -p pair_params.outlier_sigmas=... widens the gate"
         )
-    wild = int(np.count_nonzero(np.abs(result.contact_angles) >= DIVERGED))
-    if wild > _ISOLATED * result.contact_angles.size:
+    past = np.abs(result.contact_angles) >= DIVERGED
+    wild = int(np.count_nonzero(past))
+    if wild and not _isolated(past):
         say(
             f"warning: {wild} wheel-step(s) have a contact angle past ±90 deg (beyond vertical "
             "ground): the estimate has diverged; check the units (t in s, angles in rad, "

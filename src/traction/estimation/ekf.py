@@ -295,8 +295,9 @@ class ContactEKF(KalmanPairEstimator):
         self.use_memory = memory
         self.memory_inflation = memory_inflation
         self.memory_rate = memory_rate
-        #: This step's factor on the remembered variances (:func:`reading_weakening`).
-        self._memory_weakening = 1.0
+        #: This step's factor on the remembered variances (:func:`reading_weakening`), None
+        #: not to read the memory this step.
+        self._memory_weakening: float | None = 1.0
         self.odometry_std = odometry_std
         self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
@@ -429,6 +430,8 @@ class ContactEKF(KalmanPairEstimator):
         self.splits = 0
         self.gate.reset()
         self._chord_travel = 0.0
+        #: The time stamp [s] of the last step (NaN before the first), to tell a repeated one.
+        self._memory_stamp = math.nan
         self._chord_var = None
 
     def record(self, on: bool = True) -> None:
@@ -528,7 +531,8 @@ class ContactEKF(KalmanPairEstimator):
     def _memory_readings(self, pitch: float) -> list[_Reading]:
         """What the terrain memory holds for each wheel's current position, given the pitch
         [rad] that places the front wheel (empty without memory or before any record)."""
-        if not self.use_memory:
+        weaken = self._memory_weakening
+        if not self.use_memory or weaken is None:
             return []
         lag = self.odometry_std * self.wheelbase
         front = self._x_rear + self.wheelbase * math.cos(pitch)
@@ -537,7 +541,7 @@ class ContactEKF(KalmanPairEstimator):
             seen = self.memory.read(wheel, pos)
             if seen is not None:
                 gamma, gvar, kappa, kvar = seen
-                inflate, weaken = self.memory_inflation, self._memory_weakening
+                inflate = self.memory_inflation
                 gvar = weaken * (inflate * gvar + (kappa * lag) ** 2)
                 out.append((g, k, gamma, gvar, kappa, weaken * (inflate * kvar)))
         return out
@@ -597,7 +601,11 @@ class ContactEKF(KalmanPairEstimator):
         it once per step (both filter-step paths do)."""
         dt = super().elapsed(t)
         self._chord_var = self._chord_step(dt)
-        self._memory_weakening = reading_weakening(dt, self.memory_rate)
+        # A repeated time stamp (dt = 0 after the first step) reads the same ground again:
+        # weighed per second, it adds nothing (None: no memory reading this step).
+        repeated = self.memory_rate is not None and t == self._memory_stamp
+        self._memory_stamp = t
+        self._memory_weakening = None if repeated else reading_weakening(dt, self.memory_rate)
         return dt
 
     def _chord_step(self, dt: float) -> float | None:

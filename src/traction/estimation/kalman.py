@@ -324,7 +324,7 @@ def reading_weakening(dt: float, rate: float | None) -> float:
 
     Read every sample as if independent, such a reading would be worth more the faster the
     log: a 200 Hz log would lean four times as hard on the memory as a 50 Hz one of the same
-    run, and came out worse (docs/results/rover-log-replay.md).
+    run, and came out worse (docs/results/sample-rate.md).
     """
     if rate is None or dt <= 0.0 or rate * dt >= _WHOLE_STEP:
         return 1.0

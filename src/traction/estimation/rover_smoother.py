@@ -12,6 +12,8 @@ filter stays causal: it is a scalar filter on top of the pair, with no model to 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import ConfigError, EstimatorError
@@ -43,6 +45,12 @@ class _Recorder(PairEstimator):
         self.seen.append(measurement)
         return self.inner.step(measurement)
 
+    def __getattr__(self, name: str) -> object:
+        """Everything else is the wrapped filter's (its gate, counters, recording)."""
+        if name == "inner":  # not set yet: no recursion
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
     def pair_log(self) -> PairLog:
         """The recorded measurements as a pair log."""
         rate = np.array([m.pitch_rate for m in self.seen], dtype=float)
@@ -56,21 +64,33 @@ class _Recorder(PairEstimator):
 
 
 class _Replay(PairEstimator):
-    """A pair estimator that returns precomputed estimates, one per step, in order."""
+    """A pair estimator that returns precomputed estimates, one per step, in order, for the
+    very measurements they were made from (``expected``)."""
 
-    def __init__(self, inner: PairEstimator, estimates: PairEstimates) -> None:
+    def __init__(
+        self, inner: PairEstimator, estimates: PairEstimates, expected: list[PairMeasurement]
+    ) -> None:
+        self.inner = inner
         self.estimates = estimates
+        self.expected = expected
         super().__init__(inner.wheelbase, inner.noise)
+
+    def __getattr__(self, name: str) -> object:
+        """Everything else is the smoothed filter's."""
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
 
     def reset(self) -> None:
         self._k = 0
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         e, k = self.estimates, self._k
-        if k >= e.t.size or e.t[k] != measurement.t:
+        if k >= e.t.size or not _same(self.expected[k], measurement):
             raise EstimatorError(
-                "the smoothed bogie pair is out of step with the log (a bug: the chain fed its "
-                "pair other measurements in the second pass)"
+                "the smoothed bogie pair is out of step with the log: the chain fed its pair "
+                "other measurements in the second pass than in the first (a chain whose pair "
+                "inputs depend on the pair's own estimates cannot be smoothed this way)"
             )
         self._k += 1
         return PairEstimate(
@@ -80,6 +100,20 @@ class _Replay(PairEstimator):
             float(e.gamma_front_std[k]),
             EstimateStatus(str(e.status[k])),
         )
+
+
+def _same(a: PairMeasurement, b: PairMeasurement) -> bool:
+    """Whether two measurements are equal, NaN equal to NaN."""
+    return all(
+        x == y or (math.isnan(x) and math.isnan(y))
+        for x, y in (
+            (a.t, b.t),
+            (a.pitch, b.pitch),
+            (a.v_rear, b.v_rear),
+            (a.v_front, b.v_front),
+            (a.pitch_rate, b.pitch_rate),
+        )
+    )
 
 
 def check_smoothable(estimator: object, name: str = "") -> ChainEstimator:
@@ -96,12 +130,16 @@ def check_smoothable(estimator: object, name: str = "") -> ChainEstimator:
             f"--smooth needs a six-wheel chain estimator (ekf, ekf-map or ekf-paper); "
             f"{name or type(estimator).__name__!r} has no model to smooth with"
         )
-    pairs = [side.pair for side in estimator.sides]
-    if not all(isinstance(p, KalmanPairEstimator) for p in pairs):
+    others = [s.pair for s in estimator.sides if not isinstance(s.pair, KalmanPairEstimator)]
+    if others or not estimator.sides:
+        what = (
+            repr(getattr(others[0], "name", "") or type(others[0]).__name__)
+            if others
+            else "a chain without sides"
+        )
         raise ConfigError(
-            f"--smooth needs Kalman-filter bogie pairs (ekf, ekf-map or ekf-paper); "
-            f"{getattr(pairs[0], 'name', '') or type(pairs[0]).__name__!r} has no model to "
-            "smooth with"
+            f"--smooth needs Kalman-filter bogie pairs (ekf, ekf-map or ekf-paper); {what} has "
+            "no model to smooth with"
         )
     return estimator
 
@@ -109,7 +147,7 @@ def check_smoothable(estimator: object, name: str = "") -> ChainEstimator:
 def rts_smooth_rover(estimator: Estimator, log: RoverLog) -> RoverEstimates:
     """Run ``estimator`` over ``log`` with its bogie pairs RTS-smoothed (see the module
     docstring): the middle and front wheels smoothed, the rear wheels filtered forward on the
-    smoothed middle wheels.
+    smoothed middle wheels. ``estimator`` is reset afterwards (its pairs' recording off).
 
     Raises:
         ConfigError: if the estimator is not a six-wheel chain of Kalman pair filters
@@ -124,7 +162,7 @@ def rts_smooth_rover(estimator: Estimator, log: RoverLog) -> RoverEstimates:
             side.pair = recorder
         run_rover_estimator(chain, log)
         for side, pair, recorder in zip(chain.sides, pairs, recorders, strict=True):
-            side.pair = _Replay(pair, rts_smooth(pair, recorder.pair_log()))
+            side.pair = _Replay(pair, rts_smooth(pair, recorder.pair_log()), recorder.seen)
         return run_rover_estimator(chain, log)
     finally:
         for side, pair in zip(chain.sides, pairs, strict=True):
