@@ -366,7 +366,11 @@ def test_pair_settings_reach_the_bogie_filter(sensors_csv: Path, tmp_path: Path)
     ("args", "message"),
     [
         (("-r", "fsrl"), "unknown rover preset (or a rover .toml file) 'fsrl'; did you mean"),
-        (("-r", "fsrl-microrover", "-e", "ekff"), "unknown estimator 'ekff'; did you mean 'ekf'"),
+        (
+            ("-r", "fsrl-microrover", "-e", "ekff"),
+            "unknown rover estimator (or module:Class) 'ekff'; did you mean 'ekf' or 'ekf-map'? "
+            "(known: ekf, ekf-map, ekf-paper, flat, kinematic)",
+        ),
         (("-r", "fsrl-microrover", "-p", "rear_filtr=0"), "did you mean 'rear_filter'"),
         (
             ("-r", "fsrl-microrover", "-p", "pair_params.curvature_pds=1"),

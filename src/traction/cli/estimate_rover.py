@@ -12,7 +12,7 @@ import click
 import numpy as np
 from scipy.linalg import LinAlgWarning
 
-from ..errors import ConfigError, EstimatorError, TractionError
+from ..errors import ConfigError, EstimatorError, TractionError, UnknownNameError
 from ..estimation import (
     ESTIMATORS,
     PAIR_ESTIMATORS,
@@ -449,6 +449,9 @@ def _rover_estimator(name: str) -> Callable[..., Estimator]:
         try:
             pair = PAIR_ESTIMATORS.get(name)
         except ConfigError:
+            if isinstance(exc, UnknownNameError):  # offer what runs on a log
+                usable = [n for n in ESTIMATORS.names() if n != TruthEstimator.name]
+                raise UnknownNameError("rover estimator (or module:Class)", name, usable) from None
             raise exc from None
         raise ConfigError(
             f"{name!r} is a pair estimator ({getattr(pair, '__qualname__', pair)}): run it on "
