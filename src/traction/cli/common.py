@@ -26,6 +26,7 @@ __all__ = [
     "check_output_folder",
     "count_option",
     "log_options",
+    "noise_option",
     "positive_option",
     "progress_bar",
     "say",
@@ -92,6 +93,12 @@ def log_options(what: str, params_help: str) -> Callable[[Any], Any]:
         return f
 
     return apply
+
+
+def noise_option(flag: str, metavar: str, help: str) -> Callable[[Any], Any]:
+    """A sensor-noise option of a log command: a number in the unit ``metavar`` names, None
+    unless given."""
+    return click.option(flag, type=float, metavar=metavar, help=help)
 
 
 def check_log_numbers(transient: float, noise: Mapping[str, float | None]) -> None:

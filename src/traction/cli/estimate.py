@@ -34,7 +34,14 @@ from ..estimation import (
 from ..estimation.kalman import DIVERGED
 from ..estimation.log import MIN_ROWS_FOR_NOISE, PairEstimates, estimate_noise, unit_warnings
 from ..registry import check_parameters
-from .common import check_log_numbers, check_log_outputs, log_options, say, write_named
+from .common import (
+    check_log_numbers,
+    check_log_outputs,
+    log_options,
+    noise_option,
+    say,
+    write_named,
+)
 
 __all__ = ["coerce_value", "declared_types", "estimate", "parse_params", "probe_settings"]
 
@@ -166,23 +173,16 @@ def parse_params(
     is_flag=True,
     help="Offline RTS smoothing (forward-backward) with the estimator's model.",
 )
-@click.option(
-    "--pitch-noise",
-    type=float,
-    metavar="DEG",
-    help="Pitch noise std [deg]; default: estimated from the log.",
-)
-@click.option(
+@noise_option("--pitch-noise", "DEG", "Pitch noise std [deg]; default: estimated from the log.")
+@noise_option(
     "--speed-noise",
-    type=float,
-    metavar="M/S",
-    help="Wheel-speed noise std [m/s]; default: estimated from the log.",
+    "M/S",
+    "Wheel-speed noise std [m/s]; default: estimated from the log.",
 )
-@click.option(
+@noise_option(
     "--pitch-rate-noise",
-    type=float,
-    metavar="DEG/S",
-    help="Gyro noise std [deg/s]; default: estimated from the log.",
+    "DEG/S",
+    "Gyro noise std [deg/s]; default: estimated from the log.",
 )
 @log_options(
     "actual against estimated angles",

@@ -27,13 +27,25 @@ from ..estimation import (
     run_rover_estimator,
 )
 from ..estimation.kalman import DIVERGED
-from ..estimation.log import MIN_ROWS_FOR_NOISE, pitch_unit_warnings, white_noise_std
+from ..estimation.log import (
+    MAX_ANGLE_NOISE,
+    MIN_ROWS_FOR_NOISE,
+    pitch_unit_warnings,
+    white_noise_std,
+)
 from ..estimation.rover_log import SIDES, WHEELS, RoverLog
 from ..estimation.rover_smoother import check_smoothable
 from ..estimation.truth import TruthEstimator
 from ..registry import check_parameters
-from ..rover import RockerBogie, load_rover
-from .common import check_log_numbers, check_log_outputs, log_options, say, write_named
+from ..rover import SIDE_NAMES, RockerBogie, load_rover
+from .common import (
+    check_log_numbers,
+    check_log_outputs,
+    log_options,
+    noise_option,
+    say,
+    write_named,
+)
 from .estimate import declared_types, parse_params, probe_settings
 
 __all__ = ["estimate_rover", "noise_flags"]
@@ -41,8 +53,6 @@ __all__ = ["estimate_rover", "noise_flags"]
 #: The share of the rover's top speed taken as the wheel-centre speed error from slip, by
 #: default: what the simulated trials give their estimators (``World.sensor_noise``).
 SLIP_SHARE_OF_TOP_SPEED = 0.02
-#: An angle channel whose sample-to-sample noise is above this, in [rad], is probably in degrees.
-_MAX_ANGLE_NOISE = math.radians(5.0)
 #: A joint angle past this, in [rad], is probably in degrees.
 _MAX_JOINT_ANGLE = 1.0
 #: A median wheel speed past this many times the rover's top speed says a unit mistake.
@@ -202,10 +212,10 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
         ):
             spread = white_noise_std(values, 0.0)
             top = float(np.nanmax(np.abs(values))) if np.any(np.isfinite(values)) else 0.0
-            if spread > _MAX_ANGLE_NOISE or top > _MAX_JOINT_ANGLE:
+            if spread > MAX_ANGLE_NOISE or top > _MAX_JOINT_ANGLE:
                 why = (
                     f"sample-to-sample noise is {math.degrees(spread):.3g} deg"
-                    if spread > _MAX_ANGLE_NOISE
+                    if spread > MAX_ANGLE_NOISE
                     else f"largest value is {top:.3g} rad ({math.degrees(top):.0f} deg)"
                 )
                 out.append(f"{name}'s {why}: is it in degrees? it must be in radians")
@@ -238,7 +248,7 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
         else 0.0
         for k in range(2)
     ]
-    for k, side in enumerate(("left", "right")):
+    for k, side in enumerate(SIDE_NAMES):
         other = sides[1 - k]
         if other * rover.wheel_radius > _MOVING and sides[k] < _STILL_SHARE * other:
             out.append(
@@ -278,42 +288,28 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
     help="Offline: RTS-smooth the bogie pairs (middle and front wheels) and build the rear "
     "wheels on the smoothed middle ones.",
 )
-@click.option(
-    "--pitch-noise",
-    type=float,
-    metavar="DEG",
-    help="IMU pitch noise std [deg] [default: from the log].",
-)
-@click.option(
-    "--pitch-rate-noise",
-    type=float,
-    metavar="DEG/S",
-    help="Gyro noise std [deg/s] [default: from the log].",
-)
-@click.option(
+@noise_option("--pitch-noise", "DEG", "IMU pitch noise std [deg] [default: from the log].")
+@noise_option("--pitch-rate-noise", "DEG/S", "Gyro noise std [deg/s] [default: from the log].")
+@noise_option(
     "--joint-noise",
-    type=float,
-    metavar="DEG",
-    help="Rocker/bogie encoder noise std [deg] [default: from the log].",
+    "DEG",
+    "Rocker/bogie encoder noise std [deg] [default: from the log].",
 )
-@click.option(
+@noise_option(
     "--joint-rate-noise",
-    type=float,
-    metavar="DEG/S",
-    help="Joint encoder rate noise std [deg/s], for logs with rocker_rate/bogie_rate columns "
+    "DEG/S",
+    "Joint encoder rate noise std [deg/s], for logs with rocker_rate/bogie_rate columns "
     "[default: from the log].",
 )
-@click.option(
+@noise_option(
     "--wheel-rate-noise",
-    type=float,
-    metavar="RAD/S",
-    help="Wheel encoder rate noise std [rad/s] [default: from the log].",
+    "RAD/S",
+    "Wheel encoder rate noise std [rad/s] [default: from the log].",
 )
-@click.option(
+@noise_option(
     "--slip-noise",
-    type=float,
-    metavar="M/S",
-    help="Wheel-centre speed error from slip [m/s]; default: 2 % of the rover's top speed.",
+    "M/S",
+    "Wheel-centre speed error from slip [m/s]; default: 2 % of the rover's top speed.",
 )
 @log_options(
     "the six wheels' estimated (and actual) angles",
@@ -421,6 +417,7 @@ def estimate_rover(
             f"estimator {estimator!r} failed on {log_path}: {type(exc).__name__}: {exc}"
         ) from exc
     _check_result(estimator, result, len(log))
+    label = f"{estimator}{' + RTS smoother' if smooth else ''}"
     write_named(result.to_csv, out)
     if plot is not None:
         from ..plots import plot_rover_estimates
@@ -430,12 +427,11 @@ def estimate_rover(
                 log,
                 result,
                 path,
-                title=f"{log_path.name}: {estimator}{' + RTS smoother' if smooth else ''} on "
-                f"{rover.name}",
+                title=f"{log_path.name}: {label} on {rover.name}",
             ),
             plot,
         )
-    _report(f"{estimator}{' + RTS smoother' if smooth else ''}", log, result, transient)
+    _report(label, log, result, transient)
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")

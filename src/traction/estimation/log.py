@@ -29,12 +29,19 @@ from .types import PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = [
     "ESTIMATE_COLUMNS",
+    "MAX_ANGLE_NOISE",
     "REQUIRED_COLUMNS",
+    "CsvTable",
     "PairEstimates",
     "PairLog",
     "atomic_write_text",
+    "check_radians",
     "estimate_noise",
+    "pitch_unit_warnings",
+    "read_csv_table",
     "read_log_csv",
+    "unit_warnings",
+    "white_noise_std",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -48,8 +55,9 @@ _NAN_TOKENS = {"", "nan", "NaN", "NAN", "na", "NA", "null", "NULL"}
 MAX_MEDIAN_STEP = 1.0
 #: Fewer rows than this make the noise estimated from the log itself unreliable.
 MIN_ROWS_FOR_NOISE = 50
-#: A pitch whose sample-to-sample noise is above this, in [rad], is probably in degrees.
-_MAX_PITCH_NOISE = math.radians(5.0)
+#: An angle (pitch, joint) whose sample-to-sample noise is above this, in [rad], is probably in
+#: degrees: no inclinometer or joint encoder is that poor.
+MAX_ANGLE_NOISE = math.radians(5.0)
 
 
 @dataclass(frozen=True)
@@ -477,7 +485,7 @@ def pitch_unit_warnings(
     """
     out: list[str] = []
     pitch_noise = white_noise_std(pitch, 0.0)
-    if pitch_noise > _MAX_PITCH_NOISE:
+    if pitch_noise > MAX_ANGLE_NOISE:
         out.append(
             f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg: is it "
             "in degrees? it must be in radians"

@@ -3,10 +3,12 @@
 Each side's bogie pair is smoothed with the RTS smoother of its pair filter
 (:func:`~traction.estimation.smoother.rts_smooth`): the pair's inputs (its pitch, the two
 wheel-centre speeds and its pitch rate) come from the sensors and the chain's rate fits only,
-never from the pair's own output, so a first forward pass records them and the smoother runs
-on them afterwards. A second forward pass then runs the chain again with the smoothed middle
-and front angles in place of the filtered ones, so that the rear wheel's direction and its
-terrain memory (the ground the middle wheel crossed) are built on them. The rear wheel's own
+never from the pair's own output, so a first forward pass records them (answering the chain
+with the flat-ground guess: that pass's estimates are thrown away, so the pair filter need not
+run in it) and the smoother runs on them afterwards. A second forward pass then runs the
+chain again with the smoothed middle and front angles in place of the filtered ones, so that
+the rear wheel's direction and its terrain memory (the ground the middle wheel crossed) are
+built on them. The rear wheel's own
 filter stays causal: it is a scalar filter on top of the pair, with no model to smooth.
 """
 
@@ -20,7 +22,7 @@ from ..errors import ConfigError, EstimatorError
 from .base import PairEstimator
 from .chain import ChainEstimator
 from .estimator import Estimator
-from .kalman import KalmanPairEstimator
+from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator
 from .log import PairEstimates, PairLog
 from .rover_log import RoverEstimates, RoverLog, run_rover_estimator
 from .smoother import rts_smooth
@@ -30,7 +32,9 @@ __all__ = ["check_smoothable", "rts_smooth_rover"]
 
 
 class _Recorder(PairEstimator):
-    """A pair estimator that passes every step on to ``inner`` and keeps its measurements."""
+    """A pair estimator that keeps every measurement it is given and answers with the
+    flat-ground guess (γ = the pair's pitch, σ unknown): it stands in for ``inner`` in a pass
+    whose estimates are not used."""
 
     def __init__(self, inner: PairEstimator) -> None:
         self.inner = inner
@@ -43,7 +47,8 @@ class _Recorder(PairEstimator):
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         self.seen.append(measurement)
-        return self.inner.step(measurement)
+        p = 0.0 if math.isnan(measurement.pitch) else measurement.pitch
+        return PairEstimate(p, p, UNKNOWN_ANGLE_STD, UNKNOWN_ANGLE_STD, EstimateStatus.OK)
 
     def __getattr__(self, name: str) -> object:
         """Everything else is the wrapped filter's (its gate, counters, recording)."""

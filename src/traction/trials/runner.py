@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from ..control import CONTROLLERS, Command
 from ..estimation import ESTIMATORS, RoverEstimate, RoverLog, RoverMeasurement, RoverNoise
 from ..estimation.log import atomic_write_text
+from ..estimation.rover_log import SIDES, WHEELS
 from ..rover import RockerBogie
 from ..sim.truth import Truth
 from .scenario import Scenario
@@ -211,7 +212,6 @@ class TrialSeries:
         Per-wheel columns are suffixed with the wheel (``_lr`` left rear … ``_rf`` right front),
         per-side ones with ``_l`` / ``_r``.
         """
-        wheels = ("lr", "lm", "lf", "rr", "rm", "rf")
         per_wheel = {
             "gamma_true": "true_angles",
             "gamma_est": "estimated_angles",
@@ -233,11 +233,11 @@ class TrialSeries:
         }
         for prefix, name in per_wheel.items():
             values = self.array(name).astype(float)
-            for w, suffix in enumerate(wheels):
+            for w, suffix in enumerate(WHEELS):
                 columns[f"{prefix}_{suffix}"] = values[:, w]
         found = self.array("qp_found").astype(float)
         ratio = self.array("max_ratio").astype(float)
-        for s, suffix in enumerate(("l", "r")):
+        for s, suffix in enumerate(SIDES):
             columns[f"qp_found_{suffix}"] = found[:, s]
             columns[f"max_ratio_{suffix}"] = ratio[:, s]
         columns["fallback"] = self.array("fallback").astype(float)
