@@ -20,6 +20,7 @@ from traction.estimation import (
     make_pair_estimator,
     rts_smooth,
 )
+from traction.estimation.base import with_progress
 from traction.estimation.kalman import KalmanStep, MeasurementStack, Sensor
 from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
@@ -133,8 +134,16 @@ def test_measured_pitch_rate_helps(planar_truth: PairTruth) -> None:
 
 
 def test_smoother_beats_its_filter(noisy_log: PairLog) -> None:
-    filt = PaperEKF(1.0, NOISE).run(noisy_log).rms_error(noisy_log, 5.0)
-    smooth = rts_smooth(PaperEKF(1.0, NOISE), noisy_log).rms_error(noisy_log, 5.0)
+    filt_calls: list[tuple[int, int]] = []
+    smooth_calls: list[tuple[int, int]] = []
+    filtered = PaperEKF(1.0, NOISE).run(noisy_log, lambda *a: filt_calls.append(a))
+    smoothed = rts_smooth(PaperEKF(1.0, NOISE), noisy_log, lambda *a: smooth_calls.append(a))
+    # Progress: every thousand rows and at the end, the same for both.
+    n = len(noisy_log)
+    assert filt_calls == smooth_calls
+    assert filt_calls == [(k, n) for k in range(1000, n + 1, 1000)] + [(n, n)] * (n % 1000 > 0)
+    filt = filtered.rms_error(noisy_log, 5.0)
+    smooth = smoothed.rms_error(noisy_log, 5.0)
     assert smooth[0] < filt[0] and smooth[1] < filt[1]
     # The terrain-memory EKF's rear estimate already uses the front's past (a smoother of sorts);
     # smoothing helps where the online filter lacks the future: the front.
@@ -697,3 +706,15 @@ def test_a_faster_log_is_not_estimated_worse() -> None:
     at_200 = _rms_at(200.0, 50.0)
     assert np.all(at_200 < at_50), (at_50, at_200)
     assert np.all(_rms_at(200.0, None) > at_50)  # what the weighting fixes
+
+
+def test_progress_is_reported_once_per_thousand_rows_and_after_the_last() -> None:
+    calls: list[tuple[int, int]] = []
+    assert list(with_progress(range(2500), lambda *a: calls.append(a), 3000, 500)) == list(
+        range(2500)
+    )
+    assert calls == [(1500, 3000), (2500, 3000), (3000, 3000)]
+    calls.clear()
+    assert list(with_progress([], lambda *a: calls.append(a), 0)) == []
+    assert calls == [(0, 0)]
+    assert list(with_progress(iter("ab"), None, 2)) == ["a", "b"]

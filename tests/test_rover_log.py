@@ -553,8 +553,19 @@ def test_smoothing_a_rover_log_beats_filtering_it(trial: TrialResult, sensors_cs
     assert trial.series is not None and trial.series.sensor_noise is not None
     log = read_rover_log_csv(sensors_csv)
     est = ESTIMATORS.make("ekf", PRESETS["fsrl-microrover"], trial.series.sensor_noise)
-    filtered = run_rover_estimator(est, log)
-    smoothed = rts_smooth_rover(est, log)
+    filtered_calls: list[tuple[int, int]] = []
+    smoothed_calls: list[tuple[int, int]] = []
+    filtered = run_rover_estimator(est, log, lambda *a: filtered_calls.append(a))
+    smoothed = rts_smooth_rover(est, log, lambda *a: smoothed_calls.append(a))
+    # Progress is reported as rows go (every thousand and after the last), the smoother's two
+    # passes counted as twice the log.
+    n = len(log)
+
+    def reports(done: int, total: int) -> list[tuple[int, int]]:
+        return [(done + k, total) for k in range(1000, n, 1000)] + [(done + n, total)]
+
+    assert filtered_calls == reports(0, n)
+    assert smoothed_calls == reports(0, 2 * n) + reports(n, 2 * n)
     assert np.all(np.isfinite(smoothed.contact_angles))
     assert np.all(np.isfinite(smoothed.contact_angle_std))
     f, s = filtered.rms_error(log), smoothed.rms_error(log)

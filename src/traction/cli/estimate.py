@@ -39,6 +39,7 @@ from .common import (
     check_log_outputs,
     log_options,
     noise_option,
+    progress_bar,
     say,
     write_named,
 )
@@ -310,7 +311,8 @@ def estimate(
             warnings.simplefilter("ignore", RuntimeWarning)
             warnings.simplefilter("ignore", LinAlgWarning)
             est = factory(wheelbase, noise, **settings)
-            result = rts_smooth(est, log) if smooth else est.run(log)
+            with progress_bar("estimating", len(log)) as update:
+                result = rts_smooth(est, log, update) if smooth else est.run(log, update)
     except NumericalError as exc:
         if "units" in str(exc):
             raise

@@ -43,6 +43,7 @@ from .common import (
     check_log_outputs,
     log_options,
     noise_option,
+    progress_bar,
     say,
     write_named,
 )
@@ -407,7 +408,11 @@ def estimate_rover(
             warnings.simplefilter("ignore", RuntimeWarning)
             warnings.simplefilter("ignore", LinAlgWarning)
             est = factory(rover, noise, **settings)
-            result = rts_smooth_rover(est, log) if smooth else run_rover_estimator(est, log)
+            with progress_bar("estimating", len(log)) as update:
+                if smooth:
+                    result = rts_smooth_rover(est, log, update)
+                else:
+                    result = run_rover_estimator(est, log, update)
     except EstimatorError as exc:
         raise EstimatorError(f"estimator {estimator!r}: {exc}") from exc
     except TractionError:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import abc
 import math
 import numbers
+from collections.abc import Callable, Iterable, Iterator
+from typing import TypeVar
 
 import numpy as np
 
@@ -12,7 +14,35 @@ from ..errors import ConfigError, MeasurementError
 from .log import PairEstimates, PairLog
 from .types import PairEstimate, PairMeasurement, SensorNoise
 
-__all__ = ["PairEstimator", "check_time_stamp", "is_real_number"]
+__all__ = ["PairEstimator", "Progress", "check_time_stamp", "is_real_number", "with_progress"]
+
+Progress = Callable[[int, int], None]
+"""A progress callback, called with (rows done, rows in all)."""
+
+PROGRESS_ROWS = 1000
+"""Rows between two progress reports of a run over a log."""
+
+_T = TypeVar("_T")
+
+
+def with_progress(
+    rows: Iterable[_T],
+    progress: Progress | None,
+    total: int,
+    done: int = 0,
+) -> Iterator[_T]:
+    """Yield ``rows``, calling ``progress(done + k, total)`` every :data:`PROGRESS_ROWS` rows
+    and after the last (``done``: rows finished before these, for a run of several passes)."""
+    if progress is None:
+        yield from rows
+        return
+    k = 0
+    for k, row in enumerate(rows, 1):
+        yield row
+        if k % PROGRESS_ROWS == 0:
+            progress(done + k, total)
+    if k == 0 or k % PROGRESS_ROWS:
+        progress(done + k, total)
 
 
 def is_real_number(value: object) -> bool:
@@ -67,8 +97,8 @@ class PairEstimator(abc.ABC):
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         """Consume one measurement and return the current estimate."""
 
-    def run(self, log: PairLog) -> PairEstimates:
-        """Reset, then run over a whole log."""
+    def run(self, log: PairLog, progress: Progress | None = None) -> PairEstimates:
+        """Reset, then run over a whole log (``progress``: called with (rows done, rows))."""
         self.reset()
-        steps = [self.step(m) for m in log.measurements()]
+        steps = [self.step(m) for m in with_progress(log.measurements(), progress, len(log))]
         return PairEstimates.from_steps(np.asarray(log.t, float), steps)

@@ -22,7 +22,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
-from .base import PairEstimator, check_time_stamp, is_real_number
+from .base import PairEstimator, Progress, check_time_stamp, is_real_number
 from .log import MAX_MEDIAN_STEP, PairEstimates, PairLog
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
@@ -732,9 +732,9 @@ class KalmanPairEstimator(PairEstimator):
                 "speeds disagree throughout the log"
             )
 
-    def run(self, log: PairLog) -> PairEstimates:
+    def run(self, log: PairLog, progress: Progress | None = None) -> PairEstimates:
         """Reset, run over a whole log, then :meth:`check_run`."""
-        result = super().run(log)
+        result = super().run(log, progress)
         self.check_run()
         return result
 

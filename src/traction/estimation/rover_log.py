@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import EstimatorError, LogFormatError, MeasurementError
+from .base import Progress, with_progress
 from .estimator import Estimator
 from .log import atomic_write_text, check_radians, read_csv_table, white_noise_std
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
@@ -406,8 +407,22 @@ def estimate_rover_noise(log: RoverLog, slip_speed_std: float = 0.0) -> RoverNoi
     return RoverNoise(pitch, rate, joint, wheel, slip_speed_std, joint_rate)
 
 
-def run_rover_estimator(estimator: Estimator, log: RoverLog) -> RoverEstimates:
-    """Reset ``estimator`` and run it over every row of ``log``."""
+def run_rover_estimator(
+    estimator: Estimator,
+    log: RoverLog,
+    progress: Progress | None = None,
+    done: int = 0,
+    total: int | None = None,
+) -> RoverEstimates:
+    """Reset ``estimator`` and run it over every row of ``log``.
+
+    Args:
+        progress: Called with (rows done, rows in all) every thousand rows and at the end.
+        done: Rows counted as done before this run (a pass of several).
+        total: Rows in all [default: ``done + len(log)``].
+    """
     estimator.reset()
-    steps = [estimator.step(m) for m in log.measurements()]
+    total = done + len(log) if total is None else total
+    rows = with_progress(log.measurements(), progress, total, done)
+    steps = [estimator.step(m) for m in rows]
     return RoverEstimates.from_steps(log.t, steps)

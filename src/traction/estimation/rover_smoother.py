@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..errors import ConfigError, EstimatorError
-from .base import PairEstimator
+from .base import PairEstimator, Progress
 from .chain import ChainEstimator
 from .estimator import Estimator
 from .kalman import UNKNOWN_ANGLE_STD, KalmanPairEstimator
@@ -149,10 +149,13 @@ def check_smoothable(estimator: object, name: str = "") -> ChainEstimator:
     return estimator
 
 
-def rts_smooth_rover(estimator: Estimator, log: RoverLog) -> RoverEstimates:
+def rts_smooth_rover(
+    estimator: Estimator, log: RoverLog, progress: Progress | None = None
+) -> RoverEstimates:
     """Run ``estimator`` over ``log`` with its bogie pairs RTS-smoothed (see the module
     docstring): the middle and front wheels smoothed, the rear wheels filtered forward on the
     smoothed middle wheels. ``estimator`` is reset afterwards (its pairs' recording off).
+    ``progress`` is called with (rows done, rows in all), the log counted twice (two passes).
 
     Raises:
         ConfigError: if the estimator is not a six-wheel chain of Kalman pair filters
@@ -165,10 +168,11 @@ def rts_smooth_rover(estimator: Estimator, log: RoverLog) -> RoverEstimates:
         recorders = [_Recorder(p) for p in pairs]
         for side, recorder in zip(chain.sides, recorders, strict=True):
             side.pair = recorder
-        run_rover_estimator(chain, log)
+        total = 2 * len(log)
+        run_rover_estimator(chain, log, progress, 0, total)
         for side, pair, recorder in zip(chain.sides, pairs, recorders, strict=True):
             side.pair = _Replay(pair, rts_smooth(pair, recorder.pair_log()), recorder.seen)
-        return run_rover_estimator(chain, log)
+        return run_rover_estimator(chain, log, progress, len(log), total)
     finally:
         for side, pair in zip(chain.sides, pairs, strict=True):
             side.pair = pair

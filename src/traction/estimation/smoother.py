@@ -18,7 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..errors import ConfigError, NumericalError
-from .base import PairEstimator
+from .base import PairEstimator, Progress, with_progress
 from .kalman import KalmanPairEstimator, KalmanStep, plausible
 from .log import PairEstimates, PairLog
 
@@ -68,8 +68,11 @@ def _backward(
         yield k, x, P
 
 
-def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
-    """Run ``estimator`` forward over ``log`` and smooth it backward.
+def rts_smooth(
+    estimator: PairEstimator, log: PairLog, progress: Progress | None = None
+) -> PairEstimates:
+    """Run ``estimator`` forward over ``log`` and smooth it backward (``progress``: called
+    with (rows done, rows) during the forward pass, which takes most of the time).
 
     A row whose smoothed contact angle or standard deviation would pass ±90° keeps the
     forward estimate (the backward pass linearises about the forward states, which on a log
@@ -97,7 +100,7 @@ def rts_smooth(estimator: PairEstimator, log: PairLog) -> PairEstimates:
     estimates = []
     try:
         estimator.reset()
-        for k, m in enumerate(log.measurements()):
+        for k, m in enumerate(with_progress(log.measurements(), progress, len(log))):
             before = estimator.recording
             fresh = estimator.fresh_starts
             estimates.append(estimator.step(m))
