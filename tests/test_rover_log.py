@@ -417,6 +417,8 @@ def _scaled(sensors_csv: Path, path: Path, factors: dict[str, float]) -> Path:
         ({"pitch_rate": 180 / math.pi}, "pitch_rate looks like deg/s"),
         ({"pitch": -1.0}, "pitch and pitch_rate disagree in sign"),
         ({f"omega_{w}": 60 / (2 * math.pi) for w in WHEELS}, "are they in rpm or deg/s?"),
+        # Speeds r·ω in m/s (fsrl-microrover: r = 0.035 m) read as a rover at 3.5 % of its speed.
+        ({f"omega_{w}": 0.035 for w in WHEELS}, "are they speeds in m/s (r·omega)?"),
         # Past ±π in degrees is a read error; this is degrees on gentler ground (10×, < π).
         ({"bogie_l": 10.0}, "bogie_l's largest value is"),
     ],

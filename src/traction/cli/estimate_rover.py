@@ -58,6 +58,12 @@ SLIP_SHARE_OF_TOP_SPEED = 0.02
 _MAX_JOINT_ANGLE = 1.0
 #: A median wheel speed past this many times the rover's top speed says a unit mistake.
 _MAX_SPEED_RATIO = 3.0
+#: Wheel rates logged as speeds in m/s (``r·ω``) read as a rover at ``r`` [m] of its true
+#: speed; a rover whose fastest wheels' 95th-percentile speed stays under this many times
+#: ``r`` [1/m] of its top speed is warned about, if that share is at most _MAX_SLOW_SHARE
+#: (larger wheels cannot be told from a rover driving slowly).
+_SLOW_PER_RADIUS = 2.0
+_MAX_SLOW_SHARE = 0.25
 #: Four or more wheel columns changing one way at this share of the samples look like angles.
 _ONE_WAY_SHARE = 0.95
 _MIN_ONE_WAY_WHEELS = 4
@@ -200,7 +206,9 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
     * Wheel *angles* logged instead of rates: four or more wheel columns that
       :func:`_looks_like_angles`.
     * Otherwise, wheel rates in rpm or deg/s: a median wheel speed ``r·|ω|`` (the fastest
-      wheel of each row with a wheel rate) above three times the rover's top speed.
+      wheel of each row with a wheel rate) above three times the rover's top speed; or wheel
+      speeds in m/s: the fastest wheel's 95th-percentile speed under ``2r`` (r in metres) of
+      the top speed, for wheels small enough (r ≤ 0.125 m) to tell that from a slow drive.
     * One side's wheels standing still (a median speed under 5 % of the other side's) while
       the other side drives: a side's encoders reading zero or not logged.
     * No complete row at all.
@@ -242,6 +250,16 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                     f"{speed / rover.top_speed:.0f} times the {rover.name} rover's top speed "
                     f"({rover.top_speed:g} m/s): are they in rpm or deg/s? they must be in "
                     "rad/s (or is --rover's wheel_radius, in metres, wrong?)"
+                )
+            share = _SLOW_PER_RADIUS * rover.wheel_radius
+            high = rover.wheel_radius * float(np.percentile(fastest, 95))
+            if share <= _MAX_SLOW_SHARE and high < share * rover.top_speed:
+                out.append(
+                    f"the wheel rates give wheel speeds of at most {high:.3g} m/s (95th "
+                    f"percentile), {high / rover.top_speed:.1%} of the {rover.name} rover's top "
+                    f"speed ({rover.top_speed:g} m/s): are they speeds in m/s (r·omega)? they "
+                    f"must be in rad/s (divide by the wheel radius, {rover.wheel_radius:g} m); "
+                    "ignore this if the rover crawled"
                 )
     sides = [
         float(np.nanmedian(np.abs(log.wheel_rates[:, 3 * k : 3 * k + 3])))
