@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from traction.control import Command, Controller
 from traction.estimation import (
     EstimateStatus,
     Estimator,
@@ -15,6 +16,7 @@ from traction.estimation import (
     RoverEstimate,
     RoverMeasurement,
 )
+from traction.rover import RockerBogie
 
 
 class ExplodingEstimator(Estimator):
@@ -52,3 +54,29 @@ class NaNPairEstimator(FailingPairEstimator):
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         return PairEstimate(math.nan, 0.0, 1.0, 1.0, EstimateStatus.OK)
+
+
+class EqualTorques(Controller):
+    """The same torque on every wheel: the measured pitch's share of the weight, plus a
+    proportional body-speed loop (``speed_kp`` in [1/s]); ignores the estimate."""
+
+    name = "equal-torques"
+
+    def __init__(self, rover: RockerBogie, dt: float, *, speed_kp: float = 4.0) -> None:
+        self.speed_kp = speed_kp
+        super().__init__(rover, dt)
+
+    def reset(self) -> None:
+        pass
+
+    def step(
+        self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
+    ) -> Command:
+        rover = self.rover
+        rates = measurement.wheel_rates[np.isfinite(measurement.wheel_rates)]
+        speed = rover.wheel_radius * float(np.median(rates)) if rates.size else target_speed
+        pitch = measurement.body_pitch if math.isfinite(measurement.body_pitch) else 0.0
+        force = rover.total_mass * (
+            rover.gravity * math.sin(pitch) + self.speed_kp * (target_speed - speed)
+        )
+        return Command(torques=self.saturate(np.full(6, rover.wheel_radius * force / 6.0)))

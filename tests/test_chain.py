@@ -10,7 +10,7 @@ import pytest
 
 from traction.errors import ConfigError, UnknownNameError
 from traction.estimation import ESTIMATORS, EstimateStatus, RoverMeasurement, RoverNoise
-from traction.estimation.chain import _Rate
+from traction.estimation.chain import RateFit
 from traction.rover import RockerBogie
 from traction.sim.planar import PlanarSide, SideTruth, side_measurements
 from traction.sim.profiles import Sines
@@ -293,7 +293,7 @@ def test_a_joint_encoder_spike_at_the_start_does_not_throw_the_chain(
 
 @pytest.mark.parametrize("rate", [24.0, 50.0, 100.0])
 def test_a_rate_fit_is_full_once_its_window_has_filled_at_any_rate(rate: float) -> None:
-    fitted = _Rate(math.radians(0.1))
+    fitted = RateFit(math.radians(0.1))
     dt = 1.0 / rate
     full = [fitted.update(k * dt, 0.01 * k, math.nan, None) and fitted.full for k in range(40)]
     first = full.index(True)
@@ -304,7 +304,7 @@ def test_a_rate_fit_is_full_once_its_window_has_filled_at_any_rate(rate: float) 
 
 def test_a_rate_fit_stays_full_under_jitter_and_empties_after_a_dropout() -> None:
     rng = np.random.default_rng(0)
-    fitted = _Rate(math.radians(0.1))
+    fitted = RateFit(math.radians(0.1))
     t = 0.02 * np.arange(200) + rng.uniform(-0.003, 0.003, 200)
     full = [
         fitted.update(float(tk), 0.01 * k, math.nan, None) and fitted.full for k, tk in enumerate(t)
@@ -345,7 +345,7 @@ def test_a_rate_fit_finds_a_spike_down_to_20_hz(rate: float) -> None:
     t = np.arange(0.0, 1.0, 1.0 / rate)
     angle = 0.05 * t
     angle[len(t) // 2] += 20.0 * std
-    fitted = _Rate(std)
+    fitted = RateFit(std)
     for tk, a in zip(t, angle, strict=True):
         fitted.update(float(tk), float(a), math.nan, None)
     assert fitted.spikes == 1
@@ -356,7 +356,7 @@ def test_a_rate_fit_leaves_a_spike_out_and_follows_a_change_of_level() -> None:
     std = math.radians(0.1)
     t = 0.02 * np.arange(100)
     angle = 0.2 * np.sin(2.0 * t) + std * rng.standard_normal(t.size)  # 0.4 rad/s at most
-    clean, spiked = _Rate(std), _Rate(std)
+    clean, spiked = RateFit(std), RateFit(std)
     glitch = angle.copy()
     glitch[[2, 40]] += 20.0 * std  # one among the first samples, one later on
     for k in range(t.size):
@@ -367,7 +367,7 @@ def test_a_rate_fit_leaves_a_spike_out_and_follows_a_change_of_level() -> None:
     assert (clean.spikes, spiked.spikes) == (0, 2)
     # A real change of level (a wheel dropping off a step): after a run of more than two
     # outlying samples the window restarts from them and follows the new level.
-    level = _Rate(std)
+    level = RateFit(std)
     for k in range(30):
         level.update(0.02 * k, 0.0 if k < 15 else 0.1, math.nan, None)
     assert level.spikes == 0

@@ -250,6 +250,68 @@ def test_cli_compare_with_chosen_estimators(
     assert code != 0 and "ekff" in text and "ekf" in text
 
 
+def test_cli_plugin_settings_reach_the_trials(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    # A trial's settings are in its config and its default folder is not the defaults' one.
+    code, text = _cli(
+        "trial",
+        str(scenario_file),
+        "-E",
+        "pair_params.chord_length=0.2",
+        "-C",
+        "speed_kp=2",
+        "--no-gif",
+    )
+    assert code == 0, text
+    (folder,) = (tmp_path / "runs" / "short").iterdir()
+    assert folder.name.startswith("traction-qp+ekf-seed0-set"), folder
+    config = json.loads((folder / "config.json").read_text())
+    assert config["estimator_params"] == {"pair_params": {"chord_length": 0.2}}
+    assert config["controller_params"] == {"speed_kp": 2.0}
+    assert "-p pair_params.chord_length=0.2" in (folder / "sensors.csv").read_text()
+    # compare: each controller with each estimator, the settings on every one of them but the
+    # wheel-pi baseline; a setting changes the result.
+    args = [
+        "compare",
+        str(scenario_file),
+        "-n",
+        "1",
+        "-e",
+        "ekf",
+        "-c",
+        "traction-qp,tests.plugins:EqualTorques",
+    ]
+    code, text = _cli(*args, "-C", "speed_kp=2")
+    assert code == 0, text
+    (folder,) = (tmp_path / "runs").glob(
+        "compare-short-traction-qp-tests.plugins_EqualTorques-ekf-set*"
+    )
+    doc = json.loads((folder / "compare.json").read_text())
+    rows = [(r["controller"], r["estimator"]) for r in doc["rows"]]
+    assert rows == [
+        ("wheel-pi", "none"),
+        ("traction-qp", "ekf"),
+        ("tests.plugins:EqualTorques", "ekf"),
+    ]
+    assert doc["controller_params"] == ["speed_kp=2"] and doc["error_messages"] == []
+    assert "Settings: controller speed_kp=2." in (folder / "table.md").read_text()
+    code, text = _cli(*args)
+    assert code == 0, text
+    default = json.loads(
+        (
+            tmp_path
+            / "runs"
+            / "compare-short-traction-qp-tests.plugins_EqualTorques-ekf"
+            / "compare.json"
+        ).read_text()
+    )
+    assert default["rows"][0] == doc["rows"][0]  # the baseline keeps its defaults
+    assert default["rows"][1]["mean_slip"] != doc["rows"][1]["mean_slip"]
+    assert default["rows"][2]["mean_slip"] != doc["rows"][2]["mean_slip"]
+
+
 def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     code, text = _cli(
@@ -285,7 +347,15 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "50"], "0<x<=1"),
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "0"], "0<x<=1"),
         (["compare", "incline-20", "--address", "1.2.3.4:6379"], "needs --backend ray"),
-        (["compare", "incline-20", "-e", "ekf,flat,ekf"], "-e names ekf more than once"),
+        (["compare", "incline-20", "-e", "ekf,flat,ekf"], "estimator 'ekf' given more than once"),
+        (["compare", "incline-20", "-c", "wheel-pi"], "wheel-pi is the comparison's baseline"),
+        (["compare", "incline-20", "-c", "traction-q"], "did you mean 'traction-qp'"),
+        (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "-e", "ekff"], "'ekf'"),
+        (["trial", "incline-20", "-E", "initial_angle_sd=0.2"], "did you mean 'initial_angle_std'"),
+        (["trial", "incline-20", "-E", "pair_params.chord_lenght=0.2"], "'chord_length'"),
+        (["trial", "incline-20", "-C", "speed_kp=fast"], "--controller-param speed_kp"),
+        (["trial", "incline-20", "-C", "wheel_gian=1"], "did you mean 'wheel_gain'"),
+        (["compare", "incline-20", "-e", "ekf,flat", "-E", "rear_filter=false"], "'flat'"),
     ],
 )
 def test_cli_errors_are_one_line(args: list[str], message: str) -> None:

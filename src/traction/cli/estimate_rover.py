@@ -49,7 +49,7 @@ from .common import (
 )
 from .estimate import declared_types, parse_params, probe_settings
 
-__all__ = ["estimate_rover", "noise_flags"]
+__all__ = ["estimate_rover", "noise_flags", "rover_settings"]
 
 #: The share of the rover's top speed taken as the wheel-centre speed error from slip, by
 #: default: what the simulated trials give their estimators (``World.sensor_noise``).
@@ -97,7 +97,7 @@ def noise_flags(noise: RoverNoise) -> str:
     return " ".join(flags)
 
 
-def _settings(estimator: str, factory: object, items: tuple[str, ...]) -> dict[str, object]:
+def rover_settings(estimator: str, factory: object, items: tuple[str, ...]) -> dict[str, object]:
     """``-p`` items as keyword arguments of ``factory``; ``pair_params.KEY=VALUE`` items are
     collected into ``pair_params`` and typed by the chain's pair estimator."""
     own = tuple(i for i in items if not i.strip().startswith(_PAIR_PREFIX))
@@ -371,7 +371,7 @@ def estimate_rover(
         raise ConfigError(f"--slip-noise must be a number >= 0, got {slip_noise}")
     rover = load_rover(rover_spec)
     factory = _rover_estimator(estimator)  # unknown names fail before reading the log
-    settings = _settings(estimator, factory, params)
+    settings = rover_settings(estimator, factory, params)
     probe = RoverNoise(0.01, None, 0.01, 0.01)
     probe_settings(estimator, factory, settings, rover, probe)
     if smooth:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import asdict
@@ -73,6 +74,89 @@ def _json_dump(path: Path, data: Any) -> None:
     atomic_write_text(path, json.dumps(clean(data), indent=2) + "\n")
 
 
+def _param_options(f: Any) -> Any:
+    f = click.option(
+        "--controller-param",
+        "-C",
+        "controller_items",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="A setting of the controller(s) (repeatable; the wheel-pi baseline of compare and "
+        "sweep keeps its defaults).",
+    )(f)
+    f = click.option(
+        "--estimator-param",
+        "-E",
+        "estimator_items",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="A setting of the estimator(s) (repeatable; pair_params.KEY=VALUE tunes a chain's "
+        "bogie filter), given to each estimator of the run.",
+    )(f)
+    return f
+
+
+def _plugin_settings(
+    estimators: tuple[str, ...],
+    controllers: tuple[str, ...],
+    estimator_items: tuple[str, ...],
+    controller_items: tuple[str, ...],
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+    """``-E``/``-C`` items as each named plugin's keyword arguments, typed by its signature;
+    a name the plugin does not take fails here, before any trial, with close matches."""
+    from ..control import CONTROLLERS
+    from ..estimation import ESTIMATORS
+    from ..registry import check_parameters
+    from .estimate import declared_types, parse_params
+    from .estimate_rover import rover_settings
+
+    est: dict[str, dict[str, Any]] = {}
+    for name in estimators:
+        try:
+            est[name] = rover_settings(name, ESTIMATORS.get(name), estimator_items)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("--param", "--estimator-param", 1)) from None
+    ctrl: dict[str, dict[str, Any]] = {}
+    for name in controllers:
+        factory = CONTROLLERS.get(name)
+        try:
+            settings = parse_params(controller_items, declared_types(factory))
+            check_parameters(f"controller {name!r}", factory, settings, positional=2)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("--param", "--controller-param", 1)) from None
+        ctrl[name] = settings
+    return est, ctrl
+
+
+def _settings_text(estimator_items: tuple[str, ...], controller_items: tuple[str, ...]) -> str:
+    """The ``-E``/``-C`` settings as one line ('' without any)."""
+    parts = []
+    if estimator_items:
+        parts.append("estimator " + ", ".join(estimator_items))
+    if controller_items:
+        parts.append("controller " + ", ".join(controller_items))
+    return "; ".join(parts)
+
+
+def _folder_part(*names: str) -> str:
+    """Names joined for a folder name (``:`` and path separators replaced)."""
+    text = "-".join(names)
+    for bad in (":", "/", "\\"):
+        text = text.replace(bad, "_")
+    return text
+
+
+def _settings_tag(estimator_items: tuple[str, ...], controller_items: tuple[str, ...]) -> str:
+    """``-set<hash>`` for a run with settings (so it never overwrites the defaults' folder),
+    else ''."""
+    if not (estimator_items or controller_items):
+        return ""
+    digest = hashlib.sha1(
+        json.dumps([sorted(estimator_items), sorted(controller_items)]).encode()
+    ).hexdigest()
+    return f"-set{digest[:8]}"
+
+
 @click.command()
 @click.argument("scenario")
 @click.option("--estimator", "-e", default="ekf", show_default=True, help="Rover estimator.")
@@ -85,8 +169,16 @@ def _json_dump(path: Path, data: Any) -> None:
     help="Run folder [default: runs/<scenario>/<controller>+<estimator>-seed<k>].",
 )
 @click.option("--no-gif", is_flag=True, help="Skip the side-view animation.")
+@_param_options
 def trial(
-    scenario: str, estimator: str, controller: str, seed: int, output: Path | None, no_gif: bool
+    scenario: str,
+    estimator: str,
+    controller: str,
+    seed: int,
+    output: Path | None,
+    no_gif: bool,
+    estimator_items: tuple[str, ...],
+    controller_items: tuple[str, ...],
 ) -> None:
     """Run one closed-loop trial and write a run folder: the resolved config, the time series
     (CSV), the sensor log the estimator was given (sensors.csv, with the true contact angles;
@@ -108,11 +200,21 @@ def trial(
     sc = load_scenario(scenario)
     ESTIMATORS.get(estimator)
     CONTROLLERS.get(controller)
+    est_settings, ctrl_settings = _plugin_settings(
+        (estimator,), (controller,), estimator_items, controller_items
+    )
     warn_scenarios(sc)
-    spec = TrialSpec(sc, estimator, controller, seed)
-    folder = output or _RUNS / sc.name / f"{controller}+{estimator}-seed{seed}"
+    spec = TrialSpec(
+        sc, estimator, controller, seed, est_settings[estimator], ctrl_settings[controller]
+    )
+    tag = _settings_tag(estimator_items, controller_items)
+    folder = output or _RUNS / sc.name / _folder_part(f"{controller}+{estimator}-seed{seed}{tag}")
     check_output_folder("--output", folder)  # before the simulation, not after it
-    say(f"trial {sc.name}: {controller} + {estimator}, seed {seed}")
+    settings = _settings_text(estimator_items, controller_items)
+    say(
+        f"trial {sc.name}: {controller} + {estimator}, seed {seed}"
+        + (f" ({settings})" if settings else "")
+    )
     with progress_bar("simulating", 1) as update:
         result = run_trial(spec)
         update(1, 1)
@@ -126,11 +228,15 @@ def trial(
             "estimator": estimator,
             "controller": controller,
             "seed": seed,
+            "estimator_params": spec.estimator_params,
+            "controller_params": spec.controller_params,
             "config_hash": spec.config_hash(),
         },
     )
     _json_dump(folder / "summary.json", asdict(s))
-    label = f"{sc.name}: {controller} + {estimator}, seed {seed}"
+    label = f"{sc.name}: {controller} + {estimator}, seed {seed}" + (
+        f" ({settings})" if settings else ""
+    )
     written = {"config.json", "summary.json"}
     if series is not None and len(series):
         series.to_csv(folder / "series.csv")
@@ -138,6 +244,10 @@ def trial(
             f"traction trial {sc.name}, {controller} + {estimator}, seed {seed}, rover "
             f"{sc.rover} (estimate-rover --rover {sc.rover})"
         ]
+        if estimator_items:
+            comments.append(
+                "the estimator's settings: " + " ".join(f"-p {item}" for item in estimator_items)
+            )
         if series.sensor_noise is not None:
             comments.append("the estimator assumed: " + noise_flags(series.sensor_noise))
         series.sensor_log().to_csv(folder / "sensors.csv", comments)
@@ -188,15 +298,44 @@ def _run(
         )
 
 
-def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
+def _grid_specs(
+    sc: Any,
+    seeds: int,
+    grid: Any,
+    settings: tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]] | None = None,
+) -> list[Any]:
+    """Trial specs of each (controller, estimator) of ``grid``, seeds times; the baseline
+    (estimator ``none``, which runs with ``flat``) keeps its defaults, the others take their
+    ``settings`` (per estimator, per controller)."""
     from ..trials.runner import TrialSpec
 
+    est_settings, ctrl_settings = settings or ({}, {})
     specs = []
     for controller, estimator in grid:
-        est = "flat" if estimator == "none" else estimator
+        baseline = estimator == "none"
+        est = "flat" if baseline else estimator
+        est_params = {} if baseline else est_settings.get(estimator, {})
+        ctrl_params = {} if baseline else ctrl_settings.get(controller, {})
         for seed in range(seeds):
-            specs.append(TrialSpec(sc, est, controller, seed))
+            specs.append(TrialSpec(sc, est, controller, seed, est_params, ctrl_params))
     return specs
+
+
+def _names(flag: str, text: str) -> tuple[str, ...]:
+    """A comma-separated list of plugin names."""
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise click.UsageError(f"{flag} needs at least one name")
+    return names
+
+
+def _grid_suffix(estimators: tuple[str, ...], controllers: tuple[str, ...]) -> str:
+    """The report folder's suffix for a non-default grid: ``-<controllers>`` unless just
+    traction-qp, then ``-<estimators>`` unless the default three; '' for the default."""
+    parts = [] if controllers == ("traction-qp",) else list(controllers)
+    if estimators != COMPARE_ESTIMATORS:
+        parts += estimators
+    return "-" + _folder_part(*parts) if parts else ""
 
 
 @click.command()
@@ -220,8 +359,18 @@ def _grid_specs(sc: Any, seeds: int, grid: Any) -> list[Any]:
     "-e",
     default=",".join(COMPARE_ESTIMATORS),
     show_default=True,
-    help="Rover estimators to run traction-qp with, comma-separated (wheel-pi always runs).",
+    help="Rover estimators to run each controller with, comma-separated (registry names or "
+    "module:Class).",
 )
+@click.option(
+    "--controllers",
+    "-c",
+    default="traction-qp",
+    show_default=True,
+    help="Controllers to run with each estimator, comma-separated (registry names or "
+    "module:Class); the wheel-pi baseline always runs.",
+)
+@_param_options
 @_backend_options
 def compare(
     scenario: str,
@@ -229,12 +378,16 @@ def compare(
     json_path: Path | None,
     output: Path | None,
     estimators: str,
+    controllers: str,
+    estimator_items: tuple[str, ...],
+    controller_items: tuple[str, ...],
     workers: int,
     backend: str,
     address: str | None,
     no_cache: bool,
 ) -> None:
-    """Compare wheel-pi and traction-qp with flat, ekf and truth contact angles (or others).
+    """Compare wheel-pi and traction-qp with flat, ekf and truth contact angles (or other
+    controllers and estimators: -c, -e; with settings: -C, -E).
 
     Prints the table (success rate, mean slip with a 95 % CI, energy, time, estimator RMS) and
     writes a report folder with the table, the JSON and a comparison plot.
@@ -246,34 +399,41 @@ def compare(
     from ..trials.report import aggregate, compare_grid, compare_json, markdown_table
     from ..trials.scenario import load_scenario
 
-    names = tuple(n.strip() for n in estimators.split(",") if n.strip())
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise click.UsageError(f"-e names {', '.join(repeated)} more than once")
-    grid = compare_grid(names)
+    names, ctrls = _names("-e", estimators), _names("-c", controllers)
+    grid = compare_grid(names, ctrls)
+    settings = _plugin_settings(names, ctrls, estimator_items, controller_items)
     sc = load_scenario(scenario)
     warn_scenarios(sc)
     # A non-default grid gets its own folder, so it never overwrites the standard comparison.
-    suffix = "" if names == COMPARE_ESTIMATORS else "-" + "-".join(names)
-    folder = output or _RUNS / f"compare-{sc.name}{suffix}"
+    tag = _settings_tag(estimator_items, controller_items)
+    folder = output or _RUNS / f"compare-{sc.name}{_grid_suffix(names, ctrls)}{tag}"
     check_output_folder("--output", folder)  # before the trials, not after them
     if json_path is not None:
         check_output_file("--json", json_path)
-    specs = _grid_specs(sc, seeds, grid)
+    specs = _grid_specs(sc, seeds, grid, settings)
     summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
     for k, (controller, estimator) in enumerate(grid):
         rows.append(aggregate(controller, estimator, summaries[k * seeds : (k + 1) * seeds]))
     table = markdown_table(rows)
+    errors = [s for s in summaries if s.outcome == "error"]
     folder.mkdir(parents=True, exist_ok=True)
     doc = compare_json(sc.name, rows)
+    doc["estimator_params"] = list(estimator_items)
+    doc["controller_params"] = list(controller_items)
+    doc["error_messages"] = [{"label": e.label, "seed": e.seed, "error": e.error} for e in errors]
     _json_dump(folder / "compare.json", doc)
     if json_path is not None:
         _json_dump(json_path, doc)
-    atomic_write_text(folder / "table.md", f"# {sc.name}, {_seeds(seeds)}\n\n{table}\n")
+    text = _settings_text(estimator_items, controller_items)
+    heading = f"# {sc.name}, {_seeds(seeds)}" + (f"\n\nSettings: {text}." if text else "")
+    atomic_write_text(folder / "table.md", f"{heading}\n\n{table}\n")
     plot_compare(rows, folder / "compare.png", f"{sc.name}: {_seeds(seeds)} per configuration")
-    errors = [s for s in summaries if s.outcome == "error"]
-    say(f"{sc.name} ({sc.description}), {_seeds(seeds)} per configuration\n")
+    say(
+        f"{sc.name} ({sc.description}), {_seeds(seeds)} per configuration"
+        + (f"; settings: {text}" if text else "")
+        + "\n"
+    )
     say(table)
     for e in errors[:5]:
         say(f"error in {e.label} seed {e.seed}: {e.error}")
@@ -358,6 +518,22 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     show_default=True,
     help="Success rate that counts as 'climbable', a fraction in (0, 1].",
 )
+@click.option(
+    "--estimators",
+    "-e",
+    default=",".join(COMPARE_ESTIMATORS),
+    show_default=True,
+    help="Rover estimators to run each controller with, comma-separated.",
+)
+@click.option(
+    "--controllers",
+    "-c",
+    default="traction-qp",
+    show_default=True,
+    help="Controllers to run with each estimator, comma-separated; the wheel-pi baseline "
+    "always runs.",
+)
+@_param_options
 @_backend_options
 def sweep(
     scenario: str,
@@ -365,19 +541,24 @@ def sweep(
     seeds: int,
     output: Path | None,
     level: float,
+    estimators: str,
+    controllers: str,
+    estimator_items: tuple[str, ...],
+    controller_items: tuple[str, ...],
     workers: int,
     backend: str,
     address: str | None,
     no_cache: bool,
 ) -> None:
-    """Sweep one scenario field for every configuration of the comparison grid: success rate
-    against the value, with its plot, and the largest value each configuration handles.
+    """Sweep one scenario field for every configuration of the comparison grid (as compare's:
+    -e, -c, -E, -C): success rate against the value, with its plot, and the largest value each
+    configuration handles.
 
     SCENARIO is a preset (incline-20, low-friction-patch, rough, step, undulating) or the
     path of a scenario TOML file (see src/traction/trials/presets/ for the format).
     """
     from ..plots import plot_sweep
-    from ..trials.report import COMPARE_GRID, aggregate, error_note, max_climbable
+    from ..trials.report import aggregate, compare_grid, error_note, max_climbable
     from ..trials.scenario import load_scenario
 
     if len(params) != 1:
@@ -385,20 +566,26 @@ def sweep(
             f"sweep takes one --param (one field), got {len(params)}: {', '.join(params)}; "
             "run one sweep per field"
         )
+    names, ctrls = _names("-e", estimators), _names("-c", controllers)
+    grid = compare_grid(names, ctrls)
+    settings = _plugin_settings(names, ctrls, estimator_items, controller_items)
     sc = load_scenario(scenario)
     field, values = _parse_range(params[0])
     scenarios = [sc.with_params({field: v}) for v in values]
     warn_scenarios(*scenarios)
-    folder = output or _RUNS / f"sweep-{sc.name}-{field.replace('.', '_')}"
+    folder = output or _RUNS / (
+        f"sweep-{sc.name}-{field.replace('.', '_')}{_grid_suffix(names, ctrls)}"
+        + _settings_tag(estimator_items, controller_items)
+    )
     check_output_folder("--output", folder)  # before the trials, not after them
-    specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, COMPARE_GRID)]
+    specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, grid, settings)]
     summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
-    per_value = len(COMPARE_GRID) * seeds
+    per_value = len(grid) * seeds
     curves: dict[str, list[float]] = {}
     table: dict[str, list[Any]] = {}
     for v_index in range(len(values)):
         block = summaries[v_index * per_value : (v_index + 1) * per_value]
-        for k, (controller, estimator) in enumerate(COMPARE_GRID):
+        for k, (controller, estimator) in enumerate(grid):
             row = aggregate(controller, estimator, block[k * seeds : (k + 1) * seeds])
             curves.setdefault(row.label, []).append(row.success_rate)
             table.setdefault(row.label, []).append(row)
@@ -430,9 +617,11 @@ def sweep(
             "they count as failures in the success rates and the max; see sweep.json"
         )
     text = "\n".join(lines)
-    atomic_write_text(
-        folder / "sweep.md", f"# {sc.name}: sweep of {field}, {_seeds(seeds)}\n\n{text}\n"
+    chosen = _settings_text(estimator_items, controller_items)
+    heading = f"# {sc.name}: sweep of {field}, {_seeds(seeds)}" + (
+        f"\n\nSettings: {chosen}." if chosen else ""
     )
+    atomic_write_text(folder / "sweep.md", f"{heading}\n\n{text}\n")
     _json_dump(
         folder / "sweep.json",
         {
@@ -440,6 +629,8 @@ def sweep(
             "param": field,
             "values": values,
             "seeds": seeds,
+            "estimator_params": list(estimator_items),
+            "controller_params": list(controller_items),
             "success_rate": curves,
             "max": best,
             "mean_slip": {c: [r.mean_slip for r in rows] for c, rows in table.items()},

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from ..errors import ConfigError
+from ..estimation.chain import RateFit
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie, SidePose
 from .base import Command, Controller, check_period
@@ -58,6 +59,9 @@ class TractionQPController(Controller):
         speed_ki: float = 4.0,
         wheel_gain: float | None = None,
         max_accel: float = 2.0,
+        encoder_noise: float = math.radians(0.1),
+        rolling: bool = True,
+        feedforward: bool = True,
     ) -> None:
         dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
@@ -72,11 +76,18 @@ class TractionQPController(Controller):
         self.speed_kp = speed_kp
         self.speed_ki = speed_ki
         self.max_accel = max_accel
+        self.encoder_noise = encoder_noise
+        self.rolling = rolling
+        self.feedforward = feedforward
         self._optimizers = (TractionOptimizer(rover), TractionOptimizer(rover))
         super().__init__(rover, dt)
 
     def reset(self) -> None:
         self._integral = 0.0
+        self._body_rate = RateFit(self.encoder_noise)
+        self._joint_rates = [
+            (RateFit(self.encoder_noise), RateFit(self.encoder_noise)) for _ in range(2)
+        ]
         # The last measured pose per side (body pitch, rocker, bogie) [rad], held through
         # dropouts; flat and level before the first measurement.
         self._pose = [SidePose(0.0, 0.0, 0.0), SidePose(0.0, 0.0, 0.0)]
@@ -86,7 +97,7 @@ class TractionQPController(Controller):
     ) -> Command:
         m = measurement
         r = self.rover.wheel_radius
-        rates = m.wheel_rates
+        rates = self._rolling_rates(m) if self.rolling else m.wheel_rates
         finite = np.isfinite(rates)
         omega_ref = float(np.median(rates[finite])) if finite.any() else target_speed / r
         speed = r * omega_ref
@@ -127,6 +138,8 @@ class TractionQPController(Controller):
             torques[3 * side : 3 * side + 3] = side_torque
         lag = np.where(finite, target_speed / r - rates, 0.0)
         torques += self.wheel_gain * lag
+        if self.feedforward:
+            torques += self.rover.spin_inertia * accel / r
         return Command(
             torques=self.saturate(torques),
             net_force=2.0 * side_force,
@@ -136,3 +149,21 @@ class TractionQPController(Controller):
             fallback=fallback,
             solve_time=solve_time,
         )
+
+    def _rolling_rates(self, m: RoverMeasurement) -> np.ndarray:
+        """The wheels' spin relative to the ground [rad/s]: each encoder's rate relative to its
+        link, less the link's own pitch rate (zero until a fit is full)."""
+        body = self._body_rate.update(m.t, m.body_pitch, m.body_pitch_rate, 0.0)
+        body_w = body[0] if self._body_rate.full else 0.0
+        parent = np.zeros(6)
+        for side, (rocker_fit, bogie_fit) in enumerate(self._joint_rates):
+            rock = rocker_fit.update(
+                m.t, float(m.rocker_angles[side]), float(m.rocker_rates[side]), 0.0
+            )
+            bog = bogie_fit.update(
+                m.t, float(m.bogie_angles[side]), float(m.bogie_rates[side]), 0.0
+            )
+            rocker_w = body_w + (rock[0] if rocker_fit.full else 0.0)
+            bogie_w = rocker_w + (bog[0] if bogie_fit.full else 0.0)
+            parent[3 * side : 3 * side + 3] = (rocker_w, bogie_w, bogie_w)
+        return np.asarray(m.wheel_rates, dtype=float) - parent

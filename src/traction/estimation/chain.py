@@ -42,6 +42,7 @@ __all__ = [
     "EKFMapChain",
     "KinematicChain",
     "PaperEKFChain",
+    "RateFit",
     "SideChain",
 ]
 
@@ -53,7 +54,7 @@ _SPIKE_MIN_SAMPLES = 4  # fewer earlier samples in the window cannot tell a spik
 _SPIKE_RUN = 2  # longest run of samples left out of a fit as spikes
 
 
-class _Rate:
+class RateFit:
     """A measured rate, or a line-fit derivative of the angle when the rate is missing.
 
     An angle sample more than ``_SPIKE_SIGMAS`` spreads off the line fitted to the window
@@ -198,9 +199,9 @@ class SideChain:
             rover.rear_axle[1] - rover.bogie_pivot[1],
         )
         self._mid_link = rover.middle_axle
-        self._body_rate = _Rate(noise.pitch_std)
-        self._rocker_rate = _Rate(joint)
-        self._bogie_rate = _Rate(joint)
+        self._body_rate = RateFit(noise.pitch_std)
+        self._rocker_rate = RateFit(joint)
+        self._bogie_rate = RateFit(joint)
         self.reset()
 
     def reset(self) -> None:
@@ -300,7 +301,7 @@ class SideChain:
         )
         bog_w, bog_w_std = self._bogie_rate.update(t, bogie_angle, bogie_rate, self._joint_rate_std)
         pair_pitch = body_pitch + rocker_angle + bogie_angle + self.rover.bogie_pair_offset
-        # The pair's pitch rate waits for joint-rate fits over a full window (see _Rate.full),
+        # The pair's pitch rate waits for joint-rate fits over a full window (see RateFit.full),
         # the rear direction for the body rate's too (a fit when there is no gyro).
         rates_full = self._rocker_rate.full and self._bogie_rate.full
         pair_rate = (

@@ -32,16 +32,36 @@ COMPARE_GRID: tuple[tuple[str, str], ...] = (
 )
 
 
-def compare_grid(estimators: tuple[str, ...] = COMPARE_ESTIMATORS) -> tuple[tuple[str, str], ...]:
-    """The wheel-pi baseline, then traction-qp with each of ``estimators`` (rover estimator
-    names, checked against the registry: unknown names fail with close matches)."""
+def compare_grid(
+    estimators: tuple[str, ...] = COMPARE_ESTIMATORS,
+    controllers: tuple[str, ...] = ("traction-qp",),
+) -> tuple[tuple[str, str], ...]:
+    """The wheel-pi baseline, then each of ``controllers`` with each of ``estimators`` (names
+    checked against the registries: unknown names fail with close matches).
+
+    Raises:
+        ConfigError: on an empty list, a name given twice, or wheel-pi among the controllers
+            (it is the baseline, which ignores the estimate and always runs).
+    """
+    from ..control import CONTROLLERS
     from ..estimation import ESTIMATORS
 
-    if not estimators:
-        raise ConfigError("give at least one estimator to compare")
+    for flag, names in (("estimator", estimators), ("controller", controllers)):
+        if not names:
+            raise ConfigError(f"give at least one {flag} to compare")
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ConfigError(f"{flag} {', '.join(map(repr, repeated))} given more than once")
     for name in estimators:
         ESTIMATORS.get(name)
-    return (("wheel-pi", "none"), *(("traction-qp", e) for e in estimators))
+    for name in controllers:
+        CONTROLLERS.get(name)
+        if name == "wheel-pi":
+            raise ConfigError(
+                "wheel-pi is the comparison's baseline and always runs (it ignores the "
+                "estimate): leave it out of the controllers"
+            )
+    return (("wheel-pi", "none"), *((c, e) for c in controllers for e in estimators))
 
 
 def _t975(dof: int) -> float:
