@@ -46,6 +46,19 @@ class TractionQPController(Controller):
         wheel_gain: k_w in [N·m/(rad/s)]; default ``0.25 I / dt`` (``I`` the wheel's spin
             inertia), the wheel-PI baseline's proportional gain.
         max_accel: Clamp on the demanded acceleration in [m/s²].
+        rolling_rates: Take each wheel's spin relative to the ground (its encoder rate less
+            its link's pitch rate: the gyro, or a fitted pitch rate, plus fitted rocker and
+            bogie rates) for the speed loop and the wheel feedback, instead of the encoder
+            rate, which is relative to the wheel's rocker or bogie. Off by default: measured
+            over 2 seeds, it raised the mean slip by 2–7 % (incline-20 and undulating, ekf and
+            truth; docs/results/closed-loop-analysis.md).
+        spin_feedforward: Add each wheel's spin inertia times the demanded angular
+            acceleration, ``I a / r`` [N·m], to its torque (the reflected rotor inertia, 6 I / r²,
+            outweighs the rover: 10.1 kg against 4.4 kg on the fsrl-microrover). Off by default:
+            measured over 2 seeds it cut the mean slip by 3–7 % on undulating but raised it by
+            2–11 % on incline-20 (the speed loop, tuned without it, then accelerates harder).
+        encoder_noise: Joint and pitch encoder noise in [rad] that the rate fits of
+            ``rolling_rates`` assume (their spike test also uses the fit's residuals).
     """
 
     name = "traction-qp"
@@ -59,9 +72,9 @@ class TractionQPController(Controller):
         speed_ki: float = 4.0,
         wheel_gain: float | None = None,
         max_accel: float = 2.0,
+        rolling_rates: bool = False,
+        spin_feedforward: bool = False,
         encoder_noise: float = math.radians(0.1),
-        rolling: bool = True,
-        feedforward: bool = True,
     ) -> None:
         dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
@@ -76,9 +89,9 @@ class TractionQPController(Controller):
         self.speed_kp = speed_kp
         self.speed_ki = speed_ki
         self.max_accel = max_accel
+        self.rolling_rates = rolling_rates
+        self.spin_feedforward = spin_feedforward
         self.encoder_noise = encoder_noise
-        self.rolling = rolling
-        self.feedforward = feedforward
         self._optimizers = (TractionOptimizer(rover), TractionOptimizer(rover))
         super().__init__(rover, dt)
 
@@ -97,7 +110,7 @@ class TractionQPController(Controller):
     ) -> Command:
         m = measurement
         r = self.rover.wheel_radius
-        rates = self._rolling_rates(m) if self.rolling else m.wheel_rates
+        rates = self._rolling_rates(m) if self.rolling_rates else m.wheel_rates
         finite = np.isfinite(rates)
         omega_ref = float(np.median(rates[finite])) if finite.any() else target_speed / r
         speed = r * omega_ref
@@ -138,7 +151,7 @@ class TractionQPController(Controller):
             torques[3 * side : 3 * side + 3] = side_torque
         lag = np.where(finite, target_speed / r - rates, 0.0)
         torques += self.wheel_gain * lag
-        if self.feedforward:
+        if self.spin_feedforward:
             torques += self.rover.spin_inertia * accel / r
         return Command(
             torques=self.saturate(torques),
