@@ -14,7 +14,8 @@ from click.testing import CliRunner
 
 from traction.cli import main
 from traction.control import CONTROLLERS
-from traction.estimation import ESTIMATORS
+from traction.estimation import ESTIMATORS, Estimator
+from traction.registry import Registry
 from traction.trials.parallel import TrialCache, run_many
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
@@ -489,6 +490,26 @@ def test_the_cache_key_follows_the_code_and_module_class_plugins(
     plugin.write_text("X = 2\n")
     assert first and runner.plugin_fingerprint("my_plugin_mod:X") != first
     assert runner.plugin_fingerprint("ekf") == ""
+    assert runner.plugin_fingerprint("ekf", ESTIMATORS) == ""  # the package's own
+    # A class a package re-exports, or an entry point's: any file of its package counts.
+    package = tmp_path / "my_plugin_pkg"
+    package.mkdir()
+    (package / "impl.py").write_text(
+        "from traction.estimation import ESTIMATORS\nFlat = ESTIMATORS.get('flat')\n"
+        "class Mine(Flat):\n    pass\n"
+    )
+    (package / "__init__.py").write_text("from .impl import Mine\n")
+    via_package = runner.plugin_fingerprint("my_plugin_pkg:Mine")
+    registry: Registry[object] = Registry("estimator", "traction.no_such_group", Estimator)
+    registry.register("mine", "my_plugin_pkg:Mine")
+    via_registry = runner.plugin_fingerprint("mine", registry)
+    assert via_package and via_registry
+    spec = TrialSpec(short(), "my_plugin_pkg:Mine", "wheel-pi", 0)
+    key = spec.config_hash()
+    (package / "impl.py").write_text((package / "impl.py").read_text() + "# edited\n")
+    assert runner.plugin_fingerprint("my_plugin_pkg:Mine") != via_package
+    assert runner.plugin_fingerprint("mine", registry) != via_registry
+    assert spec.config_hash() != key
 
 
 def test_confidence_intervals_use_the_exact_student_quantile() -> None:

@@ -28,6 +28,7 @@ from ..control import CONTROLLERS, Command
 from ..estimation import ESTIMATORS, RoverEstimate, RoverLog, RoverMeasurement, RoverNoise
 from ..estimation.log import atomic_write_text
 from ..estimation.rover_log import SIDES, WHEELS
+from ..registry import Registry
 from ..rover import RockerBogie
 from ..sim.truth import Truth
 from .scenario import Scenario
@@ -65,19 +66,67 @@ def code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
-def plugin_fingerprint(name: str) -> str:
-    """SHA-256 (hex, 16 digits) of the source file of a ``module:Class`` plugin, so that editing
-    it invalidates its cached trials; empty for registry names and modules without a file."""
-    module, sep, _attr = name.partition(":")
-    if not sep:
+#: Most files of a plugin's package that its fingerprint reads (a plugin living in a very
+#: large package is fingerprinted by its first files in path order and its own module).
+MAX_PLUGIN_FILES = 2000
+
+
+def plugin_fingerprint(name: str, registry: Registry[Any] | None = None) -> str:
+    """SHA-256 (hex, 16 digits) of the sources of a plugin from outside the ``traction``
+    package, so that editing them invalidates its cached trials: every Python file of the
+    top-level package that defines it (``pkg:Class``, ``pkg.mod:Class``, an entry point's, or
+    a class a package re-exports), or its module's file for a top-level module.
+
+    ``name`` is a ``module:Class`` string or a registry name (looked up in ``registry``).
+    Empty for traction's own plugins (:func:`code_fingerprint` covers them), unknown names and
+    plugins without source files. Code the plugin imports from other top-level packages is not
+    covered: clear ``runs/cache/`` (or pass ``--no-cache``) after editing such code.
+    """
+    module = _plugin_module(name, registry)
+    if module is None:
+        return ""
+    top = module.partition(".")[0]
+    if top == "traction":
         return ""
     try:
-        spec = importlib.util.find_spec(module)
+        spec = importlib.util.find_spec(top)
+        own = importlib.util.find_spec(module)
     except (ImportError, ValueError):
         return ""
-    if spec is None or not spec.origin or not Path(spec.origin).is_file():
-        return ""
-    return hashlib.sha256(Path(spec.origin).read_bytes()).hexdigest()[:16]
+    # (name inside the package, path): the key does not depend on where the package lives.
+    files: dict[Path, str] = {}
+    if spec is not None and spec.submodule_search_locations:
+        for folder in spec.submodule_search_locations:
+            for path in sorted(Path(folder).rglob("*.py"))[:MAX_PLUGIN_FILES]:
+                files.setdefault(path, f"{top}/{path.relative_to(folder).as_posix()}")
+    elif spec is not None and spec.origin:
+        files.setdefault(Path(spec.origin), f"{top}.py")
+    if own is not None and own.origin:
+        files.setdefault(Path(own.origin), module)
+    digest = hashlib.sha256()
+    found = False
+    for path, label in files.items():
+        if path.is_file():
+            found = True
+            digest.update(label.encode())
+            digest.update(b"\0")
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16] if found else ""
+
+
+def _plugin_module(name: str, registry: Registry[Any] | None) -> str | None:
+    """The module that defines plugin ``name``, or None if that cannot be told."""
+    module, sep, _attr = name.partition(":")
+    if sep:
+        return module or None
+    if registry is None:
+        return None
+    try:
+        factory = registry.get(name)
+    except Exception:  # an unknown or broken plugin: its trials report that themselves
+        return None
+    owner = getattr(factory, "__module__", None)
+    return owner if isinstance(owner, str) and owner else None
 
 
 @dataclass(frozen=True)
@@ -103,7 +152,7 @@ class TrialSpec:
     def config_hash(self) -> str:
         """Stable identity of the trial, for caching: the scenario, the plugins and their
         settings, the seed, the package version, :data:`RESULTS_REVISION`, the code fingerprint
-        and the source of any ``module:Class`` plugin."""
+        and the sources of plugins from outside the package (:func:`plugin_fingerprint`)."""
         from .. import __version__
 
         return self.scenario.config_hash(
@@ -115,8 +164,8 @@ class TrialSpec:
             __version__,
             RESULTS_REVISION,
             code_fingerprint(),
-            plugin_fingerprint(self.estimator),
-            plugin_fingerprint(self.controller),
+            plugin_fingerprint(self.estimator, ESTIMATORS),
+            plugin_fingerprint(self.controller, CONTROLLERS),
         )
 
     def label(self) -> str:
