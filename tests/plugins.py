@@ -80,3 +80,53 @@ class EqualTorques(Controller):
             rover.gravity * math.sin(pitch) + self.speed_kp * (target_speed - speed)
         )
         return Command(torques=self.saturate(np.full(6, rover.wheel_radius * force / 6.0)))
+
+
+class ContractBreakingEstimator(Estimator):
+    """Breaks the rover-estimator contract in the way ``fault`` names, from the third step."""
+
+    name = "contract-breaking"
+
+    def __init__(self, rover: RockerBogie, noise: object, *, fault: str = "shape") -> None:
+        self.fault = fault
+        super().__init__(rover, noise)  # type: ignore[arg-type]
+
+    def reset(self) -> None:
+        self._n = 0
+
+    def step(self, measurement: RoverMeasurement) -> RoverEstimate:
+        self._n += 1
+        ok = RoverEstimate(np.zeros(6), np.ones(6), (EstimateStatus.OK,) * 6)
+        if self._n < 3:
+            return ok
+        if self.fault == "shape":
+            return RoverEstimate(np.zeros(4), np.ones(4), (EstimateStatus.OK,) * 4)
+        if self.fault == "nan":
+            return RoverEstimate(np.full(6, math.nan), np.ones(6), ok.status)
+        if self.fault == "std":
+            return RoverEstimate(np.zeros(6), -np.ones(6), ok.status)
+        if self.fault == "status":
+            return RoverEstimate(np.zeros(6), np.ones(6), ("ok",) * 6)  # type: ignore[arg-type]
+        return (np.zeros(6), np.ones(6))  # type: ignore[return-value]
+
+
+class HugeTorques(EqualTorques):
+    """Asks for a thousand times the motor limit on every wheel, without saturating."""
+
+    name = "huge-torques"
+
+    def step(
+        self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
+    ) -> Command:
+        return Command(torques=np.full(6, 1e3 * self.rover.motor_torque_limit))
+
+
+class NaNTorques(EqualTorques):
+    """Returns NaN torques."""
+
+    name = "nan-torques"
+
+    def step(
+        self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
+    ) -> Command:
+        return Command(torques=np.full(6, math.nan))

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -16,6 +17,7 @@ from traction.cli import main
 from traction.control import CONTROLLERS
 from traction.estimation import ESTIMATORS, Estimator
 from traction.registry import Registry
+from traction.rover import RockerBogie
 from traction.trials.parallel import TrialCache, run_many
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
@@ -709,3 +711,58 @@ def test_a_sweep_that_warns_at_every_value_prints_a_few_warnings(
     warn_scenarios(*(sc.with_params({"start_x": 200.0 + k}) for k in range(40)))
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 6 and "35 more like these" in lines[-1]
+
+
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        ("shape", "returned (4,) angles, (4,) standard deviations and 4 statuses"),
+        ("nan", "returned contact angles [nan"),
+        ("std", "returned standard deviations [-1."),
+        ("status", "returned statuses ('ok'"),
+        ("tuple", "returned a tuple"),
+    ],
+)
+def test_an_estimator_breaking_its_contract_ends_the_trial_with_its_name(
+    fault: str, message: str
+) -> None:
+    name = "tests.plugins:ContractBreakingEstimator"
+    for controller in ("traction-qp", "wheel-pi"):  # also where the controller ignores it
+        spec = TrialSpec(short(), name, controller, 0, estimator_params={"fault": fault})
+        s = run_trial(spec).summary
+        assert s.outcome == "error" and f"estimator {name!r} {message}" in s.error, s.error
+        assert "EstimatorError" in s.error and s.steps == 2  # the two good steps
+
+
+def test_a_controller_is_checked_and_its_torques_recorded_as_applied() -> None:
+    s = run_trial(TrialSpec(short(), "flat", "tests.plugins:NaNTorques", 0)).summary
+    assert s.outcome == "error", s.error
+    assert "controller 'tests.plugins:NaNTorques' returned torques [nan" in s.error
+    result = run_trial(TrialSpec(short(), "flat", "tests.plugins:HugeTorques", 0))
+    assert result.series is not None
+    limit = RockerBogie.preset("fsrl-microrover").motor_torque_limit
+    torques = result.series.array("torques")
+    assert np.all(torques == limit)  # saturated, as the motors apply them
+    # The energy is the applied torques' (the asked-for ones would give a thousand times it).
+    rates = result.series.array("wheel_rates")
+    dt = 1.0 / short().rates.control
+    assert result.summary.energy == pytest.approx(float(np.sum(np.abs(limit * rates)) * dt))
+
+
+def test_run_many_records_a_failing_trial_on_one_worker_too(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from traction.trials import parallel
+
+    original = parallel._summary_only
+
+    def broken(spec: TrialSpec) -> object:
+        if spec.seed == 0:
+            raise RuntimeError("boom")
+        return original(spec)
+
+    monkeypatch.setattr(parallel, "_summary_only", broken)
+    specs = [TrialSpec(short(), "flat", "wheel-pi", k) for k in (0, 1)]
+    first, second = parallel.run_many(specs, workers=1)
+    assert first.outcome == "error" and "worker failed: RuntimeError: boom" in first.error
+    assert second.outcome != "error"

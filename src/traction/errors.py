@@ -76,6 +76,11 @@ class EstimatorError(TractionError, RuntimeError):
     likely a plugin's own error."""
 
 
+class ControllerError(TractionError, RuntimeError):
+    """A controller broke its contract (six finite torques in a ``Command`` each step): most
+    likely a plugin's own error."""
+
+
 class MeasurementError(TractionError, ValueError):
     """A measurement cannot be used as given (a time stamp that is not finite or goes back)."""
 

@@ -144,7 +144,11 @@ def run_many(
         raise ConfigError(f"unknown backend {backend!r}; use 'local' or 'ray'")
     elif workers == 1 or len(todo) <= 1:
         for i in todo:
-            finish(i, _summary_only(specs[i]))
+            try:
+                summary = _summary_only(specs[i])
+            except Exception as exc:  # as a pool worker's failure is: recorded, the rest run
+                summary = _crashed(specs[i], exc)
+            finish(i, summary)
     else:
         _run_pool(specs, todo, workers, finish)
     missing = [i for i, r in enumerate(results) if r is None]

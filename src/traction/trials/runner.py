@@ -17,7 +17,7 @@ import time
 import traceback
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +25,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import CONTROLLERS, Command
-from ..estimation import ESTIMATORS, RoverEstimate, RoverLog, RoverMeasurement, RoverNoise
+from ..errors import ControllerError, EstimatorError
+from ..estimation import (
+    ESTIMATORS,
+    EstimateStatus,
+    RoverEstimate,
+    RoverLog,
+    RoverMeasurement,
+    RoverNoise,
+)
 from ..estimation.log import atomic_write_text
 from ..estimation.rover_log import SIDES, WHEELS
 from ..registry import Registry
@@ -499,8 +507,11 @@ def run_trial(
             t1 = time.perf_counter()
             estimate = estimator.step(measurement)
             t2 = time.perf_counter()
+            check_estimate(spec.estimator, estimate)
             command = controller.step(measurement, estimate, sc.target_speed)
             t3 = time.perf_counter()
+            # What the motors apply (the world saturates too): recorded, and the energy's.
+            command = applied_command(spec.controller, command, rover.motor_torque_limit)
             world.step(command.torques)
             t4 = time.perf_counter()
             # -----------------------------------------------------------------------------
@@ -531,5 +542,52 @@ def run_trial(
     finally:
         if world is not None:
             world.close()
-    summary = _summarise(spec, series, outcome, error, dt, timing, solve_time)
+    try:
+        summary = _summarise(spec, series, outcome, error, dt, timing, solve_time)
+    except Exception as exc:  # pragma: no cover - the checks above keep the series sound
+        summary = TrialSummary.empty(
+            spec.label(), spec.seed, "error", f"summary failed: {type(exc).__name__}: {exc}", timing
+        )
     return TrialResult(spec, summary, series if record else None)
+
+
+def check_estimate(name: str, estimate: object) -> None:
+    """Raise :class:`EstimatorError` unless ``estimate`` keeps the rover-estimator contract:
+    a :class:`RoverEstimate` of six finite angles in [-π, π], six finite standard deviations
+    ≥ 0 and six :class:`EstimateStatus` values."""
+    fix = (
+        "; a rover estimator's step() returns a RoverEstimate of six finite contact angles "
+        "[rad], six standard deviations >= 0 and six EstimateStatus values, NaN inputs included"
+    )
+    if not isinstance(estimate, RoverEstimate):
+        raise EstimatorError(f"estimator {name!r} returned a {type(estimate).__name__}{fix}")
+    angles = np.asarray(estimate.contact_angles, dtype=float)
+    std = np.asarray(estimate.contact_angle_std, dtype=float)
+    if angles.shape != (6,) or std.shape != (6,) or len(estimate.status) != 6:
+        raise EstimatorError(
+            f"estimator {name!r} returned {angles.shape} angles, {std.shape} standard "
+            f"deviations and {len(estimate.status)} statuses{fix}"
+        )
+    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= math.pi)):
+        raise EstimatorError(f"estimator {name!r} returned contact angles {angles}{fix}")
+    if not (np.all(np.isfinite(std)) and np.all(std >= 0.0)):
+        raise EstimatorError(f"estimator {name!r} returned standard deviations {std}{fix}")
+    if not all(isinstance(s, EstimateStatus) for s in estimate.status):
+        raise EstimatorError(f"estimator {name!r} returned statuses {estimate.status}{fix}")
+
+
+def applied_command(name: str, command: object, limit: float) -> Command:
+    """``command`` with its torques saturated at the motor ``limit`` [N·m], as the motors apply
+    them.
+
+    Raises:
+        ControllerError: unless ``command`` is a :class:`Command` of six finite torques.
+    """
+    fix = "; a controller's step() returns a Command of six finite wheel torques [N·m]"
+    if not isinstance(command, Command):
+        raise ControllerError(f"controller {name!r} returned a {type(command).__name__}{fix}")
+    torques = np.asarray(command.torques, dtype=float)
+    if torques.shape != (6,) or not np.all(np.isfinite(torques)):
+        raise ControllerError(f"controller {name!r} returned torques {torques}{fix}")
+    clipped = np.clip(torques, -limit, limit)
+    return command if np.array_equal(clipped, torques) else replace(command, torques=clipped)
