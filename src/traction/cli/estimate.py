@@ -20,13 +20,16 @@ from ..errors import (
     LogFormatError,
     NumericalError,
     TractionError,
+    UnknownNameError,
 )
 from ..estimation import (
+    ESTIMATORS,
     PAIR_ESTIMATORS,
     EstimateStatus,
     KalmanPairEstimator,
     KinematicEstimator,
     OutlierGate,
+    PairEstimator,
     SensorNoise,
     read_log_csv,
     rts_smooth,
@@ -45,6 +48,27 @@ from .common import (
 )
 
 __all__ = ["coerce_value", "declared_types", "estimate", "parse_params", "probe_settings"]
+
+
+def _pair_estimator(name: str) -> typing.Callable[..., PairEstimator]:
+    """The pair estimator ``name``; a rover (six-wheel) estimator's name or class gets a pointer
+    to ``traction estimate-rover``."""
+    try:
+        return PAIR_ESTIMATORS.get(name)
+    except ConfigError as exc:
+        try:
+            rover = ESTIMATORS.get(name)
+        except ConfigError:
+            if isinstance(exc, UnknownNameError):
+                raise UnknownNameError(
+                    "pair estimator (or module:Class)", name, PAIR_ESTIMATORS.names()
+                ) from None
+            raise exc from None
+        raise ConfigError(
+            f"{name!r} is a rover (six-wheel) estimator "
+            f"({getattr(rover, '__qualname__', rover)}): run it on a rover log with traction "
+            "estimate-rover; traction estimate takes pair estimators (PairEstimator)"
+        ) from None
 
 
 def parse_value(text: str) -> object:
@@ -220,7 +244,7 @@ def estimate(
             "--pitch-rate-noise": pitch_rate_noise,
         },
     )
-    factory = PAIR_ESTIMATORS.get(estimator)  # unknown names fail before reading the log
+    factory = _pair_estimator(estimator)  # unknown names fail before reading the log
     keys = {text.partition("=")[0].strip() for text in params}
     for key, flag in (("wheelbase", "--wheelbase"), ("noise", "--pitch-noise/--speed-noise")):
         if key in keys:  # before the value is parsed: its type is not the point

@@ -41,7 +41,6 @@ class Command:
     max_ratio: tuple[float, float] = (math.nan, math.nan)
     fallback: bool = False
     solve_time: float = 0.0
-    extra: dict[str, float] = field(default_factory=dict)
 
 
 def check_period(dt: float) -> float:
