@@ -49,14 +49,15 @@ class TractionQPController(Controller):
         rolling_rates: Take each wheel's spin relative to the ground (its encoder rate less
             its link's pitch rate: the gyro, or a fitted pitch rate, plus fitted rocker and
             bogie rates) for the speed loop and the wheel feedback, instead of the encoder
-            rate, which is relative to the wheel's rocker or bogie. Off by default: measured
-            over 2 seeds, it raised the mean slip by 2–7 % (incline-20 and undulating, ekf and
-            truth; docs/results/closed-loop-analysis.md).
+            rate, which is relative to the wheel's rocker or bogie. Off by default: over 8
+            seeds it raised the mean slip by 1–2 % with ekf and 6–11 % with the true angles
+            (incline-20, undulating, low-friction-patch; docs/results/controller-corrections.md).
         spin_feedforward: Add each wheel's spin inertia times the demanded angular
             acceleration, ``I a / r`` [N·m], to its torque (the reflected rotor inertia, 6 I / r²,
             outweighs the rover: 10.1 kg against 4.4 kg on the fsrl-microrover). Off by default:
-            measured over 2 seeds it cut the mean slip by 3–7 % on undulating but raised it by
-            2–11 % on incline-20 (the speed loop, tuned without it, then accelerates harder).
+            over 8 seeds it cut the slip with ekf by 4–7 % on undulating and low-friction-patch
+            but raised it by 12 % on incline-20, and by 2–3 % with the true angles everywhere
+            (the speed loop, tuned without it, then gets the acceleration it asks for).
         encoder_noise: Joint and pitch encoder noise in [rad] that the rate fits of
             ``rolling_rates`` assume (their spike test also uses the fit's residuals).
     """
