@@ -1,15 +1,23 @@
 """Assemble docs/results/closed-loop.md from the report folders the commands wrote.
 
-    python scripts/collect_closed_loop.py
+    python scripts/collect_closed_loop.py            # after the commands below
+    python scripts/collect_closed_loop.py --runs /elsewhere/runs
 
-Reads runs/compare-<preset>/compare.json and table.md, runs/sweep-*/sweep.md and
-docs/results/closed-loop-timing.md, and writes docs/results/closed-loop.md with the tables and
-the targets computed from the JSON (nothing is typed in by hand).
+Reads runs/compare-<preset>/compare.json and table.md (``traction compare <preset> --seeds
+20 -j 2`` for each of the five presets), runs/compare-<preset>-flat-ekf-ekf-map-truth/ (the
+same with ``-e flat,ekf,ekf-map,truth``, optional), runs/sweep-incline-20-*/ (the sweeps the
+page names) and docs/results/closed-loop-timing.md, and writes docs/results/closed-loop.md with
+the tables and the targets computed from the JSON (nothing is typed in by hand). The compare
+and sweep JSON files are copied to docs/results/closed-loop-data/, so that every percentage on
+the page can be re-derived from the committed data.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import shutil
+import sys
 from pathlib import Path
 
 PRESETS = ("incline-20", "undulating", "step", "rough", "low-friction-patch")
@@ -30,12 +38,33 @@ def _pct(a: float | None, b: float | None) -> str:
 
 
 def main() -> None:
-    runs = ROOT / "runs"
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog="The compare folders must exist; see the module docstring for the commands.",
+    )
+    parser.add_argument(
+        "--runs", type=Path, default=ROOT / "runs", help="the commands' report folders [runs/]"
+    )
+    args = parser.parse_args()
+    runs = args.runs
+    missing = [n for n in PRESETS if not (runs / f"compare-{n}" / "compare.json").is_file()]
+    if missing:
+        sys.exit(
+            f"collect_closed_loop: no {', '.join(f'{runs}/compare-{n}/' for n in missing)}; run "
+            + "; ".join(f"traction compare {n} --seeds 20 -j 2" for n in missing)
+            + " first (from the folder holding runs/)"
+        )
+    data = ROOT / "docs" / "results" / "closed-loop-data"
+    data.mkdir(exist_ok=True)
+    for folder in sorted(runs.glob("compare-*")) + sorted(runs.glob("sweep-incline-20-*")):
+        for name in ("compare.json", "sweep.json"):
+            if (folder / name).is_file():
+                shutil.copyfile(folder / name, data / f"{folder.name}.json")
     out = ["# Closed-loop results", ""]
     out += [
         "All figures measured on this project's shared 2-core machine. Each table comes from the",
         "command above it; `scripts/collect_closed_loop.py` assembled this page from the",
-        "commands' JSON and markdown output.",
+        "commands' JSON and markdown output, copied to `closed-loop-data/`.",
         "",
         "## Comparisons over 20 seeds",
         "",
