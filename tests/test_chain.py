@@ -14,6 +14,7 @@ from traction.estimation.chain import RateFit
 from traction.rover import RockerBogie
 from traction.sim.planar import PlanarSide, SideTruth, side_measurements
 from traction.sim.profiles import Sines
+from traction.trials.runner import check_estimate
 
 ROVER = RockerBogie.preset("fsrl-microrover")
 EXACT = RoverNoise(pitch_std=1e-6, pitch_rate_std=1e-6, joint_std=1e-6, wheel_rate_std=1e-6)
@@ -76,19 +77,22 @@ def test_kinematic_chain_recovers_exact_angles_wherever_solved(side_truth: SideT
 
 @pytest.mark.parametrize("name", ESTIMATORS.names())
 def test_contract(name: str, side_truth: SideTruth) -> None:
-    """Same seed → identical output; NaN in → finite out; shapes (6,); radians."""
+    """Same seed → identical output, and reset() forgets; NaN in → finite out; the trials'
+    per-step check (shapes (6,), radians within ±π, std ≥ 0, statuses)."""
     ms = _noisy(side_measurements(side_truth, ROVER), seed=3)
     ms[50] = replace(ms[50], body_pitch=math.nan, wheel_rates=np.full(6, math.nan))
     ms[51] = replace(ms[51], bogie_angles=np.array([math.nan, 0.0]))
-    runs = []
-    for _ in range(2):
-        est = ESTIMATORS.make(name, ROVER, NOISY)
-        runs.append([est.step(m) for m in ms])
-    for a, b in zip(*runs, strict=True):
-        assert a.contact_angles.shape == (6,) and a.contact_angle_std.shape == (6,)
+    est = ESTIMATORS.make(name, ROVER, NOISY)
+    runs = [[est.step(m) for m in ms]]
+    est.reset()  # the same instance, reset, must start afresh
+    runs.append([est.step(m) for m in ms])
+    fresh = ESTIMATORS.make(name, ROVER, NOISY)
+    runs.append([fresh.step(m) for m in ms])
+    for a, b, c in zip(*runs, strict=True):
+        check_estimate(name, a)
         np.testing.assert_array_equal(a.contact_angles, b.contact_angles)
-        assert np.all(np.isfinite(a.contact_angles)) and np.all(np.isfinite(a.contact_angle_std))
-        assert len(a.status) == 6
+        np.testing.assert_array_equal(a.contact_angle_std, b.contact_angle_std)
+        np.testing.assert_array_equal(a.contact_angles, c.contact_angles)
     angles = np.array([e.contact_angles for e in runs[0]])
     assert np.max(np.abs(angles)) <= math.pi  # radians
     if name != "truth":

@@ -681,3 +681,29 @@ def test_a_repeated_time_stamp_reads_no_memory() -> None:
     assert est._memory_weakening is None
     est.step(PairMeasurement(0.085, 0.1, 0.2, 0.2, math.nan))  # a quarter step: 1/4 reading
     assert est._memory_weakening == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        ("std", "negative standard deviation at row 3"),
+        ("nan", "non-finite contact_angles at row 3"),
+    ],
+)
+def test_estimate_rover_refuses_an_estimate_breaking_the_contract(
+    sensors_csv: Path, tmp_path: Path, fault: str, message: str
+) -> None:
+    code, text = _cli(
+        "estimate-rover",
+        str(sensors_csv),
+        "-r",
+        "fsrl-microrover",
+        "-e",
+        "tests.plugins:ContractBreakingEstimator",
+        "-p",
+        f"fault={fault}",
+        "-o",
+        str(tmp_path / "out.csv"),
+    )
+    assert code != 0 and message in text, text
+    assert not (tmp_path / "out.csv").exists()

@@ -352,6 +352,7 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["compare", "incline-20", "--address", "1.2.3.4:6379"], "needs --backend ray"),
         (["compare", "incline-20", "-e", "ekf,flat,ekf"], "estimator 'ekf' given more than once"),
         (["compare", "incline-20", "-c", "wheel-pi"], "wheel-pi is the comparison's baseline"),
+        (["trial", "incline-20", "-e", "tests.plugins:ExplodingEstimatr"], "'ExplodingEstimator'"),
         (["compare", "incline-20", "-c", "traction-q"], "did you mean 'traction-qp'"),
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "-e", "ekff"], "'ekf'"),
         (["trial", "incline-20", "-E", "initial_angle_sd=0.2"], "did you mean 'initial_angle_std'"),

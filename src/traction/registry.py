@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Mapping
 from importlib.metadata import entry_points
 from typing import Any, Generic, TypeVar
 
-from .errors import ConfigError, UnknownNameError
+from .errors import ConfigError, UnknownNameError, close_matches
 
 __all__ = ["Registry", "check_parameters", "load_object"]
 
@@ -46,7 +46,10 @@ def load_object(spec: str) -> object:
         try:
             obj = getattr(obj, part)
         except AttributeError as exc:
-            raise ConfigError(f"module {module_name!r} has no attribute {attr!r}") from exc
+            public = [n for n in dir(obj) if not n.startswith("_")]
+            close = close_matches(part, public)
+            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+            raise ConfigError(f"module {module_name!r} has no attribute {attr!r}{hint}") from exc
     return obj
 
 

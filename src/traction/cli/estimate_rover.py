@@ -562,7 +562,8 @@ def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: fl
 
 
 def _check_result(estimator: str, result: RoverEstimates, rows: int) -> None:
-    """An estimator's output must have one finite row of six per input row."""
+    """An estimator's output must have one finite row of six per input row, with standard
+    deviations >= 0."""
     for name in ("contact_angles", "contact_angle_std"):
         values = getattr(result, name)
         if values.shape != (rows, 6):
@@ -576,3 +577,10 @@ def _check_result(estimator: str, result: RoverEstimates, rows: int) -> None:
                 f"estimator {estimator!r} returned a non-finite {name} at row {k + 1} of the "
                 "log's data; estimators must predict through dropouts and never output NaN"
             )
+    negative = result.contact_angle_std < 0.0
+    if np.any(negative):
+        k = int(np.argmax(np.any(negative, axis=1)))
+        raise EstimatorError(
+            f"estimator {estimator!r} returned a negative standard deviation at row {k + 1} of "
+            "the log's data; standard deviations must be >= 0"
+        )
