@@ -767,3 +767,15 @@ def test_run_many_records_a_failing_trial_on_one_worker_too(
     first, second = parallel.run_many(specs, workers=1)
     assert first.outcome == "error" and "worker failed: RuntimeError: boom" in first.error
     assert second.outcome != "error"
+
+
+def test_a_controller_out_running_the_rover_is_pointed_out(
+    tmp_path: Path, scenario_file: Path
+) -> None:
+    out = tmp_path / "run"
+    args = ["trial", str(scenario_file), "-e", "flat", "--no-gif", "-o", str(out)]
+    code, text = _cli(*args, "-c", "tests.plugins:HugeTorques")
+    assert code == 0, text
+    assert "times the fsrl-microrover rover's top speed (0.08 m/s)" in text, text
+    code, text = _cli(*args, "-c", "traction-qp")
+    assert code == 0 and "top speed" not in text, text

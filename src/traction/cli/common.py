@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,6 +31,7 @@ __all__ = [
     "progress_bar",
     "say",
     "seed_option",
+    "warn_overspeed",
     "write_named",
 ]
 
@@ -147,6 +148,28 @@ def warn_scenarios(*scenarios: Scenario, shown: int = 5) -> None:
         say(f"warning: {warning}")
     if len(seen) > shown:
         say(f"warning: … and {len(seen) - shown} more like these, for other values")
+
+
+#: A trial whose mean speed passes the rover's top speed by this factor is pointed out.
+OVERSPEED = 1.1
+
+
+def warn_overspeed(summaries: Iterable[Any], top_speed: float, rover: str) -> None:
+    """Say which configurations drove faster than the rover's top speed [m/s] on average
+    (the simulated motors limit torque, not speed: a controller can out-run the real rover)."""
+    fastest: dict[str, float] = {}
+    for s in summaries:
+        if s.outcome != "error" and s.time > 0 and math.isfinite(s.distance):
+            speed = s.distance / s.time
+            fastest[s.label] = max(speed, fastest.get(s.label, 0.0))
+    for label, speed in fastest.items():
+        if speed > OVERSPEED * top_speed:
+            say(
+                f"warning: {label} drove at up to {speed:.3g} m/s on average, "
+                f"{speed / top_speed:.3g} times the {rover} rover's top speed ({top_speed:g} m/s): "
+                "the simulated motors limit torque, not speed, so its time and slip are not "
+                "those of the real rover"
+            )
 
 
 @contextmanager

@@ -21,6 +21,7 @@ from .common import (
     progress_bar,
     say,
     seed_option,
+    warn_overspeed,
     warn_scenarios,
 )
 
@@ -268,6 +269,7 @@ def trial(
         f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "
         f"angle RMS {s.mean_angle_rms_deg:.2f} deg"
     )
+    warn_overspeed([s], _top_speed(sc), sc.rover)
     say(f"wrote {folder}/")
     if s.outcome == "error":
         raise click.ClickException(f"the trial failed: {s.error}")
@@ -319,6 +321,13 @@ def _grid_specs(
         for seed in range(seeds):
             specs.append(TrialSpec(sc, est, controller, seed, est_params, ctrl_params))
     return specs
+
+
+def _top_speed(sc: Any) -> float:
+    """The scenario's rover's top speed [m/s]."""
+    from ..rover import PRESETS
+
+    return float(PRESETS[sc.rover].top_speed)
 
 
 def _names(flag: str, text: str) -> tuple[str, ...]:
@@ -435,6 +444,7 @@ def compare(
         + "\n"
     )
     say(table)
+    warn_overspeed(summaries, _top_speed(sc), sc.rover)
     for e in errors[:5]:
         say(f"error in {e.label} seed {e.seed}: {e.error}")
     say(f"\nwrote {folder}/" + (f" and {json_path}" if json_path else ""))
@@ -642,6 +652,7 @@ def sweep(
         },
     )
     say(text)
+    warn_overspeed(summaries, _top_speed(sc), sc.rover)
     say(f"\nwrote {folder}/")
     for value, e in failed[:5]:
         say(f"error at {field} = {value:g} in {e.label} seed {e.seed}: {e.error}")
