@@ -369,7 +369,7 @@ def test_pair_settings_reach_the_bogie_filter(sensors_csv: Path, tmp_path: Path)
         (
             ("-r", "fsrl-microrover", "-e", "ekff"),
             "unknown rover estimator (or module:Class) 'ekff'; did you mean 'ekf' or 'ekf-map'? "
-            "(known: ekf, ekf-map, ekf-paper, flat, kinematic)",
+            "(known: ekf, ekf-map, ekf-paper, flat, kinematic",  # installed plugins may follow
         ),
         (("-r", "fsrl-microrover", "-p", "rear_filtr=0"), "did you mean 'rear_filter'"),
         (
@@ -707,3 +707,10 @@ def test_estimate_rover_refuses_an_estimate_breaking_the_contract(
     )
     assert code != 0 and message in text, text
     assert not (tmp_path / "out.csv").exists()
+
+
+def test_an_unknown_estimator_lists_what_runs_on_a_log(sensors_csv: Path) -> None:
+    code, text = _cli("estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-e", "ekff")
+    known = text.partition("(known: ")[2].partition(")")[0].split(", ")
+    assert code != 0 and {"ekf", "ekf-map", "ekf-paper", "flat", "kinematic"} <= set(known)
+    assert "truth" not in known  # the oracle needs the simulator
