@@ -56,7 +56,10 @@ def main() -> None:
         )
     data = ROOT / "docs" / "results" / "closed-loop-data"
     data.mkdir(exist_ok=True)
-    for folder in sorted(runs.glob("compare-*")) + sorted(runs.glob("sweep-incline-20-*")):
+    read = [runs / f"compare-{n}" for n in PRESETS]
+    read += [runs / f"compare-{n}-{MAP_GRID.replace(',', '-')}" for n in PRESETS]
+    read += sorted(runs.glob("sweep-incline-20-*"))
+    for folder in read:  # the folders this page reads, and no other
         for name in ("compare.json", "sweep.json"):
             if (folder / name).is_file():
                 shutil.copyfile(folder / name, data / f"{folder.name}.json")

@@ -16,6 +16,7 @@ from traction.estimation import (
     RoverEstimate,
     RoverMeasurement,
 )
+from traction.estimation.log import PairEstimates, PairLog
 from traction.rover import RockerBogie
 
 
@@ -130,3 +131,22 @@ class NaNTorques(EqualTorques):
         self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
     ) -> Command:
         return Command(torques=np.full(6, math.nan))
+
+
+class BatchPairEstimator(PairEstimator):
+    """A pair estimator overriding ``run(log)`` as the interface had it before ``progress``
+    (a batch estimator): the flat-ground answer for every row."""
+
+    name = "batch"
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        p = 0.0 if math.isnan(measurement.pitch) else measurement.pitch
+        return PairEstimate(p, p, 0.1, 0.1, EstimateStatus.OK)
+
+    def run(self, log: PairLog) -> PairEstimates:  # type: ignore[override]
+        self.reset()
+        steps = [self.step(m) for m in log.measurements()]
+        return PairEstimates.from_steps(np.asarray(log.t, float), steps)

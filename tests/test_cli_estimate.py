@@ -545,3 +545,21 @@ def test_a_loop_of_links_as_the_output_is_a_one_line_error(log_csv: Path, tmp_pa
     b.symlink_to(a)
     code, text = _run("estimate", str(log_csv), "-l", "1", "-e", "flat", "-o", str(a))
     assert code == 1 and "cannot be followed" in text, text
+
+
+def test_a_pair_plugin_overriding_run_without_progress_still_runs(
+    log_csv: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "batch.csv"
+    code, text = _run(
+        "estimate",
+        str(log_csv),
+        "-e",
+        "tests.plugins:BatchPairEstimator",
+        "-l",
+        "1.0",
+        "-o",
+        str(out),
+    )
+    assert code == 0, text
+    assert len(out.read_text().splitlines()) == 1 + len(read_log_csv(log_csv).t)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from traction.control import CONTROLLERS, make_controller
+from traction.control import CONTROLLERS, Command, make_controller
 from traction.errors import ConfigError
 from traction.estimation import EstimateStatus, RoverEstimate, RoverMeasurement
 from traction.rover import RockerBogie
@@ -37,21 +37,72 @@ def _estimate(angles: np.ndarray) -> RoverEstimate:
 
 @pytest.mark.parametrize("name", CONTROLLERS.names())
 def test_contract(name: str) -> None:
-    """Same inputs → identical torques; NaN inputs → finite torques; shape (6,), saturated."""
-    runs = []
-    for _ in range(2):
-        controller = make_controller(name, ROVER, 0.02)
+    """Same inputs → identical torques, and reset() forgets; NaN inputs → finite torques;
+    shape (6,), saturated."""
+    _check_contract(lambda: make_controller(name, ROVER, 0.02))
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"rolling_rates": True},
+        {"spin_feedforward": True},
+        {"rolling_rates": True, "encoder_noise": 0.01},
+    ],
+)
+def test_traction_qp_settings_keep_the_contract(settings: dict[str, object]) -> None:
+    _check_contract(lambda: make_controller("traction-qp", ROVER, 0.02, **settings))
+
+
+def _check_contract(make: object) -> None:
+    def run(controller: object) -> np.ndarray:
         rng = np.random.default_rng(0)
         out = []
         for k in range(30):
             m = _measurement(0.02 * k, rng, nan=(k == 10))
             angles = np.full(6, 0.1) + 0.02 * rng.standard_normal(6)
-            out.append(controller.step(m, _estimate(angles), 0.05).torques)
-        runs.append(np.array(out))
-    np.testing.assert_array_equal(runs[0], runs[1])
-    assert runs[0].shape == (30, 6)
-    assert np.all(np.isfinite(runs[0]))
-    assert np.all(np.abs(runs[0]) <= ROVER.motor_torque_limit + 1e-12)
+            cmd = controller.step(m, _estimate(angles), 0.05)  # type: ignore[attr-defined]
+            assert isinstance(cmd, Command)
+            out.append(cmd.torques)
+        return np.array(out)
+
+    controller = make()  # type: ignore[operator]
+    first = run(controller)
+    controller.reset()
+    np.testing.assert_array_equal(first, run(controller))  # reset() forgets
+    np.testing.assert_array_equal(first, run(make()))  # type: ignore[operator]
+    assert first.shape == (30, 6)
+    assert np.all(np.isfinite(first))
+    assert np.all(np.abs(first) <= ROVER.motor_torque_limit + 1e-12)
+
+
+def test_rolling_rates_take_the_links_rotation_out_of_the_encoder_rates() -> None:
+    """With the body pitching at 0.05 rad/s and the rockers and bogies turning at known rates,
+    once the fits are full each wheel's rolling rate is its encoder rate less its link's."""
+    controller = make_controller("traction-qp", ROVER, 0.02, rolling_rates=True)
+    body, rocker, bogie = 0.05, np.array([0.02, -0.01]), np.array([0.03, 0.04])
+    for k in range(40):
+        t = 0.02 * k
+        m = RoverMeasurement(t, body * t, body, rocker * t, bogie * t, np.full(6, 1.5))
+        rolling = controller._rolling_rates(m)  # type: ignore[attr-defined]
+    rocker_pitch = body + rocker
+    bogie_pitch = rocker_pitch + bogie
+    want = 1.5 - np.array(
+        [
+            rocker_pitch[0],
+            bogie_pitch[0],
+            bogie_pitch[0],
+            rocker_pitch[1],
+            bogie_pitch[1],
+            bogie_pitch[1],
+        ]
+    )
+    np.testing.assert_allclose(rolling, want, atol=1e-9)
+
+
+def test_encoder_noise_must_be_positive() -> None:
+    with pytest.raises(ConfigError, match="encoder_noise must be > 0"):
+        make_controller("traction-qp", ROVER, 0.02, encoder_noise=-1.0)
 
 
 def test_traction_qp_uses_a_flagged_fallback_when_no_distribution_holds() -> None:

@@ -276,21 +276,11 @@ def test_cli_plugin_settings_reach_the_trials(
     assert "-p pair_params.chord_length=0.2" in (folder / "sensors.csv").read_text()
     # compare: each controller with each estimator, the settings on every one of them but the
     # wheel-pi baseline; a setting changes the result.
-    args = [
-        "compare",
-        str(scenario_file),
-        "-n",
-        "1",
-        "-e",
-        "ekf",
-        "-c",
-        "traction-qp,tests.plugins:EqualTorques",
-    ]
+    args = ["compare", str(scenario_file), "-n", "1", "-e", "ekf"]
+    args += ["-c", "traction-qp,tests.plugins:EqualTorques"]
     code, text = _cli(*args, "-C", "speed_kp=2")
     assert code == 0, text
-    (folder,) = (tmp_path / "runs").glob(
-        "compare-short-traction-qp-tests.plugins_EqualTorques-ekf-set*"
-    )
+    (folder,) = (tmp_path / "runs").glob("compare-short-traction-qp-tests.plugins_*-set*")
     doc = json.loads((folder / "compare.json").read_text())
     rows = [(r["controller"], r["estimator"]) for r in doc["rows"]]
     assert rows == [
@@ -299,20 +289,33 @@ def test_cli_plugin_settings_reach_the_trials(
         ("tests.plugins:EqualTorques", "ekf"),
     ]
     assert doc["controller_params"] == ["speed_kp=2"] and doc["error_messages"] == []
-    assert "Settings: controller speed_kp=2." in (folder / "table.md").read_text()
+    assert doc["settings_taken_by"] == {
+        "-C speed_kp=2": ["traction-qp", "tests.plugins:EqualTorques"]
+    }
+    assert (
+        "Settings: -C speed_kp=2 (traction-qp, tests.plugins:EqualTorques)."
+        in (folder / "table.md").read_text()
+    )
     code, text = _cli(*args)
     assert code == 0, text
-    default = json.loads(
-        (
-            tmp_path
-            / "runs"
-            / "compare-short-traction-qp-tests.plugins_EqualTorques-ekf"
-            / "compare.json"
-        ).read_text()
-    )
+    (plain,) = [
+        f
+        for f in (tmp_path / "runs").glob("compare-short-traction-qp-tests.plugins_*")
+        if "-set" not in f.name
+    ]
+    assert ":" not in plain.name and len(plain.name) < 80
+    default = json.loads((plain / "compare.json").read_text())
     assert default["rows"][0] == doc["rows"][0]  # the baseline keeps its defaults
     assert default["rows"][1]["mean_slip"] != doc["rows"][1]["mean_slip"]
     assert default["rows"][2]["mean_slip"] != doc["rows"][2]["mean_slip"]
+    # A setting goes to the estimators of the grid that take it (here ekf, not flat or truth).
+    code, text = _cli(
+        "compare", str(scenario_file), "-n", "1", "-E", "pair_params.chord_length=0.2"
+    )
+    assert code == 0, text
+    (folder,) = (tmp_path / "runs").glob("compare-short-set*")
+    doc = json.loads((folder / "compare.json").read_text())
+    assert doc["settings_taken_by"] == {"-E pair_params.chord_length=0.2": ["ekf"]}
 
 
 def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -359,7 +362,11 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["trial", "incline-20", "-E", "pair_params.chord_lenght=0.2"], "'chord_length'"),
         (["trial", "incline-20", "-C", "speed_kp=fast"], "--controller-param speed_kp"),
         (["trial", "incline-20", "-C", "wheel_gian=1"], "did you mean 'wheel_gain'"),
-        (["compare", "incline-20", "-e", "ekf,flat", "-E", "rear_filter=false"], "'flat'"),
+        (
+            ["compare", "incline-20", "-e", "flat,truth", "-E", "rear_filter=false"],
+            "no estimator of flat, truth takes it",
+        ),
+        (["trial", "incline-20", "-E", "pair_params=x"], "as -E pair_params.KEY=VALUE"),
     ],
 )
 def test_cli_errors_are_one_line(args: list[str], message: str) -> None:
@@ -490,7 +497,7 @@ def test_the_cache_key_follows_the_code_and_module_class_plugins(
     plugin.write_text("X = 1\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     first = runner.plugin_fingerprint("my_plugin_mod:X")
-    plugin.write_text("X = 2\n")
+    plugin.write_text("X = 22\n")  # (a new size: file times can be coarser than the writes)
     assert first and runner.plugin_fingerprint("my_plugin_mod:X") != first
     assert runner.plugin_fingerprint("ekf") == ""
     assert runner.plugin_fingerprint("ekf", ESTIMATORS) == ""  # the package's own
@@ -513,6 +520,18 @@ def test_the_cache_key_follows_the_code_and_module_class_plugins(
     assert runner.plugin_fingerprint("my_plugin_pkg:Mine") != via_package
     assert runner.plugin_fingerprint("mine", registry) != via_registry
     assert spec.config_hash() != key
+    # A module re-exporting another package's class: the defining package counts too.
+    (tmp_path / "reexport_mod.py").write_text("from my_plugin_pkg.impl import Mine\n")
+    before = runner.plugin_fingerprint("reexport_mod:Mine")
+    (package / "impl.py").write_text((package / "impl.py").read_text() + "# again\n")
+    assert runner.plugin_fingerprint("reexport_mod:Mine") != before
+    # A virtual environment or hidden folder inside the package is not read.
+    hidden = package / ".venv" / "lib"
+    hidden.mkdir(parents=True)
+    (hidden / "big.py").write_text("Y = 1\n")
+    runner._plugin_files.cache_clear()  # the file list is kept per process
+    names = {label for _path, label in runner._plugin_files("my_plugin_pkg:Mine", None)}
+    assert names == {"my_plugin_pkg/__init__.py", "my_plugin_pkg/impl.py"}
 
 
 def test_confidence_intervals_use_the_exact_student_quantile() -> None:

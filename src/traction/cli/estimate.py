@@ -50,6 +50,15 @@ from .common import (
 __all__ = ["coerce_value", "declared_types", "estimate", "parse_params", "probe_settings"]
 
 
+def _takes_progress(method: typing.Callable[..., object]) -> bool:
+    """Whether ``method`` accepts a ``progress`` keyword."""
+    try:
+        params = inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return False
+    return "progress" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
 def _pair_estimator(name: str) -> typing.Callable[..., PairEstimator]:
     """The pair estimator ``name``; a rover (six-wheel) estimator's name or class gets a pointer
     to ``traction estimate-rover``."""
@@ -336,7 +345,12 @@ def estimate(
             warnings.simplefilter("ignore", LinAlgWarning)
             est = factory(wheelbase, noise, **settings)
             with progress_bar("estimating", len(log)) as update:
-                result = rts_smooth(est, log, update) if smooth else est.run(log, update)
+                if smooth:
+                    result = rts_smooth(est, log, update)
+                elif _takes_progress(est.run):
+                    result = est.run(log, progress=update)
+                else:  # a plugin overriding run(log) as the interface had it before
+                    result = est.run(log)
     except NumericalError as exc:
         if "units" in str(exc):
             raise

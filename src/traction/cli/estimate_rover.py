@@ -97,9 +97,12 @@ def noise_flags(noise: RoverNoise) -> str:
     return " ".join(flags)
 
 
-def rover_settings(estimator: str, factory: object, items: tuple[str, ...]) -> dict[str, object]:
-    """``-p`` items as keyword arguments of ``factory``; ``pair_params.KEY=VALUE`` items are
-    collected into ``pair_params`` and typed by the chain's pair estimator."""
+def rover_settings(
+    estimator: str, factory: object, items: tuple[str, ...], flag: str = "-p"
+) -> dict[str, object]:
+    """``-p`` items (``flag`` names the option in messages) as keyword arguments of
+    ``factory``; ``pair_params.KEY=VALUE`` items are collected into ``pair_params`` and typed
+    by the chain's pair estimator."""
     own = tuple(i for i in items if not i.strip().startswith(_PAIR_PREFIX))
     nested = tuple(i.strip()[len(_PAIR_PREFIX) :] for i in items if i not in own)
     for item in nested:
@@ -108,12 +111,12 @@ def rover_settings(estimator: str, factory: object, items: tuple[str, ...]) -> d
                 f"--param must be {_PAIR_PREFIX}KEY=VALUE with KEY a parameter of the pair "
                 f"estimator, got {_PAIR_PREFIX + item!r}"
             )
-    settings = parse_params(own, declared_types(factory))
-    if "pair_params" in settings:
+    if any(i.partition("=")[0].strip() == "pair_params" for i in own):
         raise ConfigError(
             "--param pair_params: give the pair estimator's settings one by one, as "
-            "-p pair_params.KEY=VALUE"
+            f"{flag} pair_params.KEY=VALUE"
         )
+    settings = parse_params(own, declared_types(factory))
     check_parameters(f"estimator {estimator!r}", factory, settings, positional=2)  # type: ignore[arg-type]
     if nested:
         if not (isinstance(factory, type) and issubclass(factory, ChainEstimator)):
@@ -259,7 +262,7 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                     f"percentile), {high / rover.top_speed:.1%} of the {rover.name} rover's top "
                     f"speed ({rover.top_speed:g} m/s): are they speeds in m/s (r·omega)? they "
                     f"must be in rad/s (divide by the wheel radius, {rover.wheel_radius:g} m); "
-                    "ignore this if the rover crawled"
+                    "ignore this if the rover crawled or stood still most of the log"
                 )
     sides = [
         float(np.nanmedian(np.abs(log.wheel_rates[:, 3 * k : 3 * k + 3])))

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
-from dataclasses import asdict
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -97,54 +99,110 @@ def _param_options(f: Any) -> Any:
     return f
 
 
+@dataclass(frozen=True)
+class PluginSettings:
+    """The ``-E``/``-C`` settings of a run, per plugin.
+
+    Attributes:
+        estimators: Each estimator's keyword arguments.
+        controllers: Each controller's keyword arguments.
+        takers: Each ``-E``/``-C`` item (as given, ``-E ``/``-C `` prefixed) and the plugins
+            that take it.
+    """
+
+    estimators: dict[str, dict[str, Any]]
+    controllers: dict[str, dict[str, Any]]
+    takers: dict[str, tuple[str, ...]]
+
+    def text(self) -> str:
+        """The settings as one line, each with the plugins that take it ('' without any)."""
+        return "; ".join(f"{item} ({', '.join(names)})" for item, names in self.takers.items())
+
+
+def _distribute(
+    flag: str,
+    kind: str,
+    names: tuple[str, ...],
+    items: tuple[str, ...],
+    parse: Callable[[str, tuple[str, ...]], dict[str, Any]],
+) -> tuple[dict[str, dict[str, Any]], dict[str, tuple[str, ...]]]:
+    """Give each item to the plugins of ``names`` that take it (``parse`` raises
+    :class:`ConfigError` for one that does not); an item no plugin takes is an error."""
+    takers: dict[str, tuple[str, ...]] = {}
+    for item in items:
+        taking, first = [], None
+        for name in names:
+            try:
+                parse(name, (item,))
+                taking.append(name)
+            except ConfigError as exc:
+                first = first or exc
+        if not taking:
+            which = f" (no {kind} of {', '.join(names)} takes it)" if len(names) > 1 else ""
+            raise ConfigError(str(first).replace("--param", flag, 1) + which)
+        takers[f"{_SHORT[flag]} {item}"] = tuple(taking)
+    out = {}
+    for name in names:
+        own = tuple(i for i in items if name in takers[f"{_SHORT[flag]} {i}"])
+        try:
+            out[name] = parse(name, own)
+        except ConfigError as exc:  # e.g. a key given twice
+            raise ConfigError(str(exc).replace("--param", flag, 1)) from None
+    return out, takers
+
+
+_SHORT = {"--estimator-param": "-E", "--controller-param": "-C"}
+
+
 def _plugin_settings(
     estimators: tuple[str, ...],
     controllers: tuple[str, ...],
     estimator_items: tuple[str, ...],
     controller_items: tuple[str, ...],
-) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
-    """``-E``/``-C`` items as each named plugin's keyword arguments, typed by its signature;
-    a name the plugin does not take fails here, before any trial, with close matches."""
+) -> PluginSettings:
+    """``-E``/``-C`` items as the named plugins' keyword arguments, typed by their signatures.
+    Each item goes to the plugins of the run that take it; one that none takes fails here,
+    before any trial, with close matches."""
     from ..control import CONTROLLERS
     from ..estimation import ESTIMATORS
     from ..registry import check_parameters
     from .estimate import declared_types, parse_params
     from .estimate_rover import rover_settings
 
-    est: dict[str, dict[str, Any]] = {}
-    for name in estimators:
-        try:
-            est[name] = rover_settings(name, ESTIMATORS.get(name), estimator_items)
-        except ConfigError as exc:
-            raise ConfigError(str(exc).replace("--param", "--estimator-param", 1)) from None
-    ctrl: dict[str, dict[str, Any]] = {}
-    for name in controllers:
+    def estimator(name: str, items: tuple[str, ...]) -> dict[str, Any]:
+        return rover_settings(name, ESTIMATORS.get(name), items, flag="-E")
+
+    def controller(name: str, items: tuple[str, ...]) -> dict[str, Any]:
         factory = CONTROLLERS.get(name)
-        try:
-            settings = parse_params(controller_items, declared_types(factory))
-            check_parameters(f"controller {name!r}", factory, settings, positional=2)
-        except ConfigError as exc:
-            raise ConfigError(str(exc).replace("--param", "--controller-param", 1)) from None
-        ctrl[name] = settings
-    return est, ctrl
+        settings = parse_params(items, declared_types(factory))
+        check_parameters(f"controller {name!r}", factory, settings, positional=2)
+        return settings
+
+    est, est_takers = _distribute(
+        "--estimator-param", "estimator", estimators, estimator_items, estimator
+    )
+    ctrl, ctrl_takers = _distribute(
+        "--controller-param", "controller", controllers, controller_items, controller
+    )
+    return PluginSettings(est, ctrl, {**est_takers, **ctrl_takers})
 
 
-def _settings_text(estimator_items: tuple[str, ...], controller_items: tuple[str, ...]) -> str:
-    """The ``-E``/``-C`` settings as one line ('' without any)."""
-    parts = []
-    if estimator_items:
-        parts.append("estimator " + ", ".join(estimator_items))
-    if controller_items:
-        parts.append("controller " + ", ".join(controller_items))
-    return "; ".join(parts)
+#: Characters kept in folder names made from plugin names (the others become ``_``).
+_FOLDER_SAFE = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._+-")
+_FOLDER_PART_MAX = 60
 
 
 def _folder_part(*names: str) -> str:
-    """Names joined for a folder name (``:`` and path separators replaced)."""
+    """Names joined by ``-`` for a folder name. Characters other than letters, digits and
+    ``._+-`` become ``_``; where that changed anything, or the result is longer than 60
+    characters, it is cut to 40 and a hash of the exact names appended, so that two different
+    sets of names never share a folder."""
     text = "-".join(names)
-    for bad in (":", "/", "\\"):
-        text = text.replace(bad, "_")
-    return text
+    safe = "".join(c if c in _FOLDER_SAFE else "_" for c in text)
+    if safe == text and len(safe) <= _FOLDER_PART_MAX:
+        return safe
+    digest = hashlib.sha1(json.dumps(list(names)).encode()).hexdigest()[:8]
+    return f"{safe[:40]}-{digest}"
 
 
 def _settings_tag(estimator_items: tuple[str, ...], controller_items: tuple[str, ...]) -> str:
@@ -201,17 +259,20 @@ def trial(
     sc = load_scenario(scenario)
     ESTIMATORS.get(estimator)
     CONTROLLERS.get(controller)
-    est_settings, ctrl_settings = _plugin_settings(
-        (estimator,), (controller,), estimator_items, controller_items
-    )
+    chosen = _plugin_settings((estimator,), (controller,), estimator_items, controller_items)
     warn_scenarios(sc)
     spec = TrialSpec(
-        sc, estimator, controller, seed, est_settings[estimator], ctrl_settings[controller]
+        sc,
+        estimator,
+        controller,
+        seed,
+        chosen.estimators[estimator],
+        chosen.controllers[controller],
     )
     tag = _settings_tag(estimator_items, controller_items)
     folder = output or _RUNS / sc.name / _folder_part(f"{controller}+{estimator}-seed{seed}{tag}")
     check_output_folder("--output", folder)  # before the simulation, not after it
-    settings = _settings_text(estimator_items, controller_items)
+    settings = chosen.text()
     say(
         f"trial {sc.name}: {controller} + {estimator}, seed {seed}"
         + (f" ({settings})" if settings else "")
@@ -304,14 +365,15 @@ def _grid_specs(
     sc: Any,
     seeds: int,
     grid: Any,
-    settings: tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]] | None = None,
+    settings: PluginSettings | None = None,
 ) -> list[Any]:
     """Trial specs of each (controller, estimator) of ``grid``, seeds times; the baseline
     (estimator ``none``, which runs with ``flat``) keeps its defaults, the others take their
-    ``settings`` (per estimator, per controller)."""
+    ``settings`` (each spec its own copy)."""
     from ..trials.runner import TrialSpec
 
-    est_settings, ctrl_settings = settings or ({}, {})
+    est_settings = settings.estimators if settings else {}
+    ctrl_settings = settings.controllers if settings else {}
     specs = []
     for controller, estimator in grid:
         baseline = estimator == "none"
@@ -319,7 +381,11 @@ def _grid_specs(
         est_params = {} if baseline else est_settings.get(estimator, {})
         ctrl_params = {} if baseline else ctrl_settings.get(controller, {})
         for seed in range(seeds):
-            specs.append(TrialSpec(sc, est, controller, seed, est_params, ctrl_params))
+            specs.append(
+                TrialSpec(
+                    sc, est, controller, seed, copy.deepcopy(est_params), copy.deepcopy(ctrl_params)
+                )
+            )
     return specs
 
 
@@ -430,11 +496,12 @@ def compare(
     doc = compare_json(sc.name, rows)
     doc["estimator_params"] = list(estimator_items)
     doc["controller_params"] = list(controller_items)
+    doc["settings_taken_by"] = {item: list(names) for item, names in settings.takers.items()}
     doc["error_messages"] = [{"label": e.label, "seed": e.seed, "error": e.error} for e in errors]
     _json_dump(folder / "compare.json", doc)
     if json_path is not None:
         _json_dump(json_path, doc)
-    text = _settings_text(estimator_items, controller_items)
+    text = settings.text()
     heading = f"# {sc.name}, {_seeds(seeds)}" + (f"\n\nSettings: {text}." if text else "")
     atomic_write_text(folder / "table.md", f"{heading}\n\n{table}\n")
     plot_compare(rows, folder / "compare.png", f"{sc.name}: {_seeds(seeds)} per configuration")
@@ -627,7 +694,7 @@ def sweep(
             "they count as failures in the success rates and the max; see sweep.json"
         )
     text = "\n".join(lines)
-    chosen = _settings_text(estimator_items, controller_items)
+    chosen = settings.text()
     heading = f"# {sc.name}: sweep of {field}, {_seeds(seeds)}" + (
         f"\n\nSettings: {chosen}." if chosen else ""
     )
@@ -641,6 +708,7 @@ def sweep(
             "seeds": seeds,
             "estimator_params": list(estimator_items),
             "controller_params": list(controller_items),
+            "settings_taken_by": {item: list(n) for item, n in settings.takers.items()},
             "success_rate": curves,
             "max": best,
             "mean_slip": {c: [r.mean_slip for r in rows] for c, rows in table.items()},

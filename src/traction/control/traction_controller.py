@@ -59,7 +59,8 @@ class TractionQPController(Controller):
             but raised it by 12 % on incline-20, and by 2–3 % with the true angles everywhere
             (the speed loop, tuned without it, then gets the acceleration it asks for).
         encoder_noise: Joint and pitch encoder noise in [rad] that the rate fits of
-            ``rolling_rates`` assume (their spike test also uses the fit's residuals).
+            ``rolling_rates`` assume (their spike test also uses the fit's residuals); only
+            used with ``rolling_rates``.
     """
 
     name = "traction-qp"
@@ -90,13 +91,17 @@ class TractionQPController(Controller):
         self.speed_kp = speed_kp
         self.speed_ki = speed_ki
         self.max_accel = max_accel
+        if not (math.isfinite(encoder_noise) and encoder_noise > 0):
+            raise ConfigError(f"encoder_noise must be > 0 rad, got {encoder_noise!r}")
         self.rolling_rates = rolling_rates
         self.spin_feedforward = spin_feedforward
         self.encoder_noise = encoder_noise
-        self._optimizers = (TractionOptimizer(rover), TractionOptimizer(rover))
         super().__init__(rover, dt)
 
     def reset(self) -> None:
+        # Fresh OSQP workspaces: a solver keeps its last iterate and its adapted step size, so
+        # a reset one would not repeat a new one's output to the last bit.
+        self._optimizers = (TractionOptimizer(self.rover), TractionOptimizer(self.rover))
         self._integral = 0.0
         self._body_rate = RateFit(self.encoder_noise)
         self._joint_rates = [

@@ -36,7 +36,7 @@ from ..estimation import (
 )
 from ..estimation.log import atomic_write_text
 from ..estimation.rover_log import SIDES, WHEELS
-from ..registry import Registry
+from ..registry import Registry, load_object
 from ..rover import RockerBogie
 from ..sim.truth import Truth
 from .scenario import Scenario
@@ -74,67 +74,111 @@ def code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
-#: Most files of a plugin's package that its fingerprint reads (a plugin living in a very
-#: large package is fingerprinted by its first files in path order and its own module).
+#: Most files of a plugin's packages that its fingerprint reads (a plugin living in a very
+#: large package is fingerprinted by its own module and the package's first files, in path
+#: order; hidden folders, ``site-packages`` and ``__pycache__`` are skipped).
 MAX_PLUGIN_FILES = 2000
+
+_SKIPPED_FOLDERS = frozenset({"site-packages", "__pycache__", "node_modules"})
 
 
 def plugin_fingerprint(name: str, registry: Registry[Any] | None = None) -> str:
     """SHA-256 (hex, 16 digits) of the sources of a plugin from outside the ``traction``
-    package, so that editing them invalidates its cached trials: every Python file of the
-    top-level package that defines it (``pkg:Class``, ``pkg.mod:Class``, an entry point's, or
-    a class a package re-exports), or its module's file for a top-level module.
+    package, so that editing them invalidates its cached trials: the Python files of the
+    top-level package of the module named (``pkg.mod:Class``) and of the module that defines
+    the class (a re-export, an entry point's target), up to :data:`MAX_PLUGIN_FILES`.
 
     ``name`` is a ``module:Class`` string or a registry name (looked up in ``registry``).
     Empty for traction's own plugins (:func:`code_fingerprint` covers them), unknown names and
     plugins without source files. Code the plugin imports from other top-level packages is not
-    covered: clear ``runs/cache/`` (or pass ``--no-cache``) after editing such code.
+    covered: clear ``runs/cache/`` (or pass ``--no-cache``) after editing such code. Files are
+    listed once per process and re-read only when their size or modification time changes.
     """
-    module = _plugin_module(name, registry)
-    if module is None:
+    files = _plugin_files(name, registry)
+    if not files:
         return ""
-    top = module.partition(".")[0]
-    if top == "traction":
-        return ""
-    try:
-        spec = importlib.util.find_spec(top)
-        own = importlib.util.find_spec(module)
-    except (ImportError, ValueError):
-        return ""
-    # (name inside the package, path): the key does not depend on where the package lives.
-    files: dict[Path, str] = {}
-    if spec is not None and spec.submodule_search_locations:
-        for folder in spec.submodule_search_locations:
-            for path in sorted(Path(folder).rglob("*.py"))[:MAX_PLUGIN_FILES]:
-                files.setdefault(path, f"{top}/{path.relative_to(folder).as_posix()}")
-    elif spec is not None and spec.origin:
-        files.setdefault(Path(spec.origin), f"{top}.py")
-    if own is not None and own.origin:
-        files.setdefault(Path(own.origin), module)
+    stamps = []
+    for path, _label in files:
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        stamps.append((str(path), st.st_size, st.st_mtime_ns))
+    return _digest(files, tuple(stamps))
+
+
+@functools.lru_cache(maxsize=256)
+def _digest(files: tuple[tuple[Path, str], ...], stamps: tuple[tuple[str, int, int], ...]) -> str:
+    """The fingerprint of ``files`` ((path, label) pairs) as of ``stamps``."""
     digest = hashlib.sha256()
     found = False
-    for path, label in files.items():
-        if path.is_file():
-            found = True
-            digest.update(label.encode())
-            digest.update(b"\0")
-            digest.update(path.read_bytes())
+    for path, label in files:
+        try:
+            data = path.read_bytes()
+        except OSError:  # unreadable: left out (the trial itself would fail to import it)
+            continue
+        found = True
+        for part in (label.encode(), data):
+            digest.update(len(part).to_bytes(8, "little"))
+            digest.update(part)
     return digest.hexdigest()[:16] if found else ""
 
 
-def _plugin_module(name: str, registry: Registry[Any] | None) -> str | None:
-    """The module that defines plugin ``name``, or None if that cannot be told."""
+@functools.lru_cache(maxsize=256)
+def _plugin_files(name: str, registry: Registry[Any] | None) -> tuple[tuple[Path, str], ...]:
+    """(path, label inside its package) of every source file :func:`plugin_fingerprint` reads
+    for ``name``: the key does not depend on where the package lives."""
+    modules = _plugin_modules(name, registry)
+    files: dict[Path, str] = {}
+    for module in modules:
+        top = module.partition(".")[0]
+        if top == "traction":
+            continue
+        try:
+            spec = importlib.util.find_spec(top)
+            own = importlib.util.find_spec(module)
+        except (ImportError, ValueError):
+            continue
+        if spec is not None and spec.submodule_search_locations:
+            for folder in spec.submodule_search_locations:
+                for path in _sources(Path(folder)):
+                    if len(files) >= MAX_PLUGIN_FILES:
+                        break
+                    files.setdefault(path, f"{top}/{path.relative_to(folder).as_posix()}")
+        elif spec is not None and spec.origin and Path(spec.origin).is_file():
+            files.setdefault(Path(spec.origin), f"{top}.py")
+        if own is not None and own.origin and Path(own.origin).is_file():
+            files.setdefault(Path(own.origin), module)  # past the cap, its own file still counts
+    return tuple(sorted(files.items(), key=lambda item: item[1]))
+
+
+def _sources(folder: Path) -> list[Path]:
+    """The ``.py`` files below ``folder``, in path order, outside hidden and skipped folders."""
+    out: list[Path] = []
+    for path in sorted(folder.rglob("*.py")):
+        parts = path.relative_to(folder).parts[:-1]
+        if any(p.startswith(".") or p in _SKIPPED_FOLDERS for p in parts):
+            continue
+        out.append(path)
+        if len(out) >= MAX_PLUGIN_FILES:
+            break
+    return out
+
+
+def _plugin_modules(name: str, registry: Registry[Any] | None) -> tuple[str, ...]:
+    """The module named in ``name`` (``module:Class``) and the one defining its factory."""
     module, sep, _attr = name.partition(":")
-    if sep:
-        return module or None
-    if registry is None:
-        return None
+    found: list[str] = [module] if sep and module else []
+    if not sep and registry is None:
+        return ()
     try:
-        factory = registry.get(name)
+        factory = registry.get(name) if registry is not None else load_object(name)
     except Exception:  # an unknown or broken plugin: its trials report that themselves
-        return None
+        return tuple(found)
     owner = getattr(factory, "__module__", None)
-    return owner if isinstance(owner, str) and owner else None
+    if isinstance(owner, str) and owner and owner not in found:
+        found.append(owner)
+    return tuple(found)
 
 
 @dataclass(frozen=True)
@@ -507,18 +551,20 @@ def run_trial(
             t1 = time.perf_counter()
             estimate = estimator.step(measurement)
             t2 = time.perf_counter()
-            check_estimate(spec.estimator, estimate)
+            check_estimate(spec.estimator, estimate)  # the harness's checks are not timed
+            t2b = time.perf_counter()
             command = controller.step(measurement, estimate, sc.target_speed)
             t3 = time.perf_counter()
             # What the motors apply (the world saturates too): recorded, and the energy's.
             command = applied_command(spec.controller, command, rover.motor_torque_limit)
+            t3b = time.perf_counter()
             world.step(command.torques)
             t4 = time.perf_counter()
             # -----------------------------------------------------------------------------
             timing["sensors"] += t1 - t0
             timing["estimator"] += t2 - t1
-            timing["controller"] += t3 - t2
-            timing["physics"] += t4 - t3
+            timing["controller"] += t3 - t2b
+            timing["physics"] += t4 - t3b
             solve_time += command.solve_time
             series.record(
                 truth, measurement, estimate, command, world.side_points(), rover.wheel_radius
@@ -561,14 +607,20 @@ def check_estimate(name: str, estimate: object) -> None:
     )
     if not isinstance(estimate, RoverEstimate):
         raise EstimatorError(f"estimator {name!r} returned a {type(estimate).__name__}{fix}")
-    angles = np.asarray(estimate.contact_angles, dtype=float)
-    std = np.asarray(estimate.contact_angle_std, dtype=float)
-    if angles.shape != (6,) or std.shape != (6,) or len(estimate.status) != 6:
+    try:
+        angles = np.asarray(estimate.contact_angles, dtype=float)
+        std = np.asarray(estimate.contact_angle_std, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise EstimatorError(f"estimator {name!r} returned non-numbers ({exc}){fix}") from None
+    statuses = estimate.status
+    count = len(statuses) if isinstance(statuses, tuple | list) else "not a sequence of"
+    if angles.shape != (6,) or std.shape != (6,) or count != 6:
         raise EstimatorError(
             f"estimator {name!r} returned {angles.shape} angles, {std.shape} standard "
-            f"deviations and {len(estimate.status)} statuses{fix}"
+            f"deviations and {count} statuses{fix}"
         )
-    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= math.pi)):
+    # ±π, with room for an angle wrapped in float32 (whose π is 9e-8 past math.pi).
+    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= math.pi + 1e-6)):
         raise EstimatorError(f"estimator {name!r} returned contact angles {angles}{fix}")
     if not (np.all(np.isfinite(std)) and np.all(std >= 0.0)):
         raise EstimatorError(f"estimator {name!r} returned standard deviations {std}{fix}")
