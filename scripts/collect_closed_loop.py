@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -45,7 +46,13 @@ def main() -> None:
     parser.add_argument(
         "--runs", type=Path, default=ROOT / "runs", help="the commands' report folders [runs/]"
     )
+    parser.add_argument(
+        "--commit",
+        default=None,
+        help="the commit the trials ran at, for the page's header [this checkout's HEAD]",
+    )
     args = parser.parse_args()
+    commit = args.commit or _head()
     runs = args.runs
     missing = [n for n in PRESETS if not (runs / f"compare-{n}" / "compare.json").is_file()]
     if missing:
@@ -67,7 +74,8 @@ def main() -> None:
     out += [
         "All figures measured on this project's shared 2-core machine. Each table comes from the",
         "command above it; `scripts/collect_closed_loop.py` assembled this page from the",
-        "commands' JSON and markdown output, copied to `closed-loop-data/`.",
+        "commands' JSON and markdown output, copied to `closed-loop-data/`."
+        + (f" The trials ran at commit {commit}." if commit else ""),
         "",
         "## Comparisons over 20 seeds",
         "",
@@ -141,6 +149,20 @@ def main() -> None:
 
 
 MAP_GRID = "flat,ekf,ekf-map,truth"
+
+
+def _head() -> str:
+    """This checkout's HEAD commit (short), or '' outside git."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+    return out.stdout.strip()
 
 
 def _map_section(runs: Path) -> list[str]:
