@@ -798,3 +798,19 @@ def test_a_controller_out_running_the_rover_is_pointed_out(
     assert "times the fsrl-microrover rover's top speed (0.08 m/s)" in text, text
     code, text = _cli(*args, "-c", "traction-qp")
     assert code == 0 and "top speed" not in text, text
+
+
+def test_report_folder_names_from_plugin_names_are_safe_and_distinct() -> None:
+    from traction.cli.trials import _folder_part, _grid_suffix, _settings_tag
+
+    assert _grid_suffix(("flat", "ekf", "truth"), ("traction-qp",)) == ""
+    assert _grid_suffix(("flat", "ekf-map"), ("traction-qp",)) == "-flat-ekf-map"
+    assert _grid_suffix(("ekf",), ("my-ctl",)) == "-my-ctl-ekf"
+    # Unsafe characters are replaced, and a hash of the exact names keeps folders apart.
+    a, b = _folder_part("a:b_c"), _folder_part("a_b:c")
+    assert a != b and ":" not in a + b and a.startswith("a_b_c-")
+    long = _folder_part(*(f"pkg.module_{k}:Class" for k in range(6)))
+    assert len(long) <= 49 and all(c.isalnum() or c in "._+-" for c in long)
+    assert _settings_tag((), ()) == ""
+    tag = _settings_tag(("x=1",), ())
+    assert tag.startswith("-set") and tag != _settings_tag((), ("x=1",))
