@@ -814,3 +814,18 @@ def test_report_folder_names_from_plugin_names_are_safe_and_distinct() -> None:
     assert _settings_tag((), ()) == ""
     tag = _settings_tag(("x=1",), ())
     assert tag.startswith("-set") and tag != _settings_tag((), ("x=1",))
+
+
+def test_a_trial_reports_its_progress_towards_the_goal() -> None:
+    calls: list[tuple[float, float]] = []
+    result = run_trial(
+        TrialSpec(short(), "flat", "wheel-pi", 0), progress=lambda *a: calls.append(a)
+    )
+    assert result.summary.outcome == "success"
+    assert len(calls) == (result.summary.steps - 1) // 50 + 1  # every 50 control steps
+    done = [c[0] for c in calls]
+    assert (
+        all(c[1] == 0.15 for c in calls)
+        and done == sorted(done)
+        and 0.0 <= done[0] < done[-1] <= 0.15
+    )

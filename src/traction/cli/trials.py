@@ -277,9 +277,10 @@ def trial(
         f"trial {sc.name}: {controller} + {estimator}, seed {seed}"
         + (f" ({settings})" if settings else "")
     )
-    with progress_bar("simulating", 1) as update:
-        result = run_trial(spec)
-        update(1, 1)
+    goal_mm = max(1, round(1000 * sc.goal.distance))
+    with progress_bar("simulating [mm to the goal]", goal_mm) as update:
+        result = run_trial(spec, progress=lambda done, _goal: update(round(1000 * done), goal_mm))
+        update(goal_mm, goal_mm)
     s = result.summary
     series = result.series
     folder.mkdir(parents=True, exist_ok=True)

@@ -74,6 +74,9 @@ def code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
+#: Control steps between two progress reports of :func:`run_trial`.
+_PROGRESS_STEPS = 50
+
 #: Most files of a plugin's packages that its fingerprint reads (a plugin living in a very
 #: large package is fingerprinted by its own module and the package's first files, in path
 #: order; hidden folders, ``site-packages`` and ``__pycache__`` are skipped).
@@ -506,6 +509,7 @@ def run_trial(
     spec: TrialSpec,
     record: bool = True,
     world_factory: Callable[..., Any] | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> TrialResult:
     """Run one closed-loop trial.
 
@@ -515,6 +519,8 @@ def run_trial(
             ``False`` drops it from the result to save memory in sweeps).
         world_factory: Builds the simulation backend from ``(rover, scenario, seed)``; defaults
             to the PyBullet :class:`~traction.sim.world.World`.
+        progress: Called with (progress along x [m], the goal distance [m]) every 50 control
+            steps.
 
     Returns:
         The result. Errors raised by plugins are caught and recorded (outcome ``"error"``).
@@ -543,7 +549,7 @@ def run_trial(
         window = max(1, round(goal.stuck_time / dt))
         tip = math.radians(goal.tip_over)
         steps = round(goal.timeout / dt)
-        for _ in range(steps):
+        for k in range(steps):
             # --- the loop: sim → sensors → estimator → controller → sim ---------------------
             t0 = time.perf_counter()
             truth = world.truth()
@@ -569,8 +575,10 @@ def run_trial(
             series.record(
                 truth, measurement, estimate, command, world.side_points(), rover.wheel_radius
             )
-            progress = float(truth.body_position[0]) - x0
-            if progress >= goal.distance:
+            travelled = float(truth.body_position[0]) - x0
+            if progress is not None and k % _PROGRESS_STEPS == 0:
+                progress(min(max(travelled, 0.0), goal.distance), goal.distance)
+            if travelled >= goal.distance:
                 outcome = "success"
                 break
             if abs(truth.body_pitch) > tip or abs(truth.body_roll) > tip:
