@@ -84,8 +84,8 @@ def _param_options(f: Any) -> Any:
         "controller_items",
         multiple=True,
         metavar="KEY=VALUE",
-        help="A setting of the controller(s) (repeatable; the wheel-pi baseline of compare and "
-        "sweep keeps its defaults).",
+        help="A setting of the controller(s) (repeatable): in compare and sweep, given to each "
+        "controller that takes it (the wheel-pi baseline keeps its defaults).",
     )(f)
     f = click.option(
         "--estimator-param",
@@ -94,7 +94,7 @@ def _param_options(f: Any) -> Any:
         multiple=True,
         metavar="KEY=VALUE",
         help="A setting of the estimator(s) (repeatable; pair_params.KEY=VALUE tunes a chain's "
-        "bogie filter), given to each estimator of the run.",
+        "bogie filter): in compare and sweep, given to each estimator that takes it.",
     )(f)
     return f
 
@@ -427,8 +427,8 @@ def _grid_suffix(estimators: tuple[str, ...], controllers: tuple[str, ...]) -> s
     "--output",
     "-o",
     type=click.Path(file_okay=False, path_type=Path),
-    help="Report folder [default: runs/compare-<scenario>, with -<estimator>… appended for a "
-    "non-default -e].",
+    help="Report folder [default: runs/compare-<scenario>, with -<controller>…-<estimator>… "
+    "appended for a non-default -c or -e, and -set<hash> with -E or -C].",
 )
 @click.option(
     "--estimators",
