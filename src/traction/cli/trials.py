@@ -587,7 +587,8 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     "--output",
     "-o",
     type=click.Path(file_okay=False, path_type=Path),
-    help="Report folder [default: runs/sweep-<scenario>-<field>].",
+    help="Report folder [default: runs/sweep-<scenario>-<field>, with the suffixes compare "
+    "adds for -c, -e, -E and -C].",
 )
 @click.option(
     "--level",
