@@ -48,6 +48,7 @@ def test_contract(name: str) -> None:
         {"rolling_rates": True},
         {"spin_feedforward": True},
         {"rolling_rates": True, "encoder_noise": 0.01},
+        {"kinematic_targets": True},
     ],
 )
 def test_traction_qp_settings_keep_the_contract(settings: dict[str, object]) -> None:
@@ -166,3 +167,35 @@ def test_the_control_period_may_be_a_numpy_scalar() -> None:
     assert check_period(np.float32(0.02)) == pytest.approx(0.02)
     with pytest.raises(ConfigError, match="positive period"):
         check_period(True)
+
+
+def test_kinematic_targets_keep_every_wheel_on_the_ground() -> None:
+    """On uniform ground every wheel turns at v*/r; on uneven ground the targets are the
+    tangential speeds of a rigid motion of the side with no normal velocity at any wheel."""
+    from traction.control.statics import equilibrium
+    from traction.rover import SidePose
+
+    controller = make_controller("traction-qp", ROVER, 0.02, kinematic_targets=True)
+    v, r = 0.05, ROVER.wheel_radius
+    for angles, pitch in ((np.zeros(6), 0.0), (np.full(6, math.radians(20)), math.radians(20))):
+        controller._pose = [SidePose(pitch, 0.0, 0.0)] * 2  # type: ignore[attr-defined]
+        rates = controller._kinematic_rates(v, _estimate(angles))  # type: ignore[attr-defined]
+        np.testing.assert_allclose(rates, v / r, rtol=1e-12)
+    pose = SidePose(0.05, 0.02, -0.03)
+    controller._pose = [pose] * 2  # type: ignore[attr-defined]
+    angles = np.array([0.0, 0.1, 0.3, 0.05, 0.2, -0.1])
+    rates = controller._kinematic_rates(v, _estimate(angles))  # type: ignore[attr-defined]
+    for side in range(2):
+        A, _ = equilibrium(ROVER, pose, angles[3 * side : 3 * side + 3])
+        J = A.T
+        speeds = r * rates[3 * side : 3 * side + 3]
+        # The speeds are J's tangent rows applied to a motion whose normal rows vanish.
+        q = np.linalg.solve(np.vstack([J[3:], J[:1]]), np.array([0.0, 0.0, 0.0, speeds[0]]))
+        np.testing.assert_allclose(J[:3] @ q, speeds, rtol=1e-9)
+        assert np.median(speeds) == pytest.approx(v)
+    assert len(set(np.round(rates[:3], 9))) == 3  # uneven ground: three different rates
+
+
+def test_kinematic_targets_do_not_combine_with_rolling_rates() -> None:
+    with pytest.raises(ConfigError, match="leave rolling_rates off"):
+        make_controller("traction-qp", ROVER, 0.02, kinematic_targets=True, rolling_rates=True)

@@ -13,6 +13,7 @@ from ..estimation.chain import RateFit
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie, SidePose
 from .base import Command, Controller, check_period
+from .statics import equilibrium
 from .traction_qp import TractionOptimizer
 
 __all__ = ["TractionQPController"]
@@ -58,6 +59,12 @@ class TractionQPController(Controller):
             over 8 seeds it cut the slip with ekf by 4–7 % on undulating and low-friction-patch
             but raised it by 12 % on incline-20, and by 2–3 % with the true angles everywhere
             (the speed loop, tuned without it, then gets the acceleration it asks for).
+        kinematic_targets: Pull each wheel to its own encoder rate for rolling without slip
+            at the target speed (the side's rigid motion that keeps all three wheels on the
+            ground at their estimated contact angles, from the transpose of the equilibrium
+            matrix; the median wheel at the target speed) instead of one common rate
+            ``v*/r``: on uneven ground the wheels of a rocker-bogie must turn at different
+            rates. Off by default (measured in docs/results/controller-corrections.md).
         encoder_noise: Joint and pitch encoder noise in [rad] that the rate fits of
             ``rolling_rates`` assume (their spike test also uses the fit's residuals); only
             used with ``rolling_rates``.
@@ -76,6 +83,7 @@ class TractionQPController(Controller):
         max_accel: float = 2.0,
         rolling_rates: bool = False,
         spin_feedforward: bool = False,
+        kinematic_targets: bool = False,
         encoder_noise: float = math.radians(0.1),
     ) -> None:
         dt = check_period(dt)
@@ -93,7 +101,13 @@ class TractionQPController(Controller):
         self.max_accel = max_accel
         if not (math.isfinite(encoder_noise) and encoder_noise > 0):
             raise ConfigError(f"encoder_noise must be > 0 rad, got {encoder_noise!r}")
+        if rolling_rates and kinematic_targets:
+            raise ConfigError(
+                "kinematic_targets compares the encoder rates, relative to each wheel's link, "
+                "with their rolling targets: leave rolling_rates off with it"
+            )
         self.rolling_rates = rolling_rates
+        self.kinematic_targets = kinematic_targets
         self.spin_feedforward = spin_feedforward
         self.encoder_noise = encoder_noise
         super().__init__(rover, dt)
@@ -155,7 +169,12 @@ class TractionQPController(Controller):
                     demand = side_force + self.rover.side_weight * math.sin(float(np.mean(angles)))
                     side_torque = np.full(3, r * demand / 3.0)
             torques[3 * side : 3 * side + 3] = side_torque
-        lag = np.where(finite, target_speed / r - rates, 0.0)
+        target = (
+            self._kinematic_rates(target_speed, estimate)
+            if self.kinematic_targets
+            else np.full(6, target_speed / r)
+        )
+        lag = np.where(finite, target - rates, 0.0)
         torques += self.wheel_gain * lag
         if self.spin_feedforward:
             torques += self.rover.spin_inertia * accel / r
@@ -186,3 +205,27 @@ class TractionQPController(Controller):
             bogie_w = rocker_w + (bog[0] if bogie_fit.full else 0.0)
             parent[3 * side : 3 * side + 3] = (rocker_w, bogie_w, bogie_w)
         return np.asarray(m.wheel_rates, dtype=float) - parent
+
+    def _kinematic_rates(self, target_speed: float, estimate: RoverEstimate) -> np.ndarray:
+        """Each wheel's encoder rate [rad/s] for rolling without slip at ``target_speed``
+        [m/s]: the side's rigid motion (velocity of the rocker pivot, rotation of the side
+        about it, of the bogie about its pivot) that keeps every wheel on the ground at its
+        estimated contact angle, by virtual work the transpose of the equilibrium matrix,
+        scaled so that the median wheel speed is ``target_speed``; the common rate where that
+        motion cannot be solved for."""
+        r = self.rover.wheel_radius
+        out = np.full(6, target_speed / r)
+        for side in range(2):
+            angles = estimate.contact_angles[3 * side : 3 * side + 3]
+            A, _b = equilibrium(self.rover, self._pose[side], angles, 0.0)
+            J = A.T  # (6, 4): contact-point velocity (tangent, normal) per generalised velocity
+            try:
+                rest = np.linalg.solve(J[3:, 1:], -J[3:, 0])
+            except np.linalg.LinAlgError:
+                continue
+            tangent = J[:3] @ np.concatenate(([1.0], rest))
+            middle = float(np.median(tangent))
+            if not (np.all(np.isfinite(tangent)) and middle > 1e-6):
+                continue
+            out[3 * side : 3 * side + 3] = target_speed * tangent / (middle * r)
+        return out
