@@ -829,3 +829,27 @@ def test_a_trial_reports_its_progress_towards_the_goal() -> None:
         and done == sorted(done)
         and 0.0 <= done[0] < done[-1] <= 0.15
     )
+
+
+def test_an_edited_copy_of_a_preset_never_overwrites_the_presets_reports(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from importlib import resources
+
+    from traction.cli.trials import _report_name
+
+    monkeypatch.chdir(tmp_path)
+    text = (resources.files("traction.trials") / "presets" / "incline-20.toml").read_text()
+    same = tmp_path / "same" / "incline-20.toml"
+    same.parent.mkdir()
+    same.write_text(text)
+    assert _report_name(load_scenario(str(same))) == "incline-20"
+    edited = tmp_path / "incline-20.toml"
+    edited.write_text(text.replace("distance = 0.9 ", "distance = 0.12").replace("40.0", "8.0"))
+    sc = load_scenario(str(edited))
+    assert sc.goal.distance == 0.12
+    name = _report_name(sc)
+    assert name.startswith("incline-20-") and name != "incline-20"
+    code, out = _cli("trial", str(edited), "-e", "flat", "-c", "wheel-pi", "--no-gif")
+    assert code == 0 and "differs from the preset" in out, out
+    assert (tmp_path / "runs" / name).is_dir() and not (tmp_path / "runs" / "incline-20").exists()

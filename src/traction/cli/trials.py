@@ -270,7 +270,9 @@ def trial(
         chosen.controllers[controller],
     )
     tag = _settings_tag(estimator_items, controller_items)
-    folder = output or _RUNS / sc.name / _folder_part(f"{controller}+{estimator}-seed{seed}{tag}")
+    folder = output or _RUNS / _report_name(sc) / _folder_part(
+        f"{controller}+{estimator}-seed{seed}{tag}"
+    )
     check_output_folder("--output", folder)  # before the simulation, not after it
     settings = chosen.text()
     say(
@@ -390,6 +392,19 @@ def _grid_specs(
     return specs
 
 
+def _report_name(sc: Any) -> str:
+    """The scenario's name in report folder names: its name, or for a scenario of a preset's
+    name that differs from the preset (a user's edited copy), the name and a hash of its
+    settings, so that its reports never overwrite the preset's."""
+    from ..trials.scenario import load_scenario, preset_names
+
+    if sc.name not in preset_names() or sc.to_dict() == load_scenario(sc.name).to_dict():
+        return str(sc.name)
+    tag = f"{sc.name}-{sc.config_hash()[:8]}"
+    say(f"note: {sc.name} differs from the preset of that name; its reports go to {tag} folders")
+    return tag
+
+
 def _top_speed(sc: Any) -> float:
     """The scenario's rover's top speed [m/s]."""
     from ..rover import PRESETS
@@ -482,7 +497,7 @@ def compare(
     warn_scenarios(sc)
     # A non-default grid gets its own folder, so it never overwrites the standard comparison.
     tag = _settings_tag(estimator_items, controller_items)
-    folder = output or _RUNS / f"compare-{sc.name}{_grid_suffix(names, ctrls)}{tag}"
+    folder = output or _RUNS / f"compare-{_report_name(sc)}{_grid_suffix(names, ctrls)}{tag}"
     check_output_folder("--output", folder)  # before the trials, not after them
     if json_path is not None:
         check_output_file("--json", json_path)
@@ -653,7 +668,7 @@ def sweep(
     scenarios = [sc.with_params({field: v}) for v in values]
     warn_scenarios(*scenarios)
     folder = output or _RUNS / (
-        f"sweep-{sc.name}-{field.replace('.', '_')}{_grid_suffix(names, ctrls)}"
+        f"sweep-{_report_name(sc)}-{field.replace('.', '_')}{_grid_suffix(names, ctrls)}"
         + _settings_tag(estimator_items, controller_items)
     )
     check_output_folder("--output", folder)  # before the trials, not after them
