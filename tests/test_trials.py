@@ -367,6 +367,7 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
             "no estimator of flat, truth takes it",
         ),
         (["trial", "incline-20", "-E", "pair_params=x"], "as -E pair_params.KEY=VALUE"),
+        (["compare", "incline-20", "-E", "initial_angle_std=abc"], "must be a number"),
     ],
 )
 def test_cli_errors_are_one_line(args: list[str], message: str) -> None:

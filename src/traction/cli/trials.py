@@ -130,16 +130,20 @@ def _distribute(
     :class:`ConfigError` for one that does not); an item no plugin takes is an error."""
     takers: dict[str, tuple[str, ...]] = {}
     for item in items:
-        taking, first = [], None
+        taking: list[str] = []
+        errors: list[str] = []
         for name in names:
             try:
                 parse(name, (item,))
                 taking.append(name)
             except ConfigError as exc:
-                first = first or exc
+                errors.append(str(exc))
         if not taking:
+            # A plugin that has the parameter but refuses the value says the most.
+            unknown = ("has no parameter", "takes no parameters", "has no pair estimator")
+            named = [e for e in errors if not any(u in e for u in unknown)]
             which = f" (no {kind} of {', '.join(names)} takes it)" if len(names) > 1 else ""
-            raise ConfigError(str(first).replace("--param", flag, 1) + which)
+            raise ConfigError((named or errors)[0].replace("--param", flag, 1) + which)
         takers[f"{_SHORT[flag]} {item}"] = tuple(taking)
     out = {}
     for name in names:
