@@ -817,6 +817,48 @@ def test_report_folder_names_from_plugin_names_are_safe_and_distinct() -> None:
     assert tag.startswith("-set") and tag != _settings_tag((), ("x=1",))
 
 
+def test_grids_whose_joined_names_read_two_ways_get_distinct_folders(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from traction.cli.trials import _grid_suffix
+    from traction.control import CONTROLLERS
+
+    names = [*CONTROLLERS.names(), "my", "ctl", "my-ctl"]
+    monkeypatch.setattr(CONTROLLERS, "names", lambda: names)
+    split, joined = _grid_suffix(("ekf",), ("my", "ctl")), _grid_suffix(("ekf",), ("my-ctl",))
+    assert split != joined
+    assert split.startswith("-my-ctl-ekf-") and joined.startswith("-my-ctl-ekf-")
+    # Names that read one way only keep the plain suffix.
+    assert _grid_suffix(("ekf",), ("wheel-pi",)) == "-wheel-pi-ekf"
+
+
+def test_a_report_folder_holding_a_users_files_is_refused_before_any_work(
+    tmp_path: Path, scenario_file: Path
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "series.csv").write_text("my data\n")
+    (mine / "table.md").write_text("my table\n")
+    (mine / "sweep.md").write_text("my notes\n")
+    for command, extra in (("trial", []), ("compare", []), ("sweep", ["-p", "seed=1,2"])):
+        code, text = _cli(command, str(scenario_file), *extra, "-o", str(mine))
+        assert code != 0 and "which no earlier traction " + command in text, text
+        assert "give a new or empty folder" in text, text
+    assert (mine / "series.csv").read_text() == "my data\n"
+    assert (mine / "table.md").read_text() == "my table\n"
+    assert (mine / "sweep.md").read_text() == "my notes\n"
+    assert sorted(p.name for p in mine.iterdir()) == ["series.csv", "sweep.md", "table.md"]
+    # A trial folder from before reports said who wrote them is still taken as traction's.
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "config.json").write_text(json.dumps({"scenario": {}, "config_hash": "x"}))
+    (old / "climb.gif").write_text("stale")
+    code, text = _cli("trial", str(scenario_file), "-e", "flat", "--no-gif", "-o", str(old))
+    assert code == 0, text
+    assert not (old / "climb.gif").exists()
+    assert json.loads((old / "config.json").read_text())["written_by"] == "traction trial"
+
+
 def test_a_trial_reports_its_progress_towards_the_goal() -> None:
     calls: list[tuple[float, float]] = []
     result = run_trial(

@@ -20,10 +20,12 @@ if TYPE_CHECKING:
     from ..trials.scenario import Scenario
 
 __all__ = [
+    "WRITTEN_BY",
     "check_log_numbers",
     "check_log_outputs",
     "check_output_file",
     "check_output_folder",
+    "check_report_folder",
     "count_option",
     "log_options",
     "noise_option",
@@ -260,6 +262,62 @@ def check_output_folder(flag: str, path: Path) -> None:
         _check_writable_folder(flag, path, path)
     else:
         _check_writable_parent(flag, path)
+
+
+#: The key that marks a report file as traction's, with the command that wrote it.
+WRITTEN_BY = "written_by"
+
+
+def _written_by(marker: Path, command: str, legacy_keys: frozenset[str]) -> bool:
+    """Whether ``marker`` is a JSON report that ``traction <command>`` wrote: it says so in
+    ``written_by``, or (a report from before that key) it has every one of ``legacy_keys``."""
+    import json
+
+    try:
+        doc = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    if not isinstance(doc, dict):
+        return False
+    if WRITTEN_BY in doc:
+        return bool(doc[WRITTEN_BY] == f"traction {command}")
+    return legacy_keys <= doc.keys()
+
+
+def check_report_folder(
+    flag: str,
+    path: Path,
+    command: str,
+    artefacts: Iterable[str],
+    marker: str,
+    legacy_keys: Iterable[str],
+) -> None:
+    """:func:`check_output_folder`, and refuse a folder holding files of the report's names that
+    an earlier ``traction <command>`` did not write (the run would overwrite or remove them).
+
+    Args:
+        flag: The option named in errors.
+        path: The report folder.
+        command: The traction command writing the report (``trial``, ``compare``, …).
+        artefacts: The names of every file the command may write or remove in the folder.
+        marker: The JSON file among them that tells an earlier run's folder.
+        legacy_keys: Keys that tell the marker of a run from before ``written_by``.
+
+    Raises:
+        ConfigError: naming the files and what to do.
+    """
+    check_output_folder(flag, path)
+    if not path.is_dir():
+        return
+    present = sorted(name for name in artefacts if (path / name).exists())
+    if not present or _written_by(path / marker, command, frozenset(legacy_keys)):
+        return
+    shown = ", ".join(present[:5]) + (", …" if len(present) > 5 else "")
+    raise ConfigError(
+        f"{flag} {path} holds {shown}, which no earlier traction {command} wrote there (no "
+        f"{marker} of one): this run would overwrite or remove them; give a new or empty "
+        "folder, or move them"
+    )
 
 
 def check_log_outputs(log_path: Path, out: Path, plot: Path | None) -> None:

@@ -17,8 +17,9 @@ from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
 from .common import (
+    WRITTEN_BY,
     check_output_file,
-    check_output_folder,
+    check_report_folder,
     count_option,
     progress_bar,
     say,
@@ -43,6 +44,10 @@ _TRIAL_ARTEFACTS = frozenset(
         "climb.gif",
     }
 )
+#: Everything ``traction compare`` writes into its report folder.
+_COMPARE_ARTEFACTS = frozenset({"compare.json", "table.md", "compare.png"})
+#: Everything ``traction sweep`` writes into its report folder.
+_SWEEP_ARTEFACTS = frozenset({"sweep.json", "sweep.md", "sweep.png"})
 
 
 def _backend_options(f: Any) -> Any:
@@ -229,7 +234,8 @@ def _settings_tag(estimator_items: tuple[str, ...], controller_items: tuple[str,
     "--output",
     "-o",
     type=click.Path(file_okay=False, path_type=Path),
-    help="Run folder [default: runs/<scenario>/<controller>+<estimator>-seed<k>].",
+    help="Run folder [default: runs/<scenario>/<controller>+<estimator>-seed<k>]. A folder "
+    "holding files of the run's names that no earlier trial wrote is refused.",
 )
 @click.option("--no-gif", is_flag=True, help="Skip the side-view animation.")
 @_param_options
@@ -277,7 +283,10 @@ def trial(
     folder = output or _RUNS / _report_name(sc) / _folder_part(
         f"{controller}+{estimator}-seed{seed}{tag}"
     )
-    check_output_folder("--output", folder)  # before the simulation, not after it
+    # Before the simulation, not after it.
+    check_report_folder(
+        "--output", folder, "trial", _TRIAL_ARTEFACTS, "config.json", ("scenario", "config_hash")
+    )
     settings = chosen.text()
     say(
         f"trial {sc.name}: {controller} + {estimator}, seed {seed}"
@@ -293,6 +302,7 @@ def trial(
     _json_dump(
         folder / "config.json",
         {
+            WRITTEN_BY: "traction trial",
             "scenario": sc.to_dict(),
             "estimator": estimator,
             "controller": controller,
@@ -424,13 +434,38 @@ def _names(flag: str, text: str) -> tuple[str, ...]:
     return names
 
 
+def _readings(tokens: list[str], known: frozenset[str]) -> int:
+    """In how many ways ``tokens`` joined by ``-`` split into a sequence of ``known`` names
+    (stops counting at 2)."""
+    ways = [1] + [0] * len(tokens)  # ways[i]: splits of the first i tokens
+    for end in range(1, len(tokens) + 1):
+        for start in range(end):
+            if ways[start] and "-".join(tokens[start:end]) in known:
+                ways[end] = min(2, ways[end] + ways[start])
+    return ways[-1]
+
+
 def _grid_suffix(estimators: tuple[str, ...], controllers: tuple[str, ...]) -> str:
     """The report folder's suffix for a non-default grid: ``-<controllers>`` unless just
-    traction-qp, then ``-<estimators>`` unless the default three; '' for the default."""
+    traction-qp, then ``-<estimators>`` unless the default three; '' for the default.
+
+    Where the names joined by ``-`` read in more than one way as plugin names (``-c my,ctl``
+    and ``-c my-ctl`` with plugins ``my``, ``ctl`` and ``my-ctl``), a hash of the grid is
+    appended, so that two grids never share a report folder."""
+    from ..control import CONTROLLERS
+    from ..estimation import ESTIMATORS
+
     parts = [] if controllers == ("traction-qp",) else list(controllers)
     if estimators != COMPARE_ESTIMATORS:
         parts += estimators
-    return "-" + _folder_part(*parts) if parts else ""
+    if not parts:
+        return ""
+    text = _folder_part(*parts)
+    known = frozenset([*CONTROLLERS.names(), *ESTIMATORS.names()])
+    if _readings("-".join(parts).split("-"), known) > 1:
+        grid = json.dumps([list(controllers), list(estimators)])
+        text += "-" + hashlib.sha1(grid.encode()).hexdigest()[:8]
+    return "-" + text
 
 
 @click.command()
@@ -447,7 +482,8 @@ def _grid_suffix(estimators: tuple[str, ...], controllers: tuple[str, ...]) -> s
     "-o",
     type=click.Path(file_okay=False, path_type=Path),
     help="Report folder [default: runs/compare-<scenario>, with -<controller>…-<estimator>… "
-    "appended for a non-default -c or -e, and -set<hash> with -E or -C].",
+    "appended for a non-default -c or -e, and -set<hash> with -E or -C]. A folder holding "
+    "files of the report's names that no earlier compare wrote is refused.",
 )
 @click.option(
     "--estimators",
@@ -502,7 +538,10 @@ def compare(
     # A non-default grid gets its own folder, so it never overwrites the standard comparison.
     tag = _settings_tag(estimator_items, controller_items)
     folder = output or _RUNS / f"compare-{_report_name(sc)}{_grid_suffix(names, ctrls)}{tag}"
-    check_output_folder("--output", folder)  # before the trials, not after them
+    # Before the trials, not after them.
+    check_report_folder(
+        "--output", folder, "compare", _COMPARE_ARTEFACTS, "compare.json", ("scenario", "rows")
+    )
     if json_path is not None:
         check_output_file("--json", json_path)
     specs = _grid_specs(sc, seeds, grid, settings)
@@ -513,7 +552,7 @@ def compare(
     table = markdown_table(rows)
     errors = [s for s in summaries if s.outcome == "error"]
     folder.mkdir(parents=True, exist_ok=True)
-    doc = compare_json(sc.name, rows)
+    doc = {WRITTEN_BY: "traction compare", **compare_json(sc.name, rows)}
     doc["estimator_params"] = list(estimator_items)
     doc["controller_params"] = list(controller_items)
     doc["settings_taken_by"] = {item: list(names) for item, names in settings.takers.items()}
@@ -607,7 +646,8 @@ def _parse_range(text: str) -> tuple[str, list[float]]:
     "-o",
     type=click.Path(file_okay=False, path_type=Path),
     help="Report folder [default: runs/sweep-<scenario>-<field>, with the suffixes compare "
-    "adds for -c, -e, -E and -C].",
+    "adds for -c, -e, -E and -C]. A folder holding files of the report's names that no "
+    "earlier sweep wrote is refused.",
 )
 @click.option(
     "--level",
@@ -675,7 +715,10 @@ def sweep(
         f"sweep-{_report_name(sc)}-{field.replace('.', '_')}{_grid_suffix(names, ctrls)}"
         + _settings_tag(estimator_items, controller_items)
     )
-    check_output_folder("--output", folder)  # before the trials, not after them
+    # Before the trials, not after them.
+    check_report_folder(
+        "--output", folder, "sweep", _SWEEP_ARTEFACTS, "sweep.json", ("param", "success_rate")
+    )
     specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, grid, settings)]
     summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
     per_value = len(grid) * seeds
@@ -723,6 +766,7 @@ def sweep(
     _json_dump(
         folder / "sweep.json",
         {
+            WRITTEN_BY: "traction sweep",
             "scenario": sc.name,
             "param": field,
             "values": values,
