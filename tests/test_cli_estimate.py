@@ -125,6 +125,12 @@ HEADER = "t,pitch,v_rear,v_front\n"
         (HEADER.strip() + ",gamma_rear\n0,0,0.1,0.1,0\n", "both truth columns"),
         ("t;pitch;v_rear;v_front\n0;0;0.1;0.1\n", "separated by commas"),
         ("T,Pitch,v_rear,v_front\n0,0,0.1,0.1\n", "column names are lower case"),
+        (HEADER.strip() + ",PITCH_RATE\n0,0,0.1,0.1,0\n", "'PITCH_RATE' would be read as"),
+        (HEADER.strip() + ",gamma rear,gamma_front\n0,0,0.1,0.1,0,0\n", "'gamma rear' would be"),
+        (HEADER + "".join(f"{k * 20000},0,0.1,0.1\n" for k in range(5)), "microseconds"),
+        (HEADER + "".join(f"{k * 2e7},0,0.1,0.1\n" for k in range(5)), "nanoseconds"),
+        (HEADER + "0,0,0.1,0.1\n0.02,0,0.1\n", "the last line looks cut off"),
+        (HEADER + "0,0,,0.1\n0.02,0,nan,0.1\n", "column v_rear has no values"),
     ],
     ids=[
         "empty",
@@ -143,6 +149,12 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "half-truth",
         "semicolons",
         "capitals",
+        "optional-capitals",
+        "optional-space",
+        "microseconds",
+        "nanoseconds",
+        "cut-off",
+        "empty-speed",
     ],
 )
 def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str) -> None:
@@ -408,11 +420,19 @@ def test_unit_mistakes_the_format_cannot_show_get_warnings(
     flipped = dataclasses.replace(log, pitch_rate=-log.pitch_rate)  # or a pitch nose-down
     (warning,) = unit_warnings(flipped)
     assert "pitch and pitch_rate disagree in sign" in warning
-    nothing = np.full(len(log), math.nan)
-    path = tmp_path / "empty.csv"
-    PairLog(log.t, nothing, nothing, nothing).to_csv(path)
+    # Every column has values, but never all on one row.
+    odd = np.arange(len(log)) % 2 == 1
+    pitch = np.where(odd, math.nan, log.pitch)
+    v_rear, v_front = (np.where(odd, v, math.nan) for v in (log.v_rear, log.v_front))
+    path = tmp_path / "apart.csv"
+    PairLog(log.t, pitch, v_rear, v_front).to_csv(path)
     code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
     assert code == 0 and "every row is a dropout and nothing was estimated" in text
+    # A column without any value is a missing sensor, not a log of dropouts.
+    nothing = np.full(len(log), math.nan)
+    PairLog(log.t, nothing, nothing, nothing).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
+    assert code == 1 and "column pitch has no values" in text
 
 
 def test_a_pitch_in_degrees_within_pi_gets_a_warning(planar_truth: PairTruth) -> None:
@@ -563,3 +583,122 @@ def test_a_pair_plugin_overriding_run_without_progress_still_runs(
     )
     assert code == 0, text
     assert len(out.read_text().splitlines()) == 1 + len(read_log_csv(log_csv).t)
+
+
+def test_a_pitch_in_degrees_on_gentle_ground_with_little_noise_gets_a_warning(
+    planar_truth: PairTruth,
+) -> None:
+    # Pitch under 3 deg and 0.05 deg of noise: in degrees it stays inside ±pi and its noise
+    # under 5 "rad"-degrees, but no wheeled vehicle pitches past 1 rad.
+    gentle = dataclasses.replace(
+        planar_truth, pitch=0.15 * planar_truth.pitch, pitch_rate=0.15 * planar_truth.pitch_rate
+    )
+    log = measure(gentle, SensorNoise(math.radians(0.05), 0.002), np.random.default_rng(0))
+    assert unit_warnings(log) == []
+    degrees = dataclasses.replace(log, pitch=np.degrees(log.pitch))
+    assert 1.0 < float(np.max(np.abs(degrees.pitch))) < math.pi
+    (warning,) = unit_warnings(degrees)
+    assert "steeper than ground a wheeled vehicle drives on: is it in degrees?" in warning
+
+
+def test_outputs_that_are_the_log_under_another_name_or_stdout_are_refused(
+    log_csv: Path, tmp_path: Path
+) -> None:
+    linked = tmp_path / "linked.csv"
+    os.link(log_csv, linked)
+    before = log_csv.read_bytes()
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-o", str(linked))
+    assert code == 1 and "is the same file as the log" in text, text
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-o", "-")
+    assert code == 1 and "standard output is not supported" in text, text
+    assert log_csv.read_bytes() == before and not Path("-").exists()
+
+
+def test_a_log_read_from_a_pipe_needs_an_output_name(log_csv: Path, tmp_path: Path) -> None:
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    code, text = _run("estimate", str(fifo), "-l", "1")
+    assert code == 1 and "not a regular file (a pipe?): give --output" in text, text
+    out = tmp_path / "from-pipe.csv"
+    cmd = [sys.executable, "-m", "traction", "estimate", str(fifo), "-l", "1", "-o", str(out)]
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as run:
+        fifo.write_bytes(log_csv.read_bytes())  # blocks until the command opens the pipe
+        text, _ = run.communicate(timeout=300)
+    assert run.returncode == 0, text
+    reference = tmp_path / "from-file.csv"
+    code, _ = _run("estimate", str(log_csv), "-l", "1", "-o", str(reference))
+    assert code == 0 and out.read_text() == reference.read_text()
+
+
+def test_partial_truth_is_scored_per_wheel_over_the_rows_it_covers(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    rear = noisy_log.gamma_rear.copy()
+    rear[300:400] = math.nan  # rear truth missing for 2 s; front complete
+    path = tmp_path / "partial.csv"
+    dataclasses.replace(noisy_log, gamma_rear=rear).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
+    assert code == 0, text
+    line = next(x for x in text.splitlines() if "RMS error" in x)
+    rows = len(noisy_log)  # no transient unless --transient is given
+    assert f"(over {rows - 100} of {rows} rows), front " in line, line
+    full = tmp_path / "full.csv"
+    noisy_log.to_csv(full)
+    code, text = _run("estimate", str(full), "-l", "1", "-o", str(tmp_path / "f.csv"))
+    reference = next(x for x in text.splitlines() if "RMS error" in x)
+    # The front wheel is scored over every row, as with the whole truth.
+    assert line.split(", front ")[1] == reference.split(", front ")[1], (line, reference)
+    assert "over" not in reference
+
+
+def test_the_pair_plot_breaks_its_lines_at_a_gap_in_the_log(
+    noisy_log: PairLog, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import traction.plots as plots
+    from traction.estimation import PAIR_ESTIMATORS
+
+    late = noisy_log.t >= 10.0
+    gapped = dataclasses.replace(noisy_log, t=np.where(late, noisy_log.t + 30.0, noisy_log.t))
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE).run(gapped)
+    figures: list[object] = []
+
+    def keep(fig: object, path: object) -> Path:
+        figures.append(fig)
+        return Path(str(path))
+
+    monkeypatch.setattr(plots, "save_figure", keep)
+    plots.plot_pair_estimates(gapped, {"ekf": est}, tmp_path / "p.png")
+    (fig,) = figures
+    for ax in fig.axes:  # type: ignore[attr-defined]
+        lines = ax.get_lines()
+        assert len(lines) == 2  # the estimate and the truth
+        for line in lines:
+            x, y = np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
+            assert len(x) == len(gapped) + 1 and np.count_nonzero(np.isnan(y)) == 1
+            assert x[np.isnan(y)][0] > 10.0 and x[np.isnan(y)][0] < 40.0
+    plots.plt.close(fig)  # type: ignore[arg-type]
+
+
+def test_speeds_no_rigid_pair_gives_become_dropouts_with_a_warning(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    from traction.estimation.log import implausible_speeds
+
+    assert not np.any(implausible_speeds(noisy_log, NOISE.speed_std))
+    v_front = noisy_log.v_front.copy()
+    v_front[300:400] = 0.0  # a stuck encoder for 2 s
+    v_front[600:610] = 0.0  # and for 0.2 s: left to the outlier gate
+    v_rear = noisy_log.v_rear.copy()
+    v_rear[800:830] *= -1.0  # a wheel reading backwards for 0.6 s
+    stuck = dataclasses.replace(noisy_log, v_rear=v_rear, v_front=v_front)
+    bad = implausible_speeds(stuck, NOISE.speed_std)
+    assert np.flatnonzero(bad).tolist() == [*range(300, 400), *range(800, 830)]
+    path, out = tmp_path / "stuck.csv", tmp_path / "out.csv"
+    stuck.to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    assert code == 0, text
+    assert "warning: on 130 row(s) (t 6–7.98 s, t 16–16.58 s) one wheel speed" in text, text
+    status = [r["status"] for r in csv.DictReader(out.open())]
+    assert {status[k] for k in range(300, 400)} == {"dropout"}
+    assert {status[k] for k in range(800, 830)} == {"dropout"}
+    assert "dropout" not in status[600:610]

@@ -718,3 +718,24 @@ def test_progress_is_reported_once_per_thousand_rows_and_after_the_last() -> Non
     assert list(with_progress([], lambda *a: calls.append(a), 0)) == []
     assert calls == [(0, 0)]
     assert list(with_progress(iter("ab"), None, 2)) == ["a", "b"]
+
+
+@pytest.mark.parametrize(("name", "limit"), [("ekf", 12.0), ("ekf-map", 7.0), ("ekf-paper", 12.0)])
+def test_a_filter_starts_afresh_when_speeds_return_after_a_long_run_without_them(
+    noisy_log: PairLog, name: str, limit: float
+) -> None:
+    assert limit == PAIR_ESTIMATORS.get(name).MAX_SPEED_GAP  # type: ignore[attr-defined]
+    for gap, restarts in ((limit - 1.5, False), (limit + 1.0, True)):
+        out = (noisy_log.t >= 2.0) & (noisy_log.t < 2.0 + gap)
+        log = dataclasses.replace(
+            noisy_log,
+            v_rear=np.where(out, np.nan, noisy_log.v_rear),
+            v_front=np.where(out, np.nan, noisy_log.v_front),
+        )
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+        result = est.run(log)
+        back = int(np.argmax(noisy_log.t >= 2.0 + gap))  # the first row with speeds again
+        assert set(result.status[out]) == {EstimateStatus.DROPOUT.value}
+        assert (result.status[back] == EstimateStatus.RESTARTED.value) is restarts, gap
+        assert est.fresh_starts == int(restarts)  # type: ignore[attr-defined]
+        assert np.all(np.isfinite(result.gamma_front))

@@ -421,6 +421,9 @@ def _scaled(sensors_csv: Path, path: Path, factors: dict[str, float]) -> Path:
         ({f"omega_{w}": 0.035 for w in WHEELS}, "are they speeds in m/s (r·omega)?"),
         # Past ±π in degrees is a read error; this is degrees on gentler ground (10×, < π).
         ({"bogie_l": 10.0}, "bogie_l's largest value is"),
+        # Mirrored motors: one side's encoders count backwards.
+        ({f"omega_{w}": -1.0 for w in WHEELS[3:]}, "is one side's encoder sign flipped"),
+        ({"omega_lm": -1.0}, "omega_lm turns against the other two wheels of its side"),
     ],
 )
 def test_probable_unit_mistakes_are_warned_about(

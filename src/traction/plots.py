@@ -94,14 +94,22 @@ def plot_pair_estimates(
     colours = ["0.55", "tab:blue", "tab:orange", "tab:green", "tab:red"]
     for ax, (label, key, std_key) in zip(axes, wheels, strict=True):
         truth = getattr(log, key)
+        curves: list[tuple[str, np.ndarray, dict[str, Any]]] = []
+        shaded: list[tuple[np.ndarray, np.ndarray]] = []
         for i, (name, est) in enumerate(runs.items()):
             value = np.degrees(getattr(est, key))
-            ax.plot(est.t, value, color=colours[i % len(colours)], lw=1.2, label=name)
+            curves.append((name, value, {"color": colours[i % len(colours)], "lw": 1.2}))
             if bands and i == 0:
                 sd = np.degrees(getattr(est, std_key))
-                ax.fill_between(est.t, value - 2 * sd, value + 2 * sd, color="0.85", lw=0)
+                shaded.append((value - 2 * sd, value + 2 * sd))
         if truth is not None:
-            ax.plot(log.t, np.degrees(truth), color="k", lw=1.4, label="actual")
+            curves.append(("actual", np.degrees(truth), {"color": "k", "lw": 1.4}))
+        # Every run has one row per log row; lines break at gaps in the log, not join them.
+        t, curves, shaded = _broken_at_gaps(log.t, curves, shaded)
+        for low, high in shaded:
+            ax.fill_between(t, low, high, color="0.85", lw=0)
+        for name, values, style in curves:
+            ax.plot(t, values, label=name, **style)
         ax.set_ylabel(f"{label} contact angle [deg]")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=min(4, len(runs) + 1))

@@ -27,6 +27,7 @@ __all__ = [
     "check_output_folder",
     "check_report_folder",
     "count_option",
+    "default_output",
     "log_options",
     "noise_option",
     "positive_option",
@@ -236,6 +237,10 @@ def check_output_file(flag: str, path: Path) -> None:
     """
     if str(path) in ("", "."):
         raise ConfigError(f"{flag}: give a file name")
+    if str(path) == "-":
+        raise ConfigError(
+            f"{flag} -: writing to standard output is not supported; give a file name"
+        )
     if path.is_dir():
         raise ConfigError(f"{flag} {path} is a folder: give a file name")
     if path.exists() and not path.is_file():
@@ -320,6 +325,24 @@ def check_report_folder(
     )
 
 
+def default_output(log_path: Path, estimator: str, smooth: bool) -> Path:
+    """The estimates' file when ``--output`` is not given: ``<log>.<estimator>[-smooth].csv``
+    beside the log.
+
+    Raises:
+        ConfigError: for a log read from a pipe (``/dev/stdin``), which has no folder to write
+            beside.
+    """
+    if log_path.exists() and not log_path.is_file():
+        raise ConfigError(
+            f"the log {log_path} is not a regular file (a pipe?): give --output, the file to "
+            "write the estimates to"
+        )
+    return log_path.with_name(
+        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
+    )
+
+
 def check_log_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
     """Refuse output paths that would overwrite the log or each other, or cannot be files."""
     named = [("the log", log_path), ("--output", out)]
@@ -329,7 +352,8 @@ def check_log_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
         check_output_file(flag, path)
     for i, (flag_a, a) in enumerate(named):
         for flag_b, b in named[i + 1 :]:
-            if a.resolve() == b.resolve():
+            same = a.exists() and b.exists() and os.path.samefile(a, b)  # hard links too
+            if same or a.resolve() == b.resolve():
                 raise ConfigError(
                     f"{flag_b} {b} is the same file as {flag_a}: it would be overwritten; "
                     "give another name"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import types
@@ -30,16 +31,24 @@ from ..estimation import (
     KinematicEstimator,
     OutlierGate,
     PairEstimator,
+    PairLog,
     SensorNoise,
     read_log_csv,
     rts_smooth,
 )
 from ..estimation.kalman import DIVERGED
-from ..estimation.log import MIN_ROWS_FOR_NOISE, PairEstimates, estimate_noise, unit_warnings
+from ..estimation.log import (
+    MIN_ROWS_FOR_NOISE,
+    PairEstimates,
+    estimate_noise,
+    implausible_speeds,
+    unit_warnings,
+)
 from ..registry import check_parameters
 from .common import (
     check_log_numbers,
     check_log_outputs,
+    default_output,
     log_options,
     noise_option,
     progress_bar,
@@ -266,9 +275,7 @@ def estimate(
             f"--smooth needs a Kalman-filter estimator (ekf, ekf-map or ekf-paper); "
             f"{estimator!r} has no model to smooth with"
         )
-    out = output or log_path.with_name(
-        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
-    )
+    out = output or default_output(log_path, estimator, smooth)
     check_log_outputs(log_path, out, plot)
     log = read_log_csv(log_path)
     guessed = estimate_noise(log)
@@ -298,6 +305,7 @@ def estimate(
     )
     for warning in unit_warnings(log):
         say(f"warning: {warning}")
+    log = _drop_implausible_speeds(log, noise.speed_std)
     guessing = [
         option
         for option, value in (
@@ -400,13 +408,13 @@ def estimate(
             f"note: {wild} row(s) have a contact angle past ±90 deg (beyond vertical ground): "
             f"{estimator} has no model to hold it back, and on a noisy log such rows are "
             "expected (a filter such as ekf does far better); if there are many, check the "
-            "units (t in s, speeds in m/s, --wheelbase in m)"
+            "units (t in s, pitch in rad, speeds in m/s, --wheelbase in m)"
         )
     elif wild:
         say(
             f"warning: {wild} row(s) have a contact angle past ±90 deg (beyond vertical ground): "
-            "the estimate has diverged; check the units (t in s, speeds in m/s, --wheelbase "
-            "in m) and the noise settings"
+            "the estimate has diverged; check the units (t in s, pitch in rad, speeds in m/s, "
+            "--wheelbase in m) and the noise settings"
         )
     gate = getattr(est, "gate", None)
     left_out = sum(gate.rejected) if isinstance(gate, OutlierGate) else 0
@@ -423,13 +431,46 @@ def estimate(
         except LogFormatError as exc:
             say(f"note: not scored: {exc}")
         else:
+            n_rear, n_front, rows = result.scored_rows(log, transient)
             say(
-                f"{label}: RMS error rear {math.degrees(rear):.2f} deg, "
-                f"front {math.degrees(front):.2f} deg"
+                f"{label}: RMS error rear {_score(rear, n_rear, rows)}, "
+                f"front {_score(front, n_front, rows)}"
             )
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")
+
+
+def _drop_implausible_speeds(log: PairLog, speed_std: float) -> PairLog:
+    """The log with both speeds emptied (dropouts) on the rows of
+    :func:`~traction.estimation.log.implausible_speeds`, saying where."""
+    bad = implausible_speeds(log, speed_std)
+    if not np.any(bad):
+        return log
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], bad.astype(np.int8), [0]))))
+    runs = list(zip(edges[::2], edges[1::2], strict=True))
+    where = ", ".join(f"t {log.t[a]:.6g}–{log.t[b - 1]:.6g} s" for a, b in runs[:3])
+    say(
+        f"warning: on {int(np.count_nonzero(bad))} row(s) ({where}"
+        f"{', …' if len(runs) > 3 else ''}) one wheel speed is under a tenth of the other's, "
+        "or of the other sign, which no rigid pair rolling on the ground gives (a stuck or "
+        "unlogged encoder, a wheel spinning in place): both speeds there are treated as "
+        "dropouts, and those rows flagged 'dropout'"
+    )
+    return dataclasses.replace(
+        log,
+        v_rear=np.where(bad, np.nan, log.v_rear),
+        v_front=np.where(bad, np.nan, log.v_front),
+    )
+
+
+def _score(rms: float, scored: int, rows: int) -> str:
+    """An RMS error [rad] for the summary, with the rows it covers where truth was partial."""
+    if math.isnan(rms):
+        return "not scored (no truth)"
+    return f"{math.degrees(rms):.2f} deg" + (
+        f" (over {scored} of {rows} rows)" if scored < rows else ""
+    )
 
 
 def _check_result(estimator: str, result: PairEstimates, rows: int) -> None:

@@ -30,6 +30,7 @@ from ..estimation.kalman import DIVERGED
 from ..estimation.log import (
     MAX_ANGLE_NOISE,
     MIN_ROWS_FOR_NOISE,
+    FloatArray,
     pitch_unit_warnings,
     white_noise_std,
 )
@@ -41,6 +42,7 @@ from ..rover import SIDE_NAMES, RockerBogie, load_rover
 from .common import (
     check_log_numbers,
     check_log_outputs,
+    default_output,
     log_options,
     noise_option,
     progress_bar,
@@ -75,6 +77,9 @@ _WRAP_TOLERANCE = 0.5
 #: other side moves at more than this wheel speed [m/s].
 _STILL_SHARE = 0.05
 _MOVING = 0.005
+#: A wheel or side turning against the others on more than this share of the rows where
+#: both move is logged with the wrong sign.
+_AGAINST_SHARE = 0.5
 #: Runs of at most this many rows past ±90° on a wheel, none of them on the last row, are
 #: isolated spikes the estimate recovered from, not a diverged run.
 _SPIKE_ROWS = 2
@@ -214,6 +219,8 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
       the top speed, for wheels small enough (r ≤ 0.125 m) to tell that from a slow drive.
     * One side's wheels standing still (a median speed under 5 % of the other side's) while
       the other side drives: a side's encoders reading zero or not logged.
+    * Encoder signs (:func:`_sign_warnings`): a wheel turning against the other two of its
+      side, or the two sides against each other, on most of the rows where they move.
     * No complete row at all.
     """
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
@@ -278,10 +285,57 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                 f"other side's turn at {other:.3g} rad/s: are the {side} encoders logged, and "
                 "in the right columns (_l… left, _r… right)?"
             )
+    out += _sign_warnings(log, rover)
     if np.all(log.dropout):
         out.append(
             "no row has a pitch, all four joint angles and all six wheel rates: every row is a "
             "dropout and nothing was estimated"
+        )
+    return out
+
+
+def _against(a: FloatArray, b: FloatArray, moving: float) -> tuple[float, int]:
+    """The share of the rows where rates ``a`` and ``b`` [rad/s] both pass ``moving`` on which
+    they have opposite signs, and how many such rows there are."""
+    both = (np.abs(np.nan_to_num(a)) > moving) & (np.abs(np.nan_to_num(b)) > moving)
+    count = int(np.count_nonzero(both))
+    if count == 0:
+        return 0.0, 0
+    return float(np.count_nonzero(np.sign(a[both]) != np.sign(b[both]))) / count, count
+
+
+def _sign_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
+    """Wheel encoders logged with the wrong sign (a mirrored motor, a side wired backwards).
+
+    A wheel is suspect when it turns against the mean of the other two of its side on most of
+    the rows where both move; the sides are suspect when their mean rates have opposite signs
+    on most of such rows, which a rover only shows when it turns on the spot. At least 50 such
+    rows are needed.
+    """
+    moving = _MOVING / rover.wheel_radius  # [rad/s]
+    rates = log.wheel_rates
+    out: list[str] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the mean of an all-NaN row
+        for k in range(2):
+            side = rates[:, 3 * k : 3 * k + 3]
+            for j in range(3):
+                others = np.nanmean(np.delete(side, j, axis=1), axis=1)
+                share, count = _against(side[:, j], others, moving)
+                if count >= 50 and share > _AGAINST_SHARE:
+                    out.append(
+                        f"omega_{WHEELS[3 * k + j]} turns against the other two wheels of its "
+                        f"side on {share:.0%} of the rows where they move: is its encoder's "
+                        "sign flipped? wheel rates must be positive driving forwards"
+                    )
+        left, right = (np.nanmean(rates[:, 3 * k : 3 * k + 3], axis=1) for k in range(2))
+    share, count = _against(left, right, moving)
+    if count >= 50 and share > _AGAINST_SHARE:
+        out.append(
+            f"the left and right wheels turn in opposite directions on {share:.0%} of the rows "
+            "where both sides move: is one side's encoder sign flipped (motors mounted "
+            "mirrored)? wheel rates must be positive driving forwards on both sides; ignore "
+            "this if the rover turned on the spot for most of the log"
         )
     return out
 
@@ -379,9 +433,7 @@ def estimate_rover(
     probe_settings(estimator, factory, settings, rover, probe)
     if smooth:
         check_smoothable(factory(rover, probe, **settings), estimator)
-    out = output or log_path.with_name(
-        f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
-    )
+    out = output or default_output(log_path, estimator, smooth)
     check_log_outputs(log_path, out, plot)
     log = read_rover_log_csv(log_path)
     noise, source, from_log = _noise(log, rover, given, slip_noise)

@@ -194,6 +194,11 @@ class TerrainMapEKF(KalmanPairEstimator):
 
     name = "ekf-map"
     KEPT_COUNTERS = ("fresh_starts", "restarts")
+    #: The map runs away sooner than ``ekf``'s state without speeds: on the training terrains
+    #: it predicts through better after 6 s (paper noise 0.93° against 2.41° afresh) and
+    #: starts afresh better after 8 s (2.37° against 3.56°, whose worst run is 41°)
+    #: (``scripts/speed_gap_study.py``).
+    MAX_SPEED_GAP = 7.0
     REAR, FRONT = -1, -1  # the angles are not states: see :meth:`geometry`
 
     def __init__(

@@ -694,6 +694,14 @@ class KalmanPairEstimator(PairEstimator):
     #: the gap): predicting through is better for gaps up to 5 s (ekf 3.1° against 4.1°
     #: restarted), restarting beyond (10 s: ekf 3.7° against 4.0°, ekf-map 5.2° against 16°).
     MAX_GAP = 5.0
+    #: Longest run of rows without both wheel speeds (the pitch still logged: a stuck or
+    #: unlogged encoder) that the filter predicts through, in [s]; when the speeds come back
+    #: after a longer one, it starts afresh. Chosen with ``scripts/speed_gap_study.py`` on the
+    #: training terrains (RMS of both wheels over the 10 s after the speeds return, 3 noise
+    #: variants): ``ekf`` predicts through better after 10 s without speeds (paper noise 1.43°
+    #: against 2.18° afresh) and starts afresh better after 15 s (gyro 0.66° against 3.10°);
+    #: ``ekf-paper`` is within 0.3° either way. ``ekf-map`` sets its own.
+    MAX_SPEED_GAP = 12.0
     #: Diagnostic counters that a fresh start keeps (attribute names).
     KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
     #: Fresh starts after which a run in which no start got past its first two steps
@@ -704,6 +712,7 @@ class KalmanPairEstimator(PairEstimator):
         self._kf: ExtendedKalmanFilter | None = None
         self._t = math.nan
         self._t_data = math.nan  # time of the last row with any reading
+        self._t_speeds = math.nan  # time of the last row with both wheel speeds
         #: How often the filter started afresh after a time gap or from a diverged state.
         self.fresh_starts = 0
         self._starting_afresh = False
@@ -792,13 +801,20 @@ class KalmanPairEstimator(PairEstimator):
         estimate = self._guarded_step(m, has_data)
         if has_data:
             self._t_data = m.t
+        if not (math.isnan(m.v_rear) or math.isnan(m.v_front)):
+            self._t_speeds = m.t
         return estimate
 
     def _guarded_step(self, measurement: PairMeasurement, has_data: bool) -> PairEstimate:
         """:meth:`step` but for the time of the last row with a reading."""
         since_data = measurement.t - self._t_data if has_data else 0.0
+        m = measurement
+        has_speeds = not (math.isnan(m.v_rear) or math.isnan(m.v_front))
+        since_speeds = m.t - self._t_speeds if has_speeds else 0.0
         if not self._starting_afresh and (
-            measurement.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP
+            m.t - self._t > self.MAX_GAP
+            or since_data > self.MAX_GAP
+            or since_speeds > self.MAX_SPEED_GAP
         ):
             return self._start_afresh(measurement, self._counters())
         counters = self._counters()

@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import csv
 import errno
+import itertools
 import math
 import os
 import tempfile
-from collections.abc import Iterator, Mapping
+from array import array
+from collections.abc import Generator, Iterable, Iterator, Mapping, Sequence
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,12 +38,15 @@ __all__ = [
     "CsvTable",
     "PairEstimates",
     "PairLog",
+    "atomic_write_lines",
     "atomic_write_text",
     "check_radians",
     "estimate_noise",
+    "implausible_speeds",
     "pitch_unit_warnings",
     "read_csv_table",
     "read_log_csv",
+    "table_rows",
     "unit_warnings",
     "white_noise_std",
 ]
@@ -58,6 +65,15 @@ MIN_ROWS_FOR_NOISE = 50
 #: An angle (pitch, joint) whose sample-to-sample noise is above this, in [rad], is probably in
 #: degrees: no inclinometer or joint encoder is that poor.
 MAX_ANGLE_NOISE = math.radians(5.0)
+#: A pitch past this [rad] (57°) is steeper than any ground a wheeled vehicle drives on.
+MAX_PITCH = 1.0
+#: A wheel speed under this share of the other's cannot come from a rigid pair rolling on the
+#: ground (``v_rear cos θ_rear = v_front cos θ_front`` would need a contact 84° off the chassis).
+MIN_SPEED_SHARE = 0.1
+#: ... when it lasts this long [s] (and at least 5 rows): shorter runs are left to the gate.
+MIN_IMPLAUSIBLE_TIME = 0.25
+#: The faster wheel must pass this speed [m/s], and five times the speed noise.
+MIN_MOVING_SPEED = 0.005
 
 
 @dataclass(frozen=True)
@@ -121,10 +137,8 @@ class PairLog:
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the log as CSV (atomically)."""
         cols = self.columns()
-        lines = [",".join(cols)]
-        for row in zip(*cols.values(), strict=True):
-            lines.append(",".join(repr(float(v)) for v in row))
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        rows = (",".join(map(repr, row)) for row in table_rows(*cols.values()))
+        atomic_write_lines(path, itertools.chain((",".join(cols),), rows))
 
 
 @dataclass(frozen=True)
@@ -157,37 +171,66 @@ class PairEstimates:
         status = np.array([e.status.value for e in steps], dtype=np.str_)
         return cls(np.asarray(t, float), arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], status)
 
+    def scored_rows(self, log: PairLog, after: float = 0.0) -> tuple[int, int, int]:
+        """How many rows :meth:`rms_error` scores: (rear, front, all rows with t ≥ after)."""
+        late = self.t >= self.t[0] + after
+        if log.gamma_rear is None or log.gamma_front is None:
+            return 0, 0, int(np.count_nonzero(late))
+        return (
+            int(np.count_nonzero(late & np.isfinite(log.gamma_rear))),
+            int(np.count_nonzero(late & np.isfinite(log.gamma_front))),
+            int(np.count_nonzero(late)),
+        )
+
     def rms_error(self, log: PairLog, after: float = 0.0) -> tuple[float, float]:
-        """RMS error (rear, front) in [rad] against the log's truth, over samples with t ≥ after."""
+        """RMS error (rear, front) in [rad] against the log's truth, over samples with t ≥ after.
+
+        Each wheel is scored over the rows where its own truth is given (NaN for a wheel with
+        none).
+
+        Raises:
+            LogFormatError: without truth columns, or with no truth after the transient.
+        """
         if log.gamma_rear is None or log.gamma_front is None:
             raise LogFormatError("the log has no gamma_rear/gamma_front truth columns to score")
-        keep = (
-            (self.t >= self.t[0] + after)
-            & np.isfinite(log.gamma_rear)
-            & np.isfinite(log.gamma_front)
-        )
-        if not np.any(keep):
+        late = self.t >= self.t[0] + after
+        errors = []
+        for estimate, truth in (
+            (self.gamma_rear, log.gamma_rear),
+            (self.gamma_front, log.gamma_front),
+        ):
+            keep = late & np.isfinite(truth)
+            err = estimate[keep] - truth[keep]
+            errors.append(float(np.sqrt(np.mean(err**2))) if err.size else math.nan)
+        if all(math.isnan(e) for e in errors):
             raise LogFormatError(
-                f"no rows with both truth angles after the {after} s transient to score"
+                f"no rows with a truth angle after the {after} s transient to score"
             )
-        err_r = self.gamma_rear[keep] - log.gamma_rear[keep]
-        err_f = self.gamma_front[keep] - log.gamma_front[keep]
-        return float(np.sqrt(np.mean(err_r**2))), float(np.sqrt(np.mean(err_f**2)))
+        return errors[0], errors[1]
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write ``t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status`` (atomically)."""
-        lines = [",".join(ESTIMATE_COLUMNS)]
-        for t, gr, gf, sr, sf, st in zip(
-            self.t.tolist(),
-            self.gamma_rear.tolist(),
-            self.gamma_front.tolist(),
-            self.gamma_rear_std.tolist(),
-            self.gamma_front_std.tolist(),
-            self.status.tolist(),
-            strict=True,
-        ):
-            lines.append(f"{t!r},{gr!r},{gf!r},{sr!r},{sf!r},{st}")
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        rows = (
+            f"{t!r},{gr!r},{gf!r},{sr!r},{sf!r},{st}"
+            for t, gr, gf, sr, sf, st in table_rows(
+                self.t,
+                self.gamma_rear,
+                self.gamma_front,
+                self.gamma_rear_std,
+                self.gamma_front_std,
+                self.status,
+            )
+        )
+        atomic_write_lines(path, itertools.chain((",".join(ESTIMATE_COLUMNS),), rows))
+
+
+def table_rows(*columns: np.ndarray, block: int = 4096) -> Iterator[tuple[Any, ...]]:
+    """The rows of equally long ``columns`` (first axis: rows), as tuples of Python values,
+    converted ``block`` rows at a time (so that a long log's writer never holds it all as
+    Python objects)."""
+    n = len(columns[0]) if columns else 0
+    for start in range(0, n, block):
+        yield from zip(*(c[start : start + block].tolist() for c in columns), strict=True)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -199,12 +242,25 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         OSError: where ``path`` exists and is not a regular file (a pipe, a device, a folder),
             which the rename would replace, or where the file system refuses the write.
     """
+    atomic_write_lines(path, (text,), end="")
+
+
+def atomic_write_lines(path: str | os.PathLike[str], lines: Iterable[str], end: str = "\n") -> None:
+    """:func:`atomic_write_text` of ``lines``, each followed by ``end``, written as they come
+    (a file of millions of rows is never built whole in memory)."""
     target = replaceable_target(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
+            chunk: list[str] = []
+            for line in lines:
+                chunk.append(line)
+                if len(chunk) == 4096:
+                    handle.write(end.join(chunk) + end)
+                    chunk.clear()
+            if chunk:
+                handle.write(end.join(chunk) + end)
         give_file_mode(tmp, target)
         os.replace(tmp, target)
     except BaseException:
@@ -279,7 +335,32 @@ class CsvTable:
     """
 
     columns: Mapping[str, FloatArray]
-    lines: list[int]
+    lines: Sequence[int]
+
+
+def _records(p: Path) -> Generator[tuple[int, list[str]], None, None]:
+    """The file's non-blank CSV records with their line numbers, read as a stream (a log of
+    millions of rows is never held whole in memory).
+
+    Raises:
+        LogFormatError: for a file that cannot be read, is not UTF-8 or is not CSV.
+    """
+    try:
+        with p.open(encoding="utf-8-sig", newline="") as f:
+            reader = csv.reader(f)
+            try:
+                for number, r in enumerate(reader, start=1):
+                    if any(c.strip() for c in r):
+                        yield number, r
+            except csv.Error as exc:  # a cell past the csv module's size limit, a NUL byte
+                raise LogFormatError(
+                    f"{p}: line {reader.line_num} cannot be read as CSV ({exc}); is it a log of "
+                    "numbers?"
+                ) from None
+    except UnicodeDecodeError:
+        raise LogFormatError(f"{p}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise LogFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
 
 
 def read_csv_table(
@@ -288,9 +369,11 @@ def read_csv_table(
     """Read a log CSV: the ``required`` and ``optional`` columns, as numbers.
 
     ``required`` must start with ``t``. Checks what every log must satisfy: a readable UTF-8
-    file, a header holding the required names once each, rows as wide as the header, numeric
-    or empty cells, no infinities, time stamps that are present and strictly increasing and a
-    median time step below 1 s.
+    file, a header holding the required names once each (and no other column spelt like one
+    of the names, ``Pitch_Rate``), rows as wide as the header, numeric or empty cells, no
+    infinities, time stamps that are present and strictly increasing and a median time step
+    below 1 s. The file is read as a stream, a row at a time (a pipe such as ``/dev/stdin``
+    works too).
 
     Raises:
         LogFormatError: naming the file, and the row and column where there is one. Row
@@ -299,84 +382,89 @@ def read_csv_table(
     if not required or required[0] != "t":
         raise ValueError(f"required columns must start with 't', got {required!r}")
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise LogFormatError(f"{p}: a folder, not a log file")
+    if not p.exists():
         raise LogFormatError(f"{p}: no such file")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise LogFormatError(f"{p}: not a UTF-8 text file") from None
-    numbered: list[tuple[int, list[str]]] = []
-    reader = csv.reader(text.splitlines())
-    try:
-        for number, r in enumerate(reader, start=1):
-            if not any(c.strip() for c in r):
-                continue
-            if not numbered and r[0].lstrip().startswith("#"):
-                continue  # a comment before the header (after it, '#N/A' is a bad cell)
-            numbered.append((number, r))
-    except csv.Error as exc:  # a cell past the csv module's size limit, a stray NUL byte
-        raise LogFormatError(
-            f"{p}: line {reader.line_num} cannot be read as CSV ({exc}); is it a log of numbers?"
-        ) from None
-    lines = [number for number, _ in numbered]
-    rows = [r for _, r in numbered]
-    if not rows:
-        raise LogFormatError(f"{p}: the file is empty; expected a header {','.join(required)}")
-    header = [h.strip() for h in rows[0]]
-    known = (*required, *optional)
-    dupes = sorted({h for h in header if h in known and header.count(h) > 1})
-    if dupes:
-        raise LogFormatError(f"{p}: duplicate column(s) {', '.join(dupes)}")
-    missing = [c for c in required if c not in header]
-    if missing:
-        hint = ""
-        if len(header) == 1 and any(sep in header[0] for sep in ";\t|"):
-            hint = "; the cells must be separated by commas"
-        elif any(h.lower() in known and h not in known for h in header):
-            hint = "; column names are lower case"
-        raise LogFormatError(
-            f"{p}: missing column(s) {', '.join(missing)}; the header is "
-            f"{_shorten(','.join(header))!r} and "
-            f"must hold {', '.join(required)}{hint}"
-        )
-    if len(rows) < 2:
-        raise LogFormatError(f"{p}: the file has a header but no data rows")
-    wanted = [c for c in known if c in header]
-    index = {c: header.index(c) for c in wanted}
-    data = {c: np.empty(len(rows) - 1) for c in wanted}
-    line = lines[1:]  # the file line of each data row
-    for i, row in enumerate(rows[1:]):
-        if len(row) != len(header):
-            comment = (
-                " (a comment: lines starting with # are only skipped before the header)"
-                if row[0].lstrip().startswith("#")
-                else ""
-            )
+    with closing(_records(p)) as records:
+        first = next(
+            ((n, r) for n, r in records if not r[0].lstrip().startswith("#")), None
+        )  # comments before the header are skipped (after it, '#N/A' is a bad cell)
+        if first is None:
+            raise LogFormatError(f"{p}: the file is empty; expected a header {','.join(required)}")
+        header = [h.strip() for h in first[1]]
+        known = (*required, *optional)
+        dupes = sorted({h for h in header if h in known and header.count(h) > 1})
+        if dupes:
+            raise LogFormatError(f"{p}: duplicate column(s) {', '.join(dupes)}")
+        missing = [c for c in required if c not in header]
+        if missing:
+            hint = ""
+            if len(header) == 1 and any(sep in header[0] for sep in ";\t|"):
+                hint = "; the cells must be separated by commas"
+            elif any(h.lower() in known and h not in known for h in header):
+                hint = "; column names are lower case"
             raise LogFormatError(
-                f"{p}: row {line[i]} has {len(row)} cells but the header has {len(header)}{comment}"
+                f"{p}: missing column(s) {', '.join(missing)}; the header is "
+                f"{_shorten(','.join(header))!r} and "
+                f"must hold {', '.join(required)}{hint}"
             )
-        for c in wanted:
-            data[c][i] = _parse_cell(row[index[c]], line[i], c, p)
+        for h in header:
+            spelt = h.lower().replace(" ", "_").replace("-", "_")
+            if h not in known and spelt in known and spelt not in header:
+                raise LogFormatError(
+                    f"{p}: column {h!r} would be read as {spelt!r} only when spelt so (column "
+                    "names are lower case, with _); rename it, or the log's column is ignored"
+                )
+        wanted = [c for c in known if c in header]
+        index = [(c, header.index(c)) for c in wanted]
+        columns = {c: array("d") for c in wanted}
+        lines = array("q")  # the file line of each data row
+        width = len(header)
+        for number, row in records:
+            if len(row) != width:
+                comment = (
+                    " (a comment: lines starting with # are only skipped before the header)"
+                    if row[0].lstrip().startswith("#")
+                    else ""
+                )
+                if not comment and len(row) < width and next(records, None) is None:
+                    comment = (
+                        " (the last line looks cut off, as when a logger stops mid-write: "
+                        "delete it)"
+                    )
+                raise LogFormatError(
+                    f"{p}: row {number} has {len(row)} cells but the header has {width}{comment}"
+                )
+            for c, k in index:
+                columns[c].append(_parse_cell(row[k], number, c, p))
+            lines.append(number)
+        if not lines:
+            raise LogFormatError(f"{p}: the file has a header but no data rows")
+    data = {c: np.frombuffer(values, dtype=float).copy() for c, values in columns.items()}
+    del columns
     for c, values in data.items():
         bad = np.isinf(values)
         if np.any(bad):
-            raise LogFormatError(f"{p}: row {line[int(np.argmax(bad))]}, column {c!r} is infinite")
+            raise LogFormatError(f"{p}: row {lines[int(np.argmax(bad))]}, column {c!r} is infinite")
     t = data["t"]
     if np.any(np.isnan(t)):
-        raise LogFormatError(f"{p}: row {line[int(np.argmax(np.isnan(t)))]} has no time stamp t")
+        raise LogFormatError(f"{p}: row {lines[int(np.argmax(np.isnan(t)))]} has no time stamp t")
     steps = np.diff(t)
     if np.any(steps <= 0):
         k = int(np.argmax(steps <= 0))
         raise LogFormatError(
-            f"{p}: t is not strictly increasing at row {line[k + 1]} "
+            f"{p}: t is not strictly increasing at row {lines[k + 1]} "
             f"({float(t[k + 1])!r} after {float(t[k])!r})"
         )
     if steps.size and float(np.median(steps)) >= MAX_MEDIAN_STEP:
+        step = float(np.median(steps))
+        unit = "milliseconds" if step < 1e3 else "microseconds" if step < 1e6 else "nanoseconds"
         raise LogFormatError(
-            f"{p}: the median time step is {float(np.median(steps)):.4g} s; t must be in "
-            "seconds (is it in milliseconds? a log at 1 Hz or slower is too coarse anyway)"
+            f"{p}: the median time step is {step:.4g} s; t must be in seconds (is it in "
+            f"{unit}? a log at 1 Hz or slower is too coarse anyway)"
         )
-    return CsvTable(data, line)
+    return CsvTable(data, lines)
 
 
 def check_radians(table: CsvTable, column: str, path: str | os.PathLike[str]) -> None:
@@ -401,10 +489,12 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     """Read and validate a pair log from CSV.
 
     Raises:
-        LogFormatError: on a missing file or column, an empty file, a non-numeric cell, a missing
-            or non-increasing time stamp, a median time step of 1 s or more (probably
-            milliseconds), an infinite value, or a pitch beyond ±π (probably degrees). Row
-            numbers are the file's line numbers (the header is line 1 when it is the first).
+        LogFormatError: on a missing file or column, an empty file, a required column without
+            a value, a column named like a known one but spelt otherwise (``Pitch_Rate``), a
+            non-numeric cell, a missing or non-increasing time stamp, a median time step of 1 s
+            or more (probably milliseconds), an infinite value, or a pitch beyond ±π (probably
+            degrees). Row numbers are the file's line numbers (the header is line 1 when it is
+            the first).
 
     A ``pitch_rate`` column without a single value counts as absent. Blank lines, and lines
     starting with ``#`` before the header (comments), are skipped.
@@ -413,6 +503,12 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     table = read_csv_table(p, REQUIRED_COLUMNS, OPTIONAL_COLUMNS)
     data = dict(table.columns)
     check_radians(table, "pitch", p)
+    for c in REQUIRED_COLUMNS[1:]:
+        if np.all(np.isnan(data[c])):
+            raise LogFormatError(
+                f"{p}: column {c} has no values; is that sensor logged? (an empty cell is a "
+                "dropout, an empty column a missing sensor)"
+            )
     if "pitch_rate" in data and np.all(np.isnan(data["pitch_rate"])):
         del data["pitch_rate"]  # an empty column: no gyro
     for c in ("gamma_rear", "gamma_front"):
@@ -459,6 +555,30 @@ def estimate_noise(log: PairLog) -> SensorNoise:
     return SensorNoise(pitch, speed, rate)
 
 
+def implausible_speeds(log: PairLog, speed_std: float) -> NDArray[np.bool_]:
+    """Rows whose two wheel speeds no rigid pair rolling on the ground gives: one under a tenth
+    of the other (:data:`MIN_SPEED_SHARE`), or of the opposite sign, while the other passes
+    ``max(0.005 m/s, 5 speed_std)``, in runs lasting at least 0.25 s and 5 rows. A stuck or
+    unlogged encoder reading 0, or a wheel spinning in place, looks like this.
+
+    Args:
+        log: The pair log.
+        speed_std: The speed noise standard deviation in [m/s].
+    """
+    slow = np.fmin(np.abs(log.v_rear), np.abs(log.v_front))
+    fast = np.fmax(np.abs(log.v_rear), np.abs(log.v_front))
+    moving = np.nan_to_num(fast) > max(MIN_MOVING_SPEED, 5.0 * speed_std)
+    against = np.nan_to_num(log.v_rear * log.v_front) < 0.0
+    bad = moving & ((np.nan_to_num(slow) < MIN_SPEED_SHARE * fast) | against)
+    bad &= np.isfinite(log.v_rear) & np.isfinite(log.v_front)
+    keep = np.zeros_like(bad)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], bad.astype(np.int8), [0]))))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        if stop - start >= 5 and log.t[stop - 1] - log.t[start] >= MIN_IMPLAUSIBLE_TIME:
+            keep[start:stop] = True
+    return keep
+
+
 def unit_warnings(log: PairLog) -> list[str]:
     """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none):
     those of :func:`pitch_unit_warnings`, and a log without a single complete row."""
@@ -477,7 +597,8 @@ def pitch_unit_warnings(
     stamps ``t`` [s], as sentences (empty if none).
 
     * A pitch in degrees that stays within ±π (a gentle terrain), which the format check
-      cannot catch: a sample-to-sample noise above 5° (no inclinometer is that poor).
+      cannot catch: a sample-to-sample noise above 5° (no inclinometer is that poor), or a
+      pitch past 1 rad (57°), steeper than any ground a wheeled vehicle drives on.
     * A ``pitch_rate`` in deg/s: the pitch rate integrated over the log should follow the pitch;
       a least-squares gain near 1/57.3 between them says degrees, a gain near 57.3 says the
       pitch is in degrees, and a gain near −1 says that one of them has the wrong sign. Judged
@@ -485,10 +606,16 @@ def pitch_unit_warnings(
     """
     out: list[str] = []
     pitch_noise = white_noise_std(pitch, 0.0)
+    top = float(np.nanmax(np.abs(pitch))) if np.any(np.isfinite(pitch)) else 0.0
     if pitch_noise > MAX_ANGLE_NOISE:
         out.append(
             f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg: is it "
             "in degrees? it must be in radians"
+        )
+    elif top > MAX_PITCH:
+        out.append(
+            f"the largest |pitch| is {top:.3g} rad ({math.degrees(top):.0f} deg), steeper than "
+            "ground a wheeled vehicle drives on: is it in degrees? it must be in radians"
         )
     if pitch_rate is None:
         return out

@@ -19,6 +19,7 @@ Empty cells and ``nan`` mark a dropout. A run folder of ``traction trial`` holds
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -32,7 +33,7 @@ from numpy.typing import NDArray
 from ..errors import EstimatorError, LogFormatError, MeasurementError
 from .base import Progress, with_progress
 from .estimator import Estimator
-from .log import atomic_write_text, check_radians, read_csv_table, white_noise_std
+from .log import atomic_write_lines, check_radians, read_csv_table, table_rows, white_noise_std
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 
 __all__ = [
@@ -244,11 +245,12 @@ class RoverLog:
                 them).
         """
         cols = self.columns()
-        lines = [f"# {c}" for c in comments]
-        lines.append(",".join(cols))
-        for row in zip(*(c.tolist() for c in cols.values()), strict=True):
-            lines.append(",".join("" if math.isnan(v) else repr(v) for v in row))
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        head = [*(f"# {c}" for c in comments), ",".join(cols)]
+        rows = (
+            ",".join("" if math.isnan(v) else repr(v) for v in row)
+            for row in table_rows(*cols.values())
+        )
+        atomic_write_lines(path, itertools.chain(head, rows))
 
 
 @dataclass(frozen=True)
@@ -321,16 +323,13 @@ class RoverEstimates:
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write ``t``, ``gamma_<w>``, ``gamma_std_<w>``, ``status_<w>`` per wheel (atomically)."""
         header = ["t", *_per("gamma", WHEELS), *_per("gamma_std", WHEELS), *_per("status", WHEELS)]
-        lines = [",".join(header)]
-        for t, a, s, st in zip(
-            self.t.tolist(),
-            self.contact_angles.tolist(),
-            self.contact_angle_std.tolist(),
-            self.status.tolist(),
-            strict=True,
-        ):
-            lines.append(",".join([repr(t), *map(repr, a), *map(repr, s), *st]))
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        rows = (
+            ",".join([repr(t), *map(repr, a), *map(repr, s), *st])
+            for t, a, s, st in table_rows(
+                self.t, self.contact_angles, self.contact_angle_std, self.status
+            )
+        )
+        atomic_write_lines(path, itertools.chain((",".join(header),), rows))
 
 
 def read_rover_log_csv(path: str | os.PathLike[str]) -> RoverLog:

@@ -1,0 +1,134 @@
+"""After a long run without wheel speeds (the pitch still logged), should a filter start afresh?
+
+    python scripts/speed_gap_study.py                  # 8 terrains x 2 variants x 2 noise seeds
+    python scripts/speed_gap_study.py --terrains 2 --seeds 1
+
+A stuck or unlogged encoder leaves a pair log with the pitch but no speeds; ``traction
+estimate`` turns readings no rigid pair gives into such dropouts. Over the run the filter
+predicts from the pitch alone; when the speeds come back it either goes on from its predicted
+state or starts afresh (``KalmanPairEstimator.MAX_SPEED_GAP``). This compares the two on the
+*training* terrains of ``scripts/tune_pair_ekf.py`` (never the benchmark's), with both speeds
+emptied from t = 20 s for D seconds, for the paper's noise, the gyro variant and a quiet log
+(see ``VARIANTS``). The score is
+the RMS error of both wheels over the 10 s after the speeds return (mean ± std over terrains
+and seeds). docs/results/estimation-speed-gaps.md holds a run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import math
+import multiprocessing as mp
+import warnings
+
+import numpy as np
+from tune_pair_ekf import GYRO_STD, training_terrains  # scripts/tune_pair_ekf.py
+
+from traction.estimation import PAIR_ESTIMATORS, SensorNoise
+from traction.estimation.kalman import KalmanPairEstimator
+from traction.sim.planar import PairTruth, measure
+
+START = 20.0  # [s] when the speeds drop out
+AFTER = 10.0  # [s] scored after they return
+GAPS = (3.0, 6.0, 10.0, 20.0)
+ESTIMATORS = ("ekf", "ekf-map", "ekf-paper")
+
+
+@functools.lru_cache(maxsize=1)
+def _terrains(count: int) -> list[PairTruth]:
+    """The training trajectories, built once per process (they take seconds)."""
+    return training_terrains(count)
+
+
+#: The noise variants: the benchmark's ("paper", "gyro") and a quieter log with a gyro
+#: ("quiet": 1° of pitch noise, 0.002 m/s on the speeds, as from a good encoder).
+VARIANTS = ("paper", "gyro", "quiet")
+
+
+def _noise(truth: PairTruth, variant: str) -> SensorNoise:
+    if variant == "quiet":
+        return SensorNoise(math.radians(1.0), 0.002, GYRO_STD)
+    speed = 0.1 * float(np.ptp(truth.v_front))
+    return SensorNoise(math.radians(3.0), speed, GYRO_STD if variant == "gyro" else None)
+
+
+def _score(job: tuple[str, str, float, bool, int, int, int]) -> float:
+    name, variant, gap, restart, terrain_count, terrain, seed = job
+    warnings.simplefilter("ignore")
+    KalmanPairEstimator.MAX_SPEED_GAP = 0.5 * gap if restart else math.inf
+    truth = _terrains(terrain_count)[terrain]
+    true = _noise(truth, variant)
+    log = measure(truth, true, np.random.default_rng(1000 + seed))
+    out_ = (log.t >= START) & (log.t < START + gap)
+    log = dataclasses.replace(
+        log,
+        v_rear=np.where(out_, np.nan, log.v_rear),
+        v_front=np.where(out_, np.nan, log.v_front),
+    )
+    assumed = SensorNoise(
+        1.5 * true.pitch_std,
+        1.5 * true.speed_std,
+        None if true.pitch_rate_std is None else 1.5 * true.pitch_rate_std,
+    )
+    est = PAIR_ESTIMATORS.make(name, 1.0, assumed).run(log)
+    after = (log.t >= START + gap) & (log.t < START + gap + AFTER)
+    err = np.concatenate(
+        [
+            est.gamma_rear[after] - truth.gamma_rear[after],
+            est.gamma_front[after] - truth.gamma_front[after],
+        ]
+    )
+    return math.degrees(float(np.sqrt(np.mean(err**2))))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--terrains", type=int, default=8, help="training terrains [8]")
+    parser.add_argument("--seeds", type=int, default=2, help="noise seeds per terrain [2]")
+    parser.add_argument("--workers", type=int, default=2, help="processes [2]")
+    parser.add_argument(
+        "--gaps", default=",".join(f"{g:g}" for g in GAPS), help="dropout lengths [s]"
+    )
+    parser.add_argument("--estimators", default=",".join(ESTIMATORS), help="pair estimators")
+    parser.add_argument("--variants", default=",".join(VARIANTS), help="noise variants")
+    args = parser.parse_args()
+    if min(args.terrains, args.seeds, args.workers) < 1:
+        parser.error("--terrains, --seeds and --workers must be at least 1")
+    gaps = [float(g) for g in args.gaps.split(",")]
+    names = args.estimators.split(",")
+    variants = args.variants.split(",")
+    cells = [
+        (name, variant, gap, restart)
+        for variant in variants
+        for gap in gaps
+        for name in names
+        for restart in (False, True)
+    ]
+    runs = [(k, s) for k in range(args.terrains) for s in range(args.seeds)]
+    jobs = [(*cell, args.terrains, k, s) for cell in cells for k, s in runs]
+    with mp.Pool(args.workers) as pool:
+        scores = pool.map(_score, jobs, chunksize=16)
+    n = len(runs)
+    table = {cell: np.array(scores[i * n : (i + 1) * n]) for i, cell in enumerate(cells)}
+    print(
+        f"RMS error [deg] of both wheels over the {AFTER:g} s after the speeds return; "
+        f"{args.terrains} training terrains x {args.seeds} noise seeds, mean ± std (worst)\n"
+    )
+    print("| variant | speeds out for | estimator | predict through | start afresh | better |")
+    print("|---|---|---|---|---|---|")
+    for variant in variants:
+        for gap in gaps:
+            for name in names:
+                a, b = table[(name, variant, gap, False)], table[(name, variant, gap, True)]
+                better = "afresh" if b.mean() < a.mean() else "through"
+                print(
+                    f"| {variant} | {gap:g} s | {name} | {a.mean():.2f} ± {a.std():.2f} "
+                    f"({a.max():.1f}) | {b.mean():.2f} ± {b.std():.2f} ({b.max():.1f}) | "
+                    f"{better} |"
+                )
+
+
+if __name__ == "__main__":
+    main()
