@@ -420,6 +420,9 @@ def test_unit_mistakes_the_format_cannot_show_get_warnings(
     flipped = dataclasses.replace(log, pitch_rate=-log.pitch_rate)  # or a pitch nose-down
     (warning,) = unit_warnings(flipped)
     assert "pitch and pitch_rate disagree in sign" in warning
+    # t in ms on a log fast enough (2 kHz) for its median step to pass the format check.
+    (warning,) = unit_warnings(dataclasses.replace(log, t=1000.0 * log.t))
+    assert "t looks like milliseconds" in warning
     # Every column has values, but never all on one row.
     odd = np.arange(len(log)) % 2 == 1
     pitch = np.where(odd, math.nan, log.pitch)

@@ -601,8 +601,10 @@ def pitch_unit_warnings(
       pitch past 1 rad (57°), steeper than any ground a wheeled vehicle drives on.
     * A ``pitch_rate`` in deg/s: the pitch rate integrated over the log should follow the pitch;
       a least-squares gain near 1/57.3 between them says degrees, a gain near 57.3 says the
-      pitch is in degrees, and a gain near −1 says that one of them has the wrong sign. Judged
-      only where the pitch moves by more than five of its noise standard deviations.
+      pitch is in degrees, a gain near 1/1000 says ``t`` is in milliseconds (a log fast
+      enough for its median step to pass as seconds), and a gain near −1 says that one of
+      them has the wrong sign. Judged only where the pitch moves by more than five of its
+      noise standard deviations.
     """
     out: list[str] = []
     pitch_noise = white_noise_std(pitch, 0.0)
@@ -641,6 +643,12 @@ def pitch_unit_warnings(
             f"pitch looks like degrees: it changes {gain:.3g} times what pitch_rate "
             "integrates to (1 with both in radians, 57.3 with the pitch in degrees); "
             "it must be in radians"
+        )
+    elif 0.0005 < gain < 0.002:
+        out.append(
+            f"t looks like milliseconds: the pitch changes {gain:.3g} times what pitch_rate "
+            "integrates to over t (1 with t in seconds, 1/1000 in milliseconds); t must be in "
+            "seconds"
         )
     elif -1.5 < gain < -0.5:
         out.append(
