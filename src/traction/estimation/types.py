@@ -20,8 +20,9 @@ class EstimateStatus(StrEnum):
     kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
     ``RESTARTED`` means the estimator restarted at this step: ``ekf-map`` found itself on the
     wrong (mirrored) solution and restarted from a more robust twin, or a Kalman estimator
-    started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP`` or from a diverged
-    state (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means
+    started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP``, when the wheel speeds
+    came back after a run without them longer than ``MAX_SPEED_GAP``, or from a diverged state
+    (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means
     a sensor reading disagreed with the prediction by far more than its noise and was left out
     (see :class:`~traction.estimation.kalman.OutlierGate`). ``WARM_UP`` means the estimator
     has too few recent samples to estimate anything (the kinematic estimator's pitch-rate fit
