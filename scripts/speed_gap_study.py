@@ -1,6 +1,6 @@
 """After a long run without wheel speeds (the pitch still logged), should a filter start afresh?
 
-    python scripts/speed_gap_study.py                  # 8 terrains x 2 variants x 2 noise seeds
+    python scripts/speed_gap_study.py                  # 8 terrains x 3 variants x 2 noise seeds
     python scripts/speed_gap_study.py --terrains 2 --seeds 1
 
 A stuck or unlogged encoder leaves a pair log with the pitch but no speeds; ``traction
@@ -57,7 +57,6 @@ def _noise(truth: PairTruth, variant: str) -> SensorNoise:
 def _score(job: tuple[str, str, float, bool, int, int, int]) -> float:
     name, variant, gap, restart, terrain_count, terrain, seed = job
     warnings.simplefilter("ignore")
-    KalmanPairEstimator.MAX_SPEED_GAP = 0.5 * gap if restart else math.inf
     truth = _terrains(terrain_count)[terrain]
     true = _noise(truth, variant)
     log = measure(truth, true, np.random.default_rng(1000 + seed))
@@ -72,7 +71,15 @@ def _score(job: tuple[str, str, float, bool, int, int, int]) -> float:
         1.5 * true.speed_std,
         None if true.pitch_rate_std is None else 1.5 * true.pitch_rate_std,
     )
-    est = PAIR_ESTIMATORS.make(name, 1.0, assumed).run(log)
+    estimator = PAIR_ESTIMATORS.make(name, 1.0, assumed)
+    if not isinstance(estimator, KalmanPairEstimator):
+        raise SystemExit(f"{name} is not a Kalman pair estimator: it has no MAX_SPEED_GAP")
+    # On the instance (ekf-map overrides the class's value) and on ekf-map's pitch-only twin,
+    # itself a filter that would otherwise keep its class's value.
+    for f in (estimator, getattr(estimator, "guard", None)):
+        if isinstance(f, KalmanPairEstimator):
+            f.MAX_SPEED_GAP = 0.5 * gap if restart else math.inf
+    est = estimator.run(log)
     after = (log.t >= START + gap) & (log.t < START + gap + AFTER)
     err = np.concatenate(
         [

@@ -10,6 +10,7 @@ import re
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -129,6 +130,10 @@ HEADER = "t,pitch,v_rear,v_front\n"
         (HEADER.strip() + ",gamma rear,gamma_front\n0,0,0.1,0.1,0,0\n", "'gamma rear' would be"),
         (HEADER + "".join(f"{k * 20000},0,0.1,0.1\n" for k in range(5)), "microseconds"),
         (HEADER + "".join(f"{k * 2e7},0,0.1,0.1\n" for k in range(5)), "nanoseconds"),
+        (
+            HEADER + "".join(f"{k * 500},0,0.1,0.1\n" for k in range(5)),
+            "milliseconds (a 2 Hz log) or microseconds (a 2000 Hz log)",
+        ),
         (HEADER + "0,0,0.1,0.1\n0.02,0,0.1\n", "the last line looks cut off"),
         (HEADER + "0,0,,0.1\n0.02,0,nan,0.1\n", "column v_rear has no values"),
     ],
@@ -153,6 +158,7 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "optional-space",
         "microseconds",
         "nanoseconds",
+        "2-kHz-in-microseconds",
         "cut-off",
         "empty-speed",
     ],
@@ -625,7 +631,20 @@ def test_a_log_read_from_a_pipe_needs_an_output_name(log_csv: Path, tmp_path: Pa
     out = tmp_path / "from-pipe.csv"
     cmd = [sys.executable, "-m", "traction", "estimate", str(fifo), "-l", "1", "-o", str(out)]
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as run:
-        fifo.write_bytes(log_csv.read_bytes())  # blocks until the command opens the pipe
+        # Open the pipe without blocking (a command that never opens it fails the test, not
+        # hangs it), then write it whole.
+        deadline = time.monotonic() + 120.0
+        fd = -1
+        while fd < 0:
+            try:
+                fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:  # ENXIO: nobody reads the pipe yet
+                time.sleep(0.05)
+            if fd < 0 and (run.poll() is not None or time.monotonic() > deadline):
+                pytest.fail("the command never opened the pipe")
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "wb") as pipe:
+            pipe.write(log_csv.read_bytes())
         text, _ = run.communicate(timeout=300)
     assert run.returncode == 0, text
     reference = tmp_path / "from-file.csv"
@@ -705,3 +724,15 @@ def test_speeds_no_rigid_pair_gives_become_dropouts_with_a_warning(
     assert {status[k] for k in range(300, 400)} == {"dropout"}
     assert {status[k] for k in range(800, 830)} == {"dropout"}
     assert "dropout" not in status[600:610]
+
+
+def test_a_speed_logged_with_the_wrong_sign_or_from_stdin_without_output_is_refused(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    path = tmp_path / "flipped.csv"
+    dataclasses.replace(noisy_log, v_rear=-noisy_log.v_rear).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(tmp_path / "e.csv"))
+    assert code == 1 and "opposite signs on 1000 of the 1000 rows" in text, text
+    assert "is one encoder's sign flipped?" in text
+    code, text = _run("estimate", "/dev/stdin", "-l", "1")
+    assert code == 1 and "give --output" in text, text

@@ -739,3 +739,9 @@ def test_a_filter_starts_afresh_when_speeds_return_after_a_long_run_without_them
         assert (result.status[back] == EstimateStatus.RESTARTED.value) is restarts, gap
         assert est.fresh_starts == int(restarts)  # type: ignore[attr-defined]
         assert np.all(np.isfinite(result.gamma_front))
+    # One wheel's speed alone keeps the filter going: no fresh start.
+    out = (noisy_log.t >= 2.0) & (noisy_log.t < 3.0 + limit)
+    one = dataclasses.replace(noisy_log, v_front=np.where(out, np.nan, noisy_log.v_front))
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+    assert EstimateStatus.RESTARTED.value not in set(est.run(one).status)
+    assert est.fresh_starts == 0  # type: ignore[attr-defined]

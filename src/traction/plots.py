@@ -80,12 +80,19 @@ def plot_pair_estimates(
 
     Args:
         log: The log; its truth columns are drawn when present.
-        estimates: One run, or several by label (drawn in grey shades and colours).
+        estimates: One run, or several by label (drawn in grey shades and colours), each with
+            one row per log row, at the log's time stamps.
         path: Output PNG path.
         title: Figure title.
         bands: Whether to shade ±2σ around the first estimate.
+
+    Raises:
+        ValueError: for estimates at other time stamps than the log's.
     """
     runs = {"estimate": estimates} if isinstance(estimates, PairEstimates) else dict(estimates)
+    for name, est in runs.items():
+        if not np.array_equal(est.t, log.t):
+            raise ValueError(f"estimates {name!r} are not at the log's time stamps, row for row")
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     wheels: Sequence[tuple[str, str, str]] = (
         ("front", "gamma_front", "gamma_front_std"),

@@ -338,6 +338,11 @@ def default_output(log_path: Path, estimator: str, smooth: bool) -> Path:
             f"the log {log_path} is not a regular file (a pipe?): give --output, the file to "
             "write the estimates to"
         )
+    if log_path.absolute().parts[1:2] in (("dev",), ("proc",)):
+        raise ConfigError(
+            f"the log {log_path} is read through /dev or /proc (standard input?): give "
+            "--output, the file to write the estimates to"
+        )
     return log_path.with_name(
         f"{log_path.stem}.{estimator.replace(':', '_')}{'-smooth' if smooth else ''}.csv"
     )

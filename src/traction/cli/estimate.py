@@ -42,6 +42,8 @@ from ..estimation.log import (
     PairEstimates,
     estimate_noise,
     implausible_speeds,
+    moving_rows,
+    true_runs,
     unit_warnings,
 )
 from ..registry import check_parameters
@@ -290,6 +292,8 @@ def estimate(
             else guessed.pitch_rate_std
         ),
     )
+    unit_notes = unit_warnings(log)  # on the log as read
+    log = _drop_implausible_speeds(log, noise.speed_std, log_path)
     dropouts = int(np.count_nonzero(log.dropout))
     rate_text = "absent"
     if log.pitch_rate is not None:
@@ -297,15 +301,14 @@ def estimate(
         rate_text = f"present ({gaps} empty cell(s))" if gaps else "present"
     truth_text = "absent"
     if log.has_truth:
-        scored = np.isfinite(log.gamma_rear) & np.isfinite(log.gamma_front)  # type: ignore[arg-type]
+        scored = np.isfinite(log.gamma_rear) | np.isfinite(log.gamma_front)  # type: ignore[arg-type]
         truth_text = "present" if np.any(scored) else "columns present but empty"
     say(
         f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch or speed) "
         f"predicted through, pitch rate {rate_text}, truth {truth_text}"
     )
-    for warning in unit_warnings(log):
+    for warning in unit_notes:
         say(f"warning: {warning}")
-    log = _drop_implausible_speeds(log, noise.speed_std)
     guessing = [
         option
         for option, value in (
@@ -393,9 +396,15 @@ def estimate(
             if fresh > 5
             else ""
         )
+        speed_gap = getattr(est, "MAX_SPEED_GAP", None)
+        speeds = (
+            f", when the wheel speeds came back after over {speed_gap:g} s without them"
+            if isinstance(speed_gap, float) and math.isfinite(speed_gap)
+            else ""
+        )
         say(
-            f"the filter started afresh {fresh} time(s), after a time gap over 5 s, from a "
-            f"diverged state or after a numerical breakdown (those rows are flagged "
+            f"the filter started afresh {fresh} time(s), after a time gap over 5 s{speeds}, "
+            f"from a diverged state or after a numerical breakdown (those rows are flagged "
             f"'restarted'){hint}"
         )
     wild = int(
@@ -441,14 +450,33 @@ def estimate(
         say(f"wrote {plot}")
 
 
-def _drop_implausible_speeds(log: PairLog, speed_std: float) -> PairLog:
+def _drop_implausible_speeds(log: PairLog, speed_std: float, path: Path) -> PairLog:
     """The log with both speeds emptied (dropouts) on the rows of
-    :func:`~traction.estimation.log.implausible_speeds`, saying where."""
+    :func:`~traction.estimation.log.implausible_speeds`, saying where.
+
+    Raises:
+        LogFormatError: where the speeds have opposite signs on most rows where the pair moves
+            (an encoder's sign flipped), or where no row's speeds are plausible.
+    """
+    moving = moving_rows(log, speed_std)
+    against = int(np.count_nonzero(moving & (np.nan_to_num(log.v_rear * log.v_front) < 0.0)))
+    total = int(np.count_nonzero(moving))
+    if total >= 10 and against > 0.5 * total:
+        raise LogFormatError(
+            f"{path}: v_rear and v_front have opposite signs on {against} of the {total} rows "
+            "where the pair moves: is one encoder's sign flipped? both must be positive "
+            "driving forwards"
+        )
     bad = implausible_speeds(log, speed_std)
     if not np.any(bad):
         return log
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], bad.astype(np.int8), [0]))))
-    runs = list(zip(edges[::2], edges[1::2], strict=True))
+    if np.all(bad | ~(np.isfinite(log.v_rear) & np.isfinite(log.v_front))):
+        raise LogFormatError(
+            f"{path}: on every row with both speeds, one is under a tenth of the other's: no "
+            "rigid pair rolling on the ground gives that; is one encoder stuck, unlogged, or "
+            "in other units than the other?"
+        )
+    runs = true_runs(bad)
     where = ", ".join(f"t {log.t[a]:.6g}–{log.t[b - 1]:.6g} s" for a, b in runs[:3])
     say(
         f"warning: on {int(np.count_nonzero(bad))} row(s) ({where}"

@@ -694,13 +694,15 @@ class KalmanPairEstimator(PairEstimator):
     #: the gap): predicting through is better for gaps up to 5 s (ekf 3.1° against 4.1°
     #: restarted), restarting beyond (10 s: ekf 3.7° against 4.0°, ekf-map 5.2° against 16°).
     MAX_GAP = 5.0
-    #: Longest run of rows without both wheel speeds (the pitch still logged: a stuck or
-    #: unlogged encoder) that the filter predicts through, in [s]; when the speeds come back
-    #: after a longer one, it starts afresh. Chosen with ``scripts/speed_gap_study.py`` on the
-    #: training terrains (RMS of both wheels over the 10 s after the speeds return, 3 noise
-    #: variants): ``ekf`` predicts through better after 10 s without speeds (paper noise 1.43°
-    #: against 2.18° afresh) and starts afresh better after 15 s (gyro 0.66° against 3.10°);
-    #: ``ekf-paper`` is within 0.3° either way. ``ekf-map`` sets its own.
+    #: Longest run of rows without any wheel speed (the pitch still logged: stuck or unlogged
+    #: encoders) that the filter predicts through, in [s]; when a speed comes back after a
+    #: longer one, it starts afresh (one wheel's speed alone keeps it going). Chosen with
+    #: ``scripts/speed_gap_study.py`` on the training terrains (RMS of both wheels over the
+    #: 10 s after the speeds return, 3 noise variants): ``ekf`` predicts through better after
+    #: 10 s without speeds (paper noise 1.43° against 2.18° afresh); after 15 s it starts
+    #: afresh better with a gyro (0.66° against 3.10°) and on a quiet log (0.76° against
+    #: 2.29°), not with the paper's noise (2.20° against 1.84°); ``ekf-paper`` is within 0.5°
+    #: either way. ``ekf-map`` sets its own.
     MAX_SPEED_GAP = 12.0
     #: Diagnostic counters that a fresh start keeps (attribute names).
     KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
@@ -712,7 +714,7 @@ class KalmanPairEstimator(PairEstimator):
         self._kf: ExtendedKalmanFilter | None = None
         self._t = math.nan
         self._t_data = math.nan  # time of the last row with any reading
-        self._t_speeds = math.nan  # time of the last row with both wheel speeds
+        self._t_speeds = math.nan  # time of the last row with a wheel speed
         #: How often the filter started afresh after a time gap or from a diverged state.
         self.fresh_starts = 0
         self._starting_afresh = False
@@ -778,19 +780,20 @@ class KalmanPairEstimator(PairEstimator):
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         """One step, with safeguards around :meth:`filter_step`: after a time gap longer than
         :data:`MAX_GAP`, where the estimate has diverged (a contact angle not finite or past
-        ±90°, where the ground would be beyond vertical, or its standard deviation past 90°),
-        and where the step's arithmetic broke down (:class:`~traction.errors.NumericalError`),
-        the filter starts afresh from this measurement and the row is flagged ``restarted``
-        (``dropout`` if its inputs are incomplete). Where the fresh start is no better (the
-        row itself is wild: an angle past ±90° or a standard deviation past 90° after it), the
-        row reports its pitch as both angles, with :data:`UNKNOWN_ANGLE_STD`, and the filter
-        starts from the next complete row. A filter that breaks down within two steps of its
-        start raises (then the settings or the log, not one reading, are at fault); so does
-        :meth:`run` where the filter never ran sanely (see :meth:`check_run`).
-        Counters (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before
-        the step that failed (the fresh start's step counts that row once). A run of rows
-        with no reading at all (every cell empty) counts as a gap between the rows around
-        it."""
+        ±90°, where the ground would be beyond vertical, or its standard deviation past
+        90°), where the step's arithmetic broke down
+        (:class:`~traction.errors.NumericalError`), and where a wheel speed comes back after
+        a run without any longer than :data:`MAX_SPEED_GAP`, the filter starts afresh from
+        this measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
+        incomplete). Where the fresh start is no better (the row itself is wild: an angle
+        past ±90° or a standard deviation past 90° after it), the row reports its pitch as
+        both angles, with :data:`UNKNOWN_ANGLE_STD`, and the filter starts from the next
+        complete row. A filter that breaks down within two steps of its start raises (then
+        the settings or the log, not one reading, are at fault); so does :meth:`run` where
+        the filter never ran sanely (see :meth:`check_run`). Counters
+        (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before the
+        step that failed (the fresh start's step counts that row once). A run of rows with
+        no reading at all (every cell empty) counts as a gap between the rows around it."""
         m = measurement
         has_data = not (
             math.isnan(m.pitch)
@@ -801,7 +804,7 @@ class KalmanPairEstimator(PairEstimator):
         estimate = self._guarded_step(m, has_data)
         if has_data:
             self._t_data = m.t
-        if not (math.isnan(m.v_rear) or math.isnan(m.v_front)):
+        if not (math.isnan(m.v_rear) and math.isnan(m.v_front)):
             self._t_speeds = m.t
         return estimate
 
@@ -809,7 +812,7 @@ class KalmanPairEstimator(PairEstimator):
         """:meth:`step` but for the time of the last row with a reading."""
         since_data = measurement.t - self._t_data if has_data else 0.0
         m = measurement
-        has_speeds = not (math.isnan(m.v_rear) or math.isnan(m.v_front))
+        has_speeds = not (math.isnan(m.v_rear) and math.isnan(m.v_front))
         since_speeds = m.t - self._t_speeds if has_speeds else 0.0
         if not self._starting_afresh and (
             m.t - self._t > self.MAX_GAP

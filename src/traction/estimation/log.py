@@ -43,10 +43,12 @@ __all__ = [
     "check_radians",
     "estimate_noise",
     "implausible_speeds",
+    "moving_rows",
     "pitch_unit_warnings",
     "read_csv_table",
     "read_log_csv",
     "table_rows",
+    "true_runs",
     "unit_warnings",
     "white_noise_std",
 ]
@@ -70,8 +72,9 @@ MAX_PITCH = 1.0
 #: A wheel speed under this share of the other's cannot come from a rigid pair rolling on the
 #: ground (``v_rear cos θ_rear = v_front cos θ_front`` would need a contact 84° off the chassis).
 MIN_SPEED_SHARE = 0.1
-#: ... when it lasts this long [s] (and at least 5 rows): shorter runs are left to the gate.
+#: ... when it lasts this long [s] and this many rows: shorter runs are left to the gate.
 MIN_IMPLAUSIBLE_TIME = 0.25
+MIN_IMPLAUSIBLE_ROWS = 5
 #: The faster wheel must pass this speed [m/s], and five times the speed noise.
 MIN_MOVING_SPEED = 0.005
 
@@ -459,10 +462,16 @@ def read_csv_table(
         )
     if steps.size and float(np.median(steps)) >= MAX_MEDIAN_STEP:
         step = float(np.median(steps))
-        unit = "milliseconds" if step < 1e3 else "microseconds" if step < 1e6 else "nanoseconds"
+        # The units that make the median step a rate a logger runs at (1 Hz to 100 kHz).
+        units = [
+            f"{unit} (a {scale / step:.4g} Hz log)"
+            for unit, scale in (("milliseconds", 1e3), ("microseconds", 1e6), ("nanoseconds", 1e9))
+            if 1.0 <= scale / step <= 1e5
+        ]
+        guess = " or ".join(units) if units else "milliseconds"
         raise LogFormatError(
             f"{p}: the median time step is {step:.4g} s; t must be in seconds (is it in "
-            f"{unit}? a log at 1 Hz or slower is too coarse anyway)"
+            f"{guess}? a log at 1 Hz or slower is too coarse anyway)"
         )
     return CsvTable(data, lines)
 
@@ -567,16 +576,28 @@ def implausible_speeds(log: PairLog, speed_std: float) -> NDArray[np.bool_]:
     """
     slow = np.fmin(np.abs(log.v_rear), np.abs(log.v_front))
     fast = np.fmax(np.abs(log.v_rear), np.abs(log.v_front))
-    moving = np.nan_to_num(fast) > max(MIN_MOVING_SPEED, 5.0 * speed_std)
+    moving = moving_rows(log, speed_std)
     against = np.nan_to_num(log.v_rear * log.v_front) < 0.0
     bad = moving & ((np.nan_to_num(slow) < MIN_SPEED_SHARE * fast) | against)
     bad &= np.isfinite(log.v_rear) & np.isfinite(log.v_front)
     keep = np.zeros_like(bad)
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], bad.astype(np.int8), [0]))))
-    for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        if stop - start >= 5 and log.t[stop - 1] - log.t[start] >= MIN_IMPLAUSIBLE_TIME:
+    for start, stop in true_runs(bad):
+        lasting = log.t[stop - 1] - log.t[start] >= MIN_IMPLAUSIBLE_TIME
+        if stop - start >= MIN_IMPLAUSIBLE_ROWS and lasting:
             keep[start:stop] = True
     return keep
+
+
+def moving_rows(log: PairLog, speed_std: float) -> NDArray[np.bool_]:
+    """Rows where the faster wheel passes ``max(0.005 m/s, 5 speed_std)`` [m/s]."""
+    fast = np.fmax(np.abs(log.v_rear), np.abs(log.v_front))
+    return np.asarray(np.nan_to_num(fast) > max(MIN_MOVING_SPEED, 5.0 * speed_std))
+
+
+def true_runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """The ``(start, stop)`` index ranges of the runs of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
 def unit_warnings(log: PairLog) -> list[str]:
@@ -616,8 +637,9 @@ def pitch_unit_warnings(
         )
     elif top > MAX_PITCH:
         out.append(
-            f"the largest |pitch| is {top:.3g} rad ({math.degrees(top):.0f} deg), steeper than "
-            "ground a wheeled vehicle drives on: is it in degrees? it must be in radians"
+            f"the largest |pitch| is {top:.3g}, which as radians ({math.degrees(top):.0f} deg) "
+            "is steeper than ground a wheeled vehicle drives on: is it in degrees? it must be in "
+            "radians"
         )
     if pitch_rate is None:
         return out
