@@ -1,18 +1,18 @@
 """After a long run without wheel speeds (the pitch still logged), should a filter start afresh?
 
     python scripts/speed_gap_study.py                  # 8 terrains x 3 variants x 2 noise seeds
-    python scripts/speed_gap_study.py --terrains 2 --seeds 1
+    python scripts/speed_gap_study.py --terrains 2 --seeds 1 --policies through,shipped
 
 A stuck or unlogged encoder leaves a pair log with the pitch but no speeds; ``traction
 estimate`` turns readings no rigid pair gives into such dropouts. Over the run the filter
 predicts from the pitch alone; when the speeds come back it either goes on from its predicted
-state or starts afresh (``KalmanPairEstimator.MAX_SPEED_GAP``). This compares the two on the
-*training* terrains of ``scripts/tune_pair_ekf.py`` (never the benchmark's), with both speeds
-emptied from t = 20 s for D seconds, for the paper's noise, the gyro variant and a quiet log
-(see ``VARIANTS``). The score is
-the RMS error of both wheels over the 10 s after the speeds return (mean ± std over terrains
-and seeds). docs/results/estimation-speed-gaps.md holds a run.
-"""
+state or starts afresh. This compares the ``POLICIES`` for that choice (the shipped one:
+``KalmanPairEstimator.MAX_SPEED_GAP`` and ``SPEED_CHECK_GAP``, ``ekf-map``'s
+``TWIN_SPEED_GAP``) on the *training* terrains of ``scripts/tune_pair_ekf.py`` (never the
+benchmark's), with both speeds emptied from t = 20 s for D seconds, for the paper's noise,
+the gyro variant and a quiet log (see ``VARIANTS``). The score is the RMS error of both
+wheels over the 10 s after the speeds return (mean ± std over terrains and seeds).
+docs/results/estimation-speed-gaps.md holds the runs."""
 
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ from tune_pair_ekf import GYRO_STD, training_terrains  # scripts/tune_pair_ekf.p
 
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
 from traction.estimation.kalman import KalmanPairEstimator
+from traction.estimation.log import PairEstimates, PairLog
 from traction.sim.planar import PairTruth, measure
 
 START = 20.0  # [s] when the speeds drop out
@@ -54,8 +55,17 @@ def _noise(truth: PairTruth, variant: str) -> SensorNoise:
     return SensorNoise(math.radians(3.0), speed, GYRO_STD if variant == "gyro" else None)
 
 
-def _score(job: tuple[str, str, float, bool, int, int, int]) -> float:
-    name, variant, gap, restart, terrain_count, terrain, seed = job
+#: What happens when the speeds return after a gap of D seconds: "through", every filter goes
+#: on; "afresh", every filter starts afresh; "twin" (``ekf-map`` without a gyro), the main
+#: filter goes on while its pitch-only twin, which restarts it when it finds it on the
+#: mirrored terrain, starts afresh; "check", every filter goes on unless its outlier gate
+#: leaves the first returning speed out, and then starts afresh; "check+twin", the main filter
+#: as in "check" and the twin afresh; "shipped", the estimator's own settings.
+POLICIES = ("through", "afresh", "twin", "check", "check+twin", "shipped")
+
+
+def _score(job: tuple[str, str, float, str, int, int, int]) -> float:
+    name, variant, gap, policy, terrain_count, terrain, seed = job
     warnings.simplefilter("ignore")
     truth = _terrains(terrain_count)[terrain]
     true = _noise(truth, variant)
@@ -76,10 +86,22 @@ def _score(job: tuple[str, str, float, bool, int, int, int]) -> float:
         raise SystemExit(f"{name} is not a Kalman pair estimator: it has no MAX_SPEED_GAP")
     # On the instance (ekf-map overrides the class's value) and on ekf-map's pitch-only twin,
     # itself a filter that would otherwise keep its class's value.
-    for f in (estimator, getattr(estimator, "guard", None)):
+    twin = getattr(estimator, "guard", None)
+    if policy in ("twin", "check+twin") and twin is None:
+        return math.nan  # no twin: the same as "through"
+    if policy == "shipped":
+        return _error(truth, log, gap, estimator.run(log))
+    estimator.MAX_SPEED_GAP = 0.5 * gap if policy == "afresh" else math.inf
+    if isinstance(twin, KalmanPairEstimator):
+        twin.MAX_SPEED_GAP = math.inf if policy in ("through", "check") else 0.5 * gap
+    for f in (estimator, twin):
         if isinstance(f, KalmanPairEstimator):
-            f.MAX_SPEED_GAP = 0.5 * gap if restart else math.inf
-    est = estimator.run(log)
+            f.SPEED_CHECK_GAP = 1.0 if policy.startswith("check") else math.inf
+    return _error(truth, log, gap, estimator.run(log))
+
+
+def _error(truth: PairTruth, log: PairLog, gap: float, est: PairEstimates) -> float:
+    """RMS error [deg] of both wheels over the ``AFTER`` seconds after the speeds return."""
     after = (log.t >= START + gap) & (log.t < START + gap + AFTER)
     err = np.concatenate(
         [
@@ -100,18 +122,22 @@ def main() -> None:
     )
     parser.add_argument("--estimators", default=",".join(ESTIMATORS), help="pair estimators")
     parser.add_argument("--variants", default=",".join(VARIANTS), help="noise variants")
+    parser.add_argument("--policies", default=",".join(POLICIES), help="policies (POLICIES)")
     args = parser.parse_args()
     if min(args.terrains, args.seeds, args.workers) < 1:
         parser.error("--terrains, --seeds and --workers must be at least 1")
     gaps = [float(g) for g in args.gaps.split(",")]
     names = args.estimators.split(",")
     variants = args.variants.split(",")
+    policies = args.policies.split(",")
+    if unknown := sorted(set(policies) - set(POLICIES)):
+        parser.error(f"unknown policies {unknown}: choose from {', '.join(POLICIES)}")
     cells = [
-        (name, variant, gap, restart)
+        (name, variant, gap, policy)
         for variant in variants
         for gap in gaps
         for name in names
-        for restart in (False, True)
+        for policy in policies
     ]
     runs = [(k, s) for k in range(args.terrains) for s in range(args.seeds)]
     jobs = [(*cell, args.terrains, k, s) for cell in cells for k, s in runs]
@@ -123,18 +149,19 @@ def main() -> None:
         f"RMS error [deg] of both wheels over the {AFTER:g} s after the speeds return; "
         f"{args.terrains} training terrains x {args.seeds} noise seeds, mean ± std (worst)\n"
     )
-    print("| variant | speeds out for | estimator | predict through | start afresh | better |")
-    print("|---|---|---|---|---|---|")
+    print(f"| variant | speeds out for | estimator | {' | '.join(policies)} | better |")
+    print("|---" * (len(policies) + 4) + "|")
     for variant in variants:
         for gap in gaps:
             for name in names:
-                a, b = table[(name, variant, gap, False)], table[(name, variant, gap, True)]
-                better = "afresh" if b.mean() < a.mean() else "through"
-                print(
-                    f"| {variant} | {gap:g} s | {name} | {a.mean():.2f} ± {a.std():.2f} "
-                    f"({a.max():.1f}) | {b.mean():.2f} ± {b.std():.2f} ({b.max():.1f}) | "
-                    f"{better} |"
-                )
+                cells_ = {p: table[(name, variant, gap, p)] for p in policies}
+                scored = {p: c for p, c in cells_.items() if np.all(np.isfinite(c))}
+                better = min(scored, key=lambda p: float(scored[p].mean()))
+                text = [
+                    f"{c.mean():.2f} ± {c.std():.2f} ({c.max():.1f})" if p in scored else "—"
+                    for p, c in cells_.items()
+                ]
+                print(f"| {variant} | {gap:g} s | {name} | {' | '.join(text)} | {better} |")
 
 
 if __name__ == "__main__":

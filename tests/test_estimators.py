@@ -720,28 +720,76 @@ def test_progress_is_reported_once_per_thousand_rows_and_after_the_last() -> Non
     assert list(with_progress(iter("ab"), None, 2)) == ["a", "b"]
 
 
-@pytest.mark.parametrize(("name", "limit"), [("ekf", 12.0), ("ekf-map", 7.0), ("ekf-paper", 12.0)])
+@pytest.fixture(scope="module")
+def long_log() -> PairLog:
+    """40 s of the shared fixture's terrain and noise (room for long speed gaps)."""
+    profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
+    truth = PlanarPair(profile, wheelbase=1.0, wheel_radius=0.1).trajectory(
+        np.arange(0.0, 40.0, 0.02), 0.2
+    )
+    return measure(truth, NOISE, np.random.default_rng(0))
+
+
+def _without_speeds(log: PairLog, start: float, gap: float, scale: float = 1.0) -> PairLog:
+    """``log`` without both speeds for ``gap`` [s] from ``start``, and its speeds after the
+    gap times ``scale``."""
+    out = (log.t >= start) & (log.t < start + gap)
+    later = log.t >= start + gap
+    return dataclasses.replace(
+        log,
+        v_rear=np.where(out, np.nan, np.where(later, scale * log.v_rear, log.v_rear)),
+        v_front=np.where(out, np.nan, np.where(later, scale * log.v_front, log.v_front)),
+    )
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map", "ekf-paper"])
 def test_a_filter_starts_afresh_when_speeds_return_after_a_long_run_without_them(
-    noisy_log: PairLog, name: str, limit: float
+    long_log: PairLog, name: str
 ) -> None:
+    limit = 17.0
     assert limit == PAIR_ESTIMATORS.get(name).MAX_SPEED_GAP  # type: ignore[attr-defined]
     for gap, restarts in ((limit - 1.5, False), (limit + 1.0, True)):
-        out = (noisy_log.t >= 2.0) & (noisy_log.t < 2.0 + gap)
-        log = dataclasses.replace(
-            noisy_log,
-            v_rear=np.where(out, np.nan, noisy_log.v_rear),
-            v_front=np.where(out, np.nan, noisy_log.v_front),
-        )
+        log = _without_speeds(long_log, 2.0, gap)
         est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+        est.SPEED_CHECK_GAP = math.inf  # type: ignore[attr-defined]  # the cap alone
         result = est.run(log)
-        back = int(np.argmax(noisy_log.t >= 2.0 + gap))  # the first row with speeds again
+        out = (log.t >= 2.0) & (log.t < 2.0 + gap)
+        back = int(np.argmax(log.t >= 2.0 + gap))  # the first row with speeds again
         assert set(result.status[out]) == {EstimateStatus.DROPOUT.value}
         assert (result.status[back] == EstimateStatus.RESTARTED.value) is restarts, gap
         assert est.fresh_starts == int(restarts)  # type: ignore[attr-defined]
         assert np.all(np.isfinite(result.gamma_front))
     # One wheel's speed alone keeps the filter going: no fresh start.
-    out = (noisy_log.t >= 2.0) & (noisy_log.t < 3.0 + limit)
-    one = dataclasses.replace(noisy_log, v_front=np.where(out, np.nan, noisy_log.v_front))
+    out = (long_log.t >= 2.0) & (long_log.t < 3.0 + limit)
+    one = dataclasses.replace(long_log, v_front=np.where(out, np.nan, long_log.v_front))
     est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
     assert EstimateStatus.RESTARTED.value not in set(est.run(one).status)
     assert est.fresh_starts == 0  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_speeds_that_return_against_the_prediction_start_the_filter_afresh(
+    long_log: PairLog, name: str
+) -> None:
+    """After more than SPEED_CHECK_GAP without speeds, returning speeds the outlier gate
+    leaves out (here the pair came back three times as fast) restart the filter at once;
+    speeds in line with the prediction, or a shorter run, do not."""
+    assert PAIR_ESTIMATORS.get(name).SPEED_CHECK_GAP == 5.0  # type: ignore[attr-defined]
+    for gap, scale, restarts in ((8.0, 3.0, True), (8.0, 1.0, False), (4.0, 3.0, False)):
+        log = _without_speeds(long_log, 5.0, gap, scale)
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+        result = est.run(log)
+        back = int(np.argmax(log.t >= 5.0 + gap))
+        assert (result.status[back] == EstimateStatus.RESTARTED.value) is restarts, (gap, scale)
+        assert est.fresh_starts == int(restarts), (gap, scale)  # type: ignore[attr-defined]
+        assert np.all(np.isfinite(result.gamma_front))
+
+
+def test_ekf_map_twin_starts_afresh_after_a_speed_gap_while_the_map_goes_on(
+    long_log: PairLog,
+) -> None:
+    est = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE)
+    twin = est.guard  # type: ignore[attr-defined]
+    assert twin is not None and twin.MAX_SPEED_GAP == est.TWIN_SPEED_GAP == 5.0  # type: ignore[attr-defined]
+    est.run(_without_speeds(long_log, 5.0, 8.0))
+    assert (twin.fresh_starts, est.fresh_starts) == (1, 0)  # type: ignore[attr-defined]

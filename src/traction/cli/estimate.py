@@ -396,12 +396,13 @@ def estimate(
             if fresh > 5
             else ""
         )
+        speeds = ""
         speed_gap = getattr(est, "MAX_SPEED_GAP", None)
-        speeds = (
-            f", when the wheel speeds came back after over {speed_gap:g} s without them"
-            if isinstance(speed_gap, float) and math.isfinite(speed_gap)
-            else ""
-        )
+        if isinstance(speed_gap, float) and math.isfinite(speed_gap):
+            speeds = f", when the wheel speeds came back after over {speed_gap:g} s without them"
+            check = getattr(est, "SPEED_CHECK_GAP", None)
+            if isinstance(check, float) and check < speed_gap:
+                speeds += f" (after over {check:g} s, where they disagreed with the prediction)"
         say(
             f"the filter started afresh {fresh} time(s), after a time gap over 5 s{speeds}, "
             f"from a diverged state or after a numerical breakdown (those rows are flagged "

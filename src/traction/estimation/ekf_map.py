@@ -194,11 +194,12 @@ class TerrainMapEKF(KalmanPairEstimator):
 
     name = "ekf-map"
     KEPT_COUNTERS = ("fresh_starts", "restarts")
-    #: The map runs away sooner than ``ekf``'s state without speeds: on the training terrains
-    #: it predicts through better after 6 s (paper noise 0.93° against 2.41° afresh) and
-    #: starts afresh better after 8 s (2.37° against 3.56°, whose worst run is 41°)
-    #: (``scripts/speed_gap_study.py``).
-    MAX_SPEED_GAP = 7.0
+    #: The pitch-only twin (see ``guard``) starts afresh when a wheel speed comes back after a
+    #: run without any longer than this [s] (its own ``MAX_SPEED_GAP``), while this filter
+    #: goes on where its returning speeds pass the check of ``SPEED_CHECK_GAP``: the fresh
+    #: twin then catches a map that ran away onto the mirrored terrain during the run
+    #: (docs/results/estimation-speed-gaps.md).
+    TWIN_SPEED_GAP = 5.0
     REAR, FRONT = -1, -1  # the angles are not states: see :meth:`geometry`
 
     def __init__(
@@ -289,6 +290,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             self.guard = TerrainMapEKF(
                 wheelbase, noise, **{**prior, "front_speed": False, "guard": False}
             )
+            self.guard.MAX_SPEED_GAP = self.TWIN_SPEED_GAP
         self._phi_fwd = _phi(h, m)
         self._phi_back = _phi(-h, m)
         flip = np.diag([(-1.0) ** i for i in range(m)])

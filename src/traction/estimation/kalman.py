@@ -696,14 +696,16 @@ class KalmanPairEstimator(PairEstimator):
     MAX_GAP = 5.0
     #: Longest run of rows without any wheel speed (the pitch still logged: stuck or unlogged
     #: encoders) that the filter predicts through, in [s]; when a speed comes back after a
-    #: longer one, it starts afresh (one wheel's speed alone keeps it going). Chosen with
-    #: ``scripts/speed_gap_study.py`` on the training terrains (RMS of both wheels over the
-    #: 10 s after the speeds return, 3 noise variants): ``ekf`` predicts through better after
-    #: 10 s without speeds (paper noise 1.43° against 2.18° afresh); after 15 s it starts
-    #: afresh better with a gyro (0.66° against 3.10°) and on a quiet log (0.76° against
-    #: 2.29°), not with the paper's noise (2.20° against 1.84°); ``ekf-paper`` is within 0.5°
-    #: either way. ``ekf-map`` sets its own.
-    MAX_SPEED_GAP = 12.0
+    #: longer one, it starts afresh (one wheel's speed alone keeps it going). See
+    #: :data:`SPEED_CHECK_GAP` for shorter runs, and docs/results/estimation-speed-gaps.md
+    #: (``scripts/speed_gap_study.py``) for the figures behind both.
+    MAX_SPEED_GAP = 17.0
+    #: After a run without any wheel speed longer than this [s] (and up to
+    #: :data:`MAX_SPEED_GAP`), the first row with a speed is checked: where the outlier gate
+    #: leaves a returning speed out (the prediction through the run disagrees with it), the
+    #: filter starts afresh from that row; where it takes them, the filter goes on. ``inf``:
+    #: never checked. A filter without an outlier gate is never checked.
+    SPEED_CHECK_GAP = 5.0
     #: Diagnostic counters that a fresh start keeps (attribute names).
     KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
     #: Fresh starts after which a run in which no start got past its first two steps
@@ -783,7 +785,8 @@ class KalmanPairEstimator(PairEstimator):
         ±90°, where the ground would be beyond vertical, or its standard deviation past
         90°), where the step's arithmetic broke down
         (:class:`~traction.errors.NumericalError`), and where a wheel speed comes back after
-        a run without any longer than :data:`MAX_SPEED_GAP`, the filter starts afresh from
+        a run without any longer than :data:`MAX_SPEED_GAP` (or than :data:`SPEED_CHECK_GAP`,
+        where the outlier gate leaves it out), the filter starts afresh from
         this measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
         incomplete). Where the fresh start is no better (the row itself is wild: an angle
         past ±90° or a standard deviation past 90° after it), the row reports its pitch as
@@ -830,11 +833,21 @@ class KalmanPairEstimator(PairEstimator):
         self._age += 1
         if self._starting_afresh:
             return estimate
+        if since_speeds > self.SPEED_CHECK_GAP and self._left_out_speeds(counters):
+            return self._start_afresh(measurement, counters)
         if not _plausible(estimate):
             return self._start_afresh(measurement, counters)
         if self._age > 2:
             self._ran_sanely = True
         return estimate
+
+    def _left_out_speeds(self, counters: tuple[dict[str, int], list[int] | None]) -> bool:
+        """Whether the outlier gate left a wheel speed out since ``counters`` were taken."""
+        gate = getattr(self, "gate", None)
+        before = counters[1]
+        if not isinstance(gate, OutlierGate) or before is None:
+            return False
+        return any(gate.rejected[s] > before[s] for s in (Sensor.V_REAR, Sensor.V_FRONT))
 
     def _counters(self) -> tuple[dict[str, int], list[int] | None]:
         """The diagnostic counters a fresh start keeps: :data:`KEPT_COUNTERS` and the outlier

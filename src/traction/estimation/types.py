@@ -21,7 +21,8 @@ class EstimateStatus(StrEnum):
     ``RESTARTED`` means the estimator restarted at this step: ``ekf-map`` found itself on the
     wrong (mirrored) solution and restarted from a more robust twin, or a Kalman estimator
     started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP``, when the wheel speeds
-    came back after a run without them longer than ``MAX_SPEED_GAP``, or from a diverged state
+    came back after a run without them longer than ``MAX_SPEED_GAP`` (or longer than
+    ``SPEED_CHECK_GAP`` and against the prediction), or from a diverged state
     (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means
     a sensor reading disagreed with the prediction by far more than its noise and was left out
     (see :class:`~traction.estimation.kalman.OutlierGate`). ``WARM_UP`` means the estimator
