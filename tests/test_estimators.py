@@ -588,6 +588,25 @@ def test_standing_still_leaves_the_angles_uncertain(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_rows_standing_still_are_flagged_stationary(name: str) -> None:
+    """Standing still the angles are held, not observed: those rows say so (they were 'ok')."""
+    _, log = _stop_and_go(False, 0, (10.0, 20.0))
+    noise = SensorNoise(math.radians(0.5), 0.002).scaled(1.5)
+    status = PAIR_ESTIMATORS.make(name, 0.3, noise).run(log).status
+    still = status == EstimateStatus.STATIONARY.value
+    # The stop detector averages 0.5 s of speed readings: it sees the stop within that, and
+    # the start within a few readings of it.
+    assert np.all(still[(log.t >= 10.6) & (log.t < 20.0)])
+    assert not np.any(still[(log.t < 10.0) | (log.t >= 20.2)])
+    # A dropout keeps its own flag.
+    gapped = dataclasses.replace(
+        log, pitch=np.where(np.abs(log.t - 15.0) < 0.01, np.nan, log.pitch)
+    )
+    status = PAIR_ESTIMATORS.make(name, 0.3, noise).run(gapped).status
+    assert status[np.abs(log.t - 15.0) < 0.01].tolist() == [EstimateStatus.DROPOUT.value]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 @pytest.mark.parametrize("gyro", [False, True])
 def test_wheels_starting_again_are_not_outliers(name: str, gyro: bool) -> None:
     # The speeds jump from 0.1 to 0 m/s and back in one sample when the wheels stop and start:

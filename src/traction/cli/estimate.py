@@ -435,6 +435,13 @@ def estimate(
             "flagged 'outlier' and on dropout rows; -p outlier_sigmas=... widens the gate, "
             "-p outlier_sigmas=none turns it off"
         )
+    still = int(np.count_nonzero(result.status == EstimateStatus.STATIONARY.value))
+    if still:
+        say(
+            f"{still} row(s) flagged 'stationary': the pair stood still, where the speeds "
+            "cannot see the angles, so they are held from before the stop (their σ says how "
+            "well they are known)"
+        )
     if log.has_truth:
         try:
             rear, front = result.rms_error(log, transient)

@@ -579,8 +579,14 @@ def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: fl
         )
     if unusual.get(EstimateStatus.RESTARTED.value):
         say(
-            "'restarted': a bogie filter started afresh, after a time gap over 5 s, from a "
-            "diverged state or after a numerical breakdown"
+            "'restarted': a bogie filter started afresh, after a time gap over 5 s, when the "
+            "wheel rates came back after a long run without them, from a diverged state or "
+            "after a numerical breakdown"
+        )
+    if unusual.get(EstimateStatus.STATIONARY.value):
+        say(
+            "'stationary': the wheels stood still, where the rates cannot see the angles, so "
+            "they are held from before the stop (their σ says how well they are known)"
         )
     if unusual.get(EstimateStatus.OUTLIER.value):
         say(

@@ -459,7 +459,7 @@ class ContactEKF(KalmanPairEstimator):
         self._stack_rows(stack, kf, m, self._memory_readings(float(kf.x[_A, 0])))
         rejected = self.gate.update(m.t, ((stack, kf),))
         self._remember(kf.x[:, 0], kf.P.diagonal())
-        return step_status(m, rejected)
+        return step_status(m, rejected, self.stops.both_stopped)
 
     @staticmethod
     def _rear_speed_x(x: np.ndarray) -> float:
@@ -773,7 +773,7 @@ class ContactEKF(KalmanPairEstimator):
             self.recording = best.steps
         x, P = self._moments(hs) if len(hs) > 1 else (best.kf.x[:, 0], best.kf.P)
         self._remember(x, P.diagonal())
-        status = step_status(m, rejected)
+        status = step_status(m, rejected, self.stops.both_stopped)
         return PairEstimate(
             float(x[_G1]),
             float(x[_G2]),

@@ -581,7 +581,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 gyro_var = self.noise.pitch_rate_std**2
                 stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE, gyro_var)
         rejected = self.gate.update(m.t, ((stack, kf),))
-        return step_status(m, rejected)
+        return step_status(m, rejected, self.stops.both_stopped)
 
     def _linearisation_speed(self, v: float) -> float:
         """The rear speed [m/s] the Jacobians are taken at: ``v``, or 0 where the rear wheel

@@ -637,6 +637,11 @@ class StopDetector:
         """Whether wheel ``wheel`` (0 rear, 1 front) stands still, as of the last :meth:`add`."""
         return self._stopped[wheel]
 
+    @property
+    def both_stopped(self) -> bool:
+        """Whether both wheels stand still, as of the last :meth:`add`."""
+        return self._stopped[0] and self._stopped[1]
+
 
 #: Contact angle and standard deviation [rad] at which an estimate counts as diverged: 90°,
 #: ground beyond vertical (the filters restart there, the smoother keeps the forward row).
@@ -669,12 +674,17 @@ def _pitch_only(m: PairMeasurement, status: EstimateStatus) -> PairEstimate:
     return PairEstimate(p, p, UNKNOWN_ANGLE_STD, UNKNOWN_ANGLE_STD, status)
 
 
-def step_status(m: PairMeasurement, rejected: Collection[int]) -> EstimateStatus:
+def step_status(
+    m: PairMeasurement, rejected: Collection[int], stopped: bool = False
+) -> EstimateStatus:
     """A gated filter step's status: a dropout (some input NaN), else an outlier left out, else
-    OK."""
+    stationary where ``stopped`` (both wheels stand still, so the angles are held, not
+    observed), else OK."""
     if not m.complete:
         return EstimateStatus.DROPOUT
-    return EstimateStatus.OUTLIER if rejected else EstimateStatus.OK
+    if rejected:
+        return EstimateStatus.OUTLIER
+    return EstimateStatus.STATIONARY if stopped else EstimateStatus.OK
 
 
 class KalmanPairEstimator(PairEstimator):

@@ -18,6 +18,8 @@ class EstimateStatus(StrEnum):
     estimator predicted through it. The closed-form cases (``STATIONARY``, ``PIVOT``,
     ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was degenerate at this step: the
     kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
+    ``STATIONARY`` from ``ekf`` and ``ekf-map`` means both wheels stood still (their stop
+    detector's test), where the angles cannot be observed: they are held, with their σ.
     ``RESTARTED`` means the estimator restarted at this step: ``ekf-map`` found itself on the
     wrong (mirrored) solution and restarted from a more robust twin, or a Kalman estimator
     started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP``, when the wheel speeds
