@@ -455,9 +455,19 @@ def test_a_pitch_in_degrees_within_pi_gets_a_warning(planar_truth: PairTruth) ->
     assert unit_warnings(log) == []
     degrees = dataclasses.replace(log, pitch=np.degrees(log.pitch))
     assert float(np.max(np.abs(degrees.pitch))) < math.pi
-    warnings = unit_warnings(degrees)
-    assert any("is it in degrees" in w for w in warnings)
-    assert any("pitch looks like degrees" in w for w in warnings)
+    # One warning, giving both reasons (there were two warnings for one mistake).
+    (warning,) = unit_warnings(degrees)
+    assert "is it in degrees" in warning
+    assert "times what pitch_rate integrates to (1 with both in radians, 57.3" in warning
+    # The gyro's evidence alone, where neither the noise nor the largest pitch gives it away.
+    flatter = dataclasses.replace(
+        planar_truth, pitch=0.04 * planar_truth.pitch, pitch_rate=0.04 * planar_truth.pitch_rate
+    )
+    quiet = measure(flatter, SensorNoise(math.radians(0.05), 0.002, 0.01), np.random.default_rng(0))
+    quiet = dataclasses.replace(quiet, pitch=np.degrees(quiet.pitch))
+    assert float(np.max(np.abs(quiet.pitch))) < 1.0
+    (warning,) = unit_warnings(quiet)
+    assert warning.startswith("pitch looks like degrees: it changes")
     # Both in degrees: the gain is 1 again, but the noise still shows.
     both = dataclasses.replace(degrees, pitch_rate=np.degrees(log.pitch_rate))
     assert any("is it in degrees" in w for w in unit_warnings(both))

@@ -641,6 +641,7 @@ def pitch_unit_warnings(
             "is steeper than ground a wheeled vehicle drives on: is it in degrees? it must be in "
             "radians"
         )
+    said_degrees = bool(out)
     if pitch_rate is None:
         return out
     ok = ~(np.isnan(pitch) | np.isnan(pitch_rate))
@@ -661,11 +662,14 @@ def pitch_unit_warnings(
             "pitch_rate integrates to (1 in rad/s, 1/57.3 in deg/s); it must be in rad/s"
         )
     elif 20.0 < gain < 200.0:
-        out.append(
-            f"pitch looks like degrees: it changes {gain:.3g} times what pitch_rate "
-            "integrates to (1 with both in radians, 57.3 with the pitch in degrees); "
-            "it must be in radians"
+        evidence = (
+            f"it changes {gain:.3g} times what pitch_rate integrates to (1 with both in "
+            "radians, 57.3 with the pitch in degrees)"
         )
+        if said_degrees:  # one warning, with both reasons
+            out[0] = f"{out[0]}; {evidence}"
+        else:
+            out.append(f"pitch looks like degrees: {evidence}; it must be in radians")
     elif 0.0005 < gain < 0.002:
         out.append(
             f"t looks like milliseconds: the pitch changes {gain:.3g} times what pitch_rate "
