@@ -5,8 +5,10 @@
 The README's synthetic terrain at 0.2 m/s, σα = 1°, σv = 0.002 m/s, a 0.01 rad/s gyro, and the
 front encoder reading 0 from t = 20 s to 30 s. As ``traction estimate`` does, the rows where
 one speed is implausible become dropouts of both speeds. Prints each estimator's RMS error per
-wheel over the 6 s after the encoder recovers, with the shipped policy and with the old one
-(``MAX_SPEED_GAP`` 12 s, 7 s for ``ekf-map``, and no check of the returning speeds).
+wheel over the 6 s after the encoder recovers, with the shipped policy and with the old
+thresholds (``MAX_SPEED_GAP`` 12 s, 7 s for ``ekf-map``, and no check of the returning speeds;
+a restart then still starts from the row after the returning one, as now, so ``ekf-map``'s
+"old" is not quite session 12's).
 """
 
 from __future__ import annotations

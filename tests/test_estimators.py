@@ -21,7 +21,7 @@ from traction.estimation import (
     rts_smooth,
 )
 from traction.estimation.base import with_progress
-from traction.estimation.kalman import KalmanStep, MeasurementStack, Sensor
+from traction.estimation.kalman import UNKNOWN_ANGLE_STD, KalmanStep, MeasurementStack, Sensor
 from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
@@ -804,6 +804,35 @@ def test_speeds_that_return_against_the_prediction_start_the_filter_afresh(
         assert np.all(np.isfinite(result.gamma_front))
 
 
+def test_a_spike_on_the_first_row_after_a_speed_gap_is_not_started_from(
+    long_log: PairLog,
+) -> None:
+    """The gate leaves the spike out and the check restarts the filter: from the next row, not
+    from the spike (a filter started from it took it as its speed: ekf 22 deg RMS after).
+    Not ekf-map: its map's prediction after the run is too wide for the gate to see this
+    spike, which it takes in (docs/results/estimation-speed-gaps.md)."""
+    name = "ekf"
+    log = _without_speeds(long_log, 5.0, 8.0)
+    back = int(np.argmax(log.t >= 13.0))
+    spiked = dataclasses.replace(log, v_rear=log.v_rear.copy())
+    spiked.v_rear[back] *= 1.4
+    after = (log.t >= 13.0) & (log.t < 23.0)
+    errors = []
+    for run in (log, spiked):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+        result = est.run(run)
+        err = np.concatenate(
+            [
+                result.gamma_rear[after] - long_log.gamma_rear[after],  # type: ignore[index]
+                result.gamma_front[after] - long_log.gamma_front[after],  # type: ignore[index]
+            ]
+        )
+        errors.append(math.degrees(float(np.sqrt(np.mean(err**2)))))
+    assert result.status[back] == EstimateStatus.RESTARTED.value  # the spiked run
+    assert result.gamma_rear_std[back] == UNKNOWN_ANGLE_STD  # the spike's row: the pitch
+    assert errors[1] < errors[0] + 1.0, errors
+
+
 def test_ekf_map_twin_starts_afresh_after_a_speed_gap_while_the_map_goes_on(
     long_log: PairLog,
 ) -> None:
@@ -811,4 +840,9 @@ def test_ekf_map_twin_starts_afresh_after_a_speed_gap_while_the_map_goes_on(
     twin = est.guard  # type: ignore[attr-defined]
     assert twin is not None and twin.MAX_SPEED_GAP == est.TWIN_SPEED_GAP == 5.0  # type: ignore[attr-defined]
     est.run(_without_speeds(long_log, 5.0, 8.0))
+    assert (twin.fresh_starts, est.fresh_starts) == (1, 0)  # type: ignore[attr-defined]
+    # The twin reads no front speed: a front speed alone does not end its run without speeds.
+    out = (long_log.t >= 5.0) & (long_log.t < 13.0)
+    rear_out = dataclasses.replace(long_log, v_rear=np.where(out, np.nan, long_log.v_rear))
+    est.run(rear_out)
     assert (twin.fresh_starts, est.fresh_starts) == (1, 0)  # type: ignore[attr-defined]

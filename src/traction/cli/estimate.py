@@ -401,7 +401,9 @@ def estimate(
         if isinstance(speed_gap, float) and math.isfinite(speed_gap):
             speeds = f", when the wheel speeds came back after over {speed_gap:g} s without them"
             check = getattr(est, "SPEED_CHECK_GAP", None)
-            if isinstance(check, float) and check < speed_gap:
+            gate = getattr(est, "gate", None)
+            gated = isinstance(gate, OutlierGate) and gate.sigmas is not None
+            if gated and isinstance(check, float) and check < speed_gap:
                 speeds += f" (after over {check:g} s, where they disagreed with the prediction)"
         say(
             f"the filter started afresh {fresh} time(s), after a time gap over 5 s{speeds}, "
@@ -439,8 +441,9 @@ def estimate(
     if still:
         say(
             f"{still} row(s) flagged 'stationary': the pair stood still, where the speeds "
-            "cannot see the angles, so they are held from before the stop (their σ says how "
-            "well they are known)"
+            "cannot see the angles; there they rest on the rows "
+            f"{'around' if smooth else 'before'} the stop (their σ says how well they are "
+            "known)"
         )
     if log.has_truth:
         try:

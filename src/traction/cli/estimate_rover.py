@@ -509,7 +509,7 @@ def estimate_rover(
             ),
             plot,
         )
-    _report(label, log, result, transient)
+    _report(label, log, result, transient, smooth)
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")
@@ -568,7 +568,9 @@ def _isolated(past: np.ndarray) -> bool:
     return True
 
 
-def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: float) -> None:
+def _report(
+    estimator: str, log: RoverLog, result: RoverEstimates, transient: float, smooth: bool
+) -> None:
     """Print what the statuses say, a divergence warning and the scores against truth."""
     counts = Counter(result.status.ravel().tolist())
     unusual = {k: v for k, v in counts.items() if k != EstimateStatus.OK.value}
@@ -580,13 +582,14 @@ def _report(estimator: str, log: RoverLog, result: RoverEstimates, transient: fl
     if unusual.get(EstimateStatus.RESTARTED.value):
         say(
             "'restarted': a bogie filter started afresh, after a time gap over 5 s, when the "
-            "wheel rates came back after a long run without them, from a diverged state or "
-            "after a numerical breakdown"
+            "wheel rates came back after a long run without them (over 17 s, or over 5 s "
+            "against the prediction), from a diverged state or after a numerical breakdown"
         )
     if unusual.get(EstimateStatus.STATIONARY.value):
         say(
-            "'stationary': the wheels stood still, where the rates cannot see the angles, so "
-            "they are held from before the stop (their σ says how well they are known)"
+            "'stationary': the wheels stood still, where the rates cannot see the angles; "
+            f"there they rest on the rows {'around' if smooth else 'before'} the stop (their σ "
+            "says how well they are known)"
         )
     if unusual.get(EstimateStatus.OUTLIER.value):
         say(

@@ -333,7 +333,10 @@ class SideChain:
         )
         if usable and stopped:
             rear_status = EstimateStatus.STATIONARY
-        elif rear_status == EstimateStatus.OK and pair_est.status != EstimateStatus.OK:
+        elif rear_status == EstimateStatus.OK and pair_est.status not in (
+            EstimateStatus.OK,
+            EstimateStatus.STATIONARY,  # this wheel's own test, above, says it moves
+        ):
             rear_status = pair_est.status  # the rear angle is built on the middle wheel's
         measured = math.nan
         measured_var = math.inf

@@ -583,6 +583,12 @@ class TerrainMapEKF(KalmanPairEstimator):
         rejected = self.gate.update(m.t, ((stack, kf),))
         return step_status(m, rejected, self.stops.both_stopped)
 
+    def has_speed(self, measurement: PairMeasurement) -> bool:
+        """As :meth:`KalmanPairEstimator.has_speed`; the pitch-only twin reads only the rear."""
+        if self.front_speed:
+            return super().has_speed(measurement)
+        return not math.isnan(measurement.v_rear)
+
     def _linearisation_speed(self, v: float) -> float:
         """The rear speed [m/s] the Jacobians are taken at: ``v``, or 0 where the rear wheel
         stands still (:attr:`stops`; a stopped wheel's estimated speed is noise)."""

@@ -706,15 +706,17 @@ class KalmanPairEstimator(PairEstimator):
     MAX_GAP = 5.0
     #: Longest run of rows without any wheel speed (the pitch still logged: stuck or unlogged
     #: encoders) that the filter predicts through, in [s]; when a speed comes back after a
-    #: longer one, it starts afresh (one wheel's speed alone keeps it going). See
+    #: longer one, it starts afresh from the row after (one wheel's speed alone keeps it
+    #: going; the row itself reports the pitch, see :meth:`_start_from_next`). See
     #: :data:`SPEED_CHECK_GAP` for shorter runs, and docs/results/estimation-speed-gaps.md
     #: (``scripts/speed_gap_study.py``) for the figures behind both.
     MAX_SPEED_GAP = 17.0
     #: After a run without any wheel speed longer than this [s] (and up to
     #: :data:`MAX_SPEED_GAP`), the first row with a speed is checked: where the outlier gate
     #: leaves a returning speed out (the prediction through the run disagrees with it), the
-    #: filter starts afresh from that row; where it takes them, the filter goes on. ``inf``:
-    #: never checked. A filter without an outlier gate is never checked.
+    #: filter starts afresh from the row after; where it takes them, the filter goes on.
+    #: ``inf``: never checked. A filter without an outlier gate (``ekf-paper``, or with
+    #: ``outlier_sigmas=None``) is never checked.
     SPEED_CHECK_GAP = 5.0
     #: Diagnostic counters that a fresh start keeps (attribute names).
     KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
@@ -793,20 +795,22 @@ class KalmanPairEstimator(PairEstimator):
         """One step, with safeguards around :meth:`filter_step`: after a time gap longer than
         :data:`MAX_GAP`, where the estimate has diverged (a contact angle not finite or past
         ±90°, where the ground would be beyond vertical, or its standard deviation past
-        90°), where the step's arithmetic broke down
-        (:class:`~traction.errors.NumericalError`), and where a wheel speed comes back after
-        a run without any longer than :data:`MAX_SPEED_GAP` (or than :data:`SPEED_CHECK_GAP`,
-        where the outlier gate leaves it out), the filter starts afresh from
-        this measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
-        incomplete). Where the fresh start is no better (the row itself is wild: an angle
-        past ±90° or a standard deviation past 90° after it), the row reports its pitch as
-        both angles, with :data:`UNKNOWN_ANGLE_STD`, and the filter starts from the next
-        complete row. A filter that breaks down within two steps of its start raises (then
-        the settings or the log, not one reading, are at fault); so does :meth:`run` where
-        the filter never ran sanely (see :meth:`check_run`). Counters
-        (:data:`KEPT_COUNTERS`, the outlier gate's) carry over, as they stood before the
-        step that failed (the fresh start's step counts that row once). A run of rows with
-        no reading at all (every cell empty) counts as a gap between the rows around it."""
+        90°), and where the step's arithmetic broke down
+        (:class:`~traction.errors.NumericalError`), the filter starts afresh from this
+        measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
+        incomplete). Where a wheel speed comes back after a run without any longer than
+        :data:`MAX_SPEED_GAP` (or than :data:`SPEED_CHECK_GAP`, where the outlier gate leaves
+        it out), the row is flagged so too but reports its pitch as both angles, with
+        :data:`UNKNOWN_ANGLE_STD`, and the filter starts from the next complete row (see
+        :meth:`_start_from_next`). Where the fresh start is no better (the row itself is
+        wild: an angle past ±90° or a standard deviation past 90° after it), the row reports
+        its pitch in the same way and the filter starts from the next complete row. A
+        filter that breaks down within two steps of its start raises (then the settings or
+        the log, not one reading, are at fault); so does :meth:`run` where the filter never
+        ran sanely (see :meth:`check_run`). Counters (:data:`KEPT_COUNTERS`, the outlier
+        gate's) carry over, as they stood before the step that failed (the fresh start's
+        step counts that row once). A run of rows with no reading at all (every cell empty)
+        counts as a gap between the rows around it."""
         m = measurement
         has_data = not (
             math.isnan(m.pitch)
@@ -817,22 +821,25 @@ class KalmanPairEstimator(PairEstimator):
         estimate = self._guarded_step(m, has_data)
         if has_data:
             self._t_data = m.t
-        if not (math.isnan(m.v_rear) and math.isnan(m.v_front)):
+        if self.has_speed(m):
             self._t_speeds = m.t
         return estimate
+
+    def has_speed(self, measurement: PairMeasurement) -> bool:
+        """Whether ``measurement`` holds a wheel speed this filter reads (either, here)."""
+        return not (math.isnan(measurement.v_rear) and math.isnan(measurement.v_front))
 
     def _guarded_step(self, measurement: PairMeasurement, has_data: bool) -> PairEstimate:
         """:meth:`step` but for the time of the last row with a reading."""
         since_data = measurement.t - self._t_data if has_data else 0.0
         m = measurement
-        has_speeds = not (math.isnan(m.v_rear) and math.isnan(m.v_front))
-        since_speeds = m.t - self._t_speeds if has_speeds else 0.0
+        since_speeds = m.t - self._t_speeds if self.has_speed(m) else 0.0
         if not self._starting_afresh and (
-            m.t - self._t > self.MAX_GAP
-            or since_data > self.MAX_GAP
-            or since_speeds > self.MAX_SPEED_GAP
+            m.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP
         ):
             return self._start_afresh(measurement, self._counters())
+        if not self._starting_afresh and since_speeds > self.MAX_SPEED_GAP:
+            return self._start_from_next(measurement, self._counters())
         counters = self._counters()
         try:
             estimate = self.filter_step(measurement)
@@ -844,7 +851,7 @@ class KalmanPairEstimator(PairEstimator):
         if self._starting_afresh:
             return estimate
         if since_speeds > self.SPEED_CHECK_GAP and self._left_out_speeds(counters):
-            return self._start_afresh(measurement, counters)
+            return self._start_from_next(measurement, counters)
         if not _plausible(estimate):
             return self._start_afresh(measurement, counters)
         if self._age > 2:
@@ -889,6 +896,19 @@ class KalmanPairEstimator(PairEstimator):
             self._restore(self._counters())
             return _pitch_only(measurement, EstimateStatus.RESTARTED)
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
+
+    def _start_from_next(
+        self, measurement: PairMeasurement, counters: tuple[dict[str, int], list[int] | None]
+    ) -> PairEstimate:
+        """Reset the filter (``counters`` as for :meth:`_start_afresh`) and report
+        ``measurement`` as its pitch: the filter starts from the next complete row. For the
+        first row with speeds after a long run without: nothing can test its readings (an
+        encoder coming back may spike, and the gate may just have left them out), and a
+        filter started from a spike takes it as its speed."""
+        self._restore(counters)
+        self.fresh_starts += 1
+        status = EstimateStatus.RESTARTED if measurement.complete else EstimateStatus.DROPOUT
+        return _pitch_only(measurement, status)
 
     def _restore(self, counters: tuple[dict[str, int], list[int] | None]) -> None:
         """Reset the filter, keeping the diagnostic ``counters`` (from :meth:`_counters`)."""
