@@ -64,12 +64,15 @@ def _noise(truth: PairTruth, variant: str) -> SensorNoise:
 POLICIES = ("through", "afresh", "twin", "check", "check+twin", "shipped")
 
 
-def _score(job: tuple[str, str, float, str, int, int, int]) -> float:
-    name, variant, gap, policy, terrain_count, terrain, seed = job
+def _score(job: tuple[str, str, float, str, int, int, int, bool]) -> float:
+    name, variant, gap, policy, terrain_count, terrain, seed, shared = job
     warnings.simplefilter("ignore")
     truth = _terrains(terrain_count)[terrain]
     true = _noise(truth, variant)
-    log = measure(truth, true, np.random.default_rng(1000 + seed))
+    # Noise seed ``seed`` of terrain ``terrain``; ``shared``: the same draws on every terrain
+    # (how tables 1-3 were made, which made the terrains' runs correlated).
+    rng = np.random.default_rng(1000 + seed if shared else [1000 + seed, terrain])
+    log = measure(truth, true, rng)
     out_ = (log.t >= START) & (log.t < START + gap)
     log = dataclasses.replace(
         log,
@@ -123,6 +126,12 @@ def main() -> None:
     parser.add_argument("--estimators", default=",".join(ESTIMATORS), help="pair estimators")
     parser.add_argument("--variants", default=",".join(VARIANTS), help="noise variants")
     parser.add_argument("--policies", default=",".join(POLICIES), help="policies (POLICIES)")
+    parser.add_argument(
+        "--shared-noise",
+        action="store_true",
+        help="the same noise draws on every terrain (as tables 1-3 and table 4's first run were "
+        "made; by default each terrain has its own)",
+    )
     args = parser.parse_args()
     if min(args.terrains, args.seeds, args.workers) < 1:
         parser.error("--terrains, --seeds and --workers must be at least 1")
@@ -140,7 +149,7 @@ def main() -> None:
         for policy in policies
     ]
     runs = [(k, s) for k in range(args.terrains) for s in range(args.seeds)]
-    jobs = [(*cell, args.terrains, k, s) for cell in cells for k, s in runs]
+    jobs = [(*cell, args.terrains, k, s, args.shared_noise) for cell in cells for k, s in runs]
     with mp.Pool(args.workers) as pool:
         scores = pool.map(_score, jobs, chunksize=16)
     n = len(runs)
