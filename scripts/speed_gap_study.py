@@ -17,7 +17,6 @@ docs/results/estimation-speed-gaps.md holds the runs."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import math
 import multiprocessing as mp
@@ -73,12 +72,7 @@ def _score(job: tuple[str, str, float, str, int, int, int, bool]) -> float:
     # (how tables 1-3 were made, which made the terrains' runs correlated).
     rng = np.random.default_rng(1000 + seed if shared else [1000 + seed, terrain])
     log = measure(truth, true, rng)
-    out_ = (log.t >= START) & (log.t < START + gap)
-    log = dataclasses.replace(
-        log,
-        v_rear=np.where(out_, np.nan, log.v_rear),
-        v_front=np.where(out_, np.nan, log.v_front),
-    )
+    log = log.without_speeds((log.t >= START) & (log.t < START + gap))
     assumed = SensorNoise(
         1.5 * true.pitch_std,
         1.5 * true.speed_std,

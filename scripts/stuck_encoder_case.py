@@ -46,12 +46,7 @@ def main() -> None:
         log = measure(truth, NOISE, np.random.default_rng(seed))
         stuck = (log.t >= STUCK[0]) & (log.t < STUCK[1])
         log = dataclasses.replace(log, v_front=np.where(stuck, 0.0, log.v_front))
-        bad = implausible_speeds(log, NOISE.speed_std)
-        log = dataclasses.replace(
-            log,
-            v_rear=np.where(bad, np.nan, log.v_rear),
-            v_front=np.where(bad, np.nan, log.v_front),
-        )
+        log = log.without_speeds(implausible_speeds(log, NOISE.speed_std))
         for name, old_gap in OLD_GAP.items():
             for policy in ("shipped", "old"):
                 est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)

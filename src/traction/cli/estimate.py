@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import math
 import types
@@ -43,6 +42,7 @@ from ..estimation.log import (
     estimate_noise,
     implausible_speeds,
     moving_rows,
+    opposite_speeds,
     true_runs,
     unit_warnings,
 )
@@ -470,7 +470,7 @@ def _drop_implausible_speeds(log: PairLog, speed_std: float, path: Path) -> Pair
             (an encoder's sign flipped), or where no row's speeds are plausible.
     """
     moving = moving_rows(log, speed_std)
-    against = int(np.count_nonzero(moving & (np.nan_to_num(log.v_rear * log.v_front) < 0.0)))
+    against = int(np.count_nonzero(moving & opposite_speeds(log)))
     total = int(np.count_nonzero(moving))
     if total >= 10 and against > 0.5 * total:
         raise LogFormatError(
@@ -496,11 +496,7 @@ def _drop_implausible_speeds(log: PairLog, speed_std: float, path: Path) -> Pair
         "unlogged encoder, a wheel spinning in place): both speeds there are treated as "
         "dropouts, and those rows flagged 'dropout'"
     )
-    return dataclasses.replace(
-        log,
-        v_rear=np.where(bad, np.nan, log.v_rear),
-        v_front=np.where(bad, np.nan, log.v_front),
-    )
+    return log.without_speeds(bad)
 
 
 def _score(rms: float, scored: int, rows: int) -> str:

@@ -26,7 +26,7 @@ from ..estimation import (
     rts_smooth_rover,
     run_rover_estimator,
 )
-from ..estimation.kalman import DIVERGED
+from ..estimation.kalman import DIVERGED, KalmanPairEstimator
 from ..estimation.log import (
     MAX_ANGLE_NOISE,
     MIN_ROWS_FOR_NOISE,
@@ -581,9 +581,11 @@ def _report(
         )
     if unusual.get(EstimateStatus.RESTARTED.value):
         say(
-            "'restarted': a bogie filter started afresh, after a time gap over 5 s, when the "
-            "wheel rates came back after a long run without them (over 17 s, or over 5 s "
-            "against the prediction), from a diverged state or after a numerical breakdown"
+            "'restarted': a bogie filter started afresh, after a time gap over "
+            f"{KalmanPairEstimator.MAX_GAP:g} s, when the wheel rates came back after a long "
+            f"run without them (over {KalmanPairEstimator.MAX_SPEED_GAP:g} s, or over "
+            f"{KalmanPairEstimator.SPEED_CHECK_GAP:g} s against the prediction), from a "
+            "diverged state or after a numerical breakdown"
         )
     if unusual.get(EstimateStatus.STATIONARY.value):
         say(

@@ -831,15 +831,14 @@ class KalmanPairEstimator(PairEstimator):
 
     def _guarded_step(self, measurement: PairMeasurement, has_data: bool) -> PairEstimate:
         """:meth:`step` but for the time of the last row with a reading."""
-        since_data = measurement.t - self._t_data if has_data else 0.0
         m = measurement
+        since_data = m.t - self._t_data if has_data else 0.0
         since_speeds = m.t - self._t_speeds if self.has_speed(m) else 0.0
-        if not self._starting_afresh and (
-            m.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP
-        ):
-            return self._start_afresh(measurement, self._counters())
-        if not self._starting_afresh and since_speeds > self.MAX_SPEED_GAP:
-            return self._start_from_next(measurement, self._counters())
+        if not self._starting_afresh:
+            if m.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP:
+                return self._start_afresh(m, self._counters())
+            if since_speeds > self.MAX_SPEED_GAP:
+                return self._start_from_next(m, self._counters())
         counters = self._counters()
         try:
             estimate = self.filter_step(measurement)

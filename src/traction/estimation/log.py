@@ -13,6 +13,7 @@ Empty cells and ``nan`` mark a dropout. Any other problem raises
 from __future__ import annotations
 
 import csv
+import dataclasses
 import errno
 import itertools
 import math
@@ -44,6 +45,7 @@ __all__ = [
     "estimate_noise",
     "implausible_speeds",
     "moving_rows",
+    "opposite_speeds",
     "pitch_unit_warnings",
     "read_csv_table",
     "read_log_csv",
@@ -114,6 +116,14 @@ class PairLog:
         """Mask of the dropout rows: the pitch or a speed is NaN (the rows the estimators flag
         ``dropout``; a missing pitch rate alone is not one, as the gyro is optional)."""
         return np.isnan(self.pitch) | np.isnan(self.v_rear) | np.isnan(self.v_front)
+
+    def without_speeds(self, rows: NDArray[np.bool_]) -> PairLog:
+        """The log with both wheel speeds emptied (dropouts) on ``rows`` (a mask)."""
+        return dataclasses.replace(
+            self,
+            v_rear=np.where(rows, np.nan, self.v_rear),
+            v_front=np.where(rows, np.nan, self.v_front),
+        )
 
     def measurements(self) -> Iterator[PairMeasurement]:
         """The log as a sequence of per-step measurements."""
@@ -577,8 +587,7 @@ def implausible_speeds(log: PairLog, speed_std: float) -> NDArray[np.bool_]:
     slow = np.fmin(np.abs(log.v_rear), np.abs(log.v_front))
     fast = np.fmax(np.abs(log.v_rear), np.abs(log.v_front))
     moving = moving_rows(log, speed_std)
-    against = np.nan_to_num(log.v_rear * log.v_front) < 0.0
-    bad = moving & ((np.nan_to_num(slow) < MIN_SPEED_SHARE * fast) | against)
+    bad = moving & ((np.nan_to_num(slow) < MIN_SPEED_SHARE * fast) | opposite_speeds(log))
     bad &= np.isfinite(log.v_rear) & np.isfinite(log.v_front)
     keep = np.zeros_like(bad)
     for start, stop in true_runs(bad):
@@ -592,6 +601,11 @@ def moving_rows(log: PairLog, speed_std: float) -> NDArray[np.bool_]:
     """Rows where the faster wheel passes ``max(0.005 m/s, 5 speed_std)`` [m/s]."""
     fast = np.fmax(np.abs(log.v_rear), np.abs(log.v_front))
     return np.asarray(np.nan_to_num(fast) > max(MIN_MOVING_SPEED, 5.0 * speed_std))
+
+
+def opposite_speeds(log: PairLog) -> NDArray[np.bool_]:
+    """Rows where the two wheel speeds have opposite signs (False where one is missing)."""
+    return np.asarray(np.nan_to_num(log.v_rear * log.v_front) < 0.0)
 
 
 def true_runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
