@@ -58,9 +58,11 @@ def _noise(truth: PairTruth, variant: str) -> SensorNoise:
 #: on; "afresh", every filter starts afresh; "twin" (``ekf-map`` without a gyro), the main
 #: filter goes on while its pitch-only twin, which restarts it when it finds it on the
 #: mirrored terrain, starts afresh; "check", every filter goes on unless its outlier gate
-#: leaves the first returning speed out, and then starts afresh; "check+twin", the main filter
-#: as in "check" and the twin afresh; "shipped", the estimator's own settings.
-POLICIES = ("through", "afresh", "twin", "check", "check+twin", "shipped")
+#: leaves a returning speed out (on the first ``SPEED_CHECK_ROWS`` rows), and then starts
+#: afresh; "check+twin", the main filter as in "check" and the twin afresh; "shipped", the
+#: estimator's own settings; "one-row", the shipped settings but with only the first
+#: returning row checked (``SPEED_CHECK_ROWS`` 1: the shipped policy before session 14).
+POLICIES = ("through", "afresh", "twin", "check", "check+twin", "shipped", "one-row")
 
 
 def _score(job: tuple[str, str, float, str, int, int, int, bool]) -> float:
@@ -86,7 +88,9 @@ def _score(job: tuple[str, str, float, str, int, int, int, bool]) -> float:
     twin = getattr(estimator, "guard", None)
     if policy in ("twin", "check+twin") and twin is None:
         return math.nan  # no twin: the same as "through"
-    if policy == "shipped":
+    if policy in ("shipped", "one-row"):
+        if policy == "one-row":
+            estimator.SPEED_CHECK_ROWS = 1
         return _error(truth, log, gap, estimator.run(log))
     estimator.MAX_SPEED_GAP = 0.5 * gap if policy == "afresh" else math.inf
     if isinstance(twin, KalmanPairEstimator):
@@ -109,11 +113,18 @@ def _error(truth: PairTruth, log: PairLog, gap: float, est: PairEstimates) -> fl
     return math.degrees(float(np.sqrt(np.mean(err**2))))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def training_parser(doc: str) -> argparse.ArgumentParser:
+    """A study's parser with the options every training-terrain study takes: ``--terrains``,
+    ``--seeds`` and ``--workers`` (its description is ``doc``'s first paragraph)."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     parser.add_argument("--terrains", type=int, default=8, help="training terrains [8]")
     parser.add_argument("--seeds", type=int, default=2, help="noise seeds per terrain [2]")
     parser.add_argument("--workers", type=int, default=2, help="processes [2]")
+    return parser
+
+
+def main() -> None:
+    parser = training_parser(__doc__)
     parser.add_argument(
         "--gaps", default=",".join(f"{g:g}" for g in GAPS), help="dropout lengths [s]"
     )

@@ -746,3 +746,32 @@ def test_a_speed_logged_with_the_wrong_sign_or_from_stdin_without_output_is_refu
     assert "is one encoder's sign flipped?" in text
     code, text = _run("estimate", "/dev/stdin", "-l", "1")
     assert code == 1 and "give --output" in text, text
+
+
+def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_fit(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    fits, off = tmp_path / "fits.csv", tmp_path / "off.csv"
+    noisy_log.to_csv(fits)
+    dataclasses.replace(noisy_log, v_front=1.05 * noisy_log.v_front).to_csv(off)
+    code, text = _run("estimate", str(fits), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "a"))
+    assert code == 0, text
+    assert re.search(r"innovation check: mean squared normalised innovation pitch 0\.\d\d", text)
+    assert "disagree" not in text
+    code, text = _run("estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "b"))
+    assert code == 0, text
+    assert "warning: the pitch readings disagree with the filter's predictions" in text
+    assert "--wheelbase" in text and "1 % apart" in text and "speed_scale_std" in text
+    # Learning the front speed's scale, the filter fits the log again.
+    code, text = _run(
+        "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "d"),
+        "-p", "speed_scale_std=0.05",
+    )  # fmt: skip
+    assert code == 0, text
+    assert "innovation check" in text and "disagree" not in text
+    # No gate, no statistics: ekf-paper says nothing of it.
+    code, text = _run(
+        "estimate", str(off), "-e", "ekf-paper", "-l", "1.0", "-o", str(tmp_path / "c")
+    )
+    assert code == 0, text
+    assert "innovation" not in text

@@ -22,6 +22,7 @@ from traction.estimation import (
 )
 from traction.estimation.base import with_progress
 from traction.estimation.kalman import UNKNOWN_ANGLE_STD, KalmanStep, MeasurementStack, Sensor
+from traction.estimation.log import PairEstimates
 from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
@@ -217,23 +218,28 @@ def test_ekf_jacobians_match_finite_differences() -> None:
         np.testing.assert_allclose(est.rigidity_jacobian(x), num_r, atol=1e-7)
 
 
-def test_ekf_scalar_step_matches_its_reference_model() -> None:
+@pytest.mark.parametrize("scaled", [False, True])
+def test_ekf_scalar_step_matches_its_reference_model(scaled: bool) -> None:
     """``predict`` and ``update`` are written out in scalars for speed; they must be the model
     that ``rates``, ``rates_jacobian``, ``propagate``, ``process_noise``, ``rigidity`` and
-    ``rigidity_jacobian`` define (forward and reversing, with and without a gyro)."""
+    ``rigidity_jacobian`` define (forward and reversing, with and without a gyro; with the
+    front speed's scale as an eighth state, read as ``e^b v2``)."""
     rng = np.random.default_rng(11)
+    dim = 8 if scaled else 7
     for speed, gyro in ((0.2, None), (-0.2, None), (0.2, 0.02)):
         noise = SensorNoise(NOISE.pitch_std, NOISE.speed_std, gyro)
-        est = ContactEKF(1.3, noise, memory=False)
+        scale_std = 0.05 if scaled else None
+        est = ContactEKF(1.3, noise, memory=False, speed_scale_std=scale_std)
         est.step(PairMeasurement(0.0, 0.1, speed, speed))
         kf = est._kf
-        assert kf is not None
-        kf.x = np.array([[0.1, speed, 1.05 * speed, 0.02, 0.3, 0.4, -0.6]]).T
-        kf.P = np.diag(rng.uniform(1e-4, 1e-2, 7))
+        assert kf is not None and kf.x.shape == (dim, 1)
+        x = [0.1, speed, 1.05 * speed, 0.02, 0.3, 0.4, -0.6] + ([0.013] if scaled else [])
+        kf.x = np.array([x]).T
+        kf.P = np.diag(rng.uniform(1e-4, 1e-2, dim))
         x0, P0, dt = kf.x.copy(), kf.P.copy(), 0.02
         F = est.predict(kf, dt)
         est._dt = dt
-        F_ref = np.eye(7) + dt * est.rates_jacobian(x0)
+        F_ref = np.eye(dim) + dt * est.rates_jacobian(x0)
         np.testing.assert_allclose(F, F_ref, atol=1e-15)
         np.testing.assert_allclose(kf.x, est.propagate(x0), atol=1e-15)
         P_ref = F_ref @ P0 @ F_ref.T + est.process_noise(x0, dt)
@@ -242,8 +248,13 @@ def test_ekf_scalar_step_matches_its_reference_model() -> None:
         m = PairMeasurement(dt, 0.12, speed, 1.04 * speed, math.nan if gyro is None else 0.05)
         est.update(kf, m)
         # The same update from the reference rows.
-        rows = [np.eye(7)[0], np.eye(7)[1], np.eye(7)[2]]
-        hx = [x1[0, 0], x1[1, 0], x1[2, 0]]
+        eye = np.eye(dim)
+        front, front_hx = eye[2], x1[2, 0]
+        if scaled:
+            e_b = math.exp(x1[7, 0])
+            front, front_hx = e_b * eye[2] + e_b * x1[2, 0] * eye[7], e_b * x1[2, 0]
+        rows = [eye[0], eye[1], front]
+        hx = [x1[0, 0], x1[1, 0], front_hx]
         z = [m.pitch, m.v_rear, m.v_front]
         sv2 = noise.speed_std**2
         var = [noise.pitch_std**2, sv2, sv2]
@@ -260,6 +271,26 @@ def test_ekf_scalar_step_matches_its_reference_model() -> None:
         H, R = np.array(rows), np.diag(var)
         K = P1 @ H.T @ np.linalg.inv(H @ P1 @ H.T + R)
         np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (np.array(z) - hx), atol=1e-12)
+
+
+def test_ekf_learns_the_front_speed_scale(noisy_log: PairLog) -> None:
+    """Front speeds read 2 % high: plain ekf is tens of degrees off; with the scale as a state
+    it learns it (docs/results/estimation-model-fit.md), and the smoother runs on it too."""
+    log = dataclasses.replace(noisy_log, v_front=1.02 * noisy_log.v_front)
+    plain = ContactEKF(1.0, NOISE)
+    scaled = ContactEKF(1.0, NOISE, speed_scale_std=0.05)
+    rms = []
+    for est in (plain, scaled):
+        rear, front = est.run(log).rms_error(noisy_log, after=5.0)
+        rms.append(math.degrees(max(rear, front)))
+    kf = scaled._kf
+    assert kf is not None
+    assert math.exp(float(kf.x[7, 0])) == pytest.approx(1.02, abs=0.002)
+    assert rms[1] < 0.25 * rms[0], rms
+    smoothed = rts_smooth(ContactEKF(1.0, NOISE, speed_scale_std=0.05), log)
+    assert math.degrees(max(smoothed.rms_error(noisy_log, after=5.0))) < rms[1]
+    with pytest.raises(ConfigError, match="speed_scale_std"):
+        ContactEKF(1.0, NOISE, speed_scale_std=0.0)
 
 
 def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:
@@ -804,33 +835,70 @@ def test_speeds_that_return_against_the_prediction_start_the_filter_afresh(
         assert np.all(np.isfinite(result.gamma_front))
 
 
-def test_a_spike_on_the_first_row_after_a_speed_gap_is_not_started_from(
-    long_log: PairLog,
-) -> None:
-    """The gate leaves the spike out and the check restarts the filter: from the next row, not
-    from the spike (a filter started from it took it as its speed: ekf 22 deg RMS after).
-    Not ekf-map: its map's prediction after the run is too wide for the gate to see this
-    spike, which it takes in (docs/results/estimation-speed-gaps.md)."""
-    name = "ekf"
+def _spiked_return(long_log: PairLog) -> tuple[PairLog, PairLog, int]:
+    """``long_log`` without speeds from 5 to 13 s, and the same with the rear speed × 1.4 on
+    the row they come back on (at the index returned)."""
     log = _without_speeds(long_log, 5.0, 8.0)
     back = int(np.argmax(log.t >= 13.0))
     spiked = dataclasses.replace(log, v_rear=log.v_rear.copy())
     spiked.v_rear[back] *= 1.4
+    return log, spiked, back
+
+
+def _rms_after_deg(est: PairEstimates, truth: PairLog, rows: np.ndarray) -> float:
+    """RMS error of both wheels [deg] over ``rows``."""
+    err = np.concatenate(
+        [
+            est.gamma_rear[rows] - truth.gamma_rear[rows],  # type: ignore[index]
+            est.gamma_front[rows] - truth.gamma_front[rows],  # type: ignore[index]
+        ]
+    )
+    return math.degrees(float(np.sqrt(np.mean(err**2))))
+
+
+def test_a_spike_on_the_first_row_after_a_speed_gap_is_not_started_from(
+    long_log: PairLog,
+) -> None:
+    """The gate leaves the spike out and the check restarts the filter: from the next row, not
+    from the spike (a filter started from it took it as its speed: ekf 22 deg RMS after)."""
+    log, spiked, back = _spiked_return(long_log)
     after = (log.t >= 13.0) & (log.t < 23.0)
     errors = []
     for run in (log, spiked):
-        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
-        result = est.run(run)
-        err = np.concatenate(
-            [
-                result.gamma_rear[after] - long_log.gamma_rear[after],  # type: ignore[index]
-                result.gamma_front[after] - long_log.gamma_front[after],  # type: ignore[index]
-            ]
-        )
-        errors.append(math.degrees(float(np.sqrt(np.mean(err**2)))))
+        result = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE).run(run)
+        errors.append(_rms_after_deg(result, long_log, after))
     assert result.status[back] == EstimateStatus.RESTARTED.value  # the spiked run
     assert result.gamma_rear_std[back] == UNKNOWN_ANGLE_STD  # the spike's row: the pitch
     assert errors[1] < errors[0] + 1.0, errors
+
+
+def test_a_spike_taken_in_after_a_speed_gap_is_caught_on_the_next_row(
+    long_log: PairLog,
+) -> None:
+    """After 8 s without speeds ekf-map's prediction is too wide for the gate to see the
+    spike, which it takes in; then it leaves the good speeds after it out, and the check of
+    the second returning row restarts it from the row after that. With one row checked, it
+    stayed on the spike: 13 deg RMS after, against 2.4 without it
+    (docs/results/estimation-speed-gaps.md)."""
+    log, spiked, back = _spiked_return(long_log)
+    est = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE)
+    assert est.SPEED_CHECK_ROWS == 2  # type: ignore[attr-defined]
+    result = est.run(spiked)
+    assert result.status[back] == EstimateStatus.OK.value  # taken in
+    assert result.status[back + 1] == EstimateStatus.RESTARTED.value
+    assert result.gamma_rear_std[back + 1] == UNKNOWN_ANGLE_STD
+    # From the row after on, a fresh filter: the spike is forgotten.
+    fresh = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE)
+    steps = [fresh.step(m) for m in list(spiked.measurements())[back + 2 :]]
+    np.testing.assert_array_equal(result.gamma_front[back + 2 :], [e.gamma_front for e in steps])
+    np.testing.assert_array_equal(result.gamma_rear[back + 2 :], [e.gamma_rear for e in steps])
+    # One row checked: the filter goes on from the spike, far off.
+    after = (log.t >= 13.0) & (log.t < 23.0)
+    one = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE)
+    one.SPEED_CHECK_ROWS = 1  # type: ignore[attr-defined]
+    clean = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE).run(log)
+    taken = _rms_after_deg(one.run(spiked), long_log, after)
+    assert taken > _rms_after_deg(clean, long_log, after) + 5.0
 
 
 def test_ekf_map_twin_starts_afresh_after_a_speed_gap_while_the_map_goes_on(

@@ -71,6 +71,55 @@ def test_gate_rejects_only_what_every_component_rejects() -> None:
     assert OutlierGate(None, 0.5).select(0.0, [{0: 1e12}]) == frozenset()
 
 
+def test_innovation_means_average_the_kept_readings_of_the_best_component() -> None:
+    gate = OutlierGate(5.0, hold=0.5)
+    gate.start(-1.0)
+    gate.select(0.0, [{Sensor.PITCH: 2.0}, {Sensor.PITCH: 0.5}])  # the best component: 0.5
+    gate.select(0.1, [{Sensor.PITCH: 1.5, Sensor.V_REAR: 100.0}])  # the speed is left out
+    gate.select(0.2, [{Sensor.PITCH: math.inf}])  # not finite: left out, not averaged
+    assert gate.innovation_means() == {Sensor.PITCH: (1.0, 2)}
+    counts = gate.counts()
+    gate.reset()
+    assert gate.innovation_means() == {}
+    gate.restore_counts(counts)
+    assert gate.innovation_means() == {Sensor.PITCH: (1.0, 2)}
+    assert gate.rejected[Sensor.V_REAR] == 1
+    # Nothing is averaged while the filter settles (the start's own readings fit by design).
+    settling = OutlierGate(5.0, hold=0.5)
+    settling.select(0.0, [{Sensor.PITCH: 3.0}])
+    assert settling.innovation_means() == {}
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_innovations_fit_a_fitting_log_and_show_mis_scaled_speeds(
+    name: str, planar_truth: PairTruth
+) -> None:
+    """Where the model and R fit, the pitch's mean y²/S is about 1. Front speeds read 2 %
+    high (another wheel radius) make errors of tens of degrees and show in the pitch's
+    innovations (docs/results/estimation-model-fit.md)."""
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    means = []
+    for scale in (1.0, 1.02):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+        est.run(dataclasses.replace(log, v_front=scale * log.v_front))
+        mean, n = est.gate.innovation_means()[Sensor.PITCH]  # type: ignore[attr-defined]
+        assert n > 0.9 * len(log)
+        means.append(mean)
+    assert 0.7 < means[0] < 1.3, means
+    assert means[1] > 1.5 * means[0], means
+
+
+def test_innovation_counts_survive_a_fresh_start(planar_truth: PairTruth) -> None:
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    late = log.t >= 10.0
+    gapped = dataclasses.replace(log, t=np.where(late, log.t + 6.0, log.t))  # a 6 s pause
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE)
+    est.run(gapped)
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    _, n = est.gate.innovation_means()[Sensor.PITCH]  # type: ignore[attr-defined]
+    assert n > np.count_nonzero(late) + 400  # both stretches, less each one's settling
+
+
 def test_gate_believes_a_persistent_disagreement_after_its_hold() -> None:
     gate = OutlierGate(3.0, hold=0.25)
     gate.start(-1.0)

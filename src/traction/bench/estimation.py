@@ -31,6 +31,7 @@ from . import markdown_header
 __all__ = [
     "CONFIGURED",
     "MAP_SMOOTHER",
+    "SCALED",
     "SINGLE",
     "SMOOTHER",
     "SMOOTHERS",
@@ -51,9 +52,15 @@ MAP_SMOOTHER = "ekf-map + RTS smoother (offline)"
 SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
 #: Label of the row for ``ekf`` without its sign hypotheses (one filter, the sign gate).
 SINGLE = "ekf, one hypothesis (sign gate)"
+#: Label of the row for ``ekf`` learning the front speed's scale (on these logs it is 1: the
+#: row measures what learning it costs where it is not needed).
+SCALED = "ekf, speed scale learned"
 #: Extra rows of registered estimators with non-default settings: (name, parameters).
 CONFIGURED: Mapping[str, tuple[str, Mapping[str, object]]] = MappingProxyType(
-    {SINGLE: ("ekf", MappingProxyType({"sign_hypotheses": False}))}
+    {
+        SINGLE: ("ekf", MappingProxyType({"sign_hypotheses": False})),
+        SCALED: ("ekf", MappingProxyType({"speed_scale_std": 0.05})),
+    }
 )
 #: Noise variants: the paper's, a harder speed noise, the paper's plus a gyro.
 VARIANTS = ("paper", "hard", "gyro")

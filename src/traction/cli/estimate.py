@@ -35,7 +35,7 @@ from ..estimation import (
     read_log_csv,
     rts_smooth,
 )
-from ..estimation.kalman import DIVERGED
+from ..estimation.kalman import DIVERGED, Sensor
 from ..estimation.log import (
     MIN_ROWS_FOR_NOISE,
     PairEstimates,
@@ -252,7 +252,10 @@ def estimate(
     LOG.csv holds columns t [s], pitch [rad], v_rear and v_front [m/s], and optionally
     pitch_rate [rad/s] and the truth columns gamma_rear, gamma_front [rad]. Empty or 'nan'
     cells are dropouts. The output has one row per input row:
-    t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status.
+    t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status. ekf and ekf-map also
+    print how well they fit the log (the pitch's mean squared normalised innovation, about 1
+    where it fits) and warn where it is over 2. Wheel speeds that are not scaled alike (radii
+    1 % apart) cost ekf tens of degrees: -p speed_scale_std=0.05 learns their ratio.
     """
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
@@ -437,6 +440,9 @@ def estimate(
             "flagged 'outlier' and on dropout rows; -p outlier_sigmas=... widens the gate, "
             "-p outlier_sigmas=none turns it off"
         )
+    fit = innovation_report(gate.innovation_means()) if isinstance(gate, OutlierGate) else None
+    if fit is not None:
+        say(fit)
     still = int(np.count_nonzero(result.status == EstimateStatus.STATIONARY.value))
     if still:
         say(
@@ -459,6 +465,45 @@ def estimate(
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")
+
+
+#: Mean squared normalised innovation of the pitch or the pitch rate above which ``estimate``
+#: warns that the filter does not fit the log (about 1 where it does; measured in
+#: docs/results/estimation-model-fit.md with ``scripts/model_fit_study.py``).
+MISFIT_RATIO = 2.0
+#: Fewest kept readings of a sensor for its mean to be judged.
+MISFIT_MIN_READINGS = 100
+
+
+def innovation_report(means: dict[Sensor, tuple[float, int]]) -> str | None:
+    """The line on how well the filter fits the log, from the gate's
+    :meth:`~traction.estimation.kalman.OutlierGate.innovation_means`: the pitch's and the
+    pitch rate's (the wheel speeds' mean little, see there); a warning naming the usual
+    causes where one passes :data:`MISFIT_RATIO`. None without enough readings."""
+    shown = {
+        name: means[sensor][0]
+        for sensor, name in ((Sensor.PITCH, "pitch"), (Sensor.PITCH_RATE, "pitch rate"))
+        if sensor in means and means[sensor][1] >= MISFIT_MIN_READINGS
+    }
+    if not shown:
+        return None
+    text = ", ".join(f"{name} {mean:.2f}" for name, mean in shown.items())
+    high = [name for name, mean in shown.items() if mean > MISFIT_RATIO]
+    if not high:
+        return (
+            f"innovation check: mean squared normalised innovation {text} (about 1 where the "
+            "model and the noise settings fit the log)"
+        )
+    return (
+        f"warning: the {' and the '.join(high)} readings disagree with the filter's "
+        f"predictions far more than the noise it assumes (mean squared normalised innovation "
+        f"{text}; about 1 where the model fits the log, over {MISFIT_RATIO:g} here), so the "
+        "angles may be far off. The usual causes: noise settings below the log's noise, a "
+        "wrong --wheelbase, v_rear and v_front swapped, wheel speeds scaled unlike each other "
+        "(speeds 1 % apart, from the wheel radii or tyre wear, give errors of 5-30 deg; ekf "
+        "learns their ratio with -p speed_scale_std=0.05), or ground rougher than the "
+        "filter's smooth-terrain model (docs/results/estimation-model-fit.md)"
+    )
 
 
 def _drop_implausible_speeds(log: PairLog, speed_std: float, path: Path) -> PairLog:

@@ -75,6 +75,9 @@ __all__ = ["ContactEKF", "TerrainMemory"]
 
 _A, _V1, _V2, _G1, _G2, _K1, _K2 = range(7)
 _DIM = 7
+#: With ``speed_scale_std``, the eighth state: the log of the front speed reading's scale
+#: against the rear's.
+_B = 7
 _LOG_2PI = math.log(2.0 * math.pi)
 
 #: One terrain-memory reading: (angle index, curvature index, γ [rad], var γ, κ [1/m], var κ).
@@ -214,6 +217,15 @@ class ContactEKF(KalmanPairEstimator):
             of the mean's σ of zero counts as stopped: the Jacobians are taken at zero speed
             for it (dimensionless, 0 never to; see :meth:`_linearisation_speed` and
             :class:`~traction.estimation.kalman.StopDetector`).
+        speed_scale_std: Prior spread of the front speed reading's scale against the rear's
+            (the log of their ratio, dimensionless), which the filter then estimates as an
+            eighth state: wheels of different radii or wear. None (the default): the two
+            readings are taken as equally scaled. Eq. (1) sees the angles only through their
+            cosines, so the speed ratio is nearly flat in them: front speeds read 1 % high
+            give ``ekf`` 9° / 22° RMS on the training terrains, where 0.05 here learns the
+            scale to about 1e-4 and gives 1.7° / 4.5° (docs/results/estimation-model-fit.md).
+        speed_scale_psd: Random walk of that log scale, in [1/s] (tyres wearing, loads
+            shifting).
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -251,6 +263,8 @@ class ContactEKF(KalmanPairEstimator):
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
         chord_length: float | None = None,
+        speed_scale_std: float | None = None,
+        speed_scale_psd: float = 1e-8,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -267,6 +281,8 @@ class ContactEKF(KalmanPairEstimator):
             *((("chord_std", chord_std),) if chord_std is not None else ()),
             *((("chord_length", chord_length),) if chord_length is not None else ()),
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
+            *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
+            ("speed_scale_psd", speed_scale_psd),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -315,26 +331,30 @@ class ContactEKF(KalmanPairEstimator):
         self.log_prune = math.log(prune_weight)
         self.merge_sigmas = merge_sigmas
         self.initial_angle_std = float(initial_angle_std)
+        self.speed_scale_std = None if speed_scale_std is None else float(speed_scale_std)
+        self.speed_scale_psd = float(speed_scale_psd)
+        #: The state's dimension: 7, or 8 with the speed scale.
+        self.dim = dim = _DIM if speed_scale_std is None else _DIM + 1
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
         # integrating a cubic (Hermite) slope profile gives α ≈ (γ1+γ2)/2 + l (κ1 − κ2)/12.
-        chord = np.zeros(_DIM)
+        chord = np.zeros(dim)
         chord[_A], chord[_G1], chord[_G2] = -1.0, 0.5, 0.5
         chord[_K1], chord[_K2] = wheelbase / 12.0, -wheelbase / 12.0
         self._chord_row = chord
         #: The outlier gate on the sensor readings (its ``rejected`` counts are diagnostics).
         self.gate = OutlierGate(outlier_sigmas, outlier_hold)
-        self._stacks = (MeasurementStack(_DIM), MeasurementStack(_DIM))  # one per component
+        self._stacks = (MeasurementStack(dim), MeasurementStack(dim))  # one per component
         self._dt = 0.0
-        self._eye = np.eye(_DIM)
-        self._Q = np.zeros((_DIM, _DIM))
-        self._x_next = np.zeros((_DIM, 1))
+        self._eye = np.eye(dim)
+        self._Q = np.zeros((dim, dim))
+        self._x_next = np.zeros((dim, 1))
         super().__init__(wheelbase, noise)
 
     # -- model -------------------------------------------------------------------------------
     def rates(self, x: np.ndarray) -> np.ndarray:
         """Continuous-time state derivative ``ẋ = f(x)`` (column vector)."""
-        a, v1, v2, g1, g2, k1, k2 = x[:, 0]
-        out = np.zeros((_DIM, 1))
+        a, v1, v2, g1, g2, k1, k2 = x[:_DIM, 0]
+        out = np.zeros((self.dim, 1))
         out[_A, 0] = (v2 * math.sin(g2 - a) - v1 * math.sin(g1 - a)) / self.wheelbase
         out[_G1, 0] = k1 * v1
         out[_G2, 0] = k2 * v2
@@ -342,11 +362,11 @@ class ContactEKF(KalmanPairEstimator):
 
     def rates_jacobian(self, x: np.ndarray) -> np.ndarray:
         """``∂f/∂x`` at ``x``."""
-        a, v1, v2, g1, g2, k1, k2 = x[:, 0]
+        a, v1, v2, g1, g2, k1, k2 = x[:_DIM, 0]
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
         inv_l = 1.0 / self.wheelbase
-        A = np.zeros((_DIM, _DIM))
+        A = np.zeros((self.dim, self.dim))
         A[_A, _A] = (v1 * c1 - v2 * c2) * inv_l
         A[_A, _V1] = -s1 * inv_l
         A[_A, _V2] = s2 * inv_l
@@ -364,9 +384,11 @@ class ContactEKF(KalmanPairEstimator):
 
     def process_noise(self, x: np.ndarray, dt: float) -> np.ndarray:
         """Process noise over ``dt``: curvature and angle noise scale with distance travelled."""
-        Q = np.zeros((_DIM, _DIM))
+        Q = np.zeros((self.dim, self.dim))
         Q[_A, _A] = self.pitch_psd * dt
         Q[_V1, _V1] = Q[_V2, _V2] = self.speed_psd * dt
+        if self.dim > _DIM:
+            Q[_B, _B] = self.speed_scale_psd * dt
         q = self.curvature_psd
         for g, k, v in ((_G1, _K1, x[_V1, 0]), (_G2, _K2, x[_V2, 0])):
             ds = abs(v) * dt
@@ -385,11 +407,11 @@ class ContactEKF(KalmanPairEstimator):
 
     @staticmethod
     def rigidity_jacobian(x: np.ndarray) -> np.ndarray:
-        """``∂ rigidity / ∂x`` (row of length 7)."""
+        """``∂ rigidity / ∂x`` (a row as long as the state)."""
         a, v1, v2, g1, g2 = x[:5, 0]
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
-        row = np.zeros(_DIM)
+        row = np.zeros(x.shape[0])
         row[_A] = v1 * s1 - v2 * s2
         row[_V1] = c1
         row[_V2] = -c2
@@ -442,11 +464,16 @@ class ContactEKF(KalmanPairEstimator):
             self.recording = max(self._hypotheses, key=lambda h: h.log_weight).steps
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
-        kf = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
-        kf.x = np.array([[m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]]).T
+        kf = _PropagatedEKF(lambda _x: self._x_next, self.dim, 3)
+        x = [m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]
         sv = self.noise.speed_std
         spread = self.initial_angle_std
-        kf.P = np.diag([self.noise.pitch_std**2, sv**2, sv**2, spread**2, spread**2, 1.0, 1.0])
+        var = [self.noise.pitch_std**2, sv**2, sv**2, spread**2, spread**2, 1.0, 1.0]
+        if self.speed_scale_std is not None:
+            x.append(0.0)  # the same scale (the front speed state starts from its reading)
+            var.append(self.speed_scale_std**2)
+        kf.x = np.array([x]).T
+        kf.P = np.diag(var)
         return kf
 
     def predict(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
@@ -480,7 +507,8 @@ class ContactEKF(KalmanPairEstimator):
         # The same model as rates(), rates_jacobian(), propagate() and process_noise(), written
         # out in scalars: at this size numpy's per-call overhead, not arithmetic, sets the cost
         # (tests/test_estimators.py checks the two agree).
-        a, v1, v2, g1, g2, k1, k2 = kf.x[:, 0].tolist()
+        xs = kf.x[:, 0].tolist()
+        a, v1, v2, g1, g2, k1, k2 = xs[:_DIM]
         inv_l = 1.0 / self.wheelbase
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
@@ -498,10 +526,12 @@ class ContactEKF(KalmanPairEstimator):
         am = a + h * (v2 * s2 - v1 * s1) * inv_l
         g1m, g2m = g1 + h * k1 * v1, g2 + h * k2 * v2
         a_next = a + dt * (v2 * math.sin(g2m - am) - v1 * math.sin(g1m - am)) * inv_l
-        self._x_next = np.array(
-            [[a_next], [v1], [v2], [g1 + dt * k1 * v1], [g2 + dt * k2 * v2], [k1], [k2]]
-        )
+        nxt = [[a_next], [v1], [v2], [g1 + dt * k1 * v1], [g2 + dt * k2 * v2], [k1], [k2]]
         Q = self._Q
+        if self.dim > _DIM:
+            nxt.append([xs[_B]])
+            Q[_B, _B] = self.speed_scale_psd * dt
+        self._x_next = np.array(nxt)
         Q[_A, _A] = self.pitch_psd * dt
         Q[_V1, _V1] = Q[_V2, _V2] = self.speed_psd * dt
         q = self.curvature_psd
@@ -565,7 +595,13 @@ class ContactEKF(KalmanPairEstimator):
         if not math.isnan(m.v_rear):
             stack.direct(_V1, m.v_rear, v1, sv2, Sensor.V_REAR)
         if not math.isnan(m.v_front):
-            stack.direct(_V2, m.v_front, v2, sv2, Sensor.V_FRONT)
+            if self.dim > _DIM:  # the reading is the front speed times the scale e^b
+                scale = math.exp(xs[_B])
+                row = stack.next_row()
+                row[_V2], row[_B] = scale, scale * v2
+                stack.push(m.v_front, scale * v2, sv2, Sensor.V_FRONT)
+            else:
+                stack.direct(_V2, m.v_front, v2, sv2, Sensor.V_FRONT)
         s1, c1 = math.sin(g1 - a), math.cos(g1 - a)
         s2, c2 = math.sin(g2 - a), math.cos(g2 - a)
         j1, j2 = self._linearisation_speed(v1, 0), self._linearisation_speed(v2, 1)
@@ -656,7 +692,7 @@ class ContactEKF(KalmanPairEstimator):
         P = kf.P - (d * d / var) * np.outer(Ph, Ph)
         halves = []
         for sign in (1.0, -1.0):
-            child = _PropagatedEKF(lambda _x: self._x_next, _DIM, 3)
+            child = _PropagatedEKF(lambda _x: self._x_next, self.dim, 3)
             child.x, child.P = kf.x + sign * shift, P.copy()
             steps = None if h.steps is None else (h.steps if sign > 0 else list(h.steps))
             halves.append(_Hypothesis(child, h.log_weight - math.log(2.0), steps))
@@ -705,7 +741,7 @@ class ContactEKF(KalmanPairEstimator):
         priors = []
         speed = 0.0
         for h in hs:
-            F = self._predict_filter(h.kf, dt) if dt > 0 else np.eye(_DIM)
+            F = self._predict_filter(h.kf, dt) if dt > 0 else np.eye(self.dim)
             speed += math.exp(h.log_weight) * self._rear_speed_x(h.kf.x)
             priors.append((F, h.kf.x.copy(), h.kf.P.copy()) if h.steps is not None else None)
         self._x_rear += dt * speed if dt > 0 else 0.0

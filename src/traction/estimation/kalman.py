@@ -348,6 +348,22 @@ _LEVEL_TESTED = frozenset((Sensor.V_REAR, Sensor.V_FRONT))
 _MIN_GAP = MAX_MEDIAN_STEP
 
 
+@dataclass(frozen=True, slots=True)
+class GateCounts:
+    """A snapshot of an :class:`OutlierGate`'s diagnostic counts, per :class:`Sensor`.
+
+    Attributes:
+        rejected: Readings left out.
+        ratio_sums: Sum of the squared normalised innovations of the readings kept once the
+            filter had settled (dimensionless).
+        kept: How many readings that sum covers.
+    """
+
+    rejected: tuple[int, ...]
+    ratio_sums: tuple[float, ...]
+    kept: tuple[int, ...]
+
+
 class OutlierGate:
     """Leaves a sensor reading out of an update where it disagrees with the prediction.
 
@@ -407,6 +423,11 @@ class OutlierGate:
         self._recent: list[deque[float]] = [deque(maxlen=3) for _ in Sensor]
         #: Readings left out since the last reset, per :class:`Sensor`.
         self.rejected = [0] * len(Sensor)
+        #: Per :class:`Sensor`, the sum of the squared normalised innovations ``y² / S`` of
+        #: the readings kept once the filter had settled, and their count (see
+        #: :meth:`innovation_means`).
+        self.ratio_sums = [0.0] * len(Sensor)
+        self.kept = [0] * len(Sensor)
 
     def start(self, t: float) -> None:
         """The filter (re)started at time ``t`` [s]: no gating of the pitch and the speeds for
@@ -499,13 +520,38 @@ class OutlierGate:
                 if t - since <= self.hold:
                     out.append(sensor)
                     self.rejected[sensor] += 1
+                    continue
             else:
                 self._since[sensor] = math.nan
+            if not warming:
+                self.ratio_sums[sensor] += min(values)
+                self.kept[sensor] += 1
         if readings is not None:
             for sensor, (z, _) in readings.items():
                 if math.isfinite(z):
                     self._recent[sensor].append(z)
         return frozenset(out)
+
+    def innovation_means(self) -> dict[Sensor, tuple[float, int]]:
+        """Per sensor with any, the mean squared normalised innovation ``y² / S`` of the
+        readings kept once the filter had settled, and how many (the best-fitting component's,
+        in a Gaussian sum). About 1 where the model and the noise settings fit the log, less
+        where R is larger than the noise; well above 1 where the readings disagree with the
+        prediction more than the filter expects: R too small, or a log the model does not
+        fit (docs/results/estimation-model-fit.md). The wheel speeds' means are far below 1
+        by design (their random walk is kept loose so that the filter follows every change of
+        speed at once) and say little."""
+        return {Sensor(i): (self.ratio_sums[i] / n, n) for i, n in enumerate(self.kept) if n > 0}
+
+    def counts(self) -> GateCounts:
+        """The diagnostic counts (:attr:`rejected`, :attr:`ratio_sums`, :attr:`kept`)."""
+        return GateCounts(tuple(self.rejected), tuple(self.ratio_sums), tuple(self.kept))
+
+    def restore_counts(self, counts: GateCounts) -> None:
+        """Set the diagnostic counts to ``counts`` (from :meth:`counts`)."""
+        self.rejected = list(counts.rejected)
+        self.ratio_sums = list(counts.ratio_sums)
+        self.kept = list(counts.kept)
 
     def settling(self, t: float) -> bool:
         """Whether the filter is still settling at time ``t`` [s]: the first step after a
@@ -712,12 +758,21 @@ class KalmanPairEstimator(PairEstimator):
     #: (``scripts/speed_gap_study.py``) for the figures behind both.
     MAX_SPEED_GAP = 17.0
     #: After a run without any wheel speed longer than this [s] (and up to
-    #: :data:`MAX_SPEED_GAP`), the first row with a speed is checked: where the outlier gate
-    #: leaves a returning speed out (the prediction through the run disagrees with it), the
-    #: filter starts afresh from the row after; where it takes them, the filter goes on.
+    #: :data:`MAX_SPEED_GAP`), the returning speeds are checked (on the first
+    #: :data:`SPEED_CHECK_ROWS` rows with a speed): where the outlier gate leaves one out (the
+    #: prediction through the run disagrees with it), the filter starts afresh from the row
+    #: after; where it takes them, the filter goes on.
     #: ``inf``: never checked. A filter without an outlier gate (``ekf-paper``, or with
     #: ``outlier_sigmas=None``) is never checked.
     SPEED_CHECK_GAP = 5.0
+    #: How many rows with a speed are checked after such a run (longer than
+    #: :data:`SPEED_CHECK_GAP`), from the one the speeds come back on; the filter starts afresh
+    #: where the gate leaves a speed out on any of them. Nothing tests the first returning
+    #: reading well: an encoder coming back may spike, and after seconds of prediction the
+    #: gate may be too wide to see it. A spike taken in then makes the filter leave the good
+    #: readings after it out, which the second row's check catches (``ekf-map``: 13° RMS
+    #: after a 1.4× spike with one row checked; docs/results/estimation-speed-gaps.md).
+    SPEED_CHECK_ROWS = 2
     #: Diagnostic counters that a fresh start keeps (attribute names).
     KEPT_COUNTERS: tuple[str, ...] = ("fresh_starts",)
     #: Fresh starts after which a run in which no start got past its first two steps
@@ -729,6 +784,7 @@ class KalmanPairEstimator(PairEstimator):
         self._t = math.nan
         self._t_data = math.nan  # time of the last row with any reading
         self._t_speeds = math.nan  # time of the last row with a wheel speed
+        self._rows_to_check = 0  # rows with a speed still to check after a speed gap
         #: How often the filter started afresh after a time gap or from a diverged state.
         self.fresh_starts = 0
         self._starting_afresh = False
@@ -799,10 +855,12 @@ class KalmanPairEstimator(PairEstimator):
         (:class:`~traction.errors.NumericalError`), the filter starts afresh from this
         measurement and the row is flagged ``restarted`` (``dropout`` if its inputs are
         incomplete). Where a wheel speed comes back after a run without any longer than
-        :data:`MAX_SPEED_GAP` (or than :data:`SPEED_CHECK_GAP`, where the outlier gate leaves
-        it out), the row is flagged so too but reports its pitch as both angles, with
-        :data:`UNKNOWN_ANGLE_STD`, and the filter starts from the next complete row (see
-        :meth:`_start_from_next`). Where the fresh start is no better (the row itself is
+        :data:`MAX_SPEED_GAP`, the row is flagged so too but reports its pitch as both angles,
+        with :data:`UNKNOWN_ANGLE_STD`, and the filter starts from the next complete row (see
+        :meth:`_start_from_next`). After a run longer than :data:`SPEED_CHECK_GAP`, the speeds
+        of the first :data:`SPEED_CHECK_ROWS` rows with any are checked: on the first of them
+        where the outlier gate leaves one out, that row is reported and the filter restarted in the
+        same way. Where the fresh start is no better (the row itself is
         wild: an angle past ±90° or a standard deviation past 90° after it), the row reports
         its pitch in the same way and the filter starts from the next complete row. A
         filter that breaks down within two steps of its start raises (then the settings or
@@ -839,43 +897,53 @@ class KalmanPairEstimator(PairEstimator):
                 return self._start_afresh(m, self._counters())
             if since_speeds > self.MAX_SPEED_GAP:
                 return self._start_from_next(m, self._counters())
+        if since_speeds > self.SPEED_CHECK_GAP and self._gated():
+            self._rows_to_check = self.SPEED_CHECK_ROWS
+        check = self._rows_to_check > 0 and self.has_speed(m)
+        if check:
+            self._rows_to_check -= 1
         counters = self._counters()
         try:
             estimate = self.filter_step(measurement)
         except NumericalError:
             if self._starting_afresh or self._age < 2:
                 raise  # a filter fails at once even fresh: the settings or the log are wrong
-            return self._start_afresh(measurement, counters)
+            return self._start_afresh(m, counters)
         self._age += 1
         if self._starting_afresh:
             return estimate
-        if since_speeds > self.SPEED_CHECK_GAP and self._left_out_speeds(counters):
-            return self._start_from_next(measurement, counters)
+        if check and self._left_out_speeds(counters):
+            return self._start_from_next(m, counters)
         if not _plausible(estimate):
-            return self._start_afresh(measurement, counters)
+            return self._start_afresh(m, counters)
         if self._age > 2:
             self._ran_sanely = True
         return estimate
 
-    def _left_out_speeds(self, counters: tuple[dict[str, int], list[int] | None]) -> bool:
+    def _gated(self) -> bool:
+        """Whether this filter has an outlier gate that can leave readings out."""
+        gate = getattr(self, "gate", None)
+        return isinstance(gate, OutlierGate) and gate.sigmas is not None
+
+    def _left_out_speeds(self, counters: tuple[dict[str, int], GateCounts | None]) -> bool:
         """Whether the outlier gate left a wheel speed out since ``counters`` were taken."""
         gate = getattr(self, "gate", None)
         before = counters[1]
         if not isinstance(gate, OutlierGate) or before is None:
             return False
-        return any(gate.rejected[s] > before[s] for s in (Sensor.V_REAR, Sensor.V_FRONT))
+        return any(gate.rejected[s] > before.rejected[s] for s in (Sensor.V_REAR, Sensor.V_FRONT))
 
-    def _counters(self) -> tuple[dict[str, int], list[int] | None]:
+    def _counters(self) -> tuple[dict[str, int], GateCounts | None]:
         """The diagnostic counters a fresh start keeps: :data:`KEPT_COUNTERS` and the outlier
-        gate's rejections (None without a gate)."""
+        gate's counts (None without a gate)."""
         gate = getattr(self, "gate", None)
         return (
             {name: getattr(self, name) for name in self.KEPT_COUNTERS},
-            list(gate.rejected) if isinstance(gate, OutlierGate) else None,
+            gate.counts() if isinstance(gate, OutlierGate) else None,
         )
 
     def _start_afresh(
-        self, measurement: PairMeasurement, counters: tuple[dict[str, int], list[int] | None]
+        self, measurement: PairMeasurement, counters: tuple[dict[str, int], GateCounts | None]
     ) -> PairEstimate:
         """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
         :meth:`_counters`) restored."""
@@ -897,7 +965,7 @@ class KalmanPairEstimator(PairEstimator):
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
 
     def _start_from_next(
-        self, measurement: PairMeasurement, counters: tuple[dict[str, int], list[int] | None]
+        self, measurement: PairMeasurement, counters: tuple[dict[str, int], GateCounts | None]
     ) -> PairEstimate:
         """Reset the filter (``counters`` as for :meth:`_start_afresh`) and report
         ``measurement`` as its pitch: the filter starts from the next complete row. For the
@@ -909,17 +977,17 @@ class KalmanPairEstimator(PairEstimator):
         status = EstimateStatus.RESTARTED if measurement.complete else EstimateStatus.DROPOUT
         return _pitch_only(measurement, status)
 
-    def _restore(self, counters: tuple[dict[str, int], list[int] | None]) -> None:
+    def _restore(self, counters: tuple[dict[str, int], GateCounts | None]) -> None:
         """Reset the filter, keeping the diagnostic ``counters`` (from :meth:`_counters`)."""
-        kept, rejected = counters
+        kept, gate_counts = counters
         sane = self._ran_sanely
         self.reset()
         self._ran_sanely = sane
         for name, value in kept.items():
             setattr(self, name, value)
         gate = getattr(self, "gate", None)
-        if isinstance(gate, OutlierGate) and rejected is not None:
-            gate.rejected = rejected
+        if isinstance(gate, OutlierGate) and gate_counts is not None:
+            gate.restore_counts(gate_counts)
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         """One filter step (what :meth:`step` safeguards; subclasses extend this one)."""

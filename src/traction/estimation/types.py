@@ -15,16 +15,18 @@ class EstimateStatus(StrEnum):
     """What an estimator could use at a step.
 
     ``OK`` means every measurement was used. ``DROPOUT`` means some input was NaN and the
-    estimator predicted through it. The closed-form cases (``STATIONARY``, ``PIVOT``,
-    ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was degenerate at this step: the
-    kinematic estimator held its last value, the paper's EKF skipped its pseudo-measurements.
+    estimator predicted through it. The closed-form cases
+    (``STATIONARY``, ``PIVOT``, ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was
+    degenerate at this step: the kinematic estimator held its last value, the paper's EKF
+    skipped its pseudo-measurements.
     ``STATIONARY`` from ``ekf`` and ``ekf-map`` means both wheels stood still (their stop
     detector's test), where the angles cannot be observed: they are held, with their σ.
     ``RESTARTED`` means the estimator restarted at this step: ``ekf-map`` found itself on the
     wrong (mirrored) solution and restarted from a more robust twin, or a Kalman estimator
     started afresh after a time gap over ``KalmanPairEstimator.MAX_GAP``, when the wheel speeds
     came back after a run without them longer than ``MAX_SPEED_GAP`` (or longer than
-    ``SPEED_CHECK_GAP`` and against the prediction), or from a diverged state
+    ``SPEED_CHECK_GAP`` and against the prediction on one of the first ``SPEED_CHECK_ROWS``
+    rows with them), or from a diverged state
     (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means
     a sensor reading disagreed with the prediction by far more than its noise and was left out
     (see :class:`~traction.estimation.kalman.OutlierGate`). ``WARM_UP`` means the estimator
