@@ -25,6 +25,7 @@ from ..errors import (
 from ..estimation import (
     ESTIMATORS,
     PAIR_ESTIMATORS,
+    ContactEKF,
     EstimateStatus,
     KalmanPairEstimator,
     KinematicEstimator,
@@ -443,6 +444,12 @@ def estimate(
     fit = innovation_report(gate.innovation_means()) if isinstance(gate, OutlierGate) else None
     if fit is not None:
         say(fit)
+    learned = est.speed_scale() if isinstance(est, ContactEKF) else None
+    if learned is not None:
+        say(
+            f"the front speed reads {learned[0]:.4f} ± {learned[1]:.4f} times the rear's scale "
+            "by the end of the log (speed_scale_std: learned as a state)"
+        )
     still = int(np.count_nonzero(result.status == EstimateStatus.STATIONARY.value))
     if still:
         say(

@@ -437,6 +437,16 @@ class ContactEKF(KalmanPairEstimator):
             inflate += self.sign_gate * var / (rel * rel + 1e-12)
         return self.rigidity_std**2 * min(inflate, 1e6)
 
+    def speed_scale(self) -> tuple[float, float] | None:
+        """The front speed reading's scale against the rear's as estimated so far, ``e^b``,
+        and its standard deviation (dimensionless; from the most likely component); None
+        without ``speed_scale_std`` or before the filter starts."""
+        kf = self._kf
+        if self.speed_scale_std is None or kf is None:
+            return None
+        scale = math.exp(float(kf.x[_B, 0]))
+        return scale, scale * math.sqrt(max(float(kf.P[_B, _B]), 0.0))
+
     def reset(self) -> None:
         super().reset()
         self._x_rear = 0.0
