@@ -5,15 +5,16 @@
 
 ``traction estimate`` runs a filter with the noise it estimates from the log itself
 (:func:`~traction.estimation.log.estimate_noise`) and the ``--wheelbase`` it is given. This
-runs ``ekf``, ``ekf-map`` and ``ekf`` learning the front speed's scale (``ekf+scale``,
-``speed_scale_std`` 0.05) so on the *training* terrains of ``scripts/tune_pair_ekf.py``
-(never the benchmark's), for the paper's noise and the gyro variant, with the log or the
-settings altered as in ``CASES``. For each it prints the RMS error of each wheel after 5 s
-(mean ± std over terrains and seeds) and the mean squared normalised innovation of the pitch
-and of the pitch rate (:meth:`~traction.estimation.kalman.OutlierGate.innovation_means`; about
-1 where the model fits), with the share of runs over ``traction estimate``'s warning level
-(:data:`~traction.cli.estimate.MISFIT_RATIO`). docs/results/estimation-model-fit.md holds the
-run.
+runs ``ekf`` and ``ekf-map``, and both learning the front speed's scale (``ekf+scale``,
+``ekf-map+scale``: ``speed_scale_std`` 0.05), so on the *training* terrains of
+``scripts/tune_pair_ekf.py`` (never the benchmark's), for the paper's noise and the gyro
+variant, with the log or the settings altered as in ``CASES``. For each it prints the RMS
+error of each wheel after 5 s (mean ± std over terrains and seeds) and the mean squared
+normalised innovation of the pitch and of the pitch rate
+(:meth:`~traction.estimation.kalman.OutlierGate.innovation_means`; about 1 where the model
+fits), with the share of runs over ``traction estimate``'s warning level
+(:data:`~traction.cli.estimate.MISFIT_RATIO`). docs/results/estimation-model-fit.md holds
+the run.
 """
 
 from __future__ import annotations
@@ -51,11 +52,12 @@ def _same(log: PairLog) -> PairLog:
     return log
 
 
-#: name: (what is done to the log, factor on the estimated noise, factor on the wheelbase).
+#: name: (what is done to the log, factor on the estimated noise's standard deviations, factor
+#: on the wheelbase).
 CASES: dict[str, tuple[Callable[[PairLog], PairLog], float, float]] = {
     "fit": (_same, 1.0, 1.0),
-    "R/2": (_same, 0.5, 1.0),
-    "R x2": (_same, 2.0, 1.0),
+    "σ/2": (_same, 0.5, 1.0),
+    "σ x2": (_same, 2.0, 1.0),
     "wheelbase x2": (_same, 1.0, 2.0),
     "wheelbase /2": (_same, 1.0, 0.5),
     "pitch negated": (_negated_pitch, 1.0, 1.0),
@@ -69,7 +71,10 @@ CASES: dict[str, tuple[Callable[[PairLog], PairLog], float, float]] = {
 }
 VARIANTS = ("paper", "gyro")
 #: Estimator labels with settings: ``ekf`` learning the front speed's scale.
-CONFIGURED = {"ekf+scale": ("ekf", {"speed_scale_std": 0.05})}
+CONFIGURED = {
+    "ekf+scale": ("ekf", {"speed_scale_std": 0.05}),
+    "ekf-map+scale": ("ekf-map", {"speed_scale_std": 0.05}),
+}
 
 
 def _run(job: tuple[str, str, str, int, int, int]) -> tuple[float, float, float, float]:
@@ -102,7 +107,9 @@ def _run(job: tuple[str, str, str, int, int, int]) -> tuple[float, float, float,
 def main() -> None:
     parser = training_parser(__doc__)
     parser.add_argument(
-        "--estimators", default="ekf,ekf-map,ekf+scale", help="pair estimators, or CONFIGURED"
+        "--estimators",
+        default="ekf,ekf-map,ekf+scale,ekf-map+scale",
+        help="pair estimators, or CONFIGURED",
     )
     parser.add_argument("--variants", default=",".join(VARIANTS), help="noise variants")
     parser.add_argument("--cases", default=",".join(CASES), help="cases (CASES)")

@@ -772,6 +772,12 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     learned = re.search(r"the front speed reads (\d\.\d+) ± (\d\.\d+) times the rear's", text)
     assert learned is not None, text
     assert abs(float(learned[1]) - 1.05) < 0.005 and float(learned[2]) < 0.005
+    # With the gate off the check stays.
+    code, text = _run(
+        "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "e"),
+        "-p", "outlier_sigmas=none",
+    )  # fmt: skip
+    assert code == 0 and "warning: the pitch readings disagree" in text, text
     # No gate, no statistics: ekf-paper says nothing of it.
     code, text = _run(
         "estimate", str(off), "-e", "ekf-paper", "-l", "1.0", "-o", str(tmp_path / "c")

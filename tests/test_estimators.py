@@ -273,24 +273,85 @@ def test_ekf_scalar_step_matches_its_reference_model(scaled: bool) -> None:
         np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (np.array(z) - hx), atol=1e-12)
 
 
-def test_ekf_learns_the_front_speed_scale(noisy_log: PairLog) -> None:
-    """Front speeds read 2 % high: plain ekf is tens of degrees off; with the scale as a state
-    it learns it (docs/results/estimation-model-fit.md), and the smoother runs on it too."""
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_filter_learns_the_front_speed_scale(name: str, noisy_log: PairLog) -> None:
+    """Front speeds read 2 % high: the plain filter is far off (ekf 22.6 deg front RMS, ekf-map
+    14.6 deg on this log); with the scale as a state it learns it
+    (docs/results/estimation-model-fit.md), and the smoother runs on it too."""
     log = dataclasses.replace(noisy_log, v_front=1.02 * noisy_log.v_front)
-    plain = ContactEKF(1.0, NOISE)
-    scaled = ContactEKF(1.0, NOISE, speed_scale_std=0.05)
     rms = []
-    for est in (plain, scaled):
+    for params in ({}, {"speed_scale_std": 0.05}):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
         rear, front = est.run(log).rms_error(noisy_log, after=5.0)
         rms.append(math.degrees(max(rear, front)))
-    kf = scaled._kf
-    assert kf is not None
-    assert math.exp(float(kf.x[7, 0])) == pytest.approx(1.02, abs=0.002)
+    assert rms[0] > 10.0, rms
+    learned = est.speed_scale()  # type: ignore[attr-defined]
+    assert learned is not None
+    assert learned[0] == pytest.approx(1.02, abs=0.002) and learned[1] < 0.002
     assert rms[1] < 0.25 * rms[0], rms
-    smoothed = rts_smooth(ContactEKF(1.0, NOISE, speed_scale_std=0.05), log)
+    smoothed = rts_smooth(PAIR_ESTIMATORS.make(name, 1.0, NOISE, speed_scale_std=0.05), log)
     assert math.degrees(max(smoothed.rms_error(noisy_log, after=5.0))) < rms[1]
-    with pytest.raises(ConfigError, match="speed_scale_std"):
-        ContactEKF(1.0, NOISE, speed_scale_std=0.0)
+    assert PAIR_ESTIMATORS.make(name, 1.0, NOISE).speed_scale() is None  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_speed_scale_settings_are_checked(name: str) -> None:
+    for params, match in (
+        ({"speed_scale_std": 0.0}, "speed_scale_std"),
+        ({"speed_scale_psd": 1e-6}, "give speed_scale_std too"),
+        ({"speed_scale_std": 0.05, "speed_scale_psd": -1.0}, "speed_scale_psd must be"),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
+    constant = PAIR_ESTIMATORS.make(name, 1.0, NOISE, speed_scale_std=0.05, speed_scale_psd=0.0)
+    assert constant.speed_scale_psd == 0.0  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_fresh_start_keeps_the_learned_speed_scale(name: str, noisy_log: PairLog) -> None:
+    """The scale belongs to the robot, not to the ground: after a 6 s pause (a fresh start)
+    the filter starts from the scale it had learned, not from the prior."""
+    log = dataclasses.replace(noisy_log, v_front=1.02 * noisy_log.v_front)
+    late = log.t >= 15.0
+    paused = dataclasses.replace(log, t=np.where(late, log.t + 6.0, log.t))
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE, speed_scale_std=0.05)
+    steps = list(paused.measurements())
+    first = int(np.argmax(late))
+    for m in steps[:first]:
+        est.step(m)
+    before = est.speed_scale()  # type: ignore[attr-defined]
+    est.step(steps[first])
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    after = est.speed_scale()  # type: ignore[attr-defined]
+    assert before is not None and after is not None
+    assert before[0] == pytest.approx(1.02, abs=0.003)
+    assert after[0] == pytest.approx(before[0], abs=1e-3) and after[1] < 2.0 * before[1]
+
+
+def test_ekf_front_speed_row_matches_finite_differences() -> None:
+    """The learned scale's measurement ``e^b v2``: its row in the stacked update against finite
+    differences of the predicted reading."""
+    est = ContactEKF(1.0, NOISE, memory=False, speed_scale_std=0.05)
+    est.step(PairMeasurement(0.0, 0.1, 0.2, 0.2))
+    kf = est._kf
+    assert kf is not None
+    m = PairMeasurement(0.02, 0.1, 0.2, 0.21)
+    kf.x = np.array([[0.1, 0.2, 0.21, 0.05, 0.2, 0.3, -0.4, 0.03]]).T
+
+    def front(x: np.ndarray) -> tuple[np.ndarray, float]:
+        kf.x = x
+        stack = MeasurementStack(8)
+        est._stack_rows(stack, kf, m, [])
+        i = list(stack.sensor).index(Sensor.V_FRONT)
+        return stack._H[i].copy(), float(stack.hx[i])
+
+    x0 = kf.x.copy()
+    row, _ = front(x0)
+    for j in range(8):
+        d = np.zeros((8, 1))
+        d[j] = 1e-7
+        numeric = (front(x0 + d)[1] - front(x0 - d)[1]) / 2e-7
+        assert row[j] == pytest.approx(numeric, abs=1e-7), j
 
 
 def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:

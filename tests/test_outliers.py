@@ -88,6 +88,17 @@ def test_innovation_means_average_the_kept_readings_of_the_best_component() -> N
     settling = OutlierGate(5.0, hold=0.5)
     settling.select(0.0, [{Sensor.PITCH: 3.0}])
     assert settling.innovation_means() == {}
+    # A reading believed again after the hold enters the update, so it is averaged too.
+    held = OutlierGate(3.0, hold=0.25)
+    held.start(-1.0)
+    out = [held.select(k * 0.1, [{Sensor.V_FRONT: 100.0}]) for k in range(5)]
+    assert [bool(o) for o in out] == [True, True, True, False, False]
+    assert held.innovation_means() == {Sensor.V_FRONT: (100.0, 2)}
+    # Without a gate (sigmas None) nothing is left out, and the means are still kept.
+    open_gate = OutlierGate(None, hold=0.5)
+    for k in range(10):
+        assert open_gate.select(k * 0.1, [{Sensor.PITCH: 100.0}]) == frozenset()
+    assert open_gate.innovation_means() == {Sensor.PITCH: (100.0, 5)}  # t = 0.5 to 0.9 s
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
@@ -95,8 +106,9 @@ def test_innovations_fit_a_fitting_log_and_show_mis_scaled_speeds(
     name: str, planar_truth: PairTruth
 ) -> None:
     """Where the model and R fit, the pitch's mean y²/S is about 1. Front speeds read 2 %
-    high (another wheel radius) make errors of tens of degrees and show in the pitch's
-    innovations (docs/results/estimation-model-fit.md)."""
+    high (another wheel radius; ekf 22.6 deg front RMS, ekf-map 14.6 on this log) raise it
+    (ekf to 2.8, over the CLI's warning level; ekf-map only to 1.9, under it:
+    docs/results/estimation-model-fit.md)."""
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
     means = []
     for scale in (1.0, 1.02):
@@ -118,6 +130,19 @@ def test_innovation_counts_survive_a_fresh_start(planar_truth: PairTruth) -> Non
     assert est.fresh_starts == 1  # type: ignore[attr-defined]
     _, n = est.gate.innovation_means()[Sensor.PITCH]  # type: ignore[attr-defined]
     assert n > np.count_nonzero(late) + 400  # both stretches, less each one's settling
+    # So do they when the speeds come back against the prediction (the speed-gap check).
+    out = (log.t >= 5.0) & (log.t < 13.0)
+    later = log.t >= 13.0
+    gap = dataclasses.replace(
+        log,
+        v_rear=np.where(out, np.nan, np.where(later, 3.0 * log.v_rear, log.v_rear)),
+        v_front=np.where(out, np.nan, np.where(later, 3.0 * log.v_front, log.v_front)),
+    )
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE)
+    est.run(gap)
+    assert est.fresh_starts == 1  # type: ignore[attr-defined]
+    _, n = est.gate.innovation_means()[Sensor.PITCH]  # type: ignore[attr-defined]
+    assert n > np.count_nonzero(later) + 200
 
 
 def test_gate_believes_a_persistent_disagreement_after_its_hold() -> None:

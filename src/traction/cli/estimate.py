@@ -33,6 +33,7 @@ from ..estimation import (
     PairEstimator,
     PairLog,
     SensorNoise,
+    TerrainMapEKF,
     read_log_csv,
     rts_smooth,
 )
@@ -256,7 +257,7 @@ def estimate(
     t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status. ekf and ekf-map also
     print how well they fit the log (the pitch's mean squared normalised innovation, about 1
     where it fits) and warn where it is over 2. Wheel speeds that are not scaled alike (radii
-    1 % apart) cost ekf tens of degrees: -p speed_scale_std=0.05 learns their ratio.
+    1 % apart) can cost tens of degrees: -p speed_scale_std=0.05 learns their ratio.
     """
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
@@ -441,10 +442,17 @@ def estimate(
             "flagged 'outlier' and on dropout rows; -p outlier_sigmas=... widens the gate, "
             "-p outlier_sigmas=none turns it off"
         )
-    fit = innovation_report(gate.innovation_means()) if isinstance(gate, OutlierGate) else None
+    scale_learned = (
+        est.speed_scale_std is not None if isinstance(est, (ContactEKF, TerrainMapEKF)) else None
+    )
+    fit = (
+        innovation_report(gate.innovation_means(), scale_learned)
+        if isinstance(gate, OutlierGate)
+        else None
+    )
     if fit is not None:
         say(fit)
-    learned = est.speed_scale() if isinstance(est, ContactEKF) else None
+    learned = est.speed_scale() if isinstance(est, (ContactEKF, TerrainMapEKF)) else None
     if learned is not None:
         say(
             f"the front speed reads {learned[0]:.4f} ± {learned[1]:.4f} times the rear's scale "
@@ -482,11 +490,14 @@ MISFIT_RATIO = 2.0
 MISFIT_MIN_READINGS = 100
 
 
-def innovation_report(means: dict[Sensor, tuple[float, int]]) -> str | None:
+def innovation_report(
+    means: dict[Sensor, tuple[float, int]], scale_learned: bool | None = None
+) -> str | None:
     """The line on how well the filter fits the log, from the gate's
     :meth:`~traction.estimation.kalman.OutlierGate.innovation_means`: the pitch's and the
     pitch rate's (the wheel speeds' mean little, see there); a warning naming the usual
-    causes where one passes :data:`MISFIT_RATIO`. None without enough readings."""
+    causes where one passes :data:`MISFIT_RATIO`. ``scale_learned``: whether the estimator
+    learns the speeds' scale (None: it cannot), for the hint. None without enough readings."""
     shown = {
         name: means[sensor][0]
         for sensor, name in ((Sensor.PITCH, "pitch"), (Sensor.PITCH_RATE, "pitch rate"))
@@ -496,6 +507,11 @@ def innovation_report(means: dict[Sensor, tuple[float, int]]) -> str | None:
         return None
     text = ", ".join(f"{name} {mean:.2f}" for name, mean in shown.items())
     high = [name for name, mean in shown.items() if mean > MISFIT_RATIO]
+    hint = {
+        None: "",
+        False: "; -p speed_scale_std=0.05 learns their ratio",
+        True: "; their ratio is learned here, and given below",
+    }[scale_learned]
     if not high:
         return (
             f"innovation check: mean squared normalised innovation {text} (about 1 where the "
@@ -507,9 +523,9 @@ def innovation_report(means: dict[Sensor, tuple[float, int]]) -> str | None:
         f"{text}; about 1 where the model fits the log, over {MISFIT_RATIO:g} here), so the "
         "angles may be far off. The usual causes: noise settings below the log's noise, a "
         "wrong --wheelbase, v_rear and v_front swapped, wheel speeds scaled unlike each other "
-        "(speeds 1 % apart, from the wheel radii or tyre wear, give errors of 5-30 deg; ekf "
-        "learns their ratio with -p speed_scale_std=0.05), or ground rougher than the "
-        "filter's smooth-terrain model (docs/results/estimation-model-fit.md)"
+        f"(speeds 1 % apart, from the wheel radii or tyre wear, gave errors of 2-22 deg on the "
+        f"training terrains{hint}), or ground rougher than the filter's smooth-terrain model "
+        "(docs/results/estimation-model-fit.md)"
     )
 
 

@@ -66,7 +66,10 @@ from .kalman import (
     OutlierGate,
     Sensor,
     StopDetector,
+    check_log_scale,
+    checked_scale_psd,
     reading_weakening,
+    sane_calibration,
     step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -222,10 +225,11 @@ class ContactEKF(KalmanPairEstimator):
             eighth state: wheels of different radii or wear. None (the default): the two
             readings are taken as equally scaled. Eq. (1) sees the angles only through their
             cosines, so the speed ratio is nearly flat in them: front speeds read 1 % high
-            give ``ekf`` 9° / 22° RMS on the training terrains, where 0.05 here learns the
-            scale to about 1e-4 and gives 1.7° / 4.5° (docs/results/estimation-model-fit.md).
+            give ``ekf`` 8.6° / 21.7° RMS on the training terrains with the paper's noise,
+            where 0.05 here gives 1.05° / 3.30° (docs/results/estimation-model-fit.md).
         speed_scale_psd: Random walk of that log scale, in [1/s] (tyres wearing, loads
-            shifting).
+            shifting); None: 1e-8 (only with ``speed_scale_std``). A fresh start keeps the
+            scale learned so far.
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -264,7 +268,7 @@ class ContactEKF(KalmanPairEstimator):
         stop_sigmas: float = 3.0,
         chord_length: float | None = None,
         speed_scale_std: float | None = None,
-        speed_scale_psd: float = 1e-8,
+        speed_scale_psd: float | None = None,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -282,7 +286,6 @@ class ContactEKF(KalmanPairEstimator):
             *((("chord_length", chord_length),) if chord_length is not None else ()),
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
-            ("speed_scale_psd", speed_scale_psd),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -332,7 +335,10 @@ class ContactEKF(KalmanPairEstimator):
         self.merge_sigmas = merge_sigmas
         self.initial_angle_std = float(initial_angle_std)
         self.speed_scale_std = None if speed_scale_std is None else float(speed_scale_std)
-        self.speed_scale_psd = float(speed_scale_psd)
+        self.speed_scale_psd = checked_scale_psd(speed_scale_std, speed_scale_psd)
+        #: Where the next filter starts the scale's log: ``(mean, variance)``, None for the
+        #: prior (a fresh start keeps what the last filter learned: :meth:`calibration`).
+        self._scale_start: tuple[float, float] | None = None
         #: The state's dimension: 7, or 8 with the speed scale.
         self.dim = dim = _DIM if speed_scale_std is None else _DIM + 1
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
@@ -447,8 +453,18 @@ class ContactEKF(KalmanPairEstimator):
         scale = math.exp(float(kf.x[_B, 0]))
         return scale, scale * math.sqrt(max(float(kf.P[_B, _B]), 0.0))
 
+    def calibration(self) -> tuple[float, float] | None:
+        kf = self._kf
+        if self.speed_scale_std is None or kf is None:
+            return None
+        return sane_calibration(float(kf.x[_B, 0]), float(kf.P[_B, _B]))
+
+    def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
+        self._scale_start = calibration
+
     def reset(self) -> None:
         super().reset()
+        self._scale_start = None
         self._x_rear = 0.0
         self.memory.clear()
         self.stops.clear()
@@ -480,8 +496,11 @@ class ContactEKF(KalmanPairEstimator):
         spread = self.initial_angle_std
         var = [self.noise.pitch_std**2, sv**2, sv**2, spread**2, spread**2, 1.0, 1.0]
         if self.speed_scale_std is not None:
-            x.append(0.0)  # the same scale (the front speed state starts from its reading)
-            var.append(self.speed_scale_std**2)
+            # The same scale (the front speed state starts from its reading), or what the
+            # filter before this fresh start had learned.
+            b, b_var = self._scale_start or (0.0, self.speed_scale_std**2)
+            x.append(b)
+            var.append(b_var)
         kf.x = np.array([x]).T
         kf.P = np.diag(var)
         return kf
@@ -606,7 +625,7 @@ class ContactEKF(KalmanPairEstimator):
             stack.direct(_V1, m.v_rear, v1, sv2, Sensor.V_REAR)
         if not math.isnan(m.v_front):
             if self.dim > _DIM:  # the reading is the front speed times the scale e^b
-                scale = math.exp(xs[_B])
+                scale = check_log_scale(xs[_B], self.name)
                 row = stack.next_row()
                 row[_V2], row[_B] = scale, scale * v2
                 stack.push(m.v_front, scale * v2, sv2, Sensor.V_FRONT)

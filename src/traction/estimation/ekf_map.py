@@ -63,6 +63,9 @@ from .kalman import (
     OutlierGate,
     Sensor,
     StopDetector,
+    check_log_scale,
+    checked_scale_psd,
+    sane_calibration,
     step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -187,6 +190,12 @@ class TerrainMapEKF(KalmanPairEstimator):
             taken at zero speed, so that the noise in a stopped wheel's speed estimate is not
             read as motion over the map (as in ``ContactEKF``, whose ``_linearisation_speed``
             says why; 0 never to).
+        speed_scale_std: Prior spread of the front speed reading's scale against the rear's
+            (the log of their ratio, dimensionless), then estimated as the state's last entry
+            (as in ``ContactEKF``; the pitch-only twin, which reads no front speed, has none).
+            None (the default): the readings are taken as equally scaled.
+        speed_scale_psd: Random walk of that log scale, in [1/s]; None: 1e-8 (only with
+            ``speed_scale_std``). A fresh start keeps the scale learned so far.
 
     The defaults were tuned on random training terrains, not on the benchmark terrain
     (``scripts/tune_pair_ekf.py``).
@@ -222,6 +231,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         outlier_sigmas: float | None = 5.0,
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
+        speed_scale_std: float | None = None,
+        speed_scale_psd: float | None = None,
     ) -> None:
         prior: dict[str, Any] = {  # what the pitch-only twin shares with this filter
             "curvature_psd": curvature_psd,
@@ -243,6 +254,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             ("odometry_psd", odometry_psd),
             ("initial_slope_std", initial_slope_std),
             ("initial_curvature_std", initial_curvature_std),
+            *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
         ):
             if not (is_real_number(value) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
@@ -261,7 +273,16 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.q = curvature_psd / l ** (2 * m - 3)
         self.h = h = node_spacing * l
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
-        self.dim = _NODE0 + m * self.n_nodes
+        if speed_scale_std is not None and not front_speed:
+            raise ConfigError("speed_scale_std needs the front speed (front_speed=True)")
+        self.speed_scale_std = None if speed_scale_std is None else float(speed_scale_std)
+        self.speed_scale_psd = checked_scale_psd(speed_scale_std, speed_scale_psd)
+        #: Where the next filter starts the scale's log (see ``ContactEKF``), None: the prior.
+        self._scale_start: tuple[float, float] | None = None
+        #: The map's part of the state (head and node slots); with ``speed_scale_std`` the
+        #: log scale follows it, at index ``map_dim``.
+        self.map_dim = _NODE0 + m * self.n_nodes
+        self.dim = self.map_dim + (0 if speed_scale_std is None else 1)
         self.speed_psd = speed_psd
         if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):
             raise ConfigError(f"stop_sigmas must be a number >= 0, got {stop_sigmas!r}")
@@ -407,6 +428,17 @@ class TerrainMapEKF(KalmanPairEstimator):
         self._first = -1  # the rear-most node in the window
         self._alpha = 0.0
         self.gate.reset()
+        self._scale_start = None
+
+    def calibration(self) -> tuple[float, float] | None:
+        kf = self._kf
+        if self.speed_scale_std is None or kf is None:
+            return None
+        n = self.map_dim
+        return sane_calibration(float(kf.x[n, 0]), float(kf.P[n, n]))
+
+    def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
+        self._scale_start = calibration
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
         kf = _PropagatedEKF(self.dim, 3)
@@ -431,6 +463,9 @@ class TerrainMapEKF(KalmanPairEstimator):
         self._extend(x, P, 0, -1, self._phi_back, self._q_back)
         for j in range(1, self.n_nodes - 1):
             self._extend(x, P, j - 1, j, self._phi_fwd, self._q_fwd)
+        if self.speed_scale_std is not None:  # the same scale, or the one learned before
+            b, b_var = self._scale_start or (0.0, self.speed_scale_std**2)
+            x[self.map_dim, 0], P[self.map_dim, self.map_dim] = b, b_var
         kf.x, kf.P = x, P
         self._alpha = m.pitch
         return kf
@@ -463,6 +498,8 @@ class TerrainMapEKF(KalmanPairEstimator):
         Q = np.zeros((n, n))
         Q[_V, _V] = self.speed_psd * dt
         Q[_X, _X] = self.odometry_psd * abs(v1) * dt
+        if self.dim > self.map_dim:
+            Q[self.map_dim, self.map_dim] = self.speed_scale_psd * dt
         x_next = x.copy()
         x_next[_X, 0] += dt * v1 / sec
         # Slide the window with the rear wheel: at most one node behind its segment.
@@ -511,7 +548,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         if self._kf is None or guard._kf is None:
             return estimate
         if self._mirrored(estimate, reference, guard._alpha):
-            self._kf.x, self._kf.P = guard._kf.x.copy(), guard._kf.P.copy()
+            self._take_map(guard._kf.x, guard._kf.P)
             self._first, self._alpha = guard._first, guard._alpha
             self.gate.copy_runs(guard.gate)
             self.restarts += 1
@@ -528,6 +565,32 @@ class TerrainMapEKF(KalmanPairEstimator):
             status = EstimateStatus.RESTARTED if measurement.complete else EstimateStatus.DROPOUT
             return dataclasses.replace(reference, status=status)
         return estimate
+
+    def _take_map(self, x: np.ndarray, P: np.ndarray) -> None:
+        """Replace this filter's map (head and nodes) by the twin's ``x``, ``P``; a learned
+        speed scale, which the twin has not, is kept, uncorrelated with the new map."""
+        kf = self._kf
+        if kf is None:
+            return
+        n = self.map_dim
+        if self.dim == n:
+            kf.x, kf.P = x.copy(), P.copy()
+            return
+        scale, var = float(kf.x[n, 0]), float(kf.P[n, n])
+        kf.x = np.vstack([x, [[scale]]])
+        kf.P = np.zeros((self.dim, self.dim))
+        kf.P[:n, :n] = P
+        kf.P[n, n] = var
+
+    def speed_scale(self) -> tuple[float, float] | None:
+        """As :meth:`ContactEKF.speed_scale <traction.estimation.ekf.ContactEKF.speed_scale>`:
+        the front reading's scale against the rear's, ``e^b``, and its σ; None without
+        ``speed_scale_std`` or before the filter starts."""
+        kf = self._kf
+        if self.speed_scale_std is None or kf is None:
+            return None
+        scale = math.exp(float(kf.x[self.map_dim, 0]))
+        return scale, scale * math.sqrt(max(float(kf.P[self.map_dim, self.map_dim]), 0.0))
 
     def _mirrored(self, est: PairEstimate, ref: PairEstimate, ref_alpha: float) -> bool:
         """Whether this filter's estimate ``est`` shows the mirror signature against the
@@ -568,8 +631,14 @@ class TerrainMapEKF(KalmanPairEstimator):
                 # Rigidity, Eq. (1): v2 = v1 cos(γ1 − α) / cos(γ2 − α).
                 row = (-vj * s1 / c2) * d_b1 + (vj * c1 * s2 / c2**2) * d_b2
                 row[_V] += c1 / c2
+                front = v1 * c1 / c2
+                if self.dim > self.map_dim:  # the reading is the front speed times e^b
+                    scale = check_log_scale(float(x[self.map_dim, 0]), self.name)
+                    row *= scale
+                    row[self.map_dim] = scale * front
+                    front *= scale
                 var = sv2 * self._sign_inflation(kf.P, geo)
-                stack.add(row, m.v_front, v1 * c1 / c2, var, Sensor.V_FRONT, noise=sv2)
+                stack.add(row, m.v_front, front, var, Sensor.V_FRONT, noise=sv2)
             if m.has_pitch_rate and self.noise.pitch_rate_std is not None:
                 # Eq. (2) with Eq. (1): α̇ = v1 sin(γ2 − γ1) / (l cos(γ2 − α)).
                 l = self.wheelbase

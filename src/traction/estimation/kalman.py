@@ -463,21 +463,24 @@ class OutlierGate:
         :meth:`MeasurementStack.innovation_ratios` and the raw ``readings`` with their variances
         (:meth:`MeasurementStack.readings`; None: no median test, so the pitch and the speeds
         are not tested while the filter settles and the filter's test alone decides after)."""
-        if self._threshold == math.inf or not ratios:
+        if not ratios:
+            return frozenset()
+        if self._threshold == math.inf:  # no gate: only the innovation statistics
+            self._settle_after_gap(t)
+            if not self.settling(t):
+                for sensor in set().union(*ratios):
+                    values = [r.get(sensor, math.inf) for r in ratios]
+                    if all(math.isfinite(v) for v in values):
+                        self.ratio_sums[sensor] += min(values)
+                        self.kept[sensor] += 1
+            if math.isnan(self._start):
+                self._start = t
             return frozenset()
         present = set().union(*ratios)
         for sensor in range(len(Sensor)):
             if sensor not in present:
                 self._since[sensor] = math.nan  # a missing reading ends a run
-        if t - self._last > max(self.hold, _MIN_GAP):
-            # A gap in the log longer than the hold (and than any regular step of a log the
-            # reader accepts): the filter predicted through it, so its prediction is no better
-            # than at a start. Settle afresh (the readings from before the gap say nothing
-            # about the ones after it).
-            self.start(t)
-            for recent in self._recent:
-                recent.clear()
-        self._last = t
+        self._settle_after_gap(t)
         warming = self.settling(t)
         if math.isnan(self._start):
             self._start = t  # the first step after a reset starts the filter
@@ -532,15 +535,26 @@ class OutlierGate:
                     self._recent[sensor].append(z)
         return frozenset(out)
 
+    def _settle_after_gap(self, t: float) -> None:
+        """After a gap in the log longer than the hold (and than any regular step of a log the
+        reader accepts) before ``t`` [s], settle afresh: the filter predicted through it, so
+        its prediction is no better than at a start (and the readings from before the gap say
+        nothing about the ones after it)."""
+        if t - self._last > max(self.hold, _MIN_GAP):
+            self.start(t)
+            for recent in self._recent:
+                recent.clear()
+        self._last = t
+
     def innovation_means(self) -> dict[Sensor, tuple[float, int]]:
         """Per sensor with any, the mean squared normalised innovation ``y² / S`` of the
         readings kept once the filter had settled, and how many (the best-fitting component's,
-        in a Gaussian sum). About 1 where the model and the noise settings fit the log, less
-        where R is larger than the noise; well above 1 where the readings disagree with the
-        prediction more than the filter expects: R too small, or a log the model does not
-        fit (docs/results/estimation-model-fit.md). The wheel speeds' means are far below 1
-        by design (their random walk is kept loose so that the filter follows every change of
-        speed at once) and say little."""
+        in a Gaussian sum; kept without a gate too, ``sigmas=None``). About 1 where the model
+        and the noise settings fit the log, less where R is larger than the noise; well above
+        1 where the readings disagree with the prediction more than the filter expects: R too
+        small, or a log the model does not fit (docs/results/estimation-model-fit.md). The
+        wheel speeds' means are far below 1 by design (their random walk is kept loose so
+        that the filter follows every change of speed at once) and say little."""
         return {Sensor(i): (self.ratio_sums[i] / n, n) for i, n in enumerate(self.kept) if n > 0}
 
     def counts(self) -> GateCounts:
@@ -731,6 +745,70 @@ def step_status(
     if rejected:
         return EstimateStatus.OUTLIER
     return EstimateStatus.STATIONARY if stopped else EstimateStatus.OK
+
+
+#: Default random walk of a learned speed scale's log, in [1/s].
+SPEED_SCALE_PSD = 1e-8
+#: Largest |log| of a learned speed scale (a factor of e^0.5 ≈ 1.65 either way): past it the
+#: filter has diverged, and a fresh start forgets the scale.
+MAX_LOG_SCALE = 0.5
+
+
+def checked_scale_psd(std: float | None, psd: float | None) -> float:
+    """The checked random walk [1/s] of a learned speed scale's log, :data:`SPEED_SCALE_PSD`
+    unless ``psd`` is given; ``std`` is the scale's prior spread (None: not learned).
+
+    Raises:
+        ConfigError: for a ``psd`` without ``std``, or one that is not a number >= 0.
+    """
+    if psd is None:
+        return SPEED_SCALE_PSD
+    if std is None:
+        raise ConfigError(
+            "speed_scale_psd is the random walk of a learned speed scale: give speed_scale_std "
+            "too (e.g. 0.05), or leave both out"
+        )
+    if not (is_real_number(psd) and math.isfinite(psd) and psd >= 0):
+        raise ConfigError(f"speed_scale_psd must be a number >= 0 in [1/s], got {psd!r}")
+    return float(psd)
+
+
+def sane_calibration(log_scale: float, var: float) -> tuple[float, float] | None:
+    """``(log_scale, var)`` where a fresh start may keep it (finite, within
+    :data:`MAX_LOG_SCALE`), else None."""
+    if math.isfinite(log_scale) and abs(log_scale) <= MAX_LOG_SCALE and math.isfinite(var):
+        return log_scale, max(var, 0.0)
+    return None
+
+
+def check_log_scale(log_scale: float, name: str) -> float:
+    """``e^log_scale``, the learned front speed scale.
+
+    Raises:
+        NumericalError: past :data:`MAX_LOG_SCALE` (the filter has diverged).
+    """
+    if not abs(log_scale) <= MAX_LOG_SCALE:
+        raise NumericalError(
+            f"{name}: the learned front speed scale reached {math.exp(min(log_scale, 700)):.3g} "
+            "times the rear's; the filter has diverged (are the speeds in the same units?)"
+        )
+    return math.exp(log_scale)
+
+
+@dataclass(frozen=True, slots=True)
+class Kept:
+    """What a fresh start of a :class:`KalmanPairEstimator` keeps from before it.
+
+    Attributes:
+        counters: The diagnostic counters named by ``KEPT_COUNTERS``, by attribute name.
+        gate: The outlier gate's counts (None without a gate).
+        calibration: What the filter learned of the sensors rather than of the ground (a
+            learned speed scale: see :meth:`KalmanPairEstimator.calibration`), or None.
+    """
+
+    counters: dict[str, int]
+    gate: GateCounts | None
+    calibration: tuple[float, float] | None = None
 
 
 class KalmanPairEstimator(PairEstimator):
@@ -925,26 +1003,34 @@ class KalmanPairEstimator(PairEstimator):
         gate = getattr(self, "gate", None)
         return isinstance(gate, OutlierGate) and gate.sigmas is not None
 
-    def _left_out_speeds(self, counters: tuple[dict[str, int], GateCounts | None]) -> bool:
+    def _left_out_speeds(self, counters: Kept) -> bool:
         """Whether the outlier gate left a wheel speed out since ``counters`` were taken."""
         gate = getattr(self, "gate", None)
-        before = counters[1]
+        before = counters.gate
         if not isinstance(gate, OutlierGate) or before is None:
             return False
         return any(gate.rejected[s] > before.rejected[s] for s in (Sensor.V_REAR, Sensor.V_FRONT))
 
-    def _counters(self) -> tuple[dict[str, int], GateCounts | None]:
-        """The diagnostic counters a fresh start keeps: :data:`KEPT_COUNTERS` and the outlier
-        gate's counts (None without a gate)."""
+    def _counters(self) -> Kept:
+        """What a fresh start keeps: :data:`KEPT_COUNTERS`, the outlier gate's counts and the
+        sensor calibration learned so far (see :class:`Kept`)."""
         gate = getattr(self, "gate", None)
-        return (
+        return Kept(
             {name: getattr(self, name) for name in self.KEPT_COUNTERS},
             gate.counts() if isinstance(gate, OutlierGate) else None,
+            self.calibration(),
         )
 
-    def _start_afresh(
-        self, measurement: PairMeasurement, counters: tuple[dict[str, int], GateCounts | None]
-    ) -> PairEstimate:
+    def calibration(self) -> tuple[float, float] | None:
+        """What the filter has learned of the sensors, which a fresh start keeps (the ground
+        it forgets): ``(mean, variance)`` of a learned speed scale's log, or None (here:
+        nothing to learn)."""
+        return None
+
+    def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
+        """Start the next filter from ``calibration`` (from :meth:`calibration`)."""
+
+    def _start_afresh(self, measurement: PairMeasurement, counters: Kept) -> PairEstimate:
         """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
         :meth:`_counters`) restored."""
         self._restore(counters)
@@ -964,9 +1050,7 @@ class KalmanPairEstimator(PairEstimator):
             return _pitch_only(measurement, EstimateStatus.RESTARTED)
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
 
-    def _start_from_next(
-        self, measurement: PairMeasurement, counters: tuple[dict[str, int], GateCounts | None]
-    ) -> PairEstimate:
+    def _start_from_next(self, measurement: PairMeasurement, counters: Kept) -> PairEstimate:
         """Reset the filter (``counters`` as for :meth:`_start_afresh`) and report
         ``measurement`` as its pitch: the filter starts from the next complete row. For the
         first row with speeds after a long run without: nothing can test its readings (an
@@ -977,17 +1061,17 @@ class KalmanPairEstimator(PairEstimator):
         status = EstimateStatus.RESTARTED if measurement.complete else EstimateStatus.DROPOUT
         return _pitch_only(measurement, status)
 
-    def _restore(self, counters: tuple[dict[str, int], GateCounts | None]) -> None:
+    def _restore(self, counters: Kept) -> None:
         """Reset the filter, keeping the diagnostic ``counters`` (from :meth:`_counters`)."""
-        kept, gate_counts = counters
         sane = self._ran_sanely
         self.reset()
         self._ran_sanely = sane
-        for name, value in kept.items():
+        for name, value in counters.counters.items():
             setattr(self, name, value)
         gate = getattr(self, "gate", None)
-        if isinstance(gate, OutlierGate) and gate_counts is not None:
-            gate.restore_counts(gate_counts)
+        if isinstance(gate, OutlierGate) and counters.gate is not None:
+            gate.restore_counts(counters.gate)
+        self.keep_calibration(counters.calibration)
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         """One filter step (what :meth:`step` safeguards; subclasses extend this one)."""
