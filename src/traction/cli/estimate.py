@@ -406,8 +406,7 @@ def estimate(
         if isinstance(speed_gap, float) and math.isfinite(speed_gap):
             speeds = f", when the wheel speeds came back after over {speed_gap:g} s without them"
             check = getattr(est, "SPEED_CHECK_GAP", None)
-            gate = getattr(est, "gate", None)
-            gated = isinstance(gate, OutlierGate) and gate.sigmas is not None
+            gated = isinstance(est, KalmanPairEstimator) and est.gated
             if gated and isinstance(check, float) and check < speed_gap:
                 speeds += f" (after over {check:g} s, where they disagreed with the prediction)"
         say(
@@ -444,7 +443,7 @@ def estimate(
         )
     scale_learned = (
         est.speed_scale_std is not None if isinstance(est, (ContactEKF, TerrainMapEKF)) else None
-    )
+    )  # None: no such setting
     fit = (
         innovation_report(gate.innovation_means(), scale_learned)
         if isinstance(gate, OutlierGate)
@@ -452,7 +451,7 @@ def estimate(
     )
     if fit is not None:
         say(fit)
-    learned = est.speed_scale() if isinstance(est, (ContactEKF, TerrainMapEKF)) else None
+    learned = est.speed_scale() if isinstance(est, KalmanPairEstimator) else None
     if learned is not None:
         say(
             f"the front speed reads {learned[0]:.4f} ± {learned[1]:.4f} times the rear's scale "

@@ -67,9 +67,7 @@ from .kalman import (
     Sensor,
     StopDetector,
     check_log_scale,
-    checked_scale_psd,
     reading_weakening,
-    sane_calibration,
     step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -334,11 +332,7 @@ class ContactEKF(KalmanPairEstimator):
         self.log_prune = math.log(prune_weight)
         self.merge_sigmas = merge_sigmas
         self.initial_angle_std = float(initial_angle_std)
-        self.speed_scale_std = None if speed_scale_std is None else float(speed_scale_std)
-        self.speed_scale_psd = checked_scale_psd(speed_scale_std, speed_scale_psd)
-        #: Where the next filter starts the scale's log: ``(mean, variance)``, None for the
-        #: prior (a fresh start keeps what the last filter learned: :meth:`calibration`).
-        self._scale_start: tuple[float, float] | None = None
+        self._learn_speed_scale(speed_scale_std, speed_scale_psd, _B)
         #: The state's dimension: 7, or 8 with the speed scale.
         self.dim = dim = _DIM if speed_scale_std is None else _DIM + 1
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;
@@ -443,28 +437,8 @@ class ContactEKF(KalmanPairEstimator):
             inflate += self.sign_gate * var / (rel * rel + 1e-12)
         return self.rigidity_std**2 * min(inflate, 1e6)
 
-    def speed_scale(self) -> tuple[float, float] | None:
-        """The front speed reading's scale against the rear's as estimated so far, ``e^b``,
-        and its standard deviation (dimensionless; from the most likely component); None
-        without ``speed_scale_std`` or before the filter starts."""
-        kf = self._kf
-        if self.speed_scale_std is None or kf is None:
-            return None
-        scale = math.exp(float(kf.x[_B, 0]))
-        return scale, scale * math.sqrt(max(float(kf.P[_B, _B]), 0.0))
-
-    def calibration(self) -> tuple[float, float] | None:
-        kf = self._kf
-        if self.speed_scale_std is None or kf is None:
-            return None
-        return sane_calibration(float(kf.x[_B, 0]), float(kf.P[_B, _B]))
-
-    def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
-        self._scale_start = calibration
-
     def reset(self) -> None:
         super().reset()
-        self._scale_start = None
         self._x_rear = 0.0
         self.memory.clear()
         self.stops.clear()
@@ -498,7 +472,7 @@ class ContactEKF(KalmanPairEstimator):
         if self.speed_scale_std is not None:
             # The same scale (the front speed state starts from its reading), or what the
             # filter before this fresh start had learned.
-            b, b_var = self._scale_start or (0.0, self.speed_scale_std**2)
+            b, b_var = self._scale_prior()
             x.append(b)
             var.append(b_var)
         kf.x = np.array([x]).T

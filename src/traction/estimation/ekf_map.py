@@ -64,8 +64,6 @@ from .kalman import (
     Sensor,
     StopDetector,
     check_log_scale,
-    checked_scale_psd,
-    sane_calibration,
     step_status,
 )
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -275,13 +273,10 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
         if speed_scale_std is not None and not front_speed:
             raise ConfigError("speed_scale_std needs the front speed (front_speed=True)")
-        self.speed_scale_std = None if speed_scale_std is None else float(speed_scale_std)
-        self.speed_scale_psd = checked_scale_psd(speed_scale_std, speed_scale_psd)
-        #: Where the next filter starts the scale's log (see ``ContactEKF``), None: the prior.
-        self._scale_start: tuple[float, float] | None = None
         #: The map's part of the state (head and node slots); with ``speed_scale_std`` the
         #: log scale follows it, at index ``map_dim``.
         self.map_dim = _NODE0 + m * self.n_nodes
+        self._learn_speed_scale(speed_scale_std, speed_scale_psd, self.map_dim)
         self.dim = self.map_dim + (0 if speed_scale_std is None else 1)
         self.speed_psd = speed_psd
         if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):
@@ -428,17 +423,6 @@ class TerrainMapEKF(KalmanPairEstimator):
         self._first = -1  # the rear-most node in the window
         self._alpha = 0.0
         self.gate.reset()
-        self._scale_start = None
-
-    def calibration(self) -> tuple[float, float] | None:
-        kf = self._kf
-        if self.speed_scale_std is None or kf is None:
-            return None
-        n = self.map_dim
-        return sane_calibration(float(kf.x[n, 0]), float(kf.P[n, n]))
-
-    def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
-        self._scale_start = calibration
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
         kf = _PropagatedEKF(self.dim, 3)
@@ -464,7 +448,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         for j in range(1, self.n_nodes - 1):
             self._extend(x, P, j - 1, j, self._phi_fwd, self._q_fwd)
         if self.speed_scale_std is not None:  # the same scale, or the one learned before
-            b, b_var = self._scale_start or (0.0, self.speed_scale_std**2)
+            b, b_var = self._scale_prior()
             x[self.map_dim, 0], P[self.map_dim, self.map_dim] = b, b_var
         kf.x, kf.P = x, P
         self._alpha = m.pitch
@@ -581,16 +565,6 @@ class TerrainMapEKF(KalmanPairEstimator):
         kf.P = np.zeros((self.dim, self.dim))
         kf.P[:n, :n] = P
         kf.P[n, n] = var
-
-    def speed_scale(self) -> tuple[float, float] | None:
-        """As :meth:`ContactEKF.speed_scale <traction.estimation.ekf.ContactEKF.speed_scale>`:
-        the front reading's scale against the rear's, ``e^b``, and its σ; None without
-        ``speed_scale_std`` or before the filter starts."""
-        kf = self._kf
-        if self.speed_scale_std is None or kf is None:
-            return None
-        scale = math.exp(float(kf.x[self.map_dim, 0]))
-        return scale, scale * math.sqrt(max(float(kf.P[self.map_dim, self.map_dim]), 0.0))
 
     def _mirrored(self, est: PairEstimate, ref: PairEstimate, ref_alpha: float) -> bool:
         """Whether this filter's estimate ``est`` shows the mirror signature against the

@@ -465,18 +465,17 @@ class OutlierGate:
         are not tested while the filter settles and the filter's test alone decides after)."""
         if not ratios:
             return frozenset()
+        present = set().union(*ratios)
         if self._threshold == math.inf:  # no gate: only the innovation statistics
             self._settle_after_gap(t)
             if not self.settling(t):
-                for sensor in set().union(*ratios):
+                for sensor in present:
                     values = [r.get(sensor, math.inf) for r in ratios]
                     if all(math.isfinite(v) for v in values):
-                        self.ratio_sums[sensor] += min(values)
-                        self.kept[sensor] += 1
+                        self._tally(sensor, values)
             if math.isnan(self._start):
                 self._start = t
             return frozenset()
-        present = set().union(*ratios)
         for sensor in range(len(Sensor)):
             if sensor not in present:
                 self._since[sensor] = math.nan  # a missing reading ends a run
@@ -527,8 +526,7 @@ class OutlierGate:
             else:
                 self._since[sensor] = math.nan
             if not warming:
-                self.ratio_sums[sensor] += min(values)
-                self.kept[sensor] += 1
+                self._tally(sensor, values)
         if readings is not None:
             for sensor, (z, _) in readings.items():
                 if math.isfinite(z):
@@ -545,6 +543,12 @@ class OutlierGate:
             for recent in self._recent:
                 recent.clear()
         self._last = t
+
+    def _tally(self, sensor: int, values: Sequence[float]) -> None:
+        """Count a kept reading of ``sensor`` in :meth:`innovation_means`, with the best of
+        the components' squared normalised innovations ``values``."""
+        self.ratio_sums[sensor] += min(values)
+        self.kept[sensor] += 1
 
     def innovation_means(self) -> dict[Sensor, tuple[float, int]]:
         """Per sensor with any, the mean squared normalised innovation ``y² / S`` of the
@@ -821,6 +825,11 @@ class KalmanPairEstimator(PairEstimator):
     REAR: int
     FRONT: int
     _record_on = False
+    #: A learned front speed scale (``speed_scale_std`` of the subclasses): its prior spread
+    #: (None: not learned), random walk [1/s] and state index (see :meth:`_learn_speed_scale`).
+    speed_scale_std: float | None = None
+    speed_scale_psd: float = SPEED_SCALE_PSD
+    scale_index: int | None = None
     #: Longest time step the filter predicts over, in [s]: after a longer gap between two rows
     #: (a paused log, a clock jump) the filter starts afresh from the next complete row, since
     #: a prediction over minutes of unknown motion is worth nothing and can run away. Measured
@@ -863,6 +872,8 @@ class KalmanPairEstimator(PairEstimator):
         self._t_data = math.nan  # time of the last row with any reading
         self._t_speeds = math.nan  # time of the last row with a wheel speed
         self._rows_to_check = 0  # rows with a speed still to check after a speed gap
+        #: Where the next filter starts a learned speed scale's log, None: its prior.
+        self._scale_start: tuple[float, float] | None = None
         #: How often the filter started afresh after a time gap or from a diverged state.
         self.fresh_starts = 0
         self._starting_afresh = False
@@ -937,10 +948,10 @@ class KalmanPairEstimator(PairEstimator):
         with :data:`UNKNOWN_ANGLE_STD`, and the filter starts from the next complete row (see
         :meth:`_start_from_next`). After a run longer than :data:`SPEED_CHECK_GAP`, the speeds
         of the first :data:`SPEED_CHECK_ROWS` rows with any are checked: on the first of them
-        where the outlier gate leaves one out, that row is reported and the filter restarted in the
-        same way. Where the fresh start is no better (the row itself is
-        wild: an angle past ±90° or a standard deviation past 90° after it), the row reports
-        its pitch in the same way and the filter starts from the next complete row. A
+        where the outlier gate leaves one out, that row is reported and the filter restarted
+        in the same way. Where the fresh start is no better (the row itself is wild: an angle
+        past ±90° or a standard deviation past 90° after it), the row reports its pitch in the
+        same way and the filter starts from the next complete row. A
         filter that breaks down within two steps of its start raises (then the settings or
         the log, not one reading, are at fault); so does :meth:`run` where the filter never
         ran sanely (see :meth:`check_run`). Counters (:data:`KEPT_COUNTERS`, the outlier
@@ -975,7 +986,7 @@ class KalmanPairEstimator(PairEstimator):
                 return self._start_afresh(m, self._counters())
             if since_speeds > self.MAX_SPEED_GAP:
                 return self._start_from_next(m, self._counters())
-        if since_speeds > self.SPEED_CHECK_GAP and self._gated():
+        if since_speeds > self.SPEED_CHECK_GAP and self.gated:
             self._rows_to_check = self.SPEED_CHECK_ROWS
         check = self._rows_to_check > 0 and self.has_speed(m)
         if check:
@@ -998,7 +1009,8 @@ class KalmanPairEstimator(PairEstimator):
             self._ran_sanely = True
         return estimate
 
-    def _gated(self) -> bool:
+    @property
+    def gated(self) -> bool:
         """Whether this filter has an outlier gate that can leave readings out."""
         gate = getattr(self, "gate", None)
         return isinstance(gate, OutlierGate) and gate.sigmas is not None
@@ -1021,14 +1033,46 @@ class KalmanPairEstimator(PairEstimator):
             self.calibration(),
         )
 
+    def _learn_speed_scale(self, std: float | None, psd: float | None, index: int) -> None:
+        """Set up the learned front speed scale: its log is state ``index`` with prior spread
+        ``std`` (None: not learned) and random walk ``psd`` (see :func:`checked_scale_psd`).
+        Call before the state's dimension is fixed; ``std`` is checked by the caller."""
+        self.speed_scale_std = None if std is None else float(std)
+        self.speed_scale_psd = checked_scale_psd(std, psd)
+        self.scale_index = None if std is None else index
+
+    def _scale_prior(self) -> tuple[float, float]:
+        """``(mean, variance)`` a new filter gives the scale's log: what the filter before a
+        fresh start learned (:meth:`keep_calibration`), else 0 and ``speed_scale_std²``."""
+        return self._scale_start or (0.0, (self.speed_scale_std or 0.0) ** 2)
+
+    def _scale_state(self) -> tuple[float, float] | None:
+        """``(mean, variance)`` of the scale's log in the current filter, None without one."""
+        kf, i = self._kf, self.scale_index
+        if i is None or kf is None:
+            return None
+        return float(kf.x[i, 0]), float(kf.P[i, i])
+
+    def speed_scale(self) -> tuple[float, float] | None:
+        """The front speed reading's scale against the rear's as estimated so far, ``e^b``,
+        and its standard deviation (dimensionless; from the most likely component); None
+        without ``speed_scale_std`` or before the filter starts."""
+        state = self._scale_state()
+        if state is None:
+            return None
+        scale = math.exp(state[0])
+        return scale, scale * math.sqrt(max(state[1], 0.0))
+
     def calibration(self) -> tuple[float, float] | None:
         """What the filter has learned of the sensors, which a fresh start keeps (the ground
-        it forgets): ``(mean, variance)`` of a learned speed scale's log, or None (here:
-        nothing to learn)."""
-        return None
+        it forgets): ``(mean, variance)`` of a learned speed scale's log (see
+        :func:`sane_calibration`), or None."""
+        state = self._scale_state()
+        return None if state is None else sane_calibration(*state)
 
     def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
         """Start the next filter from ``calibration`` (from :meth:`calibration`)."""
+        self._scale_start = calibration
 
     def _start_afresh(self, measurement: PairMeasurement, counters: Kept) -> PairEstimate:
         """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
