@@ -1,12 +1,14 @@
 """How wrong settings and mis-scaled sensors show in the filters' innovations, and what they cost.
 
     python scripts/model_fit_study.py                     # all; 8 terrains x 2 seeds
-    python scripts/model_fit_study.py --estimators ekf+scale --terrains 2 --cases "fit,front +1%"
+    python scripts/model_fit_study.py --estimators ekf --terrains 2 --cases "fit,front +1%"
+    python scripts/model_fit_study.py --estimators "ekf[speed_scale_psd=1e-7]" --variants paper
 
 ``traction estimate`` runs a filter with the noise it estimates from the log itself
 (:func:`~traction.estimation.log.estimate_noise`) and the ``--wheelbase`` it is given. This
-runs ``ekf`` and ``ekf-map``, and both learning the front speed's scale (``ekf+scale``,
-``ekf-map+scale``: ``speed_scale_std`` 0.05), so on the *training* terrains of
+runs ``ekf`` and ``ekf-map``, which learn the front speed's scale by default
+(``speed_scale_std`` 0.05), and both taking the speeds as equally scaled (``ekf/no-scale``,
+``ekf-map/no-scale``: ``speed_scale_std`` None), so on the *training* terrains of
 ``scripts/tune_pair_ekf.py`` (never the benchmark's), for the paper's noise and the gyro
 variant, with the log or the settings altered as in ``CASES``. For each it prints the RMS
 error of each wheel after 5 s (mean ± std over terrains and seeds) and the mean squared
@@ -14,7 +16,8 @@ normalised innovation of the pitch and of the pitch rate
 (:meth:`~traction.estimation.kalman.OutlierGate.innovation_means`; about 1 where the model
 fits), with the share of runs over ``traction estimate``'s warning level
 (:data:`~traction.cli.estimate.MISFIT_RATIO`). docs/results/estimation-model-fit.md holds
-the run.
+the run. An estimator given as ``NAME[key=value;key=value]`` runs with those settings
+(converted as ``traction estimate --param`` converts them).
 """
 
 from __future__ import annotations
@@ -22,13 +25,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing as mp
+import re
 import warnings
 from collections.abc import Callable
 
 import numpy as np
 from speed_gap_study import _noise, _terrains, training_parser  # scripts/speed_gap_study.py
 
-from traction.cli.estimate import MISFIT_RATIO
+from traction.cli.estimate import MISFIT_RATIO, declared_types, parse_params
+from traction.errors import TractionError
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
 from traction.estimation.kalman import OutlierGate, Sensor
 from traction.estimation.log import PairLog, estimate_noise
@@ -70,11 +75,26 @@ CASES: dict[str, tuple[Callable[[PairLog], PairLog], float, float]] = {
     "front -5%": (_scaled_front(0.95), 1.0, 1.0),
 }
 VARIANTS = ("paper", "gyro")
-#: Estimator labels with settings: ``ekf`` learning the front speed's scale.
-CONFIGURED = {
-    "ekf+scale": ("ekf", {"speed_scale_std": 0.05}),
-    "ekf-map+scale": ("ekf-map", {"speed_scale_std": 0.05}),
+#: Estimator labels with settings: the pair filters taking the speeds as equally scaled.
+CONFIGURED: dict[str, tuple[str, dict[str, object]]] = {
+    "ekf/no-scale": ("ekf", {"speed_scale_std": None}),
+    "ekf-map/no-scale": ("ekf-map", {"speed_scale_std": None}),
 }
+#: ``NAME[key=value;key=value]``: a registered estimator with settings.
+_WITH_SETTINGS = re.compile(r"(?P<name>[^\[\]]+)\[(?P<settings>[^\[\]]*)\]")
+
+
+def resolve(label: str) -> tuple[str, dict[str, object]]:
+    """The registered name and settings an ``--estimators`` label stands for: one of
+    :data:`CONFIGURED`, ``NAME[key=value;key=value]``, or a registered name."""
+    if label in CONFIGURED:
+        return CONFIGURED[label]
+    match = _WITH_SETTINGS.fullmatch(label)
+    if match is None:
+        return label, {}
+    name = match["name"]
+    items = tuple(item for item in match["settings"].split(";") if item.strip())
+    return name, parse_params(items, declared_types(PAIR_ESTIMATORS.get(name)))
 
 
 def _run(job: tuple[str, str, str, int, int, int]) -> tuple[float, float, float, float]:
@@ -91,7 +111,7 @@ def _run(job: tuple[str, str, str, int, int, int]) -> tuple[float, float, float,
         noise_factor * guessed.speed_std,
         None if guessed.pitch_rate_std is None else noise_factor * guessed.pitch_rate_std,
     )
-    registered, params = CONFIGURED.get(name, (name, {}))
+    registered, params = resolve(name)
     est = PAIR_ESTIMATORS.make(registered, wheelbase_factor * 1.0, noise, **params)
     result = est.run(altered)
     rear, front = result.rms_error(log, after=5.0)  # against the true angles
@@ -108,8 +128,8 @@ def main() -> None:
     parser = training_parser(__doc__)
     parser.add_argument(
         "--estimators",
-        default="ekf,ekf-map,ekf+scale,ekf-map+scale",
-        help="pair estimators, or CONFIGURED",
+        default="ekf/no-scale,ekf-map/no-scale,ekf,ekf-map",
+        help="pair estimators: registered names, CONFIGURED, or NAME[key=value;...]",
     )
     parser.add_argument("--variants", default=",".join(VARIANTS), help="noise variants")
     parser.add_argument("--cases", default=",".join(CASES), help="cases (CASES)")
@@ -118,6 +138,12 @@ def main() -> None:
     if unknown := sorted(set(cases) - set(CASES)):
         parser.error(f"unknown cases {unknown}: choose from {', '.join(CASES)}")
     names, variants = args.estimators.split(","), args.variants.split(",")
+    for name in names:  # fail before the pool starts
+        try:
+            registered, params = resolve(name)
+            PAIR_ESTIMATORS.make(registered, 1.0, SensorNoise(0.05, 0.01), **params)
+        except TractionError as exc:
+            parser.error(f"--estimators {name}: {exc}")
     cells = [(n, v, c) for n in names for v in variants for c in cases]
     runs = [(t, s) for t in range(args.terrains) for s in range(args.seeds)]
     jobs = [(*cell, args.terrains, t, s) for cell in cells for t, s in runs]

@@ -758,15 +758,17 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     assert code == 0, text
     assert re.search(r"innovation check: mean squared normalised innovation pitch 0\.\d\d", text)
     assert "disagree" not in text
-    code, text = _run("estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "b"))
+    # Taking the speeds as equally scaled, the filter does not fit the 5 % log.
+    code, text = _run(
+        "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "b"),
+        "-p", "speed_scale_std=none",
+    )  # fmt: skip
     assert code == 0, text
     assert "warning: the pitch readings disagree with the filter's predictions" in text
     assert "--wheelbase" in text and "1 % apart" in text and "speed_scale_std" in text
-    # Learning the front speed's scale, the filter fits the log again.
-    code, text = _run(
-        "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "d"),
-        "-p", "speed_scale_std=0.05",
-    )  # fmt: skip
+    assert "the front speed reads" not in text
+    # By default it learns the front speed's scale, and fits the log again.
+    code, text = _run("estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "d"))
     assert code == 0, text
     assert "innovation check" in text and "disagree" not in text
     learned = re.search(r"the front speed reads (\d\.\d+) ± (\d\.\d+) times the rear's", text)
@@ -775,7 +777,7 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     # With the gate off the check stays.
     code, text = _run(
         "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "e"),
-        "-p", "outlier_sigmas=none",
+        "-p", "outlier_sigmas=none", "-p", "speed_scale_std=none",
     )  # fmt: skip
     assert code == 0 and "warning: the pitch readings disagree" in text, text
     # No gate, no statistics: ekf-paper says nothing of it.

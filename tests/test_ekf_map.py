@@ -183,6 +183,10 @@ def _hard_terrain() -> PairTruth:
 
 
 def test_guard_restarts_a_filter_locked_on_the_mirrored_terrain() -> None:
+    """With the speeds taken as equally scaled, two of the three seeds lock on the mirrored
+    terrain (9.9 and 13.6 deg front RMS), which the guard's restarts bring to 2.5 and 2.1. The
+    learned speed scale (the default) changes which seeds lock (5.0 deg on one): this test is
+    of the guard, so it runs without it."""
     truth = _hard_terrain()
     sv = 0.1 * float(np.ptp(truth.v_front))
     true = SensorNoise(math.radians(3.0), sv)
@@ -190,9 +194,9 @@ def test_guard_restarts_a_filter_locked_on_the_mirrored_terrain() -> None:
     restarts = 0
     for seed in range(3):
         log = measure(truth, true, np.random.default_rng(seed))
-        bare = TerrainMapEKF(1.0, true.scaled(1.5), guard=False)
+        bare = TerrainMapEKF(1.0, true.scaled(1.5), guard=False, speed_scale_std=None)
         unguarded.append(bare.run(log).rms_error(log, 5.0)[1])
-        est = TerrainMapEKF(1.0, true.scaled(1.5))
+        est = TerrainMapEKF(1.0, true.scaled(1.5), speed_scale_std=None)
         guarded.append(est.run(log).rms_error(log, 5.0)[1])
         restarts += est.restarts
     assert restarts > 0

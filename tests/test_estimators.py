@@ -17,11 +17,18 @@ from traction.estimation import (
     PairMeasurement,
     PaperEKF,
     SensorNoise,
+    TerrainMapEKF,
     make_pair_estimator,
     rts_smooth,
 )
 from traction.estimation.base import with_progress
-from traction.estimation.kalman import UNKNOWN_ANGLE_STD, KalmanStep, MeasurementStack, Sensor
+from traction.estimation.kalman import (
+    SPEED_SCALE_STD,
+    UNKNOWN_ANGLE_STD,
+    KalmanStep,
+    MeasurementStack,
+    Sensor,
+)
 from traction.estimation.log import PairEstimates
 from traction.estimation.smoother import smooth_steps
 from traction.sim.planar import PairTruth, PlanarPair, measure
@@ -190,8 +197,12 @@ def test_smoother_refuses_estimators_without_a_model(noisy_log: PairLog) -> None
         rts_smooth(make_pair_estimator("flat", 1.0, NOISE), noisy_log)
 
 
-def test_ekf_jacobians_match_finite_differences() -> None:
-    est = ContactEKF(1.0, NOISE)
+@pytest.mark.parametrize("scaled", [False, True])
+def test_ekf_jacobians_match_finite_differences(scaled: bool) -> None:
+    """With and without the learned speed scale (the state's eighth entry, a random walk)."""
+    est = ContactEKF(1.0, NOISE, speed_scale_std=SPEED_SCALE_STD if scaled else None)
+    dim = est.dim
+    assert dim == (8 if scaled else 7)
     rng = np.random.default_rng(5)
     for _ in range(20):
         x = np.array(
@@ -204,13 +215,14 @@ def test_ekf_jacobians_match_finite_differences() -> None:
                     rng.uniform(-0.5, 0.5),
                     rng.normal(),
                     rng.normal(),
+                    *([rng.uniform(-0.05, 0.05)] if scaled else []),
                 ]
             ]
         ).T
-        num_f = np.empty((7, 7))
-        num_r = np.empty(7)
-        for j in range(7):
-            d = np.zeros((7, 1))
+        num_f = np.empty((dim, dim))
+        num_r = np.empty(dim)
+        for j in range(dim):
+            d = np.zeros((dim, 1))
             d[j] = 1e-7
             num_f[:, j] = ((est.rates(x + d) - est.rates(x - d)) / 2e-7)[:, 0]
             num_r[j] = (est.rigidity(x + d) - est.rigidity(x - d)) / 2e-7
@@ -275,12 +287,13 @@ def test_ekf_scalar_step_matches_its_reference_model(scaled: bool) -> None:
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 def test_a_filter_learns_the_front_speed_scale(name: str, noisy_log: PairLog) -> None:
-    """Front speeds read 2 % high: the plain filter is far off (ekf 22.6 deg front RMS, ekf-map
-    14.6 deg on this log); with the scale as a state it learns it
-    (docs/results/estimation-model-fit.md), and the smoother runs on it too."""
+    """Front speeds read 2 % high: taking the speeds as equally scaled the filter is far off
+    (ekf 22.6 deg front RMS, ekf-map 14.6 deg on this log); with the scale as a state, the
+    default, it learns it (docs/results/estimation-model-fit.md), and the smoother runs on it
+    too."""
     log = dataclasses.replace(noisy_log, v_front=1.02 * noisy_log.v_front)
     rms = []
-    for params in ({}, {"speed_scale_std": 0.05}):
+    for params in ({"speed_scale_std": None}, {}):
         est = PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
         rear, front = est.run(log).rms_error(noisy_log, after=5.0)
         rms.append(math.degrees(max(rear, front)))
@@ -289,22 +302,38 @@ def test_a_filter_learns_the_front_speed_scale(name: str, noisy_log: PairLog) ->
     assert learned is not None
     assert learned[0] == pytest.approx(1.02, abs=0.002) and learned[1] < 0.002
     assert rms[1] < 0.25 * rms[0], rms
-    smoothed = rts_smooth(PAIR_ESTIMATORS.make(name, 1.0, NOISE, speed_scale_std=0.05), log)
+    assert est.speed_scale_std == SPEED_SCALE_STD  # type: ignore[attr-defined]
+    smoothed = rts_smooth(PAIR_ESTIMATORS.make(name, 1.0, NOISE), log)
     assert math.degrees(max(smoothed.rms_error(noisy_log, after=5.0))) < rms[1]
-    assert PAIR_ESTIMATORS.make(name, 1.0, NOISE).speed_scale() is None  # type: ignore[attr-defined]
+    off = PAIR_ESTIMATORS.make(name, 1.0, NOISE, speed_scale_std=None)
+    off.run(log)
+    assert off.speed_scale() is None  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 def test_speed_scale_settings_are_checked(name: str) -> None:
     for params, match in (
         ({"speed_scale_std": 0.0}, "speed_scale_std"),
-        ({"speed_scale_psd": 1e-6}, "give speed_scale_std too"),
+        ({"speed_scale_std": None, "speed_scale_psd": 1e-6}, "give speed_scale_std too"),
         ({"speed_scale_std": 0.05, "speed_scale_psd": -1.0}, "speed_scale_psd must be"),
     ):
         with pytest.raises(ConfigError, match=match):
             PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
     constant = PAIR_ESTIMATORS.make(name, 1.0, NOISE, speed_scale_std=0.05, speed_scale_psd=0.0)
     assert constant.speed_scale_psd == 0.0  # type: ignore[attr-defined]
+
+
+def test_ekf_map_without_front_speed_learns_no_scale() -> None:
+    """The pitch-only twin reads no front speed, so it has no scale to learn; asking for one
+    without the front speed says how to fix it."""
+    est = TerrainMapEKF(1.0, NOISE)
+    assert est.speed_scale_std == SPEED_SCALE_STD and est.dim == est.map_dim + 1
+    assert est.guard is not None and est.guard.speed_scale_std is None
+    assert est.guard.dim == est.guard.map_dim
+    with pytest.raises(ConfigError, match="speed_scale_std=None with front_speed=False"):
+        TerrainMapEKF(1.0, NOISE, front_speed=False)
+    alone = TerrainMapEKF(1.0, NOISE, front_speed=False, speed_scale_std=None)
+    assert alone.dim == alone.map_dim
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
@@ -920,17 +949,22 @@ def _rms_after_deg(est: PairEstimates, truth: PairLog, rows: np.ndarray) -> floa
 def test_a_spike_on_the_first_row_after_a_speed_gap_is_not_started_from(
     long_log: PairLog,
 ) -> None:
-    """The gate leaves the spike out and the check restarts the filter: from the next row, not
-    from the spike (a filter started from it took it as its speed: ekf 22 deg RMS after)."""
+    """Taking the speeds as equally scaled, the gate leaves the spike out and the check
+    restarts the filter: from the next row, not from the spike (a filter started from it took
+    it as its speed: ekf 22 deg RMS after). Learning their scale (the default), the filter's
+    prediction is wide enough to take the spike in; the check of the second returning row
+    catches that and restarts it from the row after (2.27 deg RMS after without the spike,
+    3.15 with it)."""
     log, spiked, back = _spiked_return(long_log)
     after = (log.t >= 13.0) & (log.t < 23.0)
-    errors = []
-    for run in (log, spiked):
-        result = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE).run(run)
-        errors.append(_rms_after_deg(result, long_log, after))
-    assert result.status[back] == EstimateStatus.RESTARTED.value  # the spiked run
-    assert result.gamma_rear_std[back] == UNKNOWN_ANGLE_STD  # the spike's row: the pitch
-    assert errors[1] < errors[0] + 1.0, errors
+    for params, restarted in (({"speed_scale_std": None}, back), ({}, back + 1)):
+        errors = []
+        for run in (log, spiked):
+            result = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE, **params).run(run)
+            errors.append(_rms_after_deg(result, long_log, after))
+        assert result.status[restarted] == EstimateStatus.RESTARTED.value, params  # spiked run
+        assert result.gamma_rear_std[restarted] == UNKNOWN_ANGLE_STD  # that row: the pitch
+        assert errors[1] < errors[0] + 1.0, (params, errors)
 
 
 def test_a_spike_taken_in_after_a_speed_gap_is_caught_on_the_next_row(
@@ -944,13 +978,21 @@ def test_a_spike_taken_in_after_a_speed_gap_is_caught_on_the_next_row(
     log, spiked, back = _spiked_return(long_log)
     est = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE)
     assert est.SPEED_CHECK_ROWS == 2  # type: ignore[attr-defined]
-    result = est.run(spiked)
+    rows = list(spiked.measurements())
+    est.reset()
+    out = [est.step(m) for m in rows[: back + 1]]
+    learned = est.calibration()  # type: ignore[attr-defined]
+    assert learned is not None  # the speed scale, which a fresh start keeps
+    out += [est.step(m) for m in rows[back + 1 :]]
+    result = PairEstimates.from_steps(spiked.t, out)
     assert result.status[back] == EstimateStatus.OK.value  # taken in
     assert result.status[back + 1] == EstimateStatus.RESTARTED.value
     assert result.gamma_rear_std[back + 1] == UNKNOWN_ANGLE_STD
-    # From the row after on, a fresh filter: the spike is forgotten.
+    # From the row after on, a fresh filter from the scale learned before: the spike is
+    # forgotten.
     fresh = PAIR_ESTIMATORS.make("ekf-map", 1.0, NOISE)
-    steps = [fresh.step(m) for m in list(spiked.measurements())[back + 2 :]]
+    fresh.keep_calibration(learned)  # type: ignore[attr-defined]
+    steps = [fresh.step(m) for m in rows[back + 2 :]]
     np.testing.assert_array_equal(result.gamma_front[back + 2 :], [e.gamma_front for e in steps])
     np.testing.assert_array_equal(result.gamma_rear[back + 2 :], [e.gamma_rear for e in steps])
     # One row checked: the filter goes on from the spike, far off.

@@ -107,18 +107,20 @@ def test_innovations_fit_a_fitting_log_and_show_mis_scaled_speeds(
 ) -> None:
     """Where the model and R fit, the pitch's mean y²/S is about 1. Front speeds read 2 %
     high (another wheel radius; ekf 22.6 deg front RMS, ekf-map 14.6 on this log) raise it
-    (ekf to 2.8, over the CLI's warning level; ekf-map only to 1.9, under it:
-    docs/results/estimation-model-fit.md)."""
+    where the speeds are taken as equally scaled (ekf to 2.8, over the CLI's warning level;
+    ekf-map only to 1.9, under it: docs/results/estimation-model-fit.md)."""
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
     means = []
-    for scale in (1.0, 1.02):
-        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+    for scale, params in ((1.0, {}), (1.02, {"speed_scale_std": None}), (1.02, {})):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
         est.run(dataclasses.replace(log, v_front=scale * log.v_front))
         mean, n = est.gate.innovation_means()[Sensor.PITCH]  # type: ignore[attr-defined]
         assert n > 0.9 * len(log)
         means.append(mean)
     assert 0.7 < means[0] < 1.3, means
     assert means[1] > 1.5 * means[0], means
+    # Learning the front speed's scale (the default), the filter explains the mis-scale.
+    assert 0.7 < means[2] < 1.3, means
 
 
 def test_innovation_counts_survive_a_fresh_start(planar_truth: PairTruth) -> None:
@@ -494,6 +496,11 @@ def test_a_wild_speed_at_the_start_never_gives_a_wild_estimate(
         clean = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
         reference = rts_smooth(clean, log) if smooth else clean.run(log)
         assert max(result.rms_error(spiked, 5.0)) < 1.05 * max(reference.rms_error(log, 5.0))
+        # Nor does the wild row teach the filter a speed scale (a fresh start keeps the scale
+        # learned before it: with the wild row's, ekf ended at 1.0023 against 1.00001).
+        learned, reference_scale = est.speed_scale(), clean.speed_scale()  # type: ignore[attr-defined]
+        assert learned is not None and reference_scale is not None
+        assert abs(learned[0] - reference_scale[0]) < 5e-4, (learned, reference_scale)
 
 
 def test_a_fresh_start_from_a_wild_row_waits_for_the_next_row() -> None:

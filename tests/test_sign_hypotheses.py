@@ -25,15 +25,19 @@ def _mirror_prone_terrain(speed: float = 0.2, start: float = 0.0) -> PairTruth:
 
 def _leading_wheel_errors(truth: PairTruth, wheel: int) -> tuple[list[float], list[float], int]:
     """RMS error [deg] of ``wheel`` (0 rear, 1 front) over 3 seeds with the paper's noise
-    model: (one hypothesis, sign mixture, total splits of the mixture)."""
+    model: (one hypothesis, sign mixture, total splits of the mixture). The speeds are taken
+    as equally scaled (``speed_scale_std=None``): on these small relative angles learning the
+    scale costs the mixture 0.5 deg of leading-wheel RMS forward and 1.2 deg reversing
+    (``scripts/speed_scale_cost.py --terrain mirror-prone``), which is not what these tests
+    are about."""
     true = SensorNoise(math.radians(3.0), 0.1 * float(np.ptp(truth.v_front)))
     single, mixture = [], []
     splits = 0
     for seed in range(3):
         log = measure(truth, true, np.random.default_rng(seed))
-        one = ContactEKF(1.0, true.scaled(1.5), sign_hypotheses=False)
+        one = ContactEKF(1.0, true.scaled(1.5), sign_hypotheses=False, speed_scale_std=None)
         single.append(math.degrees(one.run(log).rms_error(log, 5.0)[wheel]))
-        est = ContactEKF(1.0, true.scaled(1.5))
+        est = ContactEKF(1.0, true.scaled(1.5), speed_scale_std=None)
         mixture.append(math.degrees(est.run(log).rms_error(log, 5.0)[wheel]))
         splits += est.splits
     return single, mixture, splits

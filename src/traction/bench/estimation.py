@@ -52,14 +52,15 @@ MAP_SMOOTHER = "ekf-map + RTS smoother (offline)"
 SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
 #: Label of the row for ``ekf`` without its sign hypotheses (one filter, the sign gate).
 SINGLE = "ekf, one hypothesis (sign gate)"
-#: Label of the row for ``ekf`` learning the front speed's scale (on these logs it is 1: the
-#: row measures what learning it costs where it is not needed).
-SCALED = "ekf, speed scale learned"
+#: Label of the row for ``ekf`` taking the two speed readings as equally scaled (it learns
+#: their ratio by default; on these logs it is 1, so the row measures what learning it costs
+#: where it is not needed).
+SCALED = "ekf, equal speed scales"
 #: Extra rows of registered estimators with non-default settings: (name, parameters).
 CONFIGURED: Mapping[str, tuple[str, Mapping[str, object]]] = MappingProxyType(
     {
         SINGLE: ("ekf", MappingProxyType({"sign_hypotheses": False})),
-        SCALED: ("ekf", MappingProxyType({"speed_scale_std": 0.05})),
+        SCALED: ("ekf", MappingProxyType({"speed_scale_std": None})),
     }
 )
 #: Noise variants: the paper's, a harder speed noise, the paper's plus a gyro.

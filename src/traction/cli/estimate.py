@@ -256,8 +256,9 @@ def estimate(
     cells are dropouts. The output has one row per input row:
     t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status. ekf and ekf-map also
     print how well they fit the log (the pitch's mean squared normalised innovation, about 1
-    where it fits) and warn where it is over 2. Wheel speeds that are not scaled alike (radii
-    1 % apart) can cost tens of degrees: -p speed_scale_std=0.05 learns their ratio.
+    where it fits) and warn where it is over 2. They learn the front speed reading's scale
+    against the rear's (wheels of other radii or wear) and print it; -p speed_scale_std=none
+    takes the two as equally scaled.
     """
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
@@ -508,7 +509,7 @@ def innovation_report(
     high = [name for name, mean in shown.items() if mean > MISFIT_RATIO]
     hint = {
         None: "",
-        False: "; -p speed_scale_std=0.05 learns their ratio",
+        False: "; leave speed_scale_std at its default (0.05) to learn their ratio",
         True: "; their ratio is learned here, and given below",
     }[scale_learned]
     if not high:

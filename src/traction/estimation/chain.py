@@ -546,13 +546,24 @@ class EKFChain(ChainEstimator):
     1.00°; 1.0 worse than 0.1 on all three). One run per terrain: 0.03 was slightly better on
     bumps and ramp, so the choice rests mostly on the rough track. With the white rule every
     step repeated the rule's error at the ground in between as if it were new information.
+
+    The pair filter does not learn the front speed's scale (``speed_scale_std`` None, where
+    the pair estimator learns it by default): the closed-loop results were made without it,
+    and at rover scale the gyro and the joint encoders carry the angles more than the speed
+    ratio does (rover wheel rates 5 % off moved the six-wheel mean on a simulated
+    ``undulating`` trial from 1.26° to 1.29° only, docs/results/estimation-model-fit.md).
     """
 
     name = "ekf"
     pair_name = "ekf"
     filter_rear = True
     default_pair_params: Mapping[str, object] = MappingProxyType(
-        {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": 0.1}
+        {
+            "curvature_psd": 0.15,
+            "sign_hypotheses": False,
+            "chord_length": 0.1,
+            "speed_scale_std": None,
+        }
     )
     default_initial_angle_std = math.radians(10.0)
 
@@ -571,14 +582,15 @@ class EKFMapChain(ChainEstimator):
     RMS 1.89° over the three, against 2.02° at 10, 2.16° at 5, 2.6° at 0.5 and 2.58° for
     ``ekf``'s chain. A pitch-rate model error of 0.05 rad/s keeps the map from following the
     unexplained bogie pitching of a standing start (without it one closed-loop trial's map
-    went to −75° in 0.1 s); it costs accuracy on the training terrains (mean 2.11°).
+    went to −75° in 0.1 s); it costs accuracy on the training terrains (mean 2.11°). As in
+    :class:`EKFChain`, the pair filter does not learn the front speed's scale.
     """
 
     name = "ekf-map"
     pair_name = "ekf-map"
     filter_rear = True
     default_pair_params: Mapping[str, object] = MappingProxyType(
-        {"curvature_psd": 20.0, "pitch_rate_model_std": 0.05}
+        {"curvature_psd": 20.0, "pitch_rate_model_std": 0.05, "speed_scale_std": None}
     )
 
 

@@ -59,6 +59,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ..errors import ConfigError, NumericalError
 from .base import check_time_stamp, is_real_number
 from .kalman import (
+    SPEED_SCALE_STD,
     UNKNOWN_ANGLE_STD,
     KalmanPairEstimator,
     KalmanStep,
@@ -220,11 +221,16 @@ class ContactEKF(KalmanPairEstimator):
             :class:`~traction.estimation.kalman.StopDetector`).
         speed_scale_std: Prior spread of the front speed reading's scale against the rear's
             (the log of their ratio, dimensionless), which the filter then estimates as an
-            eighth state: wheels of different radii or wear. None (the default): the two
-            readings are taken as equally scaled. Eq. (1) sees the angles only through their
-            cosines, so the speed ratio is nearly flat in them: front speeds read 1 % high
-            give ``ekf`` 8.6° / 21.7° RMS on the training terrains with the paper's noise,
-            where 0.05 here gives 1.05° / 3.30° (docs/results/estimation-model-fit.md).
+            eighth state: wheels of different radii or wear. The default is
+            :data:`~traction.estimation.kalman.SPEED_SCALE_STD` (0.05); None: the two readings
+            are taken as equally scaled. Eq. (1) sees the angles only through their cosines,
+            so the speed ratio is nearly flat in them: front speeds read 1 % high give
+            ``ekf`` 8.6° / 21.7° RMS on the training terrains with the paper's noise with
+            None, 1.05° / 3.30° with 0.05; where the speeds agree, 0.62° / 2.16° and
+            0.52° / 1.99°. Where the relative angles stay small (long waves) the scale and
+            the angles trade off, and learning it costs about 0.3–0.5° of front RMS with
+            the paper's noise (0.05° with a gyro) on perfectly scaled speeds
+            (docs/results/estimation-model-fit.md, ``scripts/speed_scale_cost.py``).
         speed_scale_psd: Random walk of that log scale, in [1/s] (tyres wearing, loads
             shifting); None: 1e-8 (only with ``speed_scale_std``). A fresh start keeps the
             scale learned so far.
@@ -265,7 +271,7 @@ class ContactEKF(KalmanPairEstimator):
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
         chord_length: float | None = None,
-        speed_scale_std: float | None = None,
+        speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
     ) -> None:
         for key, value in (

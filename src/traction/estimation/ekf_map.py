@@ -58,6 +58,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ..errors import ConfigError, NumericalError
 from .base import is_real_number
 from .kalman import (
+    SPEED_SCALE_STD,
     KalmanPairEstimator,
     MeasurementStack,
     OutlierGate,
@@ -191,7 +192,11 @@ class TerrainMapEKF(KalmanPairEstimator):
         speed_scale_std: Prior spread of the front speed reading's scale against the rear's
             (the log of their ratio, dimensionless), then estimated as the state's last entry
             (as in ``ContactEKF``; the pitch-only twin, which reads no front speed, has none).
-            None (the default): the readings are taken as equally scaled.
+            The default is :data:`~traction.estimation.kalman.SPEED_SCALE_STD` (0.05); None:
+            the readings are taken as equally scaled, which costs 14° at the front on the
+            training terrains where the front speeds read 1 % high, against 0.13° more
+            (1.54° against 1.41°, the paper's noise) where they agree
+            (docs/results/estimation-model-fit.md).
         speed_scale_psd: Random walk of that log scale, in [1/s]; None: 1e-8 (only with
             ``speed_scale_std``). A fresh start keeps the scale learned so far.
 
@@ -229,7 +234,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         outlier_sigmas: float | None = 5.0,
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
-        speed_scale_std: float | None = None,
+        speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
     ) -> None:
         prior: dict[str, Any] = {  # what the pitch-only twin shares with this filter
@@ -272,7 +277,10 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.h = h = node_spacing * l
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
         if speed_scale_std is not None and not front_speed:
-            raise ConfigError("speed_scale_std needs the front speed (front_speed=True)")
+            raise ConfigError(
+                "speed_scale_std needs the front speed (front_speed=True): pass "
+                "speed_scale_std=None with front_speed=False"
+            )
         #: The map's part of the state (head and node slots); with ``speed_scale_std`` the
         #: log scale follows it, at index ``map_dim``.
         self.map_dim = _NODE0 + m * self.n_nodes
@@ -304,7 +312,10 @@ class TerrainMapEKF(KalmanPairEstimator):
             guard = noise.pitch_rate_std is None
         if guard and front_speed:
             self.guard = TerrainMapEKF(
-                wheelbase, noise, **{**prior, "front_speed": False, "guard": False}
+                wheelbase,
+                noise,
+                **{**prior, "front_speed": False, "guard": False},
+                speed_scale_std=None,  # it reads no front speed
             )
             self.guard.MAX_SPEED_GAP = self.TWIN_SPEED_GAP
         self._phi_fwd = _phi(h, m)

@@ -751,6 +751,12 @@ def step_status(
     return EstimateStatus.STATIONARY if stopped else EstimateStatus.OK
 
 
+#: Default prior spread of a learned speed scale's log (dimensionless): the pair filters learn
+#: the front speed reading's scale against the rear's unless ``speed_scale_std=None``. Chosen
+#: with its random walk on the training terrains of ``scripts/model_fit_study.py``; the prior
+#: hardly matters (0.01 to 0.05 within 0.05°), the random walk does
+#: (docs/results/estimation-model-fit.md, table "prior and random walk").
+SPEED_SCALE_STD = 0.05
 #: Default random walk of a learned speed scale's log, in [1/s].
 SPEED_SCALE_PSD = 1e-8
 #: Largest |log| of a learned speed scale (a factor of e^0.5 ≈ 1.65 either way): past it the
@@ -1089,8 +1095,11 @@ class KalmanPairEstimator(PairEstimator):
         if not _plausible(estimate):
             # The row itself is wild (one wheel's speed far off the other's, which no rigid
             # pair can have): report the pitch, as before any start, and start the filter
-            # from the next complete row instead.
-            self._restore(self._counters())
+            # from the next complete row instead. The counts keep this row; the calibration
+            # is the one from before it (the wild row would have taught the fresh filter a
+            # wrong speed scale: a 2 m/s rear reading among 0.2 m/s ones on the first row
+            # left ekf 4.0 deg front RMS after 5 s, against 2.8 without the spike).
+            self._restore(dataclasses.replace(self._counters(), calibration=counters.calibration))
             return _pitch_only(measurement, EstimateStatus.RESTARTED)
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
 
