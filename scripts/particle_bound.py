@@ -178,11 +178,18 @@ def run_one(job: tuple[str, int, int]) -> Run:
     log = measure(truth, true, np.random.default_rng(seed))
     l = sc.vehicle.wheelbase
     oracle = label.startswith("oracle")
-    params: dict[str, object] = {"chord_std": None} if "without the chord" in label else {}
+    # The particle filter's model has seven states: the speeds equally scaled, as in the log.
+    params: dict[str, object] = {"speed_scale_std": None}
+    if "without the chord" in label:
+        params["chord_std"] = None
     start = time.perf_counter()
     resamples = 0
     if particles == 0:
-        est = RearOracle(l, assumed, truth, **params) if oracle else ContactEKF(l, assumed)
+        est = (
+            RearOracle(l, assumed, truth, **params)
+            if oracle
+            else ContactEKF(l, assumed, speed_scale_std=None)
+        )
         result = est.run(log)
         rear, front = result.gamma_rear, result.gamma_front
     else:

@@ -52,7 +52,12 @@ COLUMNS = (
 )
 #: Pair settings: label -> ekf parameters.
 PAIR_SETTINGS = {
-    "the rover chain's": {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": 0.1},
+    "the rover chain's": {
+        "curvature_psd": 0.15,
+        "sign_hypotheses": False,
+        "chord_length": 0.1,
+        "speed_scale_std": None,
+    },
     "ekf's defaults": {},
 }
 

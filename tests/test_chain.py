@@ -246,6 +246,13 @@ def test_a_chain_with_another_pair_estimator_gets_none_of_the_class_tuning() -> 
     for name, pair in (("ekf-map", "ekf"), ("ekf", "ekf-map"), ("ekf", "kinematic")):
         est = ESTIMATORS.make(name, ROVER, EXACT, pair=pair)
         assert est.sides[0].pair.name == pair  # type: ignore[attr-defined]
+        # ... but whichever pair filter it runs, the chain does not learn the speed scale
+        # (the pair estimators do by default).
+        assert getattr(est.sides[0].pair, "speed_scale_std", None) is None  # type: ignore[attr-defined]
+    for name in ("ekf", "ekf-map"):
+        assert ESTIMATORS.make(name, ROVER, EXACT).sides[0].pair.speed_scale_std is None  # type: ignore[attr-defined]
+        learning = ESTIMATORS.make(name, ROVER, EXACT, pair_params={"speed_scale_std": 0.05})
+        assert learning.sides[0].pair.speed_scale_std == 0.05  # type: ignore[attr-defined]
 
 
 def test_the_initial_spread_reaches_both_filters() -> None:

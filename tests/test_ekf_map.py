@@ -185,8 +185,10 @@ def _hard_terrain() -> PairTruth:
 def test_guard_restarts_a_filter_locked_on_the_mirrored_terrain() -> None:
     """With the speeds taken as equally scaled, two of the three seeds lock on the mirrored
     terrain (9.9 and 13.6 deg front RMS), which the guard's restarts bring to 2.5 and 2.1. The
-    learned speed scale (the default) changes which seeds lock (5.0 deg on one): this test is
-    of the guard, so it runs without it."""
+    learned speed scale (the default) changes which seeds lock: seed 1 still does (5.0 deg,
+    2.5 guarded), seed 2 no longer (1.4), and seed 0 ends at 4.6 deg with no restart, the
+    guard not firing (0.7 without the scale; docs/results/estimation-model-fit.md). The three
+    seeds test the guard without it; seed 1 tests it on the default."""
     truth = _hard_terrain()
     sv = 0.1 * float(np.ptp(truth.v_front))
     true = SensorNoise(math.radians(3.0), sv)
@@ -201,6 +203,11 @@ def test_guard_restarts_a_filter_locked_on_the_mirrored_terrain() -> None:
         restarts += est.restarts
     assert restarts > 0
     assert max(guarded) < 0.6 * max(unguarded)
+    log = measure(truth, true, np.random.default_rng(1))
+    bare = TerrainMapEKF(1.0, true.scaled(1.5), guard=False)
+    est = TerrainMapEKF(1.0, true.scaled(1.5))
+    assert est.run(log).rms_error(log, 5.0)[1] < 0.6 * bare.run(log).rms_error(log, 5.0)[1]
+    assert est.restarts > 0
 
 
 def test_guard_leaves_a_filter_that_is_right_alone() -> None:

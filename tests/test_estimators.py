@@ -314,7 +314,7 @@ def test_a_filter_learns_the_front_speed_scale(name: str, noisy_log: PairLog) ->
 def test_speed_scale_settings_are_checked(name: str) -> None:
     for params, match in (
         ({"speed_scale_std": 0.0}, "speed_scale_std"),
-        ({"speed_scale_std": None, "speed_scale_psd": 1e-6}, "give speed_scale_std too"),
+        ({"speed_scale_std": None, "speed_scale_psd": 1e-6}, "drop speed_scale_psd"),
         ({"speed_scale_std": 0.05, "speed_scale_psd": -1.0}, "speed_scale_psd must be"),
     ):
         with pytest.raises(ConfigError, match=match):
@@ -324,16 +324,19 @@ def test_speed_scale_settings_are_checked(name: str) -> None:
 
 
 def test_ekf_map_without_front_speed_learns_no_scale() -> None:
-    """The pitch-only twin reads no front speed, so it has no scale to learn; asking for one
-    without the front speed says how to fix it."""
+    """The pitch-only twin reads no front speed, so it has no scale to learn; asking for
+    another than the default without the front speed says how to fix it."""
     est = TerrainMapEKF(1.0, NOISE)
     assert est.speed_scale_std == SPEED_SCALE_STD and est.dim == est.map_dim + 1
     assert est.guard is not None and est.guard.speed_scale_std is None
     assert est.guard.dim == est.guard.map_dim
-    with pytest.raises(ConfigError, match="speed_scale_std=None with front_speed=False"):
-        TerrainMapEKF(1.0, NOISE, front_speed=False)
-    alone = TerrainMapEKF(1.0, NOISE, front_speed=False, speed_scale_std=None)
-    assert alone.dim == alone.map_dim
+    with pytest.raises(ConfigError, match="leave it out with front_speed=False"):
+        TerrainMapEKF(1.0, NOISE, front_speed=False, speed_scale_std=0.02)
+    for alone in (
+        TerrainMapEKF(1.0, NOISE, front_speed=False),
+        TerrainMapEKF(1.0, NOISE, front_speed=False, speed_scale_std=None),
+    ):
+        assert alone.speed_scale_std is None and alone.dim == alone.map_dim
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
@@ -354,6 +357,22 @@ def test_a_fresh_start_keeps_the_learned_speed_scale(name: str, noisy_log: PairL
     after = est.speed_scale()  # type: ignore[attr-defined]
     assert before is not None and after is not None
     assert before[0] == pytest.approx(1.02, abs=0.003)
+    assert after[0] == pytest.approx(before[0], abs=1e-3) and after[1] < 2.0 * before[1]
+    # A second restart before the new filter has started (its first row had the pitch only,
+    # then another pause) keeps the scale too: it was waiting for that filter.
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+    for m in steps[:first]:
+        est.step(m)
+    before = est.speed_scale()  # type: ignore[attr-defined]
+    nan = math.nan
+    pitch_only = dataclasses.replace(steps[first], v_rear=nan, v_front=nan, pitch_rate=nan)
+    assert est.step(pitch_only).status == EstimateStatus.DROPOUT
+    assert est.speed_scale() is None  # type: ignore[attr-defined]  # no filter yet
+    later = [dataclasses.replace(m, t=m.t + 6.0) for m in steps[first + 1 :]]
+    est.step(later[0])
+    assert est.fresh_starts == 2  # type: ignore[attr-defined]
+    after = est.speed_scale()  # type: ignore[attr-defined]
+    assert before is not None and after is not None
     assert after[0] == pytest.approx(before[0], abs=1e-3) and after[1] < 2.0 * before[1]
 
 

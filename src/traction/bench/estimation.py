@@ -245,8 +245,9 @@ class EstimationBench:
     seeds: int
     rows: list[BenchRow] = field(default_factory=list)
     filterpy_us: float = math.nan
-    #: The size (states, measurements) at which ``filterpy_us`` was timed: ``ekf``'s.
-    filterpy_size: tuple[int, int] = (7, 6)
+    #: The size (states, measurements) at which ``filterpy_us`` was timed: ``ekf``'s (its
+    #: seven states and the learned speed scale).
+    filterpy_size: tuple[int, int] = (8, 6)
     #: The bare filterpy step at the size of ``ekf-map``'s filter: (states, measurements, µs).
     filterpy_ekf: tuple[int, int, float] = (0, 0, math.nan)
     example_log: dict[str, PairLog] = field(default_factory=dict)
@@ -489,8 +490,9 @@ def render_markdown(bench: EstimationBench, command: str, figure: str | None = N
     if n:
         lines += [
             f"At the size of `ekf-map`'s filter ({n} states, {m} measurements) the bare step "
-            f"takes {us:.0f} µs; without a gyro `ekf-map` runs two such filters (the estimate "
-            "and its pitch-only guard), with one only the estimate.",
+            f"takes {us:.0f} µs; without a gyro `ekf-map` runs two filters of about that size "
+            "(the estimate and its pitch-only guard, which has no speed scale), with one only "
+            "the estimate.",
             "",
         ]
     if figure:

@@ -509,7 +509,7 @@ def innovation_report(
     high = [name for name, mean in shown.items() if mean > MISFIT_RATIO]
     hint = {
         None: "",
-        False: "; leave speed_scale_std at its default (0.05) to learn their ratio",
+        False: "; drop -p speed_scale_std=none to learn their ratio",
         True: "; their ratio is learned here, and given below",
     }[scale_learned]
     if not high:

@@ -484,6 +484,12 @@ class ChainEstimator(Estimator):
             takes_spread = False
         if takes_spread:
             params.setdefault("initial_angle_std", spread)
+        try:
+            takes_scale = "speed_scale_std" in inspect.signature(factory).parameters
+        except (TypeError, ValueError):
+            takes_scale = False
+        if takes_scale:  # whichever pair estimator: the chains do not learn it (EKFChain)
+            params.setdefault("speed_scale_std", None)
 
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
             return factory(wheelbase, pair_noise, **params)
@@ -548,10 +554,11 @@ class EKFChain(ChainEstimator):
     step repeated the rule's error at the ground in between as if it were new information.
 
     The pair filter does not learn the front speed's scale (``speed_scale_std`` None, where
-    the pair estimator learns it by default): the closed-loop results were made without it,
-    and at rover scale the gyro and the joint encoders carry the angles more than the speed
-    ratio does (rover wheel rates 5 % off moved the six-wheel mean on a simulated
-    ``undulating`` trial from 1.26° to 1.29° only, docs/results/estimation-model-fit.md).
+    the pair estimator learns it by default; so for any ``pair`` of every chain, unless
+    ``pair_params`` asks for it). The closed-loop results were made without it, and at rover
+    scale the gyro and the joint encoders carry the angles more than the speed ratio does
+    (rover wheel rates 5 % off moved the six-wheel mean on a simulated ``undulating`` trial
+    from 1.26° to 1.29° only, docs/results/estimation-model-fit.md).
     """
 
     name = "ekf"
@@ -562,7 +569,6 @@ class EKFChain(ChainEstimator):
             "curvature_psd": 0.15,
             "sign_hypotheses": False,
             "chord_length": 0.1,
-            "speed_scale_std": None,
         }
     )
     default_initial_angle_std = math.radians(10.0)
@@ -590,7 +596,7 @@ class EKFMapChain(ChainEstimator):
     pair_name = "ekf-map"
     filter_rear = True
     default_pair_params: Mapping[str, object] = MappingProxyType(
-        {"curvature_psd": 20.0, "pitch_rate_model_std": 0.05, "speed_scale_std": None}
+        {"curvature_psd": 20.0, "pitch_rate_model_std": 0.05}
     )
 
 

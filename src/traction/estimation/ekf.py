@@ -42,9 +42,11 @@ kinematics into the model itself:
   over the history of the component most probable at the end (a split counts as part of that
   step's update, a merge replaces that step's posterior).
 
-State ``x = [α, v1, v2, γ1, γ2, κ1, κ2]`` in [rad, m/s, m/s, rad, rad, 1/m, 1/m]; measurements
-``[α, v1, v2]``, the measured pitch rate when there is one, the rigidity constraint and the
-chord rule and the terrain-memory pseudo-measurements, stacked into one filterpy update per step.
+State ``x = [α, v1, v2, γ1, γ2, κ1, κ2, b]`` in [rad, m/s, m/s, rad, rad, 1/m, 1/m, 1], where
+``b`` is the log of the front speed reading's scale against the rear's (``speed_scale_std``;
+without it, ``speed_scale_std=None``, the state stops at ``κ2``); measurements ``[α, v1,
+e^b v2]``, the measured pitch rate when there is one, the rigidity constraint and the chord
+rule and the terrain-memory pseudo-measurements, stacked into one filterpy update per step.
 """
 
 from __future__ import annotations

@@ -26,7 +26,9 @@ pseudo-measurements. This one estimates the thing that stays put, the wheel-cent
 * **Measurements.** The pitch is a function of the map: the front centre sits where the path is
   one wheelbase from the rear centre, ``y(x1 + l cos α) − y(x1) = l sin α`` (solved by Newton's
   method, differentiated implicitly). The rear speed is measured directly, the front speed
-  through the body's rigidity (Eq. 1), ``v2 = v1 cos(γ1 − α) / cos(γ2 − α)``, and a measured
+  through the body's rigidity (Eq. 1), ``v2 = v1 cos(γ1 − α) / cos(γ2 − α)``, read as
+  ``e^b v2`` with ``b`` the log of its scale against the rear's, the state's last entry
+  (``speed_scale_std``; none with ``speed_scale_std=None``), and a measured
   pitch rate through Eq. (2). None of these needs the closed form, so there are no degenerate
   cases.
 * **Mirror lock.** Eq. (1) sees the relative angles ``γ − α`` only through their cosines, so the
@@ -191,7 +193,8 @@ class TerrainMapEKF(KalmanPairEstimator):
             says why; 0 never to).
         speed_scale_std: Prior spread of the front speed reading's scale against the rear's
             (the log of their ratio, dimensionless), then estimated as the state's last entry
-            (as in ``ContactEKF``; the pitch-only twin, which reads no front speed, has none).
+            (as in ``ContactEKF``; without the front speed, as in the pitch-only twin, there is
+            none: another value than the default is then an error).
             The default is :data:`~traction.estimation.kalman.SPEED_SCALE_STD` (0.05); None:
             the readings are taken as equally scaled, which costs 14° at the front on the
             training terrains where the front speeds read 1 % high, against 0.13° more
@@ -276,11 +279,13 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.q = curvature_psd / l ** (2 * m - 3)
         self.h = h = node_spacing * l
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
-        if speed_scale_std is not None and not front_speed:
-            raise ConfigError(
-                "speed_scale_std needs the front speed (front_speed=True): pass "
-                "speed_scale_std=None with front_speed=False"
-            )
+        if not front_speed:  # no front reading, no scale to learn
+            if speed_scale_std not in (None, SPEED_SCALE_STD):
+                raise ConfigError(
+                    "speed_scale_std needs the front speed (front_speed=True): leave it out "
+                    "with front_speed=False"
+                )
+            speed_scale_std = None
         #: The map's part of the state (head and node slots); with ``speed_scale_std`` the
         #: log scale follows it, at index ``map_dim``.
         self.map_dim = _NODE0 + m * self.n_nodes

@@ -754,7 +754,8 @@ def step_status(
 #: Default prior spread of a learned speed scale's log (dimensionless): the pair filters learn
 #: the front speed reading's scale against the rear's unless ``speed_scale_std=None``. Chosen
 #: with its random walk on the training terrains of ``scripts/model_fit_study.py``; the prior
-#: hardly matters (0.01 to 0.05 within 0.05°), the random walk does
+#: matters little (0.01 to 0.05 mostly within 0.05°, 0.05 best or nearly), the random walk
+#: more
 #: (docs/results/estimation-model-fit.md, table "prior and random walk").
 SPEED_SCALE_STD = 0.05
 #: Default random walk of a learned speed scale's log, in [1/s].
@@ -775,8 +776,9 @@ def checked_scale_psd(std: float | None, psd: float | None) -> float:
         return SPEED_SCALE_PSD
     if std is None:
         raise ConfigError(
-            "speed_scale_psd is the random walk of a learned speed scale: give speed_scale_std "
-            "too (e.g. 0.05), or leave both out"
+            "speed_scale_psd is the random walk of a learned speed scale, which "
+            "speed_scale_std=None turns off: drop speed_scale_psd, or leave speed_scale_std at "
+            "its default (0.05)"
         )
     if not (is_real_number(psd) and math.isfinite(psd) and psd >= 0):
         raise ConfigError(f"speed_scale_psd must be a number >= 0 in [1/s], got {psd!r}")
@@ -1072,7 +1074,11 @@ class KalmanPairEstimator(PairEstimator):
     def calibration(self) -> tuple[float, float] | None:
         """What the filter has learned of the sensors, which a fresh start keeps (the ground
         it forgets): ``(mean, variance)`` of a learned speed scale's log (see
-        :func:`sane_calibration`), or None."""
+        :func:`sane_calibration`), or None. Between a fresh start and the filter's first
+        complete row, the calibration kept for it (so a second restart before then keeps it
+        too)."""
+        if self._kf is None:
+            return self._scale_start
         state = self._scale_state()
         return None if state is None else sane_calibration(*state)
 
