@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from traction.errors import ConfigError, MeasurementError, UnknownNameError
+from traction.errors import ConfigError, MeasurementError, NumericalError, UnknownNameError
 from traction.estimation import (
     PAIR_ESTIMATORS,
     ContactEKF,
@@ -984,6 +984,37 @@ def test_a_spike_on_the_first_row_after_a_speed_gap_is_not_started_from(
         assert result.status[restarted] == EstimateStatus.RESTARTED.value, params  # spiked run
         assert result.gamma_rear_std[restarted] == UNKNOWN_ANGLE_STD  # that row: the pitch
         assert errors[1] < errors[0] + 1.0, (params, errors)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_the_speed_gap_check_survives_a_restart_on_the_returning_row(
+    name: str, long_log: PairLog, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the first row with speeds after a long gap forces a fresh start (here a
+    NumericalError made to happen there), the fresh filter starts from that row's speeds
+    untested; the check of the second returning row still runs, and restarts it from the row
+    after where the row was a spike. Before, the restart cleared the check: with a ×1.4 rear
+    spike, ekf stayed on it (21.9 deg RMS after against 3.1 without the spike)."""
+    log, spiked, back = _spiked_return(long_log)
+    after = (log.t >= 13.0) & (log.t < 23.0)
+    broken = float(log.t[back])
+    errors = []
+    for run in (log, spiked):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE)
+        step = est.filter_step
+
+        def failing(m: PairMeasurement, est: object = est, step: object = step) -> object:
+            if m.t == broken and not est._starting_afresh:  # type: ignore[attr-defined]
+                raise NumericalError("made to fail on the returning row")
+            return step(m)  # type: ignore[operator]
+
+        monkeypatch.setattr(est, "filter_step", failing)
+        result = est.run(run)
+        errors.append(_rms_after_deg(result, long_log, after))
+        assert result.status[back] == EstimateStatus.RESTARTED.value
+    assert result.status[back + 1] == EstimateStatus.RESTARTED.value  # the spiked run
+    assert result.gamma_rear_std[back + 1] == UNKNOWN_ANGLE_STD
+    assert errors[1] < errors[0] + 1.0, errors
 
 
 def test_a_spike_taken_in_after_a_speed_gap_is_caught_on_the_next_row(

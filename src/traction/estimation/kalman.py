@@ -1088,8 +1088,13 @@ class KalmanPairEstimator(PairEstimator):
 
     def _start_afresh(self, measurement: PairMeasurement, counters: Kept) -> PairEstimate:
         """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
-        :meth:`_counters`) restored."""
+        :meth:`_counters`) restored. Rows of a speed-gap check still pending stay pending: a
+        filter started from the first returning row has taken that row's speeds in untested
+        (with a spike there, ``ekf`` stayed on it, 22 deg RMS after, where the next row's
+        check restarts it)."""
+        pending = self._rows_to_check
         self._restore(counters)
+        self._rows_to_check = pending
         self.fresh_starts += 1
         self._starting_afresh = True
         try:
