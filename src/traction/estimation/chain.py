@@ -565,11 +565,7 @@ class EKFChain(ChainEstimator):
     pair_name = "ekf"
     filter_rear = True
     default_pair_params: Mapping[str, object] = MappingProxyType(
-        {
-            "curvature_psd": 0.15,
-            "sign_hypotheses": False,
-            "chord_length": 0.1,
-        }
+        {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": 0.1}
     )
     default_initial_angle_std = math.radians(10.0)
 

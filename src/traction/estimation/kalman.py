@@ -755,8 +755,7 @@ def step_status(
 #: the front speed reading's scale against the rear's unless ``speed_scale_std=None``. Chosen
 #: with its random walk on the training terrains of ``scripts/model_fit_study.py``; the prior
 #: matters little (0.01 to 0.05 mostly within 0.05°, 0.05 best or nearly), the random walk
-#: more
-#: (docs/results/estimation-model-fit.md, table "prior and random walk").
+#: more (docs/results/estimation-model-fit.md, "Prior and random walk of the learned scale").
 SPEED_SCALE_STD = 0.05
 #: Default random walk of a learned speed scale's log, in [1/s].
 SPEED_SCALE_PSD = 1e-8
