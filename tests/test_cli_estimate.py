@@ -758,6 +758,7 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     assert code == 0, text
     assert re.search(r"innovation check: mean squared normalised innovation pitch 0\.\d\d", text)
     assert "disagree" not in text
+    assert "consistent with equal scales" in text and "speed_scale_std=none" in text
     # Taking the speeds as equally scaled, the filter does not fit the 5 % log.
     code, text = _run(
         "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "b"),
@@ -774,6 +775,7 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     learned = re.search(r"the front speed reads (\d\.\d+) ± (\d\.\d+) times the rear's", text)
     assert learned is not None, text
     assert abs(float(learned[1]) - 1.05) < 0.005 and float(learned[2]) < 0.005
+    assert "consistent with equal scales" not in text
     # With the gate off the check stays.
     code, text = _run(
         "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "e"),

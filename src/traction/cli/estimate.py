@@ -458,6 +458,13 @@ def estimate(
             f"the front speed reads {learned[0]:.4f} ± {learned[1]:.4f} times the rear's scale "
             "by the end of the log (speed_scale_std: learned as a state)"
         )
+        if abs(learned[0] - 1.0) <= SCALE_AGREES_SIGMAS * learned[1]:
+            say(
+                "  that is consistent with equal scales: where the wheels are known to be "
+                "scaled alike, -p speed_scale_std=none is more accurate (without a gyro by "
+                "0.3-0.5 deg at the front, more when reversing: "
+                "docs/results/estimation-model-fit.md)"
+            )
     still = int(np.count_nonzero(result.status == EstimateStatus.STATIONARY.value))
     if still:
         say(
@@ -488,6 +495,9 @@ def estimate(
 MISFIT_RATIO = 2.0
 #: Fewest kept readings of a sensor for its mean to be judged.
 MISFIT_MIN_READINGS = 100
+#: A learned front speed scale within this many of its σ of 1 is reported as consistent with
+#: equal scales.
+SCALE_AGREES_SIGMAS = 2.0
 
 
 def innovation_report(
