@@ -479,16 +479,12 @@ class ChainEstimator(Estimator):
         params = {**defaults, **(pair_params or {})}
         spread = self.default_initial_angle_std if initial_angle_std is None else initial_angle_std
         try:
-            takes_spread = "initial_angle_std" in inspect.signature(factory).parameters
+            accepted = set(inspect.signature(factory).parameters)
         except (TypeError, ValueError):
-            takes_spread = False
-        if takes_spread:
+            accepted = set()
+        if "initial_angle_std" in accepted:
             params.setdefault("initial_angle_std", spread)
-        try:
-            takes_scale = "speed_scale_std" in inspect.signature(factory).parameters
-        except (TypeError, ValueError):
-            takes_scale = False
-        if takes_scale:  # whichever pair estimator: the chains do not learn it (EKFChain)
+        if "speed_scale_std" in accepted:  # whichever pair estimator: not learned (EKFChain)
             params.setdefault("speed_scale_std", None)
 
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:

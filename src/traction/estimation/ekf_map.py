@@ -317,10 +317,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             guard = noise.pitch_rate_std is None
         if guard and front_speed:
             self.guard = TerrainMapEKF(
-                wheelbase,
-                noise,
-                **{**prior, "front_speed": False, "guard": False},
-                speed_scale_std=None,  # it reads no front speed
+                wheelbase, noise, **{**prior, "front_speed": False, "guard": False}
             )
             self.guard.MAX_SPEED_GAP = self.TWIN_SPEED_GAP
         self._phi_fwd = _phi(h, m)
