@@ -28,18 +28,33 @@ from collections.abc import Callable
 
 import numpy as np
 
+from traction.bench.estimation import load_planar_scenario
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
+from traction.estimation.kalman import KalmanPairEstimator
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 
-#: label: (registered name, settings).
+#: Prior spread of a "/known" scale's log.
+KNOWN_SCALE_STD = 1e-3
+#: label: (registered name, settings). A "/calibrated" label starts from the scale (and its
+#: ±) the same estimator learned on a calibration drive: the benchmark scenario with another
+#: noise seed, the same noise variant and front scale. A "/known" label starts from the true
+#: scale with a spread of 0.1 % (wheel radii measured to 0.1 mm in 100).
 CONFIGS: dict[str, tuple[str, dict[str, object]]] = {
     "ekf/no-scale": ("ekf", {"speed_scale_std": None}),
     "ekf": ("ekf", {}),
+    "ekf/calibrated": ("ekf", {}),
+    "ekf/known": ("ekf", {"speed_scale_std": KNOWN_SCALE_STD}),
     "ekf-map/no-scale": ("ekf-map", {"speed_scale_std": None}),
     "ekf-map": ("ekf-map", {}),
+    "ekf-map/calibrated": ("ekf-map", {}),
+    "ekf-map/known": ("ekf-map", {"speed_scale_std": KNOWN_SCALE_STD}),
 }
 VARIANTS = ("paper", "gyro")
+#: Noise seeds of the calibration drives start here (the scored runs use 0, 1, ...).
+CALIBRATION_SEED = 1000
+#: Windows [s] of the extra RMS columns: the first one is the scale's learning transient.
+WINDOWS = ((5.0, 15.0), (15.0, 40.0))
 
 
 def long_waves() -> PairTruth:
@@ -62,18 +77,52 @@ TERRAINS: dict[str, Callable[[], PairTruth]] = {
 }
 
 
-def _run(job: tuple[str, str, str, int]) -> tuple[float, float]:
-    """(rear, front) RMS [deg] after 5 s."""
-    terrain, label, variant, seed = job
+def _noise(truth: PairTruth, variant: str) -> SensorNoise:
+    """The paper's noise on ``truth`` (σv 10 % of its front-speed range), or with a gyro."""
+    sv = 0.1 * float(np.ptp(truth.v_front))
+    return SensorNoise(math.radians(3.0), sv, 0.01 if variant == "gyro" else None)
+
+
+def _calibration(name: str, variant: str, seed: int, front_scale: float) -> dict[str, float]:
+    """``speed_scale_mean`` and ``speed_scale_std`` as ``name`` learned them on a
+    calibration drive (the benchmark scenario, noise seed ``CALIBRATION_SEED + seed``)."""
+    truth = load_planar_scenario().truth()
+    true = _noise(truth, variant)
+    rng = np.random.default_rng(CALIBRATION_SEED + seed)
+    log = measure(truth, true, rng, slip_front=1.0 - 1.0 / front_scale)
+    est = PAIR_ESTIMATORS.make(name, 1.0, true.scaled(1.5))
+    est.run(log)
+    learned = est.calibration() if isinstance(est, KalmanPairEstimator) else None
+    if learned is None:
+        raise RuntimeError(f"{name} learned no speed scale on the calibration drive")
+    return {"speed_scale_mean": math.exp(learned[0]), "speed_scale_std": math.sqrt(learned[1])}
+
+
+def _rms(error: np.ndarray, keep: np.ndarray) -> float:
+    return math.degrees(math.sqrt(float(np.mean(error[keep] ** 2))))
+
+
+def _run(job: tuple[str, str, str, int, float]) -> list[float]:
+    """Rear and front RMS [deg] after 5 s, then over each of :data:`WINDOWS`."""
+    terrain, label, variant, seed, front_scale = job
     warnings.simplefilter("ignore")
     truth = TERRAINS[terrain]()
-    sv = 0.1 * float(np.ptp(truth.v_front))
-    true = SensorNoise(math.radians(3.0), sv, 0.01 if variant == "gyro" else None)
-    log = measure(truth, true, np.random.default_rng(seed))
+    true = _noise(truth, variant)
+    log = measure(truth, true, np.random.default_rng(seed), slip_front=1.0 - 1.0 / front_scale)
     name, params = CONFIGS[label]
+    if label.endswith("/calibrated"):
+        params = {**params, **_calibration(name, variant, seed, front_scale)}
+    elif label.endswith("/known"):
+        params = {**params, "speed_scale_mean": front_scale}
     est = PAIR_ESTIMATORS.make(name, 1.0, true.scaled(1.5), **params)
-    rear, front = est.run(log).rms_error(log, after=5.0)
-    return math.degrees(rear), math.degrees(front)
+    out = est.run(log)
+    rear, front = out.rms_error(log, after=5.0)
+    scores = [math.degrees(rear), math.degrees(front)]
+    for start, end in WINDOWS:
+        keep = (log.t >= start) & (log.t < end)
+        scores.append(_rms(out.gamma_rear - truth.gamma_rear, keep))
+        scores.append(_rms(out.gamma_front - truth.gamma_front, keep))
+    return scores
 
 
 def main() -> None:
@@ -82,26 +131,51 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20, help="noise seeds [20]")
     parser.add_argument("--variants", default=",".join(VARIANTS), help="paper, gyro")
     parser.add_argument("--workers", type=int, default=2, help="processes [2]")
+    parser.add_argument(
+        "--front-scale",
+        type=float,
+        default=1.0,
+        help="the front speed reading's true scale against the rear's [1]",
+    )
+    parser.add_argument(
+        "--configs", default=",".join(CONFIGS), help=f"labels [{','.join(CONFIGS)}]"
+    )
     args = parser.parse_args()
     variants = args.variants.split(",")
     if unknown := sorted(set(variants) - set(VARIANTS)):
         parser.error(f"unknown variants {unknown}: choose from {', '.join(VARIANTS)}")
+    labels = args.configs.split(",")
+    if unknown := sorted(set(labels) - set(CONFIGS)):
+        parser.error(f"unknown configs {unknown}: choose from {', '.join(CONFIGS)}")
     if min(args.seeds, args.workers) < 1:
         parser.error("--seeds and --workers must be at least 1")
-    cells = [(label, variant) for variant in variants for label in CONFIGS]
-    jobs = [(args.terrain, *cell, seed) for cell in cells for seed in range(args.seeds)]
+    if not 0.5 < args.front_scale < 2.0:
+        parser.error("--front-scale must be between 0.5 and 2")
+    cells = [(label, variant) for variant in variants for label in labels]
+    jobs = [
+        (args.terrain, *cell, seed, args.front_scale)
+        for cell in cells
+        for seed in range(args.seeds)
+    ]
     with mp.Pool(args.workers) as pool:
         scores = pool.map(_run, jobs, chunksize=2)
-    print(f"{args.terrain}, {args.seeds} seeds; RMS after 5 s [deg], rear / front\n")
-    print("| estimator | noise | mean | median | max |")
-    print("|---|---|---|---|---|")
+    print(
+        f"{args.terrain}, front scale {args.front_scale:g}, {args.seeds} seeds; RMS [deg], "
+        "rear / front: after 5 s (mean, median, max), then the mean over each window\n"
+    )
+    windows = " | ".join(f"{a:g}–{b:g} s" for a, b in WINDOWS)
+    print(f"| estimator | noise | mean | median | max | {windows} |")
+    print("|---|---|---|---|---|" + "---|" * len(WINDOWS))
     n = args.seeds
     for i, (label, variant) in enumerate(cells):
         a = np.array(scores[i * n : (i + 1) * n])
         mean, median, top = a.mean(axis=0), np.median(a, axis=0), a.max(axis=0)
+        spans = " | ".join(
+            f"{mean[2 + 2 * w]:.2f} / {mean[3 + 2 * w]:.2f}" for w in range(len(WINDOWS))
+        )
         print(
             f"| {label} | {variant} | {mean[0]:.2f} / {mean[1]:.2f} | "
-            f"{median[0]:.2f} / {median[1]:.2f} | {top[0]:.2f} / {top[1]:.2f} |"
+            f"{median[0]:.2f} / {median[1]:.2f} | {top[0]:.2f} / {top[1]:.2f} | {spans} |"
         )
 
 

@@ -776,6 +776,17 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     assert learned is not None, text
     assert abs(float(learned[1]) - 1.05) < 0.005 and float(learned[2]) < 0.005
     assert "consistent with equal scales" not in text
+    # It says how to start from the learned scale on the next log, and that works.
+    reuse = re.search(r"-p (speed_scale_mean=\S+) -p (speed_scale_std=\S+)", text)
+    assert reuse is not None, text
+    assert abs(float(reuse[1].split("=")[1]) - 1.05) < 0.005
+    code, text = _run(
+        "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "f"),
+        "-p", reuse[1], "-p", reuse[2],
+    )  # fmt: skip
+    assert code == 0 and "disagree" not in text, text
+    again = re.search(r"the front speed reads (\d\.\d+) ± (\d\.\d+) times the rear's", text)
+    assert again is not None and abs(float(again[1]) - float(learned[1])) < float(learned[2])
     # With the gate off the check stays.
     code, text = _run(
         "estimate", str(off), "-e", "ekf", "-l", "1.0", "-o", str(tmp_path / "e"),

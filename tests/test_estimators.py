@@ -316,6 +316,11 @@ def test_speed_scale_settings_are_checked(name: str) -> None:
         ({"speed_scale_std": 0.0}, "speed_scale_std"),
         ({"speed_scale_std": None, "speed_scale_psd": 1e-6}, "drop speed_scale_psd"),
         ({"speed_scale_std": 0.05, "speed_scale_psd": -1.0}, "speed_scale_psd must be"),
+        ({"speed_scale_std": None, "speed_scale_mean": 1.01}, "pass speed_scale_std too"),
+        ({"speed_scale_mean": 0.0}, "speed_scale_mean must be a number > 0"),
+        ({"speed_scale_mean": math.nan}, "speed_scale_mean must be a number > 0"),
+        ({"speed_scale_mean": "1.01"}, "speed_scale_mean must be a number > 0"),
+        ({"speed_scale_mean": 2.0}, "same units"),
     ):
         with pytest.raises(ConfigError, match=match):
             PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
@@ -330,13 +335,38 @@ def test_ekf_map_without_front_speed_learns_no_scale() -> None:
     assert est.speed_scale_std == SPEED_SCALE_STD and est.dim == est.map_dim + 1
     assert est.guard is not None and est.guard.speed_scale_std is None
     assert est.guard.dim == est.guard.map_dim
-    with pytest.raises(ConfigError, match="leave it out with front_speed=False"):
-        TerrainMapEKF(1.0, NOISE, front_speed=False, speed_scale_std=0.02)
+    for params in ({"speed_scale_std": 0.02}, {"speed_scale_mean": 1.01}):
+        with pytest.raises(ConfigError, match="leave them out with front_speed=False"):
+            TerrainMapEKF(1.0, NOISE, front_speed=False, **params)
     for alone in (
         TerrainMapEKF(1.0, NOISE, front_speed=False),
         TerrainMapEKF(1.0, NOISE, front_speed=False, speed_scale_std=None),
     ):
         assert alone.speed_scale_std is None and alone.dim == alone.map_dim
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_calibrated_speed_scale_is_where_the_filter_starts(name: str, noisy_log: PairLog) -> None:
+    """Front speeds read 2 % high and the scale is known from an earlier log
+    (``speed_scale_mean`` with its ± as ``speed_scale_std``): the filter starts there and
+    stays, where from the default prior it is still 0.5 % or more off after 2 s (ekf 1.0098,
+    ekf-map 1.0134 on this log)."""
+    log = dataclasses.replace(noisy_log, v_front=1.02 * noisy_log.v_front)
+    after_2s = []
+    for params in ({}, {"speed_scale_mean": 1.02, "speed_scale_std": 1e-3}):
+        est = PAIR_ESTIMATORS.make(name, 1.0, NOISE, **params)
+        for i, m in enumerate(log.measurements()):
+            est.step(m)
+            if i == 0 and params:  # one update in: where the prior put it
+                start = est.calibration()  # type: ignore[attr-defined]
+                assert start == pytest.approx((math.log(1.02), 1e-6), rel=0.02)
+            if i == 100:
+                break
+        learned = est.speed_scale()  # type: ignore[attr-defined]
+        assert learned is not None
+        after_2s.append(learned)
+    assert abs(after_2s[0][0] - 1.02) > 0.005, after_2s
+    assert after_2s[1][0] == pytest.approx(1.02, abs=1e-3) and after_2s[1][1] < 1.1e-3, after_2s
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])

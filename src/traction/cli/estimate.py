@@ -257,8 +257,9 @@ def estimate(
     t,gamma_rear,gamma_front,gamma_rear_std,gamma_front_std,status. ekf and ekf-map also
     print how well they fit the log (the pitch's mean squared normalised innovation, about 1
     where it fits) and warn where it is over 2. They learn the front speed reading's scale
-    against the rear's (wheels of other radii or wear) and print it; -p speed_scale_std=none
-    takes the two as equally scaled.
+    against the rear's (wheels of other radii or wear) and print it, with the -p settings
+    that start another log's filter from it; -p speed_scale_std=none takes the two as equally
+    scaled.
     """
     if not (math.isfinite(wheelbase) and wheelbase > 0):
         raise ConfigError(f"--wheelbase must be a positive length in metres, got {wheelbase}")
@@ -458,6 +459,14 @@ def estimate(
             f"the front speed reads {learned[0]:.4f} ± {learned[1]:.4f} times the rear's scale "
             "by the end of the log (speed_scale_std: learned as a state)"
         )
+        calibration = est.calibration() if isinstance(est, KalmanPairEstimator) else None
+        if calibration is not None:
+            say(
+                "  to start another log's filter from it (worth it for ekf where the wheels "
+                "differ, driving the same way; docs/results/estimation-model-fit.md): "
+                f"-p speed_scale_mean={math.exp(calibration[0]):.6f} "
+                f"-p speed_scale_std={math.sqrt(calibration[1]):.2g}"
+            )
         if abs(learned[0] - 1.0) <= SCALE_AGREES_SIGMAS * learned[1]:
             say(
                 "  that is consistent with equal scales: where the wheels are known to be "

@@ -236,6 +236,14 @@ class ContactEKF(KalmanPairEstimator):
         speed_scale_psd: Random walk of that log scale, in [1/s] (tyres wearing, loads
             shifting); None: 1e-8 (only with ``speed_scale_std``). A fresh start keeps the
             scale learned so far.
+        speed_scale_mean: Prior mean of that scale (dimensionless; None: 1, only with
+            ``speed_scale_std``): a scale learned on an earlier log from the same wheels
+            (driving the same way: the learned value's small bias follows the leading
+            wheel), passed with its ± as ``speed_scale_std``. Learning from the default
+            prior costs most in the first 10–20 s; on the 3.5–4.9 m waves of
+            ``scripts/speed_scale_cost.py`` with front speeds 1 % high, starting from a
+            calibration took the front RMS from 5.82° to 2.90° (paper noise), and where the
+            speeds agree from 1.72° to 1.59° (docs/results/estimation-model-fit.md).
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -275,6 +283,7 @@ class ContactEKF(KalmanPairEstimator):
         chord_length: float | None = None,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
+        speed_scale_mean: float | None = None,
     ) -> None:
         for key, value in (
             ("curvature_psd", curvature_psd),
@@ -340,7 +349,7 @@ class ContactEKF(KalmanPairEstimator):
         self.log_prune = math.log(prune_weight)
         self.merge_sigmas = merge_sigmas
         self.initial_angle_std = float(initial_angle_std)
-        self._learn_speed_scale(speed_scale_std, speed_scale_psd, _B)
+        self._learn_speed_scale(speed_scale_std, speed_scale_psd, _B, speed_scale_mean)
         #: The state's dimension: 7, or 8 with the speed scale.
         self.dim = dim = _DIM if speed_scale_std is None else _DIM + 1
         # Chord rule: the pitch is the mean direction of the centre path between the wheels;

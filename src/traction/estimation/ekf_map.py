@@ -202,6 +202,10 @@ class TerrainMapEKF(KalmanPairEstimator):
             (docs/results/estimation-model-fit.md).
         speed_scale_psd: Random walk of that log scale, in [1/s]; None: 1e-8 (only with
             ``speed_scale_std``). A fresh start keeps the scale learned so far.
+        speed_scale_mean: Prior mean of that scale (dimensionless; None: 1, only with
+            ``speed_scale_std``), as in ``ContactEKF``. This filter learns the scale fast:
+            starting from a calibration changed its front RMS by −0.11° to +0.08° going
+            forward and cost 0.52° reversing (docs/results/estimation-model-fit.md).
 
     The defaults were tuned on random training terrains, not on the benchmark terrain
     (``scripts/tune_pair_ekf.py``).
@@ -239,6 +243,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         stop_sigmas: float = 3.0,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
+        speed_scale_mean: float | None = None,
     ) -> None:
         prior: dict[str, Any] = {  # what the pitch-only twin shares with this filter
             "curvature_psd": curvature_psd,
@@ -280,16 +285,16 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.h = h = node_spacing * l
         self.n_nodes = math.ceil(1.0 / node_spacing - 1e-9) + 4
         if not front_speed:  # no front reading, no scale to learn
-            if speed_scale_std not in (None, SPEED_SCALE_STD):
+            if speed_scale_std not in (None, SPEED_SCALE_STD) or speed_scale_mean is not None:
                 raise ConfigError(
-                    "speed_scale_std needs the front speed (front_speed=True): leave it out "
-                    "with front_speed=False"
+                    "speed_scale_std and speed_scale_mean need the front speed "
+                    "(front_speed=True): leave them out with front_speed=False"
                 )
             speed_scale_std = None
         #: The map's part of the state (head and node slots); with ``speed_scale_std`` the
         #: log scale follows it, at index ``map_dim``.
         self.map_dim = _NODE0 + m * self.n_nodes
-        self._learn_speed_scale(speed_scale_std, speed_scale_psd, self.map_dim)
+        self._learn_speed_scale(speed_scale_std, speed_scale_psd, self.map_dim, speed_scale_mean)
         self.dim = self.map_dim + (0 if speed_scale_std is None else 1)
         self.speed_psd = speed_psd
         if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):

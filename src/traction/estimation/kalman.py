@@ -784,6 +784,33 @@ def checked_scale_psd(std: float | None, psd: float | None) -> float:
     return float(psd)
 
 
+def checked_scale_mean(std: float | None, mean: float | None) -> float:
+    """The log of a learned speed scale's checked prior mean ``mean`` (dimensionless; None:
+    1, the readings equally scaled); ``std`` is the scale's prior spread (None: not learned).
+
+    Raises:
+        ConfigError: for a ``mean`` without ``std``, or one that is not a number > 0 within a
+            factor e^:data:`MAX_LOG_SCALE` of 1.
+    """
+    if mean is None:
+        return 0.0
+    if std is None:
+        raise ConfigError(
+            "speed_scale_mean is the prior mean of a learned speed scale, which "
+            "speed_scale_std=None turns off: pass speed_scale_std too (the ± traction estimate "
+            "printed with the scale, say), or drop speed_scale_mean"
+        )
+    if not (is_real_number(mean) and math.isfinite(mean) and mean > 0):
+        raise ConfigError(f"speed_scale_mean must be a number > 0, got {mean!r}")
+    log_mean = math.log(mean)
+    if abs(log_mean) > MAX_LOG_SCALE:
+        raise ConfigError(
+            f"speed_scale_mean must be within a factor {math.exp(MAX_LOG_SCALE):.3g} of 1, got "
+            f"{mean!r}: are the two wheel speeds in the same units?"
+        )
+    return log_mean
+
+
 def sane_calibration(log_scale: float, var: float) -> tuple[float, float] | None:
     """``(log_scale, var)`` where a fresh start may keep it (finite, within
     :data:`MAX_LOG_SCALE`), else None."""
@@ -837,6 +864,8 @@ class KalmanPairEstimator(PairEstimator):
     speed_scale_std: float | None = None
     speed_scale_psd: float = SPEED_SCALE_PSD
     scale_index: int | None = None
+    #: The log of the learned scale's prior mean (``speed_scale_mean`` of the subclasses).
+    speed_scale_log_mean: float = 0.0
     #: Longest time step the filter predicts over, in [s]: after a longer gap between two rows
     #: (a paused log, a clock jump) the filter starts afresh from the next complete row, since
     #: a prediction over minutes of unknown motion is worth nothing and can run away. Measured
@@ -1040,18 +1069,23 @@ class KalmanPairEstimator(PairEstimator):
             self.calibration(),
         )
 
-    def _learn_speed_scale(self, std: float | None, psd: float | None, index: int) -> None:
-        """Set up the learned front speed scale: its log is state ``index`` with prior spread
-        ``std`` (None: not learned) and random walk ``psd`` (see :func:`checked_scale_psd`).
-        Call before the state's dimension is fixed; ``std`` is checked by the caller."""
+    def _learn_speed_scale(
+        self, std: float | None, psd: float | None, index: int, mean: float | None = None
+    ) -> None:
+        """Set up the learned front speed scale: its log is state ``index`` with prior mean
+        ``log(mean)`` (None: 0, see :func:`checked_scale_mean`) and spread ``std`` (None: not
+        learned), and random walk ``psd`` (see :func:`checked_scale_psd`). Call before the
+        state's dimension is fixed; ``std`` is checked by the caller."""
         self.speed_scale_std = None if std is None else float(std)
         self.speed_scale_psd = checked_scale_psd(std, psd)
+        self.speed_scale_log_mean = checked_scale_mean(std, mean)
         self.scale_index = None if std is None else index
 
     def _scale_prior(self) -> tuple[float, float]:
         """``(mean, variance)`` a new filter gives the scale's log: what the filter before a
-        fresh start learned (:meth:`keep_calibration`), else 0 and ``speed_scale_std²``."""
-        return self._scale_start or (0.0, (self.speed_scale_std or 0.0) ** 2)
+        fresh start learned (:meth:`keep_calibration`), else ``log(speed_scale_mean)`` and
+        ``speed_scale_std²``."""
+        return self._scale_start or (self.speed_scale_log_mean, (self.speed_scale_std or 0.0) ** 2)
 
     def _scale_state(self) -> tuple[float, float] | None:
         """``(mean, variance)`` of the scale's log in the current filter, None without one."""
