@@ -10,8 +10,9 @@ rigidity constraint explains the extra speed with the angles. This drives the be
 terrain and pair (``paper-planar``: l = 1 m, 0.2 m/s, 50 Hz, 60 s) and makes one wheel's
 speed reading ``factor`` times the truth for ``duration`` seconds from t = 20 s
 (:data:`EPISODES`), with three sensor sets (:data:`NOISES`): the benchmark's paper noise
-(σα = 3°, σv = 10 % of the front-speed range), quiet encoders (σα = 3°, σv = 0.002 m/s) and
-the same with a gyro (σα̇ = 0.01 rad/s); R at 150 % of the noise, as in the benchmark.
+(σα = 3°, σv = 10 % of the front-speed range, 0.0015 m/s), the tests' noise (σα = 3°,
+σv = 0.002 m/s) and the same with a gyro (σα̇ = 0.01 rad/s); R at 150 % of the noise, as in
+the benchmark.
 Each filter runs with the front speed's scale learned (the default) and without
 (``speed_scale_std=None``): a learned scale can take a slip in for good.
 
@@ -64,7 +65,7 @@ CONFIGS: dict[str, tuple[str, dict[str, object]]] = {
     "ekf-map": ("ekf-map", {}),
     "ekf-map/no-scale": ("ekf-map", {"speed_scale_std": None}),
 }
-NOISES = ("paper", "quiet", "quiet+gyro")
+NOISES = ("paper", "sv 0.002", "sv 0.002 + gyro")
 #: RMS windows [s], from the slip's start.
 WINDOWS = ((20.0, 27.0), (27.0, 40.0), (40.0, 60.0))
 
@@ -73,7 +74,7 @@ def _noise(truth: PairTruth, label: str) -> SensorNoise:
     pitch = math.radians(3.0)
     if label == "paper":
         return SensorNoise(pitch, 0.1 * float(np.ptp(truth.v_front)))
-    return SensorNoise(pitch, 0.002, 0.01 if label == "quiet+gyro" else None)
+    return SensorNoise(pitch, 0.002, 0.01 if label.endswith("gyro") else None)
 
 
 def _run(job: tuple[int, str, str, int]) -> list[float]:

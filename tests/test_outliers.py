@@ -428,6 +428,35 @@ def test_a_stuck_speed_is_believed_again_after_the_hold(planar_truth: PairTruth)
     assert np.all(result.status[late] == EstimateStatus.RESTARTED.value)
 
 
+def test_a_wheel_slipping_alone_stays_left_out_for_the_hold(planar_truth: PairTruth) -> None:
+    """The front wheel slips, reading 20 % high for 0.4 s (20 of its noise's σ) while the rear
+    reads true: not a change of the pair's motion, so ``ekf`` leaves every slipping reading out.
+    Until session 16 it took some in (its front speed state's random walk widens the gate
+    while the reading is left out): 2 of the 20 here, and its front estimate was then up to
+    21° off the slip-free run's from 11 s on, 17.0° front RMS over the rest of the run against
+    2.5°.
+    (``ekf-map`` has no front speed state; on this terrain near 10 s its sign gate has widened
+    the front speed's R so much that the slip lies within 5σ from the start.)"""
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    slipping = (log.t >= 10.0) & (log.t < 10.4)
+    v_front = np.where(slipping, 1.2 * log.v_front, log.v_front)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
+    result = est.run(dataclasses.replace(log, v_front=v_front))
+    assert est.gate.rejected[Sensor.V_FRONT] == np.count_nonzero(slipping)  # type: ignore[attr-defined]
+    assert np.all(result.status[slipping] == EstimateStatus.OUTLIER.value)
+    clean = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5)).run(log)
+    later = log.t >= 11.0
+    gap = np.degrees(np.abs(result.gamma_front - clean.gamma_front)[later])
+    assert gap.max() < 1.0, gap.max()
+    # Both wheels changing level together (the pair speeding up by 20 %) is still believed
+    # from its third reading on.
+    faster = np.where(log.t >= 10.0, 1.2, 1.0)
+    both = dataclasses.replace(log, v_rear=faster * log.v_rear, v_front=faster * log.v_front)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
+    est.run(both)
+    assert est.gate.rejected[Sensor.V_FRONT] <= 2  # type: ignore[attr-defined]
+
+
 def test_spike_arguments_are_checked(planar_truth: PairTruth) -> None:
     rng = np.random.default_rng(0)
     with pytest.raises(ConfigError, match="spike_rate"):

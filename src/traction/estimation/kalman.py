@@ -376,7 +376,8 @@ class OutlierGate:
     third reading: wheels starting from rest jump from 0 to full speed in one sample, which the
     filter cannot predict, and without it both speeds were left out for the whole ``hold`` after
     every stop. A wheel spinning or slipping alone is not a change of the pair's motion and
-    stays left out (up to the hold).
+    stays left out (up to the hold) while it reads off its level before, even where the
+    filter's own test would take it in again (see :meth:`_still_off`).
     Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
@@ -419,6 +420,9 @@ class OutlierGate:
         self._start = math.nan
         self._last = math.nan  # time of the last step the gate saw
         self._level_at = [math.nan] * len(Sensor)  # per sensor, its last change of level
+        #: Per sensor, the median of its readings before its current run of rejections began
+        #: (NaN: none, or too few readings then): see :meth:`_still_off`.
+        self._level_before = [math.nan] * len(Sensor)
         #: Per sensor, its last three raw readings.
         self._recent: list[deque[float]] = [deque(maxlen=3) for _ in Sensor]
         #: Readings left out since the last reset, per :class:`Sensor`.
@@ -435,6 +439,7 @@ class OutlierGate:
         :meth:`reset` sets the start the same way."""
         self._start = t
         self._since = [math.nan] * len(Sensor)
+        self._level_before = [math.nan] * len(Sensor)
 
     def copy_runs(self, other: OutlierGate) -> None:
         """Take over ``other``'s filter start and rejection runs (not its counts): for a
@@ -446,6 +451,7 @@ class OutlierGate:
             for theirs, mine in zip(other._level_at, self._level_at, strict=True)
         ]
         self._since = list(other._since)
+        self._level_before = list(other._level_before)
         # A sensor the other filter does not read (a pitch-only twin has no front speed) keeps
         # its own recent readings.
         self._recent = [
@@ -509,16 +515,22 @@ class OutlierGate:
                 # Off the filter; a wheel speed also off its own recent readings, unless only
                 # this wheel disagrees with the filter: a rigid pair starts, stops and reverses
                 # as one, while a spinning or slipping wheel changes speed alone.
-                outlier = all(v > threshold for v in values) and (
+                off_filter = all(v > threshold for v in values) and (
                     readings is None
                     or sensor not in _LEVEL_TESTED
                     or level_changed.get(sensor, True)
                     or not self._pair_changed(t, present)
                 )
+                # A wheel slipping alone stays out while it reads off its level before.
+                outlier = off_filter or (
+                    readings is not None and self._still_off(t, sensor, readings, present)
+                )
             if outlier:
                 since = self._since[sensor]
                 if math.isnan(since):
                     self._since[sensor] = since = t
+                    recent = self._recent[sensor]
+                    self._level_before[sensor] = sorted(recent)[1] if len(recent) == 3 else math.nan
                 if t - since <= self.hold:
                     out.append(sensor)
                     self.rejected[sensor] += 1
@@ -597,6 +609,34 @@ class OutlierGate:
         steps = [abs(b - a) for a, b in itertools.pairwise(recent)]
         allowance = math.sqrt(self._threshold * var) + 2.0 * min(steps)
         return abs(z - median) > allowance
+
+    def _still_off(
+        self,
+        t: float,
+        sensor: int,
+        readings: Mapping[int, tuple[float, float]],
+        present: Collection[int],
+    ) -> bool:
+        """Whether wheel speed ``sensor``, in a run of rejections that began at a change of
+        its level alone (not the pair's, see :meth:`_pair_changed`), still reads more than
+        ``sigmas · √R`` off its level before the run: a wheel slipping or spinning alone,
+        which stays left out up to the hold even where the filter's own test would take it
+        in again. Without this, ``ekf``, whose front speed is a state with a loose random
+        walk, took a front wheel slipping 20 % for 0.5 s in from its fourth reading on (on
+        the benchmark terrain, σv = 0.002 m/s): after three predictions without the reading
+        its innovation lay within 5σ again (docs/results/estimation-slip.md)."""
+        before = self._level_before[sensor]
+        reading = readings.get(sensor)
+        if (
+            sensor not in _LEVEL_TESTED
+            or reading is None
+            or math.isnan(before)
+            or math.isnan(self._since[sensor])
+            or self._pair_changed(t, present)
+        ):
+            return False
+        z, var = reading
+        return abs(z - before) > math.sqrt(self._threshold * var)
 
     def _pair_changed(self, t: float, present: Collection[int]) -> bool:
         """Whether every wheel speed read at this step (``present``) changed level within the
