@@ -11,7 +11,8 @@ import pytest
 from traction.errors import ConfigError
 from traction.estimation import PAIR_ESTIMATORS, EstimateStatus, OutlierGate, PairLog
 from traction.estimation.kalman import MeasurementStack, Sensor
-from traction.sim.planar import PairTruth, measure
+from traction.sim.planar import PairTruth, PlanarPair, measure
+from traction.sim.profiles import Sines
 
 from .conftest import NOISE
 
@@ -448,6 +449,12 @@ def test_a_wheel_slipping_alone_stays_left_out_for_the_hold(planar_truth: PairTr
     later = log.t >= 11.0
     gap = np.degrees(np.abs(result.gamma_front - clean.gamma_front)[later])
     assert gap.max() < 1.0, gap.max()
+    # A spike on the rear wheel during the slip does not let the slip in (a review found it
+    # did in the first version of the fix: 7 of 20 left out, 27 deg off).
+    v_rear = np.where(log.t == log.t[505], log.v_rear + 0.5, log.v_rear)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
+    est.run(dataclasses.replace(log, v_rear=v_rear, v_front=v_front))
+    assert est.gate.rejected[Sensor.V_FRONT] == np.count_nonzero(slipping)  # type: ignore[attr-defined]
     # Both wheels changing level together (the pair speeding up by 20 %) is still believed
     # from its third reading on.
     faster = np.where(log.t >= 10.0, 1.2, 1.0)
@@ -455,6 +462,26 @@ def test_a_wheel_slipping_alone_stays_left_out_for_the_hold(planar_truth: PairTr
     est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
     est.run(both)
     assert est.gate.rejected[Sensor.V_FRONT] <= 2  # type: ignore[attr-defined]
+
+
+def test_one_spike_costs_one_reading_while_the_pair_changes_speed() -> None:
+    """A single front-speed spike while the pair speeds up and slows down (0.6 + 0.4 sin
+    m/s): the gate leaves out that reading only. (A first version of the slipping-wheel rule
+    compared later readings with the wheel's level before the spike and left up to 26 good
+    ones out.)"""
+    pair = PlanarPair(Sines.of([0.165, 0.055], [6.0, 2.9], [0.0, 1.0]), 1.0, 0.1)
+    t = np.arange(0.0, 12.0, 0.02)
+    truth = pair.trajectory(t, lambda s: 0.6 + 0.4 * np.sin(2.0 * np.pi * np.asarray(s) / 8.0))
+    log = measure(truth, NOISE, np.random.default_rng(0))
+    base = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE)
+    base.run(log)
+    for spike_at in (3.0, 5.0, 7.0, 9.0):
+        v_front = log.v_front.copy()
+        v_front[round(spike_at / 0.02)] += 0.5
+        est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE)
+        est.run(dataclasses.replace(log, v_front=v_front))
+        extra = est.gate.rejected[Sensor.V_FRONT] - base.gate.rejected[Sensor.V_FRONT]  # type: ignore[attr-defined]
+        assert extra == 1, (spike_at, extra)
 
 
 def test_spike_arguments_are_checked(planar_truth: PairTruth) -> None:

@@ -487,9 +487,10 @@ class ContactEKF(KalmanPairEstimator):
         spread = self.initial_angle_std
         var = [self.noise.pitch_std**2, sv**2, sv**2, spread**2, spread**2, 1.0, 1.0]
         if self.speed_scale_std is not None:
-            # The same scale (the front speed state starts from its reading), or what the
-            # filter before this fresh start had learned.
+            # The prior's scale, or what the filter before this fresh start had learned; the
+            # front speed state starts from its reading divided by it (the reading is e^b v2).
             b, b_var = self._scale_prior()
+            x[_V2] = m.v_front / math.exp(b)
             x.append(b)
             var.append(b_var)
         kf.x = np.array([x]).T

@@ -420,9 +420,14 @@ class OutlierGate:
         self._start = math.nan
         self._last = math.nan  # time of the last step the gate saw
         self._level_at = [math.nan] * len(Sensor)  # per sensor, its last change of level
-        #: Per sensor, the median of its readings before its current run of rejections began
-        #: (NaN: none, or too few readings then): see :meth:`_still_off`.
-        self._level_before = [math.nan] * len(Sensor)
+        #: The front speed's last three readings less the rear's, on rows with both.
+        self._recent_gap: deque[float] = deque(maxlen=3)
+        #: Per wheel speed, where its current run of rejections began at a change of its level
+        #: alone, the median of its last three readings less the other wheel's then; NaN
+        #: otherwise (see :meth:`_still_off`).
+        self._gap_before = [math.nan] * len(Sensor)
+        #: Per wheel speed, that difference on the run's first row (NaN as above).
+        self._gap_first = [math.nan] * len(Sensor)
         #: Per sensor, its last three raw readings.
         self._recent: list[deque[float]] = [deque(maxlen=3) for _ in Sensor]
         #: Readings left out since the last reset, per :class:`Sensor`.
@@ -439,7 +444,8 @@ class OutlierGate:
         :meth:`reset` sets the start the same way."""
         self._start = t
         self._since = [math.nan] * len(Sensor)
-        self._level_before = [math.nan] * len(Sensor)
+        self._gap_before = [math.nan] * len(Sensor)
+        self._gap_first = [math.nan] * len(Sensor)
 
     def copy_runs(self, other: OutlierGate) -> None:
         """Take over ``other``'s filter start and rejection runs (not its counts): for a
@@ -451,7 +457,10 @@ class OutlierGate:
             for theirs, mine in zip(other._level_at, self._level_at, strict=True)
         ]
         self._since = list(other._since)
-        self._level_before = list(other._level_before)
+        self._gap_before = list(other._gap_before)
+        self._gap_first = list(other._gap_first)
+        if other._recent_gap:
+            self._recent_gap = deque(other._recent_gap, maxlen=3)
         # A sensor the other filter does not read (a pitch-only twin has no front speed) keeps
         # its own recent readings.
         self._recent = [
@@ -523,14 +532,26 @@ class OutlierGate:
                 )
                 # A wheel slipping alone stays out while it reads off its level before.
                 outlier = off_filter or (
-                    readings is not None and self._still_off(t, sensor, readings, present)
+                    readings is not None and self._still_off(t, sensor, readings, level_changed)
                 )
             if outlier:
                 since = self._since[sensor]
                 if math.isnan(since):
                     self._since[sensor] = since = t
-                    recent = self._recent[sensor]
-                    self._level_before[sensor] = sorted(recent)[1] if len(recent) == 3 else math.nan
+                    lone = (
+                        readings is not None
+                        and sensor in _LEVEL_TESTED
+                        and level_changed.get(sensor, False)
+                        and not self._pair_changed(t, present)
+                        and len(self._recent_gap) == 3
+                    )
+                    gap = self._gap(readings) if lone and readings is not None else None
+                    sign = 1.0 if sensor == Sensor.V_FRONT else -1.0
+                    if gap is None:
+                        self._gap_before[sensor] = self._gap_first[sensor] = math.nan
+                    else:
+                        self._gap_before[sensor] = sign * sorted(self._recent_gap)[1]
+                        self._gap_first[sensor] = sign * gap[0]
                 if t - since <= self.hold:
                     out.append(sensor)
                     self.rejected[sensor] += 1
@@ -543,6 +564,9 @@ class OutlierGate:
             for sensor, (z, _) in readings.items():
                 if math.isfinite(z):
                     self._recent[sensor].append(z)
+            gap = self._gap(readings)
+            if gap is not None:
+                self._recent_gap.append(gap[0])
         return frozenset(out)
 
     def _settle_after_gap(self, t: float) -> None:
@@ -610,33 +634,53 @@ class OutlierGate:
         allowance = math.sqrt(self._threshold * var) + 2.0 * min(steps)
         return abs(z - median) > allowance
 
+    @staticmethod
+    def _gap(readings: Mapping[int, tuple[float, float]]) -> tuple[float, float] | None:
+        """The front speed reading less the rear's [m/s] and that difference's variance, or
+        None unless both are read and finite."""
+        front, rear = readings.get(Sensor.V_FRONT), readings.get(Sensor.V_REAR)
+        if front is None or rear is None:
+            return None
+        if not (math.isfinite(front[0]) and math.isfinite(rear[0])):
+            return None
+        return front[0] - rear[0], front[1] + rear[1]
+
     def _still_off(
         self,
         t: float,
         sensor: int,
         readings: Mapping[int, tuple[float, float]],
-        present: Collection[int],
+        level_changed: Mapping[int, bool],
     ) -> bool:
-        """Whether wheel speed ``sensor``, in a run of rejections that began at a change of
-        its level alone (not the pair's, see :meth:`_pair_changed`), still reads more than
-        ``sigmas · √R`` off its level before the run: a wheel slipping or spinning alone,
-        which stays left out up to the hold even where the filter's own test would take it
-        in again. Without this, ``ekf``, whose front speed is a state with a loose random
-        walk, took a front wheel slipping 20 % for 0.5 s in from its fourth reading on (on
-        the benchmark terrain, σv = 0.002 m/s): after three predictions without the reading
-        its innovation lay within 5σ again (docs/results/estimation-slip.md)."""
-        before = self._level_before[sensor]
-        reading = readings.get(sensor)
-        if (
-            sensor not in _LEVEL_TESTED
-            or reading is None
-            or math.isnan(before)
-            or math.isnan(self._since[sensor])
-            or self._pair_changed(t, present)
-        ):
+        """Whether wheel speed ``sensor``, within the hold of a run of rejections that began at
+        a change of its level alone (see :meth:`_pair_changed`), still differs from the other
+        wheel's reading by more than ``sigmas`` standard deviations from what it did before
+        the run: a wheel slipping or spinning alone, which stays left out up to the hold even
+        where the filter's own test would take it in again. The difference between the two
+        wheels, not a wheel's own level, is compared, so that the pair speeding up or slowing
+        down does not keep good readings out; and the reading must lie nearer the run's first
+        difference than the one before (the jump lasts: after a spike the good readings
+        drifting with the ground are believed, as before). On a row where the other wheel's
+        reading is off its own recent ones (a spike on it), the difference says nothing and
+        the wheel stays out. Without this, ``ekf``, whose front
+        speed is a state with a loose random walk, took a front wheel slipping 20 % for 0.5 s
+        in from its fourth reading on (on the benchmark terrain, σv = 0.002 m/s): after three
+        predictions without the reading its innovation lay within 5σ again
+        (docs/results/estimation-slip.md)."""
+        before, since = self._gap_before[sensor], self._since[sensor]
+        gap = self._gap(readings)
+        if math.isnan(before) or math.isnan(since) or t - since > self.hold or gap is None:
             return False
-        z, var = reading
-        return abs(z - before) > math.sqrt(self._threshold * var)
+        other = Sensor.V_REAR if sensor == Sensor.V_FRONT else Sensor.V_FRONT
+        if level_changed.get(other, False):
+            return True  # the other wheel jumped too (a spike on it): the difference says nothing
+        now = (1.0 if sensor == Sensor.V_FRONT else -1.0) * gap[0]
+        off = abs(now - before)
+        # Off the difference before, and nearer the run's first (a jump that lasts, not a
+        # spike followed by readings that drift with the ground).
+        return (
+            off > math.sqrt(self._threshold * gap[1]) and abs(now - self._gap_first[sensor]) < off
+        )
 
     def _pair_changed(self, t: float, present: Collection[int]) -> bool:
         """Whether every wheel speed read at this step (``present``) changed level within the
@@ -837,8 +881,9 @@ def checked_scale_mean(std: float | None, mean: float | None) -> float:
     if std is None:
         raise ConfigError(
             "speed_scale_mean is the prior mean of a learned speed scale, which "
-            "speed_scale_std=None turns off: pass speed_scale_std too (the ± traction estimate "
-            "printed with the scale, say), or drop speed_scale_mean"
+            "speed_scale_std=None turns off (the rover chains' pair filters default to it): "
+            "pass speed_scale_std too (the ± traction estimate printed with the scale, say), "
+            "or drop speed_scale_mean"
         )
     if not (is_real_number(mean) and math.isfinite(mean) and mean > 0):
         raise ConfigError(f"speed_scale_mean must be a number > 0, got {mean!r}")
