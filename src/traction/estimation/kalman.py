@@ -348,6 +348,12 @@ _LEVEL_TESTED = frozenset((Sensor.V_REAR, Sensor.V_FRONT))
 _MIN_GAP = MAX_MEDIAN_STEP
 
 
+def _signed_gap(sensor: int, gap: float) -> float:
+    """A front-less-rear speed difference ``gap`` [m/s] as seen from wheel speed ``sensor``:
+    its reading less the other wheel's."""
+    return gap if sensor == Sensor.V_FRONT else -gap
+
+
 @dataclass(frozen=True, slots=True)
 class GateCounts:
     """A snapshot of an :class:`OutlierGate`'s diagnostic counts, per :class:`Sensor`.
@@ -376,8 +382,8 @@ class OutlierGate:
     third reading: wheels starting from rest jump from 0 to full speed in one sample, which the
     filter cannot predict, and without it both speeds were left out for the whole ``hold`` after
     every stop. A wheel spinning or slipping alone is not a change of the pair's motion and
-    stays left out (up to the hold) while it reads off its level before, even where the
-    filter's own test would take it in again (see :meth:`_still_off`).
+    stays left out (up to the hold) while the two wheels' difference stays off the one before,
+    even where the filter's own test would take it in again (see :meth:`_still_off`).
     Each :class:`Sensor` is tested on its own. With several filter components (a
     Gaussian sum), a reading is left out only where *every* component finds it an outlier, so
     that all components weigh the same readings. A sensor that keeps disagreeing for longer
@@ -507,6 +513,8 @@ class OutlierGate:
                     level_changed[speed] = self._off_recent(speed, readings.get(speed))
                     if level_changed[speed]:
                         self._level_at[speed] = t
+        # This row's front-less-rear speed difference and its variance (None: not both read).
+        row_gap = None if readings is None else self._gap(readings)
         out = []
         for sensor in present:
             values = [r.get(sensor, 0.0) for r in ratios]
@@ -530,28 +538,25 @@ class OutlierGate:
                     or level_changed.get(sensor, True)
                     or not self._pair_changed(t, present)
                 )
-                # A wheel slipping alone stays out while it reads off its level before.
-                outlier = off_filter or (
-                    readings is not None and self._still_off(t, sensor, readings, level_changed)
-                )
+                # A wheel slipping alone stays out while the wheels' difference stays off.
+                outlier = off_filter or self._still_off(t, sensor, row_gap, level_changed)
             if outlier:
                 since = self._since[sensor]
                 if math.isnan(since):
                     self._since[sensor] = since = t
                     lone = (
-                        readings is not None
+                        row_gap is not None
                         and sensor in _LEVEL_TESTED
                         and level_changed.get(sensor, False)
                         and not self._pair_changed(t, present)
                         and len(self._recent_gap) == 3
                     )
-                    gap = self._gap(readings) if lone and readings is not None else None
-                    sign = 1.0 if sensor == Sensor.V_FRONT else -1.0
-                    if gap is None:
-                        self._gap_before[sensor] = self._gap_first[sensor] = math.nan
+                    if lone and row_gap is not None:
+                        before = sorted(self._recent_gap)[1]
+                        self._gap_before[sensor] = _signed_gap(sensor, before)
+                        self._gap_first[sensor] = _signed_gap(sensor, row_gap[0])
                     else:
-                        self._gap_before[sensor] = sign * sorted(self._recent_gap)[1]
-                        self._gap_first[sensor] = sign * gap[0]
+                        self._gap_before[sensor] = self._gap_first[sensor] = math.nan
                 if t - since <= self.hold:
                     out.append(sensor)
                     self.rejected[sensor] += 1
@@ -564,9 +569,8 @@ class OutlierGate:
             for sensor, (z, _) in readings.items():
                 if math.isfinite(z):
                     self._recent[sensor].append(z)
-            gap = self._gap(readings)
-            if gap is not None:
-                self._recent_gap.append(gap[0])
+            if row_gap is not None:
+                self._recent_gap.append(row_gap[0])
         return frozenset(out)
 
     def _settle_after_gap(self, t: float) -> None:
@@ -649,7 +653,7 @@ class OutlierGate:
         self,
         t: float,
         sensor: int,
-        readings: Mapping[int, tuple[float, float]],
+        row_gap: tuple[float, float] | None,
         level_changed: Mapping[int, bool],
     ) -> bool:
         """Whether wheel speed ``sensor``, within the hold of a run of rejections that began at
@@ -668,18 +672,18 @@ class OutlierGate:
         predictions without the reading its innovation lay within 5σ again
         (docs/results/estimation-slip.md)."""
         before, since = self._gap_before[sensor], self._since[sensor]
-        gap = self._gap(readings)
-        if math.isnan(before) or math.isnan(since) or t - since > self.hold or gap is None:
+        if math.isnan(before) or math.isnan(since) or t - since > self.hold or row_gap is None:
             return False
         other = Sensor.V_REAR if sensor == Sensor.V_FRONT else Sensor.V_FRONT
         if level_changed.get(other, False):
             return True  # the other wheel jumped too (a spike on it): the difference says nothing
-        now = (1.0 if sensor == Sensor.V_FRONT else -1.0) * gap[0]
+        now = _signed_gap(sensor, row_gap[0])
         off = abs(now - before)
         # Off the difference before, and nearer the run's first (a jump that lasts, not a
         # spike followed by readings that drift with the ground).
         return (
-            off > math.sqrt(self._threshold * gap[1]) and abs(now - self._gap_first[sensor]) < off
+            off > math.sqrt(self._threshold * row_gap[1])
+            and abs(now - self._gap_first[sensor]) < off
         )
 
     def _pair_changed(self, t: float, present: Collection[int]) -> bool:
