@@ -14,7 +14,8 @@ speed reading ``factor`` times the truth for ``duration`` seconds from t = 20 s
 σv = 0.002 m/s) and the same with a gyro (σα̇ = 0.01 rad/s); R at 150 % of the noise, as in
 the benchmark.
 Each filter runs with the front speed's scale learned (the default) and without
-(``speed_scale_std=None``): a learned scale can take a slip in for good.
+(``speed_scale_std=None``): a learned scale can take a slip in for good; ``ekf`` also with
+its slip test (``slip_test=True``, :mod:`traction.estimation.slip`).
 
 Per cell: the front and rear RMS error [deg] over windows after the slip starts (mean over
 seeds), and the learned scale at the end (mean over seeds). A row without slip is the
@@ -62,6 +63,7 @@ EPISODES = (
 CONFIGS: dict[str, tuple[str, dict[str, object]]] = {
     "ekf": ("ekf", {}),
     "ekf/no-scale": ("ekf", {"speed_scale_std": None}),
+    "ekf/slip-test": ("ekf", {"slip_test": True}),
     "ekf-map": ("ekf-map", {}),
     "ekf-map/no-scale": ("ekf-map", {"speed_scale_std": None}),
 }

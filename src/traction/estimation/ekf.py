@@ -51,8 +51,8 @@ rule and the terrain-memory pseudo-measurements, stacked into one filterpy updat
 
 from __future__ import annotations
 
+import copy
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +73,7 @@ from .kalman import (
     reading_weakening,
     step_status,
 )
+from .slip import Forkable, SlipTest
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["ContactEKF", "TerrainMemory"]
@@ -136,19 +137,29 @@ class TerrainMemory:
         )
 
 
+def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float | None:
+    """The log predictive density of the pitch reading in the update ``kf`` just ran with
+    ``stack`` (its first row, where the pitch was read and kept), or None."""
+    if not len(stack) or stack.sensor[0] != Sensor.PITCH:
+        return None
+    y, s = float(kf.y[0, 0]), float(kf.S[0, 0])
+    return -0.5 * (y * y / s + math.log(s) + _LOG_2PI)
+
+
 class _PropagatedEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with a nonlinear state propagation (its documented extension point)."""
+    """filterpy's EKF with a nonlinear state propagation (its documented extension point):
+    :meth:`predict_x` moves to ``next_x``, which the estimator sets before each ``predict()``
+    (held by the filter, not a callback into the estimator, so that a copy of the estimator
+    propagates its own filters)."""
 
     x: np.ndarray
 
-    def __init__(
-        self, propagate: Callable[[np.ndarray], np.ndarray], dim_x: int, dim_z: int
-    ) -> None:
+    def __init__(self, dim_x: int, dim_z: int) -> None:
         super().__init__(dim_x, dim_z)
-        self._propagate = propagate
+        self.next_x = np.zeros((dim_x, 1))
 
     def predict_x(self, u: object = 0) -> None:
-        self.x = self._propagate(self.x)
+        self.x = self.next_x
 
 
 @dataclass
@@ -252,7 +263,7 @@ class ContactEKF(KalmanPairEstimator):
 
     name = "ekf"
     REAR, FRONT = _G1, _G2
-    KEPT_COUNTERS = ("fresh_starts", "splits")
+    KEPT_COUNTERS = ("fresh_starts", "splits", "slip_tests", "slips")
 
     def __init__(
         self,
@@ -284,7 +295,10 @@ class ContactEKF(KalmanPairEstimator):
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
         speed_scale_mean: float | None = None,
+        slip_test: bool = False,
     ) -> None:
+        if not isinstance(slip_test, bool):
+            raise ConfigError(f"slip_test must be True or False, got {slip_test!r}")
         for key, value in (
             ("curvature_psd", curvature_psd),
             ("angle_psd", angle_psd),
@@ -364,7 +378,11 @@ class ContactEKF(KalmanPairEstimator):
         self._dt = 0.0
         self._eye = np.eye(dim)
         self._Q = np.zeros((dim, dim))
-        self._x_next = np.zeros((dim, 1))
+        #: The slip test (``slip_test``), None without one (and in a test's twin).
+        self._slip = SlipTest(noise.speed_std) if slip_test else None
+        #: The log predictive density of the last step's pitch reading (NaN: none was read;
+        #: for the slip test).
+        self.pitch_loglik = math.nan
         super().__init__(wheelbase, noise)
 
     # -- model -------------------------------------------------------------------------------
@@ -472,6 +490,11 @@ class ContactEKF(KalmanPairEstimator):
         #: The time stamp [s] of the last step (NaN before the first), to tell a repeated one.
         self._memory_stamp = math.nan
         self._chord_var = None
+        #: Slip tests started and wheels found slipping (``slip_test``; diagnostics).
+        self.slip_tests = 0
+        self.slips = 0
+        if self._slip is not None:
+            self._slip.clear()
 
     def record(self, on: bool = True) -> None:
         super().record(on)
@@ -480,8 +503,50 @@ class ContactEKF(KalmanPairEstimator):
         if on and self._hypotheses:
             self.recording = max(self._hypotheses, key=lambda h: h.log_weight).steps
 
+    # -- slip test (see traction.estimation.slip) -------------------------------------------
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        """:meth:`KalmanPairEstimator.step`, inside the slip test where ``slip_test`` is on:
+        where the test finds a wheel slipping, the step's estimate is the twin's."""
+        self.pitch_loglik = math.nan
+        test = self._slip
+        if test is None:
+            return super().step(measurement)
+        test.before_step(self, measurement)
+        trial = test.trial
+        twin_estimate = None if trial is None else trial.twin.step(measurement)
+        estimate = super().step(measurement)
+        if test.after_step(self, measurement) and twin_estimate is not None:
+            estimate = twin_estimate
+        test.observe(measurement)
+        return estimate
+
+    def fork(self) -> ContactEKF:
+        """An independent copy of this filter with no slip test of its own (a slip test's
+        twin). Recorded steps are shared with the copy, not copied: they never change once
+        recorded, so a fork costs the same however long the recording."""
+        test, self._slip = self._slip, None
+        memo: dict[int, object] = {}
+        for steps in (self.recording, *(h.steps for h in self._hypotheses)):
+            if steps is not None and id(steps) not in memo:
+                memo[id(steps)] = list(steps)
+        try:
+            return copy.deepcopy(self, memo)
+        finally:
+            self._slip = test
+
+    def adopt(self, twin: Forkable) -> None:
+        """Take over the whole state of ``twin`` (from :meth:`fork`), keeping this filter's
+        slip test."""
+        test = self._slip
+        vars(self).update(vars(twin))
+        self._slip = test
+
+    def running(self) -> bool:
+        """Whether the filter has started from a complete row."""
+        return self._kf is not None
+
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
-        kf = _PropagatedEKF(lambda _x: self._x_next, self.dim, 3)
+        kf = _PropagatedEKF(self.dim, 3)
         x = [m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]
         sv = self.noise.speed_std
         spread = self.initial_angle_std
@@ -506,6 +571,8 @@ class ContactEKF(KalmanPairEstimator):
         stack = self._stacks[0]
         self._stack_rows(stack, kf, m, self._memory_readings(float(kf.x[_A, 0])))
         rejected = self.gate.update(m.t, ((stack, kf),))
+        density = _pitch_density(stack, kf)
+        self.pitch_loglik = math.nan if density is None else density
         self._remember(kf.x[:, 0], kf.P.diagonal())
         return step_status(m, rejected, self.stops.both_stopped)
 
@@ -552,7 +619,7 @@ class ContactEKF(KalmanPairEstimator):
         if self.dim > _DIM:
             nxt.append([xs[_B]])
             Q[_B, _B] = self.speed_scale_psd * dt
-        self._x_next = np.array(nxt)
+        next_x = np.array(nxt)
         Q[_A, _A] = self.pitch_psd * dt
         Q[_V1, _V1] = Q[_V2, _V2] = self.speed_psd * dt
         q = self.curvature_psd
@@ -562,6 +629,8 @@ class ContactEKF(KalmanPairEstimator):
             Q[g, k] = Q[k, g] = (q if v >= 0 else -q) * ds**2 / 2.0
             Q[k, k] = q * ds
         kf.F, kf.Q = F, Q
+        if isinstance(kf, _PropagatedEKF):
+            kf.next_x = next_x
         kf.predict()
         return F
 
@@ -713,7 +782,7 @@ class ContactEKF(KalmanPairEstimator):
         P = kf.P - (d * d / var) * np.outer(Ph, Ph)
         halves = []
         for sign in (1.0, -1.0):
-            child = _PropagatedEKF(lambda _x: self._x_next, self.dim, 3)
+            child = _PropagatedEKF(self.dim, 3)
             child.x, child.P = kf.x + sign * shift, P.copy()
             steps = None if h.steps is None else (h.steps if sign > 0 else list(h.steps))
             halves.append(_Hypothesis(child, h.log_weight - math.log(2.0), steps))
@@ -791,10 +860,14 @@ class ContactEKF(KalmanPairEstimator):
         rejected = self.gate.update(
             m.t, [(stack, h.kf) for h, stack in zip(hs, stacks, strict=True)]
         )
+        densities = []  # per component: its prior log weight plus the pitch's log density
         for h, stack in zip(hs, stacks, strict=True):
             rows = len(stack)
             if rows:
                 kf = h.kf
+                density = _pitch_density(stack, kf)
+                if density is not None:
+                    densities.append(h.log_weight + density)
                 sign, logdet = np.linalg.slogdet(kf.S)
                 if sign <= 0:
                     raise NumericalError(
@@ -803,6 +876,10 @@ class ContactEKF(KalmanPairEstimator):
                     )
                 maha = float((kf.y.T @ kf.SI @ kf.y).item())
                 h.log_weight -= 0.5 * (maha + logdet + rows * _LOG_2PI)
+        self.pitch_loglik = math.nan
+        if densities:
+            top = max(densities)
+            self.pitch_loglik = top + math.log(sum(math.exp(v - top) for v in densities))
         self._normalise(hs)
         for h, prior in zip(hs, priors, strict=True):
             if prior is not None and h.steps is not None:

@@ -421,7 +421,12 @@ class OutlierGate:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the rejection runs and counts, and the filter's start."""
+        """Forget the rejection runs and counts, the filter's start and :attr:`held_out`."""
+        #: Sensors left out of every update whatever their innovation (a wheel speed found
+        #: slipping, see :mod:`traction.estimation.slip`): :meth:`update` drops their rows
+        #: before testing the others and returns them among the sensors left out, without
+        #: counting them in :attr:`rejected`.
+        self.held_out: frozenset[int] = frozenset()
         self._since = [math.nan] * len(Sensor)
         self._start = math.nan
         self._last = math.nan  # time of the last step the gate saw
@@ -724,7 +729,13 @@ class OutlierGate:
         self, t: float, updates: Sequence[tuple[MeasurementStack, ExtendedKalmanFilter]]
     ) -> frozenset[int]:
         """Run each filter's stacked update at time ``t`` [s] without the readings
-        :meth:`select` leaves out (decided on all of them together); return those sensors."""
+        :meth:`select` leaves out (decided on all of them together) and those of
+        :attr:`held_out`; return those sensors."""
+        held: frozenset[int] = frozenset()
+        if self.held_out and updates:
+            held = self.held_out.intersection(updates[0][0].sensor)
+            for stack, _ in updates:
+                stack.drop(held)
         tested = updates and self.sigmas is not None
         rejected = self.select(
             t,
@@ -734,7 +745,7 @@ class OutlierGate:
         for stack, kf in updates:
             stack.drop(rejected)
             stack.apply(kf)
-        return rejected
+        return rejected | held
 
 
 class StopDetector:

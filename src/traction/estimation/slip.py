@@ -1,0 +1,247 @@
+"""A test for a wheel slipping: does the pitch agree better without one wheel's speed?
+
+The pair filters take an encoder's speed for the wheel centre's (Eq. 1 and 2). A driven wheel
+that slips turns faster than its centre moves, so for as long as it slips its reading is too
+high, and the rigidity constraint explains the extra speed with the angles: without a gyro a
+front wheel reading 10 % high for 2 s cost ``ekf`` about 19° at the front for the next 20 s
+(docs/results/estimation-slip.md). One reading cannot tell a slip from real motion: a wheel
+rolling onto a bump speeds up alone too. What tells them apart is the pitch that follows: the
+angles a slip implies would turn the body, and it does not turn.
+
+So where one wheel's reading jumps off the other's (:meth:`SlipTest.jumped`), the filter
+forks: a copy of it (the *twin*) goes on without that wheel's speed, the filter itself with
+it, both on the same readings otherwise. Each step adds to a log-likelihood ratio the
+difference of their predictive log densities of the pitch reading (the one sensor that both
+read and that the slip does not touch). Where it passes :data:`SLIP_EVIDENCE` within
+:data:`SLIP_TEST_TIME`, the twin was right: the filter takes the twin's state and keeps that
+wheel's speed out (:class:`SlipHold`) until its difference from the other wheel's is back
+nearer the one before the jump than the slipping one (:data:`BACK_ROWS` rows in a row), or for
+:data:`SLIP_MAX` at most. Otherwise the twin is dropped and nothing changed. A test costs a
+second filter for its length; on the benchmark terrain and noise none starts.
+
+The constants were set on the slip episodes of ``scripts/slip_episodes.py`` (benchmark
+terrain) and checked for false alarms on bumps and rough ground; see the slip page.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from .kalman import OutlierGate, Sensor
+from .types import PairEstimate, PairMeasurement
+
+__all__ = [
+    "BACK_ROWS",
+    "SHIFT_SIGMAS",
+    "SLIP_EVIDENCE",
+    "SLIP_MAX",
+    "SLIP_TEST_TIME",
+    "TRIGGER_SIGMAS",
+    "Forkable",
+    "SlipHold",
+    "SlipTest",
+    "SlipTrial",
+]
+
+#: A row's front-less-rear speed difference this many of its σ off the median of the last
+#: three starts a test (dimensionless).
+TRIGGER_SIGMAS = 3.0
+#: Or the mean of the last three differences this many of its σ off the mean of the ten before
+#: (a smaller jump, seen a row or two late; dimensionless).
+SHIFT_SIGMAS = 3.5
+#: Log-likelihood ratio (in nats) of the pitch readings for the twin without the wheel's speed
+#: over the filter with it at which the wheel is taken to slip.
+SLIP_EVIDENCE = 2.0
+#: Longest test, in [s]: a twin not proven right by then is dropped.
+SLIP_TEST_TIME = 3.0
+#: Longest a wheel's speed is held out as slipping, in [s], from the test's start.
+SLIP_MAX = 10.0
+#: Rows in a row whose difference lies nearer the one before the jump than the slipping one,
+#: after which a held-out wheel's speed is read again.
+BACK_ROWS = 3
+#: How fast the slipping difference is followed while a wheel is held out (per row).
+_LEVEL_GAIN = 0.1
+#: Differences kept: the three that a trigger compares and the ten before them.
+_HISTORY = 13
+
+
+class Forkable(Protocol):
+    """What :class:`SlipTest` needs of a filter."""
+
+    gate: OutlierGate
+    #: The log predictive density of the last step's pitch reading (NaN: none was read).
+    pitch_loglik: float
+    #: Tests started and wheels found slipping (diagnostics).
+    slip_tests: int
+    slips: int
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        """One filter step."""
+
+    def fork(self) -> Forkable:
+        """An independent copy of the filter, with no slip test of its own."""
+
+    def adopt(self, twin: Forkable) -> None:
+        """Take over the state of ``twin`` (from :meth:`fork`)."""
+
+    def running(self) -> bool:
+        """Whether the filter has started (a test needs a state to fork)."""
+
+
+@dataclass
+class SlipTrial:
+    """A test in progress: the twin without wheel speed ``sensor`` and the evidence so far."""
+
+    sensor: int
+    #: When the test started, in [s].
+    start: float
+    #: The wheel's difference from the other wheel's speed before the jump [m/s] (signed so
+    #: that the wheel's own reading counts positive).
+    before: float
+    twin: Forkable
+    #: Log-likelihood ratio of the pitch readings, twin over filter [nats].
+    evidence: float = 0.0
+    #: The wheel's signed differences [m/s] read during the test.
+    during: list[float] = field(default_factory=list)
+
+
+@dataclass
+class SlipHold:
+    """Wheel speed ``sensor`` held out as slipping since ``start`` [s]."""
+
+    sensor: int
+    start: float
+    before: float
+    #: The slipping difference [m/s], followed while held.
+    level: float
+    #: Rows in a row back nearer ``before`` than ``level``.
+    back: int = 0
+
+
+def _signed(sensor: int, difference: float) -> float:
+    """The front-less-rear ``difference`` signed so that wheel ``sensor``'s reading counts
+    positive."""
+    return difference if sensor == Sensor.V_FRONT else -difference
+
+
+class SlipTest:
+    """The fork-and-compare test for one pair filter (see the module docstring).
+
+    Args:
+        speed_std: Standard deviation of a wheel speed reading in [m/s] (the filter's R).
+    """
+
+    def __init__(self, speed_std: float) -> None:
+        #: Standard deviation of the difference of two readings [m/s].
+        self.difference_std = math.sqrt(2.0) * speed_std
+        self.trial: SlipTrial | None = None
+        self.hold: SlipHold | None = None
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the readings, any test and any hold (the filter restarted)."""
+        self._differences: deque[float] = deque(maxlen=_HISTORY)
+        self._recent: tuple[deque[float], deque[float]] = (deque(maxlen=3), deque(maxlen=3))
+        self.trial = None
+        self.hold = None
+
+    @staticmethod
+    def _difference(m: PairMeasurement) -> float:
+        """The front-less-rear speed reading [m/s], NaN unless both are read."""
+        return m.v_front - m.v_rear
+
+    def jumped(self, m: PairMeasurement) -> int | None:
+        """The wheel speed (a :class:`Sensor`) whose reading in ``m`` jumped off the other's,
+        or None: the difference is :data:`TRIGGER_SIGMAS` off the median of the last three,
+        or the mean of it and the two before :data:`SHIFT_SIGMAS` off the mean of the ten
+        before those. The wheel is the one further off the median of its own last three
+        readings."""
+        d = self._difference(m)
+        history = self._differences
+        if not math.isfinite(d) or len(history) < 3:
+            return None
+        sd = self.difference_std
+        last = list(history)
+        hit = abs(d - statistics.median(last[-3:])) > TRIGGER_SIGMAS * sd
+        if not hit and len(last) >= 12:
+            newest, before = [*last[-2:], d], last[-12:-2]
+            shift = abs(statistics.fmean(newest) - statistics.fmean(before))
+            hit = shift > SHIFT_SIGMAS * sd * math.sqrt(1.0 / 3.0 + 1.0 / 10.0)
+        if not hit:
+            return None
+        offs = []
+        for readings, z in zip(self._recent, (m.v_rear, m.v_front), strict=True):
+            offs.append(abs(z - statistics.median(readings)) if readings else 0.0)
+        return Sensor.V_FRONT if offs[1] >= offs[0] else Sensor.V_REAR
+
+    def _before(self, sensor: int) -> float:
+        """The wheel's signed difference before the jump: the median of the ten before the
+        last three where there are twelve, else of the last three."""
+        last = list(self._differences)
+        base = last[-12:-2] if len(last) >= 12 else last[-3:]
+        return _signed(sensor, statistics.median(base))
+
+    def observe(self, m: PairMeasurement) -> None:
+        """Add the readings of a step (after it ran)."""
+        d = self._difference(m)
+        if math.isfinite(d):
+            self._differences.append(d)
+            if self.trial is not None:
+                self.trial.during.append(_signed(self.trial.sensor, d))
+        for recent, z in zip(self._recent, (m.v_rear, m.v_front), strict=True):
+            if math.isfinite(z):
+                recent.append(z)
+
+    def before_step(self, flt: Forkable, m: PairMeasurement) -> None:
+        """End a hold whose wheel reads like the other again, or start a test where a wheel's
+        reading jumped (forking ``flt``)."""
+        hold = self.hold
+        if hold is not None:
+            d = self._difference(m)
+            if math.isfinite(d):
+                now = _signed(hold.sensor, d)
+                if abs(now - hold.before) < abs(now - hold.level):
+                    hold.back += 1
+                else:
+                    hold.back = 0
+                    hold.level += _LEVEL_GAIN * (now - hold.level)
+            if hold.back >= BACK_ROWS or m.t - hold.start > SLIP_MAX:
+                flt.gate.held_out = frozenset()
+                self.hold = None
+            return
+        gate = flt.gate
+        if self.trial is not None or gate.sigmas is None or not flt.running():
+            return
+        if gate.settling(m.t):
+            return
+        sensor = self.jumped(m)
+        if sensor is None:
+            return
+        flt.slip_tests += 1
+        twin = flt.fork()
+        twin.gate.held_out = frozenset((sensor,))
+        self.trial = SlipTrial(sensor, m.t, self._before(sensor), twin)
+
+    def after_step(self, flt: Forkable, m: PairMeasurement) -> bool:
+        """Weigh the step's evidence; where it proves the twin right, make ``flt`` take it over
+        and hold the wheel out. Returns whether it did (the step's estimate is the twin's)."""
+        trial = self.trial
+        if trial is None:
+            return False
+        a, b = trial.twin.pitch_loglik, flt.pitch_loglik
+        if math.isfinite(a) and math.isfinite(b):
+            trial.evidence += a - b
+        if trial.evidence > SLIP_EVIDENCE:
+            flt.adopt(trial.twin)
+            level = statistics.median(trial.during) if trial.during else trial.before
+            self.hold = SlipHold(trial.sensor, trial.start, trial.before, level)
+            self.trial = None
+            flt.slips += 1
+            return True
+        if m.t - trial.start > SLIP_TEST_TIME:
+            self.trial = None
+        return False
