@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 from traction.bench.estimation import load_planar_scenario
+from traction.cli import main
 from traction.errors import ConfigError
 from traction.estimation import PAIR_ESTIMATORS, EstimateStatus, PairLog
 from traction.estimation.ekf import ContactEKF
@@ -122,3 +125,18 @@ def test_smoothing_follows_the_filter_that_was_kept(bench_truth: PairTruth) -> N
 def test_slip_test_must_be_a_bool() -> None:
     with pytest.raises(ConfigError, match="slip_test"):
         PAIR_ESTIMATORS.make("ekf", 1.0, NOISE, slip_test="yes")
+
+
+def test_traction_estimate_reports_the_slip_test(bench_truth: PairTruth, tmp_path: Path) -> None:
+    """``traction estimate -p slip_test=true`` runs the test and says what it found; the
+    slipping rows are flagged in the output."""
+    log = _slipped(measure(bench_truth, NOISE, np.random.default_rng(3)), "v_front", 1.10, 2.0)
+    path, out = tmp_path / "slip.csv", tmp_path / "est.csv"
+    log.to_csv(path)
+    args = ["estimate", str(path), "-e", "ekf", "-l", "1", "-o", str(out), "-p", "slip_test=true"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "1 wheel speed(s) found slipping" in result.output
+    assert "outlier" in out.read_text()
+    plain = CliRunner().invoke(main, args[:-2])
+    assert plain.exit_code == 0 and "slip test" not in plain.output

@@ -395,6 +395,12 @@ def estimate(
             ),
             plot,
         )
+    if getattr(est, "slip_test", False) is True:
+        tests, slips = getattr(est, "slip_tests", 0), getattr(est, "slips", 0)
+        say(
+            f"slip test: {tests} test(s) started, {slips} wheel speed(s) found slipping and "
+            "held out (their rows are flagged 'outlier')"
+        )
     fresh = getattr(est, "fresh_starts", 0)
     if fresh:
         hint = (

@@ -137,13 +137,26 @@ class TerrainMemory:
         )
 
 
+#: The sensors whose readings the slip test weighs (see :attr:`ContactEKF.pitch_loglik`).
+_BODY_SENSORS = (int(Sensor.PITCH), int(Sensor.PITCH_RATE))
+
+
 def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float | None:
-    """The log predictive density of the pitch reading in the update ``kf`` just ran with
-    ``stack`` (its first row, where the pitch was read and kept), or None."""
-    if not len(stack) or stack.sensor[0] != Sensor.PITCH:
+    """The joint log predictive density of the pitch and pitch-rate readings in the update
+    ``kf`` just ran with ``stack`` (those it read and kept), or None where it read neither."""
+    rows = [i for i, sensor in enumerate(stack.sensor) if sensor in _BODY_SENSORS]
+    if not rows:
         return None
-    y, s = float(kf.y[0, 0]), float(kf.S[0, 0])
-    return -0.5 * (y * y / s + math.log(s) + _LOG_2PI)
+    y = kf.y[rows, 0]
+    S = kf.S[np.ix_(rows, rows)]
+    if len(rows) == 1:
+        s = float(S[0, 0])
+        return -0.5 * (float(y[0]) ** 2 / s + math.log(s) + _LOG_2PI)
+    sign, logdet = np.linalg.slogdet(S)
+    if sign <= 0:
+        return None
+    maha = float(y @ np.linalg.solve(S, y))
+    return -0.5 * (maha + logdet + len(rows) * _LOG_2PI)
 
 
 class _PropagatedEKF(ExtendedKalmanFilter):
@@ -255,6 +268,15 @@ class ContactEKF(KalmanPairEstimator):
             ``scripts/speed_scale_cost.py`` with front speeds 1 % high, starting from a
             calibration took the front RMS from 5.82° to 2.90° (paper noise), and where the
             speeds agree from 1.72° to 1.59° (docs/results/estimation-model-fit.md).
+        slip_test: Whether to test for a wheel slipping (:mod:`traction.estimation.slip`):
+            where one wheel's speed jumps off the other's, a copy of the filter without that
+            speed runs beside it, and where the pitch readings favour the copy the filter
+            takes it over and holds the wheel out until it reads like the other again. Off
+            by default. On the benchmark it never takes a copy over (the outputs are bit
+            for bit those without it); a front or rear wheel reading 5–10 % high for 2 s
+            costs ``ekf`` about its slip-free error 7 s after the slip's start instead of
+            15–17° at the front (docs/results/estimation-slip.md). A test costs a second
+            filter for up to 3 s.
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
@@ -378,10 +400,12 @@ class ContactEKF(KalmanPairEstimator):
         self._dt = 0.0
         self._eye = np.eye(dim)
         self._Q = np.zeros((dim, dim))
-        #: The slip test (``slip_test``), None without one (and in a test's twin).
+        #: Whether the filter tests for a slipping wheel (``slip_test``).
+        self.slip_test = slip_test
+        #: The slip test, None without one (and in a test's twin).
         self._slip = SlipTest(noise.speed_std) if slip_test else None
-        #: The log predictive density of the last step's pitch reading (NaN: none was read;
-        #: for the slip test).
+        #: The joint log predictive density of the last step's pitch and pitch-rate readings
+        #: (NaN: neither was read; for the slip test).
         self.pitch_loglik = math.nan
         super().__init__(wheelbase, noise)
 

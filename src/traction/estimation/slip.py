@@ -11,13 +11,14 @@ angles a slip implies would turn the body, and it does not turn.
 So where one wheel's reading jumps off the other's (:meth:`SlipTest.jumped`), the filter
 forks: a copy of it (the *twin*) goes on without that wheel's speed, the filter itself with
 it, both on the same readings otherwise. Each step adds to a log-likelihood ratio the
-difference of their predictive log densities of the pitch reading (the one sensor that both
-read and that the slip does not touch). Where it passes :data:`SLIP_EVIDENCE` within
-:data:`SLIP_TEST_TIME`, the twin was right: the filter takes the twin's state and keeps that
-wheel's speed out (:class:`SlipHold`) until its difference from the other wheel's is back
-nearer the one before the jump than the slipping one (:data:`BACK_ROWS` rows in a row), or for
-:data:`SLIP_MAX` at most. Otherwise the twin is dropped and nothing changed. A test costs a
-second filter for its length; on the benchmark terrain and noise none starts.
+difference of their predictive log densities of the pitch reading and, where there is one,
+the pitch rate's (the body's readings, which both read and which the slip does not touch).
+Where it passes :data:`SLIP_EVIDENCE` within :data:`SLIP_TEST_TIME`, the twin was right:
+the filter takes the twin's state and keeps that wheel's speed out (:class:`SlipHold`) until
+its difference from the other wheel's is back nearer the one before the jump than the
+slipping one (:data:`BACK_ROWS` rows in a row), or for :data:`SLIP_MAX` at most. Otherwise
+the twin is dropped and nothing changed. A test costs a second filter for its length; on the
+benchmark's logs about one starts per log, and none proves its twin right.
 
 The constants were set on the slip episodes of ``scripts/slip_episodes.py`` (benchmark
 terrain) and checked for false alarms on bumps and rough ground; see the slip page.
@@ -53,8 +54,8 @@ TRIGGER_SIGMAS = 3.0
 #: Or the mean of the last three differences this many of its σ off the mean of the ten before
 #: (a smaller jump, seen a row or two late; dimensionless).
 SHIFT_SIGMAS = 3.5
-#: Log-likelihood ratio (in nats) of the pitch readings for the twin without the wheel's speed
-#: over the filter with it at which the wheel is taken to slip.
+#: Log-likelihood ratio (in nats) of the body's readings (pitch and pitch rate) for the twin
+#: without the wheel's speed over the filter with it at which the wheel is taken to slip.
 SLIP_EVIDENCE = 2.0
 #: Longest test, in [s]: a twin not proven right by then is dropped.
 SLIP_TEST_TIME = 3.0
@@ -73,7 +74,8 @@ class Forkable(Protocol):
     """What :class:`SlipTest` needs of a filter."""
 
     gate: OutlierGate
-    #: The log predictive density of the last step's pitch reading (NaN: none was read).
+    #: The log predictive density of the last step's pitch and pitch-rate readings (NaN: none
+    #: was read).
     pitch_loglik: float
     #: Tests started and wheels found slipping (diagnostics).
     slip_tests: int
@@ -103,7 +105,7 @@ class SlipTrial:
     #: that the wheel's own reading counts positive).
     before: float
     twin: Forkable
-    #: Log-likelihood ratio of the pitch readings, twin over filter [nats].
+    #: Log-likelihood ratio of the body's readings, twin over filter [nats].
     evidence: float = 0.0
     #: The wheel's signed differences [m/s] read during the test.
     during: list[float] = field(default_factory=list)
