@@ -137,26 +137,13 @@ class TerrainMemory:
         )
 
 
-#: The sensors whose readings the slip test weighs (see :attr:`ContactEKF.pitch_loglik`).
-_BODY_SENSORS = (int(Sensor.PITCH), int(Sensor.PITCH_RATE))
-
-
 def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float | None:
-    """The joint log predictive density of the pitch and pitch-rate readings in the update
-    ``kf`` just ran with ``stack`` (those it read and kept), or None where it read neither."""
-    rows = [i for i, sensor in enumerate(stack.sensor) if sensor in _BODY_SENSORS]
-    if not rows:
+    """The log predictive density of the pitch reading in the update ``kf`` just ran with
+    ``stack`` (its first row, where the pitch was read and kept), or None."""
+    if not len(stack) or stack.sensor[0] != Sensor.PITCH:
         return None
-    y = kf.y[rows, 0]
-    S = kf.S[np.ix_(rows, rows)]
-    if len(rows) == 1:
-        s = float(S[0, 0])
-        return -0.5 * (float(y[0]) ** 2 / s + math.log(s) + _LOG_2PI)
-    sign, logdet = np.linalg.slogdet(S)
-    if sign <= 0:
-        return None
-    maha = float(y @ np.linalg.solve(S, y))
-    return -0.5 * (maha + logdet + len(rows) * _LOG_2PI)
+    y, s = float(kf.y[0, 0]), float(kf.S[0, 0])
+    return -0.5 * (y * y / s + math.log(s) + _LOG_2PI)
 
 
 class _PropagatedEKF(ExtendedKalmanFilter):
@@ -404,8 +391,8 @@ class ContactEKF(KalmanPairEstimator):
         self.slip_test = slip_test
         #: The slip test, None without one (and in a test's twin).
         self._slip = SlipTest(noise.speed_std) if slip_test else None
-        #: The joint log predictive density of the last step's pitch and pitch-rate readings
-        #: (NaN: neither was read; for the slip test).
+        #: The log predictive density of the last step's pitch reading (NaN: none was read;
+        #: for the slip test).
         self.pitch_loglik = math.nan
         super().__init__(wheelbase, noise)
 

@@ -11,8 +11,8 @@ angles a slip implies would turn the body, and it does not turn.
 So where one wheel's reading jumps off the other's (:meth:`SlipTest.jumped`), the filter
 forks: a copy of it (the *twin*) goes on without that wheel's speed, the filter itself with
 it, both on the same readings otherwise. Each step adds to a log-likelihood ratio the
-difference of their predictive log densities of the pitch reading and, where there is one,
-the pitch rate's (the body's readings, which both read and which the slip does not touch).
+difference of their predictive log densities of the pitch reading (which both read and which
+the slip does not touch; not a gyro's pitch rate, see :data:`SLIP_EVIDENCE`).
 Where it passes :data:`SLIP_EVIDENCE` within :data:`SLIP_TEST_TIME`, the twin was right:
 the filter takes the twin's state and keeps that wheel's speed out (:class:`SlipHold`) until
 its difference from the other wheel's is back nearer the one before the jump than the
@@ -54,8 +54,12 @@ TRIGGER_SIGMAS = 3.0
 #: Or the mean of the last three differences this many of its σ off the mean of the ten before
 #: (a smaller jump, seen a row or two late; dimensionless).
 SHIFT_SIGMAS = 3.5
-#: Log-likelihood ratio (in nats) of the body's readings (pitch and pitch rate) for the twin
-#: without the wheel's speed over the filter with it at which the wheel is taken to slip.
+#: Log-likelihood ratio (in nats) of the pitch readings for the twin without the wheel's speed
+#: over the filter with it at which the wheel is taken to slip. A gyro's pitch rate is not
+#: weighed: with it the test also found slips under a gyro (a front wheel 10 % high for 2 s:
+#: 3.98° → 1.31° front RMS over the 7 s after), but a filter without a speed, its prediction
+#: wider, explained a gyro on rough ground better where nothing slipped (47 of 51 tests taken
+#: over on ``scripts/slip_false_alarms.py``'s roughest terrain, 2 seeds: front 16.1° → 18.7°).
 SLIP_EVIDENCE = 2.0
 #: Longest test, in [s]: a twin not proven right by then is dropped.
 SLIP_TEST_TIME = 3.0
@@ -66,6 +70,8 @@ SLIP_MAX = 10.0
 BACK_ROWS = 3
 #: How fast the slipping difference is followed while a wheel is held out (per row).
 _LEVEL_GAIN = 0.1
+#: :data:`SHIFT_SIGMAS` times the spread of a mean of three less a mean of ten, in σ.
+_SHIFT_SD = SHIFT_SIGMAS * math.sqrt(1.0 / 3.0 + 1.0 / 10.0)
 #: Differences kept: the three that a trigger compares and the ten before them.
 _HISTORY = 13
 
@@ -74,8 +80,7 @@ class Forkable(Protocol):
     """What :class:`SlipTest` needs of a filter."""
 
     gate: OutlierGate
-    #: The log predictive density of the last step's pitch and pitch-rate readings (NaN: none
-    #: was read).
+    #: The log predictive density of the last step's pitch reading (NaN: none was read).
     pitch_loglik: float
     #: Tests started and wheels found slipping (diagnostics).
     slip_tests: int
@@ -105,7 +110,7 @@ class SlipTrial:
     #: that the wheel's own reading counts positive).
     before: float
     twin: Forkable
-    #: Log-likelihood ratio of the body's readings, twin over filter [nats].
+    #: Log-likelihood ratio of the pitch readings, twin over filter [nats].
     evidence: float = 0.0
     #: The wheel's signed differences [m/s] read during the test.
     during: list[float] = field(default_factory=list)
@@ -168,11 +173,10 @@ class SlipTest:
             return None
         sd = self.difference_std
         last = list(history)
-        hit = abs(d - statistics.median(last[-3:])) > TRIGGER_SIGMAS * sd
+        hit = abs(d - sorted(last[-3:])[1]) > TRIGGER_SIGMAS * sd
         if not hit and len(last) >= 12:
-            newest, before = [*last[-2:], d], last[-12:-2]
-            shift = abs(statistics.fmean(newest) - statistics.fmean(before))
-            hit = shift > SHIFT_SIGMAS * sd * math.sqrt(1.0 / 3.0 + 1.0 / 10.0)
+            shift = abs((last[-2] + last[-1] + d) / 3.0 - sum(last[-12:-2]) / 10.0)
+            hit = shift > _SHIFT_SD * sd
         if not hit:
             return None
         offs = []
