@@ -16,6 +16,7 @@ from traction.cli import main
 from traction.errors import ConfigError
 from traction.estimation import PAIR_ESTIMATORS, EstimateStatus, PairLog
 from traction.estimation.ekf import ContactEKF
+from traction.estimation.kalman import Sensor
 from traction.estimation.smoother import rts_smooth
 from traction.sim.planar import PairTruth, measure
 
@@ -73,6 +74,36 @@ def test_a_wheel_slipping_for_two_seconds_is_held_out(bench_truth: PairTruth, co
     assert np.count_nonzero(held & slipping) >= 30  # of 100 (the hold starts once proven)
     assert not np.any(held[log.t >= SLIP_START + 3.0])
     assert est.gate.held_out == frozenset()
+
+
+def test_the_end_of_a_missed_slip_holds_no_good_reading_out(bench_truth: PairTruth) -> None:
+    """A front wheel creeping up to 10 % high over 3 s, which no test catches, then reading
+    true again: the drop back is no slip, and no good reading is held out after it. (A review
+    found the first version started a test at the drop, took the twin without the now-good
+    front speed over and held it out for the full 10 s: 407 rows here, 13.4° front RMS over
+    27–40 s against 4.1° without the test.)"""
+    log = measure(bench_truth, NOISE, np.random.default_rng(0))
+    t = log.t
+    gain = np.where((t >= SLIP_START) & (t < SLIP_START + 3.0), 1 + 0.1 * (t - SLIP_START) / 3, 1)
+    ramped = dataclasses.replace(log, v_front=gain * log.v_front)
+    plain = _ekf().run(ramped)
+    tested = _ekf(slip_test=True).run(ramped)
+    after = t >= SLIP_START + 3.0
+    assert not np.any(tested.status[after] == EstimateStatus.OUTLIER.value)
+    window = (t >= SLIP_START + 7.0) & (t < SLIP_START + 20.0)
+    with_test = _rms_deg(tested.gamma_front, bench_truth.gamma_front, window)
+    assert with_test < _rms_deg(plain.gamma_front, bench_truth.gamma_front, window) + 0.5
+
+
+def test_taking_the_twin_over_keeps_the_gate_counts(bench_truth: PairTruth) -> None:
+    """The front wheel reads 1.5× for 2 s: the filter's gate leaves some of it out before the
+    twin is taken over, and those readings stay counted (the first version replaced the
+    counts with the twin's, which had held the wheel out instead: 26 → 0)."""
+    log = _slipped(measure(bench_truth, NOISE, np.random.default_rng(0)), "v_front", 1.5, 2.0)
+    est = _ekf(slip_test=True)
+    est.run(log)
+    assert est.slips >= 1
+    assert est.gate.rejected[Sensor.V_FRONT] > 0
 
 
 def test_without_a_slip_the_test_changes_nothing(bench_truth: PairTruth) -> None:

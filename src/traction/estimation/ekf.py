@@ -114,6 +114,14 @@ class TerrainMemory:
         for cells in self._cells:
             cells.clear()
 
+    def __deepcopy__(self, memo: dict[int, object]) -> TerrainMemory:
+        """A copy that shares the remembered values (immutable tuples): the cells' dicts are
+        copied, not their contents, so a fork (:meth:`ContactEKF.fork`) stays cheap however
+        far the vehicle has gone."""
+        twin = TerrainMemory(self.cell)
+        twin._cells = tuple(dict(cells) for cells in self._cells)
+        return twin
+
     def write(
         self, wheel: int, x: float, gamma: float, gamma_var: float, kappa: float, kappa_var: float
     ) -> None:
@@ -547,10 +555,12 @@ class ContactEKF(KalmanPairEstimator):
 
     def adopt(self, twin: Forkable) -> None:
         """Take over the whole state of ``twin`` (from :meth:`fork`), keeping this filter's
-        slip test."""
-        test = self._slip
+        slip test and its outlier gate's counts."""
+        test, counts = self._slip, self.gate.counts()
         vars(self).update(vars(twin))
         self._slip = test
+        # The rows so far were reported as this filter's gate decided: keep its counts.
+        self.gate.restore_counts(counts)
 
     def running(self) -> bool:
         """Whether the filter has started from a complete row."""

@@ -151,10 +151,18 @@ class SlipTest:
 
     def clear(self) -> None:
         """Forget the readings, any test and any hold (the filter restarted)."""
-        self._differences: deque[float] = deque(maxlen=_HISTORY)
-        self._recent: tuple[deque[float], deque[float]] = (deque(maxlen=3), deque(maxlen=3))
+        self._forget()
         self.trial = None
         self.hold = None
+
+    def _forget(self) -> None:
+        """Forget the readings (so that the rows before do not make a jump)."""
+        self._differences: deque[float] = deque(maxlen=_HISTORY)
+        #: Per wheel (rear, front), its last readings, on rows with both.
+        self._speeds: tuple[deque[float], deque[float]] = (
+            deque(maxlen=_HISTORY),
+            deque(maxlen=_HISTORY),
+        )
 
     @staticmethod
     def _difference(m: PairMeasurement) -> float:
@@ -162,27 +170,42 @@ class SlipTest:
         return m.v_front - m.v_rear
 
     def jumped(self, m: PairMeasurement) -> int | None:
-        """The wheel speed (a :class:`Sensor`) whose reading in ``m`` jumped off the other's,
-        or None: the difference is :data:`TRIGGER_SIGMAS` off the median of the last three,
-        or the mean of it and the two before :data:`SHIFT_SIGMAS` off the mean of the ten
-        before those. The wheel is the one further off the median of its own last three
-        readings."""
+        """The wheel speed (a :class:`Sensor`) whose reading in ``m`` jumped up off the
+        other's, or None.
+
+        A jump: the difference is :data:`TRIGGER_SIGMAS` off the median of the last three, or
+        the mean of it and the two before :data:`SHIFT_SIGMAS` off the mean of the ten before
+        those (a smaller jump, seen a row or two late). The wheel is the one whose own
+        reading moved more by the same measure, and it counts only where that reading moved
+        up, in the direction of motion: a driven wheel slipping turns faster than its centre
+        moves. So the end of a slip, where the reading falls back, starts no test (with the
+        slip's start missed, a test there held the good reading out for 10 s), and neither
+        does a braked wheel skidding."""
         d = self._difference(m)
         history = self._differences
         if not math.isfinite(d) or len(history) < 3:
             return None
         sd = self.difference_std
         last = list(history)
-        hit = abs(d - sorted(last[-3:])[1]) > TRIGGER_SIGMAS * sd
-        if not hit and len(last) >= 12:
+        readings = (m.v_rear, m.v_front)
+        moves: list[float] | None = None
+        if abs(d - sorted(last[-3:])[1]) > TRIGGER_SIGMAS * sd:
+            moves = [
+                z - sorted(list(w)[-3:])[1] for w, z in zip(self._speeds, readings, strict=True)
+            ]
+        elif len(last) >= 12:
             shift = abs((last[-2] + last[-1] + d) / 3.0 - sum(last[-12:-2]) / 10.0)
-            hit = shift > _SHIFT_SD * sd
-        if not hit:
+            if shift > _SHIFT_SD * sd:
+                moves = []
+                for w, z in zip(self._speeds, readings, strict=True):
+                    r = list(w)
+                    moves.append((r[-2] + r[-1] + z) / 3.0 - sum(r[-12:-2]) / 10.0)
+        if moves is None:
             return None
-        offs = []
-        for readings, z in zip(self._recent, (m.v_rear, m.v_front), strict=True):
-            offs.append(abs(z - statistics.median(readings)) if readings else 0.0)
-        return Sensor.V_FRONT if offs[1] >= offs[0] else Sensor.V_REAR
+        wheel = 1 if abs(moves[1]) >= abs(moves[0]) else 0
+        if moves[wheel] * readings[wheel] <= 0.0:
+            return None  # the reading fell, or the wheel stands still
+        return Sensor.V_FRONT if wheel == 1 else Sensor.V_REAR
 
     def _before(self, sensor: int) -> float:
         """The wheel's signed difference before the jump: the median of the ten before the
@@ -196,11 +219,10 @@ class SlipTest:
         d = self._difference(m)
         if math.isfinite(d):
             self._differences.append(d)
+            self._speeds[0].append(m.v_rear)
+            self._speeds[1].append(m.v_front)
             if self.trial is not None:
                 self.trial.during.append(_signed(self.trial.sensor, d))
-        for recent, z in zip(self._recent, (m.v_rear, m.v_front), strict=True):
-            if math.isfinite(z):
-                recent.append(z)
 
     def before_step(self, flt: Forkable, m: PairMeasurement) -> None:
         """End a hold whose wheel reads like the other again, or start a test where a wheel's
@@ -218,6 +240,7 @@ class SlipTest:
             if hold.back >= BACK_ROWS or m.t - hold.start > SLIP_MAX:
                 flt.gate.held_out = frozenset()
                 self.hold = None
+                self._forget()  # the rows of the hold are no level to jump from
             return
         gate = flt.gate
         if self.trial is not None or gate.sigmas is None or not flt.running():
