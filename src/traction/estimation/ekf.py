@@ -269,9 +269,12 @@ class ContactEKF(KalmanPairEstimator):
             takes it over and holds the wheel out until it reads like the other again. Off
             by default. On the benchmark it never takes a copy over (the outputs are bit
             for bit those without it); a front or rear wheel reading 5–10 % high for 2 s
-            costs ``ekf`` about its slip-free error 7 s after the slip's start instead of
-            15–17° at the front (docs/results/estimation-slip.md). A test costs a second
-            filter for up to 3 s.
+            leaves ``ekf`` at about its slip-free error from 7 s after the slip's start,
+            where without the test it is 11–17° off at the front for the next 13 s (paper
+            noise, docs/results/estimation-slip.md). Only a reading moving *up* starts a
+            test (a driven wheel slipping, not a braked one skidding). A test costs a
+            second filter for up to 3 s. In the rover's closed loop on ``rough`` it costs a
+            little (mean slip 0.0115 against 0.0106, 12 seeds).
 
     The sign-mixture settings were chosen on the random training terrains of
     ``scripts/tune_pair_ekf.py --estimator ekf``, not on the benchmark terrain (grids in
