@@ -6,7 +6,9 @@ earlier commit, interleaved in one process, with the bare filterpy step as the y
 
 Needs a git checkout with that commit. The old ``ekf.py`` and ``kalman.py`` are copied into the
 package under temporary names (removed afterwards) so that both versions run on the same
-numpy, filterpy and log: the benchmark's terrain, paper noise, seed 0, 3001 steps.
+numpy, filterpy and log: the benchmark's terrain, paper noise, seed 0, 3001 steps. The
+current filter is also timed without its learned speed scale (``speed_scale_std=None``,
+seven states) and with its slip test (``slip_test=True``).
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ def main() -> None:
             f"ekf at {args.ref}": lambda: Old(1.0, assumed),
             "ekf, one hypothesis (now)": lambda: New(1.0, assumed, sign_hypotheses=False),
             "ekf, sign mixture (now, default)": lambda: New(1.0, assumed),
+            "ekf, default without the speed scale": lambda: New(1.0, assumed, speed_scale_std=None),
+            "ekf, default with the slip test": lambda: New(1.0, assumed, slip_test=True),
         }
         times: dict[str, list[float]] = {k: [] for k in [*makers, "bare filterpy 7x6"]}
         for _ in range(args.repeats):
