@@ -362,6 +362,19 @@ def test_pair_settings_reach_the_bogie_filter(sensors_csv: Path, tmp_path: Path)
     assert outs["default"] != outs["tuned"]
 
 
+def test_estimate_rover_reports_the_bogie_filters_slip_tests(
+    sensors_csv: Path, tmp_path: Path
+) -> None:
+    """``-p pair_params.slip_test=true`` reaches both bogie filters and the summary says what
+    their tests found; without it there is no such line."""
+    args = ["estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-o"]
+    code, text = _cli(*args, str(tmp_path / "t.csv"), "-p", "pair_params.slip_test=true")
+    assert code == 0, text
+    assert "slip test (bogie filters):" in text and "test(s) started" in text
+    code, text = _cli(*args, str(tmp_path / "p.csv"))
+    assert code == 0 and "slip test" not in text
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
