@@ -106,6 +106,31 @@ def test_taking_the_twin_over_keeps_the_gate_counts(bench_truth: PairTruth) -> N
     assert est.gate.rejected[Sensor.V_FRONT] > 0
 
 
+def test_a_wheel_spinning_while_the_pair_stands_is_taken_over_from_the_twin() -> None:
+    """The pair stands on flat ground (pitch 0.05 rad) while its front wheel spins, reading
+    0.05 m/s for 2 s. Eq. (1) can only explain that with the front wheel climbing a wall:
+    without the slip test ``ekf`` breaks down, starts afresh on the spinning readings, and is
+    still 69° off long after the wheel stops (nothing moves, so nothing corrects it). With
+    the test the filter breaks down during the test while its twin without the front speed
+    runs on, so it takes the twin over: after the spin both angles are within 1° of the
+    ground's."""
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 40.0, 0.02)
+    pitch = 0.05 + NOISE.pitch_std * rng.standard_normal(t.size)
+    v_rear = NOISE.speed_std * rng.standard_normal(t.size)
+    v_front = NOISE.speed_std * rng.standard_normal(t.size)
+    v_front = np.where((t >= SLIP_START) & (t < SLIP_START + 2.0), v_front + 0.05, v_front)
+    log = PairLog(t=t, pitch=pitch, v_rear=v_rear, v_front=v_front)
+    after = t >= SLIP_START + 3.0
+    plain = _ekf().run(log)
+    assert np.degrees(np.abs(plain.gamma_front - 0.05)[after]).mean() > 20.0
+    est = _ekf(slip_test=True)
+    tested = est.run(log)
+    assert est.slips == 1
+    for angles in (tested.gamma_rear, tested.gamma_front):
+        assert np.degrees(np.abs(angles - 0.05)[after]).max() < 1.0
+
+
 def test_without_a_slip_the_test_changes_nothing(bench_truth: PairTruth) -> None:
     """On the benchmark's log (and its paper noise) no wheel is found slipping: the estimates
     are those of ``ekf`` without the test, bit for bit."""

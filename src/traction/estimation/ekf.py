@@ -528,7 +528,8 @@ class ContactEKF(KalmanPairEstimator):
     # -- slip test (see traction.estimation.slip) -------------------------------------------
     def step(self, measurement: PairMeasurement) -> PairEstimate:
         """:meth:`KalmanPairEstimator.step`, inside the slip test where ``slip_test`` is on:
-        where the test finds a wheel slipping, the step's estimate is the twin's."""
+        where the test finds a wheel slipping, or this filter starts afresh during a test
+        while the twin runs on, the step's estimate is the twin's."""
         self.pitch_loglik = math.nan
         test = self._slip
         if test is None:
@@ -537,7 +538,18 @@ class ContactEKF(KalmanPairEstimator):
         trial = test.trial
         twin_estimate = None if trial is None else trial.twin.step(measurement)
         estimate = super().step(measurement)
-        if test.after_step(self, measurement) and twin_estimate is not None:
+        if (
+            trial is not None
+            and test.trial is None
+            and estimate.status == EstimateStatus.RESTARTED
+            and twin_estimate is not None
+            and twin_estimate.status != EstimateStatus.RESTARTED
+        ):
+            # This filter broke down on the wheel's readings (a fresh start cleared the test)
+            # while the twin without them ran on: the twin was right.
+            test.take_over(self, trial)
+            estimate = twin_estimate
+        elif test.after_step(self, measurement) and twin_estimate is not None:
             estimate = twin_estimate
         test.observe(measurement)
         return estimate

@@ -265,12 +265,18 @@ class SlipTest:
         if math.isfinite(a) and math.isfinite(b):
             trial.evidence += a - b
         if trial.evidence > SLIP_EVIDENCE:
-            flt.adopt(trial.twin)
-            level = statistics.median(trial.during) if trial.during else trial.before
-            self.hold = SlipHold(trial.sensor, trial.start, trial.before, level)
-            self.trial = None
-            flt.slips += 1
+            self.take_over(flt, trial)
             return True
         if m.t - trial.start > SLIP_TEST_TIME:
             self.trial = None
         return False
+
+    def take_over(self, flt: Forkable, trial: SlipTrial) -> None:
+        """Make ``flt`` take ``trial``'s twin over and hold its wheel out: where the evidence
+        proves the twin right, or where ``flt`` broke down during the test (started afresh,
+        which cleared the test) while the twin ran on."""
+        flt.adopt(trial.twin)
+        level = statistics.median(trial.during) if trial.during else trial.before
+        self.hold = SlipHold(trial.sensor, trial.start, trial.before, level)
+        self.trial = None
+        flt.slips += 1
