@@ -18,7 +18,7 @@ the filter takes the twin's state and keeps that wheel's speed out (:class:`Slip
 its difference from the other wheel's is back nearer the one before the jump than the
 slipping one (:data:`BACK_ROWS` rows in a row), or for :data:`SLIP_MAX` at most. Otherwise
 the twin is dropped and nothing changed. A test costs a second filter for its length; on the
-benchmark's logs about one starts per log, and none proves its twin right.
+benchmark's logs one starts on about every other log, and none proves its twin right.
 
 The constants were set on the slip episodes of ``scripts/slip_episodes.py`` (benchmark
 terrain) and checked for false alarms on bumps and rough ground; see the slip page.
