@@ -122,6 +122,20 @@ def seed_option(help: str) -> Callable[[Any], Any]:
     )
 
 
+def say_slip_tests(filters: Iterable[object], label: str = "slip test") -> None:
+    """Say what the slip tests of these pair filters found (those with ``slip_test`` on;
+    nothing where none has it)."""
+    tested = [f for f in filters if getattr(f, "slip_test", False) is True]
+    if not tested:
+        return
+    tests = sum(int(getattr(f, "slip_tests", 0)) for f in tested)
+    slips = sum(int(getattr(f, "slips", 0)) for f in tested)
+    say(
+        f"{label}: {tests} test(s) started, {slips} wheel speed(s) found slipping and held out "
+        "(flagged 'outlier')"
+    )
+
+
 def say(message: str) -> None:
     """Print a line of normal output. When the reader has gone (``traction … | head``), the
     rest of the output is dropped and the command carries on, so its files are still written."""

@@ -57,6 +57,7 @@ from .common import (
     noise_option,
     progress_bar,
     say,
+    say_slip_tests,
     write_named,
 )
 
@@ -395,12 +396,7 @@ def estimate(
             ),
             plot,
         )
-    if getattr(est, "slip_test", False) is True:
-        tests, slips = getattr(est, "slip_tests", 0), getattr(est, "slips", 0)
-        say(
-            f"slip test: {tests} test(s) started, {slips} wheel speed(s) found slipping and "
-            "held out (their rows are flagged 'outlier')"
-        )
+    say_slip_tests([est])
     fresh = getattr(est, "fresh_starts", 0)
     if fresh:
         hint = (

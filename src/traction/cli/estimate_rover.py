@@ -47,6 +47,7 @@ from .common import (
     noise_option,
     progress_bar,
     say,
+    say_slip_tests,
     write_named,
 )
 from .estimate import declared_types, parse_params, probe_settings
@@ -510,7 +511,8 @@ def estimate_rover(
             plot,
         )
     _report(label, log, result, transient, smooth)
-    _report_slip_tests(est)
+    sides = getattr(est, "sides", ())
+    say_slip_tests((getattr(side, "pair", None) for side in sides), "slip test (bogie filters)")
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")
@@ -567,20 +569,6 @@ def _isolated(past: np.ndarray) -> bool:
             if run > _SPIKE_ROWS:
                 return False
     return True
-
-
-def _report_slip_tests(est: object) -> None:
-    """Say what the bogie filters' slip tests found (``-p pair_params.slip_test=true``)."""
-    pairs = [getattr(side, "pair", None) for side in getattr(est, "sides", ())]
-    tested = [p for p in pairs if getattr(p, "slip_test", False) is True]
-    if not tested:
-        return
-    tests = sum(int(getattr(p, "slip_tests", 0)) for p in tested)
-    slips = sum(int(getattr(p, "slips", 0)) for p in tested)
-    say(
-        f"slip test (bogie filters): {tests} test(s) started, {slips} wheel speed(s) found "
-        "slipping and held out (those wheel-steps are flagged 'outlier')"
-    )
 
 
 def _report(

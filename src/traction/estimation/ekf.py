@@ -402,8 +402,8 @@ class ContactEKF(KalmanPairEstimator):
         self.slip_test = slip_test
         #: The slip test, None without one (and in a test's twin).
         self._slip = SlipTest(noise.speed_std) if slip_test else None
-        #: The log predictive density of the last step's pitch reading (NaN: none was read;
-        #: for the slip test).
+        #: The log predictive density of the last step's pitch reading (NaN: none was read, or
+        #: no slip test, which alone uses it; its twin has ``slip_test`` set too).
         self.pitch_loglik = math.nan
         super().__init__(wheelbase, noise)
 
@@ -607,8 +607,9 @@ class ContactEKF(KalmanPairEstimator):
         stack = self._stacks[0]
         self._stack_rows(stack, kf, m, self._memory_readings(float(kf.x[_A, 0])))
         rejected = self.gate.update(m.t, ((stack, kf),))
-        density = _pitch_density(stack, kf)
-        self.pitch_loglik = math.nan if density is None else density
+        if self.slip_test:
+            density = _pitch_density(stack, kf)
+            self.pitch_loglik = math.nan if density is None else density
         self._remember(kf.x[:, 0], kf.P.diagonal())
         return step_status(m, rejected, self.stops.both_stopped)
 
@@ -901,7 +902,7 @@ class ContactEKF(KalmanPairEstimator):
             rows = len(stack)
             if rows:
                 kf = h.kf
-                density = _pitch_density(stack, kf)
+                density = _pitch_density(stack, kf) if self.slip_test else None
                 if density is not None:
                     densities.append(h.log_weight + density)
                 sign, logdet = np.linalg.slogdet(kf.S)

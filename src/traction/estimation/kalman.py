@@ -348,7 +348,7 @@ _LEVEL_TESTED = frozenset((Sensor.V_REAR, Sensor.V_FRONT))
 _MIN_GAP = MAX_MEDIAN_STEP
 
 
-def _signed_gap(sensor: int, gap: float) -> float:
+def signed_gap(sensor: int, gap: float) -> float:
     """A front-less-rear speed difference ``gap`` [m/s] as seen from wheel speed ``sensor``:
     its reading less the other wheel's."""
     return gap if sensor == Sensor.V_FRONT else -gap
@@ -558,8 +558,8 @@ class OutlierGate:
                     )
                     if lone and row_gap is not None:
                         before = sorted(self._recent_gap)[1]
-                        self._gap_before[sensor] = _signed_gap(sensor, before)
-                        self._gap_first[sensor] = _signed_gap(sensor, row_gap[0])
+                        self._gap_before[sensor] = signed_gap(sensor, before)
+                        self._gap_first[sensor] = signed_gap(sensor, row_gap[0])
                     else:
                         self._gap_before[sensor] = self._gap_first[sensor] = math.nan
                 if t - since <= self.hold:
@@ -682,7 +682,7 @@ class OutlierGate:
         other = Sensor.V_REAR if sensor == Sensor.V_FRONT else Sensor.V_FRONT
         if level_changed.get(other, False):
             return True  # the other wheel jumped too (a spike on it): the difference says nothing
-        now = _signed_gap(sensor, row_gap[0])
+        now = signed_gap(sensor, row_gap[0])
         off = abs(now - before)
         # Off the difference before, and nearer the run's first (a jump that lasts, not a
         # spike followed by readings that drift with the ground).

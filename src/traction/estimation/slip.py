@@ -32,7 +32,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from .kalman import OutlierGate, Sensor
+from .kalman import OutlierGate, Sensor, signed_gap
 from .types import PairEstimate, PairMeasurement
 
 __all__ = [
@@ -72,7 +72,7 @@ BACK_ROWS = 3
 _LEVEL_GAIN = 0.1
 #: :data:`SHIFT_SIGMAS` times the spread of a mean of three less a mean of ten, in σ.
 _SHIFT_SD = SHIFT_SIGMAS * math.sqrt(1.0 / 3.0 + 1.0 / 10.0)
-#: Differences kept: the three that a trigger compares and the ten before them.
+#: Rows kept: the three that a trigger compares and the ten before them.
 _HISTORY = 13
 
 
@@ -129,12 +129,6 @@ class SlipHold:
     back: int = 0
 
 
-def _signed(sensor: int, difference: float) -> float:
-    """The front-less-rear ``difference`` signed so that wheel ``sensor``'s reading counts
-    positive."""
-    return difference if sensor == Sensor.V_FRONT else -difference
-
-
 class SlipTest:
     """The fork-and-compare test for one pair filter (see the module docstring).
 
@@ -157,12 +151,15 @@ class SlipTest:
 
     def _forget(self) -> None:
         """Forget the readings (so that the rows before do not make a jump)."""
-        self._differences: deque[float] = deque(maxlen=_HISTORY)
         #: Per wheel (rear, front), its last readings, on rows with both.
         self._speeds: tuple[deque[float], deque[float]] = (
             deque(maxlen=_HISTORY),
             deque(maxlen=_HISTORY),
         )
+
+    def _differences(self) -> list[float]:
+        """The front-less-rear differences [m/s] of the rows kept, oldest first."""
+        return [f - r for r, f in zip(*self._speeds, strict=True)]
 
     @staticmethod
     def _difference(m: PairMeasurement) -> float:
@@ -182,11 +179,10 @@ class SlipTest:
         slip's start missed, a test there held the good reading out for 10 s), and neither
         does a braked wheel skidding."""
         d = self._difference(m)
-        history = self._differences
-        if not math.isfinite(d) or len(history) < 3:
+        if not math.isfinite(d) or len(self._speeds[0]) < 3:
             return None
         sd = self.difference_std
-        last = list(history)
+        last = self._differences()
         readings = (m.v_rear, m.v_front)
         moves: list[float] | None = None
         if abs(d - sorted(last[-3:])[1]) > TRIGGER_SIGMAS * sd:
@@ -210,19 +206,18 @@ class SlipTest:
     def _before(self, sensor: int) -> float:
         """The wheel's signed difference before the jump: the median of the ten before the
         last three where there are twelve, else of the last three."""
-        last = list(self._differences)
+        last = self._differences()
         base = last[-12:-2] if len(last) >= 12 else last[-3:]
-        return _signed(sensor, statistics.median(base))
+        return signed_gap(sensor, statistics.median(base))
 
     def observe(self, m: PairMeasurement) -> None:
         """Add the readings of a step (after it ran)."""
         d = self._difference(m)
         if math.isfinite(d):
-            self._differences.append(d)
             self._speeds[0].append(m.v_rear)
             self._speeds[1].append(m.v_front)
             if self.trial is not None:
-                self.trial.during.append(_signed(self.trial.sensor, d))
+                self.trial.during.append(signed_gap(self.trial.sensor, d))
 
     def before_step(self, flt: Forkable, m: PairMeasurement) -> None:
         """End a hold whose wheel reads like the other again, or start a test where a wheel's
@@ -231,7 +226,7 @@ class SlipTest:
         if hold is not None:
             d = self._difference(m)
             if math.isfinite(d):
-                now = _signed(hold.sensor, d)
+                now = signed_gap(hold.sensor, d)
                 if abs(now - hold.before) < abs(now - hold.level):
                     hold.back += 1
                 else:
