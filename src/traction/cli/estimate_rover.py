@@ -36,6 +36,7 @@ from ..estimation.log import (
 )
 from ..estimation.rover_log import SIDES, WHEELS, RoverLog
 from ..estimation.rover_smoother import check_smoothable
+from ..estimation.rover_track import joint_sign_warnings
 from ..estimation.truth import TruthEstimator
 from ..registry import check_parameters
 from ..rover import SIDE_NAMES, RockerBogie, load_rover
@@ -222,6 +223,8 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
       the other side drives: a side's encoders reading zero or not logged.
     * Encoder signs (:func:`_sign_warnings`): a wheel turning against the other two of its
       side, or the two sides against each other, on most of the rows where they move.
+    * Joint and pitch signs (:func:`~traction.estimation.rover_track.joint_sign_warnings`):
+      a side's axle heights that fit one track far better with a column's sign flipped.
     * No complete row at all.
     """
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
@@ -287,6 +290,7 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                 "in the right columns (_l… left, _r… right)?"
             )
     out += _sign_warnings(log, rover)
+    out += joint_sign_warnings(log, rover)
     if np.all(log.dropout):
         out.append(
             "no row has a pitch, all four joint angles and all six wheel rates: every row is a "

@@ -33,6 +33,13 @@ from .rover_log import (
     run_rover_estimator,
 )
 from .rover_smoother import rts_smooth_rover
+from .rover_track import (
+    JointSignFit,
+    SignSuspicion,
+    joint_sign_fits,
+    joint_sign_suspicions,
+    joint_sign_warnings,
+)
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .smoother import rts_smooth
 from .truth import TruthEstimator
@@ -49,6 +56,7 @@ __all__ = [
     "Estimator",
     "FlatEstimator",
     "FlatRoverEstimator",
+    "JointSignFit",
     "KalmanPairEstimator",
     "KinematicChain",
     "KinematicEstimator",
@@ -68,11 +76,15 @@ __all__ = [
     "RoverMeasurement",
     "RoverNoise",
     "SensorNoise",
+    "SignSuspicion",
     "TerrainMapEKF",
     "TruthEstimator",
     "contact_angles",
     "contact_angles_acos",
     "estimate_rover_noise",
+    "joint_sign_fits",
+    "joint_sign_suspicions",
+    "joint_sign_warnings",
     "make_estimator",
     "make_pair_estimator",
     "read_log_csv",
