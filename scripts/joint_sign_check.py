@@ -18,23 +18,28 @@ ones whose warning names the broken column (for the pitch: names the pitch). In 
 logged* column every warning is a false alarm. The residuals are the median over seeds of
 the left side's RMS height residual [mm] for the log's signs and with the left bogie
 angle flipped.
+
+The second table checks the wheel radius on the same logs (as recorded):
+:func:`~traction.estimation.rover_track.wheel_radius_fit` with the geometry's wheel radius
+set to the log's true radius (the fsrl-microrover's) times each of :data:`RADIUS_ERRORS`.
+Its cells count the logs warned about (every one is a false alarm at × 1) and give the
+radius the fit found over the true one.
 """
 
 from __future__ import annotations
 
-import os
-
-# One BLAS thread per worker: the track fits' banded solves slow down many times over when
-# two workers' thread pools share two cores.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
+import math
 import multiprocessing as mp
 import statistics
 from dataclasses import replace
 
 from traction.bench import command_line, markdown_header, publish, study_arguments
 from traction.estimation.rover_log import RoverLog
-from traction.estimation.rover_track import joint_sign_fits, joint_sign_suspicions
+from traction.estimation.rover_track import (
+    joint_sign_fits,
+    joint_sign_suspicions,
+    wheel_radius_fit,
+)
 from traction.rover import PRESETS
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
@@ -86,11 +91,18 @@ BREAKS = {
     ),
 }
 
+#: Factors on the true wheel radius the check is given (a wrong ``--rover`` radius).
+RADIUS_ERRORS = (1.0, 0.5, 0.7, 0.8, 1.25, 1.5)
+
 Job = tuple[str, int]
+Radius = tuple[bool, float]
 
 
-def run_one(job: Job) -> tuple[str, dict[str, tuple[bool, bool]], tuple[float, float]]:
-    """(row label, per break: (warned, named the broken column), left residuals [mm])."""
+def run_one(
+    job: Job,
+) -> tuple[str, dict[str, tuple[bool, bool]], tuple[float, float], dict[float, Radius]]:
+    """(row label, per break: (warned, named the broken column), left residuals [mm], per
+    radius error: (warned, the radius found over the true one))."""
     label, seed = job
     name, overrides, geometry = SCENARIOS[label]
     sc = load_scenario(name).with_params(dict(overrides))
@@ -111,7 +123,17 @@ def run_one(job: Job) -> tuple[str, dict[str, tuple[bool, bool]], tuple[float, f
         if left
         else (float("nan"), float("nan"))
     )
-    return label, cells, residuals
+    radii: dict[float, Radius] = {}
+    true_radius = PRESETS[sc.rover].wheel_radius
+    for error in RADIUS_ERRORS:
+        given = replace(rover, wheel_radius=error * true_radius)
+        fit = wheel_radius_fit(log, given)
+        radii[error] = (
+            (False, math.nan)
+            if fit is None
+            else (fit.off, fit.best_scale * given.wheel_radius / true_radius)
+        )
+    return label, cells, residuals, radii
 
 
 def main() -> None:
@@ -145,6 +167,27 @@ def main() -> None:
             else ["no verdict", "no verdict"]
         )
         lines.append(f"| {label} | " + " | ".join(cells + res) + " |")
+    lines += [
+        "",
+        "The wheel radius, checked with the geometry's radius off by a factor (the same "
+        "logs as recorded): a cell is *warned, out of the seeds; the radius found over the "
+        "true one, median [min–max]*.",
+        "",
+        "| scenario | " + " | ".join(f"radius × {e:g}" for e in RADIUS_ERRORS) + " |",
+        "|---|" + "---|" * len(RADIUS_ERRORS),
+    ]
+    for label in SCENARIOS:
+        runs = [r for r in results if r[0] == label]
+        cells = []
+        for error in RADIUS_ERRORS:
+            warned = sum(r[3][error][0] for r in runs)
+            found = [r[3][error][1] for r in runs if not math.isnan(r[3][error][1])]
+            cells.append(
+                f"{warned}; {statistics.median(found):.3f} [{min(found):.3f}–{max(found):.3f}]"
+                if found
+                else f"{warned}; no verdict"
+            )
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines.append("")
     publish(lines, args.output)
 

@@ -17,9 +17,13 @@ from traction.estimation import (
     JointSignFit,
     RoverLog,
     SignSuspicion,
+    check_track,
     joint_sign_fits,
     joint_sign_suspicions,
     joint_sign_warnings,
+    track_warnings,
+    wheel_radius_fit,
+    wheel_radius_warnings,
 )
 from traction.estimation.rover_track import SIGN_CLASSES, track_residual
 from traction.rover import PRESETS
@@ -79,12 +83,13 @@ def test_the_logs_own_signs_fit_best_and_give_no_warning(undulating: RoverLog) -
 
 
 def test_a_flipped_bogie_is_named_on_its_side_only(undulating: RoverLog) -> None:
-    """The other side fits as logged, which clears the pitch."""
+    """The other side fits as logged, which rules out the pitch alone. (With still rockers
+    the pitch and the other bogie flipped together fit as well: the mirror of the first.)"""
     [left] = _suspects(_negate(undulating, "bogie_angles", (0,)))
-    assert left.sides == ("l",) and left.alternatives == (("bogie_l",),)
+    assert left.sides == ("l",) and left.alternatives == (("bogie_l",), ("pitch", "bogie_r"))
     assert left.logged_m[0] > 3.0 * left.flipped_m[0]
     [right] = _suspects(_negate(undulating, "bogie_angles", (1,)))
-    assert right.sides == ("r",) and right.alternatives == (("bogie_r",),)
+    assert right.sides == ("r",) and right.alternatives[0] == ("bogie_r",)
 
 
 def test_a_flipped_pitch_is_named_with_the_bogies_it_cannot_be_told_from(
@@ -111,6 +116,11 @@ def test_where_the_rockers_move_a_flipped_rocker_or_pitch_is_told_apart(rough: R
     assert _suspects(rough) == []
     [left] = _suspects(_negate(rough, "rocker_angles", (0,)))
     assert left.sides == ("l",) and left.alternatives == (("rocker_l",),)
+    [left] = _suspects(_negate(rough, "bogie_angles", (0,)))
+    assert left.alternatives == (("bogie_l",),)
+    # The mirror of a pitch flip, told apart because the right side clears the pitch.
+    [left] = _suspects(_negate(_negate(rough, "rocker_angles", (0,)), "bogie_angles", (0,)))
+    assert left.sides == ("l",) and left.alternatives[0] == ("rocker_l", "bogie_l")
     [both] = _suspects(_negate(_negate(rough, "pitch"), "pitch_rate"))
     assert both.sides == ("l", "r") and both.alternatives == (("pitch",),)
 
@@ -143,7 +153,36 @@ def test_dropouts_and_spikes_do_not_hide_a_flip_or_raise_a_false_alarm(
     )
     assert _suspects(log) == []
     [left] = _suspects(_negate(log, "bogie_angles", (0,)))
-    assert left.alternatives == (("bogie_l",),)
+    assert left.alternatives[0] == ("bogie_l",)
+
+
+def test_zero_offsets_are_not_sign_errors_and_do_not_hide_one(rough: RoverLog) -> None:
+    """An encoder's constant zero offset tilts a bogie for good, which the track's per-axle
+    offsets take up; a tilted IMU tilts the whole track."""
+    offset = replace(rough, bogie_angles=rough.bogie_angles + np.radians([5.0, -8.0]))
+    assert _suspects(offset) == []
+    assert _suspects(replace(rough, pitch=rough.pitch + np.radians(10.0))) == []
+    [left] = _suspects(_negate(offset, "bogie_angles", (0,)))
+    assert left.alternatives[0] == ("bogie_l",)
+
+
+def test_every_angle_negated_is_the_mirror_and_cannot_be_seen(undulating: RoverLog) -> None:
+    """The pitch, both rockers and both bogies negated (a pitch positive nose down, with
+    every joint the same way) is the log of the ground upside down: it fits as well, so it
+    is not warned about (README)."""
+    log = _negate(_negate(undulating, "pitch"), "pitch_rate")
+    log = _negate(_negate(log, "rocker_angles", (0, 1)), "bogie_angles", (0, 1))
+    assert _suspects(log) == []
+
+
+def test_a_wheel_rate_glitch_is_left_out(undulating: RoverLog) -> None:
+    """One sample of a 32-bit counter wrap: left out, not a 6 GB track."""
+    rates = undulating.wheel_rates.copy()
+    rates[300, 1] = 4.29e9
+    log = replace(undulating, wheel_rates=rates)
+    [fit, _] = joint_sign_fits(log, ROVER)
+    assert fit.travel_m < 1.0 and fit.logged_fits
+    assert _suspects(_negate(log, "bogie_angles", (0,)))[0].alternatives[0] == ("bogie_l",)
 
 
 def test_too_short_a_drive_gives_no_verdict(undulating: RoverLog) -> None:
@@ -161,6 +200,9 @@ def test_too_short_a_drive_gives_no_verdict(undulating: RoverLog) -> None:
         contact_angles=None,
     )
     assert joint_sign_fits(_negate(short, "bogie_angles", (0, 1)), ROVER) == []
+    check = check_track(short, ROVER)
+    assert check.warnings() == [] and check.radius is None
+    assert check.summary().startswith("one-track check (signs, wheel radius): no verdict")
     standing = replace(undulating, wheel_rates=np.zeros_like(undulating.wheel_rates))
     residual, rows, travel = track_residual(standing, ROVER, 0)
     assert math.isnan(residual) and rows == 0 and travel == 0.0
@@ -178,3 +220,47 @@ def test_estimate_rover_warns_about_a_flipped_bogie(undulating: RoverLog, tmp_pa
     assert len(lines) == 1 and "right wheels" in lines[0]
     assert re.search(r"the sign of bogie_r looks wrong", lines[0]), lines[0]
     assert "pitch must be positive nose up" in lines[0]  # the conventions, to fix it by
+    [summary] = [line for line in result.output.splitlines() if "one-track check" in line]
+    assert summary.startswith("one-track check: the signs look wrong (RMS as logged: left")
+
+
+def test_the_wheel_radius_is_found_from_the_log(rough: RoverLog) -> None:
+    """Within a few per cent of the simulated wheel's (a little less: the wheels slip a
+    little, so they turn more than the ground they cross), whatever radius the geometry
+    gives, and only a clearly wrong one is warned about."""
+    fit = wheel_radius_fit(rough, ROVER)
+    assert fit is not None and not fit.off
+    assert 0.93 < fit.best_scale < 1.01
+    assert fit.given_m == pytest.approx(fit.best_m, rel=0.1)
+    assert list(fit.scales) == sorted(fit.scales)
+    assert wheel_radius_warnings(rough, ROVER) == []
+    for error in (0.5, 0.7, 1.5):
+        given = replace(ROVER, wheel_radius=error * ROVER.wheel_radius)
+        fit = wheel_radius_fit(rough, given)
+        assert fit is not None and fit.off, error
+        found = fit.best_scale * given.wheel_radius
+        assert found == pytest.approx(ROVER.wheel_radius, rel=0.07), error
+        assert fit.given_m > 2.0 * fit.best_m
+    half = replace(ROVER, wheel_radius=0.5 * ROVER.wheel_radius)
+    [warning] = wheel_radius_warnings(rough, half)
+    assert "wheel radius of 0.034" in warning and "times the 0.0175 m" in warning, warning
+    # The log's signs are still judged right with the wrong radius, and the radius is not
+    # judged on a side whose signs are in doubt.
+    assert joint_sign_suspicions(rough, half) == []
+    assert track_warnings(rough, half) == [warning]
+    [sign] = track_warnings(_negate(rough, "bogie_angles", (0,)), ROVER)
+    assert "bogie_l" in sign
+
+
+def test_a_log_too_short_for_the_geometrys_radius_is_not_judged(undulating: RoverLog) -> None:
+    """0.6 m: at a radius twice the wheel's it would cover enough ground, where so short a
+    track fits anything; at the wheel's own it does not, so there is no verdict."""
+    fit = wheel_radius_fit(undulating, ROVER)
+    assert fit is None or not fit.off
+    assert wheel_radius_warnings(undulating, ROVER) == []
+
+
+def test_a_short_drive_gives_no_radius_verdict(undulating: RoverLog) -> None:
+    standing = replace(undulating, wheel_rates=np.zeros_like(undulating.wheel_rates))
+    assert wheel_radius_fit(standing, ROVER) is None
+    assert wheel_radius_warnings(standing, ROVER) == []

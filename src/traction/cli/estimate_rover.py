@@ -36,7 +36,7 @@ from ..estimation.log import (
 )
 from ..estimation.rover_log import SIDES, WHEELS, RoverLog
 from ..estimation.rover_smoother import check_smoothable
-from ..estimation.rover_track import joint_sign_warnings
+from ..estimation.rover_track import TrackCheck, check_track
 from ..estimation.truth import TruthEstimator
 from ..registry import check_parameters
 from ..rover import SIDE_NAMES, RockerBogie, load_rover
@@ -207,7 +207,7 @@ def _looks_like_angles(values: np.ndarray, top_rate: float) -> bool:
     return float(np.ptp(finite)) > _ANGLE_RANGE * top_rate or wraps >= 2
 
 
-def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
+def _unit_warnings(log: RoverLog, rover: RockerBogie, track: TrackCheck) -> list[str]:
     """Signs of a unit or sign mistake the format checks cannot catch, as sentences.
 
     * The pitch's (see :func:`~traction.estimation.log.pitch_unit_warnings`).
@@ -223,8 +223,9 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
       the other side drives: a side's encoders reading zero or not logged.
     * Encoder signs (:func:`_sign_warnings`): a wheel turning against the other two of its
       side, or the two sides against each other, on most of the rows where they move.
-    * Joint and pitch signs (:func:`~traction.estimation.rover_track.joint_sign_warnings`):
-      a side's axle heights that fit one track far better with a column's sign flipped.
+    * The one-track check ``track`` (:func:`~traction.estimation.rover_track.check_track`): a
+      side's axle heights that fit one track far better with a column's sign flipped, or
+      with a wheel radius more than 25 % off the geometry's.
     * No complete row at all.
     """
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
@@ -290,7 +291,7 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                 "in the right columns (_l… left, _r… right)?"
             )
     out += _sign_warnings(log, rover)
-    out += joint_sign_warnings(log, rover)
+    out += track.warnings()
     if np.all(log.dropout):
         out.append(
             "no row has a pitch, all four joint angles and all six wheel rates: every row is a "
@@ -447,8 +448,10 @@ def estimate_rover(
         f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch, joint or wheel "
         f"reading) predicted through; rover {rover.name}; {_channels(log)}"
     )
-    for warning in _unit_warnings(log, rover):
+    track = check_track(log, rover)
+    for warning in _unit_warnings(log, rover, track):
         say(f"warning: {warning}")
+    say(track.summary())
     usable = int(np.count_nonzero(~np.isnan(log.pitch)))
     if from_log and usable < MIN_ROWS_FOR_NOISE:
         say(

@@ -35,10 +35,16 @@ from .rover_log import (
 from .rover_smoother import rts_smooth_rover
 from .rover_track import (
     JointSignFit,
+    RadiusFit,
     SignSuspicion,
+    TrackCheck,
+    check_track,
     joint_sign_fits,
     joint_sign_suspicions,
     joint_sign_warnings,
+    track_warnings,
+    wheel_radius_fit,
+    wheel_radius_warnings,
 )
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .smoother import rts_smooth
@@ -70,6 +76,7 @@ __all__ = [
     "PairMeasurement",
     "PaperEKF",
     "PaperEKFChain",
+    "RadiusFit",
     "RoverEstimate",
     "RoverEstimates",
     "RoverLog",
@@ -78,7 +85,9 @@ __all__ = [
     "SensorNoise",
     "SignSuspicion",
     "TerrainMapEKF",
+    "TrackCheck",
     "TruthEstimator",
+    "check_track",
     "contact_angles",
     "contact_angles_acos",
     "estimate_rover_noise",
@@ -92,6 +101,9 @@ __all__ = [
     "rts_smooth",
     "rts_smooth_rover",
     "run_rover_estimator",
+    "track_warnings",
+    "wheel_radius_fit",
+    "wheel_radius_warnings",
 ]
 
 #: Two-wheel estimators by name.

@@ -10,44 +10,75 @@ the axles out along the track in reverse: either way the heights no longer agree
 For each side, :func:`joint_sign_fits` fits the track by linear least squares under the
 log's signs and under each sign flip, and reports each fit's RMS height residual:
 
-* unknowns: the track height on a grid of cells along x, and the rocker pivot's height at
-  every row (eliminated in closed form);
-* equations: ``c(x_w) - Z = z_w`` for the rear, middle and front axle ``w`` at every moving
-  row, with ``(x_w, z_w)`` relative to the rocker pivot from :class:`~traction.rover.RockerBogie`;
+* unknowns: the track height on a grid of cells along x (coarser than a sixtieth of the
+  rover's length only where the rows are too few for it), the rocker pivot's height at
+  every row (eliminated in closed form), and a constant height offset of the middle and the
+  front axle from the rear one (a joint encoder's zero offset; a tilted IMU tilts the whole
+  track instead);
+* equations: ``c(x_w) - Z - k_w = z_w`` for the rear, middle and front axle ``w`` at every
+  moving row (the median wheel faster than 5 % of the top speed; at most 3,000 rows), with
+  ``(x_w, z_w)`` relative to the rocker pivot from :class:`~traction.rover.RockerBogie`;
 * a small penalty on the track's second difference, so that cells no axle visits stay
-  defined; rows more than five robust standard deviations off the first solve are left out
-  of the second (spikes);
-* the pivot's horizontal travel: the wheel speeds ``r ω`` times the cosine of the track's
-  slope under each wheel (the body pitch's on the first pass, the fitted track's, at most
-  35°, on two more), less the axles' own horizontal motion about the pivot.
+  defined; rows more than five times the median row's residual off the first solve are left
+  out of the second (spikes), and wheel rates past three times the top speed (glitches) are
+  left out throughout;
+* the pivot's horizontal travel: the median wheel speed ``r ω`` times the cosine of the
+  track's slope under the wheel (the body pitch's on the first pass, the fitted track's, at
+  most 35°, on two more), less the axles' own horizontal motion about the pivot;
+* the residual's RMS per degree of freedom: two per row, less one per cell visited and the
+  two offsets.
 
 Flipping every angle at once mirrors the ground upside down, which fits as well to first
-order. So the sixteen sign combinations of a side fall into eight classes
-(:data:`SIGN_CLASSES`), each with its mirror. When a side's rocker barely moves, as on
-ground that is the same under both sides, flipping the rocker changes nothing, and a flipped
-bogie cannot be told from a flipped pitch: both are named.
+order, and is therefore never reported. So the sixteen sign combinations of a side fall
+into eight classes (:data:`SIGN_CLASSES`), each a flip and its mirror.
+:func:`joint_sign_suspicions` then looks for the smallest sets of columns (the pitch, each
+side's rocker, bogie and wheel rates) whose flip puts every judged side in a class that
+fits within 1.5 times its best: the pitch is shared, so a side that fits as logged rules
+out flipping the pitch alone. When a side's rocker barely moves, as on ground that is the
+same under both sides, flipping the rocker changes nothing, and a flipped bogie cannot be
+told from a flipped pitch: both are named.
+
+The same fit checks the wheel radius (:func:`wheel_radius_fit`): the distance between two
+axles crossing the same ground is the radius times the wheel turns between them, so with the
+log's signs the residual is smallest near the true radius relative to the geometry's axle
+spacing. :func:`track_warnings` gives both checks' findings as sentences.
+
+The fits are small banded solves; they run with one BLAS thread, because on a busy machine
+the threads of a multithreaded BLAS only wait on each other (up to 200 ms a solve instead of
+0.4 ms).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+import warnings
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import solveh_banded
+from threadpoolctl import threadpool_limits
 
 from ..rover import SIDE_NAMES, RockerBogie
+from .log import white_noise_std
 from .rover_log import SIDES, RoverLog
 
 __all__ = [
     "JointSignFit",
+    "RadiusFit",
     "SignSuspicion",
+    "TrackCheck",
+    "check_track",
     "joint_sign_fits",
     "joint_sign_suspicions",
     "joint_sign_warnings",
     "track_residual",
+    "track_warnings",
+    "wheel_radius_fit",
+    "wheel_radius_warnings",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -75,12 +106,28 @@ MIN_ROWS = 100
 MIN_TRAVEL_LENGTHS = 1.5
 #: Most rows fitted; longer logs are sampled evenly.
 MAX_ROWS = 3000
-#: Slowest mean wheel speed of a row that counts as moving [m/s].
-MOVING_SPEED = 0.005
+#: Slowest median wheel speed of a row that counts as moving, as a share of the rover's top
+#: speed.
+MOVING_SHARE = 0.05
+#: A wheel speed past this many times the top speed is a glitch, left out.
+GLITCH_SPEEDS = 10.0
 _PASSES = 3
 #: Steepest track slope the travel is corrected for (tan 35°).
 MAX_SLOPE = math.tan(math.radians(35.0))
-#: Rows whose residual passes this many robust standard deviations are left out.
+#: Factors on the rover's wheel radius that :func:`wheel_radius_fit` tries first.
+RADIUS_SCALES = tuple(float(v) for v in np.geomspace(0.4, 2.5, 9))
+#: A best radius within this factor of the rover's is not warned about...
+RADIUS_TOLERANCE = 1.25
+#: ...nor one whose residual the rover's own radius is within this factor of.
+RADIUS_WORSE_RATIO = 1.5
+#: A radius verdict needs the residual this many times the best's at radii this factor
+#: either side of the best.
+RADIUS_SHARPNESS = 1.5
+RADIUS_SHARPNESS_STEP = 1.4
+#: Least travel, in rover lengths, at a radius the radius search counts (other than the
+#: rover's own, which needs :data:`MIN_TRAVEL_LENGTHS`).
+RADIUS_MIN_TRAVEL_LENGTHS = 3.0
+#: Rows whose residual passes this many times the median row's are left out.
 OUTLIER_SCALES = 5.0
 
 
@@ -93,13 +140,17 @@ class JointSignFit:
         residuals_m: RMS height residual [m] of each class of :data:`SIGN_CLASSES`, in its
             order (a class's is the smaller of its two mirror-image fits).
         rows: Rows fitted (moving, complete).
-        travel_m: Distance the side travelled over those rows [m].
+        travel_m: Extent of the rear axle's track over those rows, as logged [m].
+        floor_m: The residual the pitch and joint noise alone would give, roughly: their
+            white noise (from the log) over half the rover's length [m]. Below it no fit
+            counts as better than another.
     """
 
     side: str
     residuals_m: tuple[float, ...]
     rows: int
     travel_m: float
+    floor_m: float = 0.0
 
     @property
     def best(self) -> float:
@@ -108,16 +159,26 @@ class JointSignFit:
 
     @property
     def logged_fits(self) -> bool:
-        """Whether the log's own signs fit about as well as any flip."""
-        return self.residuals_m[0] <= WORSE_RATIO * self.best
+        """Whether the log's own signs fit about as well as any flip (within
+        :data:`WORSE_RATIO` of the best or of the noise floor)."""
+        return self.residuals_m[0] <= WORSE_RATIO * max(self.best, self.floor_m)
 
-    def better_flips(self) -> list[tuple[str, ...]]:
-        """The classes other than the log's that fit within :data:`TIE_RATIO` of the best."""
-        return [
-            flips
-            for flips, r in zip(SIGN_CLASSES[1:], self.residuals_m[1:], strict=True)
-            if r <= TIE_RATIO * self.best
-        ]
+    def fits_with(self, flips: frozenset[str]) -> bool:
+        """Whether flipping ``flips`` (of ``pitch``, ``rocker``, ``bogie``, ``omega``) fits
+        within :data:`TIE_RATIO` of the best (or of the noise floor)."""
+        return self.residuals_m[_class_of(flips)] <= TIE_RATIO * max(self.best, self.floor_m)
+
+
+_ANGLES = frozenset({"pitch", "rocker", "bogie"})
+
+
+def _class_of(flips: frozenset[str]) -> int:
+    """The index in :data:`SIGN_CLASSES` of the class holding ``flips`` or its mirror."""
+    mirror = (flips - _ANGLES) | (_ANGLES - flips)
+    for k, members in enumerate(SIGN_CLASSES):
+        if frozenset(members) in (flips, mirror):
+            return k
+    raise ValueError(f"not a sign flip: {sorted(flips)}")
 
 
 def _axles(
@@ -171,26 +232,45 @@ def _solve_banded(N: sp.sparray | sp.spmatrix, rhs: FloatArray) -> FloatArray:
 
 
 def _fit_track(
-    x: FloatArray, z: FloatArray, cell: float, smooth: float, span: float
-) -> tuple[float, FloatArray, float]:
+    x: FloatArray,
+    z: FloatArray,
+    min_cell: float,
+    smooth: float,
+    span: float,
+    offsets: bool = True,
+) -> tuple[float, FloatArray, float, float]:
     """Least-squares track through axle positions ``x``, ``z`` (shape (n, 3)) [m].
 
-    Returns the RMS residual [m], the track's slope at the cells (a central difference over
-    ``span`` [m] either side), and the first cell's x [m].
+    Besides the track and the pivot's height at every row, the middle and front axles each
+    get a constant height offset from the rear's: a joint encoder's zero offset, or a
+    geometry whose axles are not level at zero angles, then costs nothing.
+
+    Args:
+        min_cell: The track's finest cell [m]; coarser where the rows are too few for it
+            (at least two rows per cell on average).
+        smooth: Weight of the track's second differences [1].
+        span: Half-width of the slope's central difference [m].
+
+    Returns:
+        The RMS residual per degree of freedom [m], the track's slope at the cells, the first
+        cell's x [m] and the cell [m].
     """
+    n = x.shape[0]
     x0 = float(x.min())
+    cell = max(min_cell, 2.0 * (float(x.max()) - x0) / n)
     cells = math.ceil((float(x.max()) - x0) / cell) + 2
     u = (x - x0) / cell
     i = np.floor(u).astype(np.int64)
     f = u - i
-    n = x.shape[0]
     # Each row's three equations less their mean: the pivot height drops out exactly.
+    centre = np.eye(3) - 1.0 / 3.0
     rows = np.repeat(np.arange(3 * n), 6).reshape(n, 3, 6)
     cols = np.broadcast_to(np.concatenate([i, i + 1], axis=1)[:, None, :], (n, 3, 6))
     w = np.concatenate([1.0 - f, f], axis=1)[:, None, :]
-    centre = np.eye(3)[None, :, :] - 1.0 / 3.0
-    vals = np.concatenate([centre, centre], axis=2) * w
+    vals = np.concatenate([centre, centre], axis=1)[None, :, :] * w
     A = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * n, cells))
+    # The middle and front offsets' columns (none without offsets).
+    border = np.tile(-centre[:, 1:], (n, 1)) if offsets else np.zeros((3 * n, 0))
     b = (z - z.mean(axis=1, keepdims=True)).ravel()
     D = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(cells - 2, cells), dtype=float)
     smoothing = smooth**2 * (D.T @ D) + 1e-12 * sp.identity(cells)
@@ -198,19 +278,34 @@ def _fit_track(
     for _ in range(2):
         # The second solve leaves out the rows far off the first: a spike in one angle
         # would otherwise count against every sign hypothesis alike.
-        weights = sp.diags(np.repeat(keep, 3))
-        c = _solve_banded(A.T @ weights @ A + smoothing, A.T @ (weights @ b))
+        weight = np.repeat(keep, 3)
+        AtW = A.T @ sp.diags(weight)
+        # The normal equations bordered by the two offsets, by their Schur complement.
+        cross = AtW @ border
+        solved = _solve_banded(AtW @ A + smoothing, np.column_stack([AtW @ b, cross]))
+        c = solved[:, 0]
+        k = np.zeros(border.shape[1])
+        if border.shape[1]:
+            schur = border.T @ (weight[:, None] * border) - cross.T @ solved[:, 1:]
+            k = np.linalg.solve(schur, border.T @ (weight * b) - cross.T @ solved[:, 0])
+            c = c - solved[:, 1:] @ k
         # The residual of three centred equations has two degrees of freedom per row.
-        per_row = np.sqrt(np.sum((A @ c - b).reshape(n, 3) ** 2, axis=1) / 2.0)
-        scale = 1.4826 * float(np.median(per_row[keep > 0]))
+        residual = (A @ c + border @ k - b).reshape(n, 3)
+        per_row = np.sqrt(np.sum(residual**2, axis=1) / 2.0)
+        scale = float(np.median(per_row[keep > 0]))
         keep = (per_row <= OUTLIER_SCALES * max(scale, 1e-9)).astype(float)
-    kept = per_row[keep > 0]
-    rms = float(np.sqrt(np.mean(kept**2))) if kept.size else math.nan
+    kept = keep > 0
+    # Per degree of freedom: two per row kept, less one per cell those rows touch (the
+    # smoothing is weak) and the two offsets. Otherwise a longer track (more cells) would
+    # fit better.
+    visited = np.unique(np.concatenate([i[kept].ravel(), i[kept].ravel() + 1])).size
+    dof = 2 * int(np.count_nonzero(kept)) - visited - border.shape[1]
+    rms = float(np.sqrt(2.0 * np.sum(per_row[kept] ** 2) / dof)) if dof > 0 else math.nan
     # The slope over about a wheel radius either side: the cells' own differences are noise.
-    k = max(1, round(span / cell))
-    padded = np.concatenate([np.full(k, c[0]), c, np.full(k, c[-1])])
-    slope = (padded[2 * k :] - padded[: -2 * k]) / (2 * k * cell)
-    return rms, slope, x0
+    half = max(1, round(span / cell))
+    padded = np.concatenate([np.full(half, c[0]), c, np.full(half, c[-1])])
+    slope = (padded[2 * half :] - padded[: -2 * half]) / (2 * half * cell)
+    return rms, slope, x0, cell
 
 
 def track_residual(
@@ -218,6 +313,8 @@ def track_residual(
     rover: RockerBogie,
     side: int,
     signs: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+    wheel_radius: float | None = None,
+    offsets: bool = True,
 ) -> tuple[float, int, float]:
     """RMS height residual [m] of one side's axles about their best common track.
 
@@ -227,6 +324,8 @@ def track_residual(
         side: 0 for the left side, 1 for the right.
         signs: Factors (±1) on the pitch, the rocker angle, the bogie angle and the side's
             wheel rates.
+        wheel_radius: The wheel radius the rates are turned into speeds with [m]
+            [default: the rover's].
 
     Returns:
         The residual [m] (NaN when too few rows move), the rows fitted and the distance
@@ -236,35 +335,40 @@ def track_residual(
     pitch = pitch_sign * log.pitch
     rocker = rocker_sign * log.rocker_angles[:, side]
     bogie = bogie_sign * log.bogie_angles[:, side]
-    speed = wheel_sign * rover.wheel_radius * log.wheel_rates[:, 3 * side : 3 * side + 3]
-    logged = np.isfinite(speed)
+    radius = rover.wheel_radius if wheel_radius is None else wheel_radius
+    rates = log.wheel_rates[:, 3 * side : 3 * side + 3]
+    # A rate past any the wheels can turn at (a counter wrap, say) is left out.
+    rates = np.where(
+        np.abs(rates) * rover.wheel_radius <= GLITCH_SPEEDS * rover.top_speed, rates, np.nan
+    )
+    logged = np.isfinite(rates)
     complete = np.isfinite(pitch) & np.isfinite(rocker) & np.isfinite(bogie)
     complete &= np.all(logged, axis=1)
-    count = np.count_nonzero(logged, axis=1)
-    wheel = np.where(logged, speed, 0.0)
-    # The side's mean wheel speed over the wheels logged in each row (0 where none is).
-    mean_speed = wheel.sum(axis=1) / np.maximum(count, 1)
-    rows = np.flatnonzero(complete & (np.abs(mean_speed) > MOVING_SPEED))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the median of a row of NaN
+        # Rows move by the rover's own radius: the same rows whatever radius is tried.
+        moving = np.abs(np.nanmedian(rates, axis=1)) * rover.wheel_radius
+    rows = np.flatnonzero(complete & (np.nan_to_num(moving) > MOVING_SHARE * rover.top_speed))
     if rows.size < MIN_ROWS:
         return math.nan, int(rows.size), 0.0
     if rows.size > MAX_ROWS:
         rows = rows[np.linspace(0, rows.size - 1, MAX_ROWS).round().astype(np.int64)]
+    speed = wheel_sign * radius * rates
     ax, az = _axles(rover, pitch + rocker, pitch + rocker + bogie)
     ax, az = _fill(ax), _fill(az)
     dt = np.diff(log.t, prepend=log.t[0])
     cos_slope = np.repeat(np.cos(_fill(pitch[:, None])), 3, axis=1)
     length = math.dist(rover.rear_axle, rover.front_axle)
-    cell = length / 60.0
-    rms, x = math.nan, np.zeros(0)
     for _ in range(_PASSES):
-        # The horizontal speed of the logged wheels, carried over the rows without one.
-        forward = np.where(
-            count > 0, (wheel * cos_slope).sum(axis=1) / np.maximum(count, 1), np.nan
-        )
+        # The horizontal speed: the median wheel's (one slipping or dead wheel does not
+        # count), carried over the rows without one.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            forward = np.nanmedian(speed * cos_slope, axis=1)
         travel = np.cumsum(_fill(forward[:, None])[:, 0] * dt)
         pivot_x = travel - np.mean(ax - ax[0], axis=1)
         x = pivot_x[:, None] + ax
-        rms, slope, x0 = _fit_track(x[rows], az[rows], cell, 0.01, rover.wheel_radius)
+        rms, slope, x0, cell = _fit_track(x[rows], az[rows], length / 60.0, 0.01, radius, offsets)
         under = np.interp(x, x0 + cell * np.arange(slope.size), slope)
         # No steeper than a rover can drive: under a wrong sign the fitted track can be
         # steep, which would shorten the travel and leave the track freer to fit.
@@ -273,14 +377,36 @@ def track_residual(
     return rms, int(rows.size), span
 
 
-def joint_sign_fits(log: RoverLog, rover: RockerBogie) -> list[JointSignFit]:
-    """Each side's :class:`JointSignFit`, for the sides with enough moving rows and travel."""
+def joint_sign_fits(
+    log: RoverLog,
+    rover: RockerBogie,
+    classes: tuple[tuple[str, ...], ...] = SIGN_CLASSES,
+) -> list[JointSignFit]:
+    """Each side's :class:`JointSignFit`, for the sides with enough moving rows and travel.
+
+    Args:
+        classes: The sign classes fitted, the log's own ``()`` first [default: all of
+            :data:`SIGN_CLASSES`].
+    """
+    with _one_blas_thread():
+        return _sign_fits(log, rover, classes)
+
+
+def _one_blas_thread() -> threadpool_limits:
+    """The banded solves are small: BLAS threads only wait on each other, and on a busy
+    machine a solve took up to 200 ms instead of 0.4 ms."""
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _sign_fits(
+    log: RoverLog, rover: RockerBogie, classes: tuple[tuple[str, ...], ...]
+) -> list[JointSignFit]:
     fits = []
     length = math.dist(rover.rear_axle, rover.front_axle)
     for k, side in enumerate(SIDES):
         residuals = []
         rows, travel = 0, 0.0
-        for flips in SIGN_CLASSES:
+        for flips in classes:
             a, b, c, w = (
                 -1.0 if f in flips else 1.0 for f in ("pitch", "rocker", "bogie", "omega")
             )
@@ -294,8 +420,156 @@ def joint_sign_fits(log: RoverLog, rover: RockerBogie) -> list[JointSignFit]:
             and travel >= MIN_TRAVEL_LENGTHS * length
             and all(math.isfinite(r) for r in residuals)
         ):
-            fits.append(JointSignFit(side, tuple(residuals), rows, travel))
+            noise = math.hypot(
+                white_noise_std(log.pitch, 0.0),
+                max(
+                    white_noise_std(log.rocker_angles[:, k], 0.0),
+                    white_noise_std(log.bogie_angles[:, k], 0.0),
+                ),
+            )
+            floor = 0.5 * length * noise
+            fits.append(JointSignFit(side, tuple(residuals), rows, travel, floor))
     return fits
+
+
+@dataclass(frozen=True)
+class RadiusFit:
+    """How well the log fits one track per side as a function of the wheel radius.
+
+    The travel between two axles crossing the same ground is the wheel radius times the
+    wheel turns between them, against the axles' spacing in the rover's geometry; so a
+    wrong radius (or a wrong axle spacing) makes the heights disagree.
+
+    Attributes:
+        scales: Factors on the rover's wheel radius tried, increasing.
+        residuals_m: RMS height residual over the sides with a verdict at each scale [m]
+            (infinite at a scale too small for any side to travel far enough).
+        best_scale: The scale of the smallest residual (refined between the grid's points).
+        best_m: That residual [m].
+        given_m: The residual at the rover's own radius [m].
+    """
+
+    scales: tuple[float, ...]
+    residuals_m: tuple[float, ...]
+    best_scale: float
+    best_m: float
+    given_m: float
+
+    @property
+    def off(self) -> bool:
+        """Whether the rover's radius fits clearly worse than one outside
+        [1 / :data:`RADIUS_TOLERANCE`, :data:`RADIUS_TOLERANCE`] times it (never when the
+        log is too short to judge the rover's radius at all)."""
+        outside = not (1.0 / RADIUS_TOLERANCE <= self.best_scale <= RADIUS_TOLERANCE)
+        judged = math.isfinite(self.given_m)
+        return judged and outside and self.given_m > RADIUS_WORSE_RATIO * self.best_m
+
+
+def _radius_residual(
+    log: RoverLog,
+    rover: RockerBogie,
+    sides: list[int],
+    scale: float,
+    lengths: float = RADIUS_MIN_TRAVEL_LENGTHS,
+) -> float:
+    """The sides' RMS residual with the wheel radius times ``scale`` [m]; infinite where no
+    side then travels ``lengths`` rover lengths (a track on which the wheels barely reach
+    each other's ground fits almost anything)."""
+    length = math.dist(rover.rear_axle, rover.front_axle)
+    values = []
+    for k in sides:
+        residual, _, travel = track_residual(log, rover, k, wheel_radius=scale * rover.wheel_radius)
+        if travel >= lengths * length and math.isfinite(residual):
+            values.append(residual)
+    return float(np.sqrt(np.mean(np.square(values)))) if values else math.inf
+
+
+def wheel_radius_fit(
+    log: RoverLog, rover: RockerBogie, sides: Sequence[int] | None = None
+) -> RadiusFit | None:
+    """The residual of the log's own signs against the wheel radius (:class:`RadiusFit`).
+
+    A coarse grid of :data:`RADIUS_SCALES`, then a golden-section search between the best
+    point's neighbours. A radius at which no side travels far enough counts as fitting
+    infinitely badly (:func:`_radius_residual`).
+
+    Args:
+        sides: The sides fitted (0 left, 1 right) [default: both]; leave out a side whose
+            signs are in doubt, which would fit badly at any radius.
+
+    Returns:
+        The fit, or None where no side has enough moving rows, and travel at some radius
+        tried, for a verdict, or where the log does not pin the radius down: the smallest
+        residual must lie inside the range tried and be :data:`RADIUS_SHARPNESS` times
+        smaller than the residual at :data:`RADIUS_SHARPNESS_STEP` times the radius found
+        and at its inverse.
+    """
+    with _one_blas_thread():
+        return _radius_fit(log, rover, range(len(SIDES)) if sides is None else sides)
+
+
+def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) -> RadiusFit | None:
+    sides = [k for k in candidates if track_residual(log, rover, k)[1] >= MIN_ROWS]
+    if not sides:
+        return None
+    scales = [float(v) for v in RADIUS_SCALES]
+    residuals = [_radius_residual(log, rover, sides, v) for v in scales]
+    if not any(math.isfinite(r) for r in residuals):
+        return None
+    k = int(np.argmin(residuals))
+    lo, hi = scales[max(k - 1, 0)], scales[min(k + 1, len(scales) - 1)]
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
+    fa, fb = (_radius_residual(log, rover, sides, v) for v in (a, b))
+    for _ in range(6):  # to about 3 % of the radius
+        if fa < fb:
+            hi, b, fb = b, a, fa
+            a = hi - golden * (hi - lo)
+            fa = _radius_residual(log, rover, sides, a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + golden * (hi - lo)
+            fb = _radius_residual(log, rover, sides, b)
+    best_scale, best = min([(scales[k], residuals[k]), (a, fa), (b, fb)], key=lambda p: p[1])
+    # Only a clear minimum inside the range is a verdict: on mostly flat ground (a ramp
+    # after a flat, say) the residual hardly depends on the radius, and it keeps falling
+    # towards the longest tracks.
+    if k in (0, len(scales) - 1):
+        return None
+    sides_of = [
+        _radius_residual(log, rover, sides, best_scale * f)
+        for f in (1.0 / RADIUS_SHARPNESS_STEP, RADIUS_SHARPNESS_STEP)
+    ]
+    if min(sides_of) < RADIUS_SHARPNESS * best:
+        return None
+    # The rover's own radius is judged on as little travel as the sign check: a short track
+    # that fits it too well only makes a warning less likely.
+    given = _radius_residual(log, rover, sides, 1.0, MIN_TRAVEL_LENGTHS)
+    return RadiusFit(tuple(scales), tuple(residuals), best_scale, best, given)
+
+
+def wheel_radius_warnings(
+    log: RoverLog, rover: RockerBogie, sides: Sequence[int] | None = None
+) -> list[str]:
+    """A sentence when :func:`wheel_radius_fit` finds the rover's wheel radius clearly off."""
+    return _radius_sentences(wheel_radius_fit(log, rover, sides), rover)
+
+
+def _radius_sentences(fit: RadiusFit | None, rover: RockerBogie) -> list[str]:
+    if fit is None or not fit.off:
+        return []
+    radius = fit.best_scale * rover.wheel_radius
+    figures = (
+        f"{1e3 * fit.given_m:.3g} mm RMS at the geometry's radius against {1e3 * fit.best_m:.3g} mm"
+    )
+    hint = " (is it the diameter?)" if 1.7 < 1.0 / fit.best_scale < 2.3 else ""
+    return [
+        f"the wheels' heights fit one track best with a wheel radius of {radius:.3g} m, "
+        f"{fit.best_scale:.2g} times the {rover.wheel_radius:g} m of the {rover.name} "
+        f"geometry ({figures}): is "
+        f"--rover's wheel_radius{hint} or the axles' spacing wrong? the estimates take the "
+        "wheel speeds as radius times the wheel rates"
+    ]
 
 
 @dataclass(frozen=True)
@@ -304,9 +578,10 @@ class SignSuspicion:
 
     Attributes:
         sides: The sides (``"l"``, ``"r"``) whose wheels do not fit one track as logged.
-        alternatives: Sets of columns, any one of whose flips would make them fit:
-            ``"pitch"`` stands for the pitch with its rate, ``"omega_l"`` / ``"omega_r"``
-            for a side's three wheel rates.
+        alternatives: Sets of columns whose flip, all of a set at once, makes every judged
+            side fit; each set holds no smaller one; the fewest columns first. ``"pitch"``
+            stands for the pitch with its rate, ``"omega_l"`` / ``"omega_r"`` for a side's
+            three wheel rates.
         logged_m: Each of those sides' RMS height residual with the log's signs [m].
         flipped_m: The same with the best flip [m].
     """
@@ -321,58 +596,60 @@ class SignSuspicion:
         return any(column in a for a in self.alternatives)
 
 
-def _alternatives(fit: JointSignFit) -> list[tuple[str, ...]]:
-    """The smallest column sets whose flip fits ``fit``'s side about best (a set that adds a
-    column to another one's, such as a still rocker, says nothing more)."""
-    sets = [frozenset(flips) for flips in fit.better_flips()]
-    return [
-        tuple(f if f == "pitch" else f"{f}_{fit.side}" for f in flips)
-        for flips, mine in zip(fit.better_flips(), sets, strict=True)
-        if not any(other < mine for other in sets)
-    ]
+#: Most columns flipped at once in an alternative.
+MAX_FLIPS = 4
 
 
-def _kinds(columns: tuple[str, ...]) -> tuple[str, ...]:
-    return tuple(c.split("_")[0] for c in columns)
+def joint_sign_suspicions(
+    log: RoverLog, rover: RockerBogie, fits: list[JointSignFit] | None = None
+) -> list[SignSuspicion]:
+    """The sign mistakes :func:`joint_sign_fits` points to: none if the log's signs fit (or
+    the log cannot tell), else one suspicion with every smallest set of columns whose flip
+    makes all the judged sides fit at once, simplest first (those with more than one
+    column beyond the fewest are left out).
 
+    The pitch is shared by both sides, so a side that fits as logged rules out a flip of
+    the pitch alone. Each class holds a flip and its mirror (the other angles flipped), so a
+    set may name two columns together: ``rocker_l`` and ``bogie_l`` for a side whose pitch
+    looks flipped while the other side clears the pitch.
 
-def joint_sign_suspicions(log: RoverLog, rover: RockerBogie) -> list[SignSuspicion]:
-    """The sign mistakes :func:`joint_sign_fits` points to (empty if the log's signs fit, or
-    the log cannot tell).
-
-    A side whose log signs fit clears the pitch (a flipped pitch would show on both sides).
-    When both sides are off and the same kind of flip fits both (the pitch, both bogies, all
-    six wheel rates), that is one suspicion for both sides.
+    Args:
+        fits: :func:`joint_sign_fits` of the log, if already made.
     """
-    fits = joint_sign_fits(log, rover)
+    fits = joint_sign_fits(log, rover) if fits is None else fits
     bad = [f for f in fits if not f.logged_fits]
-    cleared = len(bad) < len(fits)
-    suspects: list[list[tuple[str, ...]]] = []
-    for fit in bad:
-        sets = _alternatives(fit)
-        if cleared and any("pitch" not in a for a in sets):
-            sets = [a for a in sets if "pitch" not in a]
-        suspects.append(sets)
-    if len(bad) == 2:
-        left, right = suspects
-        common = [a for a in left if _kinds(a) in {_kinds(b) for b in right}]
-        if common:
-            both = []
-            for a in common:
-                b = next(b for b in right if _kinds(b) == _kinds(a))
-                both.append(tuple(dict.fromkeys(a + b)))  # the pitch once
-            return [
-                SignSuspicion(
-                    ("l", "r"),
-                    tuple(both),
-                    tuple(f.residuals_m[0] for f in bad),
-                    tuple(f.best for f in bad),
-                )
-            ]
+    if not bad:
+        return []
+    columns = ["pitch"]
+    for fit in fits:
+        columns += [f"rocker_{fit.side}", f"bogie_{fit.side}", f"omega_{fit.side}"]
+    found: list[frozenset[str]] = []
+    for size in range(1, MAX_FLIPS + 1):
+        for combo in itertools.combinations(columns, size):
+            chosen = frozenset(combo)
+            if any(smaller <= chosen for smaller in found):
+                continue
+            if all(fit.fits_with(_side_flips(chosen, fit.side)) for fit in fits):
+                found.append(chosen)
+    order = {c: k for k, c in enumerate(columns)}
+    fewest = min((len(a) for a in found), default=0)
+    alternatives = sorted(
+        (tuple(sorted(a, key=order.__getitem__)) for a in found if len(a) <= fewest + 1),
+        key=lambda a: (len(a), [order[c] for c in a]),
+    )
     return [
-        SignSuspicion((f.side,), tuple(sets), (f.residuals_m[0],), (f.best,))
-        for f, sets in zip(bad, suspects, strict=True)
+        SignSuspicion(
+            tuple(f.side for f in bad),
+            tuple(alternatives),
+            tuple(f.residuals_m[0] for f in bad),
+            tuple(f.best for f in bad),
+        )
     ]
+
+
+def _side_flips(columns: frozenset[str], side: str) -> frozenset[str]:
+    """What flipping ``columns`` flips on one side, as ``pitch``/``rocker``/``bogie``/``omega``."""
+    return frozenset(c.split("_")[0] for c in columns if c == "pitch" or c.endswith(f"_{side}"))
 
 
 _CONVENTIONS = (
@@ -380,6 +657,10 @@ _CONVENTIONS = (
     "bogie end up, bogie_<side> positive with its front wheel up, wheel rates positive driving "
     "forwards"
 )
+
+
+def _all_rates(columns: tuple[str, ...]) -> bool:
+    return set(columns) == {"omega_l", "omega_r"}
 
 
 def _say(columns: tuple[str, ...]) -> str:
@@ -400,15 +681,34 @@ def _say(columns: tuple[str, ...]) -> str:
     return " and ".join(words)
 
 
-def joint_sign_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
+def joint_sign_warnings(
+    log: RoverLog, rover: RockerBogie, fits: list[JointSignFit] | None = None
+) -> list[str]:
     """:func:`joint_sign_suspicions` as sentences for ``traction estimate-rover``."""
+    return _sign_sentences(joint_sign_suspicions(log, rover, fits))
+
+
+def _sign_sentences(suspicions: Sequence[SignSuspicion]) -> list[str]:
     out = []
-    for s in joint_sign_suspicions(log, rover):
+    for s in suspicions:
         figures = [
             f"{1e3 * a:.3g} mm RMS against {1e3 * b:.3g} mm"
             for a, b in zip(s.logged_m, s.flipped_m, strict=True)
         ]
-        flips = " or of ".join(_say(a) for a in s.alternatives)
+        if not s.alternatives:  # cannot happen: any class can be reached on each side
+            continue
+        first, *others = s.alternatives
+        several = len(first) > 1 and not _all_rates(first)
+        verdict = (
+            f"the signs of {_say(first)} look wrong"
+            if several
+            else f"the sign of {_say(first)} looks wrong"
+        )
+        instead = ", or with ".join(
+            f"{_say(a)} flipped" + (" together" if len(a) > 1 and not _all_rates(a) else "")
+            for a in others
+        )
+        also = f"; it fits as well with {instead} instead" if others else ""
         if len(s.sides) == 2:
             where = (
                 "neither side's wheel heights from the pitch and joint angles fit one track "
@@ -421,5 +721,66 @@ def joint_sign_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
                 f"the {side} wheels' heights from the pitch and joint angles do not fit one "
                 f"track along the distance their wheel rates give ({figures[0]} with a flip)"
             )
-        out.append(f"{where}: the sign of {flips} looks wrong; {_CONVENTIONS}")
+        out.append(f"{where}: {verdict}{also} ({_CONVENTIONS})")
     return out
+
+
+@dataclass(frozen=True)
+class TrackCheck:
+    """What the one-track check found in a log (:func:`check_track`).
+
+    Attributes:
+        fits: The sides' :class:`JointSignFit` (those with a verdict).
+        suspicions: :func:`joint_sign_suspicions` of those fits.
+        radius: :func:`wheel_radius_fit` on the sides whose signs are not in doubt, or None
+            (no verdict, or no such side).
+        rover: The geometry checked against.
+    """
+
+    fits: tuple[JointSignFit, ...]
+    suspicions: tuple[SignSuspicion, ...]
+    radius: RadiusFit | None
+    rover: RockerBogie
+
+    def warnings(self) -> list[str]:
+        """The sign warnings, then the wheel radius's, as sentences."""
+        return _sign_sentences(self.suspicions) + _radius_sentences(self.radius, self.rover)
+
+    def summary(self) -> str:
+        """One line saying what was judged and how it came out."""
+        length = math.dist(self.rover.rear_axle, self.rover.front_axle)
+        if not self.fits:
+            return (
+                "one-track check (signs, wheel radius): no verdict; it needs "
+                f"{MIN_ROWS} moving rows and {MIN_TRAVEL_LENGTHS * length:.2g} m "
+                f"({MIN_TRAVEL_LENGTHS:g} rover lengths) of driving on a side"
+            )
+        names = dict(zip(SIDES, SIDE_NAMES, strict=True))
+        residuals = ", ".join(f"{names[f.side]} {1e3 * f.residuals_m[0]:.3g} mm" for f in self.fits)
+        signs = "the signs look wrong" if self.suspicions else "the signs fit"
+        if self.radius is None:
+            radius = "wheel radius: no verdict"
+        else:
+            found = self.radius.best_scale * self.rover.wheel_radius
+            radius = (
+                f"wheel radius {found:.3g} m fits best (the geometry's "
+                f"{self.rover.wheel_radius:g} m)"
+            )
+        return f"one-track check: {signs} (RMS as logged: {residuals}); {radius}"
+
+
+def check_track(log: RoverLog, rover: RockerBogie) -> TrackCheck:
+    """Run the one-track check: the sign fits and suspicions, then the wheel radius on the
+    sides whose signs are not in doubt."""
+    fits = joint_sign_fits(log, rover)
+    doubted = {SIDES.index(f.side) for f in fits if not f.logged_fits}
+    sides = [k for k in range(len(SIDES)) if k not in doubted]
+    radius = wheel_radius_fit(log, rover, sides) if sides else None
+    suspicions = joint_sign_suspicions(log, rover, fits)
+    return TrackCheck(tuple(fits), tuple(suspicions), radius, rover)
+
+
+def track_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
+    """Everything the one-track check finds in a log, as sentences
+    (:meth:`TrackCheck.warnings` of :func:`check_track`)."""
+    return check_track(log, rover).warnings()
