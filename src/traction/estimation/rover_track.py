@@ -237,7 +237,6 @@ def _fit_track(
     min_cell: float,
     smooth: float,
     span: float,
-    offsets: bool = True,
 ) -> tuple[float, FloatArray, float, float]:
     """Least-squares track through axle positions ``x``, ``z`` (shape (n, 3)) [m].
 
@@ -269,8 +268,7 @@ def _fit_track(
     w = np.concatenate([1.0 - f, f], axis=1)[:, None, :]
     vals = np.concatenate([centre, centre], axis=1)[None, :, :] * w
     A = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * n, cells))
-    # The middle and front offsets' columns (none without offsets).
-    border = np.tile(-centre[:, 1:], (n, 1)) if offsets else np.zeros((3 * n, 0))
+    border = np.tile(-centre[:, 1:], (n, 1))  # the middle and front offsets' columns
     b = (z - z.mean(axis=1, keepdims=True)).ravel()
     D = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(cells - 2, cells), dtype=float)
     smoothing = smooth**2 * (D.T @ D) + 1e-12 * sp.identity(cells)
@@ -283,12 +281,9 @@ def _fit_track(
         # The normal equations bordered by the two offsets, by their Schur complement.
         cross = AtW @ border
         solved = _solve_banded(AtW @ A + smoothing, np.column_stack([AtW @ b, cross]))
-        c = solved[:, 0]
-        k = np.zeros(border.shape[1])
-        if border.shape[1]:
-            schur = border.T @ (weight[:, None] * border) - cross.T @ solved[:, 1:]
-            k = np.linalg.solve(schur, border.T @ (weight * b) - cross.T @ solved[:, 0])
-            c = c - solved[:, 1:] @ k
+        schur = border.T @ (weight[:, None] * border) - cross.T @ solved[:, 1:]
+        k = np.linalg.solve(schur, border.T @ (weight * b) - cross.T @ solved[:, 0])
+        c = solved[:, 0] - solved[:, 1:] @ k
         # The residual of three centred equations has two degrees of freedom per row.
         residual = (A @ c + border @ k - b).reshape(n, 3)
         per_row = np.sqrt(np.sum(residual**2, axis=1) / 2.0)
@@ -308,13 +303,38 @@ def _fit_track(
     return rms, slope, x0, cell
 
 
+def _length(rover: RockerBogie) -> float:
+    """Rear-to-front axle distance [m]: the rover length the check's thresholds use."""
+    return math.dist(rover.rear_axle, rover.front_axle)
+
+
+def _plausible_rates(log: RoverLog, rover: RockerBogie, side: int) -> FloatArray:
+    """The side's three wheel rates [rad/s], NaN past any rate the wheels can turn at (a
+    counter wrap, say)."""
+    rates = log.wheel_rates[:, 3 * side : 3 * side + 3]
+    plausible = np.abs(rates) * rover.wheel_radius <= GLITCH_SPEEDS * rover.top_speed
+    return np.where(plausible, rates, np.nan)
+
+
+def _moving_rows(log: RoverLog, rover: RockerBogie, side: int) -> NDArray[np.int64]:
+    """The rows a side's fit uses: complete, and moving by the rover's own radius (the same
+    rows whatever radius or signs are tried)."""
+    rates = _plausible_rates(log, rover, side)
+    angles = (log.pitch, log.rocker_angles[:, side], log.bogie_angles[:, side])
+    complete = np.logical_and.reduce([np.isfinite(a) for a in angles])
+    complete &= np.all(np.isfinite(rates), axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the median of a row of NaN
+        moving = np.abs(np.nanmedian(rates, axis=1)) * rover.wheel_radius
+    return np.flatnonzero(complete & (np.nan_to_num(moving) > MOVING_SHARE * rover.top_speed))
+
+
 def track_residual(
     log: RoverLog,
     rover: RockerBogie,
     side: int,
     signs: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
     wheel_radius: float | None = None,
-    offsets: bool = True,
 ) -> tuple[float, int, float]:
     """RMS height residual [m] of one side's axles about their best common track.
 
@@ -336,29 +356,16 @@ def track_residual(
     rocker = rocker_sign * log.rocker_angles[:, side]
     bogie = bogie_sign * log.bogie_angles[:, side]
     radius = rover.wheel_radius if wheel_radius is None else wheel_radius
-    rates = log.wheel_rates[:, 3 * side : 3 * side + 3]
-    # A rate past any the wheels can turn at (a counter wrap, say) is left out.
-    rates = np.where(
-        np.abs(rates) * rover.wheel_radius <= GLITCH_SPEEDS * rover.top_speed, rates, np.nan
-    )
-    logged = np.isfinite(rates)
-    complete = np.isfinite(pitch) & np.isfinite(rocker) & np.isfinite(bogie)
-    complete &= np.all(logged, axis=1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the median of a row of NaN
-        # Rows move by the rover's own radius: the same rows whatever radius is tried.
-        moving = np.abs(np.nanmedian(rates, axis=1)) * rover.wheel_radius
-    rows = np.flatnonzero(complete & (np.nan_to_num(moving) > MOVING_SHARE * rover.top_speed))
+    rows = _moving_rows(log, rover, side)
     if rows.size < MIN_ROWS:
         return math.nan, int(rows.size), 0.0
     if rows.size > MAX_ROWS:
         rows = rows[np.linspace(0, rows.size - 1, MAX_ROWS).round().astype(np.int64)]
-    speed = wheel_sign * radius * rates
+    speed = wheel_sign * radius * _plausible_rates(log, rover, side)
     ax, az = _axles(rover, pitch + rocker, pitch + rocker + bogie)
     ax, az = _fill(ax), _fill(az)
     dt = np.diff(log.t, prepend=log.t[0])
     cos_slope = np.repeat(np.cos(_fill(pitch[:, None])), 3, axis=1)
-    length = math.dist(rover.rear_axle, rover.front_axle)
     for _ in range(_PASSES):
         # The horizontal speed: the median wheel's (one slipping or dead wheel does not
         # count), carried over the rows without one.
@@ -368,7 +375,7 @@ def track_residual(
         travel = np.cumsum(_fill(forward[:, None])[:, 0] * dt)
         pivot_x = travel - np.mean(ax - ax[0], axis=1)
         x = pivot_x[:, None] + ax
-        rms, slope, x0, cell = _fit_track(x[rows], az[rows], length / 60.0, 0.01, radius, offsets)
+        rms, slope, x0, cell = _fit_track(x[rows], az[rows], _length(rover) / 60.0, 0.01, radius)
         under = np.interp(x, x0 + cell * np.arange(slope.size), slope)
         # No steeper than a rover can drive: under a wrong sign the fitted track can be
         # steep, which would shorten the travel and leave the track freer to fit.
@@ -377,19 +384,10 @@ def track_residual(
     return rms, int(rows.size), span
 
 
-def joint_sign_fits(
-    log: RoverLog,
-    rover: RockerBogie,
-    classes: tuple[tuple[str, ...], ...] = SIGN_CLASSES,
-) -> list[JointSignFit]:
-    """Each side's :class:`JointSignFit`, for the sides with enough moving rows and travel.
-
-    Args:
-        classes: The sign classes fitted, the log's own ``()`` first [default: all of
-            :data:`SIGN_CLASSES`].
-    """
+def joint_sign_fits(log: RoverLog, rover: RockerBogie) -> list[JointSignFit]:
+    """Each side's :class:`JointSignFit`, for the sides with enough moving rows and travel."""
     with _one_blas_thread():
-        return _sign_fits(log, rover, classes)
+        return _sign_fits(log, rover)
 
 
 def _one_blas_thread() -> threadpool_limits:
@@ -398,15 +396,13 @@ def _one_blas_thread() -> threadpool_limits:
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _sign_fits(
-    log: RoverLog, rover: RockerBogie, classes: tuple[tuple[str, ...], ...]
-) -> list[JointSignFit]:
+def _sign_fits(log: RoverLog, rover: RockerBogie) -> list[JointSignFit]:
     fits = []
-    length = math.dist(rover.rear_axle, rover.front_axle)
+    length = _length(rover)
     for k, side in enumerate(SIDES):
         residuals = []
         rows, travel = 0, 0.0
-        for flips in classes:
+        for flips in SIGN_CLASSES:
             a, b, c, w = (
                 -1.0 if f in flips else 1.0 for f in ("pitch", "rocker", "bogie", "omega")
             )
@@ -475,7 +471,7 @@ def _radius_residual(
     """The sides' RMS residual with the wheel radius times ``scale`` [m]; infinite where no
     side then travels ``lengths`` rover lengths (a track on which the wheels barely reach
     each other's ground fits almost anything)."""
-    length = math.dist(rover.rear_axle, rover.front_axle)
+    length = _length(rover)
     values = []
     for k in sides:
         residual, _, travel = track_residual(log, rover, k, wheel_radius=scale * rover.wheel_radius)
@@ -509,7 +505,7 @@ def wheel_radius_fit(
 
 
 def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) -> RadiusFit | None:
-    sides = [k for k in candidates if track_residual(log, rover, k)[1] >= MIN_ROWS]
+    sides = [k for k in candidates if _moving_rows(log, rover, k).size >= MIN_ROWS]
     if not sides:
         return None
     scales = [float(v) for v in RADIUS_SCALES]
@@ -517,7 +513,12 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
     if not any(math.isfinite(r) for r in residuals):
         return None
     k = int(np.argmin(residuals))
-    lo, hi = scales[max(k - 1, 0)], scales[min(k + 1, len(scales) - 1)]
+    # Only a clear minimum inside the range is a verdict: on mostly flat ground (a ramp
+    # after a flat, say) the residual hardly depends on the radius, and it keeps falling
+    # towards the longest tracks.
+    if k in (0, len(scales) - 1):
+        return None
+    lo, hi = scales[k - 1], scales[k + 1]
     golden = (math.sqrt(5.0) - 1.0) / 2.0
     a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
     fa, fb = (_radius_residual(log, rover, sides, v) for v in (a, b))
@@ -531,11 +532,6 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
             b = lo + golden * (hi - lo)
             fb = _radius_residual(log, rover, sides, b)
     best_scale, best = min([(scales[k], residuals[k]), (a, fa), (b, fb)], key=lambda p: p[1])
-    # Only a clear minimum inside the range is a verdict: on mostly flat ground (a ramp
-    # after a flat, say) the residual hardly depends on the radius, and it keeps falling
-    # towards the longest tracks.
-    if k in (0, len(scales) - 1):
-        return None
     sides_of = [
         _radius_residual(log, rover, sides, best_scale * f)
         for f in (1.0 / RADIUS_SHARPNESS_STEP, RADIUS_SHARPNESS_STEP)
@@ -695,7 +691,7 @@ def _sign_sentences(suspicions: Sequence[SignSuspicion]) -> list[str]:
             f"{1e3 * a:.3g} mm RMS against {1e3 * b:.3g} mm"
             for a, b in zip(s.logged_m, s.flipped_m, strict=True)
         ]
-        if not s.alternatives:  # cannot happen: any class can be reached on each side
+        if not s.alternatives:  # no set of at most MAX_FLIPS columns makes every side fit
             continue
         first, *others = s.alternatives
         several = len(first) > 1 and not _all_rates(first)
@@ -748,7 +744,7 @@ class TrackCheck:
 
     def summary(self) -> str:
         """One line saying what was judged and how it came out."""
-        length = math.dist(self.rover.rear_axle, self.rover.front_axle)
+        length = _length(self.rover)
         if not self.fits:
             return (
                 "one-track check (signs, wheel radius): no verdict; it needs "
