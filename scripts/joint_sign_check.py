@@ -21,7 +21,9 @@ angle flipped.
 
 The second table checks the wheel radius on the same logs (as recorded):
 :func:`~traction.estimation.rover_track.wheel_radius_fit` with the geometry's wheel radius
-set to the log's true radius (the fsrl-microrover's) times each of :data:`RADIUS_ERRORS`.
+set to the log's true radius (the fsrl-microrover's) times each of :data:`RADIUS_ERRORS`, and
+with the geometry's own radius (for the *sojourner* row, the Sojourner's wheel: a wrong
+``--rover`` as a user would give it).
 Its cells count the logs warned about (every one is a false alarm at × 1) and give the
 radius the fit found over the true one.
 """
@@ -91,8 +93,9 @@ BREAKS = {
     ),
 }
 
-#: Factors on the true wheel radius the check is given (a wrong ``--rover`` radius).
-RADIUS_ERRORS = (1.0, 0.5, 0.7, 0.8, 1.25, 1.5)
+#: Factors on the true wheel radius the check is given (a wrong ``--rover`` radius); None
+#: stands for the geometry's own radius (a whole wrong ``--rover``, as a user would give it).
+RADIUS_ERRORS: tuple[float | None, ...] = (1.0, 0.5, 0.7, 0.8, 1.25, 1.5, None)
 
 Job = tuple[str, int]
 Radius = tuple[bool, float]
@@ -100,7 +103,7 @@ Radius = tuple[bool, float]
 
 def run_one(
     job: Job,
-) -> tuple[str, dict[str, tuple[bool, bool]], tuple[float, float], dict[float, Radius]]:
+) -> tuple[str, dict[str, tuple[bool, bool]], tuple[float, float], dict[float | None, Radius]]:
     """(row label, per break: (warned, named the broken column), left residuals [mm], per
     radius error: (warned, the radius found over the true one))."""
     label, seed = job
@@ -123,10 +126,10 @@ def run_one(
         if left
         else (float("nan"), float("nan"))
     )
-    radii: dict[float, Radius] = {}
+    radii: dict[float | None, Radius] = {}
     true_radius = PRESETS[sc.rover].wheel_radius
     for error in RADIUS_ERRORS:
-        given = replace(rover, wheel_radius=error * true_radius)
+        given = rover if error is None else replace(rover, wheel_radius=error * true_radius)
         fit = wheel_radius_fit(log, given)
         radii[error] = (
             (False, math.nan)
@@ -170,10 +173,15 @@ def main() -> None:
     lines += [
         "",
         "The wheel radius, checked with the geometry's radius off by a factor (the same "
-        "logs as recorded): a cell is *warned, out of the seeds; the radius found over the "
-        "true one, median [min–max]*.",
+        "logs as recorded), and with the geometry as it is (the last column; the same as "
+        "× 1 but for the row checked with another rover's geometry): a cell is *warned, out "
+        "of the seeds; the radius found over the true one, median [min–max]*.",
         "",
-        "| scenario | " + " | ".join(f"radius × {e:g}" for e in RADIUS_ERRORS) + " |",
+        "| scenario | "
+        + " | ".join(
+            "geometry's own radius" if e is None else f"radius × {e:g}" for e in RADIUS_ERRORS
+        )
+        + " |",
         "|---|" + "---|" * len(RADIUS_ERRORS),
     ]
     for label in SCENARIOS:

@@ -260,6 +260,18 @@ def test_a_log_too_short_for_the_geometrys_radius_is_not_judged(undulating: Rove
     assert wheel_radius_warnings(undulating, ROVER) == []
 
 
+def test_a_radius_search_cut_short_by_the_travel_gives_no_verdict(undulating: RoverLog) -> None:
+    """On 0.6 m only radii above the wheel's cover the search's three rover lengths: the
+    smallest of them fits best because the smaller ones are not judged, not because the
+    residual turns back up there. That is no verdict, for the right radius (where a "best"
+    radius 1.3 times the wheel's was reported) and for one 30 % too small (where the
+    warning's figure came from the edge of what was judged)."""
+    for scale in (1.0, 0.7):
+        given = replace(ROVER, wheel_radius=scale * ROVER.wheel_radius)
+        assert wheel_radius_fit(undulating, given) is None, scale
+        assert "wheel radius: no verdict" in check_track(undulating, given).summary()
+
+
 def test_a_short_drive_gives_no_radius_verdict(undulating: RoverLog) -> None:
     standing = replace(undulating, wheel_rates=np.zeros_like(undulating.wheel_rates))
     assert wheel_radius_fit(standing, ROVER) is None

@@ -52,12 +52,10 @@ from __future__ import annotations
 
 import itertools
 import math
-import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import solveh_banded
 from threadpoolctl import threadpool_limits
@@ -82,6 +80,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: The sign classes, by the columns each flips: ``pitch`` (with ``pitch_rate``), the side's
 #: ``rocker`` and ``bogie`` angles, and ``omega``, the side's three wheel rates. A class stands
@@ -215,20 +214,53 @@ def _fill(values: FloatArray) -> FloatArray:
     return out
 
 
-def _solve_banded(N: sp.sparray | sp.spmatrix, rhs: FloatArray) -> FloatArray:
-    """Solve ``N c = rhs`` for a sparse symmetric positive definite banded ``N``.
+#: Each row's three equations less their mean (the pivot height drops out exactly): the
+#: centring projection, symmetric and idempotent.
+_CENTRE = np.eye(3) - 1.0 / 3.0
+#: The centring between the six (cell, weight) terms of a row: rear, middle and front axle at
+#: their lower cell, then the same at the upper.
+_CENTRE6 = np.tile(_CENTRE, (2, 2))
 
-    The track's normal matrix couples cells as far apart as the rear and front axles, a
-    bandwidth of about 60 cells however long the log, so a banded Cholesky factorisation
-    costs far less than a general sparse one.
-    """
-    coo = sp.coo_matrix(N)
-    upper = coo.row <= coo.col
-    rows, cols, vals = coo.row[upper], coo.col[upper], coo.data[upper]
-    band = int(np.max(cols - rows)) if cols.size else 0
-    ab = np.zeros((band + 1, N.shape[0]))
-    np.add.at(ab, (band + rows - cols, cols), vals)
-    return np.asarray(solveh_banded(ab, rhs), dtype=float)
+
+class _BandPattern:
+    """Where summed entries land in the upper band of a symmetric matrix, in
+    :func:`scipy.linalg.solveh_banded`'s layout (shape ``(band + 1, size)``): entries below
+    the diagonal are left out (their mirror images above it are among the entries)."""
+
+    def __init__(self, rows: IntArray, cols: IntArray, band: int, size: int) -> None:
+        self.upper = rows <= cols
+        self.flat = (band + rows[self.upper] - cols[self.upper]) * size + cols[self.upper]
+        self.shape = (band + 1, size)
+
+    def sum(self, values: FloatArray) -> FloatArray:
+        """The banded matrix of ``values`` (one per entry given to the constructor)."""
+        total = self.shape[0] * self.shape[1]
+        summed = np.bincount(self.flat, weights=values[self.upper], minlength=total)
+        return np.asarray(summed, dtype=float).reshape(self.shape)
+
+
+def _second_difference_band(cells: int, band: int) -> FloatArray:
+    """``Dᵀ D`` of the track's second difference over ``cells`` cells, in the layout of
+    :class:`_BandPattern`: ``D``'s row ``s`` has the taps 1, −2, 1 at cells ``s`` to ``s + 2``."""
+    taps = (1.0, -2.0, 1.0)
+    start = np.arange(cells - 2)
+    out = np.zeros((band + 1, cells))
+    for p, q in itertools.product(range(3), repeat=2):
+        if q >= p:  # the upper band only; (s + p, s + q) lands on row band - (q - p)
+            out[band - (q - p), start + q] += taps[p] * taps[q]
+    return out
+
+
+def _median3(values: FloatArray) -> FloatArray:
+    """``np.nanmedian(values, axis=1)`` for three columns (NaN where a row has none finite),
+    without the masked arrays numpy takes for short rows."""
+    ordered = np.sort(values, axis=1)  # NaN last
+    finite = np.count_nonzero(np.isfinite(values), axis=1)
+    out = np.full(values.shape[0], np.nan)
+    out[finite == 3] = ordered[finite == 3, 1]
+    out[finite == 2] = (ordered[finite == 2, 0] + ordered[finite == 2, 1]) / 2.0
+    out[finite == 1] = ordered[finite == 1, 0]
+    return out
 
 
 def _fit_track(
@@ -243,6 +275,11 @@ def _fit_track(
     Besides the track and the pivot's height at every row, the middle and front axles each
     get a constant height offset from the rear's: a joint encoder's zero offset, or a
     geometry whose axles are not level at zero angles, then costs nothing.
+
+    The normal equations are assembled in banded form directly: a row's three centred
+    equations ``C (Â c − [0, k₁, k₂]) = C z`` (``Â`` interpolating the track at the three
+    axles, ``C`` the centring projection) add ``Âᵀ C Â`` to the track's normal matrix, since
+    ``Cᵀ C = C``; the two offsets border it and are eliminated by their Schur complement.
 
     Args:
         min_cell: The track's finest cell [m]; coarser where the rows are too few for it
@@ -261,40 +298,59 @@ def _fit_track(
     u = (x - x0) / cell
     i = np.floor(u).astype(np.int64)
     f = u - i
-    # Each row's three equations less their mean: the pivot height drops out exactly.
-    centre = np.eye(3) - 1.0 / 3.0
-    rows = np.repeat(np.arange(3 * n), 6).reshape(n, 3, 6)
-    cols = np.broadcast_to(np.concatenate([i, i + 1], axis=1)[:, None, :], (n, 3, 6))
-    w = np.concatenate([1.0 - f, f], axis=1)[:, None, :]
-    vals = np.concatenate([centre, centre], axis=1)[None, :, :] * w
-    A = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * n, cells))
-    border = np.tile(-centre[:, 1:], (n, 1))  # the middle and front offsets' columns
-    b = (z - z.mean(axis=1, keepdims=True)).ravel()
-    D = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(cells - 2, cells), dtype=float)
-    smoothing = smooth**2 * (D.T @ D) + 1e-12 * sp.identity(cells)
+    # Per row, the six (cell, weight) terms interpolating the track at the three axles.
+    index = np.concatenate([i, i + 1], axis=1)
+    interp = np.concatenate([1.0 - f, f], axis=1)
+    # The band: the widest row's cells, and the smoothing's two.
+    band = min(max(2, int(np.max(index.max(axis=1) - index.min(axis=1)))), cells - 1)
+    pattern = _BandPattern(
+        np.repeat(index, 6, axis=1).ravel(), np.tile(index, (1, 6)).ravel(), band, cells
+    )
+    pair_values = np.asarray(interp[:, :, None] * interp[:, None, :] * _CENTRE6, dtype=float)
+    pair_values = pair_values.reshape(n, 36)
+    smoothing = smooth**2 * _second_difference_band(cells, band)
+    smoothing[band] += 1e-12
+    b = z - z.mean(axis=1, keepdims=True)  # the centred heights (C z = z - mean)
+    # A row's terms against the right-hand sides: its centred heights, and the offsets'
+    # columns of -C.
+    b_terms = (interp * np.tile(b, 2)).ravel()
+    k_terms = -(interp[:, :, None] * _CENTRE6[None, :, 1:3]).reshape(n * 6, 2)
+    flat_index = index.ravel()
     keep = np.ones(n)
     for _ in range(2):
         # The second solve leaves out the rows far off the first: a spike in one angle
         # would otherwise count against every sign hypothesis alike.
-        weight = np.repeat(keep, 3)
-        AtW = A.T @ sp.diags(weight)
-        # The normal equations bordered by the two offsets, by their Schur complement.
-        cross = AtW @ border
-        solved = _solve_banded(AtW @ A + smoothing, np.column_stack([AtW @ b, cross]))
-        schur = border.T @ (weight[:, None] * border) - cross.T @ solved[:, 1:]
-        k = np.linalg.solve(schur, border.T @ (weight * b) - cross.T @ solved[:, 0])
+        weight6 = np.repeat(keep, 6)
+        normal = smoothing + pattern.sum((pair_values * keep[:, None]).ravel())
+        rhs = np.column_stack(
+            [
+                np.bincount(flat_index, weights=weight6 * b_terms, minlength=cells),
+                np.bincount(flat_index, weights=weight6 * k_terms[:, 0], minlength=cells),
+                np.bincount(flat_index, weights=weight6 * k_terms[:, 1], minlength=cells),
+            ]
+        )
+        solved = np.asarray(solveh_banded(normal, rhs), dtype=float)
+        cross = rhs[:, 1:]
+        schur = float(np.sum(keep)) * _CENTRE[1:, 1:] - cross.T @ solved[:, 1:]
+        k = np.linalg.solve(schur, -(keep @ b)[1:] - cross.T @ solved[:, 0])
         c = solved[:, 0] - solved[:, 1:] @ k
         # The residual of three centred equations has two degrees of freedom per row.
-        residual = (A @ c + border @ k - b).reshape(n, 3)
+        track = (1.0 - f) * c[i] + f * c[i + 1]
+        residual = (track - np.concatenate([[0.0], k])) @ _CENTRE - b
         per_row = np.sqrt(np.sum(residual**2, axis=1) / 2.0)
         scale = float(np.median(per_row[keep > 0]))
-        keep = (per_row <= OUTLIER_SCALES * max(scale, 1e-9)).astype(float)
+        new_keep = (per_row <= OUTLIER_SCALES * max(scale, 1e-9)).astype(float)
+        if np.array_equal(new_keep, keep):
+            break  # no spike: a second solve would repeat the first
+        keep = new_keep
     kept = keep > 0
     # Per degree of freedom: two per row kept, less one per cell those rows touch (the
     # smoothing is weak) and the two offsets. Otherwise a longer track (more cells) would
     # fit better.
-    visited = np.unique(np.concatenate([i[kept].ravel(), i[kept].ravel() + 1])).size
-    dof = 2 * int(np.count_nonzero(kept)) - visited - border.shape[1]
+    touched = np.zeros(cells, dtype=bool)
+    touched[i[kept]] = touched[i[kept] + 1] = True
+    visited = int(np.count_nonzero(touched))
+    dof = 2 * int(np.count_nonzero(kept)) - visited - k.size
     rms = float(np.sqrt(2.0 * np.sum(per_row[kept] ** 2) / dof)) if dof > 0 else math.nan
     # The slope over about a wheel radius either side: the cells' own differences are noise.
     half = max(1, round(span / cell))
@@ -323,9 +379,7 @@ def _moving_rows(log: RoverLog, rover: RockerBogie, side: int) -> NDArray[np.int
     angles = (log.pitch, log.rocker_angles[:, side], log.bogie_angles[:, side])
     complete = np.logical_and.reduce([np.isfinite(a) for a in angles])
     complete &= np.all(np.isfinite(rates), axis=1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the median of a row of NaN
-        moving = np.abs(np.nanmedian(rates, axis=1)) * rover.wheel_radius
+    moving = np.abs(_median3(rates)) * rover.wheel_radius
     return np.flatnonzero(complete & (np.nan_to_num(moving) > MOVING_SHARE * rover.top_speed))
 
 
@@ -369,9 +423,7 @@ def track_residual(
     for _ in range(_PASSES):
         # The horizontal speed: the median wheel's (one slipping or dead wheel does not
         # count), carried over the rows without one.
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            forward = np.nanmedian(speed * cos_slope, axis=1)
+        forward = _median3(speed * cos_slope)
         travel = np.cumsum(_fill(forward[:, None])[:, 0] * dt)
         pivot_x = travel - np.mean(ax - ax[0], axis=1)
         x = pivot_x[:, None] + ax
@@ -486,8 +538,8 @@ def wheel_radius_fit(
     """The residual of the log's own signs against the wheel radius (:class:`RadiusFit`).
 
     A coarse grid of :data:`RADIUS_SCALES`, then a golden-section search between the best
-    point's neighbours. A radius at which no side travels far enough counts as fitting
-    infinitely badly (:func:`_radius_residual`).
+    point's neighbours. A radius at which no side travels far enough is not judged (an
+    infinite residual, :func:`_radius_residual`).
 
     Args:
         sides: The sides fitted (0 left, 1 right) [default: both]; leave out a side whose
@@ -496,9 +548,10 @@ def wheel_radius_fit(
     Returns:
         The fit, or None where no side has enough moving rows, and travel at some radius
         tried, for a verdict, or where the log does not pin the radius down: the smallest
-        residual must lie inside the range tried and be :data:`RADIUS_SHARPNESS` times
-        smaller than the residual at :data:`RADIUS_SHARPNESS_STEP` times the radius found
-        and at its inverse.
+        residual must lie inside the range tried, between two judged radii of the grid, and
+        be :data:`RADIUS_SHARPNESS` times smaller than the residual at
+        :data:`RADIUS_SHARPNESS_STEP` times the radius found and at its inverse (both
+        judged).
     """
     with _one_blas_thread():
         return _radius_fit(log, rover, range(len(SIDES)) if sides is None else sides)
@@ -516,7 +569,10 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
     # Only a clear minimum inside the range is a verdict: on mostly flat ground (a ramp
     # after a flat, say) the residual hardly depends on the radius, and it keeps falling
     # towards the longest tracks.
-    if k in (0, len(scales) - 1):
+    # Nor is one next to a radius at which no side travels far enough: the search is cut
+    # short there, not turning back up (on a short log only the larger radii reach the
+    # travel, and the smallest of them would look best).
+    if k in (0, len(scales) - 1) or not math.isfinite(residuals[k - 1] + residuals[k + 1]):
         return None
     lo, hi = scales[k - 1], scales[k + 1]
     golden = (math.sqrt(5.0) - 1.0) / 2.0
@@ -536,7 +592,7 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
         _radius_residual(log, rover, sides, best_scale * f)
         for f in (1.0 / RADIUS_SHARPNESS_STEP, RADIUS_SHARPNESS_STEP)
     ]
-    if min(sides_of) < RADIUS_SHARPNESS * best:
+    if not math.isfinite(sum(sides_of)) or min(sides_of) < RADIUS_SHARPNESS * best:
         return None
     # The rover's own radius is judged on as little travel as the sign check: a short track
     # that fits it too well only makes a warning less likely.
