@@ -68,7 +68,10 @@ def log_options(what: str, params_help: str) -> Callable[[Any], Any]:
                     "--output",
                     "-o",
                     type=click.Path(dir_okay=False, path_type=Path),
-                    help="Estimates CSV [default: LOG.<estimator>.csv beside the log].",
+                    help=(
+                        "Estimates CSV [default: LOG.<estimator>.csv beside the log, "
+                        "LOG.<estimator>-smooth.csv with --smooth]."
+                    ),
                 ),
                 click.option(
                     "--plot",
