@@ -102,7 +102,7 @@ def _run(src: Path, args: list[str]) -> tuple[float, str, str]:
 
 
 def _max_rss_mb(stderr: str) -> float:
-    """The resident set [MB] :data:`_COMMAND` printed."""
+    """The resident set [MiB] :data:`_COMMAND` printed."""
     [line] = [x for x in stderr.splitlines() if x.startswith("maxrss ")]
     return int(line.split()[1]) / 1024.0
 
@@ -124,8 +124,9 @@ def main() -> None:
         check: dict[tuple[str, str], list[float]] = {}
         command: dict[tuple[str, str], list[float]] = {}
         memory: dict[tuple[str, str], list[float]] = {}
-        for _ in range(args.repeats):
-            for version, src in versions.items():
+        for repeat in range(args.repeats):
+            order = list(versions.items())
+            for version, src in order if repeat % 2 == 0 else order[::-1]:  # no order bias
                 for label, (path, _) in logs.items():
                     _, printed, _ = _run(src, ["-c", _TIME_CHECK, str(path)])
                     check.setdefault((version, label), []).append(float(printed))
@@ -140,12 +141,13 @@ def main() -> None:
     lines = [
         *markdown_header("Cost of the one-track check", command_line()),
         f"Medians of {args.repeats} interleaved repeats on this machine (see the script's "
-        "docstring); *ratio* is now over the earlier version; *MB*: the command's largest "
-        "resident set, the most over the repeats.",
+        "docstring; the versions alternate which runs first); *ratio* is now over the earlier "
+        "version; *MiB*: the command's largest resident set, the most over the repeats. "
+        "*now* is the working tree the script runs from.",
         "",
         "| log | rows | check_track at "
         f"{args.ref} [s] | check_track now [s] | ratio | estimate-rover at {args.ref} [s] "
-        "| estimate-rover now [s] | ratio | MB at {args.ref} | MB now |".replace(
+        "| estimate-rover now [s] | ratio | MiB at {args.ref} | MiB now |".replace(
             "{args.ref}", args.ref
         ),
         "|---|---|---|---|---|---|---|---|---|---|",

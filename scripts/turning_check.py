@@ -3,11 +3,16 @@
     python scripts/turning_check.py                 # writes docs/results/rover-track-turning.md
     python scripts/turning_check.py --seeds 2 -o /tmp/t.md
 
-The check assumes that the wheels of a side follow one another over the same ground, which a
-skid-steered turn breaks: the front and rear wheels scrub sideways and each wheel's path is
-its own. The trials elsewhere all drive straight, so here the wheel-pi baseline is made to
-steer: its left wheels are driven at ``1 + s(t)`` times the target rate and its right wheels
-at ``1 − s(t)``, with ``s(t) = bias + weave · sin(2π t / period)`` (:class:`SteeringWheelPI`;
+The check assumes that the wheels of a side follow one another over the same ground, and it
+lays the axles out along x by the wheel odometry. A skid-steered turn disturbs both: the
+wheels roll further than the body moves along x (1/cos of the heading, and the sideways
+scrub of skid steering), and on real ground each wheel's path is its own. This simulation
+tests the first only: its contact puts each side's wheels on that side's profile at their
+x whatever their y (``undulating`` does not depend on y anyway; ``rough``'s two profiles
+stay with their sides), so a turn never puts the wheels of a side on different ground.
+The trials elsewhere all drive straight, so here the wheel-pi baseline is made to steer:
+its left wheels are driven at ``1 + s(t)`` times the target rate and its right wheels at
+``1 − s(t)``, with ``s(t) = bias + weave · sin(2π t / period)`` (:class:`SteeringWheelPI`;
 it feeds the PI loops the measured rates divided by those factors, so each loop settles at
 its own side's rate). *weave* is a slalom (the heading swings and comes back), *curve* a
 steady turn to the left, *weave + curve* both.
@@ -16,8 +21,9 @@ For each scenario, drive and seed one closed-loop trial of that controller (with
 whose estimates it ignores) runs to the scenario's goal or its timeout, and its sensor log
 is checked as logged (a warning is a false alarm) and with the left bogie angle negated
 (the warning should name ``bogie_l``). The heading is the body's yaw in the simulation,
-sampled once a second: its largest magnitude and its largest change over any 5 s are given
-(median over seeds), with the body's largest distance sideways.
+sampled every 50 control steps: its largest magnitude and its largest change over any 5 s
+are given (the median over seeds of each log's largest), with the body's largest distance
+sideways.
 """
 
 from __future__ import annotations
@@ -83,9 +89,7 @@ class SteeringWheelPI(WheelPI):
 
 #: Drive label -> SteeringWheelPI settings.
 #: Turns gentle enough that the rover still heads along x to the goal (skid steering turns
-#: it far less than the side speeds' difference would without scrub). The contact follows
-#: the terrain's exact profile wherever the rover goes; ``rough``'s two side profiles blend
-#: across the rover's track and hold beyond it.
+#: it far less than the side speeds' difference would without scrub).
 DRIVES: dict[str, dict[str, float]] = {
     "straight": {},
     "weave ±20 %, 20 s": {"weave": 0.2, "period": 20.0},
@@ -119,7 +123,7 @@ def run_one(job: Job) -> Result:
 
     def progress(_x: float, _goal: float) -> None:
         world = worlds[-1]
-        client = world._client  # the study reads the body's pose, which Truth does not hold
+        client = world.client_id  # the body's pose, which Truth does not hold
         pos, quat = p.getBasePositionAndOrientation(world.handle.body_id, physicsClientId=client)
         headings.append(p.getEulerFromQuaternion(quat, physicsClientId=client)[2])
         drift.append(abs(pos[1]))
@@ -138,15 +142,16 @@ def run_one(job: Job) -> Result:
     named = any(s.names("bogie_l") for s in flipped.suspicions)
     h = np.unwrap(headings) if headings else np.zeros(1)
     worst = float(np.degrees(np.max(np.abs(h))))
+    window = max(1, round(5.0 * sc.rates.control / 50.0))  # samples in 5 s
     swing = max(
-        (float(np.degrees(np.ptp(h[i : i + 6]))) for i in range(max(1, h.size - 5))), default=0.0
+        float(np.degrees(np.ptp(h[i : i + window + 1]))) for i in range(max(1, h.size - window))
     )
     return (
         scenario,
         drive,
         seed,
         bool(logged.warnings()),
-        bool(flipped.suspicions),
+        bool(flipped.warnings()),
         named,
         worst,
         swing,
@@ -165,9 +170,10 @@ def main() -> None:
         *markdown_header("The one-track check on turning drives", command_line()),
         f"wheel-pi steered (see the script's docstring), {args.seeds} seeds per row; the log "
         "checked as logged (*false alarms*: any warning) and with `bogie_l` negated (*warned "
-        "/ named bogie_l*). Heading: the body's yaw; median over seeds of the largest "
-        "|heading|, of its largest change within 5 s and of the body's largest distance "
-        "sideways from the start line.",
+        "/ named bogie_l*). Heading: the body's yaw; median over seeds of each log's "
+        "largest |heading|, of its largest change within 5 s and of the body's largest "
+        "distance sideways from the start line. The simulated contact keeps each side's "
+        "wheels on that side's ground profile whatever their y (see the docstring).",
         "",
         "| scenario | drive | false alarms | bogie_l negated: warned / named | max heading [deg] "
         "| heading change in 5 s [deg] | max sideways drift [m] | logs with a verdict |",

@@ -186,7 +186,7 @@ def test_a_wheel_rate_glitch_is_left_out(undulating: RoverLog) -> None:
 
 
 def test_too_short_a_drive_gives_no_verdict(undulating: RoverLog) -> None:
-    """Less than one and a half rover lengths of travel: no wheel reaches ground another one
+    """Less than 1.2 rover lengths of travel: hardly any wheel reaches ground another one
     crossed, so nothing is judged, whatever the signs."""
     short = replace(
         undulating,
@@ -261,15 +261,29 @@ def test_a_log_too_short_for_the_geometrys_radius_is_not_judged(undulating: Rove
 
 
 def test_a_radius_search_cut_short_by_the_travel_gives_no_verdict(undulating: RoverLog) -> None:
-    """On 0.6 m only radii above the wheel's cover the search's three rover lengths: the
+    """On 0.6 m only radii above the wheel's cover the search's 2.4 rover lengths: the
     smallest of them fits best because the smaller ones are not judged, not because the
     residual turns back up there. That is no verdict, for the right radius (where a "best"
-    radius 1.3 times the wheel's was reported) and for one 30 % too small (where the
-    warning's figure came from the edge of what was judged)."""
+    radius 1.3 times the wheel's was once reported) and for one 30 % too small (where a
+    warning's figure once came from the edge of what was judged)."""
     for scale in (1.0, 0.7):
         given = replace(ROVER, wheel_radius=scale * ROVER.wheel_radius)
         assert wheel_radius_fit(undulating, given) is None, scale
         assert "wheel radius: no verdict" in check_track(undulating, given).summary()
+
+
+def test_a_metre_of_driving_pins_the_radius_though_smaller_radii_are_not_judged() -> None:
+    """On 1.0 m the radii below about 0.7 of the wheel's travel too little to be judged, but
+    the residual has clearly turned back up above that cut-off: the radius is found and a
+    wrong one warned about (a rule that wanted the probe at best / 1.4 judged lost these)."""
+    log = _trial_log("undulating", 1.0, seed=1)
+    for scale in (1.0, 0.7, 1.5):
+        given = replace(ROVER, wheel_radius=scale * ROVER.wheel_radius)
+        fit = wheel_radius_fit(log, given)
+        assert fit is not None, scale
+        assert fit.best_scale * given.wheel_radius == pytest.approx(ROVER.wheel_radius, rel=0.04)
+        assert fit.off == (scale != 1.0), scale
+        assert math.isinf(fit.residuals_m[0])  # the smallest radius is not judged
 
 
 def test_a_short_drive_gives_no_radius_verdict(undulating: RoverLog) -> None:

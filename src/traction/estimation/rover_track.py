@@ -10,7 +10,7 @@ the axles out along the track in reverse: either way the heights no longer agree
 For each side, :func:`joint_sign_fits` fits the track by linear least squares under the
 log's signs and under each sign flip, and reports each fit's RMS height residual:
 
-* unknowns: the track height on a grid of cells along x (coarser than a sixtieth of the
+* unknowns: the track height on a grid of cells along x (coarser than a 75th of the
   rover's length only where the rows are too few for it), the rocker pivot's height at
   every row (eliminated in closed form), and a constant height offset of the middle and the
   front axle from the rear one (a joint encoder's zero offset; a tilted IMU tilts the whole
@@ -102,7 +102,10 @@ WORSE_RATIO = 2.0
 TIE_RATIO = 1.5
 #: Fewest moving rows, and least travel in rover lengths, for a verdict.
 MIN_ROWS = 100
-MIN_TRAVEL_LENGTHS = 1.5
+MIN_TRAVEL_LENGTHS = 1.2
+#: The noise floor of a fit's residual: the log's pitch and joint noise over this many rover
+#: lengths (about the axles' lever arms about the pivot).
+FLOOR_LENGTHS = 0.4
 #: Most rows fitted; longer logs are sampled evenly.
 MAX_ROWS = 3000
 #: Slowest median wheel speed of a row that counts as moving, as a share of the rover's top
@@ -123,9 +126,12 @@ RADIUS_WORSE_RATIO = 1.5
 #: either side of the best.
 RADIUS_SHARPNESS = 1.5
 RADIUS_SHARPNESS_STEP = 1.4
+#: Bisections towards the best radius where a sharpness probe's radius is not judged
+#: (1.4^(1/8): to about 4 %).
+_PROBE_BISECTIONS = 3
 #: Least travel, in rover lengths, at a radius the radius search counts (other than the
 #: rover's own, which needs :data:`MIN_TRAVEL_LENGTHS`).
-RADIUS_MIN_TRAVEL_LENGTHS = 3.0
+RADIUS_MIN_TRAVEL_LENGTHS = 2.4
 #: Rows whose residual passes this many times the median row's are left out.
 OUTLIER_SCALES = 5.0
 
@@ -141,7 +147,7 @@ class JointSignFit:
         rows: Rows fitted (moving, complete).
         travel_m: Extent of the rear axle's track over those rows, as logged [m].
         floor_m: The residual the pitch and joint noise alone would give, roughly: their
-            white noise (from the log) over half the rover's length [m]. Below it no fit
+            white noise (from the log) over :data:`FLOOR_LENGTHS` rover lengths [m]. Below it no fit
             counts as better than another.
     """
 
@@ -252,10 +258,10 @@ def _second_difference_band(cells: int, band: int) -> FloatArray:
 
 
 def _median3(values: FloatArray) -> FloatArray:
-    """``np.nanmedian(values, axis=1)`` for three columns (NaN where a row has none finite),
-    without the masked arrays numpy takes for short rows."""
+    """``np.nanmedian(values, axis=1)`` for three columns (NaN where a row is all NaN), up to
+    the sign of a zero and overflow, without the masked arrays numpy takes for short rows."""
     ordered = np.sort(values, axis=1)  # NaN last
-    finite = np.count_nonzero(np.isfinite(values), axis=1)
+    finite = np.count_nonzero(~np.isnan(values), axis=1)
     out = np.full(values.shape[0], np.nan)
     out[finite == 3] = ordered[finite == 3, 1]
     out[finite == 2] = (ordered[finite == 2, 0] + ordered[finite == 2, 1]) / 2.0
@@ -360,8 +366,10 @@ def _fit_track(
 
 
 def _length(rover: RockerBogie) -> float:
-    """Rear-to-front axle distance [m]: the rover length the check's thresholds use."""
-    return math.dist(rover.rear_axle, rover.front_axle)
+    """Rear-to-front axle distance at zero joint angles [m]: the rover length the check's
+    thresholds use (the front axle is given in the bogie's frame, so through its pivot)."""
+    x, z = _axles(rover, np.zeros(1), np.zeros(1))
+    return math.hypot(float(x[0, 2] - x[0, 0]), float(z[0, 2] - z[0, 0]))
 
 
 def _plausible_rates(log: RoverLog, rover: RockerBogie, side: int) -> FloatArray:
@@ -427,7 +435,7 @@ def track_residual(
         travel = np.cumsum(_fill(forward[:, None])[:, 0] * dt)
         pivot_x = travel - np.mean(ax - ax[0], axis=1)
         x = pivot_x[:, None] + ax
-        rms, slope, x0, cell = _fit_track(x[rows], az[rows], _length(rover) / 60.0, 0.01, radius)
+        rms, slope, x0, cell = _fit_track(x[rows], az[rows], _length(rover) / 75.0, 0.01, radius)
         under = np.interp(x, x0 + cell * np.arange(slope.size), slope)
         # No steeper than a rover can drive: under a wrong sign the fitted track can be
         # steep, which would shorten the travel and leave the track freer to fit.
@@ -475,7 +483,7 @@ def _sign_fits(log: RoverLog, rover: RockerBogie) -> list[JointSignFit]:
                     white_noise_std(log.bogie_angles[:, k], 0.0),
                 ),
             )
-            floor = 0.5 * length * noise
+            floor = FLOOR_LENGTHS * length * noise
             fits.append(JointSignFit(side, tuple(residuals), rows, travel, floor))
     return fits
 
@@ -520,16 +528,39 @@ def _radius_residual(
     scale: float,
     lengths: float = RADIUS_MIN_TRAVEL_LENGTHS,
 ) -> float:
-    """The sides' RMS residual with the wheel radius times ``scale`` [m]; infinite where no
-    side then travels ``lengths`` rover lengths (a track on which the wheels barely reach
-    each other's ground fits almost anything)."""
+    """The sides' RMS residual with the wheel radius times ``scale`` [m]; infinite (not
+    judged) where a side then travels less than ``lengths`` rover lengths (a track on which
+    the wheels barely reach each other's ground fits almost anything). Every side must be
+    judged, so that the residuals compared across radii are always over the same sides."""
     length = _length(rover)
     values = []
     for k in sides:
         residual, _, travel = track_residual(log, rover, k, wheel_radius=scale * rover.wheel_radius)
-        if travel >= lengths * length and math.isfinite(residual):
-            values.append(residual)
+        if not (travel >= lengths * length and math.isfinite(residual)):
+            return math.inf
+        values.append(residual)
     return float(np.sqrt(np.mean(np.square(values)))) if values else math.inf
+
+
+def _radius_probe(
+    log: RoverLog, rover: RockerBogie, sides: list[int], best: float, factor: float
+) -> float:
+    """The residual at ``factor`` times the best scale ``best``, or, where that radius is not
+    judged (too little travel: a smaller radius travels less), at the smallest judged radius
+    between it and the best, found to about 4 % by bisection; infinite if none is."""
+    target = best * factor
+    value = _radius_residual(log, rover, sides, target)
+    if math.isfinite(value):
+        return value
+    unjudged, judged, found = target, best, math.inf
+    for _ in range(_PROBE_BISECTIONS):
+        middle = math.sqrt(unjudged * judged)
+        residual = _radius_residual(log, rover, sides, middle)
+        if math.isfinite(residual):
+            judged, found = middle, residual
+        else:
+            unjudged = middle
+    return found
 
 
 def wheel_radius_fit(
@@ -538,8 +569,8 @@ def wheel_radius_fit(
     """The residual of the log's own signs against the wheel radius (:class:`RadiusFit`).
 
     A coarse grid of :data:`RADIUS_SCALES`, then a golden-section search between the best
-    point's neighbours. A radius at which no side travels far enough is not judged (an
-    infinite residual, :func:`_radius_residual`).
+    point's neighbours. A radius at which a side does not travel far enough is not judged
+    (an infinite residual, :func:`_radius_residual`).
 
     Args:
         sides: The sides fitted (0 left, 1 right) [default: both]; leave out a side whose
@@ -548,10 +579,10 @@ def wheel_radius_fit(
     Returns:
         The fit, or None where no side has enough moving rows, and travel at some radius
         tried, for a verdict, or where the log does not pin the radius down: the smallest
-        residual must lie inside the range tried, between two judged radii of the grid, and
-        be :data:`RADIUS_SHARPNESS` times smaller than the residual at
-        :data:`RADIUS_SHARPNESS_STEP` times the radius found and at its inverse (both
-        judged).
+        residual must lie inside the range tried and be :data:`RADIUS_SHARPNESS` times
+        smaller than the residual at :data:`RADIUS_SHARPNESS_STEP` times the radius found
+        and at its inverse, or, where that smaller radius is not judged, at the smallest
+        judged radius above it (none: no verdict).
     """
     with _one_blas_thread():
         return _radius_fit(log, rover, range(len(SIDES)) if sides is None else sides)
@@ -569,10 +600,7 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
     # Only a clear minimum inside the range is a verdict: on mostly flat ground (a ramp
     # after a flat, say) the residual hardly depends on the radius, and it keeps falling
     # towards the longest tracks.
-    # Nor is one next to a radius at which no side travels far enough: the search is cut
-    # short there, not turning back up (on a short log only the larger radii reach the
-    # travel, and the smallest of them would look best).
-    if k in (0, len(scales) - 1) or not math.isfinite(residuals[k - 1] + residuals[k + 1]):
+    if k in (0, len(scales) - 1):
         return None
     lo, hi = scales[k - 1], scales[k + 1]
     golden = (math.sqrt(5.0) - 1.0) / 2.0
@@ -588,8 +616,13 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
             b = lo + golden * (hi - lo)
             fb = _radius_residual(log, rover, sides, b)
     best_scale, best = min([(scales[k], residuals[k]), (a, fa), (b, fb)], key=lambda p: p[1])
+    # The residual must turn clearly back up on both sides. Where the radii below the best
+    # are too small to be judged, the search was cut short there: on a short log only the
+    # larger radii travel far enough, and the smallest of them looks best while the residual
+    # is still falling into the cut-off. So the lower side is then judged at the smallest
+    # radius that is judged.
     sides_of = [
-        _radius_residual(log, rover, sides, best_scale * f)
+        _radius_probe(log, rover, sides, best_scale, f)
         for f in (1.0 / RADIUS_SHARPNESS_STEP, RADIUS_SHARPNESS_STEP)
     ]
     if not math.isfinite(sum(sides_of)) or min(sides_of) < RADIUS_SHARPNESS * best:
