@@ -147,9 +147,7 @@ def main() -> None:
         "",
         "| log | rows | check_track at "
         f"{args.ref} [s] | check_track now [s] | ratio | estimate-rover at {args.ref} [s] "
-        "| estimate-rover now [s] | ratio | MiB at {args.ref} | MiB now |".replace(
-            "{args.ref}", args.ref
-        ),
+        f"| estimate-rover now [s] | ratio | MiB at {args.ref} | MiB now |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, (_, rows) in logs.items():

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import statistics
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -102,13 +102,37 @@ SCENARIOS = ("undulating", "rough")
 Job = tuple[str, str, int]
 
 
-Result = tuple[str, str, int, bool, bool, bool, float, float, float, int, str]
+@dataclass(frozen=True)
+class DriveResult:
+    """One log's findings.
+
+    Attributes:
+        scenario, drive, seed: The job.
+        false_alarm: Whether the log as logged was warned about.
+        flip_warned: Whether it was with ``bogie_l`` negated...
+        flip_named: ...and the warning named ``bogie_l``.
+        heading_deg: Largest |heading| [deg].
+        swing_deg: Largest heading change within 5 s [deg].
+        drift_m: Largest distance sideways from the start line [m].
+        sides_judged: Sides with a sign verdict, as logged.
+        summary: The check's summary line, as logged.
+    """
+
+    scenario: str
+    drive: str
+    seed: int
+    false_alarm: bool
+    flip_warned: bool
+    flip_named: bool
+    heading_deg: float
+    swing_deg: float
+    drift_m: float
+    sides_judged: int
+    summary: str
 
 
-def run_one(job: Job) -> Result:
-    """(scenario, drive, seed, warned as logged, warned with bogie_l negated, named bogie_l,
-    largest |heading| [deg], largest heading change over 5 s [deg], largest |y| [m], sides
-    judged, summary as logged)."""
+def run_one(job: Job) -> DriveResult:
+    """The trial of one (scenario, drive, seed) and the check of its log."""
     scenario, drive, seed = job
     sc = load_scenario(scenario)
     worlds: list[World] = []
@@ -146,18 +170,18 @@ def run_one(job: Job) -> Result:
     swing = max(
         float(np.degrees(np.ptp(h[i : i + window + 1]))) for i in range(max(1, h.size - window))
     )
-    return (
+    return DriveResult(
         scenario,
         drive,
         seed,
-        bool(logged.warnings()),
-        bool(flipped.warnings()),
-        named,
-        worst,
-        swing,
-        max(drift, default=0.0),
-        len(logged.fits),
-        logged.summary(),
+        false_alarm=bool(logged.warnings()),
+        flip_warned=bool(flipped.warnings()),
+        flip_named=named,
+        heading_deg=worst,
+        swing_deg=swing,
+        drift_m=max(drift, default=0.0),
+        sides_judged=len(logged.fits),
+        summary=logged.summary(),
     )
 
 
@@ -181,17 +205,17 @@ def main() -> None:
     ]
     for scenario in SCENARIOS:
         for drive in DRIVES:
-            runs = [r for r in results if r[0] == scenario and r[1] == drive]
+            runs = [r for r in results if r.scenario == scenario and r.drive == drive]
             lines.append(
-                f"| {scenario} | {drive} | {sum(r[3] for r in runs)} | "
-                f"{sum(r[4] for r in runs)} / {sum(r[5] for r in runs)} | "
-                f"{statistics.median(r[6] for r in runs):.0f} | "
-                f"{statistics.median(r[7] for r in runs):.0f} | "
-                f"{statistics.median(r[8] for r in runs):.2f} | "
-                f"{sum(r[9] > 0 for r in runs)} of {len(runs)} |"
+                f"| {scenario} | {drive} | {sum(r.false_alarm for r in runs)} | "
+                f"{sum(r.flip_warned for r in runs)} / {sum(r.flip_named for r in runs)} | "
+                f"{statistics.median(r.heading_deg for r in runs):.0f} | "
+                f"{statistics.median(r.swing_deg for r in runs):.0f} | "
+                f"{statistics.median(r.drift_m for r in runs):.2f} | "
+                f"{sum(r.sides_judged > 0 for r in runs)} of {len(runs)} |"
             )
     lines += ["", "Summaries as logged, seed 0:", ""]
-    lines += [f"* {r[0]}, {r[1]}: {r[10]}" for r in results if r[2] == 0]
+    lines += [f"* {r.scenario}, {r.drive}: {r.summary}" for r in results if r.seed == 0]
     lines.append("")
     publish(lines, args.output)
 

@@ -20,7 +20,7 @@ log's signs and under each sign flip, and reports each fit's RMS height residual
   ``(x_w, z_w)`` relative to the rocker pivot from :class:`~traction.rover.RockerBogie`;
 * a small penalty on the track's second difference, so that cells no axle visits stay
   defined; rows more than five times the median row's residual off the first solve are left
-  out of the second (spikes), and wheel rates past three times the top speed (glitches) are
+  out of the second (spikes), and wheel rates past ten times the top speed (glitches) are
   left out throughout;
 * the pivot's horizontal travel: the median wheel speed ``r ω`` times the cosine of the
   track's slope under the wheel (the body pitch's on the first pass, the fitted track's, at
@@ -321,6 +321,7 @@ def _fit_track(
     # columns of -C.
     b_terms = (interp * np.tile(b, 2)).ravel()
     k_terms = -(interp[:, :, None] * _CENTRE6[None, :, 1:3]).reshape(n * 6, 2)
+    terms = (b_terms, k_terms[:, 0], k_terms[:, 1])
     flat_index = index.ravel()
     keep = np.ones(n)
     for _ in range(2):
@@ -329,11 +330,7 @@ def _fit_track(
         weight6 = np.repeat(keep, 6)
         normal = smoothing + pattern.sum((pair_values * keep[:, None]).ravel())
         rhs = np.column_stack(
-            [
-                np.bincount(flat_index, weights=weight6 * b_terms, minlength=cells),
-                np.bincount(flat_index, weights=weight6 * k_terms[:, 0], minlength=cells),
-                np.bincount(flat_index, weights=weight6 * k_terms[:, 1], minlength=cells),
-            ]
+            [np.bincount(flat_index, weights=weight6 * t, minlength=cells) for t in terms]
         )
         solved = np.asarray(solveh_banded(normal, rhs), dtype=float)
         cross = rhs[:, 1:]
@@ -428,6 +425,7 @@ def track_residual(
     ax, az = _fill(ax), _fill(az)
     dt = np.diff(log.t, prepend=log.t[0])
     cos_slope = np.repeat(np.cos(_fill(pitch[:, None])), 3, axis=1)
+    min_cell = _length(rover) / 75.0
     for _ in range(_PASSES):
         # The horizontal speed: the median wheel's (one slipping or dead wheel does not
         # count), carried over the rows without one.
@@ -435,7 +433,7 @@ def track_residual(
         travel = np.cumsum(_fill(forward[:, None])[:, 0] * dt)
         pivot_x = travel - np.mean(ax - ax[0], axis=1)
         x = pivot_x[:, None] + ax
-        rms, slope, x0, cell = _fit_track(x[rows], az[rows], _length(rover) / 75.0, 0.01, radius)
+        rms, slope, x0, cell = _fit_track(x[rows], az[rows], min_cell, 0.01, radius)
         under = np.interp(x, x0 + cell * np.arange(slope.size), slope)
         # No steeper than a rover can drive: under a wrong sign the fitted track can be
         # steep, which would shorten the travel and leave the track freer to fit.
@@ -498,8 +496,8 @@ class RadiusFit:
 
     Attributes:
         scales: Factors on the rover's wheel radius tried, increasing.
-        residuals_m: RMS height residual over the sides with a verdict at each scale [m]
-            (infinite at a scale too small for any side to travel far enough).
+        residuals_m: RMS height residual over the sides fitted at each scale [m]
+            (infinite at a scale at which a side does not travel far enough).
         best_scale: The scale of the smallest residual (refined between the grid's points).
         best_m: That residual [m].
         given_m: The residual at the rover's own radius [m].
