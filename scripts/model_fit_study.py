@@ -13,7 +13,7 @@ runs ``ekf`` and ``ekf-map``, which learn the front speed's scale by default
 variant, with the log or the settings altered as in ``CASES``. For each it prints the RMS
 error of each wheel after 5 s (mean ± std over terrains and seeds) and the mean squared
 normalised innovation of the pitch and of the pitch rate
-(:meth:`~traction.estimation.kalman.OutlierGate.innovation_means`; about 1 where the model
+(:meth:`~traction.estimation.gate.OutlierGate.innovation_means`; about 1 where the model
 fits), with the share of runs over ``traction estimate``'s warning level
 (:data:`~traction.cli.estimate.MISFIT_RATIO`). docs/results/estimation-model-fit.md holds
 the run. An estimator given as ``NAME[key=value;key=value]`` runs with those settings
@@ -35,8 +35,9 @@ from speed_gap_study import _noise, _terrains, training_parser  # scripts/speed_
 from traction.cli.estimate import MISFIT_RATIO, declared_types, parse_params
 from traction.errors import TractionError
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise
-from traction.estimation.kalman import OutlierGate, Sensor
+from traction.estimation.gate import OutlierGate
 from traction.estimation.log import PairLog, estimate_noise
+from traction.estimation.stack import Sensor
 from traction.sim.planar import measure
 
 

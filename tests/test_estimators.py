@@ -22,15 +22,10 @@ from traction.estimation import (
     rts_smooth,
 )
 from traction.estimation.base import with_progress
-from traction.estimation.kalman import (
-    SPEED_SCALE_STD,
-    UNKNOWN_ANGLE_STD,
-    KalmanStep,
-    MeasurementStack,
-    Sensor,
-)
+from traction.estimation.kalman import SPEED_SCALE_STD, UNKNOWN_ANGLE_STD
 from traction.estimation.log import PairEstimates
 from traction.estimation.smoother import smooth_steps
+from traction.estimation.stack import KalmanStep, MeasurementStack, Sensor
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 

@@ -10,7 +10,7 @@ import pytest
 
 from traction.errors import ConfigError
 from traction.estimation import PAIR_ESTIMATORS, EstimateStatus, OutlierGate, PairLog
-from traction.estimation.kalman import MeasurementStack, Sensor
+from traction.estimation.stack import MeasurementStack, Sensor
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 

@@ -9,7 +9,7 @@ import pytest
 
 from traction.errors import ConfigError
 from traction.estimation import ContactEKF, SensorNoise, rts_smooth
-from traction.estimation.kalman import MeasurementStack
+from traction.estimation.stack import MeasurementStack
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 

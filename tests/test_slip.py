@@ -16,8 +16,8 @@ from traction.cli import main
 from traction.errors import ConfigError
 from traction.estimation import PAIR_ESTIMATORS, EstimateStatus, PairLog
 from traction.estimation.ekf import ContactEKF
-from traction.estimation.kalman import Sensor
 from traction.estimation.smoother import rts_smooth
+from traction.estimation.stack import Sensor
 from traction.sim.planar import PairTruth, measure
 
 from .conftest import NOISE

@@ -37,7 +37,7 @@ from ..estimation import (
     read_log_csv,
     rts_smooth,
 )
-from ..estimation.kalman import DIVERGED, Sensor
+from ..estimation.kalman import DIVERGED
 from ..estimation.log import (
     MIN_ROWS_FOR_NOISE,
     PairEstimates,
@@ -48,6 +48,7 @@ from ..estimation.log import (
     true_runs,
     unit_warnings,
 )
+from ..estimation.stack import Sensor
 from ..registry import check_parameters
 from .common import (
     check_log_numbers,
@@ -515,7 +516,7 @@ def innovation_report(
     means: dict[Sensor, tuple[float, int]], scale_learned: bool | None = None
 ) -> str | None:
     """The line on how well the filter fits the log, from the gate's
-    :meth:`~traction.estimation.kalman.OutlierGate.innovation_means`: the pitch's and the
+    :meth:`~traction.estimation.gate.OutlierGate.innovation_means`: the pitch's and the
     pitch rate's (the wheel speeds' mean little, see there); a warning naming the usual
     causes where one passes :data:`MISFIT_RATIO`. ``scale_learned``: whether the estimator
     learns the speeds' scale (None: it cannot), for the hint. None without enough readings."""

@@ -21,7 +21,8 @@ from .ekf_paper import PaperEKF
 from .estimator import Estimator
 from .flat import FlatEstimator
 from .flat_rover import FlatRoverEstimator
-from .kalman import KalmanPairEstimator, OutlierGate
+from .gate import OutlierGate
+from .kalman import KalmanPairEstimator
 from .kinematic import KinematicEstimator
 from .kinematics import KinematicSolution, KinematicStatus, contact_angles, contact_angles_acos
 from .log import PairEstimates, PairLog, read_log_csv

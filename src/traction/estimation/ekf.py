@@ -60,20 +60,17 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import check_time_stamp, is_real_number
+from .gate import OutlierGate
 from .kalman import (
     SPEED_SCALE_STD,
     UNKNOWN_ANGLE_STD,
     KalmanPairEstimator,
-    KalmanStep,
-    MeasurementStack,
-    OutlierGate,
-    Sensor,
-    StopDetector,
     check_log_scale,
-    reading_weakening,
     step_status,
 )
 from .slip import Forkable, SlipTest
+from .stack import KalmanStep, MeasurementStack, Sensor, reading_weakening
+from .stops import StopDetector
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["ContactEKF", "TerrainMemory"]
@@ -203,7 +200,7 @@ class ContactEKF(KalmanPairEstimator):
             one step to the next, so each reading is worth less than its variance says).
         memory_rate: Most independent memory readings per second, in [Hz]: at a higher sample
             rate each reading's variance is scaled by ``rate / memory_rate`` (see
-            :func:`~traction.estimation.kalman.reading_weakening`), so the memory weighs as
+            :func:`~traction.estimation.stack.reading_weakening`), so the memory weighs as
             much per second as at this rate, where ``memory_inflation`` was tuned; None to
             read every sample fully.
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
@@ -233,13 +230,13 @@ class ContactEKF(KalmanPairEstimator):
             the filter starts (the flat-ground guess), in [rad].
         outlier_sigmas: Leave a sensor reading (pitch, a speed, the pitch rate) out of the
             update where its innovation exceeds this many of its standard deviations
-            (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
+            (dimensionless; None never to). See :class:`~traction.estimation.gate.OutlierGate`.
         outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
             disagreeing after that is believed again.
         stop_sigmas: A wheel whose mean speed reading over the last 0.5 s is within this many
             of the mean's σ of zero counts as stopped: the Jacobians are taken at zero speed
             for it (dimensionless, 0 never to; see :meth:`_linearisation_speed` and
-            :class:`~traction.estimation.kalman.StopDetector`).
+            :class:`~traction.estimation.stops.StopDetector`).
         speed_scale_std: Prior spread of the front speed reading's scale against the rear's
             (the log of their ratio, dimensionless), which the filter then estimates as an
             eighth state: wheels of different radii or wear. The default is

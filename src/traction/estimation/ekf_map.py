@@ -59,16 +59,10 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
 from .base import is_real_number
-from .kalman import (
-    SPEED_SCALE_STD,
-    KalmanPairEstimator,
-    MeasurementStack,
-    OutlierGate,
-    Sensor,
-    StopDetector,
-    check_log_scale,
-    step_status,
-)
+from .gate import OutlierGate
+from .kalman import SPEED_SCALE_STD, KalmanPairEstimator, check_log_scale, step_status
+from .stack import MeasurementStack, Sensor
+from .stops import StopDetector
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = ["Geometry", "TerrainMapEKF", "bridge_coefficients"]
@@ -183,7 +177,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             start-up pulled the map to −75° without it. 0 for exact kinematics.
         outlier_sigmas: Leave a sensor reading (pitch, a speed, the pitch rate) out of the
             update where its innovation exceeds this many of its standard deviations
-            (dimensionless; None never to). See :class:`~traction.estimation.kalman.OutlierGate`.
+            (dimensionless; None never to). See :class:`~traction.estimation.gate.OutlierGate`.
         outlier_hold: Longest run of one sensor's rejections, in [s]; a sensor still
             disagreeing after that is believed again.
         stop_sigmas: The rear wheel counts as stopped while its mean speed reading over the

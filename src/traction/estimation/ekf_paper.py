@@ -26,8 +26,9 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError
-from .kalman import KalmanPairEstimator, MeasurementStack
+from .kalman import KalmanPairEstimator
 from .kinematics import KinematicStatus, KinematicTolerances, closed_form_jacobian, solve_pair
+from .stack import MeasurementStack
 from .types import EstimateStatus, PairMeasurement, SensorNoise
 
 __all__ = ["PaperEKF"]

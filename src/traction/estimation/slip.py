@@ -32,7 +32,8 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from .kalman import OutlierGate, Sensor, signed_gap
+from .gate import OutlierGate, signed_gap
+from .stack import Sensor
 from .types import PairEstimate, PairMeasurement
 
 __all__ = [

@@ -19,8 +19,9 @@ import numpy as np
 
 from ..errors import ConfigError, NumericalError
 from .base import PairEstimator, Progress, with_progress
-from .kalman import KalmanPairEstimator, KalmanStep, plausible
+from .kalman import KalmanPairEstimator, plausible
 from .log import PairEstimates, PairLog
+from .stack import KalmanStep
 
 __all__ = ["rts_smooth", "smooth_steps"]
 

@@ -29,7 +29,7 @@ class EstimateStatus(StrEnum):
     rows with them), or from a diverged state
     (a restart on a row with missing inputs is flagged ``DROPOUT``). ``OUTLIER`` means
     a sensor reading disagreed with the prediction by far more than its noise and was left out
-    (see :class:`~traction.estimation.kalman.OutlierGate`). ``WARM_UP`` means the estimator
+    (see :class:`~traction.estimation.gate.OutlierGate`). ``WARM_UP`` means the estimator
     has too few recent samples to estimate anything (the kinematic estimator's pitch-rate fit
     needs two pitch samples in its window: at the start, or after a long pitch dropout); it
     holds its last value, or reports the pitch with a 30° spread before any.
