@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from traction.control import CONTROLLERS, Command, make_controller
+from traction.control import CONTROLLERS, Command, make_controller, traction_controller
+from traction.control.traction_qp import TractionSolution
 from traction.errors import ConfigError
 from traction.estimation import EstimateStatus, RoverEstimate, RoverMeasurement
 from traction.rover import RockerBogie
@@ -106,16 +107,56 @@ def test_encoder_noise_must_be_positive() -> None:
         make_controller("traction-qp", ROVER, 0.02, encoder_noise=-1.0)
 
 
-def test_traction_qp_uses_a_flagged_fallback_when_no_distribution_holds() -> None:
+@pytest.mark.parametrize("value", [None, "4", -1.0, math.nan])
+def test_traction_qp_gains_must_be_numbers(value: object) -> None:
+    with pytest.raises(ConfigError, match="speed_kp must be a number >= 0"):
+        make_controller("traction-qp", ROVER, 0.02, speed_kp=value)
+
+
+def test_traction_qp_flags_unavoidable_slip_and_applies_the_least_slip_prone_torques() -> None:
     controller = make_controller("traction-qp", ROVER, 0.02)
     rng = np.random.default_rng(1)
-    # All wheels on an 80° slope: holding on needs more torque than the motors have.
+    # All wheels on an 80° slope: the motors can hold the rover, but only at |T|/N near
+    # tan 80° = 5.7, past the optimiser's ratio_limit (1): slip is unavoidable.
     angles = np.full(6, 1.4)
     cmd = controller.step(_measurement(0.0, rng), _estimate(angles), 0.05)
-    assert not all(cmd.qp_found)
+    assert cmd.qp_found == (False, False)
     assert cmd.fallback
-    assert all(s for s in cmd.qp_status)
+    assert [s.split(":", 1)[0] for s in cmd.qp_status] == ["ratio-limit", "ratio-limit"]
+    assert all(5.0 < r < 6.5 for r in cmd.max_ratio)
     assert np.all(np.isfinite(cmd.torques))
+
+
+class _NoDistribution:
+    """An optimiser that finds no distribution at all (NaN tractions, as TractionOptimizer
+    reports when even its diagnosis fails)."""
+
+    def __init__(self, rover: RockerBogie) -> None:
+        self.rover = rover
+
+    def solve(self, pose: object, angles: object, net_force: float = 0.0) -> TractionSolution:
+        nan = np.full(3, math.nan)
+        return TractionSolution(nan, nan, nan, math.nan, False, "solver: infeasible", 0.0)
+
+
+def test_traction_qp_splits_the_demand_equally_without_a_distribution(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The documented last resort: each wheel of the side gets a third of ``r`` times the
+    side's traction demand (its net force share plus its weight along the mean slope)."""
+    monkeypatch.setattr(traction_controller, "TractionOptimizer", _NoDistribution)
+    controller = make_controller("traction-qp", ROVER, 0.02, wheel_gain=0.0)
+    target = 0.05
+    rates = np.full(6, target / ROVER.wheel_radius)  # at the target speed: no speed-loop force
+    m = RoverMeasurement(0.0, 0.1, 0.0, np.zeros(2), np.zeros(2), rates)
+    angles = np.array([0.1, 0.2, 0.3, 0.0, 0.0, 0.3])
+    cmd = controller.step(m, _estimate(angles), target)
+    assert cmd.fallback and not any(cmd.qp_found)
+    assert cmd.net_force == 0.0
+    for side in range(2):
+        demand = ROVER.side_weight * math.sin(float(np.mean(angles[3 * side : 3 * side + 3])))
+        want = np.full(3, ROVER.wheel_radius * demand / 3.0)
+        np.testing.assert_allclose(cmd.torques[3 * side : 3 * side + 3], want, rtol=1e-12)
 
 
 def test_traction_qp_distributes_by_normal_force_on_a_slope() -> None:
@@ -126,7 +167,7 @@ def test_traction_qp_distributes_by_normal_force_on_a_slope() -> None:
     m = RoverMeasurement(0.0, pitch, 0.0, np.zeros(2), np.zeros(2), np.full(6, 0.05 / 0.035))
     cmd = controller.step(m, _estimate(np.full(6, pitch)), 0.05)
     assert all(cmd.qp_found)
-    assert cmd.max_ratio[0] == pytest.approx(math.tan(pitch), rel=0.05)
+    assert cmd.max_ratio[0] == pytest.approx(math.tan(pitch), rel=1e-6)
     left = cmd.torques[:3]
     assert left[0] > left[2]  # the rear wheel carries the most load on a climb
 

@@ -58,11 +58,19 @@ def test_overrides() -> None:
         ({"min_normal_force": 100.0}, "min_normal_force"),
         ({"track_width": 0.01}, "track_width"),
         ({"middle_axle": (math.nan, 0.0)}, "finite"),
+        ({"gravity": True}, "gravity must be a number > 0"),
+        ({"body_mass": "4"}, "body_mass must be a number > 0"),
     ],
 )
 def test_validation(changes: dict[str, object], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         replace(RockerBogie.preset("fsrl-microrover"), **changes)
+
+
+def test_numpy_scalars_are_taken_as_plain_floats() -> None:
+    rover = replace(RockerBogie.preset("fsrl-microrover"), wheel_radius=np.float32(0.035))
+    assert type(rover.wheel_radius) is float
+    assert rover.wheel_radius == pytest.approx(0.035)
 
 
 def test_link_pitches_and_points() -> None:

@@ -249,3 +249,7 @@ def test_non_finite_pose_and_force_are_rejected() -> None:
         equilibrium(rover, SidePose(0.0, math.nan, 0.0), np.zeros(3))
     with pytest.raises(ConfigError, match="net_force"):
         equilibrium(rover, SidePose(), np.zeros(3), math.inf)
+    with pytest.raises(ConfigError, match="net_force must be a number"):
+        equilibrium(rover, SidePose(), np.zeros(3), "1")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="pose must be a SidePose"):
+        equilibrium(rover, (0.0, 0.0, 0.0), np.zeros(3))  # type: ignore[arg-type]

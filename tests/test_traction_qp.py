@@ -18,6 +18,7 @@ from qpsolvers import solve_problem
 from scipy.optimize import linprog
 
 from traction.bench.qp import drive_sequence
+from traction.control import traction_qp
 from traction.control.statics import equilibrium
 from traction.control.traction_qp import (
     TractionOptimizer,
@@ -344,9 +345,83 @@ def test_a_stalling_solver_is_reported_not_raised() -> None:
     assert not sol.found
     assert sol.reason == "solver"
     assert sol.traction.shape == sol.normal.shape == sol.torque.shape == (3,)
-    # And the next call recovers once the solver may work again.
+    # The case itself is easy: an optimiser with OSQP's default iteration limit solves it.
     good = TractionOptimizer(rover).solve(pose, np.array([0.3, -0.2, 0.1]), 2.0)
     assert good.found
+
+
+def test_an_internal_failure_is_reported_with_no_distribution(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Whatever goes wrong inside, solve() returns, and without a distribution it says so by
+    NaN tractions and torques (zeros would read as a valid command to stand still)."""
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("simulated solver crash")
+
+    monkeypatch.setattr(traction_qp, "_dinkelbach", broken)
+    sol = TractionOptimizer(RockerBogie.preset("fsrl-microrover")).solve(
+        SidePose(0.2, -0.1, 0.1), np.array([0.3, -0.2, 0.1]), 2.0
+    )
+    assert not sol.found and sol.reason == "solver" and "simulated solver crash" in sol.status
+    for array in (sol.traction, sol.torque, sol.normal):
+        assert array.shape == (3,) and np.all(np.isnan(array))
+    assert math.isnan(sol.max_ratio)
+
+
+def test_too_few_lps_say_so_and_return_the_best_distribution() -> None:
+    rover = RockerBogie.preset("fsrl-microrover")
+    case = (SidePose(0.2, -0.1, 0.1), np.array([0.3, -0.2, 0.1]), 2.0)
+    sol = TractionOptimizer(rover, max_iterations=1).solve(*case)  # a cold start needs >= 2
+    assert not sol.found
+    assert "not converged in 1 LPs" in sol.status and "raise max_iterations" in sol.status
+    _check_distribution(rover, case, replace(sol, found=True))
+    best = TractionOptimizer(rover).solve(*case)
+    assert sol.max_ratio >= best.max_ratio - 1e-9  # an upper bound, never under-reported
+
+
+def _largest_least_normal_force(rover: RockerBogie, A: np.ndarray, b: np.ndarray) -> float:
+    """max over distributions in equilibrium (any torque, N <= the cap) of min_i N_i [N]."""
+    cap = 10.0 * rover.side_weight
+    res = linprog(
+        np.r_[np.zeros(6), -1.0],
+        A_ub=np.hstack([np.zeros((3, 3)), -np.eye(3), np.ones((3, 1))]),
+        b_ub=np.zeros(3),
+        A_eq=np.hstack([A, np.zeros((4, 1))]),
+        b_eq=b,
+        bounds=[(None, None)] * 3 + [(None, cap)] * 3 + [(None, None)],
+        method="highs",
+    )
+    assert res.status == 0
+    return float(-res.fun)
+
+
+def test_extreme_infeasible_cases_are_explained_not_left_without_a_distribution() -> None:
+    """Extreme random poses, angles and net forces (up to three times the side's weight): every
+    case the main LP finds infeasible is classified like the reference LPs, with a best-effort
+    distribution. Before the elastic LP fell back to HiGHS, 23 of these 800 came back as
+    'solver: infeasible' with NaN normal forces (its proximal iterations had not converged)."""
+    rng = np.random.default_rng(1)
+    reasons: dict[str, int] = {}
+    for name in ("fsrl-microrover", "sojourner"):
+        rover = RockerBogie.preset(name)
+        optimizer = TractionOptimizer(rover, ratio_limit=math.inf)
+        for _ in range(400):
+            pose = SidePose(*rng.uniform(-1.5, 1.5, 1), *rng.uniform(-1.0, 1.0, 2))
+            case = (pose, rng.uniform(-1.5, 1.5, 3), rng.uniform(-3, 3) * rover.side_weight)
+            sol = optimizer.solve(*case)
+            reasons[sol.reason] = reasons.get(sol.reason, 0) + 1
+            assert np.all(np.isfinite(sol.normal)) and np.all(np.isfinite(sol.torque)), sol.status
+            expected = _classify(rover, case)
+            if sol.reason == "solver":  # an LP stalled on a feasible case: the best iterate
+                assert expected == "optimal", (case, sol.status)
+                continue
+            assert sol.reason == expected, (case, sol.status)
+            if expected == "loses-contact":
+                A, b = equilibrium(rover, *case)
+                least = _largest_least_normal_force(rover, A, b)
+                assert np.min(sol.normal) == pytest.approx(least, abs=1e-3 * rover.side_weight)
+    assert reasons.get("loses-contact", 0) > 50 and reasons.get("torque-limit", 0) > 50, reasons
 
 
 @settings(max_examples=60, deadline=None)
@@ -392,6 +467,7 @@ def test_malformed_inputs_raise_config_errors(angles: object) -> None:
     [
         ({"ratio_limit": 0.0}, "ratio_limit"),
         ({"tolerance": 0.5}, "tolerance"),
+        ({"tolerance": "1e-6"}, "tolerance"),
         ({"max_iterations": 0}, "max_iterations"),
         ({"mode": "newton"}, "mode"),
         ({"proximal": -1.0}, "proximal"),

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .checks import is_real_number
 from .errors import ConfigError, UnknownNameError
 
 __all__ = ["PRESETS", "RockerBogie", "SideGeometry", "SidePose", "SideRates", "load_rover"]
@@ -189,8 +190,14 @@ class RockerBogie:
             "gravity": self.gravity,
         }
         for key, value in positive.items():
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            if not is_real_number(value):
+                raise ConfigError(
+                    f"rover {self.name!r}: {key} must be a number > 0, got {value!r} "
+                    f"({type(value).__name__})"
+                )
+            if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"rover {self.name!r}: {key} must be > 0, got {value!r}")
+            object.__setattr__(self, key, float(value))  # numpy scalars become plain floats
         for key in ("rear_axle", "bogie_pivot", "middle_axle", "front_axle", "body_cg"):
             point = getattr(self, key)
             if len(point) != 2 or not all(math.isfinite(v) for v in point):

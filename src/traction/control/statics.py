@@ -50,6 +50,13 @@ Neglected, and why:
 * The d'Alembert force is lumped at the body's centre of mass: the rocker, bogie and wheels'
   share of the inertia (and with it any inertial term in row 4) is left out. Speeds are a few
   cm/s, so ``net_force`` is mostly a slow speed-loop correction, and the body dominates the mass.
+* ``net_force`` acts along the horizontal, where DESIGN.md §4 says "along the path": a rover
+  accelerating up a slope accelerates along it. The difference is the force's vertical part,
+  ``F sin(slope)``; on a 20° climb of the fsrl-microrover the least ratio is 0.6134 with a
+  horizontal force against 0.5809 along the slope at the controller's 2 m/s² clamp, 0.4228
+  against 0.4182 at 0.5 m/s² (a review's check, session 20). The speed loop's integrator makes
+  up what the direction misses; changing it would change every closed-loop result, so it was
+  left as it is.
 * Dynamics (link accelerations, gyroscopic terms), rolling resistance and the wheels' own
   rotational inertia: the rover moves quasi-statically.
 * Lateral effects and load transfer between the left and right sides: each side is a planar
@@ -73,6 +80,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..checks import is_real_number
 from ..errors import ConfigError
 from ..rover import RockerBogie, SidePose
 
@@ -110,16 +118,20 @@ def validate_contact_angles(contact_angles: ArrayLike) -> FloatArray:
 
 
 def _finite(name: str, value: float, unit: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{name} must be a number in [{unit}], got {value!r}") from exc
+    if not is_real_number(value):  # a string or a bool is a mistake, not a number
+        raise ConfigError(f"{name} must be a number in [{unit}], got {value!r}")
+    out = float(value)
     if not math.isfinite(out):
         raise ConfigError(f"{name} must be finite in [{unit}], got {value!r}")
     return out
 
 
 def _validate_pose(pose: SidePose) -> None:
+    if not isinstance(pose, SidePose):
+        raise ConfigError(
+            f"pose must be a SidePose(body_pitch, rocker_angle, bogie_angle) in [rad], got "
+            f"{type(pose).__name__} {pose!r}"
+        )
     for key in ("body_pitch", "rocker_angle", "bogie_angle"):
         _finite(f"pose.{key}", getattr(pose, key), "rad")
 

@@ -68,7 +68,12 @@ proximal-point iterations) tells why and gives the best effort, with ``found=Fal
 * ``"ratio-limit"``: a distribution exists but its least ratio exceeds ``ratio_limit``: slip is
   unavoidable. The solution is the true minimiser.
 * ``"solver: …"``: OSQP did not converge (seen only at ratios far beyond any friction
-  coefficient); the last feasible iterate if any, otherwise zero traction and NaN normal forces.
+  coefficient); the best feasible iterate if any, otherwise NaN tractions, torques and normal
+  forces (no distribution: the caller needs a fallback of its own).
+
+The elastic LP is hard for ADMM (long flat valleys in ``T``). Where its proximal iterations do
+not reach a fixed point, it is solved by scipy's HiGHS instead (``linprog``; off the control
+loop's usual path: only after the main LP has found no distribution).
 
 ``"optimal"`` (with ``found=True``) otherwise.
 """
@@ -88,6 +93,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from qpsolvers import Problem, solve_problem
 
+from ..checks import is_real_number
 from ..errors import ConfigError
 from ..rover import WHEEL_NAMES, RockerBogie, SidePose
 from .statics import equilibrium
@@ -153,7 +159,9 @@ class TractionSolution:
         traction: Wheel tractions ``T`` (rear, middle, front) along the contact tangents in [N].
         normal: Normal forces ``N`` in [N].
         torque: Drive torques ``r T`` in [N·m], positive forward. May exceed the motor limit when
-            ``status`` starts with ``"torque-limit"``: the caller saturates.
+            ``status`` starts with ``"torque-limit"``: the caller saturates. NaN, as are
+            ``traction`` and ``normal``, when there is no distribution at all (see the module
+            docstring's ``"solver"``).
         max_ratio: Largest ``|T_i| / N_i`` of this distribution (dimensionless); ``inf`` if some
             ``N_i <= 0``, NaN if there is no distribution.
         found: Whether this is the optimal distribution within every limit.
@@ -246,9 +254,9 @@ def _admissible(
 
 
 def _check_options(ratio_limit: float, tolerance: float, max_iterations: int) -> None:
-    if not ratio_limit > 0.0:  # inf is allowed: no limit
+    if not (is_real_number(ratio_limit) and ratio_limit > 0.0):  # inf is allowed: no limit
         raise ConfigError(f"ratio_limit must be > 0 (or inf for none), got {ratio_limit!r}")
-    if not (math.isfinite(tolerance) and 0.0 < tolerance < 1e-2):
+    if not (is_real_number(tolerance) and math.isfinite(tolerance) and 0.0 < tolerance < 1e-2):
         raise ConfigError(f"tolerance must be in (0, 0.01), got {tolerance!r}; 1e-6 is typical")
     if not (isinstance(max_iterations, int) and max_iterations >= 1):
         raise ConfigError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
@@ -356,6 +364,7 @@ class _Outer(NamedTuple):  # internal records of the hot path: NamedTuples are c
     ratio: float
     converged: bool
     status: str  # status of the last subproblem
+    failed: bool = False  # whether the last subproblem found no solution (not the count's end)
 
 
 def _dinkelbach(
@@ -368,7 +377,7 @@ def _dinkelbach(
     for _ in range(max_iterations):
         x, status, exact = subsolve(rho, w)
         if x is None:
-            break
+            return _Outer(best, best_ratio, False, status, True)
         new = _max_ratio(x)
         if new < best_ratio:
             best, best_ratio = x, new
@@ -386,8 +395,8 @@ def _solution(
     start: float,
     tally: _Tally,
 ) -> TractionSolution:
-    if x is None:
-        traction, normal = np.zeros(3), np.full(3, math.nan)
+    if x is None:  # no distribution: nothing a caller could apply
+        traction, normal = np.full(3, math.nan), np.full(3, math.nan)
         ratio = math.nan
     else:
         traction, normal = x[:3], x[3:6]
@@ -477,6 +486,8 @@ class _OsqpLP:
     ) -> None:
         self.data = pattern.matrix.data.copy()
         self.positions = pattern.positions
+        self._indices, self._indptr = pattern.matrix.indices, pattern.matrix.indptr
+        self._shape = pattern.matrix.shape
         self.solver = osqp.OSQP()
         try:
             self.solver.setup(P, q, pattern.matrix, l, u, **settings)
@@ -494,6 +505,10 @@ class _OsqpLP:
     def direct(self) -> bool:
         """Whether the direct interface is in use."""
         return self._raw is not None
+
+    def matrix(self) -> sp.csc_matrix:
+        """The constraint matrix as it stands (a copy of its values)."""
+        return sp.csc_matrix((self.data.copy(), self._indices, self._indptr), shape=self._shape)
 
     def set_q(self, q: FloatArray) -> None:
         """Replace the linear cost."""
@@ -567,6 +582,35 @@ class _OsqpLP:
             self.solver.update_settings(eps_abs=self._eps[0], eps_rel=self._eps[1])
 
 
+def _minimise_elastic(
+    lp: _OsqpLP, q: FloatArray, l: FloatArray, u: FloatArray, proximal: float, tally: _Tally
+) -> _LPResult:
+    """The elastic LP ``min q·z`` s.t. ``l ≤ M z ≤ u`` by OSQP's proximal points, or by HiGHS
+    where those do not reach a fixed point (the elastic LP is always feasible: its slacks are
+    unbounded above, so HiGHS failing means a broken input, reported as unsolved)."""
+    res = lp.minimise(q, proximal, tally)
+    if res.solved:
+        return res
+    from scipy.optimize import linprog  # only here: the rare path
+
+    M = lp.matrix().tocsr()
+    equal = l == u
+    upper = ~equal & np.isfinite(u)
+    lower = ~equal & np.isfinite(l)
+    A_ub = sp.vstack([M[upper], -M[lower]]).tocsr()
+    b_ub = np.concatenate([u[upper], -l[lower]])
+    tally.iterations += 1
+    out = linprog(
+        q, A_ub=A_ub, b_ub=b_ub, A_eq=M[equal], b_eq=u[equal], bounds=(None, None), method="highs"
+    )
+    if out.status != 0 or out.x is None:
+        return res._replace(status=f"{res.status}; HiGHS: {out.message}")
+    x = np.asarray(out.x, dtype=float)
+    Mx = M @ x
+    residual = float(max(np.max(l - Mx, initial=0.0), np.max(Mx - u, initial=0.0)))
+    return _LPResult(True, True, False, "solved by HiGHS", x, residual)
+
+
 # -- the OSQP workspace ------------------------------------------------------------------------
 
 
@@ -627,7 +671,7 @@ class TractionOptimizer:
         _check_options(ratio_limit, tolerance, max_iterations)
         if mode not in ("lp", "proximal"):
             raise ConfigError(f"mode must be 'lp' or 'proximal', got {mode!r}")
-        if not (math.isfinite(proximal) and proximal > 0.0):
+        if not (is_real_number(proximal) and math.isfinite(proximal) and proximal > 0.0):
             raise ConfigError(f"proximal must be a finite weight > 0, got {proximal!r}")
         if osqp_interface not in ("direct", "public"):
             raise ConfigError(
@@ -817,7 +861,17 @@ class TractionOptimizer:
             return _solution(outer.x, self.rover, found, status, start, tally)
         self._warm = None
         if outer.x is not None:  # feasible but not certified optimal
-            status = f"{SOLVER}: {outer.status}; ratio not converged in {self.max_iterations} LPs"
+            if outer.failed:
+                status = (
+                    f"{SOLVER}: an LP stalled ({outer.status}) after {tally.iterations} "
+                    "subproblems; the best distribution found is returned, its ratio not "
+                    "certified optimal (try mode='proximal', or a larger OSQP max_iter)"
+                )
+            else:
+                status = (
+                    f"{SOLVER}: ratio not converged in {self.max_iterations} LPs; the best "
+                    "distribution found is returned (raise max_iterations, or tolerance)"
+                )
             return _solution(outer.x, self.rover, False, status, start, tally)
         return self._diagnose(outer.status, eqb, start, tally)
 
@@ -884,14 +938,14 @@ class TractionOptimizer:
         q[6] = 1.0
         lp.solver.update(l=l, u=u)
         lp.solver.warm_start(x=np.zeros(8), y=np.zeros(18))
-        first = lp.minimise(q, self.proximal, tally)
+        first = _minimise_elastic(lp, q, l, u, self.proximal, tally)
         if not first.solved:
             return _solution(None, self.rover, False, f"{SOLVER}: {reason}", start, tally)
         shortfall = max(float(first.x[6]), 0.0)
         q[6], q[7] = 0.0, 1.0
         u[16] = shortfall + tol
         lp.solver.update(l=l, u=u)  # l with u: OSQP 1.1 checks a lone u against the scaled l
-        second = lp.minimise(q, self.proximal, tally)
+        second = _minimise_elastic(lp, q, l, u, self.proximal, tally)
         best = second if second.solved else first
         x = best.x[:6] * W
         if shortfall > 100 * tol:  # well above the solver's accuracy: contact is lost
@@ -951,7 +1005,10 @@ def optimize_traction_qpsolvers(
     A reference path for cross-checks and benchmarks: it reports ``found=False`` with a
     ``"solver: …"`` status when a subproblem fails, without the infeasibility diagnosis.
     ``solver_options`` go to :func:`qpsolvers.solve_problem`; for OSQP they default to
-    :data:`DEFAULT_OSQP_SETTINGS`.
+    :data:`DEFAULT_OSQP_SETTINGS`. Built in physical units, without the workspace's scaling,
+    some LPs are slow for ADMM: with ``solver="osqp"`` 11 of the tests' 40 random sojourner
+    cases fail (one LP needs about 22,000 iterations against ``max_iter`` 4,000); for a
+    reference, use ``"clarabel"`` or ``"daqp"`` (installed with the package).
     """
     start = time.perf_counter()
     _check_options(ratio_limit, tolerance, max_iterations)

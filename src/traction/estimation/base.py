@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import abc
 import math
-import numbers
 from collections.abc import Callable, Iterable, Iterator
 from typing import TypeVar
 
 import numpy as np
 
+from ..checks import is_real_number
 from ..errors import ConfigError, MeasurementError
 from .log import PairEstimates, PairLog
 from .types import PairEstimate, PairMeasurement, SensorNoise
@@ -43,11 +43,6 @@ def with_progress(
             progress(done + k, total)
     if k == 0 or k % PROGRESS_ROWS:
         progress(done + k, total)
-
-
-def is_real_number(value: object) -> bool:
-    """Whether ``value`` is a real number (numpy scalars included), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def check_time_stamp(previous: float, t: float) -> None:
