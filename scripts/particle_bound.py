@@ -39,8 +39,8 @@ import numpy as np
 from traction.bench import command_line, mean_std, publish
 from traction.bench.estimation import load_planar_scenario
 from traction.estimation import ContactEKF, SensorNoise
-from traction.estimation.ekf import TerrainMemory
 from traction.estimation.log import PairLog
+from traction.estimation.memory import TerrainMemory
 from traction.sim.planar import PairTruth, measure
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

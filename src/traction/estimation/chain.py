@@ -30,9 +30,9 @@ import numpy as np
 from ..errors import ConfigError
 from ..rover import FRONT, MIDDLE, REAR, RockerBogie
 from .base import PairEstimator, is_real_number
-from .ekf import TerrainMemory
 from .estimator import Estimator
 from .kinematic import LineFit
+from .memory import TerrainMemory
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .types import EstimateStatus, PairMeasurement, SensorNoise
 

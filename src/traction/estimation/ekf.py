@@ -65,15 +65,17 @@ from .kalman import (
     SPEED_SCALE_STD,
     UNKNOWN_ANGLE_STD,
     KalmanPairEstimator,
+    PropagatedEKF,
     check_log_scale,
     step_status,
 )
+from .memory import TerrainMemory
 from .slip import Forkable, SlipTest
 from .stack import KalmanStep, MeasurementStack, Sensor, reading_weakening
 from .stops import StopDetector
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
-__all__ = ["ContactEKF", "TerrainMemory"]
+__all__ = ["ContactEKF"]
 
 _A, _V1, _V2, _G1, _G2, _K1, _K2 = range(7)
 _DIM = 7
@@ -91,57 +93,6 @@ _Reading = tuple[int, int, float, float, float, float]
 _CHORD_MAX_WEAKENING = 100.0
 
 
-class TerrainMemory:
-    """Contact angles and curvatures remembered against horizontal position, per wheel.
-
-    Positions are binned in cells of ``cell`` metres; a cell keeps the latest value written to
-    it. :meth:`read` returns what the *other* wheel wrote, linearly interpolated between the two
-    nearest written cells around the position (None when the other wheel has not been there).
-
-    Args:
-        cell: Cell length in [m].
-    """
-
-    def __init__(self, cell: float) -> None:
-        self.cell = cell
-        self._cells: tuple[dict[int, tuple[float, float, float, float]], ...] = ({}, {})
-
-    def clear(self) -> None:
-        """Forget everything."""
-        for cells in self._cells:
-            cells.clear()
-
-    def __deepcopy__(self, memo: dict[int, object]) -> TerrainMemory:
-        """A copy that shares the remembered values (immutable tuples): the cells' dicts are
-        copied, not their contents, so a fork (:meth:`ContactEKF.fork`) stays cheap however
-        far the vehicle has gone."""
-        twin = TerrainMemory(self.cell)
-        twin._cells = tuple(dict(cells) for cells in self._cells)
-        return twin
-
-    def write(
-        self, wheel: int, x: float, gamma: float, gamma_var: float, kappa: float, kappa_var: float
-    ) -> None:
-        """Remember wheel ``wheel``'s (0 rear, 1 front) estimate at position ``x`` [m]."""
-        self._cells[wheel][round(x / self.cell)] = (gamma, gamma_var, kappa, kappa_var)
-
-    def read(self, wheel: int, x: float) -> tuple[float, float, float, float] | None:
-        """The other wheel's remembered ``(γ, var γ, κ, var κ)`` at ``x`` for wheel ``wheel``."""
-        cells = self._cells[1 - wheel]
-        u = x / self.cell
-        lo = math.floor(u)
-        a, b = cells.get(lo), cells.get(lo + 1)
-        if a is None or b is None:
-            return None
-        w = u - lo
-        return (
-            (1 - w) * a[0] + w * b[0],
-            max(a[1], b[1]),
-            (1 - w) * a[2] + w * b[2],
-            max(a[3], b[3]),
-        )
-
-
 def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float | None:
     """The log predictive density of the pitch reading in the update ``kf`` just ran with
     ``stack`` (its first row, where the pitch was read and kept), or None."""
@@ -149,22 +100,6 @@ def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float |
         return None
     y, s = float(kf.y[0, 0]), float(kf.S[0, 0])
     return -0.5 * (y * y / s + math.log(s) + _LOG_2PI)
-
-
-class _PropagatedEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with a nonlinear state propagation (its documented extension point):
-    :meth:`predict_x` moves to ``next_x``, which the estimator sets before each ``predict()``
-    (held by the filter, not a callback into the estimator, so that a copy of the estimator
-    propagates its own filters)."""
-
-    x: np.ndarray
-
-    def __init__(self, dim_x: int, dim_z: int) -> None:
-        super().__init__(dim_x, dim_z)
-        self.next_x = np.zeros((dim_x, 1))
-
-    def predict_x(self, u: object = 0) -> None:
-        self.x = self.next_x
 
 
 @dataclass
@@ -579,7 +514,7 @@ class ContactEKF(KalmanPairEstimator):
         return self._kf is not None
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
-        kf = _PropagatedEKF(self.dim, 3)
+        kf = PropagatedEKF(self.dim, 3)
         x = [m.pitch, m.v_rear, m.v_front, m.pitch, m.pitch, 0.0, 0.0]
         sv = self.noise.speed_std
         spread = self.initial_angle_std
@@ -663,8 +598,8 @@ class ContactEKF(KalmanPairEstimator):
             Q[g, k] = Q[k, g] = (q if v >= 0 else -q) * ds**2 / 2.0
             Q[k, k] = q * ds
         kf.F, kf.Q = F, Q
-        if isinstance(kf, _PropagatedEKF):
-            kf.next_x = next_x
+        if isinstance(kf, PropagatedEKF):
+            kf.x_next = next_x
         kf.predict()
         return F
 
@@ -816,7 +751,7 @@ class ContactEKF(KalmanPairEstimator):
         P = kf.P - (d * d / var) * np.outer(Ph, Ph)
         halves = []
         for sign in (1.0, -1.0):
-            child = _PropagatedEKF(self.dim, 3)
+            child = PropagatedEKF(self.dim, 3)
             child.x, child.P = kf.x + sign * shift, P.copy()
             steps = None if h.steps is None else (h.steps if sign > 0 else list(h.steps))
             halves.append(_Hypothesis(child, h.log_weight - math.log(2.0), steps))

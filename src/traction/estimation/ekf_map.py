@@ -60,7 +60,13 @@ from filterpy.kalman import ExtendedKalmanFilter
 from ..errors import ConfigError, NumericalError
 from .base import is_real_number
 from .gate import OutlierGate
-from .kalman import SPEED_SCALE_STD, KalmanPairEstimator, check_log_scale, step_status
+from .kalman import (
+    SPEED_SCALE_STD,
+    KalmanPairEstimator,
+    PropagatedEKF,
+    check_log_scale,
+    step_status,
+)
 from .stack import MeasurementStack, Sensor
 from .stops import StopDetector
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
@@ -106,22 +112,6 @@ def bridge_coefficients(tau: float, h: float, order: int) -> tuple[np.ndarray, n
     """
     K = _qbar(tau, order) @ _phi(h - tau, order).T @ np.linalg.inv(_qbar(h, order))
     return _phi(tau, order) - K @ _phi(h, order), K
-
-
-class _PropagatedEKF(ExtendedKalmanFilter):
-    """filterpy's EKF whose state prediction is computed outside (``predict_x`` is filterpy's
-    documented extension point); ``F`` and ``Q`` are set as attributes as usual."""
-
-    x: np.ndarray
-
-    def __init__(self, dim_x: int, dim_z: int) -> None:
-        super().__init__(dim_x, dim_z)
-        self.x_next: np.ndarray | None = None
-
-    def predict_x(self, u: object = 0) -> None:
-        if self.x_next is not None:
-            self.x = self.x_next
-            self.x_next = None
 
 
 @dataclass(frozen=True)
@@ -437,7 +427,7 @@ class TerrainMapEKF(KalmanPairEstimator):
         self.gate.reset()
 
     def start_filter(self, m: PairMeasurement) -> ExtendedKalmanFilter:
-        kf = _PropagatedEKF(self.dim, 3)
+        kf = PropagatedEKF(self.dim, 3)
         n, order = self.dim, self.order
         x = np.zeros((n, 1))
         P = np.zeros((n, n))

@@ -32,9 +32,30 @@ from .types import EstimateStatus, PairEstimate, PairMeasurement
 __all__ = [
     "KalmanPairEstimator",
     "Kept",
+    "PropagatedEKF",
     "plausible",
     "step_status",
 ]
+
+
+class PropagatedEKF(ExtendedKalmanFilter):
+    """filterpy's EKF whose state prediction is computed outside: :meth:`predict_x`
+    (filterpy's documented extension point) moves the state to ``x_next``, which the estimator
+    sets before each ``predict()``; ``F`` and ``Q`` are set as attributes as usual. The
+    prediction is held by the filter, not a callback into the estimator, so that a copy of an
+    estimator propagates its own filters. Without an ``x_next`` the state stays as it is."""
+
+    x: np.ndarray
+
+    def __init__(self, dim_x: int, dim_z: int) -> None:
+        super().__init__(dim_x, dim_z)
+        self.x_next: np.ndarray | None = None
+
+    def predict_x(self, u: object = 0) -> None:
+        if self.x_next is not None:
+            self.x = self.x_next
+            self.x_next = None
+
 
 #: Standard deviation reported before the filter has started, in [rad].
 UNKNOWN_ANGLE_STD = math.radians(30.0)
