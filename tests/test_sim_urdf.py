@@ -13,7 +13,7 @@ import pytest
 
 from traction.errors import ConfigError
 from traction.rover import PRESETS, RockerBogie, SidePose
-from traction.sim.terrain import Flat
+from traction.sim.terrain import Flat, TerrainGrid
 from traction.sim.urdf import (
     DifferentialSettings,
     RoverHandle,
@@ -53,7 +53,7 @@ def _world_pitch(cid: int, handle: RoverHandle, link: int) -> float:
 
 
 def _on_flat(cid: int, rover: RockerBogie, **kwargs: object) -> RoverHandle:
-    Flat().build(cid)
+    Flat().build(cid, TerrainGrid.for_rover(rover))
     return load_rover(cid, rover, (0.0, 0.0, pivot_height(rover) + 1e-3), **kwargs)  # type: ignore[arg-type]
 
 
@@ -242,7 +242,7 @@ def test_differential_with_one_bogie_on_a_block(client: int) -> None:
     """Raising the left bogie's wheels turns the left rocker front-up, the right one the other way,
     and the body pitch stays the mean of the two rocker pitches without drifting."""
     rover = MICRO
-    Flat().build(client)
+    Flat().build(client, TerrainGrid.for_rover(rover))
     block_height = 0.02
     half = [0.15, 0.05, 0.5 * block_height]
     shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import socket
 import sys
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from click.testing import CliRunner
 
 from traction.cli import main
 from traction.control import CONTROLLERS
+from traction.errors import ConfigError
 from traction.estimation import ESTIMATORS, Estimator
 from traction.registry import Registry
 from traction.rover import RockerBogie
@@ -90,6 +92,22 @@ def test_same_seeds_same_results_across_local_backends(tmp_path: Path) -> None:
         )
     # different seeds do differ (sensor noise)
     assert serial[0].mean_slip_all != serial[1].mean_slip_all
+
+
+def test_a_ray_address_that_does_not_answer_is_one_clear_error() -> None:
+    """Ray itself retries a refused port for minutes, printing warnings; the runner refuses
+    it at once, and says how to start a cluster there."""
+    pytest.importorskip("ray")
+    with socket.socket() as probe:  # a port nothing listens on once it is closed
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    specs = [TrialSpec(short(), "ekf", "traction-qp", 0)]
+    with pytest.raises(
+        ConfigError, match=rf"no Ray cluster answers.*ray start --head --port {port}"
+    ):
+        run_many(specs, backend="ray", address=f"127.0.0.1:{port}")
+    with pytest.raises(ConfigError, match=r"the port must be in 1\.\.65535"):
+        run_many(specs, backend="ray", address="localhost:99999")
 
 
 def test_ray_backend_gives_identical_results() -> None:
@@ -353,6 +371,7 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "50"], "0<x<=1"),
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "0"], "0<x<=1"),
         (["compare", "incline-20", "--address", "1.2.3.4:6379"], "needs --backend ray"),
+        (["compare", "incline-20", "--json", "/proc/x.json"], "cannot create a file in /proc"),
         (["compare", "incline-20", "-e", "ekf,flat,ekf"], "estimator 'ekf' given more than once"),
         (["compare", "incline-20", "-c", "wheel-pi"], "wheel-pi is the comparison's baseline"),
         (["trial", "incline-20", "-e", "tests.plugins:ExplodingEstimatr"], "'ExplodingEstimator'"),

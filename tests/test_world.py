@@ -234,3 +234,31 @@ def test_simulated_normal_forces_match_the_force_model_at_rest(preset: str) -> N
         np.testing.assert_allclose(A[:, 3:] @ normal, b, atol=1e-9)  # the lever rule is exact
         simulated = tr.normal_force[3 * side : 3 * side + 3]
         np.testing.assert_allclose(simulated, normal, rtol=0.05)
+
+
+def test_imu_biases_add_to_the_true_angles_and_rates() -> None:
+    """Issue 4's IMU: pitch, roll and their rates, each with its bias (noise off here)."""
+    spec = SensorSpec(
+        pitch_noise=0.0,
+        rate_noise=0.0,
+        joint_noise=0.0,
+        wheel_rate_noise=0.0,
+        pitch_bias=1.0,
+        roll_bias=-2.0,
+        pitch_rate_bias=0.5,
+        roll_rate_bias=-0.25,
+    )
+    with World(ROVER, Flat(), seed=3, sensors=spec) as w:
+        w.reset(0.0)
+        w.step(np.full(6, 0.05))
+        truth, m = w.truth(), w.sensors()
+    assert m.body_pitch - truth.body_pitch == pytest.approx(math.radians(1.0), abs=1e-12)
+    assert m.body_roll - truth.body_roll == pytest.approx(math.radians(-2.0), abs=1e-12)
+    assert m.body_pitch_rate - truth.body_pitch_rate == pytest.approx(math.radians(0.5), abs=1e-12)
+    assert m.body_roll_rate - truth.body_roll_rate == pytest.approx(math.radians(-0.25), abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["roll_bias", "pitch_rate_bias", "roll_rate_bias"])
+def test_imu_biases_must_be_finite(name: str) -> None:
+    with pytest.raises(ConfigError, match=f"sensors.{name} must be a finite number"):
+        SensorSpec(**{name: math.nan})

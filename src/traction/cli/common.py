@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -220,6 +221,14 @@ def _check_writable_folder(flag: str, path: Path, folder: Path) -> None:
         raise ConfigError(f"{flag} {path}: {folder} is a file, not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ConfigError(f"{flag} {path}: cannot write in {folder} (permission denied)")
+    try:  # what os.access cannot tell: a read-only or virtual file system (/proc), a full disk
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ConfigError(
+            f"{flag} {path}: cannot create a file in {folder} ({exc.strerror or exc}); give a "
+            "path in a folder you can write to"
+        ) from None
 
 
 def _check_writable_parent(flag: str, path: Path) -> None:

@@ -558,12 +558,12 @@ def compare(
     doc["settings_taken_by"] = {item: list(names) for item, names in settings.takers.items()}
     doc["error_messages"] = [{"label": e.label, "seed": e.seed, "error": e.error} for e in errors]
     _json_dump(folder / "compare.json", doc)
-    if json_path is not None:
-        _json_dump(json_path, doc)
     text = settings.text()
     heading = f"# {sc.name}, {_seeds(seeds)}" + (f"\n\nSettings: {text}." if text else "")
     atomic_write_text(folder / "table.md", f"{heading}\n\n{table}\n")
     plot_compare(rows, folder / "compare.png", f"{sc.name}: {_seeds(seeds)} per configuration")
+    if json_path is not None:  # the copy last: the report folder is complete whatever happens
+        _json_dump(json_path, doc)
     say(
         f"{sc.name} ({sc.description}), {_seeds(seeds)} per configuration"
         + (f"; settings: {text}" if text else "")

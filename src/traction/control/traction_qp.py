@@ -159,7 +159,8 @@ class TractionSolution:
         traction: Wheel tractions ``T`` (rear, middle, front) along the contact tangents in [N].
         normal: Normal forces ``N`` in [N].
         torque: Drive torques ``r T`` in [N·m], positive forward. May exceed the motor limit when
-            ``status`` starts with ``"torque-limit"``: the caller saturates. NaN, as are
+            ``status`` starts with ``"torque-limit"`` or ``"loses-contact"`` (a best effort
+            that keeps equilibrium at any torque): the caller saturates. NaN, as are
             ``traction`` and ``normal``, when there is no distribution at all (see the module
             docstring's ``"solver"``).
         max_ratio: Largest ``|T_i| / N_i`` of this distribution (dimensionless); ``inf`` if some

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..checks import is_real_number
 from ..errors import ConfigError
 from ..estimation.rover_types import RoverMeasurement, RoverNoise
 from .truth import Truth
@@ -28,6 +29,9 @@ class SensorSpec:
         pitch_bias: IMU pitch bias in [deg].
         rate_noise: Gyro noise in [deg/s].
         gyro: Whether the IMU reports rates.
+        roll_bias: IMU roll bias in [deg].
+        pitch_rate_bias: Gyro bias of the pitch rate in [deg/s] (with ``gyro``).
+        roll_rate_bias: Gyro bias of the roll rate in [deg/s] (with ``gyro``).
         joint_noise: Rocker and bogie encoder noise in [deg].
         wheel_rate_noise: Wheel encoder noise in [rad/s].
     """
@@ -38,16 +42,24 @@ class SensorSpec:
     gyro: bool = True
     joint_noise: float = 0.1
     wheel_rate_noise: float = 0.02
+    roll_bias: float = 0.0
+    pitch_rate_bias: float = 0.0
+    roll_rate_bias: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("pitch_noise", "rate_noise", "joint_noise", "wheel_rate_noise"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
+            if not (is_real_number(v) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"sensors.{name} must be >= 0, got {v}")
-        if not math.isfinite(self.pitch_bias):
-            raise ConfigError(
-                f"sensors.pitch_bias must be a finite angle in [deg], got {self.pitch_bias}"
-            )
+        for name, unit in (
+            ("pitch_bias", "deg"),
+            ("roll_bias", "deg"),
+            ("pitch_rate_bias", "deg/s"),
+            ("roll_rate_bias", "deg/s"),
+        ):
+            v = getattr(self, name)
+            if not (is_real_number(v) and math.isfinite(v)):
+                raise ConfigError(f"sensors.{name} must be a finite number in [{unit}], got {v}")
 
 
 @dataclass(frozen=True)
@@ -134,9 +146,17 @@ class SensorModel:
         joint_std = math.radians(s.joint_noise)
         normal = rng.standard_normal(18)
         pitch = truth.body_pitch + math.radians(s.pitch_bias) + pitch_std * normal[0]
-        roll = truth.body_roll + pitch_std * normal[1]
-        pitch_rate = truth.body_pitch_rate + rate_std * normal[2] if s.gyro else math.nan
-        roll_rate = truth.body_roll_rate + rate_std * normal[3] if s.gyro else math.nan
+        roll = truth.body_roll + math.radians(s.roll_bias) + pitch_std * normal[1]
+        pitch_rate = (
+            truth.body_pitch_rate + math.radians(s.pitch_rate_bias) + rate_std * normal[2]
+            if s.gyro
+            else math.nan
+        )
+        roll_rate = (
+            truth.body_roll_rate + math.radians(s.roll_rate_bias) + rate_std * normal[3]
+            if s.gyro
+            else math.nan
+        )
         rockers = truth.rocker_angles + joint_std * normal[4:6]
         bogies = truth.bogie_angles + joint_std * normal[6:8]
         wheels = truth.wheel_rates + s.wheel_rate_noise * normal[8:14]

@@ -48,11 +48,11 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError
 from ..rover import RockerBogie
+from .bullet import p
 from .profiles import (
     Bumps as BumpsProfile,
 )
@@ -197,10 +197,11 @@ class TerrainGrid:
     tracks differ.
 
     Attributes:
+        wheel_radius: Smallest wheel radius that will drive on it, in [m] (no default: the
+            rover's, see :meth:`for_rover`).
         x_start: Rear end of the ground in [m].
         x_end: Front end of the ground in [m].
         width: Ground width along y, centred on y = 0, in [m].
-        wheel_radius: Smallest wheel radius that will drive on it, in [m].
         max_cell_x: Upper bound on the cell length along x in [m]; None for ``wheel_radius / 4``.
         max_cell_y: Upper bound on the cell width along y in [m].
         slope_tolerance: Largest slope error of a facet in [rad].
@@ -208,10 +209,10 @@ class TerrainGrid:
         depth: Thickness of boxes below the lowest surface point in [m].
     """
 
+    wheel_radius: float
     x_start: float = -1.0
     x_end: float = 4.0
     width: float = 1.0
-    wheel_radius: float = 0.035
     max_cell_x: float | None = None
     max_cell_y: float = 0.05
     slope_tolerance: float = math.radians(0.5)
@@ -391,13 +392,12 @@ class Terrain(abc.ABC):
                     tiles.append(HeightfieldTile(a, b, dx, dy, mu))
         return tiles
 
-    def build(self, client_id: int, grid: TerrainGrid | None = None) -> list[int]:
+    def build(self, client_id: int, grid: TerrainGrid) -> list[int]:
         """Create the ground in PyBullet world ``client_id``; return the new body ids.
 
         Static bodies with their ``lateralFriction``: the :meth:`heightfield_tiles` unless the
         terrain builds boxes.
         """
-        grid = grid or TerrainGrid()
         bodies = []
         for tile in self.heightfield_tiles(grid):
             body = _heightfield_tile(client_id, self, tile, grid.width)
@@ -518,8 +518,7 @@ class Flat(Terrain):
         self._check_side(side)
         return self._profile
 
-    def build(self, client_id: int, grid: TerrainGrid | None = None) -> list[int]:
-        grid = grid or TerrainGrid()
+    def build(self, client_id: int, grid: TerrainGrid) -> list[int]:
         bodies = []
         for x0, x1, mu in self.friction_map.tiles(grid.x_start, grid.x_end):
             body = _box(
@@ -644,8 +643,7 @@ class Step(Terrain):
         """The step's upper edge (x, z) in [m]."""
         return self.start, max(self.step_height, 0.0)
 
-    def build(self, client_id: int, grid: TerrainGrid | None = None) -> list[int]:
-        grid = grid or TerrainGrid()
+    def build(self, client_id: int, grid: TerrainGrid) -> list[int]:
         bottom = min(0.0, self.step_height) - grid.depth
         bodies = []
         for x0, x1, mu in self.friction_map.tiles(grid.x_start, grid.x_end):

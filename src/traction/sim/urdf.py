@@ -79,11 +79,11 @@ from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
-import pybullet as p
 from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationError
 from ..rover import SIDE_NAMES, WHEEL_NAMES, RockerBogie, SidePose
+from .bullet import p
 
 __all__ = [
     "DifferentialSettings",

@@ -31,7 +31,6 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-import pybullet as p
 from numpy.typing import NDArray
 
 from ..errors import ConfigError, SimulationError
@@ -39,6 +38,7 @@ from ..estimation.rover_types import RoverMeasurement, RoverNoise
 from ..rover import RockerBogie
 from ..sim.planar import PlanarSide
 from .backend import Backend
+from .bullet import p
 from .sensors import FaultSpec, SensorModel, SensorSpec
 from .terrain import Step, Terrain, TerrainGrid
 from .truth import Truth, slip_ratio

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict
@@ -196,6 +197,43 @@ def _run_pool(
     pool.shutdown()
 
 
+#: Seconds to wait for a Ray head's port to answer before giving up (Ray itself retries a
+#: refused connection for minutes, printing a warning every few seconds).
+RAY_CONNECT_TIMEOUT = 5.0
+
+
+def _probe_ray_address(address: str) -> None:
+    """Refuse a ``host:port`` (or ``ray://host:port``) address whose port does not answer.
+
+    ``"auto"`` and other forms are left to Ray.
+
+    Raises:
+        ConfigError: for a port out of range or one that refuses or times out.
+    """
+    bare = address.removeprefix("ray://")
+    host, sep, port_text = bare.rpartition(":")
+    if not sep or not host or not port_text.isdigit():
+        return
+    port = int(port_text)
+    if not 0 < port < 65536:
+        raise ConfigError(f"--address {address!r}: the port must be in 1..65535")
+    try:
+        with socket.create_connection((host.strip("[]"), port), timeout=RAY_CONNECT_TIMEOUT):
+            pass
+    except OSError as exc:
+        reason = (
+            f"no answer within {RAY_CONNECT_TIMEOUT:g} s"
+            if isinstance(exc, TimeoutError)
+            else (exc.strerror or str(exc))
+        )
+        raise ConfigError(
+            f"no Ray cluster answers at {address!r} ({reason}): start one with "
+            f"`ray start --head --port {port}`, "
+            "pass the address `ray status` prints on its head node, or drop --address for a "
+            "local Ray"
+        ) from exc
+
+
 def _run_ray(
     specs: Sequence[TrialSpec],
     todo: list[int],
@@ -210,7 +248,18 @@ def _run_ray(
         ) from None
     started = False
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        if address is not None:
+            _probe_ray_address(address)
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except Exception as exc:  # Ray's own errors are many and unexported: any is fatal here
+            where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
+            raise ConfigError(
+                f"could not start or reach {where}: {type(exc).__name__}: "
+                f"{str(exc).strip().splitlines()[-1] if str(exc).strip() else exc!r}; check the "
+                "address (ray status on the head node prints it), or drop --address for a "
+                "local Ray"
+            ) from exc
         started = True
     try:
         remote = ray.remote(_summary_only)
