@@ -94,9 +94,11 @@ def test_same_seeds_same_results_across_local_backends(tmp_path: Path) -> None:
     assert serial[0].mean_slip_all != serial[1].mean_slip_all
 
 
-def test_a_ray_address_that_does_not_answer_is_one_clear_error() -> None:
+def test_a_ray_address_that_does_not_answer_is_one_clear_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """Ray itself retries a refused port for minutes, printing warnings; the runner refuses
-    it at once, and says how to start a cluster there."""
+    it at once, and says how to start a cluster there (also for RAY_ADDRESS)."""
     pytest.importorskip("ray")
     with socket.socket() as probe:  # a port nothing listens on once it is closed
         probe.bind(("127.0.0.1", 0))
@@ -108,6 +110,9 @@ def test_a_ray_address_that_does_not_answer_is_one_clear_error() -> None:
         run_many(specs, backend="ray", address=f"127.0.0.1:{port}")
     with pytest.raises(ConfigError, match=r"the port must be in 1\.\.65535"):
         run_many(specs, backend="ray", address="localhost:99999")
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")
+    with pytest.raises(ConfigError, match="no Ray cluster answers"):
+        run_many(specs, backend="ray")
 
 
 def test_ray_backend_gives_identical_results() -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -112,7 +113,11 @@ def run_many(
         specs: The trials.
         workers: Local processes (1 runs in this process). Ignored with ``backend="ray"``.
         backend: ``"local"`` or ``"ray"``.
-        address: Ray cluster address (``None`` starts a local Ray instance).
+        address: Ray cluster address: ``host:port``, ``ray://host:port`` or ``"auto"`` (the
+            cluster this machine belongs to); ``None`` takes ``RAY_ADDRESS`` from the
+            environment if set, else starts a new local Ray instance (never one found on
+            the machine: a cluster stopped without ``ray stop`` leaves its address behind,
+            and Ray would wait on it for ever).
         cache: Skip trials already in the cache, and store new ones.
         progress: Called with (done, total) as trials finish.
     """
@@ -248,12 +253,15 @@ def _run_ray(
         ) from None
     started = False
     if not ray.is_initialized():
-        if address is not None:
-            _probe_ray_address(address)
+        if address is None:
+            address = os.environ.get("RAY_ADDRESS") or "local"
+        _probe_ray_address(address)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except Exception as exc:  # Ray's own errors are many and unexported: any is fatal here
-            where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
+            where = (
+                f"the Ray cluster at {address!r}" if address != "local" else "a local Ray instance"
+            )
             raise ConfigError(
                 f"could not start or reach {where}: {type(exc).__name__}: "
                 f"{str(exc).strip().splitlines()[-1] if str(exc).strip() else exc!r}; check the "
