@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import math
 import os
 import re
@@ -21,7 +22,7 @@ from traction.cli import main
 from traction.cli.estimate import coerce_value, parse_params
 from traction.errors import ConfigError, LogFormatError
 from traction.estimation import PairLog, SensorNoise, read_log_csv
-from traction.estimation.log import ESTIMATE_COLUMNS, estimate_noise, unit_warnings
+from traction.estimation.log import ESTIMATE_COLUMNS, PairEstimates, estimate_noise, unit_warnings
 from traction.sim.planar import PairTruth, measure
 
 from .conftest import NOISE
@@ -307,6 +308,7 @@ def test_outputs_that_would_overwrite_the_log_or_each_other_are_refused(
         (["--plot", "{tmp}/fig.txt"], "must end in .png, .pdf, .svg"),
         (["--transient", "-1"], "--transient must be a time >= 0"),
         (["--transient", "nan"], "--transient must be a time >= 0"),
+        (["-o", "/proc/no/such.csv"], "cannot create a file in /proc"),
     ],
 )
 def test_unusable_outputs_and_transients_fail_before_the_run(
@@ -318,9 +320,18 @@ def test_unusable_outputs_and_transients_fail_before_the_run(
     assert "rows," not in text  # before the log is even read
 
 
-def test_a_write_failure_is_a_one_line_error(log_csv: Path) -> None:
-    code, text = _run("estimate", str(log_csv), "-l", "1", "-o", "/proc/no/such.csv")
-    assert code == 1 and "Error: cannot write /proc/no/such.csv" in text
+def test_a_write_failure_is_a_one_line_error(
+    log_csv: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A failure while writing (a disk filling up after the checks passed) is one line."""
+
+    def full_disk(self: object, path: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(PairEstimates, "to_csv", full_disk)
+    out = tmp_path / "est.csv"
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-o", str(out))
+    assert code == 1 and f"Error: cannot write {out}: No space left on device" in text, text
 
 
 def test_a_transient_longer_than_the_log_still_writes_the_estimates(
