@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from traction.cli import main
+from traction.cli import common, main
 from traction.cli.estimate import coerce_value, parse_params
 from traction.errors import ConfigError, LogFormatError
 from traction.estimation import PairLog, SensorNoise, read_log_csv
@@ -308,7 +308,7 @@ def test_outputs_that_would_overwrite_the_log_or_each_other_are_refused(
         (["--plot", "{tmp}/fig.txt"], "must end in .png, .pdf, .svg"),
         (["--transient", "-1"], "--transient must be a time >= 0"),
         (["--transient", "nan"], "--transient must be a time >= 0"),
-        (["-o", "/proc/no/such.csv"], "cannot create a file in /proc"),
+        (["-o", "/proc/no/such.csv"], "--output /proc/no/such.csv: cannot "),
     ],
 )
 def test_unusable_outputs_and_transients_fail_before_the_run(
@@ -318,6 +318,20 @@ def test_unusable_outputs_and_transients_fail_before_the_run(
     code, text = _run("estimate", str(log_csv), "-l", "1", *args)
     assert code in (1, 2) and message in text, text  # 2: click's own usage error
     assert "rows," not in text  # before the log is even read
+
+
+def test_an_output_folder_where_no_file_can_be_created_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What os.access cannot tell (a read-only mount, /proc): a file is created and removed
+    in the folder before any work, and the failure named."""
+
+    def read_only(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(common.tempfile, "TemporaryFile", read_only)
+    with pytest.raises(ConfigError, match=r"cannot create a file in .*Read-only file system"):
+        common.check_output_file("--output", tmp_path / "est.csv")
 
 
 def test_a_write_failure_is_a_one_line_error(

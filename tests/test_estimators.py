@@ -1092,3 +1092,16 @@ def test_ekf_map_twin_starts_afresh_after_a_speed_gap_while_the_map_goes_on(
     rear_out = dataclasses.replace(long_log, v_rear=np.where(out, np.nan, long_log.v_rear))
     est.run(rear_out)
     assert (twin.fresh_starts, est.fresh_starts) == (1, 0)  # type: ignore[attr-defined]
+
+
+def test_names_moved_out_of_kalman_still_import_from_it() -> None:
+    """Plugins written before session 20 import these from traction.estimation.kalman."""
+    from traction.estimation import gate, stack, stops
+    from traction.estimation import kalman as old
+
+    assert old.MeasurementStack is stack.MeasurementStack
+    assert old.SparseMatrix is stack.SparseMatrix
+    assert old.KalmanStep is stack.KalmanStep
+    assert old.Sensor is stack.Sensor
+    assert old.OutlierGate is gate.OutlierGate
+    assert old.StopDetector is stops.StopDetector

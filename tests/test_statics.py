@@ -253,3 +253,14 @@ def test_non_finite_pose_and_force_are_rejected() -> None:
         equilibrium(rover, SidePose(), np.zeros(3), "1")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="pose must be a SidePose"):
         equilibrium(rover, (0.0, 0.0, 0.0), np.zeros(3))  # type: ignore[arg-type]
+
+
+def test_numpy_scalars_and_zero_d_arrays_are_numbers() -> None:
+    rover = RockerBogie.preset("fsrl-microrover")
+    pose = SidePose(np.float32(0.1), np.array(0.05), 0.0)  # type: ignore[arg-type]
+    A, b = equilibrium(rover, pose, np.zeros(3), np.array(2.0))  # type: ignore[arg-type]
+    A2, b2 = equilibrium(rover, SidePose(float(np.float32(0.1)), 0.05, 0.0), np.zeros(3), 2.0)
+    np.testing.assert_array_equal(A, A2)
+    np.testing.assert_array_equal(b, b2)
+    with pytest.raises(ConfigError, match="net_force must be a number"):
+        equilibrium(rover, SidePose(), np.zeros(3), np.array([2.0]))  # type: ignore[arg-type]

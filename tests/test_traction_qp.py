@@ -396,6 +396,25 @@ def _largest_least_normal_force(rover: RockerBogie, A: np.ndarray, b: np.ndarray
     return float(-res.fun)
 
 
+def _least_torque_excess(rover: RockerBogie, A: np.ndarray, b: np.ndarray) -> float:
+    """min over distributions in equilibrium and contact (N_min <= N <= the cap) of
+    max_i |T_i| - T_max [N], T_max the motor limit's traction."""
+    t_max = rover.motor_torque_limit / rover.wheel_radius
+    cap = 10.0 * rover.side_weight
+    rows = np.hstack([np.eye(3), np.zeros((3, 3)), -np.ones((3, 1))])
+    res = linprog(
+        np.r_[np.zeros(6), 1.0],
+        A_ub=np.vstack([rows, rows * [-1, -1, -1, 0, 0, 0, 1]]),
+        b_ub=np.full(6, t_max),
+        A_eq=np.hstack([A, np.zeros((4, 1))]),
+        b_eq=b,
+        bounds=[(None, None)] * 3 + [(rover.min_normal_force, cap)] * 3 + [(None, None)],
+        method="highs",
+    )
+    assert res.status == 0
+    return float(res.fun)
+
+
 def test_extreme_infeasible_cases_are_explained_not_left_without_a_distribution() -> None:
     """Extreme random poses, angles and net forces (up to three times the side's weight): every
     case the main LP finds infeasible is classified like the reference LPs, with a best-effort
@@ -406,6 +425,7 @@ def test_extreme_infeasible_cases_are_explained_not_left_without_a_distribution(
     for name in ("fsrl-microrover", "sojourner"):
         rover = RockerBogie.preset(name)
         optimizer = TractionOptimizer(rover, ratio_limit=math.inf)
+        t_max = rover.motor_torque_limit / rover.wheel_radius
         for _ in range(400):
             pose = SidePose(*rng.uniform(-1.5, 1.5, 1), *rng.uniform(-1.0, 1.0, 2))
             case = (pose, rng.uniform(-1.5, 1.5, 3), rng.uniform(-3, 3) * rover.side_weight)
@@ -417,10 +437,14 @@ def test_extreme_infeasible_cases_are_explained_not_left_without_a_distribution(
                 assert expected == "optimal", (case, sol.status)
                 continue
             assert sol.reason == expected, (case, sol.status)
+            A, b = equilibrium(rover, *case)
             if expected == "loses-contact":
-                A, b = equilibrium(rover, *case)
                 least = _largest_least_normal_force(rover, A, b)
                 assert np.min(sol.normal) == pytest.approx(least, abs=1e-3 * rover.side_weight)
+            if expected == "torque-limit":  # the best effort: the least torque excess
+                excess = float(np.max(np.abs(sol.traction))) - t_max
+                want = _least_torque_excess(rover, A, b)
+                assert excess == pytest.approx(want, abs=1e-3 * rover.side_weight), sol.status
     assert reasons.get("loses-contact", 0) > 50 and reasons.get("torque-limit", 0) > 50, reasons
 
 
@@ -469,6 +493,7 @@ def test_malformed_inputs_raise_config_errors(angles: object) -> None:
         ({"tolerance": 0.5}, "tolerance"),
         ({"tolerance": "1e-6"}, "tolerance"),
         ({"max_iterations": 0}, "max_iterations"),
+        ({"max_iterations": True}, "max_iterations"),
         ({"mode": "newton"}, "mode"),
         ({"proximal": -1.0}, "proximal"),
         ({"osqp_interface": "fast"}, "osqp_interface"),

@@ -111,7 +111,7 @@ def test_a_ray_address_that_does_not_answer_is_one_clear_error(
     with pytest.raises(ConfigError, match=r"the port must be in 1\.\.65535"):
         run_many(specs, backend="ray", address="localhost:99999")
     monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")
-    with pytest.raises(ConfigError, match="no Ray cluster answers"):
+    with pytest.raises(ConfigError, match=r"no Ray cluster answers.*RAY_ADDRESS.*unset RAY_"):
         run_many(specs, backend="ray")
 
 
@@ -376,7 +376,7 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "50"], "0<x<=1"),
         (["sweep", "incline-20", "-p", "terrain.angle=10:12:2", "--level", "0"], "0<x<=1"),
         (["compare", "incline-20", "--address", "1.2.3.4:6379"], "needs --backend ray"),
-        (["compare", "incline-20", "--json", "/proc/x.json"], "cannot create a file in /proc"),
+        (["compare", "incline-20", "--json", "/proc/x.json"], "--json /proc/x.json: cannot "),
         (["compare", "incline-20", "-e", "ekf,flat,ekf"], "estimator 'ekf' given more than once"),
         (["compare", "incline-20", "-c", "wheel-pi"], "wheel-pi is the comparison's baseline"),
         (["trial", "incline-20", "-e", "tests.plugins:ExplodingEstimatr"], "'ExplodingEstimator'"),

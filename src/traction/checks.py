@@ -4,9 +4,19 @@ from __future__ import annotations
 
 import numbers
 
-__all__ = ["is_real_number"]
+import numpy as np
+
+__all__ = ["is_integer", "is_real_number"]
 
 
 def is_real_number(value: object) -> bool:
-    """Whether ``value`` is a real number (numpy scalars included), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    """Whether ``value`` is a real number: a Python or numpy scalar, or a 0-d numpy array of
+    one (``np.array(0.1)``), not a bool."""
+    if isinstance(value, np.ndarray):
+        return value.ndim == 0 and value.dtype.kind in "iuf"
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def is_integer(value: object) -> bool:
+    """Whether ``value`` is an integer (Python or numpy), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)

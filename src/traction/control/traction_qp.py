@@ -93,7 +93,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from qpsolvers import Problem, solve_problem
 
-from ..checks import is_real_number
+from ..checks import is_integer, is_real_number
 from ..errors import ConfigError
 from ..rover import WHEEL_NAMES, RockerBogie, SidePose
 from .statics import equilibrium
@@ -259,7 +259,7 @@ def _check_options(ratio_limit: float, tolerance: float, max_iterations: int) ->
         raise ConfigError(f"ratio_limit must be > 0 (or inf for none), got {ratio_limit!r}")
     if not (is_real_number(tolerance) and math.isfinite(tolerance) and 0.0 < tolerance < 1e-2):
         raise ConfigError(f"tolerance must be in (0, 0.01), got {tolerance!r}; 1e-6 is typical")
-    if not (isinstance(max_iterations, int) and max_iterations >= 1):
+    if not (is_integer(max_iterations) and max_iterations >= 1):
         raise ConfigError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
 
 
@@ -590,7 +590,7 @@ def _minimise_elastic(
     where those do not reach a fixed point (the elastic LP is always feasible: its slacks are
     unbounded above, so HiGHS failing means a broken input, reported as unsolved)."""
     res = lp.minimise(q, proximal, tally)
-    if res.solved:
+    if res.solved and res.prim_res <= _RESIDUAL:  # "solved inaccurate" is not good enough
         return res
     from scipy.optimize import linprog  # only here: the rare path
 
@@ -681,7 +681,7 @@ class TractionOptimizer:
         self._rover = rover
         self._ratio_limit = float(ratio_limit)
         self._tolerance = float(tolerance)
-        self._max_iterations = max_iterations
+        self._max_iterations = int(max_iterations)
         self._mode = mode
         self._proximal = float(proximal)
         self._limits = _Limits.of(rover, normal_force_cap)

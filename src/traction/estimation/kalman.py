@@ -26,16 +26,26 @@ from ..errors import ConfigError, NumericalError
 from .base import PairEstimator, Progress, check_time_stamp, is_real_number
 from .gate import GateCounts, OutlierGate
 from .log import PairEstimates, PairLog
-from .stack import KalmanStep, Sensor
+from .stack import KalmanStep, MeasurementStack, Sensor, SparseMatrix
+from .stops import StopDetector
 from .types import EstimateStatus, PairEstimate, PairMeasurement
 
 __all__ = [
     "KalmanPairEstimator",
+    "KalmanStep",
     "Kept",
+    "MeasurementStack",
+    "OutlierGate",
     "PropagatedEKF",
+    "Sensor",
+    "SparseMatrix",
+    "StopDetector",
     "plausible",
     "step_status",
 ]
+# KalmanStep, MeasurementStack, OutlierGate, Sensor, SparseMatrix and StopDetector live in
+# stack.py, gate.py and stops.py since session 20; they stay importable from here, where
+# plugins written before found them.
 
 
 class PropagatedEKF(ExtendedKalmanFilter):

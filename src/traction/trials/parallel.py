@@ -207,21 +207,24 @@ def _run_pool(
 RAY_CONNECT_TIMEOUT = 5.0
 
 
-def _probe_ray_address(address: str) -> None:
+def _probe_ray_address(address: str, source: str = "--address") -> None:
     """Refuse a ``host:port`` (or ``ray://host:port``) address whose port does not answer.
 
-    ``"auto"`` and other forms are left to Ray.
+    ``"auto"`` and other forms are left to Ray. ``source`` names where the address came from
+    (``--address`` or ``RAY_ADDRESS``), for the message.
 
     Raises:
         ConfigError: for a port out of range or one that refuses or times out.
     """
+    client = address.startswith("ray://")
     bare = address.removeprefix("ray://")
     host, sep, port_text = bare.rpartition(":")
     if not sep or not host or not port_text.isdigit():
         return
     port = int(port_text)
+    drop = "drop --address" if source == "--address" else "unset RAY_ADDRESS"
     if not 0 < port < 65536:
-        raise ConfigError(f"--address {address!r}: the port must be in 1..65535")
+        raise ConfigError(f"{source} {address!r}: the port must be in 1..65535")
     try:
         with socket.create_connection((host.strip("[]"), port), timeout=RAY_CONNECT_TIMEOUT):
             pass
@@ -231,11 +234,15 @@ def _probe_ray_address(address: str) -> None:
             if isinstance(exc, TimeoutError)
             else (exc.strerror or str(exc))
         )
+        start = (
+            "a head's Ray Client server (`ray start --head` opens one on port 10001)"
+            if client
+            else f"one with `ray start --head --port {port}`"
+        )
         raise ConfigError(
-            f"no Ray cluster answers at {address!r} ({reason}): start one with "
-            f"`ray start --head --port {port}`, "
-            "pass the address `ray status` prints on its head node, or drop --address for a "
-            "local Ray"
+            f"no Ray cluster answers at {address!r} ({source}; {reason}): start {start}, "
+            f"pass the address `ray status` prints on its head node, or {drop} for a local "
+            "Ray"
         ) from exc
 
 
@@ -253,9 +260,10 @@ def _run_ray(
         ) from None
     started = False
     if not ray.is_initialized():
+        source = "--address"
         if address is None:
-            address = os.environ.get("RAY_ADDRESS") or "local"
-        _probe_ray_address(address)
+            address, source = os.environ.get("RAY_ADDRESS") or "local", "RAY_ADDRESS"
+        _probe_ray_address(address, source)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except Exception as exc:  # Ray's own errors are many and unexported: any is fatal here
