@@ -824,3 +824,18 @@ def test_estimate_reports_the_innovation_check_and_warns_where_the_log_does_not_
     )
     assert code == 0, text
     assert "innovation" not in text
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["-l", "abc"], "Invalid value for '--wheelbase' / '-l': 'abc' is not a valid float."),
+        ([], "Missing option '--wheelbase' / '-l'."),
+    ],
+)
+def test_a_command_line_that_does_not_parse_is_one_line(
+    log_csv: Path, args: list[str], message: str
+) -> None:
+    code, text = _run("estimate", str(log_csv), *args)
+    assert code == 2
+    assert text.strip().splitlines() == [f"Error: {message} (see 'traction estimate --help')"], text

@@ -1,8 +1,10 @@
 """The ``traction`` command line.
 
 Errors raised on purpose (:class:`~traction.errors.TractionError`), and file-system errors on a
-named file, become one ``Error: …`` line and exit status 1; nothing the user typed should ever
-produce a traceback. Ctrl-C prints ``Aborted!`` and exits with status 130.
+named file, become one ``Error: …`` line and exit status 1; a command line click cannot parse
+(a missing or malformed option) one ``Error: …`` line naming the command's ``--help`` and exit
+status 2; nothing the user typed should ever produce a traceback. Ctrl-C prints ``Aborted!``
+and exits with status 130.
 """
 
 from __future__ import annotations
@@ -22,6 +24,11 @@ class _Group(click.Group):
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
+        except click.UsageError as exc:  # one line, as for every other error; exit status 2
+            if exc.ctx is None:
+                raise
+            message = f"{exc.format_message()} (see '{exc.ctx.command_path} --help')"
+            raise click.UsageError(message) from None
         except TractionError as exc:
             raise click.ClickException(str(exc)) from None
         except OSError as exc:
@@ -35,7 +42,7 @@ class _Group(click.Group):
             raise click.exceptions.Exit(130) from None
 
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(name="traction", cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="traction")
 def main() -> None:
     """Closed-loop traction-control trials for rocker-bogie rovers, with contact-angle
