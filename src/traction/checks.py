@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
 
-__all__ = ["is_integer", "is_real_number"]
+__all__ = ["is_finite_number", "is_integer", "is_real_number"]
 
 
 def is_real_number(value: object) -> bool:
@@ -20,3 +21,8 @@ def is_real_number(value: object) -> bool:
 def is_integer(value: object) -> bool:
     """Whether ``value`` is an integer (Python or numpy), not a bool."""
     return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+
+
+def is_finite_number(value: object) -> bool:
+    """Whether ``value`` is a real number (see :func:`is_real_number`) and finite."""
+    return is_real_number(value) and math.isfinite(value)  # type: ignore[arg-type]

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..checks import is_finite_number
 from ..errors import ConfigError
-from ..estimation.base import is_real_number
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie
 
@@ -46,7 +46,7 @@ class Command:
 def check_period(dt: float) -> float:
     """``dt`` as a control period in [s]; raises :class:`ConfigError` unless finite and > 0
     (subclasses deriving default gains from ``dt`` call it before dividing by it)."""
-    if not (is_real_number(dt) and math.isfinite(dt) and dt > 0):
+    if not (is_finite_number(dt) and dt > 0):
         raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
     return float(dt)
 

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from ..checks import is_real_number
+from ..checks import is_finite_number
 from ..errors import ConfigError
 from ..estimation.chain import RateFit
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
@@ -95,14 +95,12 @@ class TractionQPController(Controller):
             ("max_accel", max_accel),
             ("wheel_gain", self.wheel_gain),
         ):
-            if not (is_real_number(v) and math.isfinite(v) and v >= 0):
+            if not (is_finite_number(v) and v >= 0):
                 raise ConfigError(f"{key} must be a number >= 0, got {v!r}")
         self.speed_kp = speed_kp
         self.speed_ki = speed_ki
         self.max_accel = max_accel
-        if not (
-            is_real_number(encoder_noise) and math.isfinite(encoder_noise) and encoder_noise > 0
-        ):
+        if not (is_finite_number(encoder_noise) and encoder_noise > 0):
             raise ConfigError(f"encoder_noise must be > 0 rad, got {encoder_noise!r}")
         if rolling_rates and kinematic_targets:
             raise ConfigError(

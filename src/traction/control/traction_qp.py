@@ -93,7 +93,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from qpsolvers import Problem, solve_problem
 
-from ..checks import is_integer, is_real_number
+from ..checks import is_finite_number, is_integer, is_real_number
 from ..errors import ConfigError
 from ..rover import WHEEL_NAMES, RockerBogie, SidePose
 from .statics import equilibrium
@@ -257,7 +257,7 @@ def _admissible(
 def _check_options(ratio_limit: float, tolerance: float, max_iterations: int) -> None:
     if not (is_real_number(ratio_limit) and ratio_limit > 0.0):  # inf is allowed: no limit
         raise ConfigError(f"ratio_limit must be > 0 (or inf for none), got {ratio_limit!r}")
-    if not (is_real_number(tolerance) and math.isfinite(tolerance) and 0.0 < tolerance < 1e-2):
+    if not (is_finite_number(tolerance) and 0.0 < tolerance < 1e-2):
         raise ConfigError(f"tolerance must be in (0, 0.01), got {tolerance!r}; 1e-6 is typical")
     if not (is_integer(max_iterations) and max_iterations >= 1):
         raise ConfigError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
@@ -672,7 +672,7 @@ class TractionOptimizer:
         _check_options(ratio_limit, tolerance, max_iterations)
         if mode not in ("lp", "proximal"):
             raise ConfigError(f"mode must be 'lp' or 'proximal', got {mode!r}")
-        if not (is_real_number(proximal) and math.isfinite(proximal) and proximal > 0.0):
+        if not (is_finite_number(proximal) and proximal > 0.0):
             raise ConfigError(f"proximal must be a finite weight > 0, got {proximal!r}")
         if osqp_interface not in ("direct", "public"):
             raise ConfigError(

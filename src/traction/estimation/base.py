@@ -9,7 +9,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from ..checks import is_real_number
+from ..checks import is_finite_number, is_real_number
 from ..errors import ConfigError, MeasurementError
 from .log import PairEstimates, PairLog
 from .types import PairEstimate, PairMeasurement, SensorNoise
@@ -76,7 +76,7 @@ class PairEstimator(abc.ABC):
     name: str = ""
 
     def __init__(self, wheelbase: float, noise: SensorNoise) -> None:
-        if not (is_real_number(wheelbase) and math.isfinite(wheelbase) and wheelbase > 0):
+        if not (is_finite_number(wheelbase) and wheelbase > 0):
             raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
         if not isinstance(noise, SensorNoise):
             raise ConfigError(f"noise must be a SensorNoise, got {type(noise).__name__}")

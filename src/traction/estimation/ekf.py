@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from ..checks import is_finite_number
 from ..errors import ConfigError, NumericalError
 from .base import check_time_stamp, is_real_number
 from .gate import OutlierGate
@@ -268,7 +269,7 @@ class ContactEKF(KalmanPairEstimator):
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
         ):
-            if not (is_real_number(value) and math.isfinite(value) and value > 0):
+            if not (is_finite_number(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
         if not (is_real_number(split_delta) and 0.0 < split_delta < 1.0):
             raise ConfigError(f"split_delta must be between 0 and 1, got {split_delta!r}")
@@ -276,7 +277,7 @@ class ContactEKF(KalmanPairEstimator):
             raise ConfigError(f"prune_weight must be between 0 and 0.5, got {prune_weight!r}")
         if sign_gate is None:
             sign_gate = 0.0 if sign_hypotheses else 1.0
-        if not (is_real_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
+        if not (is_finite_number(sign_gate) and sign_gate >= 0):
             raise ConfigError(f"sign_gate must be >= 0, got {sign_gate!r}")
         if sign_hypotheses and sign_gate > 0:
             raise ConfigError(
@@ -288,7 +289,7 @@ class ContactEKF(KalmanPairEstimator):
         self.speed_psd = speed_psd
         self.pitch_psd = pitch_psd
         self.rigidity_std = rigidity_scale * noise.speed_std
-        if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):
+        if not (is_finite_number(stop_sigmas) and stop_sigmas >= 0):
             raise ConfigError(f"stop_sigmas must be a number >= 0, got {stop_sigmas!r}")
         #: Which wheels stand still (from the raw speed readings).
         self.stops = StopDetector(noise.speed_std, float(stop_sigmas))

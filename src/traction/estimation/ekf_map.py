@@ -57,8 +57,8 @@ from typing import Any
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from ..checks import is_finite_number
 from ..errors import ConfigError, NumericalError
-from .base import is_real_number
 from .gate import OutlierGate
 from .kalman import (
     SPEED_SCALE_STD,
@@ -251,7 +251,7 @@ class TerrainMapEKF(KalmanPairEstimator):
             ("initial_curvature_std", initial_curvature_std),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
         ):
-            if not (is_real_number(value) and math.isfinite(value) and value > 0):
+            if not (is_finite_number(value) and value > 0):
                 raise ConfigError(f"{key} must be a number > 0, got {value!r}")
         if not (_is_integer(order) and 3 <= order <= 6):
             raise ConfigError(f"order must be 3 to 6 derivatives per node, got {order!r}")
@@ -260,7 +260,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 f"node_spacing must be at most 0.5 wheelbases, got {node_spacing!r}: "
                 "coarser nodes cannot follow the terrain features the body feels"
             )
-        if not (is_real_number(wheelbase) and math.isfinite(wheelbase) and wheelbase > 0):
+        if not (is_finite_number(wheelbase) and wheelbase > 0):
             raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
         l = float(wheelbase)
         m = int(order)
@@ -281,22 +281,22 @@ class TerrainMapEKF(KalmanPairEstimator):
         self._learn_speed_scale(speed_scale_std, speed_scale_psd, self.map_dim, speed_scale_mean)
         self.dim = self.map_dim + (0 if speed_scale_std is None else 1)
         self.speed_psd = speed_psd
-        if not (is_real_number(stop_sigmas) and math.isfinite(stop_sigmas) and stop_sigmas >= 0):
+        if not (is_finite_number(stop_sigmas) and stop_sigmas >= 0):
             raise ConfigError(f"stop_sigmas must be a number >= 0, got {stop_sigmas!r}")
         #: Which wheels stand still (from the raw speed readings).
         self.stops = StopDetector(noise.speed_std, float(stop_sigmas))
         self.odometry_psd = odometry_psd
         self.initial_slope_std = initial_slope_std
         self.initial_curvature_std = initial_curvature_std / l
-        if not (is_real_number(sign_gate) and math.isfinite(sign_gate) and sign_gate >= 0):
+        if not (is_finite_number(sign_gate) and sign_gate >= 0):
             raise ConfigError(f"sign_gate must be a number >= 0, got {sign_gate!r}")
         self.sign_gate = sign_gate
         self.front_speed = front_speed
-        if not (is_real_number(guard_sigmas) and math.isfinite(guard_sigmas) and guard_sigmas > 0):
+        if not (is_finite_number(guard_sigmas) and guard_sigmas > 0):
             raise ConfigError(f"guard_sigmas must be a number > 0, got {guard_sigmas!r}")
         self.guard_sigmas = guard_sigmas
         rate_std = pitch_rate_model_std
-        if not (is_real_number(rate_std) and math.isfinite(rate_std) and rate_std >= 0):
+        if not (is_finite_number(rate_std) and rate_std >= 0):
             raise ConfigError(f"pitch_rate_model_std must be a number >= 0, got {rate_std!r}")
         gyro = noise.pitch_rate_std
         self._rate_var = math.nan if gyro is None else gyro**2 + pitch_rate_model_std**2

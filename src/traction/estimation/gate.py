@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 from filterpy.kalman import ExtendedKalmanFilter
 
+from ..checks import is_finite_number
 from ..errors import ConfigError
-from .base import is_real_number
 from .log import MAX_MEDIAN_STEP
 from .stack import MeasurementStack, Sensor
 
@@ -103,11 +103,9 @@ class OutlierGate:
     """
 
     def __init__(self, sigmas: float | None, hold: float) -> None:
-        if sigmas is not None and not (
-            is_real_number(sigmas) and math.isfinite(sigmas) and sigmas > 0
-        ):
+        if sigmas is not None and not (is_finite_number(sigmas) and sigmas > 0):
             raise ConfigError(f"outlier_sigmas must be a number > 0 or None, got {sigmas!r}")
-        if not (is_real_number(hold) and math.isfinite(hold) and hold >= 0):
+        if not (is_finite_number(hold) and hold >= 0):
             raise ConfigError(f"outlier_hold must be a time >= 0 in [s], got {hold!r}")
         self.sigmas = sigmas
         self.hold = float(hold)

@@ -22,8 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from ..checks import is_finite_number
 from ..errors import ConfigError, NumericalError
-from .base import PairEstimator, Progress, check_time_stamp, is_real_number
+from .base import PairEstimator, Progress, check_time_stamp
 from .gate import GateCounts, OutlierGate
 from .log import PairEstimates, PairLog
 from .stack import KalmanStep, MeasurementStack, Sensor, SparseMatrix
@@ -143,7 +144,7 @@ def checked_scale_psd(std: float | None, psd: float | None) -> float:
             "speed_scale_std=None turns off: drop speed_scale_psd, or leave speed_scale_std at "
             "its default (0.05)"
         )
-    if not (is_real_number(psd) and math.isfinite(psd) and psd >= 0):
+    if not (is_finite_number(psd) and psd >= 0):
         raise ConfigError(f"speed_scale_psd must be a number >= 0 in [1/s], got {psd!r}")
     return float(psd)
 
@@ -165,7 +166,7 @@ def checked_scale_mean(std: float | None, mean: float | None) -> float:
             "pass speed_scale_std too (the ± traction estimate printed with the scale, say), "
             "or drop speed_scale_mean"
         )
-    if not (is_real_number(mean) and math.isfinite(mean) and mean > 0):
+    if not (is_finite_number(mean) and mean > 0):
         raise ConfigError(f"speed_scale_mean must be a number > 0, got {mean!r}")
     log_mean = math.log(mean)
     if abs(log_mean) > MAX_LOG_SCALE:

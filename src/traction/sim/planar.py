@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from ..checks import is_finite_number
 from ..errors import ConfigError
 from ..estimation.base import is_real_number
 from ..estimation.log import PairLog
@@ -245,7 +246,7 @@ def measure(
             raise ConfigError(f"{name} must be in [0, 1), got {s!r}")
     if not (is_real_number(spike_rate) and 0.0 <= spike_rate < 1.0):
         raise ConfigError(f"spike_rate must be in [0, 1), got {spike_rate!r}")
-    if not (is_real_number(spike_size) and math.isfinite(spike_size) and spike_size >= 0.0):
+    if not (is_finite_number(spike_size) and spike_size >= 0.0):
         raise ConfigError(f"spike_size must be a finite number >= 0, got {spike_size!r}")
     n = truth.t.size
     pitch = truth.pitch + noise.pitch_std * rng.standard_normal(n)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..checks import is_real_number
+from ..checks import is_finite_number
 from ..errors import ConfigError
 from ..estimation.rover_types import RoverMeasurement, RoverNoise
 from .truth import Truth
@@ -49,7 +49,7 @@ class SensorSpec:
     def __post_init__(self) -> None:
         for name in ("pitch_noise", "rate_noise", "joint_noise", "wheel_rate_noise"):
             v = getattr(self, name)
-            if not (is_real_number(v) and math.isfinite(v) and v >= 0):
+            if not (is_finite_number(v) and v >= 0):
                 raise ConfigError(f"sensors.{name} must be >= 0, got {v}")
         for name, unit in (
             ("pitch_bias", "deg"),
@@ -58,7 +58,7 @@ class SensorSpec:
             ("roll_rate_bias", "deg/s"),
         ):
             v = getattr(self, name)
-            if not (is_real_number(v) and math.isfinite(v)):
+            if not (is_finite_number(v)):
                 raise ConfigError(f"sensors.{name} must be a finite number in [{unit}], got {v}")
 
 

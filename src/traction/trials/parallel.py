@@ -267,14 +267,14 @@ def _run_ray(
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except Exception as exc:  # Ray's own errors are many and unexported: any is fatal here
-            where = (
-                f"the Ray cluster at {address!r}" if address != "local" else "a local Ray instance"
-            )
+            last_line = (str(exc).strip().splitlines() or [repr(exc)])[-1]
+            if address == "local":
+                where, hint = "a local Ray instance", "see Ray's logs under /tmp/ray"
+            else:
+                where = f"the Ray cluster at {address!r} ({source})"
+                hint = "check the address (`ray status` on the head node prints it)"
             raise ConfigError(
-                f"could not start or reach {where}: {type(exc).__name__}: "
-                f"{str(exc).strip().splitlines()[-1] if str(exc).strip() else exc!r}; check the "
-                "address (ray status on the head node prints it), or drop --address for a "
-                "local Ray"
+                f"could not start or reach {where}: {type(exc).__name__}: {last_line}; {hint}"
             ) from exc
         started = True
     try:
