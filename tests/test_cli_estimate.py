@@ -12,6 +12,7 @@ import stat
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from click.testing import CliRunner
 
 from traction.cli import common, main
 from traction.cli.estimate import coerce_value, parse_params
-from traction.errors import ConfigError, LogFormatError
+from traction.errors import ConfigError, EstimatorError, LogFormatError, NumericalError
 from traction.estimation import PairLog, SensorNoise, read_log_csv
 from traction.estimation.log import ESTIMATE_COLUMNS, PairEstimates, estimate_noise, unit_warnings
 from traction.sim.planar import PairTruth, measure
@@ -369,6 +370,23 @@ def test_a_broken_plugin_is_a_one_line_error(log_csv: Path, plugin: str, message
     assert code == 1
     error = [line for line in text.splitlines() if line.startswith("Error: ")]
     assert len(error) == 1 and re.search(message, error[0]), text
+
+
+def test_running_estimator_wraps_only_foreign_exceptions() -> None:
+    log = Path("some/log.csv")
+    foreign = r"^estimator 'x' failed on some.log.csv: KeyError"
+    with pytest.raises(EstimatorError, match=foreign), common.running_estimator("x", log):
+        raise KeyError("k")
+    # The package's own errors pass through unchanged, for the command to word them.
+    with pytest.raises(NumericalError, match=r"^diverged$"), common.running_estimator("x", log):
+        raise NumericalError("diverged")
+    # filterpy's and scipy's numerical warnings are silenced inside, not after.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with common.running_estimator("x", log):
+            warnings.warn("ill-conditioned", RuntimeWarning, stacklevel=1)
+        with pytest.raises(RuntimeWarning):
+            warnings.warn("ill-conditioned", RuntimeWarning, stacklevel=1)
 
 
 def test_a_missing_pitch_rate_is_not_a_dropout(tmp_path: Path, planar_truth: PairTruth) -> None:

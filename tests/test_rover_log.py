@@ -725,6 +725,21 @@ def test_estimate_rover_refuses_an_estimate_breaking_the_contract(
     assert not (tmp_path / "out.csv").exists()
 
 
+def test_estimate_rover_reports_a_plugin_failure_in_one_line(
+    sensors_csv: Path, tmp_path: Path
+) -> None:
+    plugin = "tests.plugins:ExplodingEstimator"
+    out = tmp_path / "out.csv"
+    code, text = _cli(
+        "estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-e", plugin, "-o", str(out)
+    )
+    errors = [line for line in text.splitlines() if line.startswith("Error: ")]
+    assert code == 1 and len(errors) == 1, text
+    assert f"estimator {plugin!r} failed on " in errors[0]
+    assert errors[0].endswith("RuntimeError: plugin bug") and "Traceback" not in text
+    assert not out.exists()
+
+
 def test_an_unknown_estimator_lists_what_runs_on_a_log(sensors_csv: Path) -> None:
     code, text = _cli("estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-e", "ekff")
     known = text.partition("(known: ")[2].partition(")")[0].split(", ")

@@ -6,6 +6,7 @@ import math
 import os
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,7 +16,7 @@ import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from ..errors import ConfigError
+from ..errors import ConfigError, EstimatorError, TractionError
 
 if TYPE_CHECKING:
     from ..trials.scenario import Scenario
@@ -33,11 +34,37 @@ __all__ = [
     "noise_option",
     "positive_option",
     "progress_bar",
+    "running_estimator",
     "say",
     "seed_option",
     "warn_overspeed",
     "write_named",
 ]
+
+
+@contextmanager
+def running_estimator(name: str, log_path: Path) -> Iterator[None]:
+    """Run estimator ``name`` over the log at ``log_path`` inside this block.
+
+    filterpy's and scipy's warnings about ill-conditioned steps are silenced (the estimators'
+    own checks report what matters: a failed update raises ``NumericalError``, a diverged
+    state restarts). The package's own errors pass through; any other exception, a plugin's
+    own failure (or, in a built-in, a bug), becomes one :class:`EstimatorError` line naming
+    the estimator and the log.
+    """
+    from scipy.linalg import LinAlgWarning
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            warnings.simplefilter("ignore", LinAlgWarning)
+            yield
+    except TractionError:
+        raise
+    except Exception as exc:
+        raise EstimatorError(
+            f"estimator {name!r} failed on {log_path}: {type(exc).__name__}: {exc}"
+        ) from exc
 
 
 def count_option(*names: str, default: int, help: str) -> Callable[[Any], Any]:

@@ -6,13 +6,11 @@ import inspect
 import math
 import types
 import typing
-import warnings
 from pathlib import Path
 from typing import Union
 
 import click
 import numpy as np
-from scipy.linalg import LinAlgWarning
 
 from ..errors import (
     ConfigError,
@@ -57,6 +55,7 @@ from .common import (
     log_options,
     noise_option,
     progress_bar,
+    running_estimator,
     say,
     say_slip_tests,
     write_named,
@@ -358,11 +357,7 @@ def estimate(
         f"speed {noise.speed_std:.3g} m/s{rate_text}"
     )
     try:
-        with warnings.catch_warnings():
-            # filterpy and scipy warn on ill-conditioned steps; the checks below report what
-            # matters (a failed update raises NumericalError, a diverged state restarts).
-            warnings.simplefilter("ignore", RuntimeWarning)
-            warnings.simplefilter("ignore", LinAlgWarning)
+        with running_estimator(estimator, log_path):
             est = factory(wheelbase, noise, **settings)
             with progress_bar("estimating", len(log)) as update:
                 if smooth:
@@ -377,12 +372,6 @@ def estimate(
         raise NumericalError(
             f"{exc} (if the log's units may be off: t in s, pitch in rad, speeds in m/s, "
             "--wheelbase in m)"
-        ) from exc
-    except TractionError:
-        raise
-    except Exception as exc:  # a plugin's own failure (or, in a built-in, a bug)
-        raise EstimatorError(
-            f"estimator {estimator!r} failed on {log_path}: {type(exc).__name__}: {exc}"
         ) from exc
     _check_result(estimator, result, len(log))
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"

@@ -10,9 +10,8 @@ from pathlib import Path
 
 import click
 import numpy as np
-from scipy.linalg import LinAlgWarning
 
-from ..errors import ConfigError, EstimatorError, TractionError, UnknownNameError
+from ..errors import ConfigError, EstimatorError, UnknownNameError
 from ..estimation import (
     ESTIMATORS,
     PAIR_ESTIMATORS,
@@ -47,6 +46,7 @@ from .common import (
     log_options,
     noise_option,
     progress_bar,
+    running_estimator,
     say,
     say_slip_tests,
     write_named,
@@ -484,24 +484,16 @@ def estimate_rover(
         + f"joints {math.degrees(noise.joint_std):.3g} deg, wheel rates "
         f"{noise.wheel_rate_std:.3g} rad/s, slip {noise.slip_speed_std:.3g} m/s{slip_source}"
     )
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            warnings.simplefilter("ignore", LinAlgWarning)
+    with running_estimator(estimator, log_path):
+        try:
             est = factory(rover, noise, **settings)
             with progress_bar("estimating", len(log)) as update:
                 if smooth:
                     result = rts_smooth_rover(est, log, update)
                 else:
                     result = run_rover_estimator(est, log, update)
-    except EstimatorError as exc:
-        raise EstimatorError(f"estimator {estimator!r}: {exc}") from exc
-    except TractionError:
-        raise
-    except Exception as exc:  # a plugin's own failure (or, in a built-in, a bug)
-        raise EstimatorError(
-            f"estimator {estimator!r} failed on {log_path}: {type(exc).__name__}: {exc}"
-        ) from exc
+        except EstimatorError as exc:  # the estimator's own (not a wrapped plugin failure)
+            raise EstimatorError(f"estimator {estimator!r}: {exc}") from exc
     _check_result(estimator, result, len(log))
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
     write_named(result.to_csv, out)
