@@ -40,7 +40,18 @@ from traction.sim.planar import measure
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario, preset_names
 
-PAIR_ROWS = ("ekf-paper", "ekf", "ekf-map", SMOOTHER, MAP_SMOOTHER)
+#: Row label -> (registry name, settings, smoothed?). The two diagnostic rows (not defaults)
+#: count ``ekf``'s chord rule per distance (``chord_length``, see ``ContactEKF``), to show
+#: how much of the smoother's overconfidence is the white rule's repeated model error.
+PAIR_ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
+    "ekf-paper": ("ekf-paper", {}, False),
+    "ekf": ("ekf", {}, False),
+    "ekf-map": ("ekf-map", {}, False),
+    SMOOTHER: (SMOOTHERS[SMOOTHER], {}, True),
+    MAP_SMOOTHER: (SMOOTHERS[MAP_SMOOTHER], {}, True),
+    "ekf, chord_length 0.1 (diagnostic)": ("ekf", {"chord_length": 0.1}, False),
+    "ekf, chord_length 0.1, + RTS smoother (diagnostic)": ("ekf", {"chord_length": 0.1}, True),
+}
 VARIANT_TITLES = {
     "paper": "paper noise (σv = 10 % of the front-speed range)",
     "hard": "harder (σv = 0.02 m/s)",
@@ -62,21 +73,22 @@ class Scores:
 
 def run_pair(job: tuple[str, str, int]) -> tuple[str, str, int, Scores]:
     """One pair estimator (or smoother) on one benchmark log: (rear, front) scores."""
-    variant, name, seed = job
+    variant, label, seed = job
+    name, params, smooth = PAIR_ROWS[label]
     sc = load_planar_scenario()
     truth = sc.truth()
     true = sc.true_noise(truth, variant)
     assumed = true.scaled(sc.noise.r_factor)
     log = measure(truth, true, np.random.default_rng(seed))
-    est = PAIR_ESTIMATORS.make(SMOOTHERS.get(name, name), sc.vehicle.wheelbase, assumed)
-    result = rts_smooth(est, log) if name in SMOOTHERS else est.run(log)
+    est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, assumed, **params)
+    result = rts_smooth(est, log) if smooth else est.run(log)
     keep = result.t >= result.t[0] + sc.sampling.transient
     errs = (
         (result.gamma_rear - truth.gamma_rear)[keep],
         (result.gamma_front - truth.gamma_front)[keep],
     )
     stds = (result.gamma_rear_std[keep], result.gamma_front_std[keep])
-    return variant, name, seed, _scores(errs, stds)
+    return variant, label, seed, _scores(errs, stds)
 
 
 def run_rover(job: tuple[str, str, int]) -> tuple[str, str, int, Scores]:
