@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from scipy.linalg import LinAlgWarning
 
 from traction.cli import common, main
 from traction.cli.estimate import coerce_value, parse_params
@@ -377,16 +378,29 @@ def test_running_estimator_wraps_only_foreign_exceptions() -> None:
     foreign = r"^estimator 'x' failed on some.log.csv: KeyError"
     with pytest.raises(EstimatorError, match=foreign), common.running_estimator("x", log):
         raise KeyError("k")
+    # A plugin's StopIteration too (contextlib.contextmanager would re-raise it bare).
+    stop = r"^estimator 'x' failed on some.log.csv: StopIteration"
+    with pytest.raises(EstimatorError, match=stop), common.running_estimator("x", log):
+        next(iter(()))
     # The package's own errors pass through unchanged, for the command to word them.
-    with pytest.raises(NumericalError, match=r"^diverged$"), common.running_estimator("x", log):
-        raise NumericalError("diverged")
-    # filterpy's and scipy's numerical warnings are silenced inside, not after.
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    for error in (NumericalError("diverged"), EstimatorError("bad"), ConfigError("typo")):
+        with pytest.raises(type(error)) as caught, common.running_estimator("x", log):
+            raise error
+        assert caught.value is error
+    with pytest.raises(KeyboardInterrupt), common.running_estimator("x", log):
+        raise KeyboardInterrupt
+    # filterpy's and scipy's numerical warnings are silenced inside, not after; others show.
+    with warnings.catch_warnings(record=True) as shown:
+        warnings.simplefilter("always")
         with common.running_estimator("x", log):
             warnings.warn("ill-conditioned", RuntimeWarning, stacklevel=1)
-        with pytest.raises(RuntimeWarning):
-            warnings.warn("ill-conditioned", RuntimeWarning, stacklevel=1)
+            warnings.warn("ill-conditioned", LinAlgWarning, stacklevel=1)
+            warnings.warn("inside", UserWarning, stacklevel=1)
+        warnings.warn("after", RuntimeWarning, stacklevel=1)
+    assert [(w.category, str(w.message)) for w in shown] == [
+        (UserWarning, "inside"),
+        (RuntimeWarning, "after"),
+    ]
 
 
 def test_a_missing_pitch_rate_is_not_a_dropout(tmp_path: Path, planar_truth: PairTruth) -> None:

@@ -10,6 +10,7 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
+from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -42,28 +43,44 @@ __all__ = [
 ]
 
 
-@contextmanager
-def running_estimator(name: str, log_path: Path) -> Iterator[None]:
-    """Run estimator ``name`` over the log at ``log_path`` inside this block.
+class running_estimator:  # noqa: N801 (used as a context manager, like a function)
+    """Run estimator ``name`` over the log at ``log_path`` inside this ``with`` block.
 
     filterpy's and scipy's warnings about ill-conditioned steps are silenced (the estimators'
     own checks report what matters: a failed update raises ``NumericalError``, a diverged
     state restarts). The package's own errors pass through; any other exception, a plugin's
     own failure (or, in a built-in, a bug), becomes one :class:`EstimatorError` line naming
-    the estimator and the log.
-    """
-    from scipy.linalg import LinAlgWarning
+    the estimator and the log. (A class, not a generator: ``contextlib.contextmanager`` would
+    re-raise a plugin's ``StopIteration`` instead of the error that wraps it.)
 
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            warnings.simplefilter("ignore", LinAlgWarning)
-            yield
-    except TractionError:
-        raise
-    except Exception as exc:
+    Args:
+        name: The estimator's name, as the user gave it.
+        log_path: The log it runs on.
+    """
+
+    def __init__(self, name: str, log_path: Path) -> None:
+        self.name = name
+        self.log_path = log_path
+        self._warnings = warnings.catch_warnings()
+
+    def __enter__(self) -> None:
+        from scipy.linalg import LinAlgWarning
+
+        self._warnings.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", LinAlgWarning)
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self._warnings.__exit__(kind, exc, traceback)
+        if exc is None or isinstance(exc, TractionError) or not isinstance(exc, Exception):
+            return  # nothing raised, the package's own error, or KeyboardInterrupt & co
         raise EstimatorError(
-            f"estimator {name!r} failed on {log_path}: {type(exc).__name__}: {exc}"
+            f"estimator {self.name!r} failed on {self.log_path}: {type(exc).__name__}: {exc}"
         ) from exc
 
 
