@@ -12,10 +12,11 @@ Two measurements on the ``rough`` preset with ``traction-qp``, trial seeds 0 …
   low-pass (a lag). Its noise is seeded by the trial seed. ``ekf`` and ``flat`` are also
   low-passed. The angle RMS is the trials' own figure (mean over the six wheels and the seeds);
   the speed range is the body's forward speed over all seeds after the first 2 s (the
-  preset's target is 0.05 m/s); the slip bursts are counted in the last position bin.
+  preset's target is 0.05 m/s); the slip bursts are the wheel-steps slipping by more than 0.2
+  in the last 0.1 m before the goal.
 * **Where along the track the slip comes from.** The mean |slip| over wheels and steps is
-  split by the body's x position into 0.1 m bins. Each bin's share is what its steps add to
-  the trial's mean. The last bin, just before the goal, is shown on its own.
+  split by the body's travel into 0.1 m bins counted back from the goal. Each bin's share is
+  what its steps add to the trial's mean. The last 0.1 m before the goal is shown on its own.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from traction.bench import command_line, markdown_header, publish
+from traction.errors import ConfigError
 from traction.estimation import ESTIMATORS, Estimator, RoverEstimate, RoverMeasurement
 from traction.estimation.types import EstimateStatus
 from traction.rover import RockerBogie
@@ -55,6 +57,9 @@ class Degraded(Estimator):
         lowpass: Time constant of a first-order low-pass applied before the noise, in [s];
             0 for none.
         seed: Seed of the noise.
+
+    Raises:
+        ConfigError: for a negative σ or time constant, or a correlation time ≤ 0.
     """
 
     name = "degraded"
@@ -71,6 +76,15 @@ class Degraded(Estimator):
         lowpass: float = 0.0,
         seed: int = 0,
     ) -> None:
+        for key, value, low in (
+            ("white", white, 0.0),
+            ("correlated", correlated, 0.0),
+            ("lowpass", lowpass, 0.0),
+        ):
+            if not (math.isfinite(value) and value >= low):
+                raise ConfigError(f"{key} must be a number >= 0, got {value!r}")
+        if not (math.isfinite(correlation_time) and correlation_time > 0):
+            raise ConfigError(f"correlation_time must be > 0 s, got {correlation_time!r}")
         self.inner = ESTIMATORS.make(base, rover, noise)
         self.white, self.correlated = white, correlated
         self.correlation_time, self.lowpass, self.seed = correlation_time, lowpass, seed
@@ -139,12 +153,14 @@ def run_one(job: tuple[str, int]) -> tuple[str, int, dict[str, Any]]:
     x = series.array("x")
     t = series.array("t")
     speed = series.array("speed")[t >= t[0] + SETTLE]
+    # As the trial's mean slip: |slip| over the wheel-steps in contact where it is defined.
     slip = np.abs(series.array("slip"))
-    counted = np.isfinite(slip)
+    counted = series.array("in_contact") & np.isfinite(slip)
     slip = np.where(counted, slip, 0.0)
     n = int(np.count_nonzero(counted))
-    bins = np.floor(x / BIN).astype(int)
-    last = int(bins.max())
+    # Bins counted back from where the trial ended (the goal, for a success): bin 0 holds
+    # the last BIN metres of travel.
+    bins = np.floor((x[-1] - x) / BIN).astype(int).clip(min=0)
     split = {int(b): float(slip[bins == b].sum() / n) for b in np.unique(bins)}
     return (
         label,
@@ -155,9 +171,8 @@ def run_one(job: tuple[str, int]) -> tuple[str, int, dict[str, Any]]:
             "success": s.outcome == "success",
             "time": s.time,
             "split": split,
-            "last": last,
             "speed": (float(speed.min()), float(speed.max())),
-            "bursts": int(np.count_nonzero(slip[bins == last] > 0.2)),
+            "bursts": int(np.count_nonzero(slip[bins == 0] > 0.2)),
         },
     )
 
@@ -192,7 +207,7 @@ def main() -> None:
         "## What kind of angle error costs slip",
         "",
         "| angles given to the controller | mean slip | angle RMS [deg] | success | time [s] "
-        "| speed min–max [m/s] | wheel-steps slipping > 0.2 in the last bin |",
+        "| speed min–max [m/s] | wheel-steps slipping > 0.2 in the last 0.1 m |",
         "|---|---|---|---|---|---|---|",
     ]
     for label in ROWS:
@@ -208,28 +223,25 @@ def main() -> None:
         )
     lines += [
         "",
-        f"## Where along the track ({BIN:g} m bins of the body's x)",
+        f"## Where along the track ({BIN:g} m bins of the body's travel, counted back from the "
+        "goal)",
         "",
         "Each cell: what the bin's steps add to the trial's mean slip (×10⁻⁴), mean over seeds; "
-        "a column is named by its bin's start [m]. The last column is the last bin each trial "
-        "reached, the one in which it met the goal.",
+        f"a column is named by its bin's distance before the goal [m]. The last column, 0–{BIN:g} "
+        "m, ends where the trial met the goal.",
         "",
     ]
-    first = min(b for label in SPLIT_ROWS for r in by[label] for b in r["split"])
-    top = max(r["last"] for label in SPLIT_ROWS for r in by[label])
-    inner = list(range(first, top))
-    head = " | ".join(f"{b * BIN:.1f}" for b in inner)
+    deepest = max(b for label in SPLIT_ROWS for r in by[label] for b in r["split"])
+    order = list(range(deepest, 0, -1))
+    head = " | ".join(f"{b * BIN:.1f}–{(b + 1) * BIN:.1f}" for b in order)
     lines += [
-        f"| angles | mean slip | without the last bin | {head} | last bin |",
-        "|---|---|---|" + "---|" * len(inner) + "---|",
+        f"| angles | mean slip | without the last {BIN:g} m | {head} | 0–{BIN:g} |",
+        "|---|---|---|" + "---|" * len(order) + "---|",
     ]
     for label in SPLIT_ROWS:
         runs = by[label]
-        cells = [
-            statistics.fmean(r["split"].get(b, 0.0) if b != r["last"] else 0.0 for r in runs)
-            for b in inner
-        ]
-        last = statistics.fmean(r["split"][r["last"]] for r in runs)
+        cells = [statistics.fmean(r["split"].get(b, 0.0) for r in runs) for b in order]
+        last = statistics.fmean(r["split"].get(0, 0.0) for r in runs)
         total = statistics.fmean(r["slip"] for r in runs)
         lines.append(
             f"| {label} | {total:.4f} | {total - last:.4f} | "

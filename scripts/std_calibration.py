@@ -40,9 +40,10 @@ from traction.sim.planar import measure
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario, preset_names
 
-#: Row label -> (registry name, settings, smoothed?). The two diagnostic rows (not defaults)
-#: count ``ekf``'s chord rule per distance (``chord_length``, see ``ContactEKF``), to show
-#: how much of the smoother's overconfidence is the white rule's repeated model error.
+#: Row label -> (registry name, settings, smoothed?). The diagnostic rows (not defaults) count
+#: ``ekf``'s chord rule per distance (``chord_length``, see ``ContactEKF``), or keep it white
+#: with twice its σ (4° against 2°, 0.0698 rad), to tell a repeated model error from a σ
+#: that is merely too small.
 PAIR_ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
     "ekf-paper": ("ekf-paper", {}, False),
     "ekf": ("ekf", {}, False),
@@ -51,6 +52,7 @@ PAIR_ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
     MAP_SMOOTHER: (SMOOTHERS[MAP_SMOOTHER], {}, True),
     "ekf, chord_length 0.1 (diagnostic)": ("ekf", {"chord_length": 0.1}, False),
     "ekf, chord_length 0.1, + RTS smoother (diagnostic)": ("ekf", {"chord_length": 0.1}, True),
+    "ekf, white rule of 4°, + RTS smoother (diagnostic)": ("ekf", {"chord_std": 0.0698}, True),
 }
 VARIANT_TITLES = {
     "paper": "paper noise (σv = 10 % of the front-speed range)",
@@ -117,11 +119,11 @@ def _cells(runs: list[Scores], group: int) -> list[str]:
     err = np.concatenate([r.err[group] for r in runs])
     std = np.concatenate([r.std[group] for r in runs])
     per_seed = [float(np.sqrt(np.mean(r.z[group] ** 2))) for r in runs]
-    spread = statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0
+    spread = f" ± {statistics.stdev(per_seed):.2f}" if len(per_seed) > 1 else " (one seed)"
     return [
         f"{math.sqrt(float(np.mean(z**2))):.2f}",
         f"{100.0 * float(np.mean(np.abs(z) < 2.0)):.1f} %",
-        f"{statistics.fmean(per_seed):.2f} ± {spread:.2f}",
+        f"{statistics.fmean(per_seed):.2f}{spread}",
         f"{math.degrees(float(np.median(std))):.2f}",
         f"{math.degrees(math.sqrt(float(np.mean(err**2)))):.2f}",
     ]
@@ -176,7 +178,7 @@ def main() -> None:
                 lines.append(f"| {name} | {wheel} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        f"## Rover estimators in closed loop ({CONTROLLER}, {args.trial_seeds} trial seeds, "
+        f"## Rover estimators in closed loop ({CONTROLLER}, trial seeds 0–{args.trial_seeds - 1}, "
         f"both sides pooled, wheels in contact after {START:g} s)",
         "",
         "| scenario | estimator | wheel " + head,

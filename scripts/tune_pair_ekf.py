@@ -29,6 +29,7 @@ import multiprocessing as mp
 import numpy as np
 
 from traction.estimation import PAIR_ESTIMATORS, SensorNoise, rts_smooth
+from traction.estimation.kalman import KalmanPairEstimator
 from traction.sim.planar import PairTruth, PlanarPair, measure
 from traction.sim.profiles import Sines
 
@@ -104,6 +105,8 @@ def main() -> None:
     unknown = sorted(set(variants) - {"paper", "hard", "gyro"})
     if unknown:
         ap.error(f"unknown variant(s) {', '.join(unknown)}: use paper, hard, gyro")
+    if args.smooth and not issubclass(PAIR_ESTIMATORS.get(args.estimator), KalmanPairEstimator):
+        ap.error(f"--smooth needs a Kalman filter; {args.estimator!r} has no model to smooth")
     grid = json.loads(args.grid)
     terrains = training_terrains(args.terrains)
     combos = [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
