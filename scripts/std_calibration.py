@@ -40,19 +40,32 @@ from traction.sim.planar import measure
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario, preset_names
 
-#: Row label -> (registry name, settings, smoothed?). The diagnostic rows (not defaults) count
-#: ``ekf``'s chord rule per distance (``chord_length``, see ``ContactEKF``), or keep it white
-#: with twice its σ (4° against 2°, 0.0698 rad), to tell a repeated model error from a σ
-#: that is merely too small.
-PAIR_ROWS: dict[str, tuple[str, dict[str, object], bool]] = {
-    "ekf-paper": ("ekf-paper", {}, False),
-    "ekf": ("ekf", {}, False),
-    "ekf-map": ("ekf-map", {}, False),
-    SMOOTHER: (SMOOTHERS[SMOOTHER], {}, True),
-    MAP_SMOOTHER: (SMOOTHERS[MAP_SMOOTHER], {}, True),
-    "ekf, chord_length 0.1 (diagnostic)": ("ekf", {"chord_length": 0.1}, False),
-    "ekf, chord_length 0.1, + RTS smoother (diagnostic)": ("ekf", {"chord_length": 0.1}, True),
-    "ekf, white rule of 4°, + RTS smoother (diagnostic)": ("ekf", {"chord_std": 0.0698}, True),
+#: Row label -> (registry name, settings, smoothed?, R as a multiple of the true noise; None:
+#: the benchmark's). The diagnostic rows (not defaults) give ``ekf`` R at the true noise
+#: (what ``traction estimate`` assumes when it estimates the noise from the log), count its
+#: chord rule per distance (``chord_length``, see ``ContactEKF``), or keep the rule white with
+#: twice its σ (4° against 2°, 0.0698 rad), to tell a repeated model error from a σ that is
+#: merely too small.
+PAIR_ROWS: dict[str, tuple[str, dict[str, object], bool, float | None]] = {
+    "ekf-paper": ("ekf-paper", {}, False, None),
+    "ekf": ("ekf", {}, False, None),
+    "ekf-map": ("ekf-map", {}, False, None),
+    SMOOTHER: (SMOOTHERS[SMOOTHER], {}, True, None),
+    MAP_SMOOTHER: (SMOOTHERS[MAP_SMOOTHER], {}, True, None),
+    "ekf, R at the true noise (diagnostic)": ("ekf", {}, False, 1.0),
+    "ekf, chord_length 0.1 (diagnostic)": ("ekf", {"chord_length": 0.1}, False, None),
+    "ekf, chord_length 0.1, + RTS smoother (diagnostic)": (
+        "ekf",
+        {"chord_length": 0.1},
+        True,
+        None,
+    ),
+    "ekf, white rule of 4°, + RTS smoother (diagnostic)": (
+        "ekf",
+        {"chord_std": 0.0698},
+        True,
+        None,
+    ),
 }
 VARIANT_TITLES = {
     "paper": "paper noise (σv = 10 % of the front-speed range)",
@@ -76,11 +89,11 @@ class Scores:
 def run_pair(job: tuple[str, str, int]) -> tuple[str, str, int, Scores]:
     """One pair estimator (or smoother) on one benchmark log: (rear, front) scores."""
     variant, label, seed = job
-    name, params, smooth = PAIR_ROWS[label]
+    name, params, smooth, r_factor = PAIR_ROWS[label]
     sc = load_planar_scenario()
     truth = sc.truth()
     true = sc.true_noise(truth, variant)
-    assumed = true.scaled(sc.noise.r_factor)
+    assumed = true.scaled(sc.noise.r_factor if r_factor is None else r_factor)
     log = measure(truth, true, np.random.default_rng(seed))
     est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, assumed, **params)
     result = rts_smooth(est, log) if smooth else est.run(log)
