@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from traction.bench.estimation import (
@@ -17,6 +18,8 @@ from traction.bench.estimation import (
     run_estimation_bench,
 )
 from traction.errors import ConfigError
+from traction.estimation import PAIR_ESTIMATORS
+from traction.sim.planar import measure
 
 
 def test_scenario_is_the_papers() -> None:
@@ -53,6 +56,31 @@ def test_a_gyro_improves_the_online_front_wheel() -> None:
     assert with_gyro.front[0] < 0.6 * without.front[0]
     text = render_markdown(bench, "traction bench estimation --seeds 2")
     assert "Paper noise plus a gyro" in text
+
+
+@pytest.mark.parametrize(("name", "limit", "within"), [("ekf", 1.0, 0.95), ("ekf-map", 1.5, 0.85)])
+def test_the_filters_standard_deviations_are_not_overconfident(
+    name: str, limit: float, within: float
+) -> None:
+    """The σ an estimate carries means something: on the benchmark (paper noise, R at 150 %)
+    the RMS of error/σ is 0.56–0.61 for ``ekf`` and 0.97–1.03 for ``ekf-map`` over 10 seeds
+    (docs/results/estimation-std-calibration.md; seed 0: 0.61 / 0.59 and 1.17 / 1.05, with
+    100 % and 91 % / 95 % of samples within 2σ). Half the σ would push either over its limit.
+    """
+    sc = load_planar_scenario()
+    truth = sc.truth()
+    true = sc.true_noise(truth, "paper")
+    log = measure(truth, true, np.random.default_rng(0))
+    est = PAIR_ESTIMATORS.make(name, sc.vehicle.wheelbase, true.scaled(sc.noise.r_factor))
+    result = est.run(log)
+    late = result.t >= result.t[0] + sc.sampling.transient
+    for gamma, std, actual in (
+        (result.gamma_rear, result.gamma_rear_std, truth.gamma_rear),
+        (result.gamma_front, result.gamma_front_std, truth.gamma_front),
+    ):
+        z = ((gamma - actual) / std)[late]
+        assert math.sqrt(float(np.mean(z**2))) < limit
+        assert float(np.mean(np.abs(z) < 2.0)) > within
 
 
 def test_targets_follow_the_scenario_and_survive_a_partial_run() -> None:
