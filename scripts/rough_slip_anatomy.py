@@ -31,8 +31,15 @@ from typing import Any
 import numpy as np
 
 from traction.bench import command_line, markdown_header, publish
+from traction.checks import is_finite_number
 from traction.errors import ConfigError
-from traction.estimation import ESTIMATORS, Estimator, RoverEstimate, RoverMeasurement
+from traction.estimation import (
+    ESTIMATORS,
+    Estimator,
+    RoverEstimate,
+    RoverMeasurement,
+    RoverNoise,
+)
 from traction.estimation.types import EstimateStatus
 from traction.rover import RockerBogie
 from traction.trials.runner import TrialSpec, run_trial
@@ -67,7 +74,7 @@ class Degraded(Estimator):
     def __init__(
         self,
         rover: RockerBogie,
-        noise: Any,
+        noise: RoverNoise,
         *,
         base: str = "truth",
         white: float = 0.0,
@@ -76,14 +83,10 @@ class Degraded(Estimator):
         lowpass: float = 0.0,
         seed: int = 0,
     ) -> None:
-        for key, value, low in (
-            ("white", white, 0.0),
-            ("correlated", correlated, 0.0),
-            ("lowpass", lowpass, 0.0),
-        ):
-            if not (math.isfinite(value) and value >= low):
+        for key, value in (("white", white), ("correlated", correlated), ("lowpass", lowpass)):
+            if not (is_finite_number(value) and value >= 0):
                 raise ConfigError(f"{key} must be a number >= 0, got {value!r}")
-        if not (math.isfinite(correlation_time) and correlation_time > 0):
+        if not (is_finite_number(correlation_time) and correlation_time > 0):
             raise ConfigError(f"correlation_time must be > 0 s, got {correlation_time!r}")
         self.inner = ESTIMATORS.make(base, rover, noise)
         self.white, self.correlated = white, correlated
