@@ -14,6 +14,7 @@ from ..estimation.chain import RateFit
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie, SidePose
 from .base import Command, Controller, check_period
+from .stall import StallObserver
 from .statics import equilibrium
 from .traction_qp import TractionOptimizer
 
@@ -69,6 +70,11 @@ class TractionQPController(Controller):
         encoder_noise: Joint and pitch encoder noise in [rad] that the rate fits of
             ``rolling_rates`` assume (their spike test also uses the fit's residuals); only
             used with ``rolling_rates``.
+        stall_observer: While a side stands stalled (all its wheels stopped for 0.5 s with a
+            speed asked for), give the force model the contact angle at which the torques it
+            applied balance that side statically, for the wheel at the face
+            (:class:`~traction.control.stall.StallObserver`), in place of the estimate: a
+            stalled rover's kinematics cannot see the face.
     """
 
     name = "traction-qp"
@@ -86,6 +92,7 @@ class TractionQPController(Controller):
         spin_feedforward: bool = False,
         kinematic_targets: bool = False,
         encoder_noise: float = math.radians(0.1),
+        stall_observer: bool = True,
     ) -> None:
         dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
@@ -111,6 +118,9 @@ class TractionQPController(Controller):
         self.kinematic_targets = kinematic_targets
         self.spin_feedforward = spin_feedforward
         self.encoder_noise = encoder_noise
+        if not isinstance(stall_observer, bool):
+            raise ConfigError(f"stall_observer must be true or false, got {stall_observer!r}")
+        self.stall_observer = stall_observer
         super().__init__(rover, dt)
 
     def reset(self) -> None:
@@ -125,6 +135,8 @@ class TractionQPController(Controller):
         # The last measured pose per side (body pitch, rocker, bogie) [rad], held through
         # dropouts; flat and level before the first measurement.
         self._pose = [SidePose(0.0, 0.0, 0.0), SidePose(0.0, 0.0, 0.0)]
+        self._stall = StallObserver(self.rover, self.dt) if self.stall_observer else None
+        self._applied = np.zeros(6)  # the torques of the last command [N·m]
 
     def step(
         self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
@@ -142,6 +154,26 @@ class TractionQPController(Controller):
         accel = max(-self.max_accel, min(self.max_accel, accel))
         side_force = 0.5 * self.rover.total_mass * accel
 
+        for side in range(2):
+            held = self._pose[side]
+            rocker = float(m.rocker_angles[side])
+            bogie = float(m.bogie_angles[side])
+            self._pose[side] = SidePose(
+                m.body_pitch if math.isfinite(m.body_pitch) else held.body_pitch,
+                rocker if math.isfinite(rocker) else held.rocker_angle,
+                bogie if math.isfinite(bogie) else held.bogie_angle,
+            )
+        contact_angles = estimate.contact_angles
+        if self._stall is not None:
+            contact_angles = self._stall.update(
+                (self._pose[0], self._pose[1]),
+                contact_angles,
+                np.asarray(m.wheel_rates, dtype=float),
+                self._applied,
+                target_speed,
+                speed,
+            )
+
         torques = np.zeros(6)
         found = [True, True]
         status = ["", ""]
@@ -149,16 +181,8 @@ class TractionQPController(Controller):
         fallback = False
         solve_time = 0.0
         for side, optimizer in enumerate(self._optimizers):
-            held = self._pose[side]
-            rocker = float(m.rocker_angles[side])
-            bogie = float(m.bogie_angles[side])
-            pose = SidePose(
-                m.body_pitch if math.isfinite(m.body_pitch) else held.body_pitch,
-                rocker if math.isfinite(rocker) else held.rocker_angle,
-                bogie if math.isfinite(bogie) else held.bogie_angle,
-            )
-            self._pose[side] = pose
-            angles = estimate.contact_angles[3 * side : 3 * side + 3]
+            pose = self._pose[side]
+            angles = contact_angles[3 * side : 3 * side + 3]
             start = time.perf_counter()
             sol = optimizer.solve(pose, angles, side_force)
             solve_time += time.perf_counter() - start
@@ -179,8 +203,9 @@ class TractionQPController(Controller):
         torques += self.wheel_gain * lag
         if self.spin_feedforward:
             torques += self.rover.spin_inertia * accel / r
+        self._applied = self.saturate(torques)
         return Command(
-            torques=self.saturate(torques),
+            torques=self._applied,
             net_force=2.0 * side_force,
             qp_found=(found[0], found[1]),
             qp_status=(status[0], status[1]),

@@ -1,0 +1,322 @@
+"""Contact angles of a stalled rover from its statics: what kinematics cannot see.
+
+A rover whose wheels have stopped against an obstacle tells its kinematic estimators nothing:
+pitch, joint angles and wheel speeds all stand still, so the estimated contact angles stay at
+their last (flat-ground) values while the wheel at the face is pushed back by a normal force
+tilted by tens of degrees. The force model then distributes the torque as for flat ground, the
+wheel at the face never gets the torque that would lift it, and the rover stays stuck
+(``docs/results/closed-loop-analysis.md``, the ``step`` preset).
+
+The applied torques carry the missing information. A stalled side is static, so its ground
+forces balance its weights with no d'Alembert force, and each wheel's traction is its torque over
+the wheel radius (the wheels do not accelerate). The side's four equilibrium rows
+(:func:`~traction.control.statics.equilibrium`) then hold four unknowns: the three normal forces
+and the contact angle of one wheel, the others kept at their estimates.
+:func:`stalled_contact_angle` solves them: the angle at which the 4 × 4 matrix
+``[A_N(γ) | b(γ) − A_T(γ) T]`` is singular, so that some normal forces ``N`` balance the side,
+with all of them positive.
+
+Statics alone cannot say *which* wheel meets the face: every hypothesis has a solution. The
+:class:`StallObserver` picks the leading wheel in the direction of travel (the one on ground no
+wheel has crossed) and remembers, by odometry, where that face was; a later stall with a trailing
+wheel at a remembered face is put on that wheel. This is Iagnemma and Dubowsky's force-based
+view of the contact, used only where their kinematic estimator is blind.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..checks import is_finite_number
+from ..errors import ConfigError
+from ..rover import RockerBogie, SidePose
+from .statics import _equilibrium_rows
+
+__all__ = ["StallObserver", "StalledAngle", "stalled_contact_angle"]
+
+FloatArray = NDArray[np.float64]
+
+#: Wheel indices within a side.
+REAR, MIDDLE, FRONT = 0, 1, 2
+
+
+@dataclass
+class _Episode:
+    """One stall of one side: the wheel solved for, whether its face is not yet remembered,
+    the last angle solved for it [rad] (NaN before the first), and how far the side's median
+    wheel has rolled since the stall began [m]."""
+
+    wheel: int
+    new_face: bool
+    angle: float
+    rolled: float
+
+
+@dataclass(frozen=True)
+class StalledAngle:
+    """A stalled side's force-consistent contact angle for one wheel.
+
+    Attributes:
+        wheel: 0 rear, 1 middle, 2 front.
+        angle: The wheel's contact angle in [rad].
+        normal_forces: The three normal forces that balance the side with it, in [N].
+    """
+
+    wheel: int
+    angle: float
+    normal_forces: FloatArray
+
+
+def _singularity(
+    rover: RockerBogie, pose: SidePose, gamma: list[float], tractions: FloatArray
+) -> tuple[float, FloatArray, FloatArray]:
+    """det [A_N | b − A_T T] at these angles, with ``A_N`` and the right-hand side."""
+    rows, b = _equilibrium_rows(rover, pose, gamma, 0.0, 0.0)
+    A = np.array(rows).reshape(4, 6)
+    rhs = np.array(b) - A[:, :3] @ tractions
+    return float(np.linalg.det(np.column_stack([A[:, 3:], rhs]))), A[:, 3:], rhs
+
+
+def stalled_contact_angle(
+    rover: RockerBogie,
+    pose: SidePose,
+    contact_angles: FloatArray,
+    tractions: FloatArray,
+    wheel: int,
+    *,
+    max_angle: float = math.radians(85.0),
+    resolution: float = math.radians(1.0),
+) -> StalledAngle | None:
+    """The contact angle of ``wheel`` at which a static side balances its tractions.
+
+    Starting from the wheel's current angle, the search goes the way the net traction pushes
+    (up for a forward push, which a face resists by tilting its normal back), over a grid of
+    ``resolution`` up to ``max_angle`` in magnitude, and refines the first sign change of the
+    determinant by bisection. The first root with all normal forces positive is returned.
+
+    Args:
+        rover: Geometry and masses.
+        pose: The side's measured body pitch, rocker and bogie angles.
+        contact_angles: Rear, middle and front contact angles in [rad]; all but ``wheel`` are
+            kept.
+        tractions: The three wheels' tractions ``τ / r`` in [N], forward positive.
+        wheel: 0 rear, 1 middle, 2 front.
+        max_angle: Largest magnitude searched, in [rad].
+        resolution: Grid step of the search, in [rad].
+
+    Returns:
+        The solution, or None when no angle within range balances the side with positive
+        normal forces (a push too small to need a face, or one no single wheel can explain).
+    """
+    if wheel not in (REAR, MIDDLE, FRONT):
+        raise ConfigError(f"wheel must be 0 (rear), 1 (middle) or 2 (front), got {wheel!r}")
+    T = np.asarray(tractions, dtype=float)
+    gamma = [float(g) for g in contact_angles]
+    push = float(np.sum(T))
+    if not (np.all(np.isfinite(T)) and all(math.isfinite(g) for g in gamma)) or push == 0.0:
+        return None
+    direction = 1.0 if push > 0 else -1.0
+    start = gamma[wheel]
+
+    def f(angle: float) -> tuple[float, FloatArray, FloatArray]:
+        trial = list(gamma)
+        trial[wheel] = angle
+        return _singularity(rover, pose, trial, T)
+
+    steps = max(1, math.ceil((max_angle - direction * start) / resolution))
+    lo = start
+    f_lo = f(lo)[0]
+    for k in range(1, steps + 1):
+        hi = start + direction * min(k * resolution, max_angle - direction * start)
+        f_hi = f(hi)[0]
+        if f_lo == 0.0 or math.copysign(1.0, f_lo) != math.copysign(1.0, f_hi):
+            a, fa = lo, f_lo
+            b_ = hi
+            for _ in range(30):  # bisection to ~resolution / 2**30
+                mid = 0.5 * (a + b_)
+                fm = f(mid)[0]
+                if math.copysign(1.0, fm) == math.copysign(1.0, fa):
+                    a, fa = mid, fm
+                else:
+                    b_ = mid
+            angle = 0.5 * (a + b_)
+            _, A_N, rhs = f(angle)
+            normals = np.asarray(np.linalg.lstsq(A_N, rhs, rcond=None)[0], dtype=np.float64)
+            if np.all(normals > 0.0):
+                return StalledAngle(wheel, angle, normals)
+        lo, f_lo = hi, f_hi
+    return None
+
+
+class StallObserver:
+    """Replaces the contact angle of the wheel at a face while a side stands stalled.
+
+    A side *stalls* when, for ``hold_time``, the target speed is not zero and all three of its
+    wheels turn slower than ``stall_fraction`` of the target rate; the stall lasts until its
+    median wheel has rolled ``release_distance``. While it lasts, the observer
+    solves :func:`stalled_contact_angle` for one wheel from the torques applied in the previous
+    period and hands the controller that angle in place of the estimate.
+
+    Which wheel: one standing (by odometry, the integral of the body speed) within
+    ``face_tolerance`` of a face remembered from an earlier stall, the nearest such; otherwise
+    the leading wheel in the direction of travel, and its position is remembered as a face.
+
+    Args:
+        rover: Geometry and masses.
+        dt: Control period in [s].
+        stall_fraction: Wheel speed below which a wheel counts as stopped, as a fraction of the
+            target speed.
+        hold_time: How long all of a side's wheels must be stopped before it counts as stalled,
+            in [s]. Longer than a start from rest, so that the speed loop's acceleration is not
+            taken for a face.
+        face_tolerance: How close (along the travelled distance) a wheel must stand to a
+            remembered face to be put against it, in [m]; default the wheel radius.
+        min_change: Smallest change from the estimate worth reporting, in [rad]; below it the
+            estimate is kept (a stalled rover on flat ground barely pushes).
+        release_distance: A stall ends when the side's median wheel has rolled this far since
+            it began, in [m] (default the wheel radius), or when the target speed is zero.
+            Statics is solved only while all three wheels stand still; in between the last
+            solved angle is held, so a wheel that starts to climb keeps the torque that
+            started it.
+    """
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        dt: float,
+        *,
+        stall_fraction: float = 0.1,
+        hold_time: float = 0.5,
+        face_tolerance: float | None = None,
+        min_change: float = math.radians(3.0),
+        release_distance: float | None = None,
+    ) -> None:
+        tolerance = rover.wheel_radius if face_tolerance is None else face_tolerance
+        release = rover.wheel_radius if release_distance is None else release_distance
+        for key, v in (
+            ("stall_fraction", stall_fraction),
+            ("hold_time", hold_time),
+            ("face_tolerance", tolerance),
+            ("min_change", min_change),
+            ("release_distance", release),
+        ):
+            if not (is_finite_number(v) and v >= 0):
+                raise ConfigError(f"stall observer: {key} must be a number >= 0, got {v!r}")
+        self.rover = rover
+        self.dt = float(dt)
+        self.stall_fraction = float(stall_fraction)
+        self.hold_time = float(hold_time)
+        self.face_tolerance = float(tolerance)
+        self.min_change = float(min_change)
+        self.release_distance = float(release)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the odometry, the remembered faces and the stall timers."""
+        self._distance = 0.0
+        self._faces: list[list[float]] = [[], []]
+        self._stopped_for = [0.0, 0.0]
+        # Per side, during a stall: the wheel solved for, and whether its face is new (not yet
+        # remembered); None between stalls.
+        self._episode: list[_Episode | None] = [None, None]
+
+    @property
+    def active(self) -> tuple[bool, bool]:
+        """Whether each side (left, right) counts as stalled at the last update."""
+        return (self._episode[0] is not None, self._episode[1] is not None)
+
+    @property
+    def faces(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The remembered faces per side, as positions along the travelled distance [m]."""
+        return (tuple(self._faces[0]), tuple(self._faces[1]))
+
+    def update(
+        self,
+        poses: tuple[SidePose, SidePose],
+        contact_angles: FloatArray,
+        wheel_rates: FloatArray,
+        applied_torques: FloatArray,
+        target_speed: float,
+        speed: float,
+    ) -> FloatArray:
+        """The contact angles for the force model this step.
+
+        Args:
+            poses: Each side's measured pose (left, right).
+            contact_angles: The estimator's six contact angles in [rad].
+            wheel_rates: The six measured wheel rates in [rad/s] (NaN for a dropout).
+            applied_torques: The six torques applied over the last period, in [N·m].
+            target_speed: The speed asked for, in [m/s].
+            speed: The controller's body speed estimate, in [m/s] (for odometry).
+
+        Returns:
+            Six contact angles in [rad]: the estimates, with one wheel's replaced on each
+            stalled side where statics gives an angle.
+        """
+        if math.isfinite(speed):
+            self._distance += speed * self.dt
+        out = np.array(contact_angles, dtype=float)
+        r = self.rover.wheel_radius
+        threshold = self.stall_fraction * abs(target_speed) / r
+        for side in range(2):
+            rates = np.asarray(wheel_rates[3 * side : 3 * side + 3], dtype=float)
+            finite = bool(np.all(np.isfinite(rates)))
+            pose = poses[side]
+            episode = self._episode[side]
+            if episode is None:
+                stopped = target_speed != 0.0 and finite and bool(np.all(np.abs(rates) < threshold))
+                self._stopped_for[side] = self._stopped_for[side] + self.dt if stopped else 0.0
+                if self._stopped_for[side] < self.hold_time - 1e-9 * self.dt:
+                    continue
+                wheel, new_face = self._which_wheel(side, pose, target_speed)
+                episode = self._episode[side] = _Episode(wheel, new_face, math.nan, 0.0)
+            else:
+                if finite:
+                    episode.rolled += float(np.median(rates)) * r * self.dt
+                if target_speed == 0.0 or abs(episode.rolled) >= self.release_distance:
+                    # The side has rolled on (or no speed is asked for): the estimates take
+                    # over.
+                    self._episode[side] = None
+                    self._stopped_for[side] = 0.0
+                    continue
+            angles = out[3 * side : 3 * side + 3]
+            wheel = episode.wheel
+            still = finite and bool(np.all(np.abs(rates) < threshold))
+            solution = (
+                stalled_contact_angle(
+                    self.rover, pose, angles, applied_torques[3 * side : 3 * side + 3] / r, wheel
+                )
+                if still
+                else None  # statics holds only while the wheels stand still
+            )
+            if solution is not None and abs(solution.angle - angles[wheel]) >= self.min_change:
+                episode.angle = solution.angle
+                if episode.new_face:
+                    self._faces[side].append(float(self._positions(pose)[wheel]))
+                    episode.new_face = False
+            if math.isfinite(episode.angle):
+                # Held through a step without a solution (a wheel starting to roll).
+                out[3 * side + wheel] = episode.angle
+        return out
+
+    def _positions(self, pose: SidePose) -> FloatArray:
+        """The three wheels' positions along the travelled distance [m]."""
+        axles = self.rover.side_geometry(pose).axles
+        return self._distance + np.asarray(axles[:, 0], dtype=float)
+
+    def _which_wheel(self, side: int, pose: SidePose, target_speed: float) -> tuple[int, bool]:
+        """The wheel to solve for at the start of a stall, and whether its face is new."""
+        positions = self._positions(pose)
+        best, best_gap = -1, self.face_tolerance
+        for face in self._faces[side]:
+            for wheel in range(3):
+                gap = abs(float(positions[wheel]) - face)
+                if gap <= best_gap:
+                    best, best_gap = wheel, gap
+        if best >= 0:
+            return best, False
+        return (FRONT if target_speed > 0 else REAR), True

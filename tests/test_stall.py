@@ -1,0 +1,174 @@
+"""The stall observer: contact angles of a stalled side from the torques it applies."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from traction.control import make_controller
+from traction.control.stall import StallObserver, stalled_contact_angle
+from traction.control.statics import equilibrium
+from traction.errors import ConfigError
+from traction.estimation import EstimateStatus, RoverEstimate, RoverMeasurement
+from traction.rover import RockerBogie, SidePose
+from traction.trials.runner import TrialSpec, run_trial
+from traction.trials.scenario import load_scenario
+
+ROVER = RockerBogie.preset("fsrl-microrover")
+POSE = SidePose(0.0, 0.0, 0.0)
+DT = 0.02
+
+
+def _static_side(angles: np.ndarray, pushers: float, wheel: int) -> tuple[np.ndarray, np.ndarray]:
+    """Tractions and normal forces of a side at rest on ``angles``, the two wheels other than
+    ``wheel`` pushing with ``pushers`` [N] each: the four equilibrium rows (no d'Alembert
+    force) solved for ``wheel``'s traction and the three normal forces."""
+    A, b = equilibrium(ROVER, POSE, angles, 0.0)
+    known = [i for i in range(3) if i != wheel]
+    T = np.zeros(3)
+    T[known] = pushers
+    unknown = [wheel, 3, 4, 5]
+    x = np.linalg.solve(A[:, unknown], b - A[:, known] @ T[known])
+    T[wheel] = x[0]
+    return T, x[1:]
+
+
+@pytest.mark.parametrize(
+    ("wheel", "angle", "pushers"),
+    [(2, math.radians(60.0), 2.0), (2, math.radians(25.0), 1.0), (1, math.radians(40.0), 2.0)],
+)
+def test_statics_recovers_the_angle_of_the_wheel_at_a_face(
+    wheel: int, angle: float, pushers: float
+) -> None:
+    truth = np.zeros(3)
+    truth[wheel] = angle
+    T, N = _static_side(truth, pushers, wheel)
+    assert np.all(N > 0)  # a physical case
+    got = stalled_contact_angle(ROVER, POSE, np.zeros(3), T, wheel)
+    assert got is not None
+    assert got.wheel == wheel
+    assert got.angle == pytest.approx(angle, abs=1e-6)
+    np.testing.assert_allclose(got.normal_forces, N, rtol=1e-5)
+
+
+def test_a_backward_push_searches_downwards() -> None:
+    """Reversing against a face behind the rear wheel: the face's normal tilts forward, the
+    angle is negative."""
+    truth = np.array([math.radians(-50.0), 0.0, 0.0])
+    T, _ = _static_side(truth, -2.0, 0)
+    got = stalled_contact_angle(ROVER, POSE, np.zeros(3), T, 0)
+    assert got is not None
+    assert got.angle == pytest.approx(truth[0], abs=1e-6)
+
+
+def test_no_push_or_an_impossible_push_gives_no_angle() -> None:
+    assert stalled_contact_angle(ROVER, POSE, np.zeros(3), np.zeros(3), 2) is None
+    # Tractions far beyond the side's weight: no face within 85° balances them with every
+    # normal force positive.
+    assert stalled_contact_angle(ROVER, POSE, np.zeros(3), np.full(3, 500.0), 2) is None
+    with pytest.raises(ConfigError, match="wheel must be 0"):
+        stalled_contact_angle(ROVER, POSE, np.zeros(3), np.ones(3), 3)
+
+
+def _stopped(observer: StallObserver, torques: np.ndarray, steps: int) -> np.ndarray:
+    out = np.zeros(6)
+    for _ in range(steps):
+        out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, 0.04, 0.0)
+    return out
+
+
+def test_the_observer_waits_for_the_hold_time_and_remembers_the_face() -> None:
+    face = math.radians(60.0)
+    T, _ = _static_side(np.array([0.0, 0.0, face]), 2.0, 2)
+    torques = np.tile(T * ROVER.wheel_radius, 2)
+    observer = StallObserver(ROVER, DT, hold_time=0.5)
+    # Shorter than the hold time: a start from rest, the estimates are kept.
+    np.testing.assert_array_equal(_stopped(observer, torques, 24), np.zeros(6))
+    assert observer.active == (False, False)
+    out = _stopped(observer, torques, 1)
+    assert observer.active == (True, True)
+    np.testing.assert_allclose(out, [0, 0, face, 0, 0, face], atol=1e-6)
+    front_x = float(ROVER.side_geometry(POSE).axles[2, 0])
+    assert observer.faces == ((pytest.approx(front_x),), (pytest.approx(front_x),))
+
+    # Rolling on: the stall lasts until the median wheel has rolled one wheel radius.
+    rate = 0.04 / ROVER.wheel_radius
+    rolling = np.full(6, rate)
+    steps = 0
+    while observer.active[0]:
+        out = observer.update((POSE, POSE), np.zeros(6), rolling, torques, 0.04, 0.04)
+        steps += 1
+        if observer.active[0]:
+            assert out[2] == pytest.approx(face, abs=1e-6)  # held while the wheels roll
+    assert steps == math.ceil(ROVER.wheel_radius / (0.04 * DT) - 1e-9)
+    np.testing.assert_array_equal(out, np.zeros(6))
+
+    # Travel on until the middle wheel stands where the front one met the face.
+    spacing = front_x - float(ROVER.side_geometry(POSE).axles[1, 0])
+    travelled = 0.0
+    while travelled + 0.04 * DT < spacing - ROVER.wheel_radius:
+        observer.update((POSE, POSE), np.zeros(6), rolling, torques, 0.04, 0.04)
+        travelled += 0.04 * DT
+    for _ in range(round((spacing - ROVER.wheel_radius - travelled) / (0.04 * DT)) + 20):
+        observer.update((POSE, POSE), np.zeros(6), rolling, torques, 0.04, 0.04)
+    # Now stalled again: the middle wheel is within the tolerance of the remembered face.
+    T_mid, _ = _static_side(np.array([0.0, face, 0.0]), 2.0, 1)
+    out = _stopped(observer, np.tile(T_mid * ROVER.wheel_radius, 2), 25)
+    assert observer.active == (True, True)
+    assert out[1] == pytest.approx(face, abs=1e-6)
+    assert out[2] == 0.0
+    assert len(observer.faces[0]) == 1  # not a new face
+
+
+def test_the_observer_leaves_a_rolling_or_parked_rover_alone() -> None:
+    observer = StallObserver(ROVER, DT)
+    torques = np.full(6, 0.05)
+    estimates = np.full(6, 0.1)
+    for _ in range(100):
+        rolling = observer.update((POSE, POSE), estimates, np.full(6, 1.1), torques, 0.04, 0.04)
+        parked = observer.update((POSE, POSE), estimates, np.zeros(6), torques, 0.0, 0.0)
+        np.testing.assert_array_equal(rolling, estimates)
+        np.testing.assert_array_equal(parked, estimates)
+    # A wheel encoder dropout is not taken for a stop.
+    dropped = np.zeros(6)
+    dropped[0] = math.nan
+    for _ in range(100):
+        out = observer.update((POSE, POSE), estimates, dropped, torques, 0.04, 0.0)
+    assert observer.active == (False, True)
+    np.testing.assert_array_equal(out[:3], estimates[:3])
+
+
+@pytest.mark.parametrize("key", ["stall_fraction", "hold_time", "face_tolerance", "min_change"])
+def test_observer_settings_are_checked(key: str) -> None:
+    with pytest.raises(ConfigError, match=f"{key} must be a number >= 0"):
+        StallObserver(ROVER, DT, **{key: -1.0})
+
+
+def test_traction_qp_stall_observer_is_a_boolean_and_idle_while_rolling() -> None:
+    with pytest.raises(ConfigError, match="stall_observer must be true or false"):
+        make_controller("traction-qp", ROVER, DT, stall_observer="yes")
+    on = make_controller("traction-qp", ROVER, DT)
+    off = make_controller("traction-qp", ROVER, DT, stall_observer=False)
+    rng = np.random.default_rng(0)
+    estimate = RoverEstimate(np.full(6, 0.1), np.full(6, 0.01), (EstimateStatus.OK,) * 6)
+    for k in range(50):
+        m = RoverMeasurement(
+            k * DT, 0.1, 0.0, np.zeros(2), np.zeros(2), 1.1 + 0.05 * rng.standard_normal(6)
+        )
+        np.testing.assert_array_equal(
+            on.step(m, estimate, 0.04).torques, off.step(m, estimate, 0.04).torques
+        )
+
+
+def test_traction_qp_with_ekf_climbs_the_step_only_with_the_stall_observer() -> None:
+    """The ``step`` preset, seed 0: without the observer the stalled rover's estimates stay
+    flat and it sticks at the face (docs/results/closed-loop-analysis.md); with it, it climbs."""
+    sc = load_scenario("step")
+    with_observer = run_trial(TrialSpec(sc, "ekf", "traction-qp", 0)).summary
+    without = run_trial(
+        TrialSpec(sc, "ekf", "traction-qp", 0, controller_params={"stall_observer": False})
+    ).summary
+    assert with_observer.outcome == "success"
+    assert without.outcome == "stuck"
