@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from traction.control import make_controller
 from traction.control.stall import StallObserver, stalled_contact_angle
 from traction.control.statics import equilibrium
 from traction.errors import ConfigError
+from traction.plots import plot_trial_angles
 from traction.estimation import EstimateStatus, RoverEstimate, RoverMeasurement
 from traction.rover import RockerBogie, SidePose
 from traction.trials.runner import TrialSpec, run_trial
@@ -162,13 +164,30 @@ def test_traction_qp_stall_observer_is_a_boolean_and_idle_while_rolling() -> Non
         )
 
 
-def test_traction_qp_with_ekf_climbs_the_step_only_with_the_stall_observer() -> None:
+def test_traction_qp_with_ekf_climbs_the_step_only_with_the_stall_observer(
+    tmp_path: Path,
+) -> None:
     """The ``step`` preset, seed 0: without the observer the stalled rover's estimates stay
-    flat and it sticks at the face (docs/results/closed-loop-analysis.md); with it, it climbs."""
+    flat and it sticks at the face (docs/results/closed-loop-analysis.md); with it, it climbs.
+    The series records the angles the force model used where they differ from the estimates,
+    and the angle plot shows them."""
     sc = load_scenario("step")
-    with_observer = run_trial(TrialSpec(sc, "ekf", "traction-qp", 0)).summary
+    result = run_trial(TrialSpec(sc, "ekf", "traction-qp", 0))
     without = run_trial(
         TrialSpec(sc, "ekf", "traction-qp", 0, controller_params={"stall_observer": False})
     ).summary
-    assert with_observer.outcome == "success"
+    assert result.summary.outcome == "success"
     assert without.outcome == "stuck"
+    series = result.series
+    assert series is not None
+    model, estimated = series.array("model_angles"), series.array("estimated_angles")
+    replaced = model != estimated
+    # Only while stalled, and on the front wheels first: the face is met by the leading wheel.
+    assert 0.0 < replaced.mean() < 0.2
+    first = int(np.argmax(replaced.any(axis=1)))
+    assert set(np.flatnonzero(replaced[first])) <= {2, 5}
+    assert np.all(np.degrees(model[replaced]) > 3.0)  # pushed back by a face, not flat
+    series.to_csv(tmp_path / "series.csv")
+    header = (tmp_path / "series.csv").read_text().splitlines()[0].split(",")
+    assert {f"gamma_model_{w}" for w in ("lr", "lm", "lf", "rr", "rm", "rf")} <= set(header)
+    assert plot_trial_angles(series, tmp_path / "angles.png", "step").is_file()

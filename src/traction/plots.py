@@ -186,22 +186,26 @@ def _per_wheel(
 
 
 def plot_trial_angles(series: Any, path: str | os.PathLike[str], title: str) -> Path:
-    """Per-wheel true (black) against estimated (grey) contact angles: paper Figs. 5/7."""
+    """Per-wheel true (black) against estimated (grey) contact angles: paper Figs. 5/7; in
+    red, where the force model was given other angles than the estimates (traction-qp's
+    stall observer)."""
     t = series.array("t")
-    return _per_wheel(
-        t,
-        path,
-        title,
-        "contact angle [deg]",
-        [
-            ("actual", np.degrees(series.array("true_angles")), {"color": "k", "lw": 1.3}),
+    estimated = series.array("estimated_angles")
+    curves: list[tuple[str, np.ndarray, dict[str, Any]]] = [
+        ("actual", np.degrees(series.array("true_angles")), {"color": "k", "lw": 1.3}),
+        ("estimated", np.degrees(estimated), {"color": "0.55", "lw": 1.1}),
+    ]
+    model = series.array("model_angles").reshape(estimated.shape)
+    replaced = np.isfinite(model) & (model != estimated)
+    if replaced.any():
+        curves.append(
             (
-                "estimated",
-                np.degrees(series.array("estimated_angles")),
-                {"color": "0.55", "lw": 1.1},
-            ),
-        ],
-    )
+                "force model (stalled)",
+                np.degrees(np.where(replaced, model, np.nan)),
+                {"color": "tab:red", "lw": 1.1},
+            )
+        )
+    return _per_wheel(t, path, title, "contact angle [deg]", curves)
 
 
 def plot_rover_estimates(

@@ -32,6 +32,9 @@ class Command:
         max_ratio: Per side, the optimised largest traction/normal ratio (NaN without a QP).
         fallback: Whether a fallback distribution replaced a failed QP on either side.
         solve_time: Wall time spent in the optimiser this step, in [s].
+        model_angles: The six contact angles the force model used, in [rad]: the estimates,
+            or what replaced them (traction-qp's stall observer); None for controllers
+            without a force model.
     """
 
     torques: FloatArray
@@ -41,6 +44,7 @@ class Command:
     max_ratio: tuple[float, float] = (math.nan, math.nan)
     fallback: bool = False
     solve_time: float = 0.0
+    model_angles: FloatArray | None = None
 
 
 def check_period(dt: float) -> float:

@@ -212,6 +212,7 @@ class TractionQPController(Controller):
             max_ratio=(ratios[0], ratios[1]),
             fallback=fallback,
             solve_time=solve_time,
+            model_angles=np.array(contact_angles, dtype=float),
         )
 
     def _rolling_rates(self, m: RoverMeasurement) -> np.ndarray:

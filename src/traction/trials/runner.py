@@ -241,6 +241,7 @@ class TrialSeries:
     normal_angles: list[FloatArray] = field(default_factory=list)
     estimated_angles: list[FloatArray] = field(default_factory=list)
     estimated_std: list[FloatArray] = field(default_factory=list)
+    model_angles: list[FloatArray] = field(default_factory=list)
     in_contact: list[NDArray[np.bool_]] = field(default_factory=list)
     wheel_rates: list[FloatArray] = field(default_factory=list)
     measured_wheel_rates: list[FloatArray] = field(default_factory=list)
@@ -278,6 +279,11 @@ class TrialSeries:
         self.normal_angles.append(truth.normal_angles)
         self.estimated_angles.append(est.contact_angles)
         self.estimated_std.append(est.contact_angle_std)
+        self.model_angles.append(
+            np.full(6, math.nan)
+            if cmd.model_angles is None
+            else np.asarray(cmd.model_angles, dtype=float)
+        )
         self.in_contact.append(truth.in_contact)
         self.wheel_rates.append(truth.wheel_rates)
         self.measured_wheel_rates.append(m.wheel_rates)
@@ -320,6 +326,7 @@ class TrialSeries:
             "gamma_true": "true_angles",
             "gamma_est": "estimated_angles",
             "gamma_std": "estimated_std",
+            "gamma_model": "model_angles",
             "in_contact": "in_contact",
             "omega": "wheel_rates",
             "omega_meas": "measured_wheel_rates",
