@@ -12,8 +12,8 @@ from traction.control import make_controller
 from traction.control.stall import StallObserver, stalled_contact_angle
 from traction.control.statics import equilibrium
 from traction.errors import ConfigError
-from traction.plots import plot_trial_angles
 from traction.estimation import EstimateStatus, RoverEstimate, RoverMeasurement
+from traction.plots import plot_trial_angles
 from traction.rover import RockerBogie, SidePose
 from traction.trials.runner import TrialSpec, run_trial
 from traction.trials.scenario import load_scenario
