@@ -70,6 +70,8 @@ def test_no_push_or_an_impossible_push_gives_no_angle() -> None:
     # Tractions far beyond the side's weight: no face within 85° balances them with every
     # normal force positive.
     assert stalled_contact_angle(ROVER, POSE, np.zeros(3), np.full(3, 500.0), 2) is None
+    # An estimate already past the searched range: nothing to search.
+    assert stalled_contact_angle(ROVER, POSE, np.array([0, 0, 1.55]), np.ones(3), 2) is None
     with pytest.raises(ConfigError, match="wheel must be 0"):
         stalled_contact_angle(ROVER, POSE, np.zeros(3), np.ones(3), 3)
 
@@ -146,11 +148,16 @@ def test_the_observer_leaves_a_rolling_or_parked_rover_alone() -> None:
 def test_observer_settings_are_checked(key: str) -> None:
     with pytest.raises(ConfigError, match=f"{key} must be a number >= 0"):
         StallObserver(ROVER, DT, **{key: -1.0})
+    with pytest.raises(ConfigError, match="dt must be a positive period"):
+        StallObserver(ROVER, 0.0)
 
 
 def test_traction_qp_stall_observer_is_a_boolean_and_idle_while_rolling() -> None:
     with pytest.raises(ConfigError, match="stall_observer must be true or false"):
         make_controller("traction-qp", ROVER, DT, stall_observer="yes")
+    for bad in (-0.1, "0.5", math.nan):
+        with pytest.raises(ConfigError, match="stall_hold_time must be a number >= 0"):
+            make_controller("traction-qp", ROVER, DT, stall_hold_time=bad)
     on = make_controller("traction-qp", ROVER, DT)
     off = make_controller("traction-qp", ROVER, DT, stall_observer=False)
     rng = np.random.default_rng(0)

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from ..checks import is_finite_number
 from ..errors import ConfigError
 from ..rover import RockerBogie, SidePose
+from .base import check_period
 from .statics import _equilibrium_rows
 
 __all__ = ["StallObserver", "StalledAngle", "stalled_contact_angle"]
@@ -121,6 +122,8 @@ def stalled_contact_angle(
         return None
     direction = 1.0 if push > 0 else -1.0
     start = gamma[wheel]
+    if direction * start >= max_angle:
+        return None  # already at the end of the range the search covers
 
     def f(angle: float) -> tuple[float, FloatArray, FloatArray]:
         trial = list(gamma)
@@ -207,7 +210,7 @@ class StallObserver:
             if not (is_finite_number(v) and v >= 0):
                 raise ConfigError(f"stall observer: {key} must be a number >= 0, got {v!r}")
         self.rover = rover
-        self.dt = float(dt)
+        self.dt = check_period(dt)
         self.stall_fraction = float(stall_fraction)
         self.hold_time = float(hold_time)
         self.face_tolerance = float(tolerance)

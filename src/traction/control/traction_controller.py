@@ -70,11 +70,16 @@ class TractionQPController(Controller):
         encoder_noise: Joint and pitch encoder noise in [rad] that the rate fits of
             ``rolling_rates`` assume (their spike test also uses the fit's residuals); only
             used with ``rolling_rates``.
-        stall_observer: While a side stands stalled (all its wheels stopped for 0.5 s with a
-            speed asked for), give the force model the contact angle at which the torques it
-            applied balance that side statically, for the wheel at the face
-            (:class:`~traction.control.stall.StallObserver`), in place of the estimate: a
+        stall_observer: While a side stands stalled (all its wheels stopped for
+            ``stall_hold_time`` with a speed asked for), give the force model the contact angle
+            at which the torques it applied balance that side statically, for the wheel at the
+            face (:class:`~traction.control.stall.StallObserver`), in place of the estimate: a
             stalled rover's kinematics cannot see the face.
+        stall_hold_time: How long a side's wheels must stand still before the stall observer
+            takes over, in [s]. 0.5 s was chosen before any measurement (a start from rest
+            lasts one control period); on the ``step`` preset shorter is better
+            (docs/results/closed-loop-stall.md), but no training scenario has a step to choose
+            it on.
     """
 
     name = "traction-qp"
@@ -93,6 +98,7 @@ class TractionQPController(Controller):
         kinematic_targets: bool = False,
         encoder_noise: float = math.radians(0.1),
         stall_observer: bool = True,
+        stall_hold_time: float = 0.5,
     ) -> None:
         dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
@@ -121,6 +127,9 @@ class TractionQPController(Controller):
         if not isinstance(stall_observer, bool):
             raise ConfigError(f"stall_observer must be true or false, got {stall_observer!r}")
         self.stall_observer = stall_observer
+        if not (is_finite_number(stall_hold_time) and stall_hold_time >= 0):
+            raise ConfigError(f"stall_hold_time must be a number >= 0 [s], got {stall_hold_time!r}")
+        self.stall_hold_time = float(stall_hold_time)
         super().__init__(rover, dt)
 
     def reset(self) -> None:
@@ -135,7 +144,11 @@ class TractionQPController(Controller):
         # The last measured pose per side (body pitch, rocker, bogie) [rad], held through
         # dropouts; flat and level before the first measurement.
         self._pose = [SidePose(0.0, 0.0, 0.0), SidePose(0.0, 0.0, 0.0)]
-        self._stall = StallObserver(self.rover, self.dt) if self.stall_observer else None
+        self._stall = (
+            StallObserver(self.rover, self.dt, hold_time=self.stall_hold_time)
+            if self.stall_observer
+            else None
+        )
         self._applied = np.zeros(6)  # the torques of the last command [N·m]
 
     def step(
