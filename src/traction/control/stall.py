@@ -175,7 +175,8 @@ class StallObserver:
             target speed.
         hold_time: How long all of a side's wheels must be stopped before it counts as stalled,
             in [s]. Longer than a start from rest, so that the speed loop's acceleration is not
-            taken for a face.
+            taken for a face; the default was chosen on training steps
+            (docs/results/stall-hold-tuning.md).
         face_tolerance: How close (along the travelled distance) a wheel must stand to a
             remembered face to be put against it, in [m]; default the wheel radius.
         min_change: Smallest change from the estimate worth reporting, in [rad]; below it the
@@ -193,7 +194,7 @@ class StallObserver:
         dt: float,
         *,
         stall_fraction: float = 0.1,
-        hold_time: float = 0.5,
+        hold_time: float = 0.1,
         face_tolerance: float | None = None,
         min_change: float = math.radians(3.0),
         release_distance: float | None = None,

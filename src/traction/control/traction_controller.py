@@ -76,10 +76,10 @@ class TractionQPController(Controller):
             face (:class:`~traction.control.stall.StallObserver`), in place of the estimate: a
             stalled rover's kinematics cannot see the face.
         stall_hold_time: How long a side's wheels must stand still before the stall observer
-            takes over, in [s]. 0.5 s was chosen before any measurement (a start from rest
-            lasts one control period); on the ``step`` preset shorter is better
-            (docs/results/closed-loop-stall.md), but no training scenario has a step to choose
-            it on.
+            takes over, in [s]. 0.1 s (five control periods at 50 Hz; a start from rest takes
+            one) was chosen on training steps that are not presets
+            (docs/results/stall-hold-tuning.md); shorter holds slipped less there, longer
+            ones more.
     """
 
     name = "traction-qp"
@@ -98,7 +98,7 @@ class TractionQPController(Controller):
         kinematic_targets: bool = False,
         encoder_noise: float = math.radians(0.1),
         stall_observer: bool = True,
-        stall_hold_time: float = 0.5,
+        stall_hold_time: float = 0.1,
     ) -> None:
         dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt

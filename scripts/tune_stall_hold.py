@@ -1,0 +1,173 @@
+"""Choose traction-qp's stall-observer hold time on training steps that are not presets.
+
+    python scripts/tune_stall_hold.py     # writes docs/results/stall-hold-tuning.md
+    python scripts/tune_stall_hold.py --holds 0.25,0.5 --seeds 2 -o /tmp/t.md
+
+The stall observer (``traction.control.stall``) takes over once all of a side's wheels have
+stood still for ``stall_hold_time``. Its default, 0.5 s, was set before any measurement, and
+on the ``step`` preset (the evaluation scenario) shorter holds slipped less
+(``docs/results/closed-loop-stall.md``). This script chooses it where that choice belongs: on
+training scenarios that are not presets. Three vertical steps, each with its own height,
+friction and target speed, none the preset's (30 mm, μ 0.8, 0.04 m/s), and the three training
+terrains of ``scripts/tune_rover_start.py`` (a rough track, bumps, a 12° ramp), on which the
+observer should stay idle. traction-qp + ``ekf``, ``--seeds`` trial seeds per terrain and hold.
+
+Printed per hold: success and mean |slip| per terrain (mean over seeds), the mean over the
+step terrains, and the worst step trial's slip. The rule, applied by the script: among the
+holds that climb every step trial, take the one with the lowest mean step slip; then the
+longest hold whose mean step slip is within one standard deviation (over that best hold's
+step trials) of it. A longer hold is the safer one: it is less likely to take a momentary
+stop for a stall.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import statistics
+from pathlib import Path
+
+from traction.bench import command_line, markdown_header, publish
+from traction.trials.runner import TrialSpec, run_trial
+from traction.trials.scenario import scenario_from_dict
+
+GOAL = {"distance": 0.9, "timeout": 40.0, "stuck_time": 6.0}
+STEPS = {
+    "train-step-15": {"height": 0.015, "friction": 0.5, "target_speed": 0.06},
+    "train-step-20": {"height": 0.020, "friction": 0.6, "target_speed": 0.05},
+    "train-step-25": {"height": 0.025, "friction": 1.0, "target_speed": 0.03},
+}
+#: The training terrains of scripts/tune_rover_start.py, where no stall is expected.
+SMOOTH = {
+    "train-rough": {
+        "kind": "rough",
+        "slope_rms": 0.15,
+        "longest": 1.2,
+        "shortest": 0.1,
+        "start": 0.3,
+        "same_tracks": True,
+        "terrain_seed": 101,
+    },
+    "train-bumps": {
+        "kind": "bumps",
+        "centres": [0.5, 0.8, 1.1],
+        "heights": [0.015, -0.01, 0.02],
+        "widths": [0.2, 0.25, 0.3],
+    },
+    "train-ramp": {"kind": "ramp", "angle": 12.0, "start": 0.4, "blend": 0.08},
+}
+TERRAINS = (*STEPS, *SMOOTH)
+
+
+def _scenario(name: str) -> object:
+    if name in STEPS:
+        s = STEPS[name]
+        return scenario_from_dict(
+            {
+                "name": name,
+                "rover": "fsrl-microrover",
+                "target_speed": s["target_speed"],
+                "start_x": -0.25,
+                "terrain": {"kind": "step", "height": s["height"], "start": 0.3},
+                "friction": {"default": s["friction"]},
+                "goal": GOAL,
+            }
+        )
+    return scenario_from_dict(
+        {
+            "name": name,
+            "rover": "fsrl-microrover",
+            "target_speed": 0.05,
+            "friction": {"default": 0.5},
+            "terrain": SMOOTH[name],
+            "goal": GOAL,
+        }
+    )
+
+
+def run_one(job: tuple[str, float | None, int]) -> tuple[str, float | None, int, bool, float]:
+    """(terrain, hold [s] or None for the observer off, seed, success, mean slip) of one
+    closed-loop trial."""
+    terrain, hold, seed = job
+    params = {"stall_observer": False} if hold is None else {"stall_hold_time": hold}
+    spec = TrialSpec(
+        _scenario(terrain),  # type: ignore[arg-type]
+        "ekf",
+        "traction-qp",
+        seed,
+        controller_params=params,
+    )
+    s = run_trial(spec, record=False).summary
+    return terrain, hold, seed, s.outcome == "success", s.mean_slip_all
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--holds",
+        default="off,0.05,0.1,0.15,0.25,0.5,1",
+        help="candidate hold times [s]; 'off': the observer off, for reference",
+    )
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--workers", "-j", type=int, default=2)
+    ap.add_argument("--output", "-o", type=Path, default=Path("docs/results/stall-hold-tuning.md"))
+    args = ap.parse_args()
+    if args.seeds < 2:
+        ap.error("--seeds must be at least 2 (the rule compares spreads)")
+    holds = [None if v.strip() == "off" else float(v) for v in args.holds.split(",")]
+    jobs = [(t, h, s) for h in holds for t in TERRAINS for s in range(args.seeds)]
+    with mp.Pool(args.workers) as pool:
+        results = pool.map(run_one, jobs)
+    lines = [
+        *markdown_header("traction-qp's stall-observer hold time (training steps)", command_line()),
+        "traction-qp + `ekf` in closed loop on three training steps and three smooth training "
+        f"terrains, none of them presets (see the script's docstring), {args.seeds} seeds "
+        "each. A cell: successes, then the mean |slip| (mean over seeds).",
+        "",
+        "| hold [s] | " + " | ".join(TERRAINS) + " | steps: mean slip (std over trials) "
+        "| steps: worst trial |",
+        "|---|" + "---|" * (len(TERRAINS) + 2),
+    ]
+    for h in holds:
+        mine = [r for r in results if r[1] == h]
+        cells = []
+        for t in TERRAINS:
+            runs = [r for r in mine if r[0] == t]
+            cells.append(
+                f"{sum(r[3] for r in runs)}/{len(runs)}, {statistics.fmean(r[4] for r in runs):.4f}"
+            )
+        steps = [r[4] for r in mine if r[0] in STEPS]
+        lines.append(
+            f"| {'off' if h is None else f'{h:g}'} | "
+            + " | ".join(cells)
+            + f" | {statistics.fmean(steps):.4f} ({statistics.stdev(steps):.4f}) "
+            f"| {max(steps):.4f} |"
+        )
+    lines.append("")
+    chosen = choose(results)
+    lines.append(
+        "Chosen by the rule (see the docstring): "
+        + ("none (no hold climbed every step trial)" if chosen is None else f"{chosen:g} s")
+        + "."
+    )
+    lines.append("")
+    publish(lines, args.output)
+
+
+def choose(results: list[tuple[str, float | None, int, bool, float]]) -> float | None:
+    """The docstring's rule over the holds run (the observer off is never chosen)."""
+    holds = sorted({r[1] for r in results if r[1] is not None})
+    steps = {h: [r for r in results if r[1] == h and r[0] in STEPS] for h in holds}
+    climbing = [h for h in holds if all(r[3] for r in steps[h])]
+    if not climbing:
+        return None
+    mean = {h: statistics.fmean(r[4] for r in steps[h]) for h in climbing}
+    best = min(climbing, key=lambda h: mean[h])
+    margin = statistics.stdev(r[4] for r in steps[best])
+    return max(h for h in climbing if mean[h] <= mean[best] + margin)
+
+
+if __name__ == "__main__":
+    main()
