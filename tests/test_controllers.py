@@ -220,12 +220,12 @@ def test_kinematic_targets_keep_every_wheel_on_the_ground() -> None:
     v, r = 0.05, ROVER.wheel_radius
     for angles, pitch in ((np.zeros(6), 0.0), (np.full(6, math.radians(20)), math.radians(20))):
         controller._pose = [SidePose(pitch, 0.0, 0.0)] * 2  # type: ignore[attr-defined]
-        rates = controller._kinematic_rates(v, _estimate(angles))  # type: ignore[attr-defined]
+        rates = controller._kinematic_rates(v, angles)  # type: ignore[attr-defined]
         np.testing.assert_allclose(rates, v / r, rtol=1e-12)
     pose = SidePose(0.05, 0.02, -0.03)
     controller._pose = [pose] * 2  # type: ignore[attr-defined]
     angles = np.array([0.0, 0.1, 0.3, 0.05, 0.2, -0.1])
-    rates = controller._kinematic_rates(v, _estimate(angles))  # type: ignore[attr-defined]
+    rates = controller._kinematic_rates(v, angles)  # type: ignore[attr-defined]
     for side in range(2):
         A, _ = equilibrium(ROVER, pose, angles[3 * side : 3 * side + 3])
         J = A.T

@@ -21,6 +21,8 @@ from traction.trials.scenario import load_scenario
 ROVER = RockerBogie.preset("fsrl-microrover")
 POSE = SidePose(0.0, 0.0, 0.0)
 DT = 0.02
+#: Tractions [N] whose only root (rear wheel, reversing) needs a pulling normal force.
+REJECTED = np.array([6.0, -6.2, -8.4])
 
 
 def _static_side(angles: np.ndarray, pushers: float, wheel: int) -> tuple[np.ndarray, np.ndarray]:
@@ -67,19 +69,64 @@ def test_a_backward_push_searches_downwards() -> None:
 
 def test_no_push_or_an_impossible_push_gives_no_angle() -> None:
     assert stalled_contact_angle(ROVER, POSE, np.zeros(3), np.zeros(3), 2) is None
-    # Tractions far beyond the side's weight: no face within 85° balances them with every
-    # normal force positive.
+    # Tractions far beyond the side's weight: no face within 85° balances them at all.
     assert stalled_contact_angle(ROVER, POSE, np.zeros(3), np.full(3, 500.0), 2) is None
+    # Reversing with the rear wheel pulling forward against the others: the determinant has a
+    # root (near −36°), but there the middle wheel's normal force would pull; no angle.
+    assert stalled_contact_angle(ROVER, POSE, np.zeros(3), REJECTED, 0) is None
     # An estimate already past the searched range: nothing to search.
     assert stalled_contact_angle(ROVER, POSE, np.array([0, 0, 1.55]), np.ones(3), 2) is None
-    with pytest.raises(ConfigError, match="wheel must be 0"):
-        stalled_contact_angle(ROVER, POSE, np.zeros(3), np.ones(3), 3)
 
 
-def _stopped(observer: StallObserver, torques: np.ndarray, steps: int) -> np.ndarray:
+def test_the_roots_the_search_rejects_are_real() -> None:
+    """The rejected case above does have a root, where a normal force is negative: the search
+    rejects it on purpose, it does not miss it."""
+    grid = np.radians(np.arange(0.0, -85.0, -0.5))
+    dets, normals = [], []
+    for g in grid:
+        A, b = equilibrium(ROVER, POSE, np.array([g, 0.0, 0.0]), 0.0)
+        rhs = b - A[:, :3] @ REJECTED
+        dets.append(np.linalg.det(np.column_stack([A[:, 3:], rhs])))
+        normals.append(np.linalg.lstsq(A[:, 3:], rhs, rcond=None)[0])
+    crossings = np.flatnonzero(np.diff(np.sign(dets)) != 0)
+    assert len(crossings) == 1
+    assert np.any(normals[int(crossings[0])] < 0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"wheel": 3}, "wheel must be 0"),
+        ({"contact_angles": np.zeros(2)}, "contact_angles must have shape"),
+        ({"contact_angles": np.array([0.0, math.nan, 0.0])}, "contact_angles must be finite"),
+        ({"pose": SidePose(math.nan, 0.0, 0.0)}, "pose.body_pitch must be finite"),
+        ({"tractions": np.ones(2)}, "tractions must be three finite numbers"),
+        ({"tractions": np.array([1.0, math.nan, 1.0])}, "tractions must be three finite"),
+        ({"resolution": 0.0}, "resolution must be a number > 0"),
+        ({"max_angle": 2.0}, "max_angle must be in"),
+    ],
+)
+def test_malformed_inputs_are_one_clear_error(kwargs: dict[str, object], message: str) -> None:
+    args: dict[str, object] = {
+        "contact_angles": np.zeros(3),
+        "tractions": np.ones(3),
+        "wheel": 2,
+        "pose": POSE,
+    }
+    args.update(kwargs)
+    pose = args.pop("pose")
+    with pytest.raises(ConfigError, match=message):
+        stalled_contact_angle(ROVER, pose, **args)  # type: ignore[arg-type]
+
+
+def _stopped(
+    observer: StallObserver, torques: np.ndarray, steps: int, target: float = 0.04
+) -> np.ndarray:
+    """``steps`` updates with every wheel standing still under ``torques`` [N·m], the
+    estimates flat, ``target`` [m/s] asked for."""
     out = np.zeros(6)
     for _ in range(steps):
-        out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, 0.04, 0.0)
+        out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, target, 0.0)
     return out
 
 
@@ -126,6 +173,90 @@ def test_the_observer_waits_for_the_hold_time_and_remembers_the_face() -> None:
     assert len(observer.faces[0]) == 1  # not a new face
 
 
+def _stalled_at(face: float, hold: float = 0.1) -> tuple[StallObserver, np.ndarray]:
+    """An observer whose sides have just stalled against a front face of ``face`` [rad], and
+    the torques [N·m] that hold them there."""
+    T, _ = _static_side(np.array([0.0, 0.0, face]), 2.0, 2)
+    torques = np.tile(T * ROVER.wheel_radius, 2)
+    observer = StallObserver(ROVER, DT, hold_time=hold)
+    out = _stopped(observer, torques, round(hold / DT))
+    assert observer.active == (True, True)
+    assert out[2] == pytest.approx(face, abs=1e-6)
+    return observer, torques
+
+
+def test_the_estimate_wins_where_it_already_sees_the_face() -> None:
+    """Standing still: where the estimate is beyond statics' angle, statics finds no root
+    above it and the estimate is kept (it is not overruled by the last solved angle); where
+    the push stops, likewise."""
+    face = math.radians(60.0)
+    observer, torques = _stalled_at(face)
+    steeper = np.zeros(6)
+    steeper[[2, 5]] = math.radians(70.0)
+    out = observer.update((POSE, POSE), steeper, np.zeros(6), torques, 0.04, 0.0)
+    np.testing.assert_array_equal(out, steeper)
+    out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), np.zeros(6), 0.04, 0.0)
+    np.testing.assert_array_equal(out, np.zeros(6))
+    assert observer.active == (True, True)  # still stalled, nothing to replace
+
+
+def test_a_rolling_wheel_keeps_the_solved_angle_unless_the_estimate_is_steeper() -> None:
+    face = math.radians(60.0)
+    observer, torques = _stalled_at(face)
+    rolling = np.full(6, 0.3 / ROVER.wheel_radius * 0.04)  # moving, not yet a wheel radius
+    out = observer.update((POSE, POSE), np.zeros(6), rolling, torques, 0.04, 0.01)
+    assert out[2] == pytest.approx(face, abs=1e-6)
+    steeper = np.zeros(6)
+    steeper[[2, 5]] = math.radians(65.0)
+    out = observer.update((POSE, POSE), steeper, rolling, torques, 0.04, 0.01)
+    np.testing.assert_array_equal(out, steeper)
+    # An encoder dropout during the stall: the side cannot be seen standing, the angle held.
+    dropped = np.zeros(6)
+    dropped[1] = math.nan
+    out = observer.update((POSE, POSE), np.zeros(6), dropped, torques, 0.04, math.nan)
+    assert out[2] == pytest.approx(face, abs=1e-6)
+    assert out[5] == pytest.approx(face, abs=1e-6)  # the right side stands still: re-solved
+
+
+def test_faces_count_only_in_the_direction_they_were_met() -> None:
+    """A face met driving forward is not looked for when reversing: there the leading wheel,
+    the rear one, is solved for, whatever stands at the remembered face."""
+    observer, torques = _stalled_at(math.radians(60.0))
+    observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, 0.0, 0.0)  # stop
+    assert observer.active == (False, False)
+    truth = np.array([math.radians(-50.0), 0.0, 0.0])
+    T, _ = _static_side(truth, -2.0, 0)
+    out = _stopped(observer, np.tile(T * ROVER.wheel_radius, 2), 6, target=-0.04)
+    assert observer.active == (True, True)
+    assert out[0] == pytest.approx(truth[0], abs=1e-6)
+    assert out[2] == 0.0
+    assert len(observer.faces[0]) == 2
+    observer.reset()
+    assert observer.faces == ((), ()) and observer.active == (False, False)
+
+
+def test_traction_qp_gives_the_observer_the_torques_it_applied_last(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    seen: list[np.ndarray] = []
+    original = StallObserver.update
+
+    def spy(self: StallObserver, *args: object) -> np.ndarray:
+        seen.append(np.array(args[3], dtype=float))
+        return original(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(StallObserver, "update", spy)
+    controller = make_controller("traction-qp", ROVER, DT)
+    estimate = RoverEstimate(np.zeros(6), np.full(6, 0.01), (EstimateStatus.OK,) * 6)
+    applied = []
+    for k in range(10):
+        m = RoverMeasurement(k * DT, 0.0, 0.0, np.zeros(2), np.zeros(2), np.zeros(6))
+        applied.append(controller.step(m, estimate, 0.04).torques)
+    np.testing.assert_array_equal(seen[0], np.zeros(6))
+    for k in range(1, 10):
+        np.testing.assert_array_equal(seen[k], applied[k - 1])
+
+
 def test_the_observer_leaves_a_rolling_or_parked_rover_alone() -> None:
     observer = StallObserver(ROVER, DT)
     torques = np.full(6, 0.05)
@@ -144,10 +275,21 @@ def test_the_observer_leaves_a_rolling_or_parked_rover_alone() -> None:
     np.testing.assert_array_equal(out[:3], estimates[:3])
 
 
-@pytest.mark.parametrize("key", ["stall_fraction", "hold_time", "face_tolerance", "min_change"])
-def test_observer_settings_are_checked(key: str) -> None:
-    with pytest.raises(ConfigError, match=f"{key} must be a number >= 0"):
-        StallObserver(ROVER, DT, **{key: -1.0})
+@pytest.mark.parametrize(
+    ("key", "value", "bound"),
+    [
+        ("stall_fraction", 0.0, "> 0"),
+        ("hold_time", 0.0, "> 0"),
+        ("release_distance", 0.0, "> 0"),
+        ("face_tolerance", -1.0, ">= 0"),
+        ("min_change", math.nan, ">= 0"),
+    ],
+)
+def test_observer_settings_are_checked(key: str, value: float, bound: str) -> None:
+    """A zero hold would count every rolling side as stalled; a zero stall fraction or release
+    distance would make the observer useless."""
+    with pytest.raises(ConfigError, match=f"{key} must be a number {bound}"):
+        StallObserver(ROVER, DT, **{key: value})
     with pytest.raises(ConfigError, match="dt must be a positive period"):
         StallObserver(ROVER, 0.0)
 
@@ -155,8 +297,8 @@ def test_observer_settings_are_checked(key: str) -> None:
 def test_traction_qp_stall_observer_is_a_boolean_and_idle_while_rolling() -> None:
     with pytest.raises(ConfigError, match="stall_observer must be true or false"):
         make_controller("traction-qp", ROVER, DT, stall_observer="yes")
-    for bad in (-0.1, "0.5", math.nan):
-        with pytest.raises(ConfigError, match="stall_hold_time must be a number >= 0"):
+    for bad in (0.0, -0.1, "0.5", math.nan):
+        with pytest.raises(ConfigError, match="stall_hold_time must be a number > 0"):
             make_controller("traction-qp", ROVER, DT, stall_hold_time=bad)
     on = make_controller("traction-qp", ROVER, DT)
     off = make_controller("traction-qp", ROVER, DT, stall_observer=False)

@@ -35,7 +35,7 @@ from ..checks import is_finite_number
 from ..errors import ConfigError
 from ..rover import RockerBogie, SidePose
 from .base import check_period
-from .statics import _equilibrium_rows
+from .statics import _equilibrium_rows, _validate_pose, validate_contact_angles
 
 __all__ = ["StallObserver", "StalledAngle", "stalled_contact_angle"]
 
@@ -111,14 +111,33 @@ def stalled_contact_angle(
 
     Returns:
         The solution, or None when no angle within range balances the side with positive
-        normal forces (a push too small to need a face, or one no single wheel can explain).
+        normal forces (no push, a push too small to need a face beyond the current angle, or
+        one no single wheel can explain).
+
+    Raises:
+        ConfigError: for a malformed wheel index, contact angles, pose, tractions or search
+            settings.
     """
     if wheel not in (REAR, MIDDLE, FRONT):
         raise ConfigError(f"wheel must be 0 (rear), 1 (middle) or 2 (front), got {wheel!r}")
-    T = np.asarray(tractions, dtype=float)
-    gamma = [float(g) for g in contact_angles]
+    gamma = validate_contact_angles(contact_angles).tolist()
+    _validate_pose(pose)
+    try:
+        T = np.asarray(tractions, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            f"tractions must be three numbers [N] (rear, middle, front): {exc}"
+        ) from exc
+    if T.shape != (3,) or not np.all(np.isfinite(T)):
+        raise ConfigError(
+            f"tractions must be three finite numbers [N] (rear, middle, front), got {T.tolist()}"
+        )
+    if not (is_finite_number(max_angle) and 0 < max_angle < 0.5 * math.pi):
+        raise ConfigError(f"max_angle must be in (0, π/2) rad, got {max_angle!r}")
+    if not (is_finite_number(resolution) and resolution > 0):
+        raise ConfigError(f"resolution must be a number > 0 [rad], got {resolution!r}")
     push = float(np.sum(T))
-    if not (np.all(np.isfinite(T)) and all(math.isfinite(g) for g in gamma)) or push == 0.0:
+    if push == 0.0:
         return None
     direction = 1.0 if push > 0 else -1.0
     start = gamma[wheel]
@@ -149,7 +168,8 @@ def stalled_contact_angle(
             angle = 0.5 * (a + b_)
             _, A_N, rhs = f(angle)
             normals = np.asarray(np.linalg.lstsq(A_N, rhs, rcond=None)[0], dtype=np.float64)
-            if np.all(normals > 0.0):
+            balanced = np.linalg.norm(A_N @ normals - rhs) <= 1e-6 * (1.0 + np.linalg.norm(rhs))
+            if balanced and np.all(normals > 0.0):
                 return StalledAngle(wheel, angle, normals)
         lo, f_lo = hi, f_hi
     return None
@@ -165,8 +185,14 @@ class StallObserver:
     period and hands the controller that angle in place of the estimate.
 
     Which wheel: one standing (by odometry, the integral of the body speed) within
-    ``face_tolerance`` of a face remembered from an earlier stall, the nearest such; otherwise
-    the leading wheel in the direction of travel, and its position is remembered as a face.
+    ``face_tolerance`` of a face remembered from an earlier stall met in the same direction of
+    travel, the nearest such; otherwise the leading wheel in the direction of travel, and its
+    position is remembered as a face once statics puts one there.
+
+    Which angle: while the side's wheels stand still, statics' (when it finds one beyond the
+    estimate by at least ``min_change``), else the estimate. Once a wheel starts to roll
+    statics no longer holds, and the last solved angle is held, but never short of the
+    estimate in the direction of travel.
 
     Args:
         rover: Geometry and masses.
@@ -204,10 +230,11 @@ class StallObserver:
         for key, v in (
             ("stall_fraction", stall_fraction),
             ("hold_time", hold_time),
-            ("face_tolerance", tolerance),
-            ("min_change", min_change),
             ("release_distance", release),
         ):
+            if not (is_finite_number(v) and v > 0):
+                raise ConfigError(f"stall observer: {key} must be a number > 0, got {v!r}")
+        for key, v in (("face_tolerance", tolerance), ("min_change", min_change)):
             if not (is_finite_number(v) and v >= 0):
                 raise ConfigError(f"stall observer: {key} must be a number >= 0, got {v!r}")
         self.rover = rover
@@ -223,6 +250,7 @@ class StallObserver:
         """Forget the odometry, the remembered faces and the stall timers."""
         self._distance = 0.0
         self._faces: list[list[float]] = [[], []]
+        self._face_directions: list[list[float]] = [[], []]  # +1 met driving forward, -1 back
         self._stopped_for = [0.0, 0.0]
         # Per side, during a stall: the wheel solved for, and whether its face is new (not yet
         # remembered); None between stalls.
@@ -266,6 +294,7 @@ class StallObserver:
         out = np.array(contact_angles, dtype=float)
         r = self.rover.wheel_radius
         threshold = self.stall_fraction * abs(target_speed) / r
+        direction = 1.0 if target_speed >= 0 else -1.0
         for side in range(2):
             rates = np.asarray(wheel_rates[3 * side : 3 * side + 3], dtype=float)
             finite = bool(np.all(np.isfinite(rates)))
@@ -276,7 +305,7 @@ class StallObserver:
                 self._stopped_for[side] = self._stopped_for[side] + self.dt if stopped else 0.0
                 if self._stopped_for[side] < self.hold_time - 1e-9 * self.dt:
                     continue
-                wheel, new_face = self._which_wheel(side, pose, target_speed)
+                wheel, new_face = self._which_wheel(side, pose, direction)
                 episode = self._episode[side] = _Episode(wheel, new_face, math.nan, 0.0)
             else:
                 if finite:
@@ -289,22 +318,29 @@ class StallObserver:
                     continue
             angles = out[3 * side : 3 * side + 3]
             wheel = episode.wheel
-            still = finite and bool(np.all(np.abs(rates) < threshold))
-            solution = (
-                stalled_contact_angle(
+            estimate = float(angles[wheel])
+            if finite and bool(np.all(np.abs(rates) < threshold)):
+                # Standing still: statics holds. Its angle replaces the estimate, or, where it
+                # finds none beyond the estimate (or one within min_change of it), the
+                # estimate already accounts for the push and is kept.
+                solution = stalled_contact_angle(
                     self.rover, pose, angles, applied_torques[3 * side : 3 * side + 3] / r, wheel
                 )
-                if still
-                else None  # statics holds only while the wheels stand still
-            )
-            if solution is not None and abs(solution.angle - angles[wheel]) >= self.min_change:
-                episode.angle = solution.angle
-                if episode.new_face:
-                    self._faces[side].append(float(self._positions(pose)[wheel]))
-                    episode.new_face = False
+                if solution is not None and abs(solution.angle - estimate) >= self.min_change:
+                    episode.angle = solution.angle
+                    if episode.new_face:
+                        self._faces[side].append(float(self._positions(pose)[wheel]))
+                        self._face_directions[side].append(direction)
+                        episode.new_face = False
+                else:
+                    episode.angle = math.nan
             if math.isfinite(episode.angle):
-                # Held through a step without a solution (a wheel starting to roll).
-                out[3 * side + wheel] = episode.angle
+                # Held while a wheel starts to roll (statics no longer holds), but never short
+                # of the estimate in the direction of the push: a face the estimator sees as
+                # steeper is steeper.
+                out[3 * side + wheel] = direction * max(
+                    direction * episode.angle, direction * estimate
+                )
         return out
 
     def _positions(self, pose: SidePose) -> FloatArray:
@@ -312,15 +348,19 @@ class StallObserver:
         axles = self.rover.side_geometry(pose).axles
         return self._distance + np.asarray(axles[:, 0], dtype=float)
 
-    def _which_wheel(self, side: int, pose: SidePose, target_speed: float) -> tuple[int, bool]:
-        """The wheel to solve for at the start of a stall, and whether its face is new."""
+    def _which_wheel(self, side: int, pose: SidePose, direction: float) -> tuple[int, bool]:
+        """The wheel to solve for at the start of a stall, and whether its face is new. Only
+        faces met in the same direction of travel count: a step up driving forward is a step
+        down reversing."""
         positions = self._positions(pose)
         best, best_gap = -1, self.face_tolerance
-        for face in self._faces[side]:
+        for face, met in zip(self._faces[side], self._face_directions[side], strict=True):
+            if met != direction:
+                continue
             for wheel in range(3):
                 gap = abs(float(positions[wheel]) - face)
                 if gap <= best_gap:
                     best, best_gap = wheel, gap
         if best >= 0:
             return best, False
-        return (FRONT if target_speed > 0 else REAR), True
+        return (FRONT if direction > 0 else REAR), True

@@ -63,7 +63,7 @@ class TractionQPController(Controller):
             (the speed loop, tuned without it, then gets the acceleration it asks for).
         kinematic_targets: Pull each wheel to its own encoder rate for rolling without slip
             at the target speed (the side's rigid motion that keeps all three wheels on the
-            ground at their estimated contact angles, from the transpose of the equilibrium
+            ground at the force model's contact angles, from the transpose of the equilibrium
             matrix; the median wheel at the target speed) instead of one common rate
             ``v*/r``: on uneven ground the wheels of a rocker-bogie must turn at different
             rates. Off by default (measured in docs/results/controller-corrections.md).
@@ -127,8 +127,8 @@ class TractionQPController(Controller):
         if not isinstance(stall_observer, bool):
             raise ConfigError(f"stall_observer must be true or false, got {stall_observer!r}")
         self.stall_observer = stall_observer
-        if not (is_finite_number(stall_hold_time) and stall_hold_time >= 0):
-            raise ConfigError(f"stall_hold_time must be a number >= 0 [s], got {stall_hold_time!r}")
+        if not (is_finite_number(stall_hold_time) and stall_hold_time > 0):
+            raise ConfigError(f"stall_hold_time must be a number > 0 [s], got {stall_hold_time!r}")
         self.stall_hold_time = float(stall_hold_time)
         super().__init__(rover, dt)
 
@@ -184,7 +184,7 @@ class TractionQPController(Controller):
                 np.asarray(m.wheel_rates, dtype=float),
                 self._applied,
                 target_speed,
-                speed,
+                speed if finite.any() else math.nan,  # no odometry without a wheel encoder
             )
 
         torques = np.zeros(6)
@@ -208,7 +208,7 @@ class TractionQPController(Controller):
                     side_torque = np.full(3, r * demand / 3.0)
             torques[3 * side : 3 * side + 3] = side_torque
         target = (
-            self._kinematic_rates(target_speed, estimate)
+            self._kinematic_rates(target_speed, contact_angles)
             if self.kinematic_targets
             else np.full(6, target_speed / r)
         )
@@ -246,7 +246,7 @@ class TractionQPController(Controller):
             parent[3 * side : 3 * side + 3] = (rocker_w, bogie_w, bogie_w)
         return np.asarray(m.wheel_rates, dtype=float) - parent
 
-    def _kinematic_rates(self, target_speed: float, estimate: RoverEstimate) -> np.ndarray:
+    def _kinematic_rates(self, target_speed: float, contact_angles: np.ndarray) -> np.ndarray:
         """Each wheel's encoder rate [rad/s] for rolling without slip at ``target_speed``
         [m/s]: the side's rigid motion (velocity of the rocker pivot, rotation of the side
         about it, of the bogie about its pivot) that keeps every wheel on the ground at its
@@ -256,7 +256,7 @@ class TractionQPController(Controller):
         r = self.rover.wheel_radius
         out = np.full(6, target_speed / r)
         for side in range(2):
-            angles = estimate.contact_angles[3 * side : 3 * side + 3]
+            angles = contact_angles[3 * side : 3 * side + 3]
             A, _b = equilibrium(self.rover, self._pose[side], angles, 0.0)
             J = A.T  # (6, 4): contact-point velocity (tangent, normal) per generalised velocity
             try:
