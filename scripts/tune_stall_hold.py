@@ -10,11 +10,14 @@ on the ``step`` preset (the evaluation scenario) shorter holds slipped less
 training scenarios that are not presets. Three vertical steps, each with its own height,
 friction and target speed, none the preset's (30 mm, μ 0.8, 0.04 m/s), and the three training
 terrains of ``scripts/tune_rover_start.py`` (a rough track, bumps, a 12° ramp), on which the
-observer should stay idle. traction-qp + ``ekf``, ``--seeds`` trial seeds per terrain and hold.
+observer should stay idle. traction-qp + ``ekf``, ``--seeds`` trial seeds per terrain and hold;
+and on the steps also traction-qp + ``truth`` (the true angles), as a guard: the observer must
+not spoil an estimate that already sees the face.
 
 Printed per hold: success and mean |slip| per terrain (mean over seeds), the mean over the
 step terrains, and the worst step trial's slip. The rule, applied by the script: among the
-holds that climb every step trial, take the one with the lowest mean step slip; then the
+holds that climb every step trial (``ekf`` and ``truth``), take the one with the lowest mean
+``ekf`` step slip; then the
 longest hold whose mean step slip is within one standard deviation (over that best hold's
 step trials) of it. A longer hold is the safer one: it is less likely to take a momentary
 stop for a stall.
@@ -85,20 +88,23 @@ def _scenario(name: str) -> object:
     )
 
 
-def run_one(job: tuple[str, float | None, int]) -> tuple[str, float | None, int, bool, float]:
-    """(terrain, hold [s] or None for the observer off, seed, success, mean slip) of one
-    closed-loop trial."""
-    terrain, hold, seed = job
+Result = tuple[str, str, float | None, int, bool, float]
+
+
+def run_one(job: tuple[str, str, float | None, int]) -> Result:
+    """(estimator, terrain, hold [s] or None for the observer off, seed, success, mean slip) of
+    one closed-loop trial."""
+    estimator, terrain, hold, seed = job
     params = {"stall_observer": False} if hold is None else {"stall_hold_time": hold}
     spec = TrialSpec(
         _scenario(terrain),  # type: ignore[arg-type]
-        "ekf",
+        estimator,
         "traction-qp",
         seed,
         controller_params=params,
     )
     s = run_trial(spec, record=False).summary
-    return terrain, hold, seed, s.outcome == "success", s.mean_slip_all
+    return estimator, terrain, hold, seed, s.outcome == "success", s.mean_slip_all
 
 
 def main() -> None:
@@ -117,33 +123,38 @@ def main() -> None:
     if args.seeds < 2:
         ap.error("--seeds must be at least 2 (the rule compares spreads)")
     holds = [None if v.strip() == "off" else float(v) for v in args.holds.split(",")]
-    jobs = [(t, h, s) for h in holds for t in TERRAINS for s in range(args.seeds)]
+    jobs = [("ekf", t, h, s) for h in holds for t in TERRAINS for s in range(args.seeds)]
+    jobs += [("truth", t, h, s) for h in holds for t in STEPS for s in range(args.seeds)]
     with mp.Pool(args.workers) as pool:
         results = pool.map(run_one, jobs)
     lines = [
         *markdown_header("traction-qp's stall-observer hold time (training steps)", command_line()),
         "traction-qp + `ekf` in closed loop on three training steps and three smooth training "
         f"terrains, none of them presets (see the script's docstring), {args.seeds} seeds "
-        "each. A cell: successes, then the mean |slip| (mean over seeds).",
+        "each; the last column, traction-qp + `truth` on the three steps. A cell: successes, "
+        "then the mean |slip| (mean over seeds).",
         "",
-        "| hold [s] | " + " | ".join(TERRAINS) + " | steps: mean slip (std over trials) "
-        "| steps: worst trial |",
-        "|---|" + "---|" * (len(TERRAINS) + 2),
+        "| hold [s] | "
+        + " | ".join(TERRAINS)
+        + " | steps: mean slip (std over trials) | steps: worst trial | truth on the steps |",
+        "|---|" + "---|" * (len(TERRAINS) + 3),
     ]
     for h in holds:
-        mine = [r for r in results if r[1] == h]
+        mine = [r for r in results if r[2] == h and r[0] == "ekf"]
         cells = []
         for t in TERRAINS:
-            runs = [r for r in mine if r[0] == t]
+            runs = [r for r in mine if r[1] == t]
             cells.append(
-                f"{sum(r[3] for r in runs)}/{len(runs)}, {statistics.fmean(r[4] for r in runs):.4f}"
+                f"{sum(r[4] for r in runs)}/{len(runs)}, {statistics.fmean(r[5] for r in runs):.4f}"
             )
-        steps = [r[4] for r in mine if r[0] in STEPS]
+        steps = [r[5] for r in mine if r[1] in STEPS]
+        truth = [r for r in results if r[2] == h and r[0] == "truth"]
         lines.append(
             f"| {'off' if h is None else f'{h:g}'} | "
             + " | ".join(cells)
             + f" | {statistics.fmean(steps):.4f} ({statistics.stdev(steps):.4f}) "
-            f"| {max(steps):.4f} |"
+            f"| {max(steps):.4f} | {sum(r[4] for r in truth)}/{len(truth)}, "
+            f"{statistics.fmean(r[5] for r in truth):.4f} |"
         )
     lines.append("")
     chosen = choose(results)
@@ -156,16 +167,17 @@ def main() -> None:
     publish(lines, args.output)
 
 
-def choose(results: list[tuple[str, float | None, int, bool, float]]) -> float | None:
+def choose(results: list[Result]) -> float | None:
     """The docstring's rule over the holds run (the observer off is never chosen)."""
-    holds = sorted({r[1] for r in results if r[1] is not None})
-    steps = {h: [r for r in results if r[1] == h and r[0] in STEPS] for h in holds}
-    climbing = [h for h in holds if all(r[3] for r in steps[h])]
+    holds = sorted({r[2] for r in results if r[2] is not None})
+    steps = {h: [r for r in results if r[2] == h and r[1] in STEPS] for h in holds}
+    climbing = [h for h in holds if all(r[4] for r in steps[h])]
     if not climbing:
         return None
-    mean = {h: statistics.fmean(r[4] for r in steps[h]) for h in climbing}
+    ekf = {h: [r[5] for r in steps[h] if r[0] == "ekf"] for h in climbing}
+    mean = {h: statistics.fmean(ekf[h]) for h in climbing}
     best = min(climbing, key=lambda h: mean[h])
-    margin = statistics.stdev(r[4] for r in steps[best])
+    margin = statistics.stdev(ekf[best])
     return max(h for h in climbing if mean[h] <= mean[best] + margin)
 
 

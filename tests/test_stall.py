@@ -186,9 +186,10 @@ def _stalled_at(face: float, hold: float = 0.1) -> tuple[StallObserver, np.ndarr
 
 
 def test_the_estimate_wins_where_it_already_sees_the_face() -> None:
-    """Standing still: where the estimate is beyond statics' angle, statics finds no root
-    above it and the estimate is kept (it is not overruled by the last solved angle); where
-    the push stops, likewise."""
+    """Standing still: where the estimate is beyond statics' angle (statics finds no root
+    above it), the estimate is used, not the last solved angle; where statics finds nothing
+    because the push stopped, the solved angle is held until the stall ends (withdrawing it
+    made the statics–QP loop oscillate in closed loop)."""
     face = math.radians(60.0)
     observer, torques = _stalled_at(face)
     steeper = np.zeros(6)
@@ -196,8 +197,8 @@ def test_the_estimate_wins_where_it_already_sees_the_face() -> None:
     out = observer.update((POSE, POSE), steeper, np.zeros(6), torques, 0.04, 0.0)
     np.testing.assert_array_equal(out, steeper)
     out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), np.zeros(6), 0.04, 0.0)
-    np.testing.assert_array_equal(out, np.zeros(6))
-    assert observer.active == (True, True)  # still stalled, nothing to replace
+    np.testing.assert_allclose(out, [0, 0, face, 0, 0, face], atol=1e-6)
+    assert observer.active == (True, True)
 
 
 def test_a_rolling_wheel_keeps_the_solved_angle_unless_the_estimate_is_steeper() -> None:
@@ -255,6 +256,30 @@ def test_traction_qp_gives_the_observer_the_torques_it_applied_last(
     np.testing.assert_array_equal(seen[0], np.zeros(6))
     for k in range(1, 10):
         np.testing.assert_array_equal(seen[k], applied[k - 1])
+
+
+def test_encoder_noise_above_the_threshold_does_not_hide_a_stall() -> None:
+    """At a slow target speed each reading's noise exceeds the stall threshold; the mean over
+    the hold window does not. Rolling at that speed never counts as standing still."""
+    target = 0.004  # [m/s]: threshold 0.1 × target / r = 0.011 rad/s, noise 0.02 rad/s
+    rng = np.random.default_rng(5)
+    T, _ = _static_side(np.array([0.0, 0.0, math.radians(40.0)]), 1.0, 2)
+    torques = np.tile(T * ROVER.wheel_radius, 2)
+    rolling, stopped = (
+        StallObserver(ROVER, DT, hold_time=0.5),
+        StallObserver(ROVER, DT, hold_time=0.5),
+    )
+    seen_active = False
+    for _ in range(200):
+        noise = 0.02 * rng.standard_normal(6)
+        rolling.update(
+            (POSE, POSE), np.zeros(6), target / ROVER.wheel_radius + noise, torques, target, target
+        )
+        assert rolling.active == (False, False)
+        stopped.update((POSE, POSE), np.zeros(6), noise, torques, target, 0.0)
+        seen_active = seen_active or all(stopped.active)
+    assert seen_active
+    assert np.any(np.abs(0.02 * rng.standard_normal(1000)) > 0.1 * target / ROVER.wheel_radius)
 
 
 def test_the_observer_leaves_a_rolling_or_parked_rover_alone() -> None:

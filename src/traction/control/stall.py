@@ -26,6 +26,7 @@ view of the contact, used only where their kinematic estimator is blind.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -178,9 +179,11 @@ def stalled_contact_angle(
 class StallObserver:
     """Replaces the contact angle of the wheel at a face while a side stands stalled.
 
-    A side *stalls* when, for ``hold_time``, the target speed is not zero and all three of its
-    wheels turn slower than ``stall_fraction`` of the target rate; the stall lasts until its
-    median wheel has rolled ``release_distance``. While it lasts, the observer
+    A side *stands still* when a speed is asked for and, over the last ``hold_time``, each of
+    its three wheels turned (on the mean of its encoder readings) less than ``stall_fraction``
+    of what the target speed would have turned it. It *stalls* when it first stands still,
+    and the stall lasts until its median wheel has rolled ``release_distance``. While it
+    lasts, the observer
     solves :func:`stalled_contact_angle` for one wheel from the torques applied in the previous
     period and hands the controller that angle in place of the estimate.
 
@@ -190,19 +193,19 @@ class StallObserver:
     position is remembered as a face once statics puts one there.
 
     Which angle: while the side's wheels stand still, statics' (when it finds one beyond the
-    estimate by at least ``min_change``), else the estimate. Once a wheel starts to roll
-    statics no longer holds, and the last solved angle is held, but never short of the
-    estimate in the direction of travel.
+    estimate by at least ``min_change``); where it finds none, or once a wheel starts to roll
+    (statics no longer holds), the last solved angle is held until the stall ends; but never
+    short of the estimate in the direction of travel.
 
     Args:
         rover: Geometry and masses.
         dt: Control period in [s].
-        stall_fraction: Wheel speed below which a wheel counts as stopped, as a fraction of the
-            target speed.
-        hold_time: How long all of a side's wheels must be stopped before it counts as stalled,
-            in [s]. Longer than a start from rest, so that the speed loop's acceleration is not
-            taken for a face; the default was chosen on training steps
-            (docs/results/stall-hold-tuning.md).
+        stall_fraction: Mean wheel speed over the window below which a wheel counts as
+            standing still, as a fraction of the target speed.
+        hold_time: The window over which a side's wheels must have stood still before it counts
+            as stalled, in [s] (rounded to whole control periods, at least one). Longer than a
+            start from rest, so that the speed loop's acceleration is not taken for a face; the
+            default was chosen on training steps (docs/results/stall-hold-tuning.md).
         face_tolerance: How close (along the travelled distance) a wheel must stand to a
             remembered face to be put against it, in [m]; default the wheel radius.
         min_change: Smallest change from the estimate worth reporting, in [rad]; below it the
@@ -251,7 +254,8 @@ class StallObserver:
         self._distance = 0.0
         self._faces: list[list[float]] = [[], []]
         self._face_directions: list[list[float]] = [[], []]  # +1 met driving forward, -1 back
-        self._stopped_for = [0.0, 0.0]
+        n = max(1, round(self.hold_time / self.dt))
+        self._windows: list[deque[FloatArray]] = [deque(maxlen=n), deque(maxlen=n)]
         # Per side, during a stall: the wheel solved for, and whether its face is new (not yet
         # remembered); None between stalls.
         self._episode: list[_Episode | None] = [None, None]
@@ -298,12 +302,22 @@ class StallObserver:
         for side in range(2):
             rates = np.asarray(wheel_rates[3 * side : 3 * side + 3], dtype=float)
             finite = bool(np.all(np.isfinite(rates)))
+            window = self._windows[side]
+            window.append(rates)
+            # Standing still: over the last hold_time, every wheel of the side turned less than
+            # stall_fraction of what the target speed would have turned it. A mean over the
+            # window, not each reading: at low speeds the encoder noise alone can exceed the
+            # threshold.
+            still = (
+                target_speed != 0.0
+                and len(window) == window.maxlen
+                and all(bool(np.all(np.isfinite(w))) for w in window)
+                and bool(np.all(np.abs(np.mean(window, axis=0)) < threshold))
+            )
             pose = poses[side]
             episode = self._episode[side]
             if episode is None:
-                stopped = target_speed != 0.0 and finite and bool(np.all(np.abs(rates) < threshold))
-                self._stopped_for[side] = self._stopped_for[side] + self.dt if stopped else 0.0
-                if self._stopped_for[side] < self.hold_time - 1e-9 * self.dt:
+                if not still:
                     continue
                 wheel, new_face = self._which_wheel(side, pose, direction)
                 episode = self._episode[side] = _Episode(wheel, new_face, math.nan, 0.0)
@@ -314,15 +328,19 @@ class StallObserver:
                     # The side has rolled on (or no speed is asked for): the estimates take
                     # over.
                     self._episode[side] = None
-                    self._stopped_for[side] = 0.0
                     continue
             angles = out[3 * side : 3 * side + 3]
             wheel = episode.wheel
             estimate = float(angles[wheel])
-            if finite and bool(np.all(np.abs(rates) < threshold)):
-                # Standing still: statics holds. Its angle replaces the estimate, or, where it
-                # finds none beyond the estimate (or one within min_change of it), the
-                # estimate already accounts for the push and is kept.
+            # Statics holds while the wheels do not accelerate: beyond the window's mean, the
+            # latest reading must also sit within the noise of the window (three of its sample
+            # standard deviations, or the threshold, whichever is wider), so that a wheel
+            # starting to roll ends the solving at once.
+            if still:
+                spread = np.std(window, axis=0, ddof=1) if len(window) > 1 else np.zeros(3)
+                still = bool(np.all(np.abs(rates) < np.maximum(threshold, 3.0 * spread)))
+            if still:
+                # Standing still: statics holds, and its angle replaces the estimate.
                 solution = stalled_contact_angle(
                     self.rover, pose, angles, applied_torques[3 * side : 3 * side + 3] / r, wheel
                 )
@@ -332,12 +350,13 @@ class StallObserver:
                         self._faces[side].append(float(self._positions(pose)[wheel]))
                         self._face_directions[side].append(direction)
                         episode.new_face = False
-                else:
-                    episode.angle = math.nan
             if math.isfinite(episode.angle):
-                # Held while a wheel starts to roll (statics no longer holds), but never short
-                # of the estimate in the direction of the push: a face the estimator sees as
-                # steeper is steeper.
+                # The last solved angle is held where statics finds none (the push needs a face
+                # steeper than the search covers, or a wheel starts to roll), but never short of
+                # the estimate in the direction of the push: a face the estimator sees as
+                # steeper is steeper. (Withdrawing it instead made the statics–QP loop
+                # oscillate: the QP's torques for a steeper face imply a steeper one still, up
+                # to the end of the search, where the angle fell back to the estimate.)
                 out[3 * side + wheel] = direction * max(
                     direction * episode.angle, direction * estimate
                 )
