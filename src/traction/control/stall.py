@@ -203,9 +203,10 @@ class StallObserver:
         stall_fraction: Mean wheel speed over the window below which a wheel counts as
             standing still, as a fraction of the target speed.
         hold_time: The window over which a side's wheels must have stood still before it counts
-            as stalled, in [s] (rounded to whole control periods, at least one). Longer than a
-            start from rest, so that the speed loop's acceleration is not taken for a face; the
-            default was chosen on training steps (docs/results/stall-hold-tuning.md).
+            as stalled, in [s] (``round(hold_time / dt)`` control periods, at least one).
+            Longer than a start from rest, so that the speed loop's acceleration is not taken
+            for a face; the default was chosen on training steps
+            (docs/results/stall-hold-tuning.md).
         face_tolerance: How close (along the travelled distance) a wheel must stand to a
             remembered face to be put against it, in [m]; default the wheel radius.
         min_change: Smallest change from the estimate worth reporting, in [rad]; below it the
@@ -223,7 +224,7 @@ class StallObserver:
         dt: float,
         *,
         stall_fraction: float = 0.1,
-        hold_time: float = 0.1,
+        hold_time: float = 0.05,
         face_tolerance: float | None = None,
         min_change: float = math.radians(3.0),
         release_distance: float | None = None,
