@@ -7,7 +7,7 @@
 ``flat`` and ``ekf`` estimators:
 
 * **Hold time.** The observer off (``stall_observer=False``) and on with ``stall_hold_time``
-  0.05 (the default), 0.1, 0.25, 0.5 and 1 s: success, mean slip (mean |slip ratio| over wheels and
+  0.05, 0.15 (the default), 0.5 and 1 s: success, mean slip (mean |slip ratio| over wheels and
   steps in contact; mean ± std over seeds) and time to the goal of the successful trials.
 * **Stalls.** At the default, each stretch of steps where the force model was given another
   angle than the estimate (``Command.model_angles``, recorded in the series) is one stall of one
@@ -34,8 +34,8 @@ SCENARIO = "step"
 CONTROLLER = "traction-qp"
 ESTIMATORS = ("flat", "ekf")
 #: Hold times [s]; None: the observer off.
-HOLDS: tuple[float | None, ...] = (None, 0.05, 0.1, 0.25, 0.5, 1.0)
-DEFAULT_HOLD = 0.05
+HOLDS: tuple[float | None, ...] = (None, 0.05, 0.15, 0.5, 1.0)
+DEFAULT_HOLD = 0.15
 WHEEL_LETTERS = "RMF"
 
 

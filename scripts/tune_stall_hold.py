@@ -16,8 +16,9 @@ not spoil an estimate that already sees the face.
 
 Printed per hold: success and mean |slip| per terrain (mean over seeds), the mean over the
 step terrains, and the worst step trial's slip. The rule, applied by the script: among the
-holds that climb every step trial (``ekf`` and ``truth``), take the one with the lowest mean
-``ekf`` step slip; then the
+holds that climb every step trial (``ekf`` and ``truth``) and never engage the observer on a
+smooth terrain (where there is no face: a side standing still there is a false alarm, such as
+a start from rest taken for a stall), take the one with the lowest mean ``ekf`` step slip; then the
 longest hold whose mean step slip is within one standard deviation (over that best hold's
 step trials) of it. A longer hold is the safer one: it is less likely to take a momentary
 stop for a stall.
@@ -29,6 +30,8 @@ import argparse
 import multiprocessing as mp
 import statistics
 from pathlib import Path
+
+import numpy as np
 
 from traction.bench import command_line, markdown_header, publish
 from traction.trials.runner import TrialSpec, run_trial
@@ -88,12 +91,12 @@ def _scenario(name: str) -> object:
     )
 
 
-Result = tuple[str, str, float | None, int, bool, float]
+Result = tuple[str, str, float | None, int, bool, float, int]
 
 
 def run_one(job: tuple[str, str, float | None, int]) -> Result:
-    """(estimator, terrain, hold [s] or None for the observer off, seed, success, mean slip) of
-    one closed-loop trial."""
+    """(estimator, terrain, hold [s] or None for the observer off, seed, success, mean slip,
+    steps on which the observer replaced an estimate) of one closed-loop trial."""
     estimator, terrain, hold, seed = job
     params = {"stall_observer": False} if hold is None else {"stall_hold_time": hold}
     spec = TrialSpec(
@@ -103,8 +106,13 @@ def run_one(job: tuple[str, str, float | None, int]) -> Result:
         seed,
         controller_params=params,
     )
-    s = run_trial(spec, record=False).summary
-    return estimator, terrain, hold, seed, s.outcome == "success", s.mean_slip_all
+    result = run_trial(spec)
+    s, series = result.summary, result.series
+    if series is None:  # pragma: no cover - run_trial records by default
+        raise RuntimeError("the trial kept no series")
+    model = series.array("model_angles")
+    engaged = int(np.count_nonzero((model != series.array("estimated_angles")).any(axis=1)))
+    return estimator, terrain, hold, seed, s.outcome == "success", s.mean_slip_all, engaged
 
 
 def main() -> None:
@@ -136,8 +144,9 @@ def main() -> None:
         "",
         "| hold [s] | "
         + " | ".join(TERRAINS)
-        + " | steps: mean slip (std over trials) | steps: worst trial | truth on the steps |",
-        "|---|" + "---|" * (len(TERRAINS) + 3),
+        + " | steps: mean slip (std over trials) | steps: worst trial | truth on the steps "
+        "| smooth terrains: trials on which the observer engaged |",
+        "|---|" + "---|" * (len(TERRAINS) + 4),
     ]
     for h in holds:
         mine = [r for r in results if r[2] == h and r[0] == "ekf"]
@@ -154,7 +163,9 @@ def main() -> None:
             + " | ".join(cells)
             + f" | {statistics.fmean(steps):.4f} ({statistics.stdev(steps):.4f}) "
             f"| {max(steps):.4f} | {sum(r[4] for r in truth)}/{len(truth)}, "
-            f"{statistics.fmean(r[5] for r in truth):.4f} |"
+            f"{statistics.fmean(r[5] for r in truth):.4f} | "
+            f"{sum(r[6] > 0 for r in mine if r[1] in SMOOTH)}/"
+            f"{sum(1 for r in mine if r[1] in SMOOTH)} |"
         )
     lines.append("")
     chosen = choose(results)
@@ -171,7 +182,8 @@ def choose(results: list[Result]) -> float | None:
     """The docstring's rule over the holds run (the observer off is never chosen)."""
     holds = sorted({r[2] for r in results if r[2] is not None})
     steps = {h: [r for r in results if r[2] == h and r[1] in STEPS] for h in holds}
-    climbing = [h for h in holds if all(r[4] for r in steps[h])]
+    idle = {h for h in holds if not any(r[6] for r in results if r[2] == h and r[1] in SMOOTH)}
+    climbing = [h for h in holds if h in idle and all(r[4] for r in steps[h])]
     if not climbing:
         return None
     ekf = {h: [r[5] for r in steps[h] if r[0] == "ekf"] for h in climbing}

@@ -224,7 +224,7 @@ class StallObserver:
         dt: float,
         *,
         stall_fraction: float = 0.1,
-        hold_time: float = 0.05,
+        hold_time: float = 0.15,
         face_tolerance: float | None = None,
         min_change: float = math.radians(3.0),
         release_distance: float | None = None,

@@ -77,10 +77,10 @@ class TractionQPController(Controller):
             stalled rover's kinematics cannot see the face.
         stall_hold_time: How long a side's wheels must stand still before the stall observer
             takes over, in [s] (``round(stall_hold_time / dt)`` control periods, at least
-            one: two at the default and 50 Hz). 0.05 s was chosen on training steps that are
-            not presets (docs/results/stall-hold-tuning.md); longer holds slipped more there.
-            A simulated start from rest takes one period; on a real rover whose wheels take
-            longer to start, set it longer than that.
+            one: eight at the default and 50 Hz). 0.15 s was chosen on training steps that
+            are not presets (docs/results/stall-hold-tuning.md): longer holds slipped more
+            there, and 0.05 s took a side standing still on smooth ground for a stall. On a
+            real rover whose wheels take longer to start, set it longer than the start-up.
     """
 
     name = "traction-qp"
@@ -99,7 +99,7 @@ class TractionQPController(Controller):
         kinematic_targets: bool = False,
         encoder_noise: float = math.radians(0.1),
         stall_observer: bool = True,
-        stall_hold_time: float = 0.05,
+        stall_hold_time: float = 0.15,
     ) -> None:
         dt = check_period(dt)
         self.wheel_gain = wheel_gain if wheel_gain is not None else 0.25 * rover.spin_inertia / dt
