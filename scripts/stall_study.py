@@ -140,7 +140,8 @@ def main() -> None:
         "Per estimator, over all trials: the sequences of wheels the stalls were put on (per "
         "side, in time order), how many trials showed each; then each stall's duration and "
         "largest solved angle (mean, min–max), and the RMS error against the true angle over "
-        "the stalls' steps of the observer's angle and of the estimate it replaced.",
+        "the stalls' steps (those with the wheel in contact) of the observer's angle and of "
+        "the estimate it replaced.",
         "",
         "| estimator | wheel sequences per side (trials × sides) | stalls per trial | "
         "duration [s] | largest angle [deg] | observer's error [deg] | estimate's error [deg] |",
@@ -160,8 +161,9 @@ def main() -> None:
             continue
         durations = [s["duration"] for s in stalls]
         angles = [s["max_angle"] for s in stalls]
-        model_rms = math.sqrt(float(np.mean(np.concatenate([s["model_sq"] for s in stalls]))))
-        est_rms = math.sqrt(float(np.mean(np.concatenate([s["estimate_sq"] for s in stalls]))))
+        # Steps where the wheel touched nothing have no true angle (NaN): left out.
+        model_rms = math.sqrt(float(np.nanmean(np.concatenate([s["model_sq"] for s in stalls]))))
+        est_rms = math.sqrt(float(np.nanmean(np.concatenate([s["estimate_sq"] for s in stalls]))))
         lines.append(
             f"| {estimator} | {seq_text} | {len(stalls) / len(runs):.1f} | "
             f"{statistics.fmean(durations):.2f} ({min(durations):.2f}–{max(durations):.2f}) | "
