@@ -365,3 +365,19 @@ def test_traction_qp_with_ekf_climbs_the_step_only_with_the_stall_observer(
     header = (tmp_path / "series.csv").read_text().splitlines()[0].split(",")
     assert {f"gamma_model_{w}" for w in ("lr", "lm", "lf", "rr", "rm", "rf")} <= set(header)
     assert plot_trial_angles(series, tmp_path / "angles.png", "step").is_file()
+
+
+def test_odometry_stands_still_without_wheel_encoders() -> None:
+    """With every wheel encoder dropped out the controller's speed is a stand-in (the target),
+    not a measurement: the observer's odometry must not count it as travel."""
+    controller = make_controller("traction-qp", ROVER, DT)
+    estimate = RoverEstimate(np.zeros(6), np.full(6, 0.01), (EstimateStatus.OK,) * 6)
+    rolling = RoverMeasurement(0.0, 0.0, 0.0, np.zeros(2), np.zeros(2), np.full(6, 1.0))
+    controller.step(rolling, estimate, 0.04)
+    observer = controller._stall  # type: ignore[attr-defined]
+    travelled = observer._distance
+    assert travelled == pytest.approx(1.0 * ROVER.wheel_radius * DT)
+    blind = RoverMeasurement(DT, 0.0, 0.0, np.zeros(2), np.zeros(2), np.full(6, math.nan))
+    for _ in range(10):
+        controller.step(blind, estimate, 0.04)
+    assert observer._distance == travelled
