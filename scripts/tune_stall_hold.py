@@ -32,6 +32,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
+from tune_rover_start import TRAINING  # this folder is on the path when run as a script
 
 from traction.bench import command_line, markdown_header, publish
 from traction.trials.runner import TrialSpec, run_trial
@@ -44,24 +45,7 @@ STEPS = {
     "train-step-25": {"height": 0.025, "friction": 1.0, "target_speed": 0.03},
 }
 #: The training terrains of scripts/tune_rover_start.py, where no stall is expected.
-SMOOTH = {
-    "train-rough": {
-        "kind": "rough",
-        "slope_rms": 0.15,
-        "longest": 1.2,
-        "shortest": 0.1,
-        "start": 0.3,
-        "same_tracks": True,
-        "terrain_seed": 101,
-    },
-    "train-bumps": {
-        "kind": "bumps",
-        "centres": [0.5, 0.8, 1.1],
-        "heights": [0.015, -0.01, 0.02],
-        "widths": [0.2, 0.25, 0.3],
-    },
-    "train-ramp": {"kind": "ramp", "angle": 12.0, "start": 0.4, "blend": 0.08},
-}
+SMOOTH = TRAINING
 TERRAINS = (*STEPS, *SMOOTH)
 
 

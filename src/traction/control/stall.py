@@ -253,8 +253,9 @@ class StallObserver:
     def reset(self) -> None:
         """Forget the odometry, the remembered faces and the stall timers."""
         self._distance = 0.0
-        self._faces: list[list[float]] = [[], []]
-        self._face_directions: list[list[float]] = [[], []]  # +1 met driving forward, -1 back
+        # Per side: (position along the travelled distance [m], +1 met driving forward or -1
+        # reversing) of every face met.
+        self._faces: list[list[tuple[float, float]]] = [[], []]
         n = max(1, round(self.hold_time / self.dt))
         self._windows: list[deque[FloatArray]] = [deque(maxlen=n), deque(maxlen=n)]
         # Per side, during a stall: the wheel solved for, and whether its face is new (not yet
@@ -269,7 +270,10 @@ class StallObserver:
     @property
     def faces(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """The remembered faces per side, as positions along the travelled distance [m]."""
-        return (tuple(self._faces[0]), tuple(self._faces[1]))
+        return (
+            tuple(position for position, _ in self._faces[0]),
+            tuple(position for position, _ in self._faces[1]),
+        )
 
     def update(
         self,
@@ -309,12 +313,12 @@ class StallObserver:
             # stall_fraction of what the target speed would have turned it. A mean over the
             # window, not each reading: at low speeds the encoder noise alone can exceed the
             # threshold.
-            still = (
-                target_speed != 0.0
-                and len(window) == window.maxlen
-                and all(bool(np.all(np.isfinite(w))) for w in window)
-                and bool(np.all(np.abs(np.mean(window, axis=0)) < threshold))
-            )
+            still = False
+            if target_speed != 0.0 and len(window) == window.maxlen:
+                recent = np.asarray(window)  # (window, 3), converted once for both tests
+                still = bool(np.isfinite(recent).all()) and bool(
+                    np.all(np.abs(recent.mean(axis=0)) < threshold)
+                )
             pose = poses[side]
             episode = self._episode[side]
             if episode is None:
@@ -338,7 +342,7 @@ class StallObserver:
             # standard deviations, or the threshold, whichever is wider), so that a wheel
             # starting to roll ends the solving at once.
             if still:
-                spread = np.std(window, axis=0, ddof=1) if len(window) > 1 else np.zeros(3)
+                spread = recent.std(axis=0, ddof=1) if len(recent) > 1 else np.zeros(3)
                 still = bool(np.all(np.abs(rates) < np.maximum(threshold, 3.0 * spread)))
             if still:
                 # Standing still: statics holds, and its angle replaces the estimate.
@@ -348,8 +352,7 @@ class StallObserver:
                 if solution is not None and abs(solution.angle - estimate) >= self.min_change:
                     episode.angle = solution.angle
                     if episode.new_face:
-                        self._faces[side].append(float(self._positions(pose)[wheel]))
-                        self._face_directions[side].append(direction)
+                        self._faces[side].append((float(self._positions(pose)[wheel]), direction))
                         episode.new_face = False
             if math.isfinite(episode.angle):
                 # The last solved angle is held where statics finds none (the push needs a face
@@ -374,7 +377,7 @@ class StallObserver:
         down reversing."""
         positions = self._positions(pose)
         best, best_gap = -1, self.face_tolerance
-        for face, met in zip(self._faces[side], self._face_directions[side], strict=True):
+        for face, met in self._faces[side]:
             if met != direction:
                 continue
             for wheel in range(3):
