@@ -93,6 +93,68 @@ def test_the_roots_the_search_rejects_are_real() -> None:
     assert np.any(normals[int(crossings[0])] < 0)
 
 
+def _reference_search(
+    rover: RockerBogie, pose: SidePose, angles: np.ndarray, T: np.ndarray, wheel: int
+) -> float | None:
+    """The search as the docstring states it, one public :func:`equilibrium` per point: walk a
+    1° grid from the estimate in the push's direction to 85°, bisect each sign change of
+    det [A_N | b − A_T T] 30 times, keep the first root with positive, balancing normals."""
+
+    def det_at(angle: float) -> tuple[float, np.ndarray, np.ndarray]:
+        trial = angles.copy()
+        trial[wheel] = angle
+        A, b = equilibrium(rover, pose, trial, 0.0)
+        rhs = b - A[:, :3] @ T
+        return float(np.linalg.det(np.column_stack([A[:, 3:], rhs]))), A[:, 3:], rhs
+
+    direction = math.copysign(1.0, float(np.sum(T)))
+    start, end = float(angles[wheel]), math.radians(85.0)
+    span = end - direction * start
+    if np.sum(T) == 0.0 or span <= 0.0:
+        return None
+    points = [start]
+    points += [start + direction * min(k * math.radians(1.0), span) for k in range(1, 200)]
+    points = points[: math.ceil(span / math.radians(1.0)) + 1]
+    for lo, hi in zip(points[:-1], points[1:], strict=True):
+        f_lo = det_at(lo)[0]
+        if f_lo != 0.0 and math.copysign(1.0, f_lo) == math.copysign(1.0, det_at(hi)[0]):
+            continue
+        a, b_ = lo, hi
+        for _ in range(30):
+            mid = 0.5 * (a + b_)
+            if math.copysign(1.0, det_at(mid)[0]) == math.copysign(1.0, det_at(a)[0]):
+                a = mid
+            else:
+                b_ = mid
+        root = 0.5 * (a + b_)
+        _, A_N, rhs = det_at(root)
+        N = np.linalg.lstsq(A_N, rhs, rcond=None)[0]
+        if np.linalg.norm(A_N @ N - rhs) <= 1e-6 * (1 + np.linalg.norm(rhs)) and np.all(N > 0):
+            return root
+    return None
+
+
+def test_the_batched_search_finds_the_roots_of_a_point_by_point_search() -> None:
+    """The search computes the geometry once and the grid's determinants in one batch; on
+    random sides of both rovers it returns the root (or the absence of one) that a plain
+    point-by-point search over the public equilibrium rows returns."""
+    rng = np.random.default_rng(7)
+    found = 0
+    for k in range(120):
+        rover = RockerBogie.preset(("fsrl-microrover", "sojourner")[k % 2])
+        pose = SidePose(*rng.uniform(-0.3, 0.3, 3))
+        angles = rng.uniform(-0.5, 0.5, 3)
+        T = rng.normal(0.0, 5.0, 3)
+        wheel = int(rng.integers(3))
+        got = stalled_contact_angle(rover, pose, angles, T, wheel)
+        want = _reference_search(rover, pose, angles, T, wheel)
+        assert (got is None) == (want is None), (k, got, want)
+        if got is not None:
+            found += 1
+            assert got.angle == pytest.approx(want, abs=1e-9)
+    assert found > 40  # the sample covers both outcomes
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [

@@ -36,7 +36,13 @@ from ..checks import is_finite_number
 from ..errors import ConfigError
 from ..rover import RockerBogie, SidePose
 from .base import check_period
-from .statics import _equilibrium_rows, _validate_pose, validate_contact_angles
+from .statics import (
+    _assemble_rows,
+    _side_frame,
+    _validate_pose,
+    _wheel_entries,
+    validate_contact_angles,
+)
 
 __all__ = ["StallObserver", "StalledAngle", "stalled_contact_angle"]
 
@@ -44,6 +50,9 @@ FloatArray = NDArray[np.float64]
 
 #: Wheel indices within a side.
 REAR, MIDDLE, FRONT = 0, 1, 2
+
+#: Grid points whose determinants are computed in one call (the default 1° grid to 85° is one).
+_GRID_BATCH = 128
 
 
 @dataclass
@@ -73,14 +82,10 @@ class StalledAngle:
     normal_forces: FloatArray
 
 
-def _singularity(
-    rover: RockerBogie, pose: SidePose, gamma: list[float], tractions: FloatArray
-) -> tuple[float, FloatArray, FloatArray]:
-    """det [A_N | b − A_T T] at these angles, with ``A_N`` and the right-hand side."""
-    rows, b = _equilibrium_rows(rover, pose, gamma, 0.0, 0.0)
-    A = np.array(rows).reshape(4, 6)
-    rhs = np.array(b) - A[:, :3] @ tractions
-    return float(np.linalg.det(np.column_stack([A[:, 3:], rhs]))), A[:, 3:], rhs
+def _matrices(A: FloatArray, b: FloatArray, tractions: FloatArray) -> FloatArray:
+    """``[A_N | b − A_T T]`` for a stack of equilibrium matrices ``A`` (shape (..., 4, 6))."""
+    rhs = b - A[..., :3] @ tractions
+    return np.concatenate([A[..., 3:], rhs[..., None]], axis=-1)
 
 
 def stalled_contact_angle(
@@ -145,34 +150,61 @@ def stalled_contact_angle(
     if direction * start >= max_angle:
         return None  # already at the end of the range the search covers
 
-    def f(angle: float) -> tuple[float, FloatArray, FloatArray]:
-        trial = list(gamma)
-        trial[wheel] = angle
-        return _singularity(rover, pose, trial, T)
+    # Only the wheel's own coefficients change with its angle: the geometry, the right-hand side
+    # and the other wheels' columns are computed once.
+    frame, b_list = _side_frame(rover, pose, 0.0, 0.0)
+    b_vec = np.array(b_list)
+    base = _assemble_rows([_wheel_entries(frame, i, gamma[i]) for i in range(3)])
+    slots = [(2 * row, 6 * row + wheel) for row in range(4)]
 
-    steps = max(1, math.ceil((max_angle - direction * start) / resolution))
-    lo = start
-    f_lo = f(lo)[0]
-    for k in range(1, steps + 1):
-        hi = start + direction * min(k * resolution, max_angle - direction * start)
-        f_hi = f(hi)[0]
-        if f_lo == 0.0 or math.copysign(1.0, f_lo) != math.copysign(1.0, f_hi):
-            a, fa = lo, f_lo
-            b_ = hi
-            for _ in range(30):  # bisection to ~resolution / 2**30
-                mid = 0.5 * (a + b_)
-                fm = f(mid)[0]
-                if math.copysign(1.0, fm) == math.copysign(1.0, fa):
-                    a, fa = mid, fm
-                else:
-                    b_ = mid
-            angle = 0.5 * (a + b_)
-            _, A_N, rhs = f(angle)
-            normals = np.asarray(np.linalg.lstsq(A_N, rhs, rcond=None)[0], dtype=np.float64)
-            balanced = np.linalg.norm(A_N @ normals - rhs) <= 1e-6 * (1.0 + np.linalg.norm(rhs))
-            if balanced and np.all(normals > 0.0):
-                return StalledAngle(wheel, angle, normals)
-        lo, f_lo = hi, f_hi
+    def rows(angle: float) -> list[float]:
+        """``A`` row-major with ``wheel`` at ``angle``."""
+        trial = base.copy()
+        e = _wheel_entries(frame, wheel, angle)
+        for k, j in slots:
+            trial[j], trial[j + 3] = e[k], e[k + 1]
+        return trial
+
+    def det(angle: float) -> float:
+        A = np.array(rows(angle)).reshape(4, 6)
+        return float(np.linalg.det(_matrices(A, b_vec, T)))
+
+    def refine(lo: float, f_lo: float, hi: float) -> StalledAngle | None:
+        """Bisect the sign change between ``lo`` and ``hi``; the root if it is physical."""
+        a, fa, b_ = lo, f_lo, hi
+        for _ in range(30):  # bisection to ~resolution / 2**30
+            mid = 0.5 * (a + b_)
+            fm = det(mid)
+            if math.copysign(1.0, fm) == math.copysign(1.0, fa):
+                a, fa = mid, fm
+            else:
+                b_ = mid
+        angle = 0.5 * (a + b_)
+        M = _matrices(np.array(rows(angle)).reshape(4, 6), b_vec, T)
+        A_N, rhs = M[:, :3], M[:, 3]
+        normals = np.asarray(np.linalg.lstsq(A_N, rhs, rcond=None)[0], dtype=np.float64)
+        balanced = np.linalg.norm(A_N @ normals - rhs) <= 1e-6 * (1.0 + np.linalg.norm(rhs))
+        return StalledAngle(wheel, angle, normals) if balanced and np.all(normals > 0.0) else None
+
+    # The grid's determinants in batches (one call for the default grid), then the first sign
+    # change that refines to a physical root.
+    span = max_angle - direction * start
+    steps = max(1, math.ceil(span / resolution))
+    lo, f_lo = start, math.nan
+    for first in range(0, steps + 1, _GRID_BATCH):
+        grid = [
+            start + direction * min(k * resolution, span) if k else start
+            for k in range(first, min(first + _GRID_BATCH, steps + 1))
+        ]
+        stack = np.array([rows(angle) for angle in grid]).reshape(len(grid), 4, 6)
+        for hi, f_hi in zip(grid, np.linalg.det(_matrices(stack, b_vec, T)).tolist(), strict=True):
+            if not math.isnan(f_lo) and (
+                f_lo == 0.0 or math.copysign(1.0, f_lo) != math.copysign(1.0, f_hi)
+            ):
+                solution = refine(lo, f_lo, hi)
+                if solution is not None:
+                    return solution
+            lo, f_lo = hi, f_hi
     return None
 
 

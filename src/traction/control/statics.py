@@ -76,6 +76,7 @@ gravity together by ``δ`` leaves the solutions ``x`` unchanged.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -186,34 +187,31 @@ def equilibrium(
     return np.array(A).reshape(ROWS, UNKNOWNS), np.array(b)
 
 
-def _equilibrium_rows(
-    rover: RockerBogie, pose: SidePose, gamma: list[float], force: float, delta: float
-) -> tuple[list[float], list[float]]:
-    """The rows of :func:`equilibrium` as plain lists (``A`` row-major), without validation.
+class _SideFrame(NamedTuple):
+    """What a side's equilibrium rows share for every set of contact angles: the wheel radius
+    [m], the rocker pivot ``(ox, oz)``, the bogie pivot ``(qx, qz)`` and the axles [m], and the
+    gravity angle ``delta`` [rad]."""
 
-    Scalar arithmetic on purpose: this runs in the control loop, where numpy's per-call overhead
-    on three-element arrays would cost more than the arithmetic.
-    """
+    r: float
+    ox: float
+    oz: float
+    qx: float
+    qz: float
+    axles: list[list[float]]
+    delta: float
+
+
+def _side_frame(
+    rover: RockerBogie, pose: SidePose, force: float, delta: float
+) -> tuple[_SideFrame, list[float]]:
+    """The side's :class:`_SideFrame` and the right-hand side ``b`` of :func:`equilibrium`,
+    which does not depend on the contact angles; without validation."""
     geo = rover.side_geometry(pose)
-    r, g = rover.wheel_radius, rover.gravity
+    g = rover.gravity
     cd, sd = math.cos(delta), math.sin(delta)
     ox, oz = geo.rocker_pivot.tolist()
     qx, qz = geo.bogie_pivot.tolist()
     axles = geo.axles.tolist()
-
-    row1, row2, row3, row4 = [0.0] * 6, [0.0] * 6, [0.0] * 6, [0.0] * 6
-    for i in range(3):
-        c, s = math.cos(gamma[i]), math.sin(gamma[i])
-        # t = (c, s), n = (-s, c); contact point p = axle - r n.
-        px, pz = axles[i][0] + r * s, axles[i][1] - r * c
-        cr, sr = math.cos(gamma[i] - delta), math.sin(gamma[i] - delta)
-        row1[i], row1[3 + i] = cr, -sr  # t·e_f, n·e_f
-        row2[i], row2[3 + i] = sr, cr  # t·e_u, n·e_u
-        ax, az = px - ox, pz - oz
-        row3[i], row3[3 + i] = ax * s - az * c, ax * c + az * s  # (p-o)×t, (p-o)×n
-        if i > 0:
-            bx, bz = px - qx, pz - qz
-            row4[i], row4[3 + i] = bx * s - bz * c, bx * c + bz * s
 
     def lever(point: list[float], pivot_x: float, pivot_z: float) -> float:
         """(point − pivot) × e_u: the lever arm of a vertical (along e_u) load [m]."""
@@ -237,4 +235,44 @@ def _equilibrium_rows(
     b4 = rover.bogie_mass * g * lever(geo.bogie_cg.tolist(), qx, qz) + wheel_w * (
         lever(axles[1], qx, qz) + lever(axles[2], qx, qz)
     )
-    return [*row1, *row2, *row3, *row4], [force, rover.side_weight, b3, b4]
+    frame = _SideFrame(rover.wheel_radius, ox, oz, qx, qz, axles, delta)
+    return frame, [force, rover.side_weight, b3, b4]
+
+
+def _wheel_entries(frame: _SideFrame, i: int, gamma: float) -> tuple[float, ...]:
+    """Wheel ``i``'s traction and normal-force coefficients in the four rows, as
+    ``(t_1, n_1, t_2, n_2, t_3, n_3, t_4, n_4)`` (row 4's are 0 for the rear wheel)."""
+    c, s = math.cos(gamma), math.sin(gamma)
+    # t = (c, s), n = (-s, c); contact point p = axle - r n.
+    axle = frame.axles[i]
+    px, pz = axle[0] + frame.r * s, axle[1] - frame.r * c
+    cr, sr = math.cos(gamma - frame.delta), math.sin(gamma - frame.delta)
+    ax, az = px - frame.ox, pz - frame.oz
+    t4 = n4 = 0.0
+    if i > 0:
+        bx, bz = px - frame.qx, pz - frame.qz
+        t4, n4 = bx * s - bz * c, bx * c + bz * s
+    # t·e_f, n·e_f; t·e_u, n·e_u; (p-o)×t, (p-o)×n; (p-q)×t, (p-q)×n.
+    return (cr, -sr, sr, cr, ax * s - az * c, ax * c + az * s, t4, n4)
+
+
+def _assemble_rows(entries: list[tuple[float, ...]]) -> list[float]:
+    """``A`` of :func:`equilibrium`, row-major, from the three wheels' :func:`_wheel_entries`."""
+    rows = [0.0] * (ROWS * UNKNOWNS)
+    for i, e in enumerate(entries):
+        for row in range(ROWS):
+            rows[row * UNKNOWNS + i] = e[2 * row]
+            rows[row * UNKNOWNS + 3 + i] = e[2 * row + 1]
+    return rows
+
+
+def _equilibrium_rows(
+    rover: RockerBogie, pose: SidePose, gamma: list[float], force: float, delta: float
+) -> tuple[list[float], list[float]]:
+    """The rows of :func:`equilibrium` as plain lists (``A`` row-major), without validation.
+
+    Scalar arithmetic on purpose: this runs in the control loop, where numpy's per-call overhead
+    on three-element arrays would cost more than the arithmetic.
+    """
+    frame, b = _side_frame(rover, pose, force, delta)
+    return _assemble_rows([_wheel_entries(frame, i, gamma[i]) for i in range(3)]), b
