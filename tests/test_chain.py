@@ -383,3 +383,29 @@ def test_a_rate_fit_leaves_a_spike_out_and_follows_a_change_of_level() -> None:
         level.update(0.02 * k, 0.0 if k < 15 else 0.1, math.nan, None)
     assert level.spikes == 0
     assert level._fit.predict(0.6)[0] == pytest.approx(0.1)  # type: ignore[index]
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+def test_a_long_stop_leaves_the_rear_angle_where_it_was(name: str, side_truth: SideTruth) -> None:
+    """Standing still, the rear filter learns nothing: neither from the memory (the same
+    remembered ground, read again every step) nor from the direction of a velocity that is
+    noise. The 8 s drive over the sines ends in a 30 s stop with noisy sensors; over the stop
+    the rear estimate moves by well under a degree on every seed. (Before session 23 the
+    memory, read each step, pulled it to the ground the middle wheel had remembered there,
+    and the odd noise reading above the per-sample speed test turned it: a Sojourner's rear
+    estimate went from 9° to 18° in a 20 s stall.)"""
+    drive = side_measurements(side_truth, ROVER)
+    last = drive[-1]
+    dt = 0.02
+    stop = [
+        replace(last, t=last.t + dt * (k + 1), body_pitch_rate=0.0, wheel_rates=np.zeros(6))
+        for k in range(round(30.0 / dt))
+    ]
+    moved = []
+    for seed in range(4):
+        ms = _noisy(drive + stop, seed)
+        est = ESTIMATORS.make(name, ROVER, NOISY)
+        rear = np.array([est.step(m).contact_angles[[0, 3]] for m in ms])
+        settled = len(drive) + round(1.0 / dt)  # the stop tests' windows have filled
+        moved.append(np.max(np.abs(rear[settled:] - rear[settled]), axis=0))
+    assert np.degrees(np.max(moved)) < 0.2, np.degrees(moved)

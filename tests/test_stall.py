@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -112,10 +113,11 @@ def _reference_search(
     span = end - direction * start
     if np.sum(T) == 0.0 or span <= 0.0:
         return None
-    points = [start]
-    points += [start + direction * min(k * math.radians(1.0), span) for k in range(1, 200)]
-    points = points[: math.ceil(span / math.radians(1.0)) + 1]
-    for lo, hi in zip(points[:-1], points[1:], strict=True):
+    steps = math.ceil(span / math.radians(1.0))
+    points = [start] + [
+        start + direction * min(k * math.radians(1.0), span) for k in range(1, steps + 1)
+    ]
+    for lo, hi in itertools.pairwise(points):
         f_lo = det_at(lo)[0]
         if f_lo != 0.0 and math.copysign(1.0, f_lo) == math.copysign(1.0, det_at(hi)[0]):
             continue

@@ -34,6 +34,7 @@ from .estimator import Estimator
 from .kinematic import LineFit
 from .memory import TerrainMemory
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
+from .stops import StopDetector
 from .types import EstimateStatus, PairMeasurement, SensorNoise
 
 __all__ = [
@@ -52,6 +53,8 @@ _SPIKE_SIGMAS = 5.0  # an angle this many spreads off the fitted line is a spike
 _SPIKE_MIN_SAMPLES = 4  # fewer earlier samples in the window cannot tell a spike (so the test
 # runs at 20 Hz and above, where a 0.2 s window holds at least 4 samples before the newest)
 _SPIKE_RUN = 2  # longest run of samples left out of a fit as spikes
+_STOP_SIGMAS = 3.0  # the rear and middle wheels' stop test, as the pair filters' default
+_STOP_RELEASE_SIGMAS = 6.0  # ... and where a stopped wheel counts as moving again
 
 
 class RateFit:
@@ -192,6 +195,11 @@ class SideChain:
         self.angle_psd = angle_psd
         self.memory_inflation = memory_inflation
         self.memory = TerrainMemory(memory_cell)
+        # Whether the rear and middle wheels stand still, on their mean speeds over 0.5 s: the
+        # rear filter neither travels nor reads the memory while they do.
+        self._stops = StopDetector(
+            self.pair_noise.speed_std, _STOP_SIGMAS, release_sigmas=_STOP_RELEASE_SIGMAS
+        )
         # Rear axle relative to the bogie pivot (rocker frame); middle axle relative to the
         # bogie pivot (bogie frame).
         self._rear_link = (
@@ -208,6 +216,7 @@ class SideChain:
         """Forget everything."""
         self.pair.reset()
         self.memory.clear()
+        self._stops.clear()
         for r in (self._body_rate, self._rocker_rate, self._bogie_rate):
             r.clear()
         self._gamma_rear = math.nan
@@ -320,6 +329,7 @@ class SideChain:
 
         dt = 0.0 if math.isnan(self._t) else t - self._t
         self._t = t
+        self._stops.add(t, v[REAR], v[MIDDLE])
         usable = not (
             math.isnan(body_pitch)
             or math.isnan(rocker_angle)
@@ -361,7 +371,7 @@ class SideChain:
                 v[REAR],
                 stds,
             )
-            if not stopped and rates_full and self._body_rate.full:
+            if not (stopped or self._stops.both_stopped) and rates_full and self._body_rate.full:
                 measured, measured_var = gamma, var
         if not self.rear_filter:
             if math.isfinite(measured):
@@ -411,14 +421,22 @@ class SideChain:
                 return
             self._gamma_rear, self._var_rear = measured, measured_var
             return
-        if not math.isnan(v[REAR]):
+        # Standing still, the side travels nowhere: its speed readings are noise, whose
+        # integral would wander the odometry, and the memory holds nothing new. Read each step
+        # regardless, the same remembered cell would count as fresh evidence step after step
+        # and pull the estimate to it (a Sojourner stalled 20 s at a step: the rear estimate
+        # went from 9° to 18° on flat ground).
+        still = self._stops.both_stopped
+        if still:
+            self._t_growth = self._t_odometry = t
+        if not still and not math.isnan(v[REAR]):
             since = dt if math.isnan(self._t_growth) else t - self._t_growth
             self._var_rear += self.angle_psd * abs(v[REAR]) * since
             self._t_growth = t
         # Odometry of the middle wheel, over every step since the last one with its speed (a
         # dropout of the pose alone loses no distance); the rear axle's horizontal position
         # follows from the pose.
-        if not math.isnan(v[MIDDLE]):
+        if not still and not math.isnan(v[MIDDLE]):
             since = dt if math.isnan(self._t_odometry) else t - self._t_odometry
             self._x_mid += v[MIDDLE] * math.cos(gamma_mid) * since
             self._t_odometry = t
