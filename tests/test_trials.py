@@ -920,3 +920,14 @@ def test_an_edited_copy_of_a_preset_never_overwrites_the_presets_reports(
     code, out = _cli("trial", str(edited), "-e", "flat", "-c", "wheel-pi", "--no-gif")
     assert code == 0 and "differs from the preset" in out, out
     assert (tmp_path / "runs" / name).is_dir() and not (tmp_path / "runs" / "incline-20").exists()
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted((Path(__file__).resolve().parent.parent / "examples" / "scenarios").glob("*.toml")),
+    ids=lambda p: p.stem,
+)
+def test_the_example_scenarios_load(path: Path) -> None:
+    """The scenarios the docs point to under examples/scenarios/ are valid as they stand."""
+    scenario = load_scenario(str(path))
+    assert scenario.description
