@@ -409,3 +409,38 @@ def test_a_long_stop_leaves_the_rear_angle_where_it_was(name: str, side_truth: S
         settled = len(drive) + round(1.0 / dt)  # the stop tests' windows have filled
         moved.append(np.max(np.abs(rear[settled:] - rear[settled]), axis=0))
     assert np.degrees(np.max(moved)) < 0.2, np.degrees(moved)
+
+
+def test_a_crawl_too_slow_to_end_a_stop_still_counts_its_distance(side_truth: SideTruth) -> None:
+    """After a stop long enough for the stop test's hysteresis, a crawl at 0.8 mm/s (below the
+    speed that ends the stop) keeps the odometry the terrain memory is read by: the middle
+    wheel's distance grows by the crawl's 16 mm within 3 mm. (A first version of session
+    23's fix stopped the odometry while standing, and lost all of it.)"""
+    drive = side_measurements(side_truth, ROVER)
+    last, dt, crawl = drive[-1], 0.02, 0.0008
+    r = ROVER.wheel_radius
+    stop = [
+        replace(last, t=last.t + dt * (k + 1), body_pitch_rate=0.0, wheel_rates=np.zeros(6))
+        for k in range(100)
+    ]
+    slow = [
+        replace(
+            last,
+            t=stop[-1].t + dt * (k + 1),
+            body_pitch_rate=0.0,
+            wheel_rates=np.full(6, crawl / r),
+        )
+        for k in range(1000)
+    ]
+    est = ESTIMATORS.make("ekf", ROVER, NOISY)
+    side = est.sides[0]  # type: ignore[attr-defined]
+    for m in _noisy(drive + stop, 5):
+        est.step(m)
+    assert side._stops.both_stopped
+    before = side._x_mid
+    for m in _noisy(slow, 6):
+        est.step(m)
+    assert side._stops.both_stopped  # the crawl never ended the stop ...
+    assert side._x_mid - before == pytest.approx(
+        crawl * 1000 * dt, abs=0.003
+    )  # ... nor its distance

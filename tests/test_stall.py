@@ -157,6 +157,23 @@ def test_the_batched_search_finds_the_roots_of_a_point_by_point_search() -> None
     assert found > 40  # the sample covers both outcomes
 
 
+@pytest.mark.parametrize("resolution_deg", [0.5, 0.25])
+def test_a_root_across_a_batch_boundary_is_found(resolution_deg: float) -> None:
+    """The grid's determinants come in batches of 128 points: a face whose angle lies between
+    the last point of one batch and the first of the next is found like any other."""
+    res = math.radians(resolution_deg)
+    for k in (127, 255):
+        angle = (k + 0.5) * res
+        if angle > math.radians(80.0):
+            continue
+        truth = np.array([0.0, 0.0, angle])
+        T, N = _static_side(truth, 2.0, 2)
+        assert np.all(N > 0)
+        got = stalled_contact_angle(ROVER, POSE, np.zeros(3), T, 2, resolution=res)
+        assert got is not None, (resolution_deg, k)
+        assert got.angle == pytest.approx(angle, abs=1e-6)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [

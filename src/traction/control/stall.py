@@ -190,7 +190,7 @@ def stalled_contact_angle(
     # change that refines to a physical root.
     span = max_angle - direction * start
     steps = max(1, math.ceil(span / resolution))
-    lo, f_lo = start, math.nan
+    lo, f_lo, have_lo = start, 0.0, False
     for first in range(0, steps + 1, _GRID_BATCH):
         grid = [
             start + direction * min(k * resolution, span) if k else start
@@ -198,13 +198,11 @@ def stalled_contact_angle(
         ]
         stack = np.array([rows(angle) for angle in grid]).reshape(len(grid), 4, 6)
         for hi, f_hi in zip(grid, np.linalg.det(_matrices(stack, b_vec, T)).tolist(), strict=True):
-            if not math.isnan(f_lo) and (
-                f_lo == 0.0 or math.copysign(1.0, f_lo) != math.copysign(1.0, f_hi)
-            ):
+            if have_lo and (f_lo == 0.0 or math.copysign(1.0, f_lo) != math.copysign(1.0, f_hi)):
                 solution = refine(lo, f_lo, hi)
                 if solution is not None:
                     return solution
-            lo, f_lo = hi, f_hi
+            lo, f_lo, have_lo = hi, f_hi, True
     return None
 
 

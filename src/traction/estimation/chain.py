@@ -196,7 +196,7 @@ class SideChain:
         self.memory_inflation = memory_inflation
         self.memory = TerrainMemory(memory_cell)
         # Whether the rear and middle wheels stand still, on their mean speeds over 0.5 s: the
-        # rear filter neither travels nor reads the memory while they do.
+        # rear filter reads neither the memory nor the velocity's direction while they do.
         self._stops = StopDetector(
             self.pair_noise.speed_std, _STOP_SIGMAS, release_sigmas=_STOP_RELEASE_SIGMAS
         )
@@ -421,28 +421,27 @@ class SideChain:
                 return
             self._gamma_rear, self._var_rear = measured, measured_var
             return
-        # Standing still, the side travels nowhere: its speed readings are noise, whose
-        # integral would wander the odometry, and the memory holds nothing new. Read each step
-        # regardless, the same remembered cell would count as fresh evidence step after step
-        # and pull the estimate to it (a Sojourner stalled 20 s at a step: the rear estimate
-        # went from 9° to 18° on flat ground).
-        still = self._stops.both_stopped
-        if still:
-            self._t_growth = self._t_odometry = t
-        if not still and not math.isnan(v[REAR]):
+        if not math.isnan(v[REAR]):
             since = dt if math.isnan(self._t_growth) else t - self._t_growth
             self._var_rear += self.angle_psd * abs(v[REAR]) * since
             self._t_growth = t
+        # Standing still, the memory holds nothing new for the rear wheel: read each step
+        # regardless, the same remembered cell would count as fresh evidence step after step
+        # and pull the estimate to it (a Sojourner stalled 20 s at a step: the rear estimate
+        # went from 9° to 18° on flat ground). The odometry runs on: standing, its integral
+        # of the speeds' noise wanders by only σ_v √(T dt) (under a millimetre in 20 s), and a
+        # crawl too slow for the stop test to release must still be counted.
+        still = self._stops.both_stopped
         # Odometry of the middle wheel, over every step since the last one with its speed (a
         # dropout of the pose alone loses no distance); the rear axle's horizontal position
         # follows from the pose.
-        if not still and not math.isnan(v[MIDDLE]):
+        if not math.isnan(v[MIDDLE]):
             since = dt if math.isnan(self._t_odometry) else t - self._t_odometry
             self._x_mid += v[MIDDLE] * math.cos(gamma_mid) * since
             self._t_odometry = t
             if math.isfinite(x_offset):
                 self.memory.write(1, self._x_mid, gamma_mid, gamma_mid_std**2, 0.0, 0.0)
-                seen = self.memory.read(0, self._x_mid + x_offset)
+                seen = None if still else self.memory.read(0, self._x_mid + x_offset)
                 if seen is not None:
                     self._kalman(seen[0], self.memory_inflation * seen[1])
         if math.isfinite(measured):
