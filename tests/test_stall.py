@@ -254,6 +254,32 @@ def test_the_observer_waits_for_the_hold_time_and_remembers_the_face() -> None:
     assert len(observer.faces[0]) == 1  # not a new face
 
 
+@pytest.mark.parametrize(("odometry_slip", "wheel"), [(0.0, 2), (0.25, 1)])
+def test_the_face_tolerance_grows_with_the_distance_since_the_face(
+    odometry_slip: float, wheel: int
+) -> None:
+    """Odometry over-counts where the wheels slip: the middle wheel stalls at the front
+    wheel's face with the odometry 1.5 wheel radii past it. Without the tolerance's growth the
+    observer takes the front wheel at a new face; with it, the middle wheel at the old one."""
+    face = math.radians(60.0)
+    T, _ = _static_side(np.array([0.0, 0.0, face]), 2.0, 2)
+    observer = StallObserver(ROVER, DT, hold_time=0.1, odometry_slip=odometry_slip)
+    _stopped(observer, np.tile(T * ROVER.wheel_radius, 2), 10)
+    assert observer.active == (True, True)
+    axles = ROVER.side_geometry(POSE).axles
+    spacing = float(axles[2, 0] - axles[1, 0])
+    rate = 0.04 / ROVER.wheel_radius
+    # Roll on (by odometry) past the point where the middle wheel stands at the face.
+    for _ in range(round((spacing + 1.5 * ROVER.wheel_radius) / (0.04 * DT))):
+        observer.update((POSE, POSE), np.zeros(6), np.full(6, rate), np.zeros(6), 0.04, 0.04)
+    assert observer.active == (False, False)
+    T_wheel, _ = _static_side(np.where(np.arange(3) == wheel, face, 0.0), 2.0, wheel)
+    out = _stopped(observer, np.tile(T_wheel * ROVER.wheel_radius, 2), 10)
+    assert observer.active == (True, True)
+    assert out[wheel] == pytest.approx(face, abs=1e-6)
+    assert len(observer.faces[0]) == (2 if wheel == 2 else 1)
+
+
 def _stalled_at(face: float, hold: float = 0.1) -> tuple[StallObserver, np.ndarray]:
     """An observer whose sides have just stalled against a front face of ``face`` [rad], and
     the torques [N·m] that hold them there."""
@@ -388,6 +414,7 @@ def test_the_observer_leaves_a_rolling_or_parked_rover_alone() -> None:
         ("hold_time", 0.0, "> 0"),
         ("release_distance", 0.0, "> 0"),
         ("face_tolerance", -1.0, ">= 0"),
+        ("odometry_slip", -0.1, ">= 0"),
         ("min_change", math.nan, ">= 0"),
     ],
 )

@@ -220,7 +220,9 @@ class StallObserver:
     Which wheel: one standing (by odometry, the integral of the body speed) within
     ``face_tolerance`` of a face remembered from an earlier stall met in the same direction of
     travel, the nearest such; otherwise the leading wheel in the direction of travel, and its
-    position is remembered as a face once statics puts one there.
+    position is remembered as a face once statics puts one there. The odometry integrates
+    the wheel encoders, so it over-counts where the wheels slip: the tolerance grows by
+    ``odometry_slip`` of the distance travelled since the face was met.
 
     Which angle: while the side's wheels stand still, statics' (when it finds one beyond the
     estimate by at least ``min_change``); where it finds none, or once a wheel starts to roll
@@ -239,6 +241,12 @@ class StallObserver:
             (docs/results/stall-hold-tuning.md).
         face_tolerance: How close (along the travelled distance) a wheel must stand to a
             remembered face to be put against it, in [m]; default the wheel radius.
+        odometry_slip: Growth of that tolerance per metre travelled since the face was met
+            (dimensionless): the odometry's error from wheel slip. 0.25 by default: on the
+            Sojourner's step (examples/scenarios/sojourner-step.toml, seed 0) the odometry
+            over-counted the 0.21 m from the front wheel's stall to the middle wheel's by
+            0.07 m, and the middle wheel stood 0.0653 m from the face by odometry, just
+            beyond the radius.
         min_change: Smallest change from the estimate worth reporting, in [rad]; below it the
             estimate is kept (a stalled rover on flat ground barely pushes).
         release_distance: A stall ends when the side's median wheel has rolled this far since
@@ -256,6 +264,7 @@ class StallObserver:
         stall_fraction: float = 0.1,
         hold_time: float = 0.15,
         face_tolerance: float | None = None,
+        odometry_slip: float = 0.25,
         min_change: float = math.radians(3.0),
         release_distance: float | None = None,
     ) -> None:
@@ -268,7 +277,11 @@ class StallObserver:
         ):
             if not (is_finite_number(v) and v > 0):
                 raise ConfigError(f"stall observer: {key} must be a number > 0, got {v!r}")
-        for key, v in (("face_tolerance", tolerance), ("min_change", min_change)):
+        for key, v in (
+            ("face_tolerance", tolerance),
+            ("odometry_slip", odometry_slip),
+            ("min_change", min_change),
+        ):
             if not (is_finite_number(v) and v >= 0):
                 raise ConfigError(f"stall observer: {key} must be a number >= 0, got {v!r}")
         self.rover = rover
@@ -276,6 +289,7 @@ class StallObserver:
         self.stall_fraction = float(stall_fraction)
         self.hold_time = float(hold_time)
         self.face_tolerance = float(tolerance)
+        self.odometry_slip = float(odometry_slip)
         self.min_change = float(min_change)
         self.release_distance = float(release)
         self.reset()
@@ -283,9 +297,11 @@ class StallObserver:
     def reset(self) -> None:
         """Forget the odometry, the remembered faces and the stall timers."""
         self._distance = 0.0
+        #: The path length travelled, either way [m].
+        self._path = 0.0
         # Per side: (position along the travelled distance [m], +1 met driving forward or -1
-        # reversing) of every face met.
-        self._faces: list[list[tuple[float, float]]] = [[], []]
+        # reversing, the path length travelled when it was met [m]) of every face met.
+        self._faces: list[list[tuple[float, float, float]]] = [[], []]
         n = max(1, round(self.hold_time / self.dt))
         self._windows: list[deque[FloatArray]] = [deque(maxlen=n), deque(maxlen=n)]
         # Per side, during a stall: the wheel solved for, and whether its face is new (not yet
@@ -301,8 +317,8 @@ class StallObserver:
     def faces(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """The remembered faces per side, as positions along the travelled distance [m]."""
         return (
-            tuple(position for position, _ in self._faces[0]),
-            tuple(position for position, _ in self._faces[1]),
+            tuple(position for position, _, _ in self._faces[0]),
+            tuple(position for position, _, _ in self._faces[1]),
         )
 
     def update(
@@ -330,6 +346,7 @@ class StallObserver:
         """
         if math.isfinite(speed):
             self._distance += speed * self.dt
+            self._path += abs(speed) * self.dt
         out = np.array(contact_angles, dtype=float)
         r = self.rover.wheel_radius
         threshold = self.stall_fraction * abs(target_speed) / r
@@ -382,7 +399,8 @@ class StallObserver:
                 if solution is not None and abs(solution.angle - estimate) >= self.min_change:
                     episode.angle = solution.angle
                     if episode.new_face:
-                        self._faces[side].append((float(self._positions(pose)[wheel]), direction))
+                        position = float(self._positions(pose)[wheel])
+                        self._faces[side].append((position, direction, self._path))
                         episode.new_face = False
             if math.isfinite(episode.angle):
                 # The last solved angle is held where statics finds none (the push needs a face
@@ -406,13 +424,14 @@ class StallObserver:
         faces met in the same direction of travel count: a step up driving forward is a step
         down reversing."""
         positions = self._positions(pose)
-        best, best_gap = -1, self.face_tolerance
-        for face, met in self._faces[side]:
+        best, best_gap = -1, math.inf
+        for face, met, path in self._faces[side]:
             if met != direction:
                 continue
+            tolerance = self.face_tolerance + self.odometry_slip * (self._path - path)
             for wheel in range(3):
                 gap = abs(float(positions[wheel]) - face)
-                if gap <= best_gap:
+                if gap <= tolerance and gap <= best_gap:
                     best, best_gap = wheel, gap
         if best >= 0:
             return best, False
