@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +54,15 @@ REAR, MIDDLE, FRONT = 0, 1, 2
 
 #: Grid points whose determinants are computed in one call (the default 1° grid to 85° is one).
 _GRID_BATCH = 128
+
+
+class _Face(NamedTuple):
+    """A face a side met: where along the travelled distance [m], in which direction of travel
+    (+1 forward, −1 reversing), and after how much path travelled either way [m]."""
+
+    position: float
+    direction: float
+    path: float
 
 
 @dataclass
@@ -165,22 +175,22 @@ def stalled_contact_angle(
             trial[j], trial[j + 3] = e[k], e[k + 1]
         return trial
 
-    def det(angle: float) -> float:
-        A = np.array(rows(angle)).reshape(4, 6)
-        return float(np.linalg.det(_matrices(A, b_vec, T)))
+    def matrix(angle: float) -> FloatArray:
+        """``[A_N | b − A_T T]`` with ``wheel`` at ``angle``."""
+        return _matrices(np.array(rows(angle)).reshape(4, 6), b_vec, T)
 
     def refine(lo: float, f_lo: float, hi: float) -> StalledAngle | None:
         """Bisect the sign change between ``lo`` and ``hi``; the root if it is physical."""
         a, fa, b_ = lo, f_lo, hi
         for _ in range(30):  # bisection to ~resolution / 2**30
             mid = 0.5 * (a + b_)
-            fm = det(mid)
+            fm = float(np.linalg.det(matrix(mid)))
             if math.copysign(1.0, fm) == math.copysign(1.0, fa):
                 a, fa = mid, fm
             else:
                 b_ = mid
         angle = 0.5 * (a + b_)
-        M = _matrices(np.array(rows(angle)).reshape(4, 6), b_vec, T)
+        M = matrix(angle)
         A_N, rhs = M[:, :3], M[:, 3]
         normals = np.asarray(np.linalg.lstsq(A_N, rhs, rcond=None)[0], dtype=np.float64)
         balanced = np.linalg.norm(A_N @ normals - rhs) <= 1e-6 * (1.0 + np.linalg.norm(rhs))
@@ -299,9 +309,8 @@ class StallObserver:
         self._distance = 0.0
         #: The path length travelled, either way [m].
         self._path = 0.0
-        # Per side: (position along the travelled distance [m], +1 met driving forward or -1
-        # reversing, the path length travelled when it was met [m]) of every face met.
-        self._faces: list[list[tuple[float, float, float]]] = [[], []]
+        # Per side, every face met.
+        self._faces: list[list[_Face]] = [[], []]
         n = max(1, round(self.hold_time / self.dt))
         self._windows: list[deque[FloatArray]] = [deque(maxlen=n), deque(maxlen=n)]
         # Per side, during a stall: the wheel solved for, and whether its face is new (not yet
@@ -317,8 +326,8 @@ class StallObserver:
     def faces(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """The remembered faces per side, as positions along the travelled distance [m]."""
         return (
-            tuple(position for position, _, _ in self._faces[0]),
-            tuple(position for position, _, _ in self._faces[1]),
+            tuple(face.position for face in self._faces[0]),
+            tuple(face.position for face in self._faces[1]),
         )
 
     def update(
@@ -400,7 +409,7 @@ class StallObserver:
                     episode.angle = solution.angle
                     if episode.new_face:
                         position = float(self._positions(pose)[wheel])
-                        self._faces[side].append((position, direction, self._path))
+                        self._faces[side].append(_Face(position, direction, self._path))
                         episode.new_face = False
             if math.isfinite(episode.angle):
                 # The last solved angle is held where statics finds none (the push needs a face
@@ -425,12 +434,12 @@ class StallObserver:
         down reversing."""
         positions = self._positions(pose)
         best, best_gap = -1, math.inf
-        for face, met, path in self._faces[side]:
-            if met != direction:
+        for face in self._faces[side]:
+            if face.direction != direction:
                 continue
-            tolerance = self.face_tolerance + self.odometry_slip * (self._path - path)
+            tolerance = self.face_tolerance + self.odometry_slip * (self._path - face.path)
             for wheel in range(3):
-                gap = abs(float(positions[wheel]) - face)
+                gap = abs(float(positions[wheel]) - face.position)
                 if gap <= tolerance and gap <= best_gap:
                     best, best_gap = wheel, gap
         if best >= 0:

@@ -50,9 +50,7 @@ class StopDetector:
         self.window = window
         self.release_sigmas = release_sigmas
         self._readings: tuple[deque[tuple[float, float]], ...] = (deque(), deque())
-        self._sums = [0.0, 0.0]
-        self._stopped = [False, False]
-        self._since = [math.nan, math.nan]  # when each wheel was last found stopped [s]
+        self.clear()
 
     def clear(self) -> None:
         """Forget every reading."""
