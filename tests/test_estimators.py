@@ -463,6 +463,68 @@ def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:
         ContactEKF(0.5, NOISE, chord_length=0.0)
 
 
+def test_the_memory_counts_distance_with_a_correlation_length() -> None:
+    """``memory_length`` weakens each memory reading by the travel since the last, as the
+    chord rule: one full reading per length, none standing; per second (the default) every
+    step is read whole at 50 Hz, however little the pair moved."""
+    per_second = ContactEKF(0.5, NOISE)
+    est = ContactEKF(0.5, NOISE, memory_length=0.01)  # one reading per 5 mm of travel
+    for e in (per_second, est):
+        e.step(PairMeasurement(0.0, 0.1, 0.25, 0.25))
+    kf = est._kf
+    assert kf is not None and est._memory_weakening is None  # a start has not moved
+    t = 0.0
+
+    def after(dt: float, v1: float, v2: float) -> float | None:
+        nonlocal t
+        kf.x[1, 0], kf.x[2, 0] = v1, v2
+        t += dt
+        est.elapsed(t)
+        per_second.elapsed(t)
+        assert per_second._memory_weakening == (None if dt == 0.0 else 1.0)
+        return est._memory_weakening
+
+    assert after(0.02, 0.125, 0.125) == pytest.approx(2.0)  # 2.5 mm: half a reading
+    assert after(0.02, 0.1, -0.15) == pytest.approx(2.0)  # reversing counts too
+    assert after(0.02, 5.0, 5.0) == 1.0  # a full reading at most
+    assert after(0.0, 0.25, 0.25) is None  # a repeated time stamp: no travel
+    # Creeping at 1.2 mm/s: no reading until 1/100 of the length (0.05 mm, after 2.1 steps),
+    # then one of 0.072 mm's worth; standing, none at all.
+    assert [after(0.02, 1.2e-3, 1.2e-3) for _ in range(2)] == [None] * 2
+    assert after(0.02, 1.2e-3, 1.2e-3) == pytest.approx(0.005 / 0.000072)
+    est.stops.clear()
+    assert est.memory_distance == pytest.approx(0.005)
+    with pytest.raises(ConfigError, match="memory_length"):
+        ContactEKF(0.5, NOISE, memory_length=-1.0)
+
+
+def test_a_crawl_over_wrongly_remembered_ground_learns_as_much_as_a_drive() -> None:
+    """Crawling over remembered ground, a pair whose memory is counted per second reads each
+    cell many times over, and its rear wheel follows the memory far more than driving over
+    the same ground does (4.6° against 1.1° of the 10° error, here); counted per distance,
+    it pulls no harder than driving (0.2°: the pitch, read per second, then weighs more
+    against it). The Sojourner at 0.01 m/s: the bogie pair followed a wrong memory to −15°
+    on flat ground, and the traction QP braked for a downhill that was not there."""
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
+    wrong = math.radians(-10.0)
+    pulled: dict[tuple[float | None, float], float] = {}
+    for length in (None, 0.01):
+        for speed in (0.2, 0.01):
+            rng = np.random.default_rng(1)
+            est = ContactEKF(0.3, noise, memory_length=length, sign_hypotheses=False)
+            # The front wheel "remembers" -10 deg over the metre ahead of the rear wheel.
+            for k in range(400):
+                est.memory.write(1, 0.0025 * k, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
+            steps = round(0.2 / (speed * 0.02))  # 0.2 m of flat ground
+            for k in range(steps):
+                v = speed + 0.002 * rng.standard_normal(2)
+                pitch = noise.pitch_std * rng.standard_normal()
+                e = est.step(PairMeasurement(0.02 * k, pitch, *v))
+            pulled[(length, speed)] = -math.degrees(e.gamma_rear)
+    assert pulled[(None, 0.01)] > 2.0 * pulled[(None, 0.2)], pulled
+    assert pulled[(0.01, 0.01)] < pulled[(0.01, 0.2)], pulled
+
+
 @pytest.mark.parametrize("sign_hypotheses", [True, False])
 def test_a_chord_rule_counted_per_distance_works_with_and_without_the_mixture(
     sign_hypotheses: bool, noisy_log: PairLog

@@ -138,7 +138,14 @@ class ContactEKF(KalmanPairEstimator):
             rate each reading's variance is scaled by ``rate / memory_rate`` (see
             :func:`~traction.estimation.stack.reading_weakening`), so the memory weighs as
             much per second as at this rate, where ``memory_inflation`` was tuned; None to
-            read every sample fully.
+            read every sample fully. Not used with ``memory_length``.
+        memory_length: Count the memory per distance instead, as a fraction of the wheelbase
+            (dimensionless); None (the default) to count it per second (``memory_rate``). A
+            remembered cell's error repeats for as long as the wheel stands on it, so one
+            reading per ``memory_length · l`` of travel is what it is worth; read per second,
+            a crawling wheel reads the same cell many times over and follows it (see
+            :meth:`_chord_step`, which counts the chord rule the same way). The rover chain
+            sets it.
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -245,6 +252,7 @@ class ContactEKF(KalmanPairEstimator):
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
         chord_length: float | None = None,
+        memory_length: float | None = None,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
         speed_scale_mean: float | None = None,
@@ -266,6 +274,7 @@ class ContactEKF(KalmanPairEstimator):
             ("initial_angle_std", initial_angle_std),
             *((("chord_std", chord_std),) if chord_std is not None else ()),
             *((("chord_length", chord_length),) if chord_length is not None else ()),
+            *((("memory_length", memory_length),) if memory_length is not None else ()),
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
         ):
@@ -309,6 +318,10 @@ class ContactEKF(KalmanPairEstimator):
         self._chord_travel = 0.0
         #: The chord rule's variance [rad²] this step, None where it is not read.
         self._chord_var: float | None = None
+        #: The memory's correlation length in [m] (None: counted per second).
+        self.memory_distance = None if memory_length is None else float(memory_length) * wheelbase
+        #: Travel [m] since the memory was last read (with a correlation length).
+        self._memory_travel = 0.0
         self.sign_gate = sign_gate
         self.sign_hypotheses = sign_hypotheses
         self.split_sigmas = split_sigmas
@@ -442,6 +455,7 @@ class ContactEKF(KalmanPairEstimator):
         self.splits = 0
         self.gate.reset()
         self._chord_travel = 0.0
+        self._memory_travel = 0.0
         #: The time stamp [s] of the last step (NaN before the first), to tell a repeated one.
         self._memory_stamp = math.nan
         self._chord_var = None
@@ -696,7 +710,14 @@ class ContactEKF(KalmanPairEstimator):
         """As :meth:`KalmanPairEstimator.elapsed`, and advance the chord rule's travel: call
         it once per step (both filter-step paths do)."""
         dt = super().elapsed(t)
-        self._chord_var = self._chord_step(dt)
+        travel = self._travel(dt)
+        self._chord_var = self._chord_step(travel)
+        if self.memory_distance is not None:
+            self._memory_travel += travel
+            self._memory_weakening = self._per_distance(self._memory_travel, self.memory_distance)
+            if self._memory_weakening is not None:
+                self._memory_travel = 0.0
+            return dt
         # A repeated time stamp (dt = 0 after the first step) reads the same ground again:
         # weighed per second, it adds nothing (None: no memory reading this step).
         repeated = self.memory_rate is not None and t == self._memory_stamp
@@ -704,8 +725,28 @@ class ContactEKF(KalmanPairEstimator):
         self._memory_weakening = None if repeated else reading_weakening(dt, self.memory_rate)
         return dt
 
-    def _chord_step(self, dt: float) -> float | None:
-        """The chord rule's variance [rad²] for a step of ``dt`` [s], or None not to read it.
+    def _travel(self, dt: float) -> float:
+        """The pair's travel over a step of ``dt`` [s], in [m]: ``(|v1| + |v2|) dt / 2``, the
+        current filter's speeds [m/s], zero for a stopped wheel."""
+        kf = self._kf
+        if kf is None or dt <= 0:
+            return 0.0
+        v1 = self._linearisation_speed(float(kf.x[_V1, 0]), 0)
+        v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
+        return 0.5 * (abs(v1) + abs(v2)) * dt
+
+    @staticmethod
+    def _per_distance(travel: float, length: float) -> float | None:
+        """The factor on a reading's variance [-] whose error is correlated over ``length``
+        [m] of travel, after ``travel`` [m] since its last reading; None not to read it yet
+        (see :meth:`_chord_step`)."""
+        if travel * _CHORD_MAX_WEAKENING < length:
+            return None
+        return max(1.0, length / travel)
+
+    def _chord_step(self, travel: float) -> float | None:
+        """The chord rule's variance [rad²] for a step of ``travel`` [m] (:meth:`_travel`),
+        or None not to read it.
 
         White, ``chord_std²`` every step, without :attr:`chord_distance`. With it (``L`` [m]),
         the travel since the last reading, ``d``, grows by ``(|v1| + |v2|) dt / 2`` per step
@@ -722,16 +763,12 @@ class ContactEKF(KalmanPairEstimator):
         var = self.chord_std**2
         if self.chord_distance is None:
             return var
-        kf = self._kf
-        if kf is not None and dt > 0:
-            v1 = self._linearisation_speed(float(kf.x[_V1, 0]), 0)
-            v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
-            self._chord_travel += 0.5 * (abs(v1) + abs(v2)) * dt
-        travel = self._chord_travel
-        if travel * _CHORD_MAX_WEAKENING < self.chord_distance:
+        self._chord_travel += travel
+        weakening = self._per_distance(self._chord_travel, self.chord_distance)
+        if weakening is None:
             return None
         self._chord_travel = 0.0
-        return var * max(1.0, self.chord_distance / travel)
+        return var * weakening
 
     # -- sign hypotheses ---------------------------------------------------------------------
     @staticmethod
