@@ -9,8 +9,14 @@ import numpy as np
 import pytest
 
 from traction.errors import ConfigError, UnknownNameError
-from traction.estimation import ESTIMATORS, EstimateStatus, RoverMeasurement, RoverNoise
-from traction.estimation.chain import RateFit
+from traction.estimation import (
+    ESTIMATORS,
+    PAIR_ESTIMATORS,
+    EstimateStatus,
+    RoverMeasurement,
+    RoverNoise,
+)
+from traction.estimation.chain import RateFit, SideChain
 from traction.rover import RockerBogie
 from traction.sim.planar import PlanarSide, SideTruth, side_measurements
 from traction.sim.profiles import Sines
@@ -120,6 +126,7 @@ def test_the_outlier_gate_stays_quiet_on_gaussian_noise(name: str, side_truth: S
         for side in est.sides:  # type: ignore[attr-defined]
             rates = (side._body_rate, side._rocker_rate, side._bogie_rate)
             assert [r.spikes for r in rates] == [0, 0, 0], seed
+            assert side.gated <= 2, seed  # the rear gate: 0 or 1 of 400 directions left out
 
 
 def test_truth_refuses_real_data(side_truth: SideTruth) -> None:
@@ -444,3 +451,81 @@ def test_a_crawl_too_slow_to_end_a_stop_still_counts_its_distance(side_truth: Si
     assert side._x_mid - before == pytest.approx(
         crawl * 1000 * dt, abs=0.003
     )  # ... nor its distance
+
+
+def _rocking(last: RoverMeasurement, seconds: float, pitch_lag: int) -> list[RoverMeasurement]:
+    """A side rocking on the spot after ``last``: the wheels turn ±0.02 m/s, their sign
+    flipping every two samples, and the body pitches ±0.5° with its bogie countering, the
+    pitch's flips ``pitch_lag`` samples behind the wheels'. The wheels do not roll on the
+    ground, so the rear velocity's direction is not the ground's."""
+    dt, r = 0.02, ROVER.wheel_radius
+    out = []
+    for k in range(round(seconds / dt)):
+        s = 1.0 if (k // 2) % 2 == 0 else -1.0
+        q = 1.0 if ((k + pitch_lag) // 2) % 2 == 0 else -1.0
+        out.append(
+            replace(
+                last,
+                t=last.t + dt * (k + 1),
+                body_pitch=last.body_pitch + q * math.radians(0.5),
+                body_pitch_rate=q * math.radians(10.0),
+                bogie_angles=last.bogie_angles - q * math.radians(0.5),
+                wheel_rates=np.full(6, s * 0.02 / r),
+            )
+        )
+    return out
+
+
+def _rear_moved(
+    side_truth: SideTruth, rocking: list[RoverMeasurement], seed: int, **params: object
+) -> tuple[np.ndarray, int]:
+    """How far [deg] each rear estimate moves over ``rocking`` after the drive, and how many
+    directions the rear gates left out."""
+    drive = side_measurements(side_truth, ROVER)
+    est = ESTIMATORS.make("ekf", ROVER, NOISY, **params)
+    rear = np.array([est.step(m).contact_angles[[0, 3]] for m in _noisy(drive + rocking, seed)])
+    k = len(drive)
+    gated = sum(side.gated for side in est.sides)  # type: ignore[attr-defined]
+    return np.degrees(np.max(np.abs(rear[k:] - rear[k - 1]), axis=0)), gated
+
+
+def test_the_rear_gate_leaves_out_the_directions_of_a_rocking_rover(
+    side_truth: SideTruth,
+) -> None:
+    """Rocking at a face, the rear velocity's direction swings between about −74° and +36°
+    on level ground. Taken at its stated spread it throws the rear estimate 34–39° off in
+    10 s; behind the innovation gate it moves less than half as far: the directions that
+    get through are those taken once the gate has been shut for ``rear_gate_hold`` (0.5 s),
+    which lets a real change of ground in."""
+    rocking = _rocking(side_measurements(side_truth, ROVER)[-1], 10.0, pitch_lag=1)
+    for seed in range(3):
+        open_, none_gated = _rear_moved(side_truth, rocking, seed, rear_gate=math.inf)
+        shut, gated = _rear_moved(side_truth, rocking, seed, rear_gate=3.0)
+        assert none_gated == 0 and gated > 100
+        assert np.all(open_ > 25.0) and np.all(shut < 0.5 * open_), (open_, shut)
+
+
+def test_the_rear_gate_lets_directions_that_agree_in_after_its_hold(
+    side_truth: SideTruth,
+) -> None:
+    """Directions that agree on a new angle (here about −72°) are left out, but one gets in
+    each time the gate has been shut for its hold, so the estimate follows them, slowly:
+    21–24° of the way in 4 s (the terrain memory carries a real change of ground faster).
+    With an endless hold it would never follow."""
+    rocking = _rocking(side_measurements(side_truth, ROVER)[-1], 4.0, pitch_lag=0)
+    followed, _ = _rear_moved(side_truth, rocking, 0, rear_gate=3.0)
+    stuck, _ = _rear_moved(side_truth, rocking, 0, rear_gate=3.0, rear_gate_hold=math.inf)
+    assert np.all(followed > 15.0) and np.all(stuck < 2.0), (followed, stuck)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("rear_gate", 0.0, "rear_gate must be a number > 0"),
+        ("rear_gate", math.nan, "rear_gate must be a number > 0"),
+        ("rear_gate_hold", -1.0, "rear_gate_hold must be a number >= 0"),
+    ],
+)
+def test_rear_gate_settings_are_checked(key: str, value: float, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        SideChain(ROVER, NOISY, lambda b, n: PAIR_ESTIMATORS.make("ekf", b, n), **{key: value})

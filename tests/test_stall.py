@@ -475,6 +475,18 @@ def test_traction_qp_with_ekf_climbs_the_step_only_with_the_stall_observer(
     assert plot_trial_angles(series, tmp_path / "angles.png", "step").is_file()
 
 
+def test_the_sojourner_climbs_its_step_with_ekf() -> None:
+    """examples/scenarios/sojourner-step.toml, seed 0: a slow rover (0.01 m/s) on a step of
+    0.77 wheel radii. Until session 24 it stuck at the middle wheel's face with ``ekf``: it
+    had reached the face at 13 times its target speed, and the speed loop's integral, wound
+    up to brake, held the push (and with it what the stall observer reads the face from)
+    below 0.08 N·m for the whole 20 s stuck time."""
+    root = Path(__file__).resolve().parent.parent
+    sc = load_scenario(str(root / "examples" / "scenarios" / "sojourner-step.toml"))
+    summary = run_trial(TrialSpec(sc, "ekf", "traction-qp", 0)).summary
+    assert summary.outcome == "success", summary
+
+
 def test_odometry_stands_still_without_wheel_encoders() -> None:
     """With every wheel encoder dropped out the controller's speed is a stand-in (the target),
     not a measurement: the observer's odometry must not count it as travel."""
@@ -489,3 +501,49 @@ def test_odometry_stands_still_without_wheel_encoders() -> None:
     for _ in range(10):
         controller.step(blind, estimate, 0.04)
     assert observer._distance == travelled
+
+
+@pytest.mark.parametrize("target", [0.04, -0.04])
+def test_a_stall_releases_a_braking_speed_integral(target: float) -> None:
+    """A rover that ran too fast (its speed loop's integral wound up to brake) and then stalls
+    at a face must push at once: without the release the braking integral holds the net force
+    below zero long after the stall began (the Sojourner's step, seed 0: the whole 20 s stuck
+    time). Reversing is the mirror image."""
+    estimate = RoverEstimate(np.zeros(6), np.full(6, 0.01), (EstimateStatus.OK,) * 6)
+    hold = round(0.15 / DT)  # the default stall_hold_time in control periods
+    forces: dict[bool, list[float]] = {}
+    for observer in (True, False):
+        controller = make_controller("traction-qp", ROVER, DT, stall_observer=observer)
+        k = 0
+        fast = np.full(6, 3.0 * target / ROVER.wheel_radius)
+        for _ in range(100):  # 2 s at three times the target speed
+            m = RoverMeasurement(k * DT, 0.0, 0.0, np.zeros(2), np.zeros(2), fast)
+            controller.step(m, estimate, target)
+            k += 1
+        forces[observer] = []
+        for _ in range(hold + 5):  # stalled
+            m = RoverMeasurement(k * DT, 0.0, 0.0, np.zeros(2), np.zeros(2), np.zeros(6))
+            forces[observer].append(controller.step(m, estimate, target).net_force)
+            k += 1
+    sign = math.copysign(1.0, target)
+    # Both brake on the first stopped steps (the integral is wound up to brake) ...
+    assert sign * forces[True][0] < 0.0 and forces[True][0] == forces[False][0]
+    # ... the observer's rover pushes from the step the stall is seen (the hold's last one),
+    # the other still brakes.
+    pushing = [sign * f > 0.0 for f in forces[True]]
+    assert not any(pushing[: hold - 1]) and all(pushing[hold - 1 :])
+    assert all(sign * f < 0.0 for f in forces[False])
+
+
+def test_a_stall_keeps_a_pushing_speed_integral() -> None:
+    """The release only clears an integral that brakes: one that pushes (a rover that was too
+    slow, as at a face) is the push the stall needs, and is kept."""
+    estimate = RoverEstimate(np.zeros(6), np.full(6, 0.01), (EstimateStatus.OK,) * 6)
+    outputs: dict[bool, list[float]] = {}
+    for observer in (True, False):
+        controller = make_controller("traction-qp", ROVER, DT, stall_observer=observer)
+        outputs[observer] = []
+        for k in range(60):
+            m = RoverMeasurement(k * DT, 0.0, 0.0, np.zeros(2), np.zeros(2), np.zeros(6))
+            outputs[observer].append(controller.step(m, estimate, 0.04).net_force)
+    assert outputs[True] == outputs[False]

@@ -161,12 +161,6 @@ class TractionQPController(Controller):
         finite = np.isfinite(rates)
         omega_ref = float(np.median(rates[finite])) if finite.any() else target_speed / r
         speed = r * omega_ref
-        error = target_speed - speed
-        accel = self.speed_kp * error + self.speed_ki * self._integral
-        if abs(accel) < self.max_accel or math.copysign(1.0, accel) != math.copysign(1.0, error):
-            self._integral += error * self.dt
-        accel = max(-self.max_accel, min(self.max_accel, accel))
-        side_force = 0.5 * self.rover.total_mass * accel
 
         for side in range(2):
             held = self._pose[side]
@@ -187,6 +181,21 @@ class TractionQPController(Controller):
                 target_speed,
                 speed if finite.any() else math.nan,  # no odometry without a wheel encoder
             )
+            if any(self._stall.active) and self._integral * target_speed < 0.0:
+                # A stalled side with a speed asked for: an integral that brakes was wound up
+                # while the rover rolled too fast (a model error that has passed, such as a
+                # slope the estimates saw that was not there) and would hold back the push
+                # that the face needs, and that the stall observer reads the face from. The
+                # Sojourner's step (examples/scenarios/sojourner-step.toml, seed 0) came to
+                # the middle wheel's face at 13 times its target speed, and at 0.01 m/s the
+                # integral took the whole 20 s stuck time to unwind.
+                self._integral = 0.0
+        error = target_speed - speed
+        accel = self.speed_kp * error + self.speed_ki * self._integral
+        if abs(accel) < self.max_accel or math.copysign(1.0, accel) != math.copysign(1.0, error):
+            self._integral += error * self.dt
+        accel = max(-self.max_accel, min(self.max_accel, accel))
+        side_force = 0.5 * self.rover.total_mass * accel
 
         torques = np.zeros(6)
         found = [True, True]

@@ -155,6 +155,13 @@ class SideChain:
         memory_inflation: Rear filter: factor on remembered variances.
         initial_rear_std: Rear filter: prior standard deviation of the rear angle about the
             flat-ground guess, in [rad].
+        rear_gate: Rear filter: leave out a velocity direction more than this many standard
+            deviations of the innovation from the estimate (dimensionless); infinite not to
+            test them.
+        rear_gate_hold: Rear filter: once directions have been left out for this long in
+            [s] on end, the next one is taken whatever it says, and the hold starts again:
+            the ground may really have changed, and directions that agree on it are followed
+            at one per hold (the terrain memory carries such a change faster).
     """
 
     def __init__(
@@ -167,7 +174,15 @@ class SideChain:
         memory_cell: float = 0.005,
         memory_inflation: float = 20.0,
         initial_rear_std: float = math.radians(20.0),
+        rear_gate: float = math.inf,
+        rear_gate_hold: float = 0.5,
     ) -> None:
+        if not (is_real_number(rear_gate) and rear_gate > 0):
+            raise ConfigError(f"rear_gate must be a number > 0 (inf: off), got {rear_gate!r}")
+        if not (is_real_number(rear_gate_hold) and rear_gate_hold >= 0):
+            raise ConfigError(f"rear_gate_hold must be a number >= 0 [s], got {rear_gate_hold!r}")
+        self.rear_gate = float(rear_gate)
+        self.rear_gate_hold = float(rear_gate_hold)
         if not (is_real_number(initial_rear_std) and 0 < initial_rear_std <= 0.5 * math.pi):
             raise ConfigError(
                 f"the initial angle spread must be in (0, π/2] rad, got {initial_rear_std!r}"
@@ -227,6 +242,10 @@ class SideChain:
         # integrated: a step without the speed they need leaves a gap the next one covers.
         self._t_odometry = math.nan
         self._t_growth = math.nan
+        #: When the directions left out on end began [s] (inf while they are taken).
+        self._gated_since = math.inf
+        #: Velocity directions the rear gate left out since the reset (diagnostics).
+        self.gated = 0
 
     def rear_direction(
         self,
@@ -445,7 +464,16 @@ class SideChain:
                 if seen is not None:
                     self._kalman(seen[0], self.memory_inflation * seen[1])
         if math.isfinite(measured):
-            self._kalman(measured, measured_var)
+            innovation = measured - self._gamma_rear
+            if (
+                innovation**2 <= self.rear_gate**2 * (self._var_rear + measured_var)
+                or t - self._gated_since >= self.rear_gate_hold
+            ):
+                self._kalman(measured, measured_var)
+                self._gated_since = math.inf
+            else:
+                self.gated += 1
+                self._gated_since = min(self._gated_since, t)
 
     def _kalman(self, z: float, var: float) -> None:
         gain = self._var_rear / (self._var_rear + var)
@@ -468,6 +496,9 @@ class ChainEstimator(Estimator):
         initial_angle_std: Prior standard deviation of the contact angles about the flat-ground
             guess at the start, in [rad] (default: the class's), for the rear filter and for
             a pair estimator that takes ``initial_angle_std``.
+        rear_gate: The rear filter's innovation gate in standard deviations (see
+            :class:`SideChain`; default: the class's; ``inf`` for none).
+        rear_gate_hold: How long [s] the gate stays shut before it lets directions in again.
     """
 
     pair_name = "ekf"
@@ -476,6 +507,19 @@ class ChainEstimator(Estimator):
     default_pair_params: Mapping[str, object] = MappingProxyType({})
     #: The initial contact-angle spread [rad] unless ``initial_angle_std`` overrides it.
     default_initial_angle_std: float = math.radians(20.0)
+    #: The rear filter's innovation gate unless ``rear_gate`` overrides it: 3 standard
+    #: deviations. The rear velocity's direction assumes that the wheels roll on the
+    #: ground; a rover rocking at a face breaks that, and its directions swing by tens of
+    #: degrees (the Sojourner's step, seed 3: forwards +20° to +43°, backwards −12° to −30°,
+    #: on flat ground, each at a stated spread of 3–10°), which took the rear estimate to
+    #: −17°. Over 20 seeds of each preset (session 24, with the stall's integral release)
+    #: the gate cut the mean slip on ``rough`` from 0.0107 to 0.0098 with ``ekf`` and from
+    #: 0.0064 to 0.0056 with ``ekf-map``, but raised it on ``step`` from 0.0210 to 0.0213
+    #: with ``ekf`` (within its spread) and from 0.0191 to 0.0204 with ``ekf-map`` (beyond
+    #: it: the rear wheel's climb of the face is a real change the gate holds back); the
+    #: other presets did not move in four digits. On noisy smooth ground it leaves out 0–1
+    #: of 400 directions.
+    default_rear_gate: float = 3.0
 
     def __init__(
         self,
@@ -486,6 +530,8 @@ class ChainEstimator(Estimator):
         rear_filter: bool | None = None,
         pair_params: dict[str, object] | None = None,
         initial_angle_std: float | None = None,
+        rear_gate: float | None = None,
+        rear_gate_hold: float = 0.5,
     ) -> None:
         from . import PAIR_ESTIMATORS
 
@@ -509,7 +555,16 @@ class ChainEstimator(Estimator):
 
         use_filter = self.filter_rear if rear_filter is None else rear_filter
         self.sides = tuple(
-            SideChain(rover, noise, build, use_filter, initial_rear_std=spread) for _ in range(2)
+            SideChain(
+                rover,
+                noise,
+                build,
+                use_filter,
+                initial_rear_std=spread,
+                rear_gate=self.default_rear_gate if rear_gate is None else rear_gate,
+                rear_gate_hold=rear_gate_hold,
+            )
+            for _ in range(2)
         )
         super().__init__(rover, noise)
 
