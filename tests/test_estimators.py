@@ -492,8 +492,12 @@ def test_the_memory_counts_distance_with_a_correlation_length() -> None:
     # then one of 0.072 mm's worth; standing, none at all.
     assert [after(0.02, 1.2e-3, 1.2e-3) for _ in range(2)] == [None] * 2
     assert after(0.02, 1.2e-3, 1.2e-3) == pytest.approx(0.005 / 0.000072)
-    est.stops.clear()
     assert est.memory_distance == pytest.approx(0.005)
+    # Standing (both wheels' stop tests on), the travel is zero: no reading, however long.
+    for k in range(60):
+        est.stops.add(t + 0.02 * k, 0.0, 0.0)
+    assert est.stops.stopped(0) and est.stops.stopped(1)
+    assert [after(0.02, 1.2e-3, 1.2e-3) for _ in range(50)] == [None] * 50
     with pytest.raises(ConfigError, match="memory_length"):
         ContactEKF(0.5, NOISE, memory_length=-1.0)
 
@@ -501,16 +505,28 @@ def test_the_memory_counts_distance_with_a_correlation_length() -> None:
 def test_a_crawl_over_wrongly_remembered_ground_learns_as_much_as_a_drive() -> None:
     """Crawling over remembered ground, a pair whose memory is counted per second reads each
     cell many times over, and its rear wheel follows the memory far more than driving over
-    the same ground does (4.6° against 1.1° of the 10° error, here); counted per distance,
-    it pulls no harder than driving (0.2°: the pitch, read per second, then weighs more
-    against it). The Sojourner at 0.01 m/s: the bogie pair followed a wrong memory to −15°
-    on flat ground, and the traction QP braked for a downhill that was not there."""
+    the same ground does (4.6–4.8° against 0.3–1.1° of the 10° error, over four seeds);
+    counted per distance, it pulls about as hard as driving (0.2–0.7°: the pitch, read per
+    second, then weighs more against it). The Sojourner at 0.01 m/s: the bogie pair
+    followed a wrong memory to −15° on flat ground, and the traction QP braked for a
+    downhill that was not there."""
     noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
     wrong = math.radians(-10.0)
+    for seed in range(4):
+        pulled = _memory_pull(noise, wrong, seed)
+        assert pulled[(None, 0.01)] > 2.0 * pulled[(None, 0.2)], (seed, pulled)
+        assert pulled[(0.01, 0.01)] < 0.25 * pulled[(None, 0.01)], (seed, pulled)
+
+
+def _memory_pull(
+    noise: SensorNoise, wrong: float, seed: int
+) -> dict[tuple[float | None, float], float]:
+    """How far [deg] a pair's rear estimate follows ``wrong`` [rad] remembered over flat
+    ground, per (``memory_length``, speed [m/s]), over 0.2 m."""
     pulled: dict[tuple[float | None, float], float] = {}
     for length in (None, 0.01):
         for speed in (0.2, 0.01):
-            rng = np.random.default_rng(1)
+            rng = np.random.default_rng(seed)
             est = ContactEKF(0.3, noise, memory_length=length, sign_hypotheses=False)
             # The front wheel "remembers" -10 deg over the metre ahead of the rear wheel.
             for k in range(400):
@@ -521,8 +537,7 @@ def test_a_crawl_over_wrongly_remembered_ground_learns_as_much_as_a_drive() -> N
                 pitch = noise.pitch_std * rng.standard_normal()
                 e = est.step(PairMeasurement(0.02 * k, pitch, *v))
             pulled[(length, speed)] = -math.degrees(e.gamma_rear)
-    assert pulled[(None, 0.01)] > 2.0 * pulled[(None, 0.2)], pulled
-    assert pulled[(0.01, 0.01)] < pulled[(0.01, 0.2)], pulled
+    return pulled
 
 
 @pytest.mark.parametrize("sign_hypotheses", [True, False])

@@ -28,7 +28,8 @@ class TractionQPController(Controller):
 
     1. **Speed loop.** The body speed v̂ is the median of the six r·ω (robust to one slipping
        wheel). A PI loop turns the speed error into an acceleration demand, and the net
-       horizontal force ``F = m a`` is shared equally by the two sides.
+       horizontal force ``F = m a`` is shared equally by the two sides. While the stall
+       observer (below) holds a side stalled, an integral that brakes is set to zero.
     2. **Distribution.** Per side, :class:`~traction.control.traction_qp.TractionOptimizer`
        finds the wheel tractions that hold the quasi-static equilibrium with that net force at
        the smallest largest traction/normal ratio, using the estimated contact angles and the
@@ -74,7 +75,10 @@ class TractionQPController(Controller):
             ``stall_hold_time`` with a speed asked for), give the force model the contact angle
             at which the torques it applied balance that side statically, for the wheel at the
             face (:class:`~traction.control.stall.StallObserver`), in place of the estimate: a
-            stalled rover's kinematics cannot see the face.
+            stalled rover's kinematics cannot see the face. A speed-loop integral that brakes
+            is released (set to zero) while a side stands stalled, so that the push the face
+            needs, and that statics reads the face from, is not held back by a model error
+            that has passed.
         stall_hold_time: How long a side's wheels must stand still before the stall observer
             takes over, in [s] (``round(stall_hold_time / dt)`` control periods, at least
             one: eight at the default and 50 Hz). 0.15 s was chosen on training steps that

@@ -156,10 +156,12 @@ class SideChain:
         initial_rear_std: Rear filter: prior standard deviation of the rear angle about the
             flat-ground guess, in [rad].
         rear_gate: Rear filter: leave out a velocity direction more than this many standard
-            deviations of the innovation from the estimate (dimensionless); infinite not to
-            test them.
-        rear_gate_hold: Rear filter: once directions have been left out for this long in
-            [s] on end, the next one is taken whatever it says, and the hold starts again:
+            deviations of the innovation from the estimate (dimensionless); infinite (the
+            default here; the chains default to 3, see :class:`ChainEstimator`) not to test
+            them.
+        rear_gate_hold: Rear filter: once the directions read have been left out for this
+            long in [s] on end (the sum of their steps: a stop or a dropout in between does
+            not count), the next one is taken whatever it says, and the hold starts again:
             the ground may really have changed, and directions that agree on it are followed
             at one per hold (the terrain memory carries such a change faster).
     """
@@ -242,7 +244,8 @@ class SideChain:
         # integrated: a step without the speed they need leaves a gap the next one covers.
         self._t_odometry = math.nan
         self._t_growth = math.nan
-        #: When the directions left out on end began [s] (inf while they are taken).
+        #: When the directions left out on end began [s], moved on by the steps without a
+        #: direction since (inf while directions are taken).
         self._gated_since = math.inf
         #: Velocity directions the rear gate left out since the reset (diagnostics).
         self.gated = 0
@@ -463,7 +466,11 @@ class SideChain:
                 seen = None if still else self.memory.read(0, self._x_mid + x_offset)
                 if seen is not None:
                     self._kalman(seen[0], self.memory_inflation * seen[1])
-        if math.isfinite(measured):
+        if not math.isfinite(measured):
+            # A step without a direction (standing, a dropout) does not count towards the
+            # hold: the first direction after a stop must pass the gate like any other.
+            self._gated_since += dt
+        else:
             innovation = measured - self._gamma_rear
             if (
                 innovation**2 <= self.rear_gate**2 * (self._var_rear + measured_var)
@@ -498,7 +505,8 @@ class ChainEstimator(Estimator):
             a pair estimator that takes ``initial_angle_std``.
         rear_gate: The rear filter's innovation gate in standard deviations (see
             :class:`SideChain`; default: the class's; ``inf`` for none).
-        rear_gate_hold: How long [s] the gate stays shut before it lets directions in again.
+        rear_gate_hold: How long [s] of directions the gate leaves out on end before it lets
+            one in (and shuts again).
     """
 
     pair_name = "ekf"
@@ -512,11 +520,12 @@ class ChainEstimator(Estimator):
     #: ground; a rover rocking at a face breaks that, and its directions swing by tens of
     #: degrees (the Sojourner's step, seed 3: forwards +20° to +43°, backwards −12° to −30°,
     #: on flat ground, each at a stated spread of 3–10°), which took the rear estimate to
-    #: −17°. Over 20 seeds of each preset (session 24, with the stall's integral release)
-    #: the gate cut the mean slip on ``rough`` from 0.0107 to 0.0098 with ``ekf`` and from
-    #: 0.0064 to 0.0056 with ``ekf-map``, but raised it on ``step`` from 0.0210 to 0.0213
-    #: with ``ekf`` (within its spread) and from 0.0191 to 0.0204 with ``ekf-map`` (beyond
-    #: it: the rear wheel's climb of the face is a real change the gate holds back); the
+    #: −17°. Over 20 seeds of each preset (session 24, against the stall's integral release
+    #: alone) the gate cut the mean slip on ``rough`` from 0.0107 to 0.0098 with ``ekf``
+    #: and from 0.0064 to 0.0056 with ``ekf-map``, but raised it on ``step`` from 0.0210 to
+    #: 0.0213 with ``ekf`` (within its spread) and from 0.0191 to 0.0204 with ``ekf-map``
+    #: (beyond it: the rear wheel's climb of the face is a real change the gate holds back);
+    #: the
     #: other presets did not move in four digits. On noisy smooth ground it leaves out 0–1
     #: of 400 directions.
     default_rear_gate: float = 3.0

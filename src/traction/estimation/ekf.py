@@ -144,8 +144,9 @@ class ContactEKF(KalmanPairEstimator):
             remembered cell's error repeats for as long as the wheel stands on it, so one
             reading per ``memory_length · l`` of travel is what it is worth; read per second,
             a crawling wheel reads the same cell many times over and follows it (see
-            :meth:`_chord_step`, which counts the chord rule the same way). The rover chain
-            sets it.
+            :meth:`_chord_step`, which counts the chord rule the same way). Off in the rover
+            chain too: on the Sojourner's step 0.004 climbed 11 of 12 seeds against 7, but
+            it cost 13 % of slip on ``rough`` (docs/results/closed-loop-stall.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -707,8 +708,9 @@ class ContactEKF(KalmanPairEstimator):
             stack.direct(k, kappa, xs[k], kvar)
 
     def elapsed(self, t: float) -> float:
-        """As :meth:`KalmanPairEstimator.elapsed`, and advance the chord rule's travel: call
-        it once per step (both filter-step paths do)."""
+        """As :meth:`KalmanPairEstimator.elapsed`, and advance the chord rule's travel (and the
+        memory's, with ``memory_length``): call it once per step (both filter-step paths
+        do)."""
         dt = super().elapsed(t)
         travel = self._travel(dt)
         self._chord_var = self._chord_step(travel)
