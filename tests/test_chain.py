@@ -509,14 +509,13 @@ def test_the_rear_gate_lets_directions_that_agree_in_after_its_hold(
     side_truth: SideTruth,
 ) -> None:
     """Directions that agree on a new angle (here about −72°) are left out, but one gets in
-    each time the gate has left them out for its hold, so the estimate follows them,
-    slowly: 15° of the way in 4 s (the rocking's steps without a direction do not count
-    towards the hold; the terrain memory carries a real change of ground faster). With an
-    endless hold it would never follow."""
+    each time the gate has been shut for its hold, so the estimate follows them, slowly:
+    21–24° of the way in 4 s (the terrain memory carries a real change of ground faster).
+    With an endless hold it would never follow."""
     rocking = _rocking(side_measurements(side_truth, ROVER)[-1], 4.0, pitch_lag=0)
     followed, _ = _rear_moved(side_truth, rocking, 0, rear_gate=3.0)
     stuck, _ = _rear_moved(side_truth, rocking, 0, rear_gate=3.0, rear_gate_hold=math.inf)
-    assert np.all(followed > 10.0) and np.all(stuck < 2.0), (followed, stuck)
+    assert np.all(followed > 15.0) and np.all(stuck < 2.0), (followed, stuck)
 
 
 @pytest.mark.parametrize(
@@ -530,27 +529,3 @@ def test_the_rear_gate_lets_directions_that_agree_in_after_its_hold(
 def test_rear_gate_settings_are_checked(key: str, value: float, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         SideChain(ROVER, NOISY, lambda b, n: PAIR_ESTIMATORS.make("ekf", b, n), **{key: value})
-
-
-def test_the_rear_gate_hold_counts_only_directions_left_out() -> None:
-    """A stop between two left-out directions does not count towards the hold: the first
-    direction after the stop is tested like any other (with the hold counted in time, one
-    outlier before a 2 s stop let the first one after it in, 8° of a 40° outlier)."""
-    side = SideChain(ROVER, NOISY, lambda b, n: PAIR_ESTIMATORS.make("ekf", b, n), rear_gate=3.0)
-    side._gamma_rear, side._var_rear = 0.0, math.radians(1.0) ** 2
-    v, dt, outlier, var = np.full(3, 0.05), 0.02, math.radians(40.0), math.radians(3.0) ** 2
-    t = 0.0
-
-    def direction(z: float) -> float:
-        nonlocal t
-        t += dt
-        side._filter_rear(t, dt, v, math.nan, 0.0, 0.01, z, var)
-        return side._gamma_rear
-
-    assert direction(outlier) == 0.0  # left out
-    for _ in range(100):  # 2 s without a direction (standing, say)
-        direction(math.nan)
-    assert direction(outlier) == 0.0  # still left out after the stop
-    left_out = [direction(outlier) for _ in range(23)]  # 0.5 s of them on end, in all
-    assert left_out == [0.0] * 23 and side.gated == 25
-    assert direction(outlier) > math.radians(20.0)  # then one is taken

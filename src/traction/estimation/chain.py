@@ -159,9 +159,9 @@ class SideChain:
             deviations of the innovation from the estimate (dimensionless); infinite (the
             default here; the chains default to 3, see :class:`ChainEstimator`) not to test
             them.
-        rear_gate_hold: Rear filter: once the directions read have been left out for this
-            long in [s] on end (the sum of their steps: a stop or a dropout in between does
-            not count), the next one is taken whatever it says, and the hold starts again:
+        rear_gate_hold: Rear filter: once directions have been left out for this long in [s]
+            on end (since the first of them, stops and dropouts in between included), the
+            next one is taken whatever it says, and the hold starts again:
             the ground may really have changed, and directions that agree on it are followed
             at one per hold (the terrain memory carries such a change faster).
     """
@@ -244,8 +244,7 @@ class SideChain:
         # integrated: a step without the speed they need leaves a gap the next one covers.
         self._t_odometry = math.nan
         self._t_growth = math.nan
-        #: When the directions left out on end began [s], moved on by the steps without a
-        #: direction since (inf while directions are taken).
+        #: When the directions left out on end began [s] (inf while directions are taken).
         self._gated_since = math.inf
         #: Velocity directions the rear gate left out since the reset (diagnostics).
         self.gated = 0
@@ -466,11 +465,12 @@ class SideChain:
                 seen = None if still else self.memory.read(0, self._x_mid + x_offset)
                 if seen is not None:
                     self._kalman(seen[0], self.memory_inflation * seen[1])
-        if not math.isfinite(measured):
-            # A step without a direction (standing, a dropout) does not count towards the
-            # hold: the first direction after a stop must pass the gate like any other.
-            self._gated_since += dt
-        else:
+        if math.isfinite(measured):
+            # The hold is counted in time since the first direction left out, stops and
+            # dropouts included. Counting only the steps whose direction was left out (so
+            # that one outlier before a long stop does not let the first direction after it
+            # in) cost `rough` with faults a climb both with and without the stall observer
+            # (10 seeds: 10/10 → 9/10 and 9/10 → 8/10; session 24), and was not kept.
             innovation = measured - self._gamma_rear
             if (
                 innovation**2 <= self.rear_gate**2 * (self._var_rear + measured_var)
