@@ -477,6 +477,8 @@ def test_a_side_whose_wheels_do_not_turn_is_warned_about(sensors_csv: Path, tmp_
 
 def test_a_diverged_estimate_is_warned_about(sensors_csv: Path, tmp_path: Path) -> None:
     # Joint rates in deg/s, with the noise of a rate in rad/s: no rigid rover moves like that.
+    # The rear filters' innovation gate (session 24) keeps this log's estimates within ±90°
+    # (17–33° RMS); without it they pass vertical, which the command must say.
     header, rows = _header_and_rows(sensors_csv)
     k = header.index("bogie_l")
     rated = [*header, "bogie_rate_l", "bogie_rate_r"]
@@ -484,11 +486,13 @@ def test_a_diverged_estimate_is_warned_about(sensors_csv: Path, tmp_path: Path) 
     rate = np.gradient(np.nan_to_num(values), 0.02) * 180 / math.pi
     fast = [[*r, repr(float(w)), repr(float(w))] for r, w in zip(rows, rate, strict=True)]
     path = _write(tmp_path / "fast.csv", rated, fast)
-    code, text = _cli(
-        "estimate-rover", str(path), "-r", "fsrl-microrover", "--joint-rate-noise", "0.5"
-    )
+    warning = "past ±90 deg (beyond vertical ground): the estimate has diverged"
+    args = ("estimate-rover", str(path), "-r", "fsrl-microrover", "--joint-rate-noise", "0.5")
+    code, text = _cli(*args, "-p", "rear_gate=inf")
     assert code == 0, text
-    assert "past ±90 deg (beyond vertical ground): the estimate has diverged" in text, text
+    assert warning in text, text
+    code, text = _cli(*args, "-o", str(tmp_path / "gated.csv"))
+    assert code == 0 and warning not in text, text
 
 
 def test_joint_rate_noise_is_estimated_or_given(sensors_csv: Path, tmp_path: Path) -> None:
