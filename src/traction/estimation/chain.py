@@ -161,9 +161,9 @@ class SideChain:
             them.
         rear_gate_hold: Rear filter: once directions have been left out for this long in [s]
             on end (since the first of them, stops and dropouts in between included), the
-            next one is taken whatever it says, and the hold starts again:
-            the ground may really have changed, and directions that agree on it are followed
-            at one per hold (the terrain memory carries such a change faster).
+            next one is taken whatever it says, and the hold starts again: the ground may
+            really have changed, and directions that agree on it are followed at one per hold
+            (the terrain memory carries such a change faster).
     """
 
     def __init__(
@@ -525,9 +525,8 @@ class ChainEstimator(Estimator):
     #: and from 0.0064 to 0.0056 with ``ekf-map``, but raised it on ``step`` from 0.0210 to
     #: 0.0213 with ``ekf`` (within its spread) and from 0.0191 to 0.0204 with ``ekf-map``
     #: (beyond it: the rear wheel's climb of the face is a real change the gate holds back);
-    #: the
-    #: other presets did not move in four digits. On noisy smooth ground it leaves out 0–1
-    #: of 400 directions.
+    #: the other presets did not move in four digits. On noisy smooth ground it leaves out
+    #: 0–1 of 400 directions.
     default_rear_gate: float = 3.0
 
     def __init__(

@@ -712,13 +712,13 @@ class ContactEKF(KalmanPairEstimator):
         memory's, with ``memory_length``): call it once per step (both filter-step paths
         do)."""
         dt = super().elapsed(t)
-        travel = self._travel(dt)
+        counted = self.chord_distance is not None or self.memory_distance is not None
+        travel = self._travel(dt) if counted else 0.0
         self._chord_var = self._chord_step(travel)
         if self.memory_distance is not None:
-            self._memory_travel += travel
-            self._memory_weakening = self._per_distance(self._memory_travel, self.memory_distance)
-            if self._memory_weakening is not None:
-                self._memory_travel = 0.0
+            self._memory_weakening, self._memory_travel = self._per_distance(
+                self._memory_travel + travel, self.memory_distance
+            )
             return dt
         # A repeated time stamp (dt = 0 after the first step) reads the same ground again:
         # weighed per second, it adds nothing (None: no memory reading this step).
@@ -738,13 +738,13 @@ class ContactEKF(KalmanPairEstimator):
         return 0.5 * (abs(v1) + abs(v2)) * dt
 
     @staticmethod
-    def _per_distance(travel: float, length: float) -> float | None:
-        """The factor on a reading's variance [-] whose error is correlated over ``length``
-        [m] of travel, after ``travel`` [m] since its last reading; None not to read it yet
-        (see :meth:`_chord_step`)."""
+    def _per_distance(travel: float, length: float) -> tuple[float | None, float]:
+        """For a reading whose error is correlated over ``length`` [m] of travel, ``travel``
+        [m] after its last reading: the factor on its variance [-] (None not to read it yet)
+        and the travel left to count on from (0 once it is read). See :meth:`_chord_step`."""
         if travel * _CHORD_MAX_WEAKENING < length:
-            return None
-        return max(1.0, length / travel)
+            return None, travel
+        return max(1.0, length / travel), 0.0
 
     def _chord_step(self, travel: float) -> float | None:
         """The chord rule's variance [rad²] for a step of ``travel`` [m] (:meth:`_travel`),
@@ -765,12 +765,10 @@ class ContactEKF(KalmanPairEstimator):
         var = self.chord_std**2
         if self.chord_distance is None:
             return var
-        self._chord_travel += travel
-        weakening = self._per_distance(self._chord_travel, self.chord_distance)
-        if weakening is None:
-            return None
-        self._chord_travel = 0.0
-        return var * weakening
+        weakening, self._chord_travel = self._per_distance(
+            self._chord_travel + travel, self.chord_distance
+        )
+        return None if weakening is None else var * weakening
 
     # -- sign hypotheses ---------------------------------------------------------------------
     @staticmethod
