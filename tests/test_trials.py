@@ -518,6 +518,14 @@ def test_the_cache_key_follows_the_code_and_module_class_plugins(
     before = spec.config_hash()
     monkeypatch.setattr(runner, "code_fingerprint", lambda: "0123456789abcdef")
     assert spec.config_hash() != before  # an edit to the package gives trials new identities
+    monkeypatch.undo()
+    assert spec.config_hash() == before
+    versions = runner.dependency_fingerprint()
+    assert "numpy=" + np.__version__ in versions.split(";")
+    assert "pybullet=" in versions and "osqp=" in versions
+    monkeypatch.setattr(runner, "dependency_fingerprint", lambda: versions + ";numpy=0")
+    assert spec.config_hash() != before  # so does another numpy, OSQP or PyBullet
+    monkeypatch.undo()
     plugin = tmp_path / "my_plugin_mod.py"
     plugin.write_text("X = 1\n")
     monkeypatch.syspath_prepend(str(tmp_path))

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.metadata
 import importlib.util
 import math
+import platform
 import time
 import traceback
 import warnings
@@ -47,6 +49,7 @@ __all__ = [
     "TrialSpec",
     "TrialSummary",
     "code_fingerprint",
+    "dependency_fingerprint",
     "plugin_fingerprint",
     "run_trial",
 ]
@@ -72,6 +75,41 @@ def code_fingerprint() -> str:
         digest.update(b"\0")
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
+
+
+#: The distributions whose versions a trial's numbers depend on: the physics engine, the
+#: solvers and the numerics. Their versions are part of every trial's identity
+#: (:func:`dependency_fingerprint`).
+RESULT_DEPENDENCIES = (
+    "numpy",
+    "scipy",
+    "filterpy",
+    "qpsolvers",
+    "osqp",
+    "clarabel",
+    "daqp",
+    "pybullet",
+)
+
+
+@functools.cache
+def dependency_fingerprint() -> str:
+    """The Python version, the machine's architecture and the installed version of each of
+    :data:`RESULT_DEPENDENCIES` (``-`` where one is not installed), as one string.
+
+    A trial's figures change in their last digits from one numpy, OSQP or PyBullet release to
+    the next (measured: every regression digest of ``scripts/output_digest.py`` changed
+    between two sessions' environments at the same commit), so the cache must not serve a
+    trial run under other versions."""
+    versions = []
+    for name in RESULT_DEPENDENCIES:
+        try:
+            versions.append(f"{name}={importlib.metadata.version(name)}")
+        except importlib.metadata.PackageNotFoundError:
+            versions.append(f"{name}=-")
+    return ";".join(
+        [f"python={platform.python_version()}", f"machine={platform.machine()}", *versions]
+    )
 
 
 #: Control steps between two progress reports of :func:`run_trial`.
@@ -206,8 +244,9 @@ class TrialSpec:
 
     def config_hash(self) -> str:
         """Stable identity of the trial, for caching: the scenario, the plugins and their
-        settings, the seed, the package version, :data:`RESULTS_REVISION`, the code fingerprint
-        and the sources of plugins from outside the package (:func:`plugin_fingerprint`)."""
+        settings, the seed, the package version, :data:`RESULTS_REVISION`, the code fingerprint,
+        the versions of the numerical dependencies (:func:`dependency_fingerprint`) and the
+        sources of plugins from outside the package (:func:`plugin_fingerprint`)."""
         from .. import __version__
 
         return self.scenario.config_hash(
@@ -219,6 +258,7 @@ class TrialSpec:
             __version__,
             RESULTS_REVISION,
             code_fingerprint(),
+            dependency_fingerprint(),
             plugin_fingerprint(self.estimator, ESTIMATORS),
             plugin_fingerprint(self.controller, CONTROLLERS),
         )
