@@ -4,8 +4,8 @@
     python scripts/tune_stall_hold.py --holds 0.25,0.5 --seeds 2 -o /tmp/t.md
 
 The stall observer (``traction.control.stall``) takes over once all of a side's wheels have
-stood still for ``stall_hold_time``. Its default, 0.5 s, was set before any measurement, and
-on the ``step`` preset (the evaluation scenario) shorter holds slipped less
+stood still for ``stall_hold_time``. Its first default, 0.5 s, was set before any
+measurement, and on the ``step`` preset (the evaluation scenario) shorter holds slipped less
 (``docs/results/closed-loop-stall.md``). This script chooses it where that choice belongs: on
 training scenarios that are not presets. Three vertical steps, each with its own height,
 friction and target speed, none the preset's (30 mm, μ 0.8, 0.04 m/s), and the three training
