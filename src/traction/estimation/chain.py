@@ -629,6 +629,11 @@ class EKFChain(ChainEstimator):
     bumps and ramp, so the choice rests mostly on the rough track. With the white rule every
     step repeated the rule's error at the ground in between as if it were new information.
 
+    The pair filter's check of the chord rule against its terrain memory (``chord_gate``) is
+    off, as in the pair filter: in closed loop, 6 seeds per preset, a gate of 2 left ``step``
+    as it was and lowered the slip on ``rough`` but raised it on ``incline-20`` and
+    ``undulating`` (docs/results/chord-check.md).
+
     The pair filter does not learn the front speed's scale (``speed_scale_std`` None, where
     the pair estimator learns it by default; so for any ``pair`` of every chain, unless
     ``pair_params`` asks for it). The closed-loop results were made without it, and at rover

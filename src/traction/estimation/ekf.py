@@ -19,7 +19,10 @@ kinematics into the model itself:
   The rule's error is a property of the ground between the wheels (largest where a corner lies
   between them), which changes only as the vehicle moves. With ``chord_length`` set the rule's
   information is counted per distance travelled instead of per step, so a vehicle creeping or
-  standing over a corner does not become ever more certain of the rule's wrong answer.
+  standing over a corner does not become ever more certain of the rule's wrong answer. With
+  ``chord_gate`` set (off by default) the terrain memory checks the rule: where the ground a
+  wheel remembers between the two says the rule is wrong (a step's face between them), it
+  is left out of that step.
 * **Terrain memory.** A wheel rolls over ground the other wheel crossed one wheelbase of travel
   earlier. Each wheel's angle estimate is stored against its horizontal position (from odometry);
   when the other wheel reaches that position the stored angle and curvature become a
@@ -159,6 +162,16 @@ class ContactEKF(KalmanPairEstimator):
             None by default: on the smooth training terrains the white rule was as accurate
             or better, with and without a gyro; on the rover's rough training terrains 0.1
             was, and the rover chain sets it (docs/results/estimation-training.md).
+        chord_gate: The terrain memory's check on the chord rule, in standard deviations
+            ``chord_std`` (dimensionless): the rule is left out of a step where the ground a
+            wheel remembers between the two predicts its error beyond this
+            (:meth:`_checked_chord_var`); None not to check it. The rule assumes a smooth
+            slope profile between the wheels; across a step's face, both wheels on level
+            ground, it reads the chord's climb as a slope under both wheels. Needs
+            ``memory``. None (off) by default: on planar steps it lowered the error while
+            the face lay between the wheels at the rover's bogie scale, but raised it over
+            the whole run at the paper's scale, and in closed loop it was mixed
+            (docs/results/chord-check.md).
         sign_gate: How strongly the rigidity constraint is weakened while the sign of a relative
             angle is uncertain (dimensionless, 0 to never weaken it). None (the default): 0 with
             sign hypotheses, 1 without. It must be 0 with sign hypotheses: an inflated R changes
@@ -253,6 +266,7 @@ class ContactEKF(KalmanPairEstimator):
         outlier_hold: float = 0.5,
         stop_sigmas: float = 3.0,
         chord_length: float | None = None,
+        chord_gate: float | None = None,
         memory_length: float | None = None,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
@@ -276,6 +290,7 @@ class ContactEKF(KalmanPairEstimator):
             *((("chord_std", chord_std),) if chord_std is not None else ()),
             *((("chord_length", chord_length),) if chord_length is not None else ()),
             *((("memory_length", memory_length),) if memory_length is not None else ()),
+            *((("chord_gate", chord_gate),) if chord_gate is not None else ()),
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
         ):
@@ -319,6 +334,12 @@ class ContactEKF(KalmanPairEstimator):
         self._chord_travel = 0.0
         #: The chord rule's variance [rad²] this step, None where it is not read.
         self._chord_var: float | None = None
+        self.chord_gate = None if chord_gate is None or not memory else float(chord_gate)
+        #: The chord rule's variance [rad²] this step after the memory's check
+        #: (:meth:`_checked_chord_var`), None where it is not read.
+        self._chord_var_checked: float | None = None
+        #: The last chord-rule error [rad] the memory predicted (NaN: none; diagnostics).
+        self.chord_error = math.nan
         #: The memory's correlation length in [m] (None: counted per second).
         self.memory_distance = None if memory_length is None else float(memory_length) * wheelbase
         #: Travel [m] since the memory was last read (with a correlation length).
@@ -444,6 +465,10 @@ class ContactEKF(KalmanPairEstimator):
     def reset(self) -> None:
         super().reset()
         self._x_rear = 0.0
+        #: The wheel centres' heights [m] for the memory (rear, front; from 0 at the start).
+        self._heights = [0.0, 0.0]
+        #: The last step's time step [s] (:meth:`elapsed`).
+        self._step_dt = 0.0
         self.memory.clear()
         self.stops.clear()
         self._hypotheses: list[_Hypothesis] = []
@@ -460,6 +485,8 @@ class ContactEKF(KalmanPairEstimator):
         #: The time stamp [s] of the last step (NaN before the first), to tell a repeated one.
         self._memory_stamp = math.nan
         self._chord_var = None
+        self._chord_var_checked = None
+        self.chord_error = math.nan
         #: Slip tests started and wheels found slipping (``slip_test``; diagnostics).
         self.slip_tests = 0
         self.slips = 0
@@ -553,7 +580,9 @@ class ContactEKF(KalmanPairEstimator):
 
     def update(self, kf: ExtendedKalmanFilter, m: PairMeasurement) -> EstimateStatus:
         stack = self._stacks[0]
-        self._stack_rows(stack, kf, m, self._memory_readings(float(kf.x[_A, 0])))
+        pitch = float(kf.x[_A, 0])
+        self._chord_var_checked = self._checked_chord_var(pitch)
+        self._stack_rows(stack, kf, m, self._memory_readings(pitch))
         rejected = self.gate.update(m.t, ((stack, kf),))
         if self.slip_test:
             density = _pitch_density(stack, kf)
@@ -567,13 +596,20 @@ class ContactEKF(KalmanPairEstimator):
         return float(x[_V1, 0]) * math.cos(float(x[_G1, 0]))
 
     def _remember(self, x: np.ndarray, var: np.ndarray) -> None:
-        """Write both wheels' angle and curvature (mean ``x``, variances ``var``) to memory."""
+        """Write both wheels' angle and curvature (mean ``x``, variances ``var``) to memory,
+        with the heights of their centres (advanced by ``v sin γ`` over the step: only their
+        differences across a wheelbase are used, by the chord check)."""
         if not self.use_memory:
             return
         xs, vs = x.tolist(), var.tolist()
         front = self._x_rear + self.wheelbase * math.cos(xs[_A])
-        for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
-            self.memory.write(wheel, pos, xs[g], vs[g], xs[k], vs[k])
+        dt, heights = self._step_dt, self._heights
+        for wheel, pos, v, g, k in (
+            (0, self._x_rear, _V1, _G1, _K1),
+            (1, front, _V2, _G2, _K2),
+        ):
+            heights[wheel] += dt * xs[v] * math.sin(xs[g])
+            self.memory.write(wheel, pos, xs[g], vs[g], xs[k], vs[k], heights[wheel])
 
     def _predict_filter(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
         """Set F and Q for a step of ``dt`` [s] and predict one filter; return F."""
@@ -651,6 +687,34 @@ class ContactEKF(KalmanPairEstimator):
                 out.append((g, k, gamma, gvar, kappa, weaken * (inflate * kvar)))
         return out
 
+    def _checked_chord_var(self, pitch: float) -> float | None:
+        """The chord rule's variance [rad²] this step after the terrain memory's check, given
+        the pitch [rad] that places the front wheel (None where the rule is not read).
+
+        Where a wheel has been at both wheels' places (the front wheel going forward, else the
+        rear), its remembered heights and angles there predict the rule's error, ``δ``
+        (:meth:`TerrainMemory.chord_error`); beyond ``chord_gate · chord_std`` the rule is
+        left out of this step, and the remembered angle under the trailing wheel fixes the
+        common mode of the two angles instead. On smooth ground ``δ`` is a fraction of a
+        degree and the rule is read as before; with a step's face between the wheels it is
+        the face's share of the pitch. Left out, not weakened: ``δ`` is the same from one
+        step to the next, so a rule read at every step with a variance raised by ``δ²``
+        still adds up to a confident wrong answer (on planar steps its error across the step
+        fell by half where leaving it out took three quarters off, chord-check.md).
+        """
+        var = self._chord_var
+        self.chord_error = math.nan
+        if var is None or self.chord_std is None or self.chord_gate is None:
+            return var
+        front = self._x_rear + self.wheelbase * math.cos(pitch)
+        error = self.memory.chord_error(1, self._x_rear, front)
+        if error is None:
+            error = self.memory.chord_error(0, self._x_rear, front)
+        if error is None:
+            return var
+        self.chord_error = error
+        return None if abs(error) > self.chord_gate * self.chord_std else var
+
     def _stack_rows(
         self,
         stack: MeasurementStack,
@@ -699,10 +763,10 @@ class ContactEKF(KalmanPairEstimator):
         row[_G1] = -j1 * s1
         row[_G2] = j2 * s2
         stack.push(0.0, v1 * c1 - v2 * c2, self._rigidity_var(xs, P))
-        if self._chord_var is not None:
+        if self._chord_var_checked is not None:
             k1, k2 = xs[_K1], xs[_K2]
             chord = -a + 0.5 * (g1 + g2) + self.wheelbase * (k1 - k2) / 12.0
-            stack.add(self._chord_row, 0.0, chord, self._chord_var)
+            stack.add(self._chord_row, 0.0, chord, self._chord_var_checked)
         for g, k, gamma, gvar, kappa, kvar in readings:
             stack.direct(g, gamma, xs[g], gvar)
             stack.direct(k, kappa, xs[k], kvar)
@@ -712,6 +776,7 @@ class ContactEKF(KalmanPairEstimator):
         memory's, with ``memory_length``): call it once per step (both filter-step paths
         do)."""
         dt = super().elapsed(t)
+        self._step_dt = dt
         counted = self.chord_distance is not None or self.memory_distance is not None
         travel = self._travel(dt) if counted else 0.0
         self._chord_var = self._chord_step(travel)
@@ -850,6 +915,7 @@ class ContactEKF(KalmanPairEstimator):
         # that all weigh the same measurements. (A split preserves the mixture's mean pitch.)
         pitch = sum(math.exp(h.log_weight) * float(h.kf.x[_A, 0]) for h in hs)
         readings = self._memory_readings(pitch)
+        self._chord_var_checked = self._checked_chord_var(pitch)
         # Split a lone component whose leading sign is uncertain (the halves share its prior),
         # unless the leading wheel is back on remembered ground, whose reading fixes the sign.
         if len(hs) == 1 and not any(r[0] == self._lead for r in readings):

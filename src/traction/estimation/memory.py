@@ -25,7 +25,7 @@ class TerrainMemory:
 
     def __init__(self, cell: float) -> None:
         self.cell = cell
-        self._cells: tuple[dict[int, tuple[float, float, float, float]], ...] = ({}, {})
+        self._cells: tuple[dict[int, tuple[float, float, float, float, float]], ...] = ({}, {})
 
     def clear(self) -> None:
         """Forget everything."""
@@ -41,14 +41,30 @@ class TerrainMemory:
         return twin
 
     def write(
-        self, wheel: int, x: float, gamma: float, gamma_var: float, kappa: float, kappa_var: float
+        self,
+        wheel: int,
+        x: float,
+        gamma: float,
+        gamma_var: float,
+        kappa: float,
+        kappa_var: float,
+        height: float = 0.0,
     ) -> None:
-        """Remember wheel ``wheel``'s (0 rear, 1 front) estimate at position ``x`` [m]."""
-        self._cells[wheel][round(x / self.cell)] = (gamma, gamma_var, kappa, kappa_var)
+        """Remember wheel ``wheel``'s (0 rear, 1 front) estimate at position ``x`` [m], and the
+        height [m] of its centre there (from any datum the wheel keeps to; only differences
+        are used, by :meth:`chord_error`)."""
+        self._cells[wheel][round(x / self.cell)] = (gamma, gamma_var, kappa, kappa_var, height)
 
     def read(self, wheel: int, x: float) -> tuple[float, float, float, float] | None:
         """The other wheel's remembered ``(γ, var γ, κ, var κ)`` at ``x`` for wheel ``wheel``."""
-        cells = self._cells[1 - wheel]
+        seen = self._at(1 - wheel, x)
+        return None if seen is None else seen[:4]
+
+    def _at(self, wheel: int, x: float) -> tuple[float, float, float, float, float] | None:
+        """What wheel ``wheel`` wrote at ``x``: ``(γ, var γ, κ, var κ, height)``, linearly
+        interpolated between the two nearest cells (the larger variances), None unless both
+        are written."""
+        cells = self._cells[wheel]
         u = x / self.cell
         lo = math.floor(u)
         a, b = cells.get(lo), cells.get(lo + 1)
@@ -60,4 +76,41 @@ class TerrainMemory:
             max(a[1], b[1]),
             (1 - w) * a[2] + w * b[2],
             max(a[3], b[3]),
+            (1 - w) * a[4] + w * b[4],
         )
+
+    def chord_error(self, wheel: int, x0: float, x1: float) -> float | None:
+        """The chord rule's error [rad] on the ground wheel ``wheel`` (0 rear, 1 front)
+        remembered between ``x0`` and ``x1`` [m] (``x0 < x1``), or None where it has not been
+        at both.
+
+        The chord's direction is ``atan2(Δy, Δx)``, with ``Δy`` the rise of the wheel's
+        centre between the two places, from the heights it wrote there (its speed times the
+        sine of its contact angle, integrated as it drove: the remembered ground between,
+        whatever its shape). The rule (:class:`~traction.estimation.ekf.ContactEKF`)
+        estimates that direction from the ends alone, ``(γ0 + γ1)/2 + L (κ0 − κ1)/12`` over
+        the chord's length ``L``, which is exact for a cubic slope profile and wrong where
+        the profile is not smooth: with a step's face between the wheels, both ends on level
+        ground, the rule says level where the chord climbs the step. The difference, chord
+        minus rule, is returned. Each end is read as :meth:`read` does, or from the one
+        written cell next to it (the leading wheel has not reached the next cell yet).
+        """
+        a, b = self._near(wheel, x0), self._near(wheel, x1)
+        if a is None or b is None:
+            return None
+        run, rise = x1 - x0, b[4] - a[4]
+        length = math.hypot(run, rise)
+        rule = 0.5 * (a[0] + b[0]) + length * (a[2] - b[2]) / 12.0
+        return math.atan2(rise, run) - rule
+
+    def _near(self, wheel: int, x: float) -> tuple[float, float, float, float, float] | None:
+        """As :meth:`_at`, or else the nearer of the two cells around ``x`` that is written
+        (None if neither is)."""
+        seen = self._at(wheel, x)
+        if seen is not None:
+            return seen
+        cells = self._cells[wheel]
+        u = x / self.cell
+        lo = math.floor(u)
+        order = (lo, lo + 1) if u - lo < 0.5 else (lo + 1, lo)
+        return next((cells[i] for i in order if i in cells), None)

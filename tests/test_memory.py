@@ -1,0 +1,108 @@
+"""The terrain memory's check on the chord rule (``TerrainMemory.chord_error``, ``chord_gate``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from traction.errors import ConfigError
+from traction.estimation import ContactEKF, SensorNoise
+from traction.estimation.memory import TerrainMemory
+from traction.sim.planar import PlanarPair, measure
+from traction.sim.profiles import RampProfile, Sines
+
+CELL = 0.005
+
+
+def _drive(
+    memory: TerrainMemory, profile: Sines | None, x_end: float, step_at: float = 0.0
+) -> None:
+    """Write wheel 1's pass over ``[0, x_end]``: a sine profile's exact angle, curvature and
+    height, or (``profile`` None) level ground with a 30 mm step at ``step_at`` (a face two
+    cells wide)."""
+    for k in range(round(x_end / CELL) + 1):
+        x = k * CELL
+        if profile is None:
+            rise = 0.03 * min(max((x - step_at) / (2 * CELL), 0.0), 1.0)
+            on_face = step_at < x <= step_at + 2 * CELL
+            gamma = math.atan(0.03 / (2 * CELL)) if on_face else 0.0
+            memory.write(1, x, gamma, 1e-4, 0.0, 1e-4, rise)
+            continue
+        y, d1, d2 = (float(v) for v in profile.derivatives(x))
+        kappa = d2 / (1 + d1 * d1) ** 1.5
+        memory.write(1, x, math.atan(d1), 1e-4, kappa, 1e-4, y)
+
+
+def test_the_memory_predicts_the_chord_rules_error_on_smooth_ground_and_across_a_step() -> None:
+    memory = TerrainMemory(CELL)
+    profile = Sines.of([0.06], [1.5], [0.3])  # slopes to ±14°, curvature to 1.1 /m
+    _drive(memory, profile, 2.0)
+
+    def angle_and_curvature(x: float) -> tuple[float, float, float]:
+        y, d1, d2 = (float(v) for v in profile.derivatives(x))
+        return y, math.atan(d1), d2 / (1 + d1 * d1) ** 1.5
+
+    for start in np.arange(0.0, 1.45, 0.1):
+        x0, x1 = float(start), float(start) + 0.5
+        (y0, g0, k0), (y1, g1, k1) = angle_and_curvature(x0), angle_and_curvature(x1)
+        length = math.hypot(x1 - x0, y1 - y0)
+        rule = 0.5 * (g0 + g1) + length * (k0 - k1) / 12.0
+        expected = math.atan2(y1 - y0, x1 - x0) - rule
+        assert memory.chord_error(1, x0, x1) == pytest.approx(expected, abs=1e-9)
+        assert abs(expected) < math.radians(0.5)  # the rule is good on smooth ground ...
+    # ... thanks to its curvature term, which is not small here (a wrong sign would show).
+    assert max(
+        abs(0.5 * (angle_and_curvature(x)[2] - angle_and_curvature(x + 0.5)[2]) / 12.0)
+        for x in np.arange(0.0, 1.45, 0.1)
+    ) > math.radians(1.0)
+    step = TerrainMemory(CELL)
+    _drive(step, None, 0.6, step_at=0.3)
+    # Both ends on level ground, the face between: the rule says level, the chord climbs.
+    error = step.chord_error(1, 0.2, 0.34)
+    assert error == pytest.approx(math.atan2(0.03, 0.14), abs=1e-9)
+    assert step.chord_error(1, 0.0, 0.14) == pytest.approx(0.0, abs=1e-12)  # before the step
+
+
+def test_the_chord_check_needs_the_wheel_at_both_ends() -> None:
+    memory = TerrainMemory(CELL)
+    _drive(memory, None, 0.5, step_at=0.3)
+    assert memory.chord_error(1, 0.45, 0.6) is None  # not yet at the far end
+    assert memory.chord_error(0, 0.1, 0.3) is None  # the other wheel wrote nothing
+    # The leading end is read from the one written cell next to it.
+    assert memory.chord_error(1, 0.2, 0.5 + 0.4 * CELL) is not None
+    assert memory.read(0, 0.5 + 0.4 * CELL) is None  # where a memory reading needs both
+
+
+def test_a_chord_gate_keeps_a_step_between_the_wheels_from_tilting_both_angles() -> None:
+    """A steep 40 mm face on a 0.14 m wheelbase, both wheels on level ground either side of it:
+    the chord rule alone says both stand on an 18° slope; with the gate the memory under
+    the rear wheel decides, and the error there is far smaller."""
+    noise = SensorNoise(pitch_std=math.radians(0.5), speed_std=0.002)
+    profile = RampProfile(math.radians(60), start=0.5, blend=0.01, length=0.015)
+    truth = PlanarPair(profile, wheelbase=0.14).trajectory(np.arange(0.0, 16.0, 0.01), 0.05)
+    straddle = (truth.u_rear < 0.49) & (truth.u_front > 0.54)
+    errors = {}
+    for gate in (None, 2.0):
+        worst = []
+        for seed in range(3):
+            log = measure(truth, noise, np.random.default_rng(seed))
+            est = ContactEKF(0.14, noise, chord_gate=gate).run(log)
+            both = np.hstack(
+                [
+                    (est.gamma_rear - truth.gamma_rear)[straddle],
+                    (est.gamma_front - truth.gamma_front)[straddle],
+                ]
+            )
+            worst.append(math.sqrt(float(np.mean(both**2))))
+        errors[gate] = max(worst)
+    assert errors[None] > math.radians(20.0)  # the failure the gate is for
+    assert errors[2.0] < 0.5 * errors[None]
+
+
+def test_chord_gate_is_checked() -> None:
+    noise = SensorNoise(pitch_std=0.01, speed_std=0.002)
+    with pytest.raises(ConfigError, match="chord_gate"):
+        ContactEKF(0.5, noise, chord_gate=0.0)
+    assert ContactEKF(0.5, noise, chord_gate=2.0, memory=False).chord_gate is None
