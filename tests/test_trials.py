@@ -20,8 +20,8 @@ from traction.errors import ConfigError
 from traction.estimation import ESTIMATORS, Estimator
 from traction.registry import Registry
 from traction.rover import RockerBogie
-from traction.trials.parallel import TrialCache, run_many
-from traction.trials.runner import TrialSpec, run_trial
+from traction.trials.parallel import TrialCache, environment_mismatch, run_many
+from traction.trials.runner import TrialSpec, dependency_fingerprint, run_trial
 from traction.trials.scenario import load_scenario
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "traction-plugin-example" / "src"
@@ -113,6 +113,36 @@ def test_a_ray_address_that_does_not_answer_is_one_clear_error(
     monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")
     with pytest.raises(ConfigError, match=r"no Ray cluster answers.*RAY_ADDRESS.*unset RAY_"):
         run_many(specs, backend="ray")
+
+
+def test_environment_mismatch_names_what_differs() -> None:
+    ours = dependency_fingerprint()
+    assert environment_mismatch(ours, ours) is None
+    numpy = next(i for i in ours.split(";") if i.startswith("numpy="))
+    theirs = ours.replace(numpy, "numpy=1.0.0")
+    assert environment_mismatch(theirs, ours) == (
+        f"numpy 1.0.0 there, {numpy.partition('=')[2]} here"
+    )
+    assert "osqp - there" in (environment_mismatch(ours.replace("osqp=", "osqp=-;x="), ours) or "")
+
+
+def test_a_ray_worker_with_other_library_versions_gives_an_error_not_a_result(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """The cache files a trial under the driver's versions: a worker with others would slip
+    figures that differ in their last digits into it."""
+    pytest.importorskip("ray")
+    ours = dependency_fingerprint()
+    monkeypatch.setattr(
+        "traction.trials.parallel.dependency_fingerprint",
+        lambda: ours.replace("python=", "python=0.0.0;was="),
+    )
+    cache = TrialCache(tmp_path)
+    spec = TrialSpec(short(), "ekf", "traction-qp", 0)
+    (summary,) = run_many([spec], backend="ray", cache=cache)
+    assert summary.outcome == "error"
+    assert "environment differs" in summary.error and "python " in summary.error
+    assert cache.get(spec) is None
 
 
 def test_ray_backend_gives_identical_results() -> None:

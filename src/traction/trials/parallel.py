@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
-from .runner import TrialSpec, TrialSummary, run_trial
+from .runner import TrialSpec, TrialSummary, dependency_fingerprint, run_trial
 
 __all__ = ["TrialCache", "run_many", "summary_from_dict"]
 
@@ -91,6 +91,27 @@ class TrialCache:
 def _summary_only(spec: TrialSpec) -> TrialSummary:
     """Top-level (picklable) worker: run a trial, keep only its summary."""
     return run_trial(spec, record=False).summary
+
+
+def _fingerprinted(spec: TrialSpec) -> tuple[str, TrialSummary]:
+    """Top-level (picklable) Ray worker: the worker's :func:`dependency_fingerprint` and the
+    trial's summary."""
+    return dependency_fingerprint(), _summary_only(spec)
+
+
+def environment_mismatch(theirs: str, ours: str) -> str | None:
+    """What differs between a worker's :func:`dependency_fingerprint` and this process's, as
+    ``name=theirs there, ours here`` items (None where they are the same)."""
+    if theirs == ours:
+        return None
+    mine = dict(item.partition("=")[::2] for item in ours.split(";"))
+    other = dict(item.partition("=")[::2] for item in theirs.split(";"))
+    changed = [
+        f"{name} {other.get(name, '?')} there, {mine.get(name, '?')} here"
+        for name in dict.fromkeys([*mine, *other])
+        if other.get(name) != mine.get(name)
+    ]
+    return "; ".join(changed)
 
 
 def _crashed(spec: TrialSpec, exc: BaseException) -> TrialSummary:
@@ -252,6 +273,10 @@ def _run_ray(
     address: str | None,
     finish: Callable[[int, TrialSummary], None],
 ) -> None:
+    """Run ``todo`` as Ray tasks (see :func:`run_many`). A trial whose worker has other
+    versions of Python, the architecture or the libraries behind the results
+    (:func:`dependency_fingerprint`) than this process is reported as an error naming them,
+    and not cached."""
     try:
         import ray
     except ImportError:
@@ -277,8 +302,11 @@ def _run_ray(
                 f"could not start or reach {where}: {type(exc).__name__}: {last_line}; {hint}"
             ) from exc
         started = True
+    # A trial run under other library versions differs in its last digits (and the cache
+    # would file it under this machine's versions): such a trial is an error, not a result.
+    ours = dependency_fingerprint()
     try:
-        remote = ray.remote(_summary_only)
+        remote = ray.remote(_fingerprinted)
         refs = {remote.remote(specs[i]): i for i in todo}
         pending = list(refs)
         while pending:
@@ -286,9 +314,21 @@ def _run_ray(
             for ref in ready:
                 i = refs[ref]
                 try:
-                    finish(i, ray.get(ref))
+                    theirs, summary = ray.get(ref)
                 except Exception as exc:  # a task failed or its worker died
                     finish(i, _crashed(specs[i], exc))
+                    continue
+                differs = environment_mismatch(theirs, ours)
+                if differs is not None:
+                    summary = TrialSummary.empty(
+                        specs[i].label(),
+                        specs[i].seed,
+                        "error",
+                        f"the Ray worker's environment differs from this machine's ({differs}): "
+                        "install the same versions on every node, or run with --backend local",
+                        {},
+                    )
+                finish(i, summary)
     finally:
         if started:
             ray.shutdown()
