@@ -110,16 +110,13 @@ def _step_run(job: tuple[int, int, float | None]) -> tuple[float, float]:
     true = SensorNoise(case.pitch_std, case.speed_std)
     log = measure(truth, true, np.random.default_rng(seed))
     est = ContactEKF(case.wheelbase, true.scaled(R_FACTOR), chord_gate=gate).run(log)
-    both = np.hstack([est.gamma_rear - truth.gamma_rear, est.gamma_front - truth.gamma_front])
+    rear, front = est.gamma_rear - truth.gamma_rear, est.gamma_front - truth.gamma_front
     straddle = (truth.u_rear < start) & (truth.u_front > end)
     after = truth.t >= TRANSIENT
-    inside = np.hstack(
-        [
-            (est.gamma_rear - truth.gamma_rear)[straddle],
-            (est.gamma_front - truth.gamma_front)[straddle],
-        ]
+    return (
+        _rms(np.hstack([rear[straddle], front[straddle]])),
+        _rms(np.hstack([rear[after], front[after]])),
     )
-    return _rms(inside), _rms(both[np.hstack([after, after])])
 
 
 @functools.cache

@@ -595,20 +595,25 @@ class ContactEKF(KalmanPairEstimator):
         """Horizontal speed of the rear wheel centre, ``v1 cos γ1`` [m/s], of a state."""
         return float(x[_V1, 0]) * math.cos(float(x[_G1, 0]))
 
+    def _front_x(self, pitch: float) -> float:
+        """The front wheel centre's horizontal position [m] (odometry), at pitch ``pitch``."""
+        return self._x_rear + self.wheelbase * math.cos(pitch)
+
     def _remember(self, x: np.ndarray, var: np.ndarray) -> None:
         """Write both wheels' angle and curvature (mean ``x``, variances ``var``) to memory,
-        with the heights of their centres (advanced by ``v sin γ`` over the step: only their
-        differences across a wheelbase are used, by the chord check)."""
+        and with ``chord_gate`` the heights of their centres (advanced by ``v sin γ`` over the
+        step: only their differences across a wheelbase are used, by the chord check)."""
         if not self.use_memory:
             return
         xs, vs = x.tolist(), var.tolist()
-        front = self._x_rear + self.wheelbase * math.cos(xs[_A])
+        front = self._front_x(xs[_A])
         dt, heights = self._step_dt, self._heights
         for wheel, pos, v, g, k in (
             (0, self._x_rear, _V1, _G1, _K1),
             (1, front, _V2, _G2, _K2),
         ):
-            heights[wheel] += dt * xs[v] * math.sin(xs[g])
+            if self.chord_gate is not None:
+                heights[wheel] += dt * xs[v] * math.sin(xs[g])
             self.memory.write(wheel, pos, xs[g], vs[g], xs[k], vs[k], heights[wheel])
 
     def _predict_filter(self, kf: ExtendedKalmanFilter, dt: float) -> np.ndarray:
@@ -676,7 +681,7 @@ class ContactEKF(KalmanPairEstimator):
         if not self.use_memory or weaken is None:
             return []
         lag = self.odometry_std * self.wheelbase
-        front = self._x_rear + self.wheelbase * math.cos(pitch)
+        front = self._front_x(pitch)
         out: list[_Reading] = []
         for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
             seen = self.memory.read(wheel, pos)
@@ -706,7 +711,7 @@ class ContactEKF(KalmanPairEstimator):
         self.chord_error = math.nan
         if var is None or self.chord_std is None or self.chord_gate is None:
             return var
-        front = self._x_rear + self.wheelbase * math.cos(pitch)
+        front = self._front_x(pitch)
         error = self.memory.chord_error(1, self._x_rear, front)
         if error is None:
             error = self.memory.chord_error(0, self._x_rear, front)
