@@ -541,6 +541,37 @@ def _memory_pull(
 
 
 @pytest.mark.parametrize("sign_hypotheses", [True, False])
+def test_standing_still_on_wrongly_remembered_ground_does_not_follow_it(
+    sign_hypotheses: bool,
+) -> None:
+    """Standing, every memory reading repeats the same cells' errors: read per second, a pair
+    converges to them (on the Sojourner's step the bogie pair, stalled at a face, followed its
+    memory to -13 deg on flat ground, and the QP braked for it). Once both wheels' stop tests
+    are on, the memory is not read. Here a pair crawls 0.1 m over ground remembered at
+    -10 deg and then stands for 30 s; before the rule the rear angle went on 4.0 deg towards
+    the memory while it stood, now 0.4 deg (in the stop test's first 0.5 s)."""
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
+    wrong = math.radians(-10.0)
+    rng = np.random.default_rng(0)
+    est = ContactEKF(0.3, noise, sign_hypotheses=sign_hypotheses)
+    for k in range(400):  # -10 deg "remembered" under both wheels
+        for wheel in (0, 1):
+            est.memory.write(wheel, 0.0025 * k - 0.3, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
+    angles = []  # rear, front [deg]
+    for speed, steps in ((0.01, 500), (0.0, 1500)):  # 10 s crawling, 30 s standing
+        for _ in range(steps):
+            v = speed + 0.002 * rng.standard_normal(2)
+            pitch = noise.pitch_std * rng.standard_normal()
+            e = est.step(PairMeasurement(0.02 * len(angles), pitch, *v))
+            angles.append((math.degrees(e.gamma_rear), math.degrees(e.gamma_front)))
+        assert e.status is (EstimateStatus.STATIONARY if speed == 0 else EstimateStatus.OK)
+    path = np.array(angles)
+    # Towards the memory while standing, at most (the stop test takes 0.5 s to come on).
+    towards = float(np.max(path[499] - path[500:]))
+    assert path[499, 1] < -5.0 and towards < 1.0, (path[499], towards)
+
+
+@pytest.mark.parametrize("sign_hypotheses", [True, False])
 def test_a_chord_rule_counted_per_distance_works_with_and_without_the_mixture(
     sign_hypotheses: bool, noisy_log: PairLog
 ) -> None:

@@ -140,15 +140,19 @@ class ContactEKF(KalmanPairEstimator):
         memory_rate: Most independent memory readings per second, in [Hz]: at a higher sample
             rate each reading's variance is scaled by ``rate / memory_rate`` (see
             :func:`~traction.estimation.stack.reading_weakening`), so the memory weighs as
-            much per second as at this rate, where ``memory_inflation`` was tuned; None to
-            read every sample fully. Not used with ``memory_length``.
+            much per second as at this rate, where ``memory_inflation`` was tuned. While both
+            wheels stand still (``stop_sigmas``) it is not read at all: each reading would
+            repeat the same cells' errors, and the pair would converge to them (the Sojourner
+            stalled at a face: docs/results/closed-loop-stall.md). None to read every sample
+            fully, standing too (the way before session 10). Not used with
+            ``memory_length``.
         memory_length: Count the memory per distance instead, as a fraction of the wheelbase
             (dimensionless); None (the default) to count it per second (``memory_rate``). A
             remembered cell's error repeats for as long as the wheel stands on it, so one
             reading per ``memory_length · l`` of travel is what it is worth; read per second,
             a crawling wheel reads the same cell many times over and follows it (see
             :meth:`_chord_step`, which counts the chord rule the same way). Off in the rover
-            chain too: on the Sojourner's step 0.004 climbed 11 of 12 seeds against 7, but
+            chain too: on the Sojourner's step 0.004 climbed 11 of 12 seeds against 9, but
             it cost 13 % of slip on ``rough`` (docs/results/closed-loop-stall.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
@@ -790,9 +794,12 @@ class ContactEKF(KalmanPairEstimator):
                 self._memory_travel + travel, self.memory_distance
             )
             return dt
-        # A repeated time stamp (dt = 0 after the first step) reads the same ground again:
-        # weighed per second, it adds nothing (None: no memory reading this step).
-        repeated = self.memory_rate is not None and t == self._memory_stamp
+        # A repeated time stamp (dt = 0 after the first step) reads the same ground again, and
+        # so does every step while both wheels stand still: weighed per second, such a reading
+        # adds nothing (None: no memory reading this step).
+        repeated = self.memory_rate is not None and (
+            t == self._memory_stamp or self.stops.both_stopped
+        )
         self._memory_stamp = t
         self._memory_weakening = None if repeated else reading_weakening(dt, self.memory_rate)
         return dt
