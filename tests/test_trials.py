@@ -126,17 +126,37 @@ def test_environment_mismatch_names_what_differs() -> None:
     assert "osqp - there" in (environment_mismatch(ours.replace("osqp=", "osqp=-;x="), ours) or "")
 
 
+def test_a_ray_cluster_with_other_library_versions_is_refused_up_front(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """Each live node is asked for its versions before any trial runs (here the node's real
+    ones differ from a driver's patched ones)."""
+    pytest.importorskip("ray")
+    ours = dependency_fingerprint()
+    monkeypatch.setattr(
+        "traction.trials.parallel.dependency_fingerprint",
+        lambda: ours.replace("numpy=", "numpy=0.0.0;was="),
+    )
+    cache = TrialCache(tmp_path)
+    spec = TrialSpec(short(), "ekf", "traction-qp", 0)
+    with pytest.raises(ConfigError, match=r"cluster's environment differs.*node .*numpy "):
+        run_many([spec], backend="ray", cache=cache)
+    assert cache.get(spec) is None
+
+
 def test_a_ray_worker_with_other_library_versions_gives_an_error_not_a_result(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    """The cache files a trial under the driver's versions: a worker with others would slip
-    figures that differ in their last digits into it."""
+    """The cache files a trial under the driver's versions: a worker with others (on a node
+    that joined after the up-front check, say) would slip figures that differ in their last
+    digits into it."""
     pytest.importorskip("ray")
     ours = dependency_fingerprint()
     monkeypatch.setattr(
         "traction.trials.parallel.dependency_fingerprint",
         lambda: ours.replace("python=", "python=0.0.0;was="),
     )
+    monkeypatch.setattr("traction.trials.parallel._check_ray_nodes", lambda ray, ours: None)
     cache = TrialCache(tmp_path)
     spec = TrialSpec(short(), "ekf", "traction-qp", 0)
     (summary,) = run_many([spec], backend="ray", cache=cache)

@@ -28,6 +28,9 @@ __all__ = ["TrialCache", "run_many", "summary_from_dict"]
 Backend = Literal["local", "ray"]
 Progress = Callable[[int, int], None]
 
+#: How long the up-front check of a Ray cluster's nodes waits for their answers, in [s].
+NODE_CHECK_TIMEOUT = 60.0
+
 
 def summary_from_dict(data: dict[str, Any]) -> TrialSummary:
     """Inverse of ``dataclasses.asdict`` for a summary (JSON turns tuples into lists)."""
@@ -112,6 +115,43 @@ def environment_mismatch(theirs: str, ours: str) -> str | None:
         if other.get(name) != mine.get(name)
     ]
     return "; ".join(changed)
+
+
+def _node_fingerprint() -> str:
+    """Top-level (picklable) Ray task: the node's :func:`dependency_fingerprint`."""
+    return dependency_fingerprint()
+
+
+def _check_ray_nodes(ray: Any, ours: str, timeout: float = NODE_CHECK_TIMEOUT) -> None:
+    """Refuse, before any trial runs, a Ray cluster whose live nodes' environments differ
+    from this process's (``ours``, a :func:`dependency_fingerprint`): one zero-CPU task pinned
+    to each node. A node that does not answer within ``timeout`` [s] is left to the per-trial
+    check in :func:`_run_ray`, as is one that joins later."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    probe = ray.remote(num_cpus=0)(_node_fingerprint)
+    refs = {}
+    for node in ray.nodes():
+        if node.get("Alive"):
+            pin = NodeAffinitySchedulingStrategy(node["NodeID"], soft=False)
+            where = node.get("NodeManagerAddress") or node["NodeID"]
+            refs[probe.options(scheduling_strategy=pin).remote()] = where
+    ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=timeout)
+    differs = []
+    for ref in ready:
+        try:
+            theirs = ray.get(ref)
+        except Exception:  # a node that fails the probe is left to the per-trial check
+            continue
+        changed = environment_mismatch(theirs, ours)
+        if changed is not None:
+            differs.append(f"node {refs[ref]}: {changed}")
+    if differs:
+        raise ConfigError(
+            "the Ray cluster's environment differs from this machine's ("
+            + "; ".join(differs)
+            + "): install the same versions on every node, or run with --backend local"
+        )
 
 
 def _crashed(spec: TrialSpec, exc: BaseException) -> TrialSummary:
@@ -273,10 +313,11 @@ def _run_ray(
     address: str | None,
     finish: Callable[[int, TrialSummary], None],
 ) -> None:
-    """Run ``todo`` as Ray tasks (see :func:`run_many`). A trial whose worker has other
-    versions of Python, the architecture or the libraries behind the results
-    (:func:`dependency_fingerprint`) than this process is reported as an error naming them,
-    and not cached."""
+    """Run ``todo`` as Ray tasks (see :func:`run_many`). A cluster with a live node that has
+    other versions of Python, the architecture or the libraries behind the results
+    (:func:`dependency_fingerprint`) than this process is refused before any trial runs
+    (:class:`~traction.errors.ConfigError` naming them); a trial whose worker still has
+    others is reported as an error naming them, and not cached."""
     try:
         import ray
     except ImportError:
@@ -303,9 +344,12 @@ def _run_ray(
             ) from exc
         started = True
     # A trial run under other library versions differs in its last digits (and the cache
-    # would file it under this machine's versions): such a trial is an error, not a result.
+    # would file it under this machine's versions): such a cluster is refused up front, and
+    # a trial that still runs on such a node (one that joined later) is an error, not a
+    # result.
     ours = dependency_fingerprint()
     try:
+        _check_ray_nodes(ray, ours)
         remote = ray.remote(_fingerprinted)
         refs = {remote.remote(specs[i]): i for i in todo}
         pending = list(refs)
