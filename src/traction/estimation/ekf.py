@@ -797,11 +797,11 @@ class ContactEKF(KalmanPairEstimator):
         # A repeated time stamp (dt = 0 after the first step) reads the same ground again, and
         # so does every step while both wheels stand still: weighed per second, such a reading
         # adds nothing (None: no memory reading this step).
-        repeated = self.memory_rate is not None and (
+        same_ground = self.memory_rate is not None and (
             t == self._memory_stamp or self.stops.both_stopped
         )
         self._memory_stamp = t
-        self._memory_weakening = None if repeated else reading_weakening(dt, self.memory_rate)
+        self._memory_weakening = None if same_ground else reading_weakening(dt, self.memory_rate)
         return dt
 
     def _travel(self, dt: float) -> float:

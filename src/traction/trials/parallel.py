@@ -31,6 +31,9 @@ Progress = Callable[[int, int], None]
 #: How long the up-front check of a Ray cluster's nodes waits for their answers, in [s].
 NODE_CHECK_TIMEOUT = 60.0
 
+#: What to do about a Ray node whose environment differs (both checks end with it).
+_SAME_VERSIONS_HINT = "install the same versions on every node, or run with --backend local"
+
 
 def summary_from_dict(data: dict[str, Any]) -> TrialSummary:
     """Inverse of ``dataclasses.asdict`` for a summary (JSON turns tuples into lists)."""
@@ -99,7 +102,7 @@ def _summary_only(spec: TrialSpec) -> TrialSummary:
 def _fingerprinted(spec: TrialSpec) -> tuple[str, TrialSummary]:
     """Top-level (picklable) Ray worker: the worker's :func:`dependency_fingerprint` and the
     trial's summary."""
-    return dependency_fingerprint(), _summary_only(spec)
+    return _node_fingerprint(), _summary_only(spec)
 
 
 def environment_mismatch(theirs: str, ours: str) -> str | None:
@@ -136,6 +139,8 @@ def _check_ray_nodes(ray: Any, ours: str, timeout: float = NODE_CHECK_TIMEOUT) -
             pin = NodeAffinitySchedulingStrategy(node["NodeID"], soft=False)
             where = node.get("NodeManagerAddress") or node["NodeID"]
             refs[probe.options(scheduling_strategy=pin).remote()] = where
+    if not refs:
+        return
     ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=timeout)
     differs = []
     for ref in ready:
@@ -150,7 +155,7 @@ def _check_ray_nodes(ray: Any, ours: str, timeout: float = NODE_CHECK_TIMEOUT) -
         raise ConfigError(
             "the Ray cluster's environment differs from this machine's ("
             + "; ".join(differs)
-            + "): install the same versions on every node, or run with --backend local"
+            + f"): {_SAME_VERSIONS_HINT}"
         )
 
 
@@ -369,7 +374,7 @@ def _run_ray(
                         specs[i].seed,
                         "error",
                         f"the Ray worker's environment differs from this machine's ({differs}): "
-                        "install the same versions on every node, or run with --backend local",
+                        + _SAME_VERSIONS_HINT,
                         {},
                     )
                 finish(i, summary)
