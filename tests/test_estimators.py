@@ -27,7 +27,7 @@ from traction.estimation.log import PairEstimates
 from traction.estimation.smoother import smooth_steps
 from traction.estimation.stack import KalmanStep, MeasurementStack, Sensor
 from traction.sim.planar import PairTruth, PlanarPair, measure
-from traction.sim.profiles import Sines
+from traction.sim.profiles import RampProfile, Sines
 
 from .conftest import NOISE, without_pitch_rate
 
@@ -540,35 +540,91 @@ def _memory_pull(
     return pulled
 
 
-@pytest.mark.parametrize("sign_hypotheses", [True, False])
+@pytest.mark.parametrize(
+    ("sign_hypotheses", "counted", "followed"),
+    [
+        (True, {}, -5.0),
+        (False, {}, -5.0),
+        # paid by distance from a bucket the crawl does not empty (1,000 readings, half spent)
+        (False, {"memory_length": 0.01, "memory_burst": 10.0}, -5.0),
+    ],
+)
 def test_standing_still_on_wrongly_remembered_ground_does_not_follow_it(
-    sign_hypotheses: bool,
+    sign_hypotheses: bool, counted: dict[str, float], followed: float
 ) -> None:
     """Standing, every memory reading repeats the same cells' errors: read per second, a pair
     converges to them (on the Sojourner's step the bogie pair, stalled at a face, followed its
     memory to -13 deg on flat ground, and the QP braked for it). Once both wheels' stop tests
     are on, the memory is not read. Here a pair crawls 0.1 m over ground remembered at
     -10 deg and then stands for 30 s; before the rule the rear angle went on 4.0 deg towards
-    the memory while it stood, now 0.4 deg (in the stop test's first 0.5 s)."""
+    the memory while it stood, now 0.4 deg (in the stop test's first 0.5 s). The same with
+    the memory paid for by distance from a bucket (as the rover chain does): standing, the
+    bucket is neither spent nor filled."""
     noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
     wrong = math.radians(-10.0)
     rng = np.random.default_rng(0)
-    est = ContactEKF(0.3, noise, sign_hypotheses=sign_hypotheses)
+    est = ContactEKF(0.3, noise, sign_hypotheses=sign_hypotheses, **counted)
     for k in range(400):  # -10 deg "remembered" under both wheels
         for wheel in (0, 1):
             est.memory.write(wheel, 0.0025 * k - 0.3, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
     angles = []  # rear, front [deg]
+    spent = 0.0  # from the memory bucket while both wheels stood
     for speed, steps in ((0.01, 500), (0.0, 1500)):  # 10 s crawling, 30 s standing
         for _ in range(steps):
             v = speed + 0.002 * rng.standard_normal(2)
             pitch = noise.pitch_std * rng.standard_normal()
+            before = est._memory_tokens
             e = est.step(PairMeasurement(0.02 * len(angles), pitch, *v))
             angles.append((math.degrees(e.gamma_rear), math.degrees(e.gamma_front)))
+            if est.stops.both_stopped:
+                spent += abs(est._memory_tokens - before)
         assert e.status is (EstimateStatus.STATIONARY if speed == 0 else EstimateStatus.OK)
+    assert spent == 0.0
     path = np.array(angles)
     # Towards the memory while standing, at most (the stop test takes 0.5 s to come on).
     towards = float(np.max(path[499] - path[500:]))
-    assert path[499, 1] < -5.0 and towards < 1.0, (path[499], towards)
+    assert path[499, 1] < followed and towards < 1.0, (path[499], towards)
+
+
+def test_a_memory_bucket_that_keeps_up_reads_exactly_as_per_second(noisy_log: PairLog) -> None:
+    # At 0.2 m/s and 50 Hz the pair travels 4 mm a step; paying 2 mm per reading, the bucket
+    # stays full and every step reads the memory at full weight, as the per-second count does.
+    plain = ContactEKF(1.0, NOISE).run(noisy_log)
+    bucket = ContactEKF(1.0, NOISE, memory_length=0.002, memory_burst=1.0).run(noisy_log)
+    alone = ContactEKF(1.0, NOISE, memory_length=0.008).run(noisy_log)
+    np.testing.assert_array_equal(bucket.gamma_rear, plain.gamma_rear)
+    np.testing.assert_array_equal(bucket.gamma_front, plain.gamma_front)
+    # (while a length of two steps' travel, without the bucket, reads at half weight)
+    assert not np.array_equal(alone.gamma_rear, plain.gamma_rear)
+
+
+def test_a_memory_bucket_stops_a_crawling_pair_following_its_own_memory() -> None:
+    """The Sojourner's bogie (0.23 m) crawling up a 20 deg ramp at its 0.01 m/s: counted per
+    second, the memory's loop (the front wheel writes, the middle wheel reads it a wheelbase
+    later, the pair hands it back to the front) ran away and tripled the error on the uniform
+    incline (seed 0: rear 4.3 deg against 1.7 deg without the memory). Paid for by distance,
+    as the rover chain does, it is back near the memory-off figure (1.9 deg)."""
+    pair = PlanarPair(RampProfile(math.radians(20.0), start=0.35, blend=0.08), 0.23, 0.065)
+    truth = pair.trajectory(np.arange(0.0, 130.0, 0.02), 0.01)
+    noise = SensorNoise(math.radians(0.52), 0.0013, math.radians(1.12))
+    log = measure(truth, noise, np.random.default_rng(0))
+    chain = {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": 0.1}
+    rms = {}
+    for label, extra in (
+        ("off", {"memory": False}),
+        ("per second", {}),
+        ("bucket", {"memory_length": 0.0071, "memory_burst": 1.0}),
+    ):
+        est = ContactEKF(0.23, noise, speed_scale_std=None, **chain, **extra)  # type: ignore[arg-type]
+        rms[label] = math.degrees(est.run(log).rms_error(log, 5.0)[0])
+    assert rms["per second"] > 2.0 * rms["off"] and rms["bucket"] < 1.3 * rms["off"], rms
+
+
+def test_a_memory_bucket_needs_a_length() -> None:
+    with pytest.raises(ConfigError, match=r"memory_burst \(1.0\) needs memory_length"):
+        ContactEKF(1.0, NOISE, memory_burst=1.0)
+    with pytest.raises(ConfigError, match="memory_burst must be a number > 0"):
+        ContactEKF(1.0, NOISE, memory_length=0.01, memory_burst=-1.0)
 
 
 @pytest.mark.parametrize("sign_hypotheses", [True, False])

@@ -640,13 +640,30 @@ class EKFChain(ChainEstimator):
     scale the gyro and the joint encoders carry the angles more than the speed ratio does
     (rover wheel rates 5 % off moved the six-wheel mean on a simulated ``undulating`` trial
     from 1.26° to 1.29° only, docs/results/estimation-model-fit.md).
+    The bogie filter's terrain memory is paid for by distance, with a bucket
+    (``memory_length`` 0.0071 wheelbases per reading, ``memory_burst`` 1 wheelbase, see
+    :class:`~traction.estimation.ekf.ContactEKF`): counted per second, as the pair filter
+    does by default, the memory weighs more per wheelbase the slower the rover, and at the
+    Sojourner's 0.04 wheelbases a second the loop it closes (the front wheel writes, the
+    middle wheel reads it a wheelbase later, the pair hands it back) ran away. 0.0071 is
+    what the per-second count gives the fsrl-microrover's bogie at 0.05 m/s, and the bucket
+    lets a wheelbase of crawling read as per second: on the fsrl-microrover's presets the
+    closed-loop results are unchanged (on ``rough`` per distance alone cost 55 % of slip),
+    while the Sojourner climbs its incline on every seed (docs/results/closed-loop-stall.md,
+    docs/results/estimation-memory-speed.md).
     """
 
     name = "ekf"
     pair_name = "ekf"
     filter_rear = True
     default_pair_params: Mapping[str, object] = MappingProxyType(
-        {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": 0.1}
+        {
+            "curvature_psd": 0.15,
+            "sign_hypotheses": False,
+            "chord_length": 0.1,
+            "memory_length": 0.0071,
+            "memory_burst": 1.0,
+        }
     )
     default_initial_angle_std = math.radians(10.0)
 

@@ -144,16 +144,28 @@ class ContactEKF(KalmanPairEstimator):
             wheels stand still (``stop_sigmas``) it is not read at all: each reading would
             repeat the same cells' errors, and the pair would converge to them (the Sojourner
             stalled at a face: docs/results/closed-loop-stall.md). None to read every sample
-            fully, standing too (the way before session 10). Not used with
-            ``memory_length``.
+            fully, standing too (the way before session 10). With ``memory_length`` it only
+            caps how fast ``memory_burst``'s saved readings are spent.
         memory_length: Count the memory per distance instead, as a fraction of the wheelbase
             (dimensionless); None (the default) to count it per second (``memory_rate``). A
             remembered cell's error repeats for as long as the wheel stands on it, so one
             reading per ``memory_length · l`` of travel is what it is worth; read per second,
             a crawling wheel reads the same cell many times over and follows it (see
-            :meth:`_chord_step`, which counts the chord rule the same way). Off in the rover
-            chain too: on the Sojourner's step 0.004 climbed 11 of 12 seeds against 9, but
-            it cost 13 % of slip on ``rough`` (docs/results/closed-loop-stall.md).
+            :meth:`_chord_step`, which counts the chord rule the same way). Alone, off in the
+            rover chain: on the Sojourner's step 0.004 climbed 11 of 12 seeds against 9, but
+            it cost 13 % of slip on ``rough`` (docs/results/closed-loop-stall.md); the chain
+            sets it with ``memory_burst``.
+        memory_burst: With ``memory_length``: the travel, as a fraction of the wheelbase
+            (dimensionless), whose readings the memory may save up and spend faster, at up to
+            ``memory_rate`` per second: a token bucket that gains one reading per
+            ``memory_length · l`` of travel, holds at most ``memory_burst / memory_length``,
+            and pays for each step's reading with its weight (the factor on its variance is
+            one over what it spends, at most 100; nothing is read while both wheels stand
+            still or with an empty bucket). A pair that keeps up with one reading per step
+            reads the memory exactly as counted per second; one crawling for longer than
+            the bucket lasts reads it per distance. None (the default): no bucket, each
+            reading paid for as travelled. The rover chain uses 1 wheelbase with
+            ``memory_length`` 0.0071 (docs/results/estimation-memory-speed.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -272,6 +284,7 @@ class ContactEKF(KalmanPairEstimator):
         chord_length: float | None = None,
         chord_gate: float | None = None,
         memory_length: float | None = None,
+        memory_burst: float | None = None,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
         speed_scale_mean: float | None = None,
@@ -294,6 +307,7 @@ class ContactEKF(KalmanPairEstimator):
             *((("chord_std", chord_std),) if chord_std is not None else ()),
             *((("chord_length", chord_length),) if chord_length is not None else ()),
             *((("memory_length", memory_length),) if memory_length is not None else ()),
+            *((("memory_burst", memory_burst),) if memory_burst is not None else ()),
             *((("chord_gate", chord_gate),) if chord_gate is not None else ()),
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
@@ -346,6 +360,20 @@ class ContactEKF(KalmanPairEstimator):
         self.chord_error = math.nan
         #: The memory's correlation length in [m] (None: counted per second).
         self.memory_distance = None if memory_length is None else float(memory_length) * wheelbase
+        if memory_burst is not None and memory_length is None:
+            raise ConfigError(
+                f"memory_burst ({memory_burst!r}) needs memory_length, the travel that pays "
+                "for one memory reading: pass both, or memory_burst=none too (the rover "
+                "chain sets both)"
+            )
+        #: The most memory readings the bucket holds (None: no bucket; ``memory_burst``).
+        self.memory_bucket = (
+            None
+            if memory_burst is None or memory_length is None
+            else float(memory_burst) / float(memory_length)
+        )
+        #: Readings saved up in the bucket.
+        self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
         #: Travel [m] since the memory was last read (with a correlation length).
         self._memory_travel = 0.0
         self.sign_gate = sign_gate
@@ -474,6 +502,7 @@ class ContactEKF(KalmanPairEstimator):
         #: The last step's time step [s] (:meth:`elapsed`).
         self._step_dt = 0.0
         self.memory.clear()
+        self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
         self.stops.clear()
         self._hypotheses: list[_Hypothesis] = []
         #: The leading wheel's angle index (front going forward, rear reversing); it changes
@@ -789,6 +818,9 @@ class ContactEKF(KalmanPairEstimator):
         counted = self.chord_distance is not None or self.memory_distance is not None
         travel = self._travel(dt) if counted else 0.0
         self._chord_var = self._chord_step(travel)
+        if self.memory_distance is not None and self.memory_bucket is not None:
+            self._memory_weakening = self._spend_memory(dt, travel, self.memory_distance)
+            return dt
         if self.memory_distance is not None:
             self._memory_weakening, self._memory_travel = self._per_distance(
                 self._memory_travel + travel, self.memory_distance
@@ -813,6 +845,22 @@ class ContactEKF(KalmanPairEstimator):
         v1 = self._linearisation_speed(float(kf.x[_V1, 0]), 0)
         v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
         return 0.5 * (abs(v1) + abs(v2)) * dt
+
+    def _spend_memory(self, dt: float, travel: float, length: float) -> float | None:
+        """The memory bucket (``memory_burst``) over a step of ``dt`` [s] and ``travel``
+        [m], for one reading per ``length`` [m]: gain ``travel / length`` readings (up to
+        the bucket's size) and spend this step's reading's weight, at most
+        ``memory_rate · dt`` (1 at or below that rate). Return the factor on the reading's
+        variance, one over its weight, or None not to read: both wheels standing, a repeated
+        time stamp, or less than 1/100 of a reading in the bucket."""
+        bucket = self.memory_bucket if self.memory_bucket is not None else 0.0
+        tokens = min(bucket, self._memory_tokens + travel / length)
+        weight = min(1.0 / reading_weakening(dt, self.memory_rate), tokens)
+        if dt <= 0.0 or self.stops.both_stopped or weight * _CHORD_MAX_WEAKENING < 1.0:
+            self._memory_tokens = tokens
+            return None
+        self._memory_tokens = tokens - weight
+        return 1.0 / weight
 
     @staticmethod
     def _per_distance(travel: float, length: float) -> tuple[float | None, float]:
