@@ -28,16 +28,25 @@ the fsrl-microrover's bogie at 0.05 m/s); and 0.0071 with a bucket of one wheelb
 readings (``memory_burst`` 1), the chain's default since session 28.
 
 RMS error [deg] after the first 5 s, rear (middle wheel) / front, mean ± std over seeds.
+
+A second table runs the pair filter itself (``ekf``, its own defaults, the sign mixture) on
+the paper benchmark's vehicle and terrain (:func:`~traction.bench.estimation.load_planar_scenario`:
+l = 1 m, paper noise and the gyro variant, R at 150 %) at the benchmark's 0.2 m/s and at a
+quarter and a tenth of it, over the same 60 s worth of ground (the transient scaled alike):
+the memory off, counted per second (``memory_length`` and ``memory_burst`` None), and the
+default (one reading per 0.004 wheelbases, a 1-wheelbase bucket).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing as mp
 
 import numpy as np
 
 from traction.bench import command_line, markdown_header, mean_std, publish, study_arguments
+from traction.bench.estimation import load_planar_scenario
 from traction.estimation import SensorNoise
 from traction.estimation.chain import EKFChain
 from traction.estimation.ekf import ContactEKF
@@ -67,6 +76,15 @@ DT = 0.02  # [s]
 TRANSIENT = 5.0  # [s]
 
 Job = tuple[int, str, int, int]
+
+#: The paper benchmark's rear speeds [m/s] for the second table, and its configurations.
+BENCH_SPEEDS = (0.2, 0.05, 0.02)
+BENCH_VARIANTS = ("paper", "gyro")
+BENCH_CONFIGS: tuple[tuple[str, dict[str, object]], ...] = (
+    ("memory off", {"memory": False}),
+    ("per second", {"memory_length": None, "memory_burst": None}),
+    ("default (0.004, 1-wheelbase bucket)", {}),
+)
 
 
 def _profile(terrain: str, seed: int) -> Profile:
@@ -118,6 +136,28 @@ def run_one(job: Job) -> tuple[int, str, int, float, float]:
     return vehicle, terrain, config, math.degrees(rear), math.degrees(front)
 
 
+def run_bench(job: Job) -> tuple[int, str, int, float, float]:
+    """(speed, noise variant, config, rear RMS [deg], front RMS [deg]) on the benchmark."""
+    speed_index, variant, config, seed = job
+    base = load_planar_scenario()
+    slower = base.vehicle.rear_speed / BENCH_SPEEDS[speed_index]
+    sc = dataclasses.replace(
+        base,
+        vehicle=dataclasses.replace(base.vehicle, rear_speed=BENCH_SPEEDS[speed_index]),
+        sampling=dataclasses.replace(base.sampling, duration=base.sampling.duration * slower),
+    )
+    truth = sc.truth()
+    noise = sc.true_noise(truth, variant)
+    log = measure(truth, noise, np.random.default_rng(seed))
+    est = ContactEKF(
+        sc.vehicle.wheelbase,
+        noise.scaled(sc.noise.r_factor),
+        **BENCH_CONFIGS[config][1],  # type: ignore[arg-type]
+    )
+    rear, front = est.run(log).rms_error(log, sc.sampling.transient * slower)
+    return speed_index, variant, config, math.degrees(rear), math.degrees(front)
+
+
 def main() -> None:
     args = study_arguments(__doc__, seeds=6, output="docs/results/estimation-memory-speed.md")
     jobs = [
@@ -127,7 +167,15 @@ def main() -> None:
         for c in range(len(CONFIGS))
         for s in range(args.seeds)
     ]
+    bench_jobs = [
+        (v, variant, c, s)
+        for v in range(len(BENCH_SPEEDS))
+        for variant in BENCH_VARIANTS
+        for c in range(len(BENCH_CONFIGS))
+        for s in range(args.seeds)
+    ]
     with mp.Pool(args.workers) as pool:
+        bench = pool.map(run_bench, bench_jobs)
         results = pool.map(run_one, jobs)
     cells: dict[tuple[int, str, int], list[tuple[float, float]]] = {}
     for v, terrain, c, rear, front in results:
@@ -157,6 +205,26 @@ def main() -> None:
                 row.append(f"{mean_std(rear)} / {mean_std(front)}")
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
+    on_bench: dict[tuple[int, str, int], list[tuple[float, float]]] = {}
+    for v, variant, c, rear, front in bench:
+        on_bench.setdefault((v, variant, c), []).append((rear, front))
+    lines += [
+        "## The pair filter on the paper benchmark's vehicle, slower",
+        "",
+        "`ekf` with its own defaults on the benchmark's terrain and noise (l = 1 m; see the "
+        "script's docstring), the same ground at each speed; rear / front [deg].",
+        "",
+        "| rear speed [m/s] | noise | " + " | ".join(c for c, _ in BENCH_CONFIGS) + " |",
+        "|---|---|" + "---|" * len(BENCH_CONFIGS),
+    ]
+    for v, speed in enumerate(BENCH_SPEEDS):
+        for variant in BENCH_VARIANTS:
+            row = [f"{speed:g}", variant]
+            for c in range(len(BENCH_CONFIGS)):
+                rear, front = (list(x) for x in zip(*on_bench[(v, variant, c)], strict=True))
+                row.append(f"{mean_std(rear)} / {mean_std(front)}")
+            lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
     publish(lines, args.output)
 
 

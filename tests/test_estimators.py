@@ -465,10 +465,11 @@ def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:
 
 def test_the_memory_counts_distance_with_a_correlation_length() -> None:
     """``memory_length`` weakens each memory reading by the travel since the last, as the
-    chord rule: one full reading per length, none standing; per second (the default) every
-    step is read whole at 50 Hz, however little the pair moved."""
-    per_second = ContactEKF(0.5, NOISE)
-    est = ContactEKF(0.5, NOISE, memory_length=0.01)  # one reading per 5 mm of travel
+    chord rule: one full reading per length, none standing; per second (without a length)
+    every step is read whole at 50 Hz, however little the pair moved."""
+    per_second = ContactEKF(0.5, NOISE, memory_length=None, memory_burst=None)
+    # one reading per 5 mm of travel, no bucket
+    est = ContactEKF(0.5, NOISE, memory_length=0.01, memory_burst=None)
     for e in (per_second, est):
         e.step(PairMeasurement(0.0, 0.1, 0.25, 0.25))
     kf = est._kf
@@ -527,7 +528,9 @@ def _memory_pull(
     for length in (None, 0.01):
         for speed in (0.2, 0.01):
             rng = np.random.default_rng(seed)
-            est = ContactEKF(0.3, noise, memory_length=length, sign_hypotheses=False)
+            est = ContactEKF(
+                0.3, noise, memory_length=length, memory_burst=None, sign_hypotheses=False
+            )
             # The front wheel "remembers" -10 deg over the metre ahead of the rear wheel.
             for k in range(400):
                 est.memory.write(1, 0.0025 * k, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
@@ -543,8 +546,8 @@ def _memory_pull(
 @pytest.mark.parametrize(
     ("sign_hypotheses", "counted", "followed"),
     [
-        (True, {}, -5.0),
-        (False, {}, -5.0),
+        (True, {"memory_length": None, "memory_burst": None}, -5.0),
+        (False, {"memory_length": None, "memory_burst": None}, -5.0),
         # paid by distance from a bucket the crawl does not empty (1,000 readings, half spent)
         (False, {"memory_length": 0.01, "memory_burst": 10.0}, -5.0),
     ],
@@ -587,14 +590,15 @@ def test_standing_still_on_wrongly_remembered_ground_does_not_follow_it(
 
 
 def test_a_memory_bucket_that_keeps_up_reads_exactly_as_per_second(noisy_log: PairLog) -> None:
-    # At 0.2 m/s and 50 Hz the pair travels 4 mm a step; paying 2 mm per reading, the bucket
-    # stays full and every step reads the memory at full weight, as the per-second count does.
-    plain = ContactEKF(1.0, NOISE).run(noisy_log)
-    bucket = ContactEKF(1.0, NOISE, memory_length=0.002, memory_burst=1.0).run(noisy_log)
-    alone = ContactEKF(1.0, NOISE, memory_length=0.008).run(noisy_log)
+    # At 0.2 m/s and 50 Hz the pair travels about 4 mm a step; paying 4 mm per reading (the
+    # default) the bucket never runs dry and every step reads the memory at full weight, as
+    # the per-second count does: the benchmark is unchanged.
+    plain = ContactEKF(1.0, NOISE, memory_length=None, memory_burst=None).run(noisy_log)
+    bucket = ContactEKF(1.0, NOISE).run(noisy_log)
+    alone = ContactEKF(1.0, NOISE, memory_length=0.008, memory_burst=None).run(noisy_log)
     np.testing.assert_array_equal(bucket.gamma_rear, plain.gamma_rear)
     np.testing.assert_array_equal(bucket.gamma_front, plain.gamma_front)
-    # (while a length of two steps' travel, without the bucket, reads at half weight)
+    # (while a length of two steps' travel without a bucket reads at half weight)
     assert not np.array_equal(alone.gamma_rear, plain.gamma_rear)
 
 
@@ -612,7 +616,7 @@ def test_a_memory_bucket_stops_a_crawling_pair_following_its_own_memory() -> Non
     rms = {}
     for label, extra in (
         ("off", {"memory": False}),
-        ("per second", {}),
+        ("per second", {"memory_length": None, "memory_burst": None}),
         ("bucket", {"memory_length": 0.0071, "memory_burst": 1.0}),
     ):
         est = ContactEKF(0.23, noise, speed_scale_std=None, **chain, **extra)  # type: ignore[arg-type]
@@ -622,7 +626,7 @@ def test_a_memory_bucket_stops_a_crawling_pair_following_its_own_memory() -> Non
 
 def test_a_memory_bucket_needs_a_length() -> None:
     with pytest.raises(ConfigError, match=r"memory_burst \(1.0\) needs memory_length"):
-        ContactEKF(1.0, NOISE, memory_burst=1.0)
+        ContactEKF(1.0, NOISE, memory_length=None)
     with pytest.raises(ConfigError, match="memory_burst must be a number > 0"):
         ContactEKF(1.0, NOISE, memory_length=0.01, memory_burst=-1.0)
 
@@ -1039,6 +1043,8 @@ def _rms_at(rate_hz: float, memory_rate: float | None, seeds: int = 2) -> np.nda
             sign_hypotheses=False,
             chord_length=0.1,
             memory_rate=memory_rate,
+            memory_length=None,
+            memory_burst=None,
         )
         out.append(np.degrees(est.run(log).rms_error(log, 5.0)))
     return np.mean(out, axis=0)

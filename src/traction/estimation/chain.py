@@ -642,10 +642,11 @@ class EKFChain(ChainEstimator):
     from 1.26° to 1.29° only, docs/results/estimation-model-fit.md).
     The bogie filter's terrain memory is paid for by distance, with a bucket
     (``memory_length`` 0.0071 wheelbases per reading, ``memory_burst`` 1 wheelbase, see
-    :class:`~traction.estimation.ekf.ContactEKF`): counted per second, as the pair filter
-    does by default, the memory weighs more per wheelbase the slower the rover, and at the
-    Sojourner's 0.04 wheelbases a second the loop it closes (the front wheel writes, the
-    middle wheel reads it a wheelbase later, the pair hands it back) ran away. 0.0071 is
+    :class:`~traction.estimation.ekf.ContactEKF`; the pair filter's own default is 0.004):
+    counted per second, as before session 28, the memory weighs more per wheelbase the
+    slower the rover, and at the Sojourner's 0.04 wheelbases a second the loop it closes
+    (the front wheel writes, the middle wheel reads it a wheelbase later, the pair hands it
+    back) ran away. 0.0071 is
     what the per-second count gives the fsrl-microrover's bogie at 0.05 m/s, and the bucket
     lets a wheelbase of crawling read as per second: on the fsrl-microrover's presets the
     closed-loop results are unchanged (on ``rough`` per distance alone cost 55 % of slip),

@@ -144,17 +144,22 @@ class ContactEKF(KalmanPairEstimator):
             wheels stand still (``stop_sigmas``) it is not read at all: each reading would
             repeat the same cells' errors, and the pair would converge to them (the Sojourner
             stalled at a face: docs/results/closed-loop-stall.md). None to read every sample
-            fully, standing too (the way before session 10). With ``memory_length`` it only
-            caps how fast ``memory_burst``'s saved readings are spent.
-        memory_length: Count the memory per distance instead, as a fraction of the wheelbase
-            (dimensionless); None (the default) to count it per second (``memory_rate``). A
+            fully, standing too (the way before session 10). With ``memory_length`` and
+            ``memory_burst`` (the defaults) it caps how fast the saved readings are spent, so
+            a pair that keeps up reads the memory as counted per second.
+        memory_length: Pay for the memory by distance: one full reading per this fraction
+            of the wheelbase of travel (dimensionless); None (with ``memory_burst`` None) to
+            count it per second alone (``memory_rate``), the way before session 28. A
             remembered cell's error repeats for as long as the wheel stands on it, so one
             reading per ``memory_length · l`` of travel is what it is worth; read per second,
             a crawling wheel reads the same cell many times over and follows it (see
-            :meth:`_chord_step`, which counts the chord rule the same way). Alone, off in the
-            rover chain: on the Sojourner's step 0.004 climbed 11 of 12 seeds against 9, but
-            it cost 13 % of slip on ``rough`` (docs/results/closed-loop-stall.md); the chain
-            sets it with ``memory_burst``.
+            :meth:`_chord_step`, which counts the chord rule the same way): at a tenth of the
+            paper benchmark's speed (0.02 m/s) the per-second count gave 13.0° / 18.4° where
+            the memory off gave 0.88° / 1.69° and the default 0.86° / 1.66°
+            (docs/results/estimation-memory-speed.md). 0.004 by default: the benchmark's
+            travel per sample, so that there the memory reads as it was tuned. Without the
+            bucket (``memory_burst`` None) it cost the rover's ``rough`` 13 % of slip at
+            0.004 and 55 % at 0.0071 (docs/results/closed-loop-stall.md).
         memory_burst: With ``memory_length``: the travel, as a fraction of the wheelbase
             (dimensionless), whose readings the memory may save up and spend faster, at up to
             ``memory_rate`` per second: a token bucket that gains one reading per
@@ -163,9 +168,9 @@ class ContactEKF(KalmanPairEstimator):
             one over what it spends, at most 100; nothing is read while both wheels stand
             still or with an empty bucket). A pair that keeps up with one reading per step
             reads the memory exactly as counted per second; one crawling for longer than
-            the bucket lasts reads it per distance. None (the default): no bucket, each
-            reading paid for as travelled. The rover chain uses 1 wheelbase with
-            ``memory_length`` 0.0071 (docs/results/estimation-memory-speed.md).
+            the bucket lasts reads it per distance. 1 wheelbase by default (the rover chain
+            too, with ``memory_length`` 0.0071); None for no bucket, each reading paid for as
+            travelled (docs/results/estimation-memory-speed.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -283,8 +288,8 @@ class ContactEKF(KalmanPairEstimator):
         stop_sigmas: float = 3.0,
         chord_length: float | None = None,
         chord_gate: float | None = None,
-        memory_length: float | None = None,
-        memory_burst: float | None = None,
+        memory_length: float | None = 0.004,
+        memory_burst: float | None = 1.0,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
         speed_scale_mean: float | None = None,
@@ -374,6 +379,8 @@ class ContactEKF(KalmanPairEstimator):
         )
         #: Readings saved up in the bucket.
         self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
+        #: Whether this step's measurement has a wheel speed (set by :meth:`filter_step`).
+        self._speed_read = True
         #: Travel [m] since the memory was last read (with a correlation length).
         self._memory_travel = 0.0
         self.sign_gate = sign_gate
@@ -819,7 +826,9 @@ class ContactEKF(KalmanPairEstimator):
         travel = self._travel(dt) if counted else 0.0
         self._chord_var = self._chord_step(travel)
         if self.memory_distance is not None and self.memory_bucket is not None:
-            self._memory_weakening = self._spend_memory(dt, travel, self.memory_distance)
+            repeated = t == self._memory_stamp
+            self._memory_stamp = t
+            self._memory_weakening = self._spend_memory(dt, travel, self.memory_distance, repeated)
             return dt
         if self.memory_distance is not None:
             self._memory_weakening, self._memory_travel = self._per_distance(
@@ -846,17 +855,26 @@ class ContactEKF(KalmanPairEstimator):
         v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
         return 0.5 * (abs(v1) + abs(v2)) * dt
 
-    def _spend_memory(self, dt: float, travel: float, length: float) -> float | None:
+    def _spend_memory(
+        self, dt: float, travel: float, length: float, repeated: bool
+    ) -> float | None:
         """The memory bucket (``memory_burst``) over a step of ``dt`` [s] and ``travel``
         [m], for one reading per ``length`` [m]: gain ``travel / length`` readings (up to
         the bucket's size) and spend this step's reading's weight, at most
         ``memory_rate · dt`` (1 at or below that rate). Return the factor on the reading's
-        variance, one over its weight, or None not to read: both wheels standing, a repeated
-        time stamp, or less than 1/100 of a reading in the bucket."""
+        variance, one over its weight, or None not to read: both wheels standing, a
+        ``repeated`` time stamp, or less than 1/100 of a reading in the bucket. A step
+        without either speed reading neither gains nor spends: the travel is then only the
+        filter's guess (its speeds drift during a gap), and the memory is read as counted
+        per second; so does a filter's first step, which has no travel yet."""
+        if repeated or self.stops.both_stopped:
+            return None
+        if not self._speed_read or dt <= 0.0:  # (dt 0 unrepeated: a filter's first step)
+            return reading_weakening(dt, self.memory_rate)
         bucket = self.memory_bucket if self.memory_bucket is not None else 0.0
         tokens = min(bucket, self._memory_tokens + travel / length)
         weight = min(1.0 / reading_weakening(dt, self.memory_rate), tokens)
-        if dt <= 0.0 or self.stops.both_stopped or weight * _CHORD_MAX_WEAKENING < 1.0:
+        if weight * _CHORD_MAX_WEAKENING < 1.0:
             self._memory_tokens = tokens
             return None
         self._memory_tokens = tokens - weight
@@ -942,6 +960,7 @@ class ContactEKF(KalmanPairEstimator):
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         self.stops.add(measurement.t, measurement.v_rear, measurement.v_front)
+        self._speed_read = not (math.isnan(measurement.v_rear) and math.isnan(measurement.v_front))
         if not self.sign_hypotheses:
             return super().filter_step(measurement)
         m = measurement
