@@ -158,22 +158,21 @@ def run_bench(job: Job) -> tuple[int, str, int, float, float]:
     return speed_index, variant, config, math.degrees(rear), math.degrees(front)
 
 
+def _grid(rows: int, columns: tuple[str, ...], configs: int, seeds: int) -> list[Job]:
+    """Every (row, column, config, seed) job."""
+    return [
+        (r, column, c, s)
+        for r in range(rows)
+        for column in columns
+        for c in range(configs)
+        for s in range(seeds)
+    ]
+
+
 def main() -> None:
     args = study_arguments(__doc__, seeds=6, output="docs/results/estimation-memory-speed.md")
-    jobs = [
-        (v, terrain, c, s)
-        for v in range(len(VEHICLES))
-        for terrain in TERRAINS
-        for c in range(len(CONFIGS))
-        for s in range(args.seeds)
-    ]
-    bench_jobs = [
-        (v, variant, c, s)
-        for v in range(len(BENCH_SPEEDS))
-        for variant in BENCH_VARIANTS
-        for c in range(len(BENCH_CONFIGS))
-        for s in range(args.seeds)
-    ]
+    jobs = _grid(len(VEHICLES), TERRAINS, len(CONFIGS), args.seeds)
+    bench_jobs = _grid(len(BENCH_SPEEDS), BENCH_VARIANTS, len(BENCH_CONFIGS), args.seeds)
     with mp.Pool(args.workers) as pool:
         bench = pool.map(run_bench, bench_jobs)
         results = pool.map(run_one, jobs)
