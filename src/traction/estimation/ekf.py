@@ -166,11 +166,12 @@ class ContactEKF(KalmanPairEstimator):
             ``memory_length · l`` of travel, holds at most ``memory_burst / memory_length``,
             and pays for each step's reading with its weight (the factor on its variance is
             one over what it spends, at most 100; nothing is read while both wheels stand
-            still or with an empty bucket). A pair that keeps up with one reading per step
-            reads the memory exactly as counted per second; one crawling for longer than
-            the bucket lasts reads it per distance. 1 wheelbase by default (the rover chain
-            too, with ``memory_length`` 0.0071); None for no bucket, each reading paid for as
-            travelled (docs/results/estimation-memory-speed.md).
+            still or with an empty bucket; a step without a speed reading, whose travel is a
+            guess, reads as per second and leaves the bucket as it is). A pair that keeps up
+            with one reading per step reads the memory exactly as counted per second; one
+            crawling for longer than the bucket lasts reads it per distance. 1 wheelbase by
+            default (the rover chain too, with ``memory_length`` 0.0071); None for no bucket,
+            each reading paid for as travelled (docs/results/estimation-memory-speed.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
