@@ -22,6 +22,7 @@ from traction.estimation import (
     rts_smooth,
 )
 from traction.estimation.base import with_progress
+from traction.estimation.chain import EKFChain
 from traction.estimation.kalman import SPEED_SCALE_STD, UNKNOWN_ANGLE_STD
 from traction.estimation.log import PairEstimates
 from traction.estimation.smoother import smooth_steps
@@ -544,16 +545,17 @@ def _memory_pull(
 
 
 @pytest.mark.parametrize(
-    ("sign_hypotheses", "counted", "followed"),
+    ("sign_hypotheses", "counted"),
     [
-        (True, {"memory_length": None, "memory_burst": None}, -5.0),
-        (False, {"memory_length": None, "memory_burst": None}, -5.0),
+        (True, {"memory_length": None, "memory_burst": None}),
+        (False, {"memory_length": None, "memory_burst": None}),
         # paid by distance from a bucket the crawl does not empty (1,000 readings, half spent)
-        (False, {"memory_length": 0.01, "memory_burst": 10.0}, -5.0),
+        (False, {"memory_length": 0.01, "memory_burst": 10.0}),
+        (True, {"memory_length": 0.01, "memory_burst": 10.0}),
     ],
 )
 def test_standing_still_on_wrongly_remembered_ground_does_not_follow_it(
-    sign_hypotheses: bool, counted: dict[str, float], followed: float
+    sign_hypotheses: bool, counted: dict[str, float]
 ) -> None:
     """Standing, every memory reading repeats the same cells' errors: read per second, a pair
     converges to them (on the Sojourner's step the bogie pair, stalled at a face, followed its
@@ -586,7 +588,7 @@ def test_standing_still_on_wrongly_remembered_ground_does_not_follow_it(
     path = np.array(angles)
     # Towards the memory while standing, at most (the stop test takes 0.5 s to come on).
     towards = float(np.max(path[499] - path[500:]))
-    assert path[499, 1] < followed and towards < 1.0, (path[499], towards)
+    assert path[499, 1] < -5.0 and towards < 1.0, (path[499], towards)
 
 
 def test_a_memory_bucket_that_keeps_up_reads_exactly_as_per_second(noisy_log: PairLog) -> None:
@@ -594,8 +596,12 @@ def test_a_memory_bucket_that_keeps_up_reads_exactly_as_per_second(noisy_log: Pa
     # default) the bucket never runs dry and every step reads the memory at full weight, as
     # the per-second count does: the benchmark is unchanged.
     plain = ContactEKF(1.0, NOISE, memory_length=None, memory_burst=None).run(noisy_log)
-    bucket = ContactEKF(1.0, NOISE).run(noisy_log)
+    default = ContactEKF(1.0, NOISE)
+    bucket = default.run(noisy_log)
     alone = ContactEKF(1.0, NOISE, memory_length=0.008, memory_burst=None).run(noisy_log)
+    # (and the bucket is still nearly full: the gain keeps up, it is not living on savings)
+    assert default.memory_bucket is not None
+    assert default._memory_tokens > 0.9 * default.memory_bucket, default._memory_tokens
     np.testing.assert_array_equal(bucket.gamma_rear, plain.gamma_rear)
     np.testing.assert_array_equal(bucket.gamma_front, plain.gamma_front)
     # (while a length of two steps' travel without a bucket reads at half weight)
@@ -612,7 +618,7 @@ def test_a_memory_bucket_stops_a_crawling_pair_following_its_own_memory() -> Non
     truth = pair.trajectory(np.arange(0.0, 130.0, 0.02), 0.01)
     noise = SensorNoise(math.radians(0.52), 0.0013, math.radians(1.12))
     log = measure(truth, noise, np.random.default_rng(0))
-    chain = {"curvature_psd": 0.15, "sign_hypotheses": False, "chord_length": 0.1}
+    chain = {k: v for k, v in EKFChain.default_pair_params.items() if "memory" not in k}
     rms = {}
     for label, extra in (
         ("off", {"memory": False}),
@@ -622,11 +628,27 @@ def test_a_memory_bucket_stops_a_crawling_pair_following_its_own_memory() -> Non
         est = ContactEKF(0.23, noise, speed_scale_std=None, **chain, **extra)  # type: ignore[arg-type]
         rms[label] = math.degrees(est.run(log).rms_error(log, 5.0)[0])
     assert rms["per second"] > 2.0 * rms["off"] and rms["bucket"] < 1.3 * rms["off"], rms
+    # A log whose speeds come on every other row (100 Hz, encoders at 50 Hz) pays for the
+    # speed-less rows' readings too: 1.9 deg, where reading those unpaid at the per-second
+    # weight gave 2.8 deg.
+    fast = pair.trajectory(np.arange(0.0, 130.0, 0.01), 0.01)
+    half = measure(fast, noise, np.random.default_rng(0))
+    speedless = np.arange(half.t.size) % 2 == 1
+    half = dataclasses.replace(
+        half,
+        v_rear=np.where(speedless, np.nan, half.v_rear),
+        v_front=np.where(speedless, np.nan, half.v_front),
+    )
+    est = ContactEKF(0.23, noise, speed_scale_std=None, **chain)  # type: ignore[arg-type]
+    every_other = math.degrees(est.run(half).rms_error(half, 5.0)[0])
+    assert every_other < 1.3 * rms["off"], (every_other, rms)
 
 
 def test_a_memory_bucket_needs_a_length() -> None:
-    with pytest.raises(ConfigError, match=r"memory_burst \(1.0\) needs memory_length"):
+    with pytest.raises(ConfigError, match=r"memory_burst is 1\.0 .*pass memory_burst=none"):
         ContactEKF(1.0, NOISE, memory_length=None)
+    with pytest.raises(ConfigError, match="must be at least memory_length"):
+        ContactEKF(1.0, NOISE, memory_length=0.004, memory_burst=0.001)
     with pytest.raises(ConfigError, match="memory_burst must be a number > 0"):
         ContactEKF(1.0, NOISE, memory_length=0.01, memory_burst=-1.0)
 

@@ -96,6 +96,12 @@ _Reading = tuple[int, int, float, float, float, float]
 #: :meth:`ContactEKF._chord_step`).
 _CHORD_MAX_WEAKENING = 100.0
 
+#: Seconds without a wheel-speed reading after which the terrain memory's bucket
+#: (``memory_burst``) rests and the memory is read as counted per second: the filter's
+#: predicted travel drifts in a long gap (5 s, as the speed check's
+#: :attr:`~traction.estimation.kalman.KalmanPairEstimator.SPEED_CHECK_GAP`).
+BUCKET_GAP = 5.0
+
 
 def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float | None:
     """The log predictive density of the pitch reading in the update ``kf`` just ran with
@@ -144,7 +150,8 @@ class ContactEKF(KalmanPairEstimator):
             wheels stand still (``stop_sigmas``) it is not read at all: each reading would
             repeat the same cells' errors, and the pair would converge to them (the Sojourner
             stalled at a face: docs/results/closed-loop-stall.md). None to read every sample
-            fully, standing too (the way before session 10). With ``memory_length`` and
+            fully (standing too, with ``memory_length`` None; the way before session 10).
+            With ``memory_length`` and
             ``memory_burst`` (the defaults) it caps how fast the saved readings are spent, so
             a pair that keeps up reads the memory as counted per second.
         memory_length: Pay for the memory by distance: one full reading per this fraction
@@ -164,10 +171,12 @@ class ContactEKF(KalmanPairEstimator):
             (dimensionless), whose readings the memory may save up and spend faster, at up to
             ``memory_rate`` per second: a token bucket that gains one reading per
             ``memory_length · l`` of travel, holds at most ``memory_burst / memory_length``,
-            and pays for each step's reading with its weight (the factor on its variance is
+            and pays for each moving step's reading with its weight, whether or not the
+            memory holds anything there yet (the factor on the reading's variance is
             one over what it spends, at most 100; nothing is read while both wheels stand
-            still or with an empty bucket; a step without a speed reading, whose travel is a
-            guess, reads as per second and leaves the bucket as it is). A pair that keeps up
+            still or with an empty bucket; after more than :data:`BUCKET_GAP` without a
+            speed reading, whose travel is a guess, it reads as per second and leaves the
+            bucket as it is). A pair that keeps up
             with one reading per step reads the memory exactly as counted per second; one
             crawling for longer than the bucket lasts reads it per distance. 1 wheelbase by
             default (the rover chain too, with ``memory_length`` 0.0071); None for no bucket,
@@ -368,9 +377,16 @@ class ContactEKF(KalmanPairEstimator):
         self.memory_distance = None if memory_length is None else float(memory_length) * wheelbase
         if memory_burst is not None and memory_length is None:
             raise ConfigError(
-                f"memory_burst ({memory_burst!r}) needs memory_length, the travel that pays "
-                "for one memory reading: pass both, or memory_burst=none too (the rover "
-                "chain sets both)"
+                f"memory_burst is {memory_burst!r} (by default 1.0, in the rover chain too) and "
+                "needs memory_length, the travel that pays for one memory reading: to count "
+                "the memory per second, pass memory_burst=none as well (on the command line "
+                "-p memory_burst=none, or -p pair_params.memory_burst=none for a rover chain)"
+            )
+        if memory_burst is not None and memory_length is not None and memory_burst < memory_length:
+            raise ConfigError(
+                f"memory_burst ({memory_burst!r}) must be at least memory_length "
+                f"({memory_length!r}): a bucket that holds less than one reading would weaken "
+                "every reading (or never read the memory); pass memory_burst=none for no bucket"
             )
         #: The most memory readings the bucket holds (None: no bucket; ``memory_burst``).
         self.memory_bucket = (
@@ -380,8 +396,9 @@ class ContactEKF(KalmanPairEstimator):
         )
         #: Readings saved up in the bucket.
         self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
-        #: Whether this step's measurement has a wheel speed (set by :meth:`filter_step`).
-        self._speed_read = True
+        #: Seconds since the last row with a wheel speed, 0 on a row with one (set by
+        #: :meth:`filter_step`; NaN before any).
+        self._speedless = 0.0
         #: Travel [m] since the memory was last read (with a correlation length).
         self._memory_travel = 0.0
         self.sign_gate = sign_gate
@@ -864,13 +881,16 @@ class ContactEKF(KalmanPairEstimator):
         the bucket's size) and spend this step's reading's weight, at most
         ``memory_rate · dt`` (1 at or below that rate). Return the factor on the reading's
         variance, one over its weight, or None not to read: both wheels standing, a
-        ``repeated`` time stamp, or less than 1/100 of a reading in the bucket. A step
-        without either speed reading neither gains nor spends: the travel is then only the
-        filter's guess (its speeds drift during a gap), and the memory is read as counted
-        per second; so does a filter's first step, which has no travel yet."""
+        ``repeated`` time stamp, or less than 1/100 of a reading in the bucket. A row
+        without a speed reading counts the travel the filter predicts, as any row (a log
+        whose speeds come on every other row must pay for all its readings); past
+        :data:`BUCKET_GAP` without speeds, whose prediction drifts (its speeds fell by
+        30 % over a 15.5 s gap, and the bucket ran dry), the memory is read as counted per
+        second and the bucket left as it is. So is a filter's first step, with no travel yet."""
         if repeated or self.stops.both_stopped:
             return None
-        if not self._speed_read or dt <= 0.0:  # (dt 0 unrepeated: a filter's first step)
+        long_gap = not self._speedless <= BUCKET_GAP  # (NaN: no speed yet)
+        if long_gap or dt <= 0.0:  # (dt 0 unrepeated: a filter's first step)
             return reading_weakening(dt, self.memory_rate)
         bucket = self.memory_bucket if self.memory_bucket is not None else 0.0
         tokens = min(bucket, self._memory_tokens + travel / length)
@@ -961,7 +981,9 @@ class ContactEKF(KalmanPairEstimator):
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         self.stops.add(measurement.t, measurement.v_rear, measurement.v_front)
-        self._speed_read = not (math.isnan(measurement.v_rear) and math.isnan(measurement.v_front))
+        # How long this row is past the last with a wheel speed (0 on a row with one; NaN
+        # before any), for the memory bucket.
+        self._speedless = 0.0 if self.has_speed(measurement) else measurement.t - self._t_speeds
         if not self.sign_hypotheses:
             return super().filter_step(measurement)
         m = measurement
