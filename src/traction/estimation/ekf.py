@@ -172,13 +172,13 @@ class ContactEKF(KalmanPairEstimator):
             ``memory_rate`` per second: a token bucket that gains one reading per
             ``memory_length · l`` of travel, holds at most ``memory_burst / memory_length``,
             and pays for each moving step's reading with its weight, whether or not the
-            memory holds anything there yet (the factor on the reading's variance is
-            one over what it spends, at most 100; nothing is read while both wheels stand
-            still or with an empty bucket; after more than :data:`BUCKET_GAP` without a
-            speed reading, whose travel is a guess, it reads as per second and leaves the
-            bucket as it is). A pair that keeps up
-            with one reading per step reads the memory exactly as counted per second; one
-            crawling for longer than the bucket lasts reads it per distance. 1 wheelbase by
+            memory holds anything there yet (the factor on the reading's variance is one
+            over what it spends, at most 100; nothing is read while both wheels stand still
+            or with an empty bucket; after more than :data:`BUCKET_GAP` without a speed
+            reading, whose travel is a guess, it reads as per second and leaves the bucket
+            as it is). A pair that keeps up with one reading per step reads the memory
+            exactly as counted per second; one crawling for longer than the bucket lasts
+            reads it per distance. 1 wheelbase by
             default (the rover chain too, with ``memory_length`` 0.0071); None for no bucket,
             each reading paid for as travelled (docs/results/estimation-memory-speed.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
