@@ -646,10 +646,10 @@ class EKFChain(ChainEstimator):
     counted per second, as before session 28, the memory weighs more per wheelbase the
     slower the rover, and at the Sojourner's 0.04 wheelbases a second the loop it closes
     (the front wheel writes, the middle wheel reads it a wheelbase later, the pair hands it
-    back) ran away. 0.0071 is
-    what the per-second count gives the fsrl-microrover's bogie at 0.05 m/s, and the bucket
-    (a wheelbase's worth of readings, 141, about 2.8 s of full-weight readings at 50 Hz)
-    lets brief slow moments read as per second: on the fsrl-microrover's presets the
+    back) ran away. 0.0071 is what the per-second count gives the fsrl-microrover's bogie at
+    0.05 m/s, and the bucket (a wheelbase's worth of readings, 141, about 2.8 s of
+    full-weight readings at 50 Hz) lets brief slow moments read as per second: on the
+    fsrl-microrover's presets the
     closed-loop results are unchanged (on ``rough`` per distance alone cost 55 % of slip),
     while the Sojourner climbs its incline on every seed (docs/results/closed-loop-stall.md,
     docs/results/estimation-memory-speed.md).

@@ -151,9 +151,9 @@ class ContactEKF(KalmanPairEstimator):
             repeat the same cells' errors, and the pair would converge to them (the Sojourner
             stalled at a face: docs/results/closed-loop-stall.md). None to read every sample
             fully (standing too, with ``memory_length`` None; the way before session 10).
-            With ``memory_length`` and
-            ``memory_burst`` (the defaults) it caps how fast the saved readings are spent, so
-            a pair that keeps up reads the memory as counted per second.
+            With ``memory_length`` and ``memory_burst`` (the defaults) it caps how fast the
+            saved readings are spent, so a pair that keeps up reads the memory as counted per
+            second.
         memory_length: Pay for the memory by distance: one full reading per this fraction
             of the wheelbase of travel (dimensionless); None (with ``memory_burst`` None) to
             count it per second alone (``memory_rate``), the way before session 28. A
@@ -178,9 +178,9 @@ class ContactEKF(KalmanPairEstimator):
             reading, whose travel is a guess, it reads as per second and leaves the bucket
             as it is). A pair that keeps up with one reading per step reads the memory
             exactly as counted per second; one crawling for longer than the bucket lasts
-            reads it per distance. 1 wheelbase by
-            default (the rover chain too, with ``memory_length`` 0.0071); None for no bucket,
-            each reading paid for as travelled (docs/results/estimation-memory-speed.md).
+            reads it per distance. 1 wheelbase by default (the rover chain too, with
+            ``memory_length`` 0.0071); None for no bucket, each reading paid for as travelled
+            (docs/results/estimation-memory-speed.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -394,8 +394,6 @@ class ContactEKF(KalmanPairEstimator):
             if memory_burst is None or memory_length is None
             else float(memory_burst) / float(memory_length)
         )
-        #: Readings saved up in the bucket.
-        self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
         #: Seconds since the last row with a wheel speed, 0 on a row with one (set by
         #: :meth:`filter_step`; NaN before any).
         self._speedless = 0.0
@@ -527,6 +525,7 @@ class ContactEKF(KalmanPairEstimator):
         #: The last step's time step [s] (:meth:`elapsed`).
         self._step_dt = 0.0
         self.memory.clear()
+        #: Readings saved up in the memory bucket (full at the start).
         self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
         self.stops.clear()
         self._hypotheses: list[_Hypothesis] = []
@@ -843,24 +842,23 @@ class ContactEKF(KalmanPairEstimator):
         counted = self.chord_distance is not None or self.memory_distance is not None
         travel = self._travel(dt) if counted else 0.0
         self._chord_var = self._chord_step(travel)
-        if self.memory_distance is not None and self.memory_bucket is not None:
-            repeated = t == self._memory_stamp
-            self._memory_stamp = t
-            self._memory_weakening = self._spend_memory(dt, travel, self.memory_distance, repeated)
-            return dt
-        if self.memory_distance is not None:
-            self._memory_weakening, self._memory_travel = self._per_distance(
-                self._memory_travel + travel, self.memory_distance
-            )
-            return dt
-        # A repeated time stamp (dt = 0 after the first step) reads the same ground again, and
-        # so does every step while both wheels stand still: weighed per second, such a reading
-        # adds nothing (None: no memory reading this step).
-        same_ground = self.memory_rate is not None and (
-            t == self._memory_stamp or self.stops.both_stopped
-        )
+        # A repeated time stamp (dt = 0 after the first step) reads the same ground again.
+        repeated = t == self._memory_stamp
         self._memory_stamp = t
-        self._memory_weakening = None if same_ground else reading_weakening(dt, self.memory_rate)
+        length, bucket = self.memory_distance, self.memory_bucket
+        if length is not None and bucket is not None:
+            self._memory_weakening = self._spend_memory(dt, travel, length, bucket, repeated)
+        elif length is not None:
+            self._memory_weakening, self._memory_travel = self._per_distance(
+                self._memory_travel + travel, length
+            )
+        else:
+            # So does every step while both wheels stand still: weighed per second, such a
+            # reading adds nothing (None: no memory reading this step).
+            same_ground = self.memory_rate is not None and (repeated or self.stops.both_stopped)
+            self._memory_weakening = (
+                None if same_ground else reading_weakening(dt, self.memory_rate)
+            )
         return dt
 
     def _travel(self, dt: float) -> float:
@@ -874,11 +872,11 @@ class ContactEKF(KalmanPairEstimator):
         return 0.5 * (abs(v1) + abs(v2)) * dt
 
     def _spend_memory(
-        self, dt: float, travel: float, length: float, repeated: bool
+        self, dt: float, travel: float, length: float, bucket: float, repeated: bool
     ) -> float | None:
         """The memory bucket (``memory_burst``) over a step of ``dt`` [s] and ``travel``
         [m], for one reading per ``length`` [m]: gain ``travel / length`` readings (up to
-        the bucket's size) and spend this step's reading's weight, at most
+        ``bucket``) and spend this step's reading's weight, at most
         ``memory_rate · dt`` (1 at or below that rate). Return the factor on the reading's
         variance, one over its weight, or None not to read: both wheels standing, a
         ``repeated`` time stamp, or less than 1/100 of a reading in the bucket. A row
@@ -892,7 +890,6 @@ class ContactEKF(KalmanPairEstimator):
         long_gap = not self._speedless <= BUCKET_GAP  # (NaN: no speed yet)
         if long_gap or dt <= 0.0:  # (dt 0 unrepeated: a filter's first step)
             return reading_weakening(dt, self.memory_rate)
-        bucket = self.memory_bucket if self.memory_bucket is not None else 0.0
         tokens = min(bucket, self._memory_tokens + travel / length)
         weight = min(1.0 / reading_weakening(dt, self.memory_rate), tokens)
         if weight * _CHORD_MAX_WEAKENING < 1.0:
