@@ -653,6 +653,16 @@ class EKFChain(ChainEstimator):
     closed-loop results are unchanged (on ``rough`` per distance alone cost 55 % of slip),
     while the Sojourner climbs its incline on every seed (docs/results/closed-loop-stall.md,
     docs/results/estimation-memory-speed.md).
+
+    The bogie filter takes each remembered angle less the offset it learns over a wheelbase
+    of travel (``memory_offset_length`` 1.0, see :class:`~traction.estimation.ekf.ContactEKF`;
+    off in the pair filter), so the memory hands the middle wheel the ground's shape and
+    not the level of the front wheel's errors, which the loop passed on. On the Sojourner's
+    incline (12 seeds) the mean slip went from 0.0391 to 0.0321 (`flat` 0.0351), on its rough
+    ground from 0.0118 to 0.0113; on the fsrl-microrover's ``step`` from 0.0213 to 0.0199 (20
+    seeds), ``rough`` 0.0098 → 0.0099 (40 seeds), the other three presets level. Shorter
+    offset lengths helped the Sojourner more and cost ``rough`` (0.25: 0.0305 and 0.0111;
+    0.1: 0.0285 and 0.0122).
     """
 
     name = "ekf"
@@ -665,6 +675,7 @@ class EKFChain(ChainEstimator):
             "chord_length": 0.1,
             "memory_length": 0.0071,
             "memory_burst": 1.0,
+            "memory_offset_length": 1.0,
         }
     )
     default_initial_angle_std = math.radians(10.0)

@@ -181,6 +181,16 @@ class ContactEKF(KalmanPairEstimator):
             reads it per distance. 1 wheelbase by default (the rover chain too, with
             ``memory_length`` 0.0071); None for no bucket, each reading paid for as travelled
             (docs/results/estimation-memory-speed.md).
+        memory_offset_length: Take each remembered angle less its learned offset: the
+            travel, as a fraction of the wheelbase (dimensionless), over which a wheel's
+            memory readings learn their mean disagreement with the filter's predicted angle
+            (an exponential mean, :meth:`_learn_offset`). The memory then hands the wheel
+            the terrain's shape and leaves its level to the wheel's own sensors; the loop it
+            closes around the pair passes on slow errors, the level's, wheelbase after
+            wheelbase. None (off) by default: on the benchmark 1.0 cost the rear wheel
+            0.03° (6 seeds, 0.86° against 0.83°). The rover chain sets 1.0, which lowered
+            the Sojourner's slip on its incline by 18 % and left the fsrl-microrover's
+            presets level or better (docs/results/closed-loop-stall.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
@@ -300,6 +310,7 @@ class ContactEKF(KalmanPairEstimator):
         chord_gate: float | None = None,
         memory_length: float | None = 0.004,
         memory_burst: float | None = 1.0,
+        memory_offset_length: float | None = None,
         speed_scale_std: float | None = SPEED_SCALE_STD,
         speed_scale_psd: float | None = None,
         speed_scale_mean: float | None = None,
@@ -323,6 +334,11 @@ class ContactEKF(KalmanPairEstimator):
             *((("chord_length", chord_length),) if chord_length is not None else ()),
             *((("memory_length", memory_length),) if memory_length is not None else ()),
             *((("memory_burst", memory_burst),) if memory_burst is not None else ()),
+            *(
+                (("memory_offset_length", memory_offset_length),)
+                if memory_offset_length is not None
+                else ()
+            ),
             *((("chord_gate", chord_gate),) if chord_gate is not None else ()),
             *((("memory_rate", memory_rate),) if memory_rate is not None else ()),
             *((("speed_scale_std", speed_scale_std),) if speed_scale_std is not None else ()),
@@ -388,6 +404,11 @@ class ContactEKF(KalmanPairEstimator):
                 f"({memory_length!r}): a bucket that holds less than one reading would weaken "
                 "every reading (or never read the memory); pass memory_burst=none for no bucket"
             )
+        #: The travel [m] over which the remembered angles' offset is learned (None: read
+        #: them as remembered; ``memory_offset_length`` times the wheelbase).
+        self.memory_offset_distance = (
+            None if memory_offset_length is None else float(memory_offset_length) * wheelbase
+        )
         #: The most memory readings the bucket holds (None: no bucket; ``memory_burst``).
         self.memory_bucket = (
             None
@@ -527,6 +548,10 @@ class ContactEKF(KalmanPairEstimator):
         self.memory.clear()
         #: Readings saved up in the memory bucket (full at the start).
         self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
+        #: Per wheel (rear, front): the remembered angles' learned offset from the filter's
+        #: [rad] (``memory_offset_length``), and the travel [m] since it was last updated.
+        self._memory_offset = [0.0, 0.0]
+        self._offset_travel = [0.0, 0.0]
         self.stops.clear()
         self._hypotheses: list[_Hypothesis] = []
         #: The leading wheel's angle index (front going forward, rear reversing); it changes
@@ -639,7 +664,8 @@ class ContactEKF(KalmanPairEstimator):
         stack = self._stacks[0]
         pitch = float(kf.x[_A, 0])
         self._chord_var_checked = self._checked_chord_var(pitch)
-        self._stack_rows(stack, kf, m, self._memory_readings(pitch))
+        readings = self._memory_readings(pitch, float(kf.x[_G1, 0]), float(kf.x[_G2, 0]))
+        self._stack_rows(stack, kf, m, readings)
         rejected = self.gate.update(m.t, ((stack, kf),))
         if self.slip_test:
             density = _pitch_density(stack, kf)
@@ -731,23 +757,73 @@ class ContactEKF(KalmanPairEstimator):
         """
         return 0.0 if self.stops.stopped(wheel) else v
 
-    def _memory_readings(self, pitch: float) -> list[_Reading]:
+    def _memory_readings(
+        self, pitch: float, angle_rear: float, angle_front: float
+    ) -> list[_Reading]:
         """What the terrain memory holds for each wheel's current position, given the pitch
-        [rad] that places the front wheel (empty without memory or before any record)."""
+        [rad] that places the front wheel and the predicted angles [rad] (empty without
+        memory or before any record).
+
+        With ``memory_offset_length`` each remembered angle is read less its learned offset
+        (:meth:`_learn_offset`)."""
         weaken = self._memory_weakening
         if not self.use_memory or weaken is None:
+            self._forget_offsets(set())
             return []
         lag = self.odometry_std * self.wheelbase
         front = self._front_x(pitch)
         out: list[_Reading] = []
-        for wheel, pos, g, k in ((0, self._x_rear, _G1, _K1), (1, front, _G2, _K2)):
+        read: set[int] = set()
+        for wheel, pos, g, k, angle in (
+            (0, self._x_rear, _G1, _K1, angle_rear),
+            (1, front, _G2, _K2, angle_front),
+        ):
             seen = self.memory.read(wheel, pos)
             if seen is not None:
                 gamma, gvar, kappa, kvar = seen
+                if self.memory_offset_distance is not None:
+                    gamma -= self._learn_offset(wheel, gamma - angle, self.memory_offset_distance)
+                    read.add(wheel)
                 inflate = self.memory_inflation
                 gvar = weaken * (inflate * gvar + (kappa * lag) ** 2)
                 out.append((g, k, gamma, gvar, kappa, weaken * (inflate * kvar)))
+        self._forget_offsets(read)
         return out
+
+    def _learn_offset(self, wheel: int, disagreement: float, length: float) -> float:
+        """The remembered angles' offset [rad] for ``wheel`` (0 rear, 1 front) to take off
+        this step's reading, and learn from its ``disagreement`` [rad] (the remembered angle
+        less the predicted one): an exponential mean over ``length`` [m] of travel.
+
+        The memory closes a loop around the pair: the front wheel writes its estimate, the
+        rear wheel reads it a wheelbase later, and the pair's rules between the two angles
+        hand the rear wheel's error back to the front. An error the loop passes on whole,
+        wheelbase after wheelbase, is a slow one, the level of the remembered angles rather
+        than the terrain's shape under a wheel. Taking off their mean disagreement with the
+        filter over the last ``length`` of travel keeps the shape, which the memory is for,
+        and leaves the level to the wheels' own sensors. (The offset's own error, a small
+        share of the reading's when ``length`` spans many readings, is not added to its
+        variance.)"""
+        offset = self._memory_offset[wheel]
+        travel = self._offset_travel[wheel]
+        self._offset_travel[wheel] = 0.0
+        rate = -math.expm1(-travel / length)
+        self._memory_offset[wheel] = offset + rate * (disagreement - offset)
+        return offset
+
+    def _forget_offsets(self, read: set[int]) -> None:
+        """Let the learned offset of each wheel not in ``read`` (0 rear, 1 front: the wheels
+        with a memory reading this step) fade over its travel since its last reading, and
+        count that travel as spent: a wheel back on remembered ground after a stretch without
+        readings starts learning afresh from its first reading, which alone is noise."""
+        length = self.memory_offset_distance
+        if length is None:
+            return
+        for wheel in (0, 1):
+            if wheel not in read:
+                travel = self._offset_travel[wheel]
+                self._offset_travel[wheel] = 0.0
+                self._memory_offset[wheel] *= math.exp(-travel / length)
 
     def _checked_chord_var(self, pitch: float) -> float | None:
         """The chord rule's variance [rad²] this step after the terrain memory's check, given
@@ -839,8 +915,14 @@ class ContactEKF(KalmanPairEstimator):
         do)."""
         dt = super().elapsed(t)
         self._step_dt = dt
-        counted = self.chord_distance is not None or self.memory_distance is not None
+        counted = (
+            self.chord_distance is not None
+            or self.memory_distance is not None
+            or self.memory_offset_distance is not None
+        )
         travel = self._travel(dt) if counted else 0.0
+        self._offset_travel[0] += travel
+        self._offset_travel[1] += travel
         self._chord_var = self._chord_step(travel)
         # A repeated time stamp (dt = 0 after the first step) reads the same ground again.
         repeated = t == self._memory_stamp
@@ -1012,8 +1094,12 @@ class ContactEKF(KalmanPairEstimator):
             self._lead = _G2 if speed > 0 else _G1
         # Every component reads the memory at the same place (the mixture's front position), so
         # that all weigh the same measurements. (A split preserves the mixture's mean pitch.)
-        pitch = sum(math.exp(h.log_weight) * float(h.kf.x[_A, 0]) for h in hs)
-        readings = self._memory_readings(pitch)
+        weights = [math.exp(h.log_weight) for h in hs]
+        pitch, angle_rear, angle_front = (
+            sum(w * float(h.kf.x[i, 0]) for w, h in zip(weights, hs, strict=True))
+            for i in (_A, _G1, _G2)
+        )
+        readings = self._memory_readings(pitch, angle_rear, angle_front)
         self._chord_var_checked = self._checked_chord_var(pitch)
         # Split a lone component whose leading sign is uncertain (the halves share its prior),
         # unless the leading wheel is back on remembered ground, whose reading fixes the sign.
