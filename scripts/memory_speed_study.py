@@ -24,8 +24,11 @@ Configurations: the memory off; counted per second (``memory_rate`` 50 Hz, the p
 filter's default, and the chain's before session 28); counted per distance,
 ``memory_length`` 0.004 wheelbases (the weight per wheelbase the per-second count gives on
 the 1 m planar benchmark, where the memory's weights were tuned) and 0.0071 (what it gives
-the fsrl-microrover's bogie at 0.05 m/s); and 0.0071 with a bucket of one wheelbase's
-readings (``memory_burst`` 1), the chain's default since session 28.
+the fsrl-microrover's bogie at 0.05 m/s); 0.0071 with a bucket of one wheelbase's
+readings (``memory_burst`` 1), the chain's default in session 28; and that, with each
+remembered angle taken less the offset learned over a wheelbase of travel
+(``memory_offset_length`` 1), the chain's default since session 29. The others leave the
+offset out.
 
 RMS error [deg] after the first 5 s, rear (middle wheel) / front, mean ± std over seeds.
 
@@ -64,12 +67,14 @@ VEHICLES: tuple[tuple[str, str, float], ...] = (
 )
 TERRAINS = ("incline", "undulating", "rough")
 #: (label, ContactEKF settings on top of the chain's)
+_NO_OFFSET = {"memory_offset_length": None}
 CONFIGS: tuple[tuple[str, dict[str, object]], ...] = (
     ("memory off", {"memory": False}),
-    ("per second", {"memory_length": None, "memory_burst": None}),
-    ("per distance 0.004", {"memory_length": 0.004, "memory_burst": None}),
-    ("per distance 0.0071", {"memory_length": 0.0071, "memory_burst": None}),
-    ("0.0071 with a 1-wheelbase bucket (the chain's)", {}),
+    ("per second", {"memory_length": None, "memory_burst": None, **_NO_OFFSET}),
+    ("per distance 0.004", {"memory_length": 0.004, "memory_burst": None, **_NO_OFFSET}),
+    ("per distance 0.0071", {"memory_length": 0.0071, "memory_burst": None, **_NO_OFFSET}),
+    ("0.0071 with a 1-wheelbase bucket (the chain's in session 28)", _NO_OFFSET),
+    ("the same, less a 1-wheelbase offset (the chain's)", {}),
 )
 DISTANCE = 1.3  # [m]
 DT = 0.02  # [s]

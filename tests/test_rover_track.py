@@ -275,8 +275,15 @@ def test_a_radius_search_cut_short_by_the_travel_gives_no_verdict(undulating: Ro
 def test_a_metre_of_driving_pins_the_radius_though_smaller_radii_are_not_judged() -> None:
     """On 1.0 m the radii below about 0.7 of the wheel's travel too little to be judged, but
     the residual has clearly turned back up above that cut-off: the radius is found and a
-    wrong one warned about (a rule that wanted the probe at best / 1.4 judged lost these)."""
-    log = _trial_log("undulating", 1.0, seed=1)
+    wrong one warned about (a rule that wanted the probe at best / 1.4 judged lost these).
+
+    A metre of the rough preset: there the residual at 1.4 times the radius found is 2.2-2.4
+    times the best (the verdict needs 1.5). On a metre of `undulating`, which this test drove
+    until session 29, it is only 1.49-1.55 times the best for the same seed with `ekf`,
+    `flat` or the true angles driving, so a verdict there hangs on the trial's last digits
+    (the session-29 bogie filter's change to the closed loop turned two of them into no
+    verdict)."""
+    log = _trial_log("rough", 1.0, seed=1)
     for scale in (1.0, 0.7, 1.5):
         given = replace(ROVER, wheel_radius=scale * ROVER.wheel_radius)
         fit = wheel_radius_fit(log, given)

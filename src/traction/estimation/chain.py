@@ -657,12 +657,16 @@ class EKFChain(ChainEstimator):
     The bogie filter takes each remembered angle less the offset it learns over a wheelbase
     of travel (``memory_offset_length`` 1.0, see :class:`~traction.estimation.ekf.ContactEKF`;
     off in the pair filter), so the memory hands the middle wheel the ground's shape and
-    not the level of the front wheel's errors, which the loop passed on. On the Sojourner's
-    incline (12 seeds) the mean slip went from 0.0391 to 0.0321 (`flat` 0.0351), on its rough
-    ground from 0.0118 to 0.0113; on the fsrl-microrover's ``step`` from 0.0213 to 0.0199 (20
-    seeds), ``rough`` 0.0098 → 0.0099 (40 seeds), the other three presets level. Shorter
-    offset lengths helped the Sojourner more and cost ``rough`` (0.25: 0.0305 and 0.0111;
-    0.1: 0.0285 and 0.0122).
+    not the level of the front wheel's errors, which the loop passed on. Mean slip, before
+    and after (docs/results/closed-loop-stall.md, session 29): the Sojourner's incline
+    0.0399 → 0.0353 (24 seeds; paired, −0.0045 ± 0.0052, lower on 17 of 24), its rough
+    ground and step level (0.0118 → 0.0117, 0.0904 → 0.0897, 12 seeds); the
+    fsrl-microrover's ``rough`` 0.0098 → 0.0093 (40 seeds; paired, −0.0005 ± 0.0006, lower
+    on 26 of 40), ``step`` 0.0213 → 0.0204, the
+    other three presets level (20 seeds); ``rough-faults`` 0.0210 → 0.0127 (10 seeds, all
+    of it seed 9's, which no longer slips much). Shorter lengths helped the Sojourner more
+    and cost ``rough`` (a first version, 20 seeds of ``rough`` and 12 of the incline: 0.25
+    gave 0.0111 and 0.0305, 0.1 gave 0.0122 and 0.0285).
     """
 
     name = "ekf"

@@ -187,10 +187,13 @@ class ContactEKF(KalmanPairEstimator):
             (an exponential mean, :meth:`_learn_offset`). The memory then hands the wheel
             the terrain's shape and leaves its level to the wheel's own sensors; the loop it
             closes around the pair passes on slow errors, the level's, wheelbase after
-            wheelbase. None (off) by default: on the benchmark 1.0 cost the rear wheel
-            0.03° (6 seeds, 0.86° against 0.83°). The rover chain sets 1.0, which lowered
-            the Sojourner's slip on its incline by 18 % and left the fsrl-microrover's
-            presets level or better (docs/results/closed-loop-stall.md).
+            wheelbase. A wheel's first reading after a stretch without any starts the
+            learning afresh (the offset fades over travel without readings). None (off) by
+            default: on the benchmark 1.0 cost the rear wheel 0.03° (6 seeds, 0.86° against
+            0.83°), and the front gained 0.01°. The rover chain sets 1.0: in closed loop
+            the Sojourner's incline slipped 12 % less (24 seeds), the fsrl-microrover's
+            ``rough`` 5 % less (40 seeds; both within about one paired 95 % interval), and
+            nothing slipped more (docs/results/closed-loop-stall.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
