@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -644,22 +645,34 @@ def test_a_memory_bucket_stops_a_crawling_pair_following_its_own_memory() -> Non
     assert every_other < 1.3 * rms["off"], (every_other, rms)
 
 
-def test_a_memory_offset_learns_a_wrong_remembered_level_and_takes_it_off() -> None:
+@pytest.mark.parametrize(
+    ("sign_hypotheses", "spacing"),
+    [(False, 0.0025), (True, 0.0025), (False, 0.004)],
+)
+def test_a_memory_offset_learns_a_wrong_remembered_level_and_takes_it_off(
+    sign_hypotheses: bool, spacing: float
+) -> None:
     """With ``memory_offset_length`` the remembered angles' mean disagreement with the filter
     is learned over that much travel and taken off each reading. Ground remembered 10 deg
     below the truth, driven over for 0.2 m (2.7 offset lengths): the learned offset is
     within 1.5 deg of the -10 deg, and the rear estimate follows the wrong level by at least
-    0.5 deg less than without the offset (seeds 0-3: 0.31, 1.12, 0.31, 0.92 deg without,
-    -0.49, 0.30, -0.51, 0.11 deg with)."""
+    0.5 deg less than without the offset (seeds 0-3, one hypothesis: 0.31, 1.12, 0.31,
+    0.92 deg without, -0.49, 0.30, -0.51, 0.11 deg with). The same with the sign mixture,
+    and with the ground remembered every 4 mm, so that the rear wheel finds two written
+    3 mm cells on 17 of the 50 steps only: a version that let the travel between readings
+    fade the offset instead of counting towards it learned -3.0 deg there (the pull is not
+    compared there: read on a third of the steps, the memory pulls less to begin with)."""
     noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
     wrong = math.radians(-10.0)
     for seed in range(4):
         pulled, offset = {}, {}
         for length in (None, 0.25):
             rng = np.random.default_rng(seed)
-            est = ContactEKF(0.3, noise, memory_offset_length=length, sign_hypotheses=False)
-            for k in range(400):
-                est.memory.write(1, 0.0025 * k, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
+            est = ContactEKF(
+                0.3, noise, memory_offset_length=length, sign_hypotheses=sign_hypotheses
+            )
+            for k in range(round(1.0 / spacing)):
+                est.memory.write(1, spacing * k, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
             for k in range(50):  # 0.2 m at 0.2 m/s
                 v = 0.2 + 0.002 * rng.standard_normal(2)
                 pitch = noise.pitch_std * rng.standard_normal()
@@ -667,35 +680,64 @@ def test_a_memory_offset_learns_a_wrong_remembered_level_and_takes_it_off() -> N
             pulled[length] = -math.degrees(e.gamma_rear)
             offset[length] = math.degrees(est._memory_offset[0])
         assert offset[None] == 0.0 and offset[0.25] == pytest.approx(-10.0, abs=1.5), offset
-        assert pulled[0.25] < pulled[None] - 0.5, (seed, pulled)
+        if spacing < 0.003:  # (read on a third of the steps, the memory pulls less anyway)
+            assert pulled[0.25] < pulled[None] - 0.5, (seed, pulled)
     with pytest.raises(ConfigError, match="memory_offset_length must be a number > 0"):
         ContactEKF(0.3, noise, memory_offset_length=0.0)
+
+
+def _drive_flat(
+    est: ContactEKF, rng: np.random.Generator, clock: Iterator[int], steps: int
+) -> None:
+    """``steps`` 50 Hz steps of a pair at 0.2 m/s on flat ground (pitch 0.5 deg, speeds
+    0.002 m/s of noise); ``clock`` numbers them."""
+    for _ in range(steps):
+        v = 0.2 + 0.002 * rng.standard_normal(2)
+        pitch = math.radians(0.5) * rng.standard_normal()
+        est.step(PairMeasurement(0.02 * next(clock), pitch, *v))
+
+
+def test_a_memory_offset_fades_over_a_stretch_without_readings() -> None:
+    """An offset learned over 0.2 m of ground remembered 10 deg low fades over the stretch
+    without readings that follows (the memory forgotten: the rear wheel reads again only on
+    the front wheel's new writes, a wheelbase on): by exp(-gap / length), 0.35 here (seeds
+    0-3: 0.36-0.39, the first reading back included). A reset clears it."""
+    noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        est = ContactEKF(0.3, noise, memory_offset_length=1.0, sign_hypotheses=False)
+        for k in range(400):
+            est.memory.write(1, 0.0025 * k, math.radians(-10.0), 4e-4, 0.0, 1.0)
+        clock = iter(range(1000))
+        _drive_flat(est, rng, clock, 50)
+        learned = est._memory_offset[0]
+        assert math.degrees(learned) < -3.0, learned
+        est.memory.clear()
+        while est.memory.read(0, est._x_rear) is None:
+            _drive_flat(est, rng, clock, 1)
+        _drive_flat(est, rng, clock, 1)  # the first reading back
+        assert 0.3 < est._memory_offset[0] / learned < 0.45, (seed, est._memory_offset)
+        est.reset()
+        assert est._memory_offset == [0.0, 0.0] and est._offset_travel == [0.0, 0.0]
 
 
 def test_a_memory_offset_starts_learning_at_the_first_reading() -> None:
     """The travel before a wheel's first memory reading (here the first 0.28 m, before the
     rear wheel reaches ground the front wheel has seen) does not count towards learning the
     offset: the first reading, 10 deg off, moves it by 0.13 deg (a version that counted that
-    travel took the whole -10 deg from this one reading), and the next 0.2 m of travel, 0.67
-    offset lengths, by 4.5 deg."""
+    travel took -6.2 deg from this one reading), and the next 0.2 m of travel, 0.67 offset
+    lengths, by 4.5 deg."""
     noise = SensorNoise(math.radians(0.5), 0.002, 0.01)
     rng = np.random.default_rng(0)
     est = ContactEKF(0.3, noise, memory_offset_length=1.0, sign_hypotheses=False)
-    steps = iter(range(1000))
-
-    def drive(n: int) -> None:
-        for _ in range(n):
-            v = 0.2 + 0.002 * rng.standard_normal(2)
-            pitch = noise.pitch_std * rng.standard_normal()
-            est.step(PairMeasurement(0.02 * next(steps), pitch, *v))
-
-    drive(70)
+    clock = iter(range(1000))
+    _drive_flat(est, rng, clock, 70)
     assert est.memory.read(0, est._x_rear) is None and est._memory_offset == [0.0, 0.0]
     for j in range(200):  # the ground ahead of the rear wheel "remembered" 10 deg low
         est.memory.write(1, est._x_rear + 0.0025 * j, math.radians(-10.0), 4e-4, 0.0, 1.0)
-    drive(1)
+    _drive_flat(est, rng, clock, 1)
     assert -0.5 < math.degrees(est._memory_offset[0]) < 0.0, est._memory_offset
-    drive(50)
+    _drive_flat(est, rng, clock, 50)
     assert -7.0 < math.degrees(est._memory_offset[0]) < -3.0, est._memory_offset
 
 

@@ -101,6 +101,11 @@ _CHORD_MAX_WEAKENING = 100.0
 #: predicted travel drifts in a long gap (5 s, as the speed check's
 #: :attr:`~traction.estimation.kalman.KalmanPairEstimator.SPEED_CHECK_GAP`).
 BUCKET_GAP = 5.0
+#: A wheel's memory readings more than this many memory cells of travel apart end a run of
+#: them, for the memory offset (``memory_offset_length``): the offset fades over the gap and
+#: the first reading back counts only its own step's travel. Closer readings (a log whose
+#: step is longer than a cell reads the memory only on some steps) count every metre between.
+_OFFSET_GAP_CELLS = 4
 
 
 def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float | None:
@@ -187,10 +192,11 @@ class ContactEKF(KalmanPairEstimator):
             (an exponential mean, :meth:`_learn_offset`). The memory then hands the wheel
             the terrain's shape and leaves its level to the wheel's own sensors; the loop it
             closes around the pair passes on slow errors, the level's, wheelbase after
-            wheelbase. A wheel's first reading after a stretch without any starts the
-            learning afresh (the offset fades over travel without readings). None (off) by
-            default: on the benchmark 1.0 cost the rear wheel 0.03° (6 seeds, 0.86° against
-            0.83°), and the front gained 0.01°. The rover chain sets 1.0: in closed loop
+            wheelbase. Over a stretch of more than four memory cells without readings (the
+            first wheelbase, where nothing is remembered yet) the offset fades, and the first
+            reading back counts only its own step's travel; shorter gaps count whole. None
+            (off) by default: on the benchmark 1.0 cost the rear wheel 0.03° (6 seeds, 0.86°
+            against 0.83°), and the front gained 0.01°. The rover chain sets 1.0: in closed loop
             the Sojourner's incline slipped 12 % less (24 seeds), the fsrl-microrover's
             ``rough`` 5 % less (40 seeds; both within about one paired 95 % interval), and
             nothing slipped more (docs/results/closed-loop-stall.md).
@@ -555,6 +561,8 @@ class ContactEKF(KalmanPairEstimator):
         #: [rad] (``memory_offset_length``), and the travel [m] since it was last updated.
         self._memory_offset = [0.0, 0.0]
         self._offset_travel = [0.0, 0.0]
+        #: This step's travel [m] (:meth:`elapsed`).
+        self._step_travel = 0.0
         self.stops.clear()
         self._hypotheses: list[_Hypothesis] = []
         #: The leading wheel's angle index (front going forward, rear reversing); it changes
@@ -771,12 +779,10 @@ class ContactEKF(KalmanPairEstimator):
         (:meth:`_learn_offset`)."""
         weaken = self._memory_weakening
         if not self.use_memory or weaken is None:
-            self._forget_offsets(set())
             return []
         lag = self.odometry_std * self.wheelbase
         front = self._front_x(pitch)
         out: list[_Reading] = []
-        read: set[int] = set()
         for wheel, pos, g, k, angle in (
             (0, self._x_rear, _G1, _K1, angle_rear),
             (1, front, _G2, _K2, angle_front),
@@ -786,17 +792,17 @@ class ContactEKF(KalmanPairEstimator):
                 gamma, gvar, kappa, kvar = seen
                 if self.memory_offset_distance is not None:
                     gamma -= self._learn_offset(wheel, gamma - angle, self.memory_offset_distance)
-                    read.add(wheel)
                 inflate = self.memory_inflation
                 gvar = weaken * (inflate * gvar + (kappa * lag) ** 2)
                 out.append((g, k, gamma, gvar, kappa, weaken * (inflate * kvar)))
-        self._forget_offsets(read)
         return out
 
     def _learn_offset(self, wheel: int, disagreement: float, length: float) -> float:
         """The remembered angles' offset [rad] for ``wheel`` (0 rear, 1 front) to take off
         this step's reading, and learn from its ``disagreement`` [rad] (the remembered angle
-        less the predicted one): an exponential mean over ``length`` [m] of travel.
+        less the predicted one): an exponential mean over ``length`` [m] of travel, each
+        reading weighted by the travel since the wheel's last one (see
+        :data:`_OFFSET_GAP_CELLS` for a gap between readings).
 
         The memory closes a loop around the pair: the front wheel writes its estimate, the
         rear wheel reads it a wheelbase later, and the pair's rules between the two angles
@@ -810,23 +816,15 @@ class ContactEKF(KalmanPairEstimator):
         offset = self._memory_offset[wheel]
         travel = self._offset_travel[wheel]
         self._offset_travel[wheel] = 0.0
+        step = self._step_travel
+        if travel - step > _OFFSET_GAP_CELLS * self.memory.cell:
+            # A stretch without readings before this step: the offset has faded over it, and
+            # this first reading back counts only its own step's travel (alone it is noise).
+            offset *= math.exp(-(travel - step) / length)
+            travel = step
         rate = -math.expm1(-travel / length)
         self._memory_offset[wheel] = offset + rate * (disagreement - offset)
         return offset
-
-    def _forget_offsets(self, read: set[int]) -> None:
-        """Let the learned offset of each wheel not in ``read`` (0 rear, 1 front: the wheels
-        with a memory reading this step) fade over its travel since its last reading, and
-        count that travel as spent: a wheel back on remembered ground after a stretch without
-        readings starts learning afresh from its first reading, which alone is noise."""
-        length = self.memory_offset_distance
-        if length is None:
-            return
-        for wheel in (0, 1):
-            if wheel not in read:
-                travel = self._offset_travel[wheel]
-                self._offset_travel[wheel] = 0.0
-                self._memory_offset[wheel] *= math.exp(-travel / length)
 
     def _checked_chord_var(self, pitch: float) -> float | None:
         """The chord rule's variance [rad²] this step after the terrain memory's check, given
@@ -914,8 +912,8 @@ class ContactEKF(KalmanPairEstimator):
 
     def elapsed(self, t: float) -> float:
         """As :meth:`KalmanPairEstimator.elapsed`, and advance the chord rule's travel (and the
-        memory's, with ``memory_length``): call it once per step (both filter-step paths
-        do)."""
+        memory's, with ``memory_length``, and the memory offset's, with
+        ``memory_offset_length``): call it once per step (both filter-step paths do)."""
         dt = super().elapsed(t)
         self._step_dt = dt
         counted = (
@@ -924,6 +922,7 @@ class ContactEKF(KalmanPairEstimator):
             or self.memory_offset_distance is not None
         )
         travel = self._travel(dt) if counted else 0.0
+        self._step_travel = travel
         self._offset_travel[0] += travel
         self._offset_travel[1] += travel
         self._chord_var = self._chord_step(travel)
