@@ -83,9 +83,10 @@ class RearOracle(ContactEKF):
         self._index = round((measurement.t - self._truth_t0) / self._truth_dt)
         return super().step(measurement)
 
-    def _memory_readings(self, pitch: float) -> list[Any]:
+    def _memory_readings(self, pitch: float, angle_rear: float, angle_front: float) -> list[Any]:
         rear, kappa = ekf_module._G1, ekf_module._K1
-        out = [r for r in super()._memory_readings(pitch) if r[0] != rear]
+        readings = super()._memory_readings(pitch, angle_rear, angle_front)
+        out = [r for r in readings if r[0] != rear]
         i = self._index
         out.append((rear, kappa, float(self._gamma[i]), 1e-10, float(self._kappa[i]), 1e-8))
         return out

@@ -6,17 +6,20 @@
 The ``undulating`` preset's closed-loop trial (traction-qp + ekf) is run with the control
 (and sensor) rate set to 20, 50, 100 and 200 Hz (physics at 400 Hz, or 200 Hz for the lower
 rates, the presets' own). The trial's angle error is the closed loop's; its sensor log is then
-replayed offline: through ``ekf`` with the terrain memory's per-second weighting turned off
-(``pair_params.memory_rate = None``: every sample's memory reading counted in full, as before
-session 10); through ``ekf`` on the same log cut to 50 Hz (every 2nd or 4th row), the
-comparison on one and the same run; and through ``ekf --smooth``. Angle RMS [deg] over the rows
-where a wheel touches the ground, the mean of the six wheels; mean ± std over seeds.
+replayed offline: through ``ekf`` with the terrain memory's weighting turned off
+(``pair_params.memory_rate``, ``memory_length`` and ``memory_burst`` None: every sample's
+memory reading counted in full, as before session 10; ``memory_rate`` None alone no longer
+does that, since the chain pays for its readings from a bucket); through ``ekf`` on the same
+log cut to 50 Hz (every 2nd or 4th row), the comparison on one and the same run; and through
+``ekf --smooth``. Angle RMS [deg] over the rows where a wheel touches the ground, the mean of
+the six wheels; mean ± std over seeds.
 
 A second table runs the pair filter alone on the pair benchmark's kind of log (the terrain of
 ``tests/conftest.py``, l = 1 m, 0.2 m/s, 30 s, σα = 3°, σv = 0.002 m/s, a 0.01 rad/s gyro,
 R = 1.5² of the noise), sampled at 50 and 200 Hz, with the rover chain's pair settings and with
-``ekf``'s own defaults, the memory weighted per second (50 Hz) or read in full: RMS after 5 s,
-rear / front, mean over the seeds.
+``ekf``'s own defaults, the memory paid for from its bucket (the default since session 28),
+weighted per second (50 Hz) or read in full: RMS after 5 s, rear / front, mean over the
+seeds.
 """
 
 from __future__ import annotations
@@ -51,6 +54,14 @@ COLUMNS = (
     "closed-loop mean slip",
 )
 #: Pair settings: label -> ekf parameters.
+#: The memory counted in full at every sample (no per-second weight, no bucket).
+IN_FULL = {"memory_rate": None, "memory_length": None, "memory_burst": None}
+#: The pair table's ways of counting the memory: ContactEKF settings on top of the pair's.
+MEMORY_COUNTS: dict[str, dict[str, float | None]] = {
+    "bucket (default)": {},
+    "per second": {"memory_rate": 50.0, "memory_length": None, "memory_burst": None},
+    "in full": IN_FULL,
+}
 PAIR_SETTINGS = {
     "the rover chain's": {
         "curvature_psd": 0.15,
@@ -76,7 +87,7 @@ def run_one(job: Job) -> tuple[float, int, tuple[float, ...]]:
         raise RuntimeError(f"{rate} Hz seed {seed}: {result.summary.error}")
     log = series.sensor_log()
     rover = PRESETS[sc.rover]
-    old = ESTIMATORS.make("ekf", rover, series.sensor_noise, pair_params={"memory_rate": None})
+    old = ESTIMATORS.make("ekf", rover, series.sensor_noise, pair_params=dict(IN_FULL))
     offline = run_rover_estimator(old, log)
     every = round(rate / 50.0)
     if every >= 2:
@@ -110,10 +121,10 @@ def _every(log: RoverLog, k: int) -> RoverLog:
 
 
 def run_pair(
-    job: tuple[float, str, float | None, int],
+    job: tuple[float, str, str, int],
 ) -> tuple[tuple[float, str, str], float, float]:
     """((rate, settings, memory), rear RMS, front RMS) [deg] of one seed (second table)."""
-    rate, settings, memory_rate, seed = job
+    rate, settings, memory, seed = job
     profile = Sines.of([0.165, 0.055, 0.022], [6.0, 2.9, 1.6], [0.0, 1.0, 2.5])
     truth = PlanarPair(profile, wheelbase=1.0, wheel_radius=0.1).trajectory(
         np.arange(0.0, 30.0, 1.0 / rate), 0.2
@@ -121,10 +132,9 @@ def run_pair(
     noise = SensorNoise(math.radians(3.0), 0.002, 0.01)
     log = measure(truth, noise, np.random.default_rng(seed))
     est = PAIR_ESTIMATORS.make(
-        "ekf", 1.0, noise.scaled(1.5), memory_rate=memory_rate, **PAIR_SETTINGS[settings]
+        "ekf", 1.0, noise.scaled(1.5), **PAIR_SETTINGS[settings], **MEMORY_COUNTS[memory]
     )
     rear, front = est.run(log).rms_error(log, 5.0)
-    memory = "per second" if memory_rate is not None else "in full"
     return (rate, settings, memory), math.degrees(rear), math.degrees(front)
 
 
@@ -135,7 +145,7 @@ def main() -> None:
         (rate, settings, memory, seed)
         for rate in (50.0, 200.0)
         for settings in PAIR_SETTINGS
-        for memory in (50.0, None)
+        for memory in MEMORY_COUNTS
         for seed in range(args.seeds)
     ]
     with mp.Pool(args.workers) as pool:
@@ -171,7 +181,7 @@ def main() -> None:
         "|---|---|---|---|",
     ]
     for settings in PAIR_SETTINGS:
-        for memory in ("per second", "in full"):
+        for memory in MEMORY_COUNTS:
             cells = []
             for rate in (50.0, 200.0):
                 rear, front = np.mean(pairs[(rate, settings, memory)], axis=0)

@@ -659,14 +659,14 @@ class EKFChain(ChainEstimator):
     off in the pair filter), so the memory hands the middle wheel the ground's shape and
     not the level of the front wheel's errors, which the loop passed on. Mean slip, before
     and after (docs/results/closed-loop-stall.md, session 29): the Sojourner's incline
-    0.0399 → 0.0353 (24 seeds; paired, −0.0045 ± 0.0052, lower on 17 of 24), its rough
-    ground and step level (0.0118 → 0.0117, 0.0904 → 0.0897, 12 seeds); the
-    fsrl-microrover's ``rough`` 0.0098 → 0.0093 (40 seeds; paired, −0.0005 ± 0.0006, lower
-    on 26 of 40), ``step`` 0.0213 → 0.0204, the
-    other three presets level (20 seeds); ``rough-faults`` 0.0210 → 0.0127 (10 seeds, all
-    of it seed 9's, which no longer slips much). Shorter lengths helped the Sojourner more
-    and cost ``rough`` (a first version, 20 seeds of ``rough`` and 12 of the incline: 0.25
-    gave 0.0111 and 0.0305, 0.1 gave 0.0122 and 0.0285).
+    0.0399 → 0.0346 (24 seeds; paired, −0.0053 ± 0.0050, lower on 18 of 24), its rough
+    ground and step level (0.0118 → 0.0114, 0.0904 → 0.0889, 12 seeds); the
+    fsrl-microrover's ``rough`` 0.0098 → 0.0101 (40 seeds; paired, +0.0003 ± 0.0006),
+    ``step`` 0.0213 → 0.0201, the other three presets level (20 seeds); ``rough-faults``
+    0.0210 → 0.0139 (10 seeds: seed 9, which had slipped much, 0.0898 → 0.0113; the other
+    nine 0.0134 → 0.0141). Shorter lengths helped the Sojourner more and cost ``rough``
+    (a first version, 20 seeds of ``rough`` and 12 of the incline: 0.25 gave 0.0111 and
+    0.0305, 0.1 gave 0.0122 and 0.0285).
     """
 
     name = "ekf"

@@ -197,9 +197,9 @@ class ContactEKF(KalmanPairEstimator):
             reading back counts only its own step's travel; shorter gaps count whole. None
             (off) by default: on the benchmark 1.0 cost the rear wheel 0.03° (6 seeds, 0.86°
             against 0.83°), and the front gained 0.01°. The rover chain sets 1.0: in closed loop
-            the Sojourner's incline slipped 12 % less (24 seeds), the fsrl-microrover's
-            ``rough`` 5 % less (40 seeds; both within about one paired 95 % interval), and
-            nothing slipped more (docs/results/closed-loop-stall.md).
+            the Sojourner's incline slipped 13 % less (24 seeds, a paired 95 % interval of
+            ±12 %) and the fsrl-microrover's ``step`` 6 % less, ``rough`` as much as before
+            (+3 %, 40 seeds, within the noise; docs/results/closed-loop-stall.md).
         odometry_std: Relative position error per metre of travel, for the memory lookup [m/m].
         chord_std: Standard deviation of the chord rule, in [rad]; None to leave it out.
         chord_length: Correlation length of the chord rule's error, as a fraction of the
