@@ -163,6 +163,12 @@ def run_bench(job: Job) -> tuple[int, str, int, float, float]:
     return speed_index, variant, config, math.degrees(rear), math.degrees(front)
 
 
+def _rear_front(seeds: list[tuple[float, float]]) -> str:
+    """A table cell: ``rear / front`` [deg], each mean ± std over the seeds' pairs."""
+    rear, front = (list(x) for x in zip(*seeds, strict=True))
+    return f"{mean_std(rear)} / {mean_std(front)}"
+
+
 def _grid(rows: int, columns: tuple[str, ...], configs: int, seeds: int) -> list[Job]:
     """Every (row, column, config, seed) job."""
     return [
@@ -204,9 +210,7 @@ def main() -> None:
         for v, (label, preset, speed) in enumerate(VEHICLES):
             per_s = speed / RockerBogie.preset(preset).bogie_wheelbase
             row = [label, f"{per_s:.3f}"]
-            for c in range(len(CONFIGS)):
-                rear, front = (list(x) for x in zip(*cells[(v, terrain, c)], strict=True))
-                row.append(f"{mean_std(rear)} / {mean_std(front)}")
+            row += [_rear_front(cells[(v, terrain, c)]) for c in range(len(CONFIGS))]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
     on_bench: dict[tuple[int, str, int], list[tuple[float, float]]] = {}
@@ -224,9 +228,7 @@ def main() -> None:
     for v, speed in enumerate(BENCH_SPEEDS):
         for variant in BENCH_VARIANTS:
             row = [f"{speed:g}", variant]
-            for c in range(len(BENCH_CONFIGS)):
-                rear, front = (list(x) for x in zip(*on_bench[(v, variant, c)], strict=True))
-                row.append(f"{mean_std(rear)} / {mean_std(front)}")
+            row += [_rear_front(on_bench[(v, variant, c)]) for c in range(len(BENCH_CONFIGS))]
             lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     publish(lines, args.output)

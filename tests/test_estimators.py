@@ -14,6 +14,7 @@ from traction.estimation import (
     PAIR_ESTIMATORS,
     ContactEKF,
     EstimateStatus,
+    PairEstimate,
     PairLog,
     PairMeasurement,
     PaperEKF,
@@ -673,10 +674,7 @@ def test_a_memory_offset_learns_a_wrong_remembered_level_and_takes_it_off(
             )
             for k in range(round(1.0 / spacing)):
                 est.memory.write(1, spacing * k, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
-            for k in range(50):  # 0.2 m at 0.2 m/s
-                v = 0.2 + 0.002 * rng.standard_normal(2)
-                pitch = noise.pitch_std * rng.standard_normal()
-                e = est.step(PairMeasurement(0.02 * k, pitch, *v))
+            e = _drive_flat(est, rng, iter(range(50)), 50)  # 0.2 m at 0.2 m/s
             pulled[length] = -math.degrees(e.gamma_rear)
             offset[length] = math.degrees(est._memory_offset[0])
         assert offset[None] == 0.0 and offset[0.25] == pytest.approx(-10.0, abs=1.5), offset
@@ -688,13 +686,14 @@ def test_a_memory_offset_learns_a_wrong_remembered_level_and_takes_it_off(
 
 def _drive_flat(
     est: ContactEKF, rng: np.random.Generator, clock: Iterator[int], steps: int
-) -> None:
-    """``steps`` 50 Hz steps of a pair at 0.2 m/s on flat ground (pitch 0.5 deg, speeds
-    0.002 m/s of noise); ``clock`` numbers them."""
+) -> PairEstimate:
+    """``steps`` (at least one) 50 Hz steps of a pair at 0.2 m/s on flat ground (pitch
+    0.5 deg, speeds 0.002 m/s of noise); ``clock`` numbers them. Returns the last estimate."""
     for _ in range(steps):
         v = 0.2 + 0.002 * rng.standard_normal(2)
         pitch = math.radians(0.5) * rng.standard_normal()
-        est.step(PairMeasurement(0.02 * next(clock), pitch, *v))
+        estimate = est.step(PairMeasurement(0.02 * next(clock), pitch, *v))
+    return estimate
 
 
 def test_a_memory_offset_fades_over_a_stretch_without_readings() -> None:
