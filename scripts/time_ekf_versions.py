@@ -65,7 +65,7 @@ def main() -> None:
             "ekf, default without the speed scale": lambda: New(1.0, assumed, speed_scale_std=None),
             "ekf, default with the slip test": lambda: New(1.0, assumed, slip_test=True),
         }
-        times: dict[str, list[float]] = {k: [] for k in [*makers, "bare filterpy 7x6"]}
+        times: dict[str, list[float]] = {k: [] for k in [*makers, "bare filterpy 8x6"]}
         for _ in range(args.repeats):
             for label, make in makers.items():
                 est = make()
@@ -74,7 +74,7 @@ def main() -> None:
                 for m in steps:
                     est.step(m)
                 times[label].append((time.perf_counter() - start) / len(steps) * 1e6)
-            times["bare filterpy 7x6"].append(filterpy_floor_us(7, 6, 1000))
+            times["bare filterpy 8x6"].append(filterpy_floor_us(8, 6, 1000))
     finally:
         old_ekf.unlink(missing_ok=True)
         old_kalman.unlink(missing_ok=True)
