@@ -202,6 +202,41 @@ def test_traction_qp_holds_the_last_pose_through_a_joint_dropout() -> None:
     np.testing.assert_allclose(out[0], out[1], rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("stall_observer", [True, False])
+def test_traction_qp_holds_the_last_angle_through_a_nan_estimate(stall_observer: bool) -> None:
+    """A NaN contact angle from a caller's estimator gives the force model the wheel's last
+    finite angle (before any, the body pitch: flat ground), not an exception (it raised
+    ConfigError from the force model before)."""
+    rng = np.random.default_rng(4)
+    first, later = _measurement(0.0, rng), _measurement(0.02, rng)
+    angles = np.array([0.1, 0.15, 0.2, 0.1, 0.15, 0.2])
+    gap = angles.copy()
+    gap[2] = math.nan
+    out = []
+    for second in (gap, angles):
+        controller = make_controller("traction-qp", ROVER, 0.02, stall_observer=stall_observer)
+        controller.step(first, _estimate(angles), 0.05)
+        cmd = controller.step(later, _estimate(second), 0.05)
+        assert cmd.model_angles is not None and np.all(np.isfinite(cmd.model_angles))
+        out.append(cmd.torques)
+    np.testing.assert_array_equal(out[0], out[1])
+    # With no finite angle yet, the wheel is taken on flat ground: the body pitch.
+    controller = make_controller("traction-qp", ROVER, 0.02, stall_observer=stall_observer)
+    cmd = controller.step(first, _estimate(gap), 0.05)
+    assert cmd.model_angles is not None
+    assert cmd.model_angles[2] == first.body_pitch
+    np.testing.assert_array_equal(np.delete(cmd.model_angles, 2), np.delete(angles, 2))
+
+
+@pytest.mark.parametrize("name", CONTROLLERS.names())
+@pytest.mark.parametrize("target", [math.nan, math.inf])
+def test_a_non_finite_target_speed_is_refused(name: str, target: float) -> None:
+    """A NaN target read as full acceleration in traction-qp before (min(max_accel, nan))."""
+    controller = make_controller(name, ROVER, 0.02)
+    with pytest.raises(ConfigError, match="target_speed"):
+        controller.step(_measurement(0.0, np.random.default_rng(0)), _estimate(np.zeros(6)), target)
+
+
 def test_the_control_period_may_be_a_numpy_scalar() -> None:
     from traction.control.base import check_period
 

@@ -86,8 +86,9 @@ def test_invalid_options_raise() -> None:
         rover_urdf(MICRO, wheel_collision="box")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="erp"):
         DifferentialSettings(erp=1.5)
-    with pytest.raises(ConfigError, match="gear_ratio"):
-        DifferentialSettings(gear_ratio=0.0)
+    for ratio in (0.0, 2.0, -1.0, math.nan):  # only the symmetric differential of the model
+        with pytest.raises(ConfigError, match="gear_ratio"):
+            DifferentialSettings(gear_ratio=ratio)
     with pytest.raises(ConfigError, match="max_force"):
         DifferentialSettings(max_force=-1.0)
 

@@ -339,7 +339,7 @@ def test_ratio_limit_flags_unavoidable_slip_and_keeps_the_optimum() -> None:
 
 def test_a_stalling_solver_is_reported_not_raised() -> None:
     rover = RockerBogie.preset("fsrl-microrover")
-    optimizer = TractionOptimizer(rover, max_iter=1, polishing=False)
+    optimizer = TractionOptimizer(rover, max_iter=1, polishing=False, fallback=None)
     pose = SidePose(0.2, -0.1, 0.1)
     sol = optimizer.solve(pose, np.array([0.3, -0.2, 0.1]), 2.0)
     assert not sol.found
@@ -348,6 +348,57 @@ def test_a_stalling_solver_is_reported_not_raised() -> None:
     # The case itself is easy: an optimiser with OSQP's default iteration limit solves it.
     good = TractionOptimizer(rover).solve(pose, np.array([0.3, -0.2, 0.1]), 2.0)
     assert good.found
+    # With the fallback (the default) the stalled call is solved again, to the same optimum.
+    rescued = TractionOptimizer(rover, max_iter=1, polishing=False).solve(
+        pose, np.array([0.3, -0.2, 0.1]), 2.0
+    )
+    assert rescued.found and rescued.reason == "optimal"
+    assert "by clarabel, after an OSQP LP stalled" in rescued.status
+    assert rescued.max_ratio == pytest.approx(good.max_ratio, abs=1e-6)
+    _check_distribution(rover, (pose, np.array([0.3, -0.2, 0.1]), 2.0), rescued)
+
+
+#: A pose where OSQP stalls with either kind of subproblem, even at 20,000 ADMM iterations (a
+#: review found it): the middle wheel nearly unloaded, a net force of -10 N.
+_STALL_CASE = (
+    SidePose(-0.005698100761546754, -0.31468471043938534, -0.4570074350953863),
+    np.array([0.06591931808600515, -0.050216153013805664, 0.7329021176028458]),
+    -10.226427758274447,
+)
+
+
+def test_a_stall_is_solved_again_by_the_fallback_not_left_far_from_the_optimum() -> None:
+    rover = RockerBogie.preset("fsrl-microrover")
+    reference = optimize_traction_qpsolvers(rover, *_STALL_CASE, solver="clarabel")
+    assert reference.found
+    alone = TractionOptimizer(rover, fallback=None).solve(*_STALL_CASE)
+    assert not alone.found and "an LP stalled" in alone.status
+    assert alone.max_ratio > 2.0 * reference.max_ratio  # OSQP's best iterate: far off
+    for options in ({}, {"mode": "proximal"}):
+        sol = TractionOptimizer(rover, **options).solve(*_STALL_CASE)
+        assert sol.found and sol.reason == "optimal", sol.status
+        assert "clarabel" in sol.status
+        assert sol.max_ratio == pytest.approx(reference.max_ratio, rel=1e-6)
+        _check_distribution(rover, _STALL_CASE, sol)
+    daqp = TractionOptimizer(rover, fallback="daqp").solve(*_STALL_CASE)
+    assert daqp.found and "by daqp" in daqp.status
+
+
+def test_a_failing_fallback_keeps_the_osqp_iterate(monkeypatch: pytest.MonkeyPatch) -> None:
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("simulated fallback crash")
+
+    rover = RockerBogie.preset("fsrl-microrover")
+    monkeypatch.setattr(traction_qp, "optimize_traction_qpsolvers", broken)
+    sol = TractionOptimizer(rover).solve(*_STALL_CASE)
+    alone = TractionOptimizer(rover, fallback=None).solve(*_STALL_CASE)
+    assert not sol.found and "simulated fallback crash" in sol.status
+    np.testing.assert_array_equal(sol.traction, alone.traction)
+
+
+def test_an_unknown_fallback_solver_is_refused_with_suggestions() -> None:
+    with pytest.raises(ConfigError, match="clarabel"):
+        TractionOptimizer(RockerBogie.preset("fsrl-microrover"), fallback="clarabl")
 
 
 def test_an_internal_failure_is_reported_with_no_distribution(

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .checks import is_real_number
+from .checks import is_finite_number, is_real_number
 from .errors import ConfigError, UnknownNameError
 
 __all__ = ["PRESETS", "RockerBogie", "SideGeometry", "SidePose", "SideRates", "load_rover"]
@@ -198,14 +198,34 @@ class RockerBogie:
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"rover {self.name!r}: {key} must be > 0, got {value!r}")
             object.__setattr__(self, key, float(value))  # numpy scalars become plain floats
-        for key in ("rear_axle", "bogie_pivot", "middle_axle", "front_axle", "body_cg"):
+        for key, size, what in (
+            ("rear_axle", 2, "two finite numbers [m]"),
+            ("bogie_pivot", 2, "two finite numbers [m]"),
+            ("middle_axle", 2, "two finite numbers [m]"),
+            ("front_axle", 2, "two finite numbers [m]"),
+            ("body_cg", 2, "two finite numbers [m]"),
+            ("body_size", 3, "three finite lengths > 0 [m]"),
+        ):
             point = getattr(self, key)
-            if len(point) != 2 or not all(math.isfinite(v) for v in point):
-                raise ConfigError(f"rover {self.name!r}: {key} must be two finite numbers [m]")
-        if len(self.body_size) != 3 or not all(v > 0 for v in self.body_size):
-            raise ConfigError(f"rover {self.name!r}: body_size must be three lengths > 0 [m]")
-        if not (math.isfinite(self.min_normal_force) and self.min_normal_force >= 0):
-            raise ConfigError(f"rover {self.name!r}: min_normal_force must be >= 0 N")
+            try:
+                values = tuple(point)
+            except TypeError:
+                values = ()
+            if len(values) != size or not all(is_finite_number(v) for v in values):
+                raise ConfigError(f"rover {self.name!r}: {key} must be {what}, got {point!r}")
+            # A tuple of plain floats: a list would leave the frozen rover unhashable.
+            object.__setattr__(self, key, tuple(float(v) for v in values))
+        if not all(v > 0 for v in self.body_size):
+            raise ConfigError(
+                f"rover {self.name!r}: body_size must be three finite lengths > 0 [m], got "
+                f"{self.body_size!r}"
+            )
+        if not (is_finite_number(self.min_normal_force) and self.min_normal_force >= 0):
+            raise ConfigError(
+                f"rover {self.name!r}: min_normal_force must be a number >= 0 [N], got "
+                f"{self.min_normal_force!r}"
+            )
+        object.__setattr__(self, "min_normal_force", float(self.min_normal_force))
         if self.min_normal_force >= self.side_weight / 3.0:
             raise ConfigError(
                 f"rover {self.name!r}: min_normal_force {self.min_normal_force} N is not below a "

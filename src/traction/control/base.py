@@ -14,7 +14,7 @@ from ..errors import ConfigError
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie
 
-__all__ = ["Command", "Controller", "check_period"]
+__all__ = ["Command", "Controller", "check_period", "check_target_speed"]
 
 FloatArray = NDArray[np.float64]
 
@@ -53,6 +53,15 @@ def check_period(dt: float) -> float:
     if not (is_finite_number(dt) and dt > 0):
         raise ConfigError(f"dt must be a positive period in [s], got {dt!r}")
     return float(dt)
+
+
+def check_target_speed(target_speed: float) -> float:
+    """``target_speed`` as a speed in [m/s]; raises :class:`ConfigError` unless finite (a NaN
+    target is a caller's error, not numerical trouble: the speed loop would read it as full
+    acceleration)."""
+    if not is_finite_number(target_speed):
+        raise ConfigError(f"target_speed must be a finite speed in [m/s], got {target_speed!r}")
+    return float(target_speed)
 
 
 class Controller(abc.ABC):

@@ -13,7 +13,7 @@ from ..errors import ConfigError
 from ..estimation.chain import RateFit
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie, SidePose
-from .base import Command, Controller, check_period
+from .base import Command, Controller, check_period, check_target_speed
 from .stall import StallObserver
 from .statics import equilibrium
 from .traction_qp import TractionOptimizer
@@ -155,11 +155,13 @@ class TractionQPController(Controller):
             else None
         )
         self._applied = np.zeros(6)  # the torques of the last command [N·m]
+        self._angles = np.full(6, math.nan)  # the last contact angles the model used [rad]
 
     def step(
         self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
     ) -> Command:
         m = measurement
+        target_speed = check_target_speed(target_speed)
         r = self.rover.wheel_radius
         rates = self._rolling_rates(m) if self.rolling_rates else m.wheel_rates
         finite = np.isfinite(rates)
@@ -175,7 +177,14 @@ class TractionQPController(Controller):
                 rocker if math.isfinite(rocker) else held.rocker_angle,
                 bogie if math.isfinite(bogie) else held.bogie_angle,
             )
-        contact_angles = estimate.contact_angles
+        # A non-finite estimate (estimators promise none; a caller's own might) is held over,
+        # like the pose: the last finite angle, else the side's body pitch (flat ground).
+        contact_angles = np.asarray(estimate.contact_angles, dtype=float)
+        if not np.all(np.isfinite(contact_angles)):
+            pitch = np.repeat([pose.body_pitch for pose in self._pose], 3)
+            last = np.where(np.isfinite(self._angles), self._angles, pitch)
+            contact_angles = np.where(np.isfinite(contact_angles), contact_angles, last)
+        self._angles = contact_angles.copy()
         if self._stall is not None:
             contact_angles = self._stall.update(
                 (self._pose[0], self._pose[1]),

@@ -67,9 +67,20 @@ proximal-point iterations) tells why and gives the best effort, with ``found=Fal
   equilibrium and contact and minimises the largest torque excess (the caller saturates).
 * ``"ratio-limit"``: a distribution exists but its least ratio exceeds ``ratio_limit``: slip is
   unavoidable. The solution is the true minimiser.
-* ``"solver: …"``: OSQP did not converge (seen only at ratios far beyond any friction
-  coefficient); the best feasible iterate if any, otherwise NaN tractions, torques and normal
-  forces (no distribution: the caller needs a fallback of its own).
+* ``"solver: …"``: OSQP did not converge and the fallback solver (below) did no better; the
+  best feasible iterate if any, otherwise NaN tractions, torques and normal forces (no
+  distribution: the caller needs a fallback of its own).
+
+**Stalls.** Where an LP still stalls with both kinds of subproblem (or the diagnosis finds a
+distribution the main LP missed), the best iterate may be far from the optimum: on the
+fsrl-microrover at a pose with the middle wheel nearly unloaded and a net force of −10 N, OSQP's
+best was a ratio of 3.81 (1.75 with ``max_iter`` 20,000) where the optimum is 0.468. The call is
+then solved again by the reference path, :func:`optimize_traction_qpsolvers`, with an
+interior-point solver (``fallback``, Clarabel by default; off the control loop's usual path,
+about a millisecond), and its result is returned where it converged (its status then says
+so: ``"optimal: by clarabel, after an OSQP LP stalled (…)"``); otherwise the better of the two
+distributions, with both statuses. Not for ``"not converged in N LPs"`` where nothing
+stalled: a cap the caller set.
 
 The elastic LP is hard for ADMM (long flat valleys in ``T``). Where its proximal iterations do
 not reach a fixed point, it is solved by scipy's HiGHS instead (``linprog``; off the control
@@ -80,15 +91,17 @@ loop's usual path: only after the main LP has found no distribution).
 
 from __future__ import annotations
 
+import difflib
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
 import osqp
+import qpsolvers
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from qpsolvers import Problem, solve_problem
@@ -225,7 +238,10 @@ class _Limits:
                 "ratio |T|/N is undefined for an unloaded wheel); set for example "
                 f"min_normal_force={0.05 * rover.side_weight / 3:.3g}"
             )
-        cap = 10.0 * rover.side_weight if normal_force_cap is None else float(normal_force_cap)
+        if normal_force_cap is not None and not is_finite_number(normal_force_cap):
+            cap = math.nan  # refused below
+        else:
+            cap = 10.0 * rover.side_weight if normal_force_cap is None else float(normal_force_cap)
         if not (math.isfinite(cap) and cap > rover.side_weight):
             raise ConfigError(
                 f"normal_force_cap must be a finite force above the side's weight "
@@ -305,18 +321,18 @@ def build_traction_problem(
         ConfigError: for malformed inputs.
     """
     limits = _Limits.of(rover, normal_force_cap)
-    rho = float(ratio)
-    if not (math.isfinite(rho) and rho >= 0.0):
+    if not (is_finite_number(ratio) and ratio >= 0.0):
         raise ConfigError(f"ratio must be a finite number >= 0, got {ratio!r}")
+    rho = float(ratio)
     if normalizer is None:
         w = np.full(3, rover.side_weight / 3.0)
     else:
         w = np.asarray(normalizer, dtype=float)
         if w.shape != (3,) or not np.all(np.isfinite(w)) or not np.all(w > 0):
             raise ConfigError(f"normalizer must be three positive forces [N], got {normalizer!r}")
-    eps = float(proximal)
-    if not (math.isfinite(eps) and eps >= 0.0):
+    if not (is_finite_number(proximal) and proximal >= 0.0):
         raise ConfigError(f"proximal must be a finite weight >= 0, got {proximal!r}")
+    eps = float(proximal)
     c = np.zeros(7) if centre is None else np.asarray(centre, dtype=float)
     if c.shape != (7,) or not np.all(np.isfinite(c)):
         raise ConfigError(f"centre must be 7 finite numbers [T, N, t], got {centre!r}")
@@ -352,6 +368,7 @@ class _Tally:
     iterations: int = 0
     osqp_iterations: int = 0
     osqp_run_time: float = 0.0
+    stalled: str | None = None  # OSQP's status the first time an LP stalled in this call
 
 
 #: A subproblem solver: (ratio, normalizer [N]) -> (tractions and normal forces [N] or None if
@@ -650,6 +667,8 @@ class TractionOptimizer:
             weight).
         osqp_interface: ``"direct"`` (default) or ``"public"``: how OSQP is called in the loop
             (same results; the direct one has less Python overhead, see :class:`_OsqpLP`).
+        fallback: The qpsolvers solver that solves a call again where OSQP stalls (see the
+            module docstring's "Stalls"); None to return OSQP's best iterate instead.
         **osqp_settings: Override :data:`DEFAULT_OSQP_SETTINGS`.
 
     Raises:
@@ -667,9 +686,19 @@ class TractionOptimizer:
         mode: str = "lp",
         proximal: float = 0.1,
         osqp_interface: str = "direct",
+        fallback: str | None = "clarabel",
         **osqp_settings: Any,
     ) -> None:
         _check_options(ratio_limit, tolerance, max_iterations)
+        if fallback is not None and fallback not in qpsolvers.available_solvers:
+            close = difflib.get_close_matches(str(fallback), qpsolvers.available_solvers, n=3)
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            raise ConfigError(
+                f"fallback solver {fallback!r} is not installed{hint}; installed: "
+                f"{', '.join(sorted(qpsolvers.available_solvers))}; None for no fallback"
+            )
+        self._fallback = fallback
+        self._normal_force_cap = normal_force_cap
         if mode not in ("lp", "proximal"):
             raise ConfigError(f"mode must be 'lp' or 'proximal', got {mode!r}")
         if not (is_finite_number(proximal) and proximal > 0.0):
@@ -826,12 +855,65 @@ class TractionOptimizer:
         A, b = equilibrium(self.rover, pose, contact_angles, net_force)
         tally = self._tally = _Tally()
         try:
-            return self._solve(A, b, start, tally)
+            sol, stall = self._solve(A, b, start, tally)
+            if stall is not None and self._fallback is not None:
+                sol = self._fall_back(
+                    self._fallback, stall, sol, pose, contact_angles, net_force, start, tally
+                )
+            return sol
         except Exception as exc:  # never raise inside a control loop for numerical reasons
             self._warm = None
             return _solution(None, self.rover, False, f"{SOLVER}: {exc!r}", start, tally)
 
-    def _solve(self, A: FloatArray, b: FloatArray, start: float, tally: _Tally) -> TractionSolution:
+    def _fall_back(
+        self,
+        solver: str,
+        stall: str,
+        sol: TractionSolution,
+        pose: SidePose,
+        contact_angles: ArrayLike,
+        net_force: float,
+        start: float,
+        tally: _Tally,
+    ) -> TractionSolution:
+        """Solve a stalled call again through :func:`optimize_traction_qpsolvers` with
+        ``solver`` (``stall``: OSQP's status where it stalled); return its result where it
+        converged, else the better distribution."""
+        try:
+            ref = optimize_traction_qpsolvers(
+                self.rover,
+                pose,
+                contact_angles,
+                net_force,
+                solver=solver,
+                ratio_limit=self.ratio_limit,
+                normal_force_cap=self._normal_force_cap,
+                tolerance=self.tolerance,
+                max_iterations=self.max_iterations,
+            )
+        except Exception as exc:  # the fallback failing must not lose OSQP's best iterate
+            return replace(sol, status=f"{sol.status}; {solver} failed: {exc!r}")
+        if ref.reason != SOLVER:  # converged: the optimum (within the ratio limit or not)
+            how = f"by {solver}, after an OSQP LP stalled ({stall})"
+            status = f"{ref.status}: {how}" if ref.reason == OPTIMAL else f"{ref.status}; {how}"
+            out = replace(ref, status=status)
+        else:
+            better = ref if ref.max_ratio < sol.max_ratio else sol  # NaN compares False: sol
+            status = f"{sol.status}; {solver}: {ref.status.split(': ', 1)[-1]}"
+            out = replace(better, status=status, found=False)
+        return replace(
+            out,
+            solve_time=time.perf_counter() - start,
+            iterations=tally.iterations + ref.iterations,
+            osqp_iterations=tally.osqp_iterations,
+            osqp_run_time=tally.osqp_run_time,
+        )
+
+    def _solve(
+        self, A: FloatArray, b: FloatArray, start: float, tally: _Tally
+    ) -> tuple[TractionSolution, str | None]:
+        """The OSQP path's result, and OSQP's status where an LP stalled on the way to it
+        (None where none did)."""
         eqb = self._eqb
         eqb[:24] = A.ravel()
         eqb[24:] = b
@@ -859,7 +941,7 @@ class TractionOptimizer:
             history = (outer.ratio,) if warm is None else (outer.ratio, warm.ratios[0])
             self._warm = _Warm(history, outer.x[3:].copy(), self._centre)
             found, status = _optimal_status(outer.ratio, self.ratio_limit)
-            return _solution(outer.x, self.rover, found, status, start, tally)
+            return _solution(outer.x, self.rover, found, status, start, tally), None
         self._warm = None
         if outer.x is not None:  # feasible but not certified optimal
             if outer.failed:
@@ -873,8 +955,14 @@ class TractionOptimizer:
                     f"{SOLVER}: ratio not converged in {self.max_iterations} LPs; the best "
                     "distribution found is returned (raise max_iterations, or tolerance)"
                 )
-            return _solution(outer.x, self.rover, False, status, start, tally)
-        return self._diagnose(outer.status, eqb, start, tally)
+            # Not converged: after a stall (the other kind of subproblem then converging too
+            # slowly for max_iterations), or within the cap the caller set.
+            stall = outer.status if outer.failed else tally.stalled
+            return _solution(outer.x, self.rover, False, status, start, tally), stall
+        sol = self._diagnose(outer.status, eqb, start, tally)
+        # A "solver" verdict of the diagnosis: it stalled, or found a distribution the main LP
+        # called infeasible.
+        return sol, (outer.status if sol.reason == SOLVER else None)
 
     def _set_proximal(self, on: bool) -> None:
         self._proximal_on = on
@@ -899,6 +987,8 @@ class TractionOptimizer:
         res = self._main.solve(self._tally)
         if not (res.solved and res.prim_res <= _RESIDUAL) and not res.infeasible:
             # ADMM stalled: switch to the other kind of subproblem for the rest of this call.
+            if self._tally.stalled is None:
+                self._tally.stalled = res.status
             proximal = not proximal
             self._set_proximal(proximal)
             if proximal:

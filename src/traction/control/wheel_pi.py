@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..estimation.rover_types import RoverEstimate, RoverMeasurement
 from ..rover import RockerBogie
-from .base import Command, Controller, check_period
+from .base import Command, Controller, check_period, check_target_speed
 
 __all__ = ["WheelPI"]
 
@@ -51,7 +51,7 @@ class WheelPI(Controller):
     def step(
         self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
     ) -> Command:
-        target = target_speed / self.rover.wheel_radius
+        target = check_target_speed(target_speed) / self.rover.wheel_radius
         rates = np.nan_to_num(measurement.wheel_rates, nan=target)  # a dead encoder: no action
         error = target - rates
         raw = self.kp * error + self.ki * self._integral

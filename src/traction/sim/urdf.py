@@ -399,7 +399,10 @@ class DifferentialSettings:
     """Parameters of the ``JOINT_GEAR`` constraint that couples the rockers.
 
     Attributes:
-        gear_ratio: Bullet gear ratio; +1 makes ``rocker_left = −rocker_right``.
+        gear_ratio: Bullet gear ratio; +1 makes ``rocker_left = −rocker_right``. Only +1 is
+            accepted: the force model (:mod:`traction.control.statics`) gives each rocker half
+            the body's moment, the symmetric differential's share; with a ratio ``k`` the
+            share is ``1 / (1 + k)`` and the simulated rover and the model would disagree.
         erp: Error-reduction parameter pulling ``rocker_left + rocker_right`` back to zero each
             step, in (0, 1]; 0 leaves the velocity-level constraint to drift.
         max_force: Largest constraint torque [N·m]; None picks 50 times the rover's weight times
@@ -411,9 +414,10 @@ class DifferentialSettings:
     max_force: float | None = None
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.gear_ratio) and self.gear_ratio != 0.0):
+        if self.gear_ratio != 1.0:
             raise ConfigError(
-                f"differential gear_ratio must be finite and non-zero, got {self.gear_ratio!r}"
+                f"differential gear_ratio must be 1 (the symmetric differential the force model "
+                f"assumes: each rocker carries half the body's moment), got {self.gear_ratio!r}"
             )
         if not (math.isfinite(self.erp) and 0.0 <= self.erp <= 1.0):
             raise ConfigError(f"differential erp must be in [0, 1], got {self.erp!r}")
