@@ -59,6 +59,22 @@ BASE = '[terrain]\nkind = "ramp"\nangle = 20.0\n'
             "terrain.wavelengths must hold finite lengths > 0 m",
         ),
         ('[terrain]\nkind = "rough"\ncomponents = 0\n', "terrain.components must be >= 1"),
+        # Each used to end the process: out of memory, or a traceback.
+        ('[terrain]\nkind = "rough"\ncomponents = 100000000\n', "at most 1000"),
+        ("target_speed = 1" + "0" * 400 + "\n" + BASE, "target_speed: an integer of about"),
+        ('[terrain]\nkind = "ramp"\nangle = 1' + "0" * 400 + "\n", "terrain.angle: an integer"),
+        # Accepted before, then ran for ever (1e9) or blew up (1 Hz).
+        (BASE + "[rates]\nphysics = 1e9\ncontrol = 50.0\n", "rates.physics must be in [100"),
+        (BASE + "[rates]\nphysics = 1.0\ncontrol = 1.0\n", "rates.physics must be in [100"),
+        # What the simulated world refuses fails at load, not in every trial.
+        ('[terrain]\nkind = "ramp"\nangle = 20.0\nblend = 0.0\n', "sharp concave corner"),
+        (
+            '[terrain]\nkind = "undulating"\namplitudes = [0.01]\nwavelengths = [0.001]\n',
+            "too sharply curved",
+        ),
+        # A typo of a table gets a suggestion; a message names its field once.
+        ('[terain]\nkind = "ramp"\n', "is [terain] meant to be [terrain]?"),
+        (BASE + "[goal]\ntimeout = -1.0\n", "goal.timeout must be > 0"),
         ('[terrain]\nkind = "rough"\nterrain_seed = -1\n', "terrain_seed must be >= 0"),
         ('[terrain]\nkind = "rough"\nshortest = 2.0\n', "below terrain.longest"),
         (BASE + "[faults]\nstuck_after = nan\n", "faults.stuck_after must be a finite time"),
@@ -71,6 +87,18 @@ def test_bad_fields_are_named(tmp_path: Path, text: str, message: str) -> None:
     with pytest.raises(ConfigError) as info:
         load_scenario(_write(tmp_path, text))
     assert message in str(info.value)
+
+
+def test_a_message_names_its_field_once(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_scenario(_write(tmp_path, BASE + "[goal]\ntimeout = -1.0\n"))
+    assert "goal: goal." not in str(info.value)
+
+
+def test_an_override_of_a_misspelt_table_suggests_the_field(tmp_path: Path) -> None:
+    sc = load_scenario(_write(tmp_path, BASE))
+    with pytest.raises(ConfigError, match=r"did you mean 'terrain\.angle'"):
+        sc.with_params({"terain.angle": 10.0})
 
 
 def test_user_file_and_overrides(tmp_path: Path) -> None:

@@ -479,13 +479,77 @@ def test_cli_bench_closed_loop_warns_of_a_speed_past_the_top_speed(tmp_path: Pat
     assert out.exists()
 
 
-def test_cli_trial_reports_a_failed_trial(tmp_path: Path) -> None:
+def test_cli_trial_reports_a_failed_trial(tmp_path: Path, scenario_file: Path) -> None:
+    out = tmp_path / "run"
+    code, text = _cli(
+        "trial", str(scenario_file), "-e", "tests.plugins:ExplodingEstimator", "-o", str(out)
+    )
+    assert code == 1
+    assert "the trial failed" in text and "plugin bug" in text
+    assert (out / "summary.json").exists()  # the record is kept
+
+
+def test_cli_refuses_a_terrain_the_world_cannot_simulate_before_any_trial(
+    tmp_path: Path,
+) -> None:
+    """A corner too sharp for the tangent-plane contact failed in every trial (each writing a
+    run folder); it fails when the scenario loads now."""
     bad = tmp_path / "sharp.toml"
     bad.write_text('[terrain]\nkind = "ramp"\nangle = 20.0\nblend = 0.01\n')
     code, text = _cli("trial", str(bad), "-o", str(tmp_path / "run"), "--no-gif")
     assert code == 1
-    assert "the trial failed" in text and "too sharply curved" in text
-    assert (tmp_path / "run" / "summary.json").exists()  # the record is kept
+    assert "too sharply curved" in text and "the trial failed" not in text
+    assert not (tmp_path / "run").exists()
+
+
+def test_cli_refuses_a_bad_plugin_value_before_any_trial(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A value a plugin refuses failed in every trial of a grid (each writing its folder)."""
+    monkeypatch.chdir(tmp_path)
+    code, text = _cli("trial", str(scenario_file), "-C", "stall_hold_time=-1", "-o", "run")
+    assert code == 1
+    assert "controller 'traction-qp': stall_hold_time must be a number > 0" in text
+    assert not (tmp_path / "run").exists()
+    code, text = _cli("compare", str(scenario_file), "--seeds", "2", "-C", "stall_hold_time=-1")
+    assert code == 1 and "stall_hold_time" in text and "trials failed" not in text
+    assert not (tmp_path / "runs").exists()
+
+
+def test_cli_trial_removes_an_earlier_runs_files_before_writing(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run stopped while writing (a Ctrl-C during the GIF) left the earlier run's GIF beside
+    its own config and summary."""
+    out = tmp_path / "run"
+    code, text = _cli("trial", str(scenario_file), "-e", "flat", "-o", str(out))
+    assert code == 0, text
+    assert (out / "climb.gif").exists()
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("traction.animation.animate_trial", interrupted)
+    result = CliRunner().invoke(main, ["trial", str(scenario_file), "--seed", "1", "-o", str(out)])
+    assert result.exit_code != 0
+    assert json.loads((out / "config.json").read_text())["seed"] == 1
+    assert not (out / "climb.gif").exists()
+
+
+def test_cli_trial_says_when_it_replaces_another_scenario_of_the_same_name(
+    tmp_path: Path, scenario_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "b").mkdir()
+    other = tmp_path / "b" / scenario_file.name
+    other.write_text(scenario_file.read_text().replace("angle = 20.0", "angle = 15.0"))
+    code, text = _cli("trial", str(scenario_file), "-e", "flat", "--no-gif")
+    assert code == 0 and "another scenario" not in text
+    code, text = _cli("trial", str(scenario_file), "-e", "flat", "--no-gif")  # a re-run
+    assert code == 0 and "another scenario" not in text
+    code, text = _cli("trial", str(other), "-e", "flat", "--no-gif")
+    assert code == 0
+    assert "holds a report of another scenario of this name" in text
 
 
 def test_cli_compare_fails_when_a_configuration_errors(

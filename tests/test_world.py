@@ -13,7 +13,8 @@ from traction.estimation import make_estimator
 from traction.rover import RockerBogie, SidePose
 from traction.sim.sensors import FaultSpec, SensorSpec
 from traction.sim.terrain import Flat, Ramp, Step, Undulating
-from traction.sim.world import World
+from traction.sim.world import DEFAULT_X_RANGE, World, check_proxy_contact, scenario_x_range
+from traction.trials.scenario import PRESET_SCENARIOS, Scenario, TerrainSpec, load_scenario
 
 ROVER = RockerBogie.preset("fsrl-microrover")
 UNDULATING = Undulating(
@@ -210,6 +211,69 @@ def test_bad_terrains(build: object, match: str) -> None:
 def test_a_corner_sharper_than_the_wheel_is_rejected() -> None:
     with pytest.raises(ConfigError, match="too sharply curved"):
         World(ROVER, Ramp(math.radians(20), start=0.3, blend=0.01))
+
+
+@pytest.mark.parametrize(
+    ("blend", "match"),
+    [
+        (0.0, "sharp concave corner at x = 0.300"),  # curvature 0 either side of the kink
+        (1e-5, "too sharply curved"),  # a blend shorter than the regular 0.25 mm sampling
+    ],
+)
+def test_a_corner_with_no_rounding_is_rejected(blend: float, match: str) -> None:
+    """Both used to pass the check and climbed on one tangent plane at an inside corner."""
+    with pytest.raises(ConfigError, match=match):
+        World(ROVER, Ramp(math.radians(20), start=0.3, blend=blend))
+    # A sharp corner at the top of a ramp is convex: one contact point, accepted.
+    check_proxy_contact(Ramp(math.radians(-20), start=0.3, blend=0.0), ROVER.wheel_radius)
+
+
+def test_a_refused_terrain_leaves_no_physics_server(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The check runs before PyBullet connects, and a failure while building disconnects."""
+    import traction.sim.world as world_module
+
+    calls: list[str] = []
+    real = world_module.p.connect
+    monkeypatch.setattr(
+        world_module.p, "connect", lambda *a, **k: calls.append("connect") or real(*a, **k)
+    )
+    with pytest.raises(ConfigError):
+        World(ROVER, Ramp(math.radians(20), start=0.3, blend=0.0))
+    assert calls == []
+
+    def broken(self: object, client: int, grid: object) -> list[int]:
+        raise ConfigError("simulated build failure")
+
+    monkeypatch.setattr(Step, "build", broken)
+    opened: list[int] = []
+    monkeypatch.setattr(
+        world_module.p, "connect", lambda *a, **k: opened.append(real(*a, **k)) or opened[-1]
+    )
+    with pytest.raises(ConfigError, match="simulated build failure"):
+        World(ROVER, Step(0.03, start=0.3))
+    assert len(opened) == 1
+    assert not world_module.p.isConnected(physicsClientId=opened[0])
+
+
+def test_the_terrain_covers_a_scenario_far_from_the_origin() -> None:
+    """A scenario starting at x = 5 m had no ground built under it (the world covered
+    -1..4 m whatever the scenario said): the rover fell and tipped over."""
+    for name in PRESET_SCENARIOS:  # the presets' range is unchanged, and so their trials
+        sc = load_scenario(name)
+        assert scenario_x_range(ROVER, sc.start_x, sc.goal.distance) == DEFAULT_X_RANGE
+    low, high = scenario_x_range(ROVER, 5.0, 1.0)
+    assert low == DEFAULT_X_RANGE[0] and high >= 6.5
+    sc = Scenario("far", TerrainSpec("step", start=5.6, height=0.03), start_x=5.0)
+    world = World.from_scenario(ROVER, sc, 0)
+    try:
+        world.reset(x=sc.start_x)
+        for _ in range(50):
+            world.step(np.zeros(6))
+        truth = world.truth()
+        assert abs(truth.body_pitch) < 0.2 and abs(float(truth.body_position[0]) - 5.0) < 0.5
+        assert np.all(truth.in_contact) and np.min(truth.normal_force) > 0.0  # on the ground
+    finally:
+        world.close()
 
 
 @pytest.mark.parametrize("preset", ["fsrl-microrover", "sojourner"])

@@ -88,7 +88,12 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond any float (TOML integers are unbounded)
+            digits = int(int(value).bit_length() * 0.30103) + 1
+            message = f"{where}: an integer of about {digits} digits is too large"
+            raise ConfigError(message) from None
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected an integer, got {value!r}")
@@ -137,7 +142,11 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
     try:
         return cls(**kwargs)
     except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}" if where else str(exc)) from None
+        # A message that names its field already (``goal.timeout must be …``) needs no prefix.
+        message = str(exc)
+        if not where or message.startswith(f"{where}.") or message.startswith(f"{where}:"):
+            raise ConfigError(message) from None
+        raise ConfigError(f"{where}: {message}") from None
 
 
 def to_mapping(obj: Any) -> Any:

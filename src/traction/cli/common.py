@@ -343,20 +343,30 @@ def check_output_folder(flag: str, path: Path) -> None:
 WRITTEN_BY = "written_by"
 
 
-def _written_by(marker: Path, command: str, legacy_keys: frozenset[str]) -> bool:
-    """Whether ``marker`` is a JSON report that ``traction <command>`` wrote: it says so in
-    ``written_by``, or (a report from before that key) it has every one of ``legacy_keys``."""
+def _read_marker(marker: Path) -> dict[str, Any] | None:
+    """The JSON object in ``marker``, or None (no such file, not JSON, not an object)."""
     import json
 
     try:
         doc = json.loads(marker.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError):
-        return False
-    if not isinstance(doc, dict):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _written_by(doc: dict[str, Any] | None, command: str, legacy_keys: frozenset[str]) -> bool:
+    """Whether ``doc`` (a report's marker) is one that ``traction <command>`` wrote: it says so
+    in ``written_by``, or (a report from before that key) it has every one of
+    ``legacy_keys``."""
+    if doc is None:
         return False
     if WRITTEN_BY in doc:
         return bool(doc[WRITTEN_BY] == f"traction {command}")
     return legacy_keys <= doc.keys()
+
+
+#: The key of a report's marker holding its scenario's :meth:`~Scenario.config_hash`.
+SCENARIO_HASH = "scenario_hash"
 
 
 def check_report_folder(
@@ -366,9 +376,13 @@ def check_report_folder(
     artefacts: Iterable[str],
     marker: str,
     legacy_keys: Iterable[str],
+    scenario_hash: str | None = None,
 ) -> None:
     """:func:`check_output_folder`, and refuse a folder holding files of the report's names that
     an earlier ``traction <command>`` did not write (the run would overwrite or remove them).
+    Where the earlier report was of another scenario of the same name (another file, or an
+    edited one: its marker's ``scenario_hash`` differs from ``scenario_hash``), say so: this
+    run replaces it.
 
     Args:
         flag: The option named in errors.
@@ -385,7 +399,17 @@ def check_report_folder(
     if not path.is_dir():
         return
     present = sorted(name for name in artefacts if (path / name).exists())
-    if not present or _written_by(path / marker, command, frozenset(legacy_keys)):
+    if not present:
+        return
+    doc = _read_marker(path / marker)
+    if _written_by(doc, command, frozenset(legacy_keys)):
+        earlier = None if doc is None else doc.get(SCENARIO_HASH)
+        if scenario_hash is not None and earlier is not None and earlier != scenario_hash:
+            say(
+                f"note: {path} holds a report of another scenario of this name (other "
+                "settings: another file, or an edited one); this run replaces it (give "
+                "--output to keep both)"
+            )
         return
     shown = ", ".join(present[:5]) + (", …" if len(present) > 5 else "")
     raise ConfigError(

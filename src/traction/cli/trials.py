@@ -17,6 +17,7 @@ from ..errors import ConfigError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
 from .common import (
+    SCENARIO_HASH,
     WRITTEN_BY,
     check_output_file,
     check_report_folder,
@@ -279,13 +280,20 @@ def trial(
         chosen.estimators[estimator],
         chosen.controllers[controller],
     )
+    _check_plugins([spec])
     tag = _settings_tag(estimator_items, controller_items)
     folder = output or _RUNS / _report_name(sc) / _folder_part(
         f"{controller}+{estimator}-seed{seed}{tag}"
     )
     # Before the simulation, not after it.
     check_report_folder(
-        "--output", folder, "trial", _TRIAL_ARTEFACTS, "config.json", ("scenario", "config_hash")
+        "--output",
+        folder,
+        "trial",
+        _TRIAL_ARTEFACTS,
+        "config.json",
+        ("scenario", "config_hash"),
+        sc.config_hash(),
     )
     settings = chosen.text()
     say(
@@ -299,10 +307,15 @@ def trial(
     s = result.summary
     series = result.series
     folder.mkdir(parents=True, exist_ok=True)
+    # An earlier run's artefacts go first: a run stopped while writing (a Ctrl-C during the
+    # GIF) must not leave them beside this one's as if they were its own.
+    for name in _TRIAL_ARTEFACTS:
+        (folder / name).unlink(missing_ok=True)
     _json_dump(
         folder / "config.json",
         {
             WRITTEN_BY: "traction trial",
+            SCENARIO_HASH: sc.config_hash(),
             "scenario": sc.to_dict(),
             "estimator": estimator,
             "controller": controller,
@@ -316,7 +329,6 @@ def trial(
     label = f"{sc.name}: {controller} + {estimator}, seed {seed}" + (
         f" ({settings})" if settings else ""
     )
-    written = {"config.json", "summary.json"}
     if series is not None and len(series):
         series.to_csv(folder / "series.csv")
         comments = [
@@ -333,15 +345,10 @@ def trial(
         plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
         plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
         plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
-        written |= {"series.csv", "sensors.csv", "angles.png", "slip.png", "torques.png"}
         if not no_gif:
             rover = RockerBogie.preset(sc.rover)
             terrain = sc.build_terrain(rover)
             animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
-            written.add("climb.gif")
-    # An earlier run's artefacts that this run did not rewrite would be mistaken for its own.
-    for name in _TRIAL_ARTEFACTS - written:
-        (folder / name).unlink(missing_ok=True)
     say(
         f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
         f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "
@@ -404,6 +411,25 @@ def _grid_specs(
                 )
             )
     return specs
+
+
+def _check_plugins(specs: list[Any]) -> None:
+    """Build each distinct configuration's plugins once before any trial (a value a plugin
+    refuses fails here, not in every trial)."""
+    from ..trials.runner import check_plugins
+
+    seen: set[tuple[str, ...]] = set()
+    for spec in specs:
+        key = (
+            spec.scenario.config_hash(),
+            spec.estimator,
+            spec.controller,
+            repr(spec.estimator_params),
+            repr(spec.controller_params),
+        )
+        if key not in seen:
+            seen.add(key)
+            check_plugins(spec)
 
 
 def _report_name(sc: Any) -> str:
@@ -540,11 +566,18 @@ def compare(
     folder = output or _RUNS / f"compare-{_report_name(sc)}{_grid_suffix(names, ctrls)}{tag}"
     # Before the trials, not after them.
     check_report_folder(
-        "--output", folder, "compare", _COMPARE_ARTEFACTS, "compare.json", ("scenario", "rows")
+        "--output",
+        folder,
+        "compare",
+        _COMPARE_ARTEFACTS,
+        "compare.json",
+        ("scenario", "rows"),
+        sc.config_hash(),
     )
     if json_path is not None:
         check_output_file("--json", json_path)
     specs = _grid_specs(sc, seeds, grid, settings)
+    _check_plugins(specs)
     summaries = _run(specs, f"compare {sc.name}", workers, backend, address, no_cache)
     rows = []
     for k, (controller, estimator) in enumerate(grid):
@@ -552,7 +585,11 @@ def compare(
     table = markdown_table(rows)
     errors = [s for s in summaries if s.outcome == "error"]
     folder.mkdir(parents=True, exist_ok=True)
-    doc = {WRITTEN_BY: "traction compare", **compare_json(sc.name, rows)}
+    doc = {
+        WRITTEN_BY: "traction compare",
+        SCENARIO_HASH: sc.config_hash(),
+        **compare_json(sc.name, rows),
+    }
     doc["estimator_params"] = list(estimator_items)
     doc["controller_params"] = list(controller_items)
     doc["settings_taken_by"] = {item: list(names) for item, names in settings.takers.items()}
@@ -717,9 +754,16 @@ def sweep(
     )
     # Before the trials, not after them.
     check_report_folder(
-        "--output", folder, "sweep", _SWEEP_ARTEFACTS, "sweep.json", ("param", "success_rate")
+        "--output",
+        folder,
+        "sweep",
+        _SWEEP_ARTEFACTS,
+        "sweep.json",
+        ("param", "success_rate"),
+        sc.config_hash(),
     )
     specs = [s for variant in scenarios for s in _grid_specs(variant, seeds, grid, settings)]
+    _check_plugins(specs)
     summaries = _run(specs, f"sweep {sc.name} {field}", workers, backend, address, no_cache)
     per_value = len(grid) * seeds
     curves: dict[str, list[float]] = {}
@@ -767,6 +811,7 @@ def sweep(
         folder / "sweep.json",
         {
             WRITTEN_BY: "traction sweep",
+            SCENARIO_HASH: sc.config_hash(),
             "scenario": sc.name,
             "param": field,
             "values": values,

@@ -64,6 +64,17 @@ class Profile(abc.ABC):
         _, d1, d2 = self.derivatives(x)
         return d2 / (1.0 + d1 * d1) ** 1.5
 
+    def sharp_dips(self) -> tuple[float, ...]:
+        """Where the profile has a concave corner with no rounding, x in [m]: its curvature
+        there is infinite, which :meth:`curvature` (0 on either side) cannot show. None by
+        default."""
+        return ()
+
+    def curvature_probes(self) -> FloatArray:
+        """Extra x [m] where the curvature peaks over a stretch too short for a regular
+        sampling to be sure to see (a ramp's blend); empty by default."""
+        return np.empty(0)
+
 
 @dataclass(frozen=True)
 class FlatProfile(Profile):
@@ -128,6 +139,25 @@ class RampProfile(Profile):
         h_blend = m * b * (s**3 - 0.5 * s**4)
         h = np.where(u >= b, m * b * 0.5 + m * (u - b), h_blend)
         return h, slope, d2
+
+    def _corners(self) -> list[tuple[float, float]]:
+        """Each corner's start [m] and change of slope."""
+        m = math.tan(self.incline)
+        out = [(self.start, m)]
+        if math.isfinite(self.length):
+            out.append((self.start + self.blend + self.length, -m))
+        return out
+
+    def sharp_dips(self) -> tuple[float, ...]:
+        if self.blend > 0.0:
+            return ()
+        return tuple(x0 for x0, change in self._corners() if change > 0.0)
+
+    def curvature_probes(self) -> FloatArray:
+        if self.blend == 0.0:
+            return np.empty(0)
+        s = np.linspace(0.0, 1.0, 1001)
+        return np.concatenate([x0 + self.blend * s for x0, _ in self._corners()])
 
     def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         x = np.asarray(x, dtype=float)

@@ -44,13 +44,79 @@ from .terrain import Step, Terrain, TerrainGrid
 from .truth import Truth, slip_ratio
 from .urdf import DifferentialSettings, RoverHandle, load_rover
 
-__all__ = ["World"]
+__all__ = ["World", "assumed_noise", "check_proxy_contact", "scenario_x_range"]
 
 FloatArray = NDArray[np.float64]
 ContactModel = Literal["auto", "proxy", "mesh"]
 
 #: Proxy box half-extents as multiples of the wheel radius (along the tangent, across, thickness).
 _PROXY_HALF = (3.0, 1.5, 0.25)
+
+
+#: The x range [m] the world's terrain geometry and checks cover unless a scenario needs more.
+DEFAULT_X_RANGE = (-1.0, 4.0)
+
+#: Spacing [m] of the regular curvature samples of :func:`check_proxy_contact`.
+_CURVATURE_SPACING = 0.00025
+
+#: Largest ``r · κ`` the tangent-plane contact accepts (1 is a dip as tight as the wheel).
+_MAX_R_KAPPA = 0.9
+
+
+def scenario_x_range(rover: RockerBogie, start_x: float, distance: float) -> tuple[float, float]:
+    """The x range [m] a trial's terrain must cover: :data:`DEFAULT_X_RANGE`, widened where
+    needed to half a metre behind the rear axle at the start (``start_x`` [m]) and half a
+    metre past the front wheel at the goal (``distance`` [m] further on)."""
+    axles = rover.side_geometry(rover.settled_pose()).axles
+    length = float(axles[:, 0].max() - axles[:, 0].min()) + rover.wheel_radius
+    low = min(DEFAULT_X_RANGE[0], start_x - 0.5)
+    high = max(DEFAULT_X_RANGE[1], start_x + distance + length + 0.5)
+    return low, high
+
+
+def assumed_noise(rover: RockerBogie, model: SensorModel) -> RoverNoise:
+    """The noise an estimator of ``rover`` assumes for the sensors of ``model``: theirs, plus a
+    slip allowance of 2 % of the rover's top speed on the wheel-centre speeds
+    (:meth:`World.sensor_noise`)."""
+    return model.noise(slip_speed_std=0.02 * rover.top_speed)
+
+
+def check_proxy_contact(
+    terrain: Terrain, wheel_radius: float, x_range: tuple[float, float] = DEFAULT_X_RANGE
+) -> None:
+    """Raise :class:`ConfigError` unless the tangent-plane contact fits ``terrain`` over
+    ``x_range`` [m]: each wheel of radius ``wheel_radius`` [m] must touch at one point, so the
+    concave curvature must stay below ``0.9 / r``, and no corner may be left unrounded.
+
+    The curvature is sampled every 0.25 mm, and densely wherever the profile says it peaks
+    over a shorter stretch (:meth:`~traction.sim.profiles.Profile.curvature_probes`, a ramp's
+    blend); a sharp dip (:meth:`~traction.sim.profiles.Profile.sharp_dips`) is refused
+    outright."""
+    x0, x1 = x_range
+    n = max(20001, math.ceil((x1 - x0) / _CURVATURE_SPACING) + 1)
+    x = np.linspace(x0, x1, n)
+    r = wheel_radius
+    for side in (0, 1):
+        profile = terrain.profile(side)
+        for at in profile.sharp_dips():
+            if x0 <= at <= x1:
+                raise ConfigError(
+                    f"the terrain has a sharp concave corner at x = {at:.3f} m: a {r} m wheel "
+                    "would touch it at two points, which the tangent-plane contact cannot "
+                    "model; round it (a ramp blend > 0, a few wheel radii long)"
+                )
+        probes = profile.curvature_probes()
+        xs = np.concatenate([x, probes[(probes >= x0) & (probes <= x1)]])
+        kappa = np.asarray(profile.curvature(xs))
+        worst = float(np.max(kappa)) * r
+        if worst >= _MAX_R_KAPPA:
+            at = float(xs[int(np.argmax(kappa))])
+            raise ConfigError(
+                f"the terrain is too sharply curved for the {r} m wheels near x = {at:.3f} m "
+                f"(r·κ = {worst:.2f} >= {_MAX_R_KAPPA}): a wheel would touch it at two points; "
+                "round the corner more (e.g. a longer ramp blend) or make the features longer "
+                "(in Python, World(contact='mesh') takes any terrain)"
+            )
 
 
 class World(Backend):
@@ -92,7 +158,7 @@ class World(Backend):
         contact: ContactModel = "auto",
         solver_iterations: int = 20,
         oracle: bool = True,
-        x_range: tuple[float, float] = (-1.0, 4.0),
+        x_range: tuple[float, float] = DEFAULT_X_RANGE,
         differential: DifferentialSettings | None = None,
     ) -> None:
         if not (math.isfinite(physics_dt) and physics_dt > 0):
@@ -125,28 +191,33 @@ class World(Backend):
         )
         if self.contact == "proxy" and isinstance(terrain, Step):
             raise ConfigError("a Step needs contact='mesh': a tangent plane has no vertical face")
+        if self.contact == "proxy":  # before connecting: a refused terrain leaves no server
+            check_proxy_contact(terrain, rover.wheel_radius, x_range)
         self.rng = np.random.default_rng(seed)
         self.sensor_model = SensorModel(
             sensors or SensorSpec(), faults or FaultSpec(), self.rng, oracle
         )
+        self._client = -1
         self._client = p.connect(p.GUI if gui else p.DIRECT)
         if self._client < 0:
             raise SimulationError("PyBullet could not connect (is another GUI already open?)")
         c = self._client
-        p.resetSimulation(physicsClientId=c)
-        p.setGravity(0.0, 0.0, -rover.gravity, physicsClientId=c)
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.physics_dt,
-            numSolverIterations=solver_iterations,
-            physicsClientId=c,
-        )
         self._terrain_bodies: list[int] = []
         self._proxies: list[int] = []
-        if self.contact == "proxy":
-            self._check_curvature(x_range)
-        if self.contact == "mesh":
-            grid = TerrainGrid.for_rover(rover, *x_range)
-            self._terrain_bodies = terrain.build(c, grid)
+        try:
+            p.resetSimulation(physicsClientId=c)
+            p.setGravity(0.0, 0.0, -rover.gravity, physicsClientId=c)
+            p.setPhysicsEngineParameter(
+                fixedTimeStep=self.physics_dt,
+                numSolverIterations=solver_iterations,
+                physicsClientId=c,
+            )
+            if self.contact == "mesh":
+                grid = TerrainGrid.for_rover(rover, *x_range)
+                self._terrain_bodies = terrain.build(c, grid)
+        except BaseException:
+            self.close()  # no server left behind by a world that was never made
+            raise
         self._handle: RoverHandle | None = None
         self._u = np.zeros(6)
         self._mu = np.full(6, math.nan)
@@ -169,25 +240,10 @@ class World(Backend):
             control_dt=1.0 / scenario.rates.control,
             sensors=scenario.sensors,
             faults=scenario.faults,
+            x_range=scenario_x_range(rover, scenario.start_x, scenario.goal.distance),
         )
 
     # -- helpers -----------------------------------------------------------------------------
-    def _check_curvature(self, x_range: tuple[float, float]) -> None:
-        """The tangent-plane contact needs one contact point per wheel: the terrain's concave
-        curvature must stay below 1/r (with a margin)."""
-        x = np.linspace(x_range[0], x_range[1], 20001)
-        r = self.rover.wheel_radius
-        for side in (0, 1):
-            kappa = np.asarray(self.terrain.profile(side).curvature(x))
-            worst = float(np.max(kappa)) * r
-            if worst >= 0.9:
-                at = float(x[int(np.argmax(kappa))])
-                raise ConfigError(
-                    f"the terrain is too sharply curved for the {r} m wheels near x = {at:.3f} m "
-                    f"(r·κ = {worst:.2f} >= 0.9): a wheel would touch it at two points; round "
-                    "the corner more (e.g. a longer ramp blend) or use contact='mesh'"
-                )
-
     @property
     def client_id(self) -> int:
         """The PyBullet client of this world."""
@@ -367,8 +423,8 @@ class World(Backend):
     def sensor_noise(self) -> RoverNoise:
         """The sensors' noise, plus a slip allowance of 2 % of the rover's top speed on the
         wheel-centre speeds (micro-slip and contact compliance make r·ω differ from the true
-        speed even below the friction limit)."""
-        return self.sensor_model.noise(slip_speed_std=0.02 * self.rover.top_speed)
+        speed even below the friction limit); see :func:`assumed_noise`."""
+        return assumed_noise(self.rover, self.sensor_model)
 
     def truth(self) -> Truth:
         if self._truth is None:

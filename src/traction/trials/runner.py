@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import CONTROLLERS, Command
-from ..errors import ControllerError, EstimatorError
+from ..errors import ConfigError, ControllerError, EstimatorError
 from ..estimation import (
     ESTIMATORS,
     EstimateStatus,
@@ -48,6 +48,7 @@ __all__ = [
     "TrialSeries",
     "TrialSpec",
     "TrialSummary",
+    "check_plugins",
     "code_fingerprint",
     "dependency_fingerprint",
     "plugin_fingerprint",
@@ -550,6 +551,30 @@ def _summarise(
         timing=timing,
         steps=n,
     )
+
+
+def check_plugins(spec: TrialSpec) -> None:
+    """Build ``spec``'s estimator and controller once, without a world, so that a setting
+    they refuse (``-C stall_hold_time=-1``) fails before any trial rather than in each.
+
+    Raises:
+        ConfigError: what the plugin says.
+    """
+    from ..sim.sensors import SensorModel
+    from ..sim.world import assumed_noise
+
+    sc = spec.scenario
+    rover = RockerBogie.preset(sc.rover)
+    model = SensorModel(sc.sensors, sc.faults, np.random.default_rng(0), True)
+    noise = assumed_noise(rover, model)
+    try:
+        ESTIMATORS.make(spec.estimator, rover, noise, **spec.estimator_params)
+    except ConfigError as exc:
+        raise ConfigError(f"estimator {spec.estimator!r}: {exc}") from None
+    try:
+        CONTROLLERS.make(spec.controller, rover, 1.0 / sc.rates.control, **spec.controller_params)
+    except ConfigError as exc:
+        raise ConfigError(f"controller {spec.controller!r}: {exc}") from None
 
 
 def run_trial(

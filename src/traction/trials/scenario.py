@@ -64,6 +64,10 @@ TERRAIN_FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Most sine components of a rough terrain (the presets use 24).
+_MAX_COMPONENTS = 1000
+
+
 @dataclass(frozen=True)
 class TerrainSpec:
     """Terrain of a scenario. Which fields apply depends on ``kind`` (see TERRAIN_FIELDS).
@@ -143,8 +147,11 @@ class TerrainSpec:
             if not all(math.isfinite(v) and v > 0 for v in getattr(self, name)):
                 raise ConfigError(f"terrain.{name} must hold finite lengths > 0 m")
         if self.kind == "rough":
-            if self.components < 1:
-                raise ConfigError(f"terrain.components must be >= 1, got {self.components}")
+            if not 1 <= self.components <= _MAX_COMPONENTS:
+                raise ConfigError(
+                    f"terrain.components must be >= 1 and at most {_MAX_COMPONENTS} (each is a "
+                    f"sine evaluated under every wheel at every step), got {self.components}"
+                )
             if not 0 < self.shortest < self.longest:
                 raise ConfigError(
                     f"terrain.shortest ({self.shortest} m) must be > 0 and below terrain.longest "
@@ -206,6 +213,10 @@ class GoalSpec:
                 raise ConfigError(f"goal.{name} must be > 0, got {v}")
 
 
+#: The physics rates [Hz] a scenario accepts.
+_PHYSICS_RATES = (100.0, 10_000.0)
+
+
 @dataclass(frozen=True)
 class RatesSpec:
     """Physics and control rates in [Hz]; the physics rate must be a multiple of the control."""
@@ -231,6 +242,13 @@ class RatesSpec:
             raise ConfigError(
                 f"rates.physics ({self.physics} Hz) must be a whole multiple of rates.control "
                 f"({self.control} Hz)"
+            )
+        low, high = _PHYSICS_RATES
+        if not low <= self.physics <= high:
+            raise ConfigError(
+                f"rates.physics must be in [{low:g}, {high:g}] Hz, got {self.physics:g}: below, "
+                "the contact solver is unstable at rover scale; above, a trial takes hours "
+                "(200 Hz is the presets' rate)"
             )
 
 
@@ -381,12 +399,22 @@ class Scenario:
         for dotted, value in assignments.items():
             node = data
             parts = dotted.split(".")
-            for part in parts[:-1]:
+            for depth, part in enumerate(parts[:-1]):
                 if part not in node or not isinstance(node[part], dict):
-                    raise ConfigError(f"unknown scenario field {dotted!r}")
+                    tables = [k for k, v in node.items() if isinstance(v, dict)]
+                    hint = close_matches(part, tables)
+                    guess = ".".join([*parts[:depth], hint[0], *parts[depth + 1 :]]) if hint else ""
+                    raise ConfigError(
+                        f"unknown scenario field {dotted!r}"
+                        + (f"; did you mean {guess!r}?" if guess else "")
+                    )
                 node = node[part]
             node[parts[-1]] = value
         return scenario_from_dict(data)
+
+
+#: The top-level fields of a scenario file.
+_SCENARIO_FIELDS = frozenset(f.name for f in dataclasses.fields(Scenario))
 
 
 def _jsonable(obj: object) -> object:
@@ -399,7 +427,12 @@ def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
     """Validate a parsed scenario mapping (terrain fields are checked per kind)."""
     terrain = data.get("terrain")
     if not isinstance(terrain, dict):
-        raise ConfigError(f"{where}missing [terrain] table with a 'kind'")
+        others = [k for k in data if k not in _SCENARIO_FIELDS]
+        hint = close_matches(others[0], ["terrain"]) if others else []
+        raise ConfigError(
+            f"{where}missing [terrain] table with a 'kind'"
+            + (f" (is [{others[0]}] meant to be [terrain]?)" if hint else "")
+        )
     kind = terrain.get("kind")
     if kind not in TERRAIN_FIELDS:
         hint = close_matches(str(kind), TERRAIN_FIELDS)
@@ -422,9 +455,18 @@ def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
     except ConfigError as exc:
         raise ConfigError(f"{where}{exc}") from None
     # What only the terrain model checks (a Hurst exponent, phases per amplitude, overlapping
-    # friction patches, bumps too sharp for a wheel) fails here, not in every trial.
+    # friction patches, bumps too sharp for a wheel) and what only the simulated world checks
+    # (ground too sharply curved for the tangent-plane contact over the trial's stretch)
+    # fails here, not in every trial.
+    from ..sim.terrain import Step
+    from ..sim.world import check_proxy_contact, scenario_x_range
+
+    rover = RockerBogie.preset(scenario.rover)
     try:
-        scenario.build_terrain(RockerBogie.preset(scenario.rover))
+        terrain = scenario.build_terrain(rover)
+        if not isinstance(terrain, Step):  # a step is simulated as geometry, any shape
+            x_range = scenario_x_range(rover, scenario.start_x, scenario.goal.distance)
+            check_proxy_contact(terrain, rover.wheel_radius, x_range)
     except ConfigError as exc:
         raise ConfigError(f"{where}[terrain] or [friction]: {exc}") from None
     return scenario
