@@ -25,6 +25,7 @@ from traction.cli.estimate import coerce_value, parse_params
 from traction.errors import ConfigError, EstimatorError, LogFormatError, NumericalError
 from traction.estimation import PairLog, SensorNoise, read_log_csv
 from traction.estimation.log import ESTIMATE_COLUMNS, PairEstimates, estimate_noise, unit_warnings
+from traction.estimation.rover_log import ROVER_REQUIRED_COLUMNS
 from traction.sim.planar import PairTruth, measure
 
 from .conftest import NOISE
@@ -139,6 +140,17 @@ HEADER = "t,pitch,v_rear,v_front\n"
         ),
         (HEADER + "0,0,0.1,0.1\n0.02,0,0.1\n", "the last line looks cut off"),
         (HEADER + "0,0,,0.1\n0.02,0,nan,0.1\n", "column v_rear has no values"),
+        (
+            "# " + HEADER + "0,0,0.1,0.1\n",  # numpy.savetxt's header
+            "the header looks commented out on line 1",
+        ),
+        (HEADER + "0,0,0.1,0.1\n0.02,0,0,1,0,1\n", "decimal commas?"),
+        (HEADER.strip() + ",pitchrate\n0,0,0.1,0.1,0\n", "'pitchrate' would be read as"),
+        (HEADER + "0,0.1_0,0.1,0.1\n", "'0.1_0' is not a number"),
+        (
+            ",".join(ROVER_REQUIRED_COLUMNS) + "\n" + ",".join(["0"] * 12) + "\n",
+            "this looks like the log traction estimate-rover reads",
+        ),
     ],
     ids=[
         "empty",
@@ -164,6 +176,11 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "2-kHz-in-microseconds",
         "cut-off",
         "empty-speed",
+        "commented-header",
+        "decimal-commas",
+        "squeezed-name",
+        "digit-separator",
+        "rover-log",
     ],
 )
 def test_bad_csv_gets_one_line_error(tmp_path: Path, content: str, message: str) -> None:
@@ -444,6 +461,89 @@ def test_a_time_gap_restarts_the_filter_and_is_reported(tmp_path: Path, noisy_lo
     rows = list(csv.DictReader(out.open()))
     assert rows[500]["status"] == "restarted"
     assert max(abs(float(r["gamma_front"])) for r in rows) < 0.5 * math.pi
+
+
+def test_rows_of_empty_cells_are_skipped_and_reported(tmp_path: Path, noisy_log: PairLog) -> None:
+    """A spreadsheet's trailing ``,,,`` rows (and one mid-log) were dropped without a word."""
+    path, out = tmp_path / "log.csv", tmp_path / "est.csv"
+    noisy_log.to_csv(path)
+    lines = path.read_text().splitlines(keepends=True)
+    width = lines[0].count(",")
+    empty = "," * width + "\n"
+    lines[51:51] = [empty, " ," * width + "\n"]
+    path.write_text("".join([*lines, empty, empty]))
+    log = read_log_csv(path)
+    assert len(log) == len(noisy_log) and log.skipped_lines == (
+        52,
+        53,
+        len(lines) + 1,
+        len(lines) + 2,
+    )
+    np.testing.assert_array_equal(log.t, noisy_log.t)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    assert code == 0, text
+    assert "skipped 4 row(s) with every cell empty (line(s) 52, 53," in text
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda p: p.write_bytes(b"\x1f\x8b\x08\x00\xff\xfe"), "gzip-compressed"),
+        (lambda p: None, "no such file"),
+    ],
+)
+def test_unreadable_logs_say_why(tmp_path: Path, make: object, message: str) -> None:
+    path = tmp_path / "log.csv.gz"
+    make(path)  # type: ignore[operator]
+    code, text = _run("estimate", str(path), "-l", "1")
+    assert code == 1 and message in text and len(text.strip().splitlines()) == 1
+    code, text = _run("estimate", "-", "-l", "1", "-o", str(tmp_path / "o.csv"))
+    assert code == 1 and "standard input is read as /dev/stdin" in text
+
+
+def test_a_huge_gate_width_is_a_one_line_error(log_csv: Path) -> None:
+    """Squared, 1e200 overflowed into a traceback."""
+    code, text = _run("estimate", str(log_csv), "-l", "1", "-p", "outlier_sigmas=1e200")
+    assert code == 1 and "outlier_sigmas must be a number in (0, 1e+06]" in text
+    assert len(text.strip().splitlines()) == 1
+
+
+def test_time_gaps_are_not_blamed_on_units(tmp_path: Path, noisy_log: PairLog) -> None:
+    """29 pauses were reported with 'so many suggest a unit mistake'."""
+    t = noisy_log.t + 100.0 * (np.arange(len(noisy_log)) // 100)
+    path, out = tmp_path / "gaps.csv", tmp_path / "est.csv"
+    dataclasses.replace(noisy_log, t=t).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    restarts = (len(noisy_log) - 1) // 100
+    assert code == 0, text
+    assert f"started afresh {restarts} time(s): {restarts} after a time gap" in text
+    assert "unit mistake" not in text
+
+
+def test_a_long_run_of_empty_rows_is_held_not_extrapolated(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    """Predicted through 30 s of rows with no reading, ekf's front angle drifted to 86° (a
+    review's log). Past MAX_GAP the estimate is held, its σ at least 30°, and the row after
+    starts afresh."""
+    gap = slice(200, 700)  # 10 s at 50 Hz
+    empty = {name: getattr(noisy_log, name).copy() for name in ("pitch", "v_rear", "v_front")}
+    for values in empty.values():
+        values[gap] = np.nan
+    path, out = tmp_path / "drop.csv", tmp_path / "est.csv"
+    dataclasses.replace(noisy_log, **empty).to_csv(path)
+    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    assert code == 0, text
+    rows = list(csv.DictReader(out.open()))
+    held = rows[200 + 5 * 50 + 1 : 700]  # past 5 s of the run
+    first = (float(held[0]["gamma_rear"]), float(held[0]["gamma_front"]))
+    for r in held:
+        assert (float(r["gamma_rear"]), float(r["gamma_front"])) == first
+        assert float(r["gamma_front_std"]) >= math.radians(30.0) - 1e-12
+        assert r["status"] == "dropout"
+    assert len(held) > 200 and rows[700]["status"] == "restarted"
+    assert "1 after a time gap (or a run of rows with no reading)" in text
+    assert max(abs(float(r["gamma_front"])) for r in rows[gap]) < math.radians(60.0)
 
 
 def test_outputs_get_ordinary_file_permissions(log_csv: Path, tmp_path: Path) -> None:

@@ -533,6 +533,7 @@ def test_estimate_rover_refuses_a_log_of_another_format(tmp_path: Path) -> None:
     )
     code, text = _cli("estimate-rover", str(pair), "-r", "sojourner")
     assert code == 1 and "missing column(s) rocker_l" in text
+    assert "this looks like the log traction estimate reads" in text
 
 
 def test_a_rover_of_your_own_from_toml(tmp_path: Path) -> None:

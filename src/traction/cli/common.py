@@ -7,7 +7,7 @@ import os
 import sys
 import tempfile
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
@@ -181,6 +181,57 @@ def say_slip_tests(filters: Iterable[object], label: str = "slip test") -> None:
     say(
         f"{label}: {tests} test(s) started, {slips} wheel speed(s) found slipping and held out "
         "(flagged 'outlier')"
+    )
+
+
+#: What a fresh start's cause reads as in the summary (see ``kalman.RESTART_CAUSES``).
+_CAUSE_TEXT = {
+    "time gap": "after a time gap (or a run of rows with no reading) over {gap:g} s",
+    "speed gap": "when the wheel speeds came back after over {speed_gap:g} s without them",
+    "speed check": "where the speeds back after over {check:g} s disagreed with the prediction",
+    "diverged": "from a diverged estimate",
+    "breakdown": "after a numerical breakdown",
+}
+
+
+def say_restarts(filters: Iterable[object], label: str = "the filter") -> None:
+    """Say how often these pair filters started afresh, by cause (nothing where none did).
+    Only restarts from divergence or a breakdown suggest a unit mistake; time gaps do not."""
+    from ..estimation.kalman import BREAKDOWN, DIVERGED_START, KalmanPairEstimator
+
+    causes: dict[str, int] = {}
+    for f in filters:
+        for cause, n in getattr(f, "restart_causes", {}).items():
+            causes[cause] = causes.get(cause, 0) + n
+    total = sum(causes.values())
+    if not total:
+        return
+    k = KalmanPairEstimator
+    values = {"gap": k.MAX_GAP, "speed_gap": k.MAX_SPEED_GAP, "check": k.SPEED_CHECK_GAP}
+    parts = [f"{n} {_CAUSE_TEXT.get(cause, cause).format(**values)}" for cause, n in causes.items()]
+    wild = causes.get(DIVERGED_START, 0) + causes.get(BREAKDOWN, 0)
+    hint = (
+        "; so many divergences suggest a unit mistake (pitch in rad? speeds in m/s? "
+        "--wheelbase in m?) or a sensor gone wrong (rows the filter cannot start from report "
+        "the pitch)"
+        if wild > 5
+        else ""
+    )
+    say(
+        f"{label} started afresh {total} time(s): {'; '.join(parts)} (a fresh start's row is "
+        f"flagged 'restarted', or 'dropout' where its readings were incomplete){hint}"
+    )
+
+
+def say_skipped_lines(log_path: Path, lines: Sequence[int]) -> None:
+    """Say which of the log's lines were skipped as rows with every cell empty (nothing where
+    none was): the output then has that many rows fewer than the file has data lines."""
+    if not lines:
+        return
+    shown = ", ".join(map(str, lines[:5])) + (", …" if len(lines) > 5 else "")
+    say(
+        f"note: {log_path}: skipped {len(lines)} row(s) with every cell empty (line(s) {shown}; "
+        "no time stamp, so no sample; a dropout is a row with its t and empty readings)"
     )
 
 

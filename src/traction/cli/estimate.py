@@ -57,6 +57,8 @@ from .common import (
     progress_bar,
     running_estimator,
     say,
+    say_restarts,
+    say_skipped_lines,
     say_slip_tests,
     write_named,
 )
@@ -184,7 +186,7 @@ def probe_settings(
         factory(*args, **settings)
     except TractionError:
         raise
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, ArithmeticError) as exc:  # overflow: a value far too large
         raise ConfigError(f"--param: estimator {estimator!r} rejects {settings}: {exc}") from exc
 
 
@@ -315,6 +317,7 @@ def estimate(
         f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch or speed) "
         f"predicted through, pitch rate {rate_text}, truth {truth_text}"
     )
+    say_skipped_lines(log_path, log.skipped_lines)
     for warning in unit_notes:
         say(f"warning: {warning}")
     guessing = [
@@ -387,27 +390,7 @@ def estimate(
             plot,
         )
     say_slip_tests([est])
-    fresh = getattr(est, "fresh_starts", 0)
-    if fresh:
-        hint = (
-            "; so many suggest a unit mistake (pitch in rad? speeds in m/s? --wheelbase in m?) "
-            "or a sensor gone wrong (rows the filter cannot start from report the pitch)"
-            if fresh > 5
-            else ""
-        )
-        speeds = ""
-        speed_gap = getattr(est, "MAX_SPEED_GAP", None)
-        if isinstance(speed_gap, float) and math.isfinite(speed_gap):
-            speeds = f", when the wheel speeds came back after over {speed_gap:g} s without them"
-            check = getattr(est, "SPEED_CHECK_GAP", None)
-            gated = isinstance(est, KalmanPairEstimator) and est.gated
-            if gated and isinstance(check, float) and check < speed_gap:
-                speeds += f" (after over {check:g} s, where they disagreed with the prediction)"
-        say(
-            f"the filter started afresh {fresh} time(s), after a time gap over 5 s{speeds}, "
-            f"from a diverged state or after a numerical breakdown (those rows are flagged "
-            f"'restarted'){hint}"
-        )
+    say_restarts([est])
     wild = int(
         np.count_nonzero(
             (np.abs(result.gamma_rear) >= DIVERGED) | (np.abs(result.gamma_front) >= DIVERGED)

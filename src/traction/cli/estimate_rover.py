@@ -48,6 +48,8 @@ from .common import (
     progress_bar,
     running_estimator,
     say,
+    say_restarts,
+    say_skipped_lines,
     say_slip_tests,
     write_named,
 )
@@ -448,6 +450,7 @@ def estimate_rover(
         f"{log_path}: {len(log)} rows, {dropouts} dropout row(s) (a NaN pitch, joint or wheel "
         f"reading) predicted through; rover {rover.name}; {_channels(log)}"
     )
+    say_skipped_lines(log_path, log.skipped_lines)
     track = check_track(log, rover)
     for warning in _unit_warnings(log, rover, track):
         say(f"warning: {warning}")
@@ -512,6 +515,7 @@ def estimate_rover(
     _report(label, log, result, transient, smooth)
     sides = getattr(est, "sides", ())
     say_slip_tests((getattr(side, "pair", None) for side in sides), "slip test (bogie filters)")
+    say_restarts((getattr(side, "pair", None) for side in sides), "the bogie filters")
     say(f"wrote {out}")
     if plot is not None:
         say(f"wrote {plot}")

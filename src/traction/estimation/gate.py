@@ -64,6 +64,10 @@ class GateCounts:
     kept: tuple[int, ...]
 
 
+#: The widest gate [innovation standard deviations] (wider is no gate: pass None).
+_MAX_SIGMAS = 1e6
+
+
 class OutlierGate:
     """Leaves a sensor reading out of an update where it disagrees with the prediction.
 
@@ -103,8 +107,13 @@ class OutlierGate:
     """
 
     def __init__(self, sigmas: float | None, hold: float) -> None:
-        if sigmas is not None and not (is_finite_number(sigmas) and sigmas > 0):
-            raise ConfigError(f"outlier_sigmas must be a number > 0 or None, got {sigmas!r}")
+        if sigmas is not None and not (
+            is_finite_number(sigmas) and 0 < sigmas <= _MAX_SIGMAS  # squared below: finite
+        ):
+            raise ConfigError(
+                f"outlier_sigmas must be a number in (0, {_MAX_SIGMAS:g}] or None (none: no "
+                f"gate), got {sigmas!r}"
+            )
         if not (is_finite_number(hold) and hold >= 0):
             raise ConfigError(f"outlier_hold must be a time >= 0 in [s], got {hold!r}")
         self.sigmas = sigmas

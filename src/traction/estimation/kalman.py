@@ -71,6 +71,19 @@ class PropagatedEKF(ExtendedKalmanFilter):
 #: Standard deviation reported before the filter has started, in [rad].
 UNKNOWN_ANGLE_STD = math.radians(30.0)
 
+#: Causes of a fresh start (:attr:`KalmanPairEstimator.restart_causes`): a time gap (or a run
+#: of rows with no reading) longer than ``MAX_GAP``; the wheel speeds back after more than
+#: ``MAX_SPEED_GAP`` without; a speed left out on a row checked after a speed gap; a diverged
+#: estimate; a numerical breakdown.
+GAP, SPEED_GAP, SPEED_CHECK, DIVERGED_START, BREAKDOWN = (
+    "time gap",
+    "speed gap",
+    "speed check",
+    "diverged",
+    "breakdown",
+)
+RESTART_CAUSES = (GAP, SPEED_GAP, SPEED_CHECK, DIVERGED_START, BREAKDOWN)
+
 
 #: Contact angle and standard deviation [rad] at which an estimate counts as diverged: 90°,
 #: ground beyond vertical (the filters restart there, the smoother keeps the forward row).
@@ -278,6 +291,11 @@ class KalmanPairEstimator(PairEstimator):
         self._scale_start: tuple[float, float] | None = None
         #: How often the filter started afresh after a time gap or from a diverged state.
         self.fresh_starts = 0
+        #: The fresh starts by cause (:data:`RESTART_CAUSES`), for a log's summary.
+        self.restart_causes: dict[str, int] = {}
+        #: The last estimate a step returned (held through a long run of empty rows).
+        self._last_estimate: PairEstimate | None = None
+        self._t_row = math.nan  # time of the last row stepped or held
         self._starting_afresh = False
         self._age = 0  # steps since the filter's (fresh) start
         self._ran_sanely = False  # whether any start has run sanely past its first two steps
@@ -367,7 +385,24 @@ class KalmanPairEstimator(PairEstimator):
             and math.isnan(m.v_front)
             and math.isnan(m.pitch_rate)
         )
+        if not has_data and m.t - self._t_data > self.MAX_GAP and self._last_estimate is not None:
+            # Past MAX_GAP of rows with no reading, prediction is no estimate: hold the last
+            # one, at least UNKNOWN_ANGLE_STD (the filter is not stepped; the next row with a
+            # reading starts it afresh, a gap). Predicted on, ekf's front angle drifted to 86°
+            # over 30 s of empty rows.
+            check_time_stamp(self._t_row, m.t)
+            self._t_row = m.t
+            last = self._last_estimate
+            return PairEstimate(
+                last.gamma_rear,
+                last.gamma_front,
+                max(last.gamma_rear_std, UNKNOWN_ANGLE_STD),
+                max(last.gamma_front_std, UNKNOWN_ANGLE_STD),
+                EstimateStatus.DROPOUT,
+            )
         estimate = self._guarded_step(m, has_data)
+        self._t_row = m.t
+        self._last_estimate = estimate
         if has_data:
             self._t_data = m.t
         if self.has_speed(m):
@@ -385,9 +420,9 @@ class KalmanPairEstimator(PairEstimator):
         since_speeds = m.t - self._t_speeds if self.has_speed(m) else 0.0
         if not self._starting_afresh:
             if m.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP:
-                return self._start_afresh(m, self._counters())
+                return self._start_afresh(m, self._counters(), GAP)
             if since_speeds > self.MAX_SPEED_GAP:
-                return self._start_from_next(m, self._counters())
+                return self._start_from_next(m, self._counters(), SPEED_GAP)
         if since_speeds > self.SPEED_CHECK_GAP and self.gated:
             self._rows_to_check = self.SPEED_CHECK_ROWS
         check = self._rows_to_check > 0 and self.has_speed(m)
@@ -399,14 +434,14 @@ class KalmanPairEstimator(PairEstimator):
         except NumericalError:
             if self._starting_afresh or self._age < 2:
                 raise  # a filter fails at once even fresh: the settings or the log are wrong
-            return self._start_afresh(m, counters)
+            return self._start_afresh(m, counters, BREAKDOWN)
         self._age += 1
         if self._starting_afresh:
             return estimate
         if check and self._left_out_speeds(counters):
-            return self._start_from_next(m, counters)
+            return self._start_from_next(m, counters, SPEED_CHECK)
         if not _plausible(estimate):
-            return self._start_afresh(m, counters)
+            return self._start_afresh(m, counters, DIVERGED_START)
         if self._age > 2:
             self._ran_sanely = True
         return estimate
@@ -485,7 +520,15 @@ class KalmanPairEstimator(PairEstimator):
         """Start the next filter from ``calibration`` (from :meth:`calibration`)."""
         self._scale_start = calibration
 
-    def _start_afresh(self, measurement: PairMeasurement, counters: Kept) -> PairEstimate:
+    def _count_restart(self, cause: str) -> None:
+        """Count a fresh start in :attr:`fresh_starts` and, by ``cause``, in
+        :attr:`restart_causes`."""
+        self.fresh_starts += 1
+        self.restart_causes[cause] = self.restart_causes.get(cause, 0) + 1
+
+    def _start_afresh(
+        self, measurement: PairMeasurement, counters: Kept, cause: str
+    ) -> PairEstimate:
         """Start the filter afresh from ``measurement``, with the diagnostic ``counters`` (from
         :meth:`_counters`) restored. Rows of a speed-gap check still pending stay pending: a
         filter started from the first returning row has taken that row's speeds in untested
@@ -494,7 +537,7 @@ class KalmanPairEstimator(PairEstimator):
         pending = self._rows_to_check
         self._restore(counters)
         self._rows_to_check = pending
-        self.fresh_starts += 1
+        self._count_restart(cause)
         self._starting_afresh = True
         try:
             estimate = self.filter_step(measurement)
@@ -513,22 +556,24 @@ class KalmanPairEstimator(PairEstimator):
             return _pitch_only(measurement, EstimateStatus.RESTARTED)
         return dataclasses.replace(estimate, status=EstimateStatus.RESTARTED)
 
-    def _start_from_next(self, measurement: PairMeasurement, counters: Kept) -> PairEstimate:
+    def _start_from_next(
+        self, measurement: PairMeasurement, counters: Kept, cause: str
+    ) -> PairEstimate:
         """Reset the filter (``counters`` as for :meth:`_start_afresh`) and report
         ``measurement`` as its pitch: the filter starts from the next complete row. For the
         first row with speeds after a long run without: nothing can test its readings (an
         encoder coming back may spike, and the gate may just have left them out), and a
         filter started from a spike takes it as its speed."""
         self._restore(counters)
-        self.fresh_starts += 1
+        self._count_restart(cause)
         status = EstimateStatus.RESTARTED if measurement.complete else EstimateStatus.DROPOUT
         return _pitch_only(measurement, status)
 
     def _restore(self, counters: Kept) -> None:
         """Reset the filter, keeping the diagnostic ``counters`` (from :meth:`_counters`)."""
-        sane = self._ran_sanely
+        sane, causes = self._ran_sanely, self.restart_causes
         self.reset()
-        self._ran_sanely = sane
+        self._ran_sanely, self.restart_causes = sane, causes
         for name, value in counters.counters.items():
             setattr(self, name, value)
         gate = getattr(self, "gate", None)

@@ -93,6 +93,8 @@ class PairLog:
         pitch_rate: Pitch rate in [rad/s], or None when not measured.
         gamma_rear: True rear contact angle in [rad], or None when unknown.
         gamma_front: True front contact angle in [rad], or None when unknown.
+        skipped_lines: The file's lines read as rows with every cell empty (``,,,,``: no time
+            stamp, so no sample of the log), skipped; empty for a log not read from a file.
     """
 
     t: FloatArray
@@ -102,6 +104,7 @@ class PairLog:
     pitch_rate: FloatArray | None = None
     gamma_rear: FloatArray | None = None
     gamma_front: FloatArray | None = None
+    skipped_lines: tuple[int, ...] = ()
 
     def __len__(self) -> int:
         return int(self.t.size)
@@ -324,6 +327,8 @@ def _parse_cell(cell: str, row: int, column: str, path: Path) -> float:
     if text in _NAN_TOKENS:
         return math.nan
     try:
+        if "_" in text:  # float() takes '0.1_0' as 0.10: a digit separator no log writes
+            raise ValueError(text)
         return float(text)
     except ValueError:
         raise LogFormatError(
@@ -345,15 +350,18 @@ class CsvTable:
         columns: The wanted columns found in the header, by name, as floats (NaN for empty or
             ``nan`` cells); ``t`` is always there, finite and strictly increasing.
         lines: The file's line number of each data row (for messages).
+        skipped: The file's line numbers of rows with every cell empty (``,,,,``), skipped.
     """
 
     columns: Mapping[str, FloatArray]
     lines: Sequence[int]
+    skipped: tuple[int, ...] = ()
 
 
 def _records(p: Path) -> Generator[tuple[int, list[str]], None, None]:
-    """The file's non-blank CSV records with their line numbers, read as a stream (a log of
-    millions of rows is never held whole in memory).
+    """The file's CSV records but blank lines, with their line numbers, read as a stream (a
+    log of millions of rows is never held whole in memory). A record of empty cells
+    (``,,,,``) is not a blank line: it is yielded.
 
     Raises:
         LogFormatError: for a file that cannot be read, is not UTF-8 or is not CSV.
@@ -363,7 +371,7 @@ def _records(p: Path) -> Generator[tuple[int, list[str]], None, None]:
             reader = csv.reader(f)
             try:
                 for number, r in enumerate(reader, start=1):
-                    if any(c.strip() for c in r):
+                    if len(r) > 1 or (r and r[0].strip()):
                         yield number, r
             except csv.Error as exc:  # a cell past the csv module's size limit, a NUL byte
                 raise LogFormatError(
@@ -371,15 +379,38 @@ def _records(p: Path) -> Generator[tuple[int, list[str]], None, None]:
                     "numbers?"
                 ) from None
     except UnicodeDecodeError:
-        raise LogFormatError(f"{p}: not a UTF-8 text file") from None
+        raise LogFormatError(f"{p}: not a UTF-8 text file{_binary_hint(p)}") from None
     except OSError as exc:
         raise LogFormatError(f"{p}: cannot be read ({exc.strerror or exc})") from None
 
 
+def _binary_hint(p: Path) -> str:
+    """A hint for a file that is not text: compressed, by its magic bytes."""
+    try:
+        with p.open("rb") as f:
+            head = f.read(4)
+    except OSError:
+        return ""
+    for magic, kind in ((b"\x1f\x8b", "gzip"), (b"PK\x03\x04", "zip"), (b"BZh", "bzip2")):
+        if head.startswith(magic):
+            return f" (it looks {kind}-compressed: decompress it first)"
+    return ""
+
+
+def _empty(row: Sequence[str]) -> bool:
+    """Whether every cell of ``row`` is empty (``,,,,``)."""
+    return not any(c.strip() for c in row)
+
+
 def read_csv_table(
-    path: str | os.PathLike[str], required: tuple[str, ...], optional: tuple[str, ...]
+    path: str | os.PathLike[str],
+    required: tuple[str, ...],
+    optional: tuple[str, ...],
+    other_log: tuple[tuple[str, ...], str] | None = None,
 ) -> CsvTable:
-    """Read a log CSV: the ``required`` and ``optional`` columns, as numbers.
+    """Read a log CSV: the ``required`` and ``optional`` columns, as numbers. ``other_log``,
+    the required columns of another kind of log and the command that reads it, turns a
+    missing column into a pointer to that command where the header holds those.
 
     ``required`` must start with ``t``. Checks what every log must satisfy: a readable UTF-8
     file, a header holding the required names once each (and no other column spelt like one
@@ -398,11 +429,18 @@ def read_csv_table(
     if p.is_dir():
         raise LogFormatError(f"{p}: a folder, not a log file")
     if not p.exists():
-        raise LogFormatError(f"{p}: no such file")
+        stdin = " (standard input is read as /dev/stdin)" if str(path) == "-" else ""
+        raise LogFormatError(f"{p}: no such file{stdin}")
+    comments: list[tuple[int, str]] = []  # the comment lines before the header
     with closing(_records(p)) as records:
-        first = next(
-            ((n, r) for n, r in records if not r[0].lstrip().startswith("#")), None
-        )  # comments before the header are skipped (after it, '#N/A' is a bad cell)
+        first = None
+        for n, r in records:
+            if r[0].lstrip().startswith("#"):
+                # Comments before the header are skipped (after it, '#N/A' is a bad cell).
+                comments.append((n, ",".join(r)))
+            elif not _empty(r):
+                first = (n, r)
+                break
         if first is None:
             raise LogFormatError(f"{p}: the file is empty; expected a header {','.join(required)}")
         header = [h.strip() for h in first[1]]
@@ -417,13 +455,26 @@ def read_csv_table(
                 hint = "; the cells must be separated by commas"
             elif any(h.lower() in known and h not in known for h in header):
                 hint = "; column names are lower case"
+            if other_log is not None and set(other_log[0]) <= set(header):
+                hint = f"; this looks like the log {other_log[1]} reads"
+            for n, text in reversed(comments):
+                names = {c.strip() for c in text.lstrip().lstrip("#").split(",")}
+                if set(required) <= names:
+                    hint = (
+                        f"; the header looks commented out on line {n} ({_shorten(text, 60)!r}, "
+                        "as numpy.savetxt writes it): remove its '#'"
+                    )
+                    break
             raise LogFormatError(
                 f"{p}: missing column(s) {', '.join(missing)}; the header is "
                 f"{_shorten(','.join(header))!r} and "
                 f"must hold {', '.join(required)}{hint}"
             )
+        squeezed = {c.replace("_", ""): c for c in known}
         for h in header:
             spelt = h.lower().replace(" ", "_").replace("-", "_")
+            if h not in known and spelt not in known:
+                spelt = squeezed.get(spelt.replace("_", ""), spelt)  # 'pitchrate'
             if h not in known and spelt in known and spelt not in header:
                 raise LogFormatError(
                     f"{p}: column {h!r} would be read as {spelt!r} only when spelt so (column "
@@ -433,8 +484,12 @@ def read_csv_table(
         index = [(c, header.index(c)) for c in wanted]
         columns = {c: array("d") for c in wanted}
         lines = array("q")  # the file line of each data row
+        skipped: list[int] = []
         width = len(header)
         for number, row in records:
+            if _empty(row):  # no time stamp: not a sample (a spreadsheet's trailing ,,,,)
+                skipped.append(number)
+                continue
             if len(row) != width:
                 comment = (
                     " (a comment: lines starting with # are only skipped before the header)"
@@ -445,6 +500,13 @@ def read_csv_table(
                     comment = (
                         " (the last line looks cut off, as when a logger stops mid-write: "
                         "delete it)"
+                    )
+                if not comment and len(row) > width:
+                    comment = (
+                        " (decimal commas? in a comma-separated file a decimal separator must "
+                        "be a point)"
+                        if any(c.strip().isdigit() for c in row[1:])
+                        else ""
                     )
                 raise LogFormatError(
                     f"{p}: row {number} has {len(row)} cells but the header has {width}{comment}"
@@ -483,7 +545,7 @@ def read_csv_table(
             f"{p}: the median time step is {step:.4g} s; t must be in seconds (is it in "
             f"{guess}? a log at 1 Hz or slower is too coarse anyway)"
         )
-    return CsvTable(data, lines)
+    return CsvTable(data, lines, tuple(skipped))
 
 
 def check_radians(table: CsvTable, column: str, path: str | os.PathLike[str]) -> None:
@@ -519,7 +581,11 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
     starting with ``#`` before the header (comments), are skipped.
     """
     p = Path(path)
-    table = read_csv_table(p, REQUIRED_COLUMNS, OPTIONAL_COLUMNS)
+    from .rover_log import ROVER_REQUIRED_COLUMNS  # here: rover_log imports this module
+
+    table = read_csv_table(
+        p, REQUIRED_COLUMNS, OPTIONAL_COLUMNS, (ROVER_REQUIRED_COLUMNS, "traction estimate-rover")
+    )
     data = dict(table.columns)
     check_radians(table, "pitch", p)
     for c in REQUIRED_COLUMNS[1:]:
@@ -543,6 +609,7 @@ def read_log_csv(path: str | os.PathLike[str]) -> PairLog:
         pitch_rate=data.get("pitch_rate"),
         gamma_rear=data.get("gamma_rear"),
         gamma_front=data.get("gamma_front"),
+        skipped_lines=table.skipped,
     )
 
 

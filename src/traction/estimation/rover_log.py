@@ -33,7 +33,14 @@ from numpy.typing import NDArray
 from ..errors import EstimatorError, LogFormatError, MeasurementError
 from .base import Progress, with_progress
 from .estimator import Estimator
-from .log import atomic_write_lines, check_radians, read_csv_table, table_rows, white_noise_std
+from .log import (
+    REQUIRED_COLUMNS,
+    atomic_write_lines,
+    check_radians,
+    read_csv_table,
+    table_rows,
+    white_noise_std,
+)
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 
 __all__ = [
@@ -109,6 +116,8 @@ class RoverLog:
         bogie_rates: Bogie encoder rates in [rad/s], (n, 2), or None.
         contact_angles: True contact angles in [rad], (n, 6), for scoring only, or None; NaN
             where a wheel is off the ground.
+        skipped_lines: The file's lines read as rows with every cell empty (``,,,,``: no
+            time stamp, so no sample of the log), skipped; empty for a log not from a file.
     """
 
     t: FloatArray
@@ -122,6 +131,7 @@ class RoverLog:
     rocker_rates: FloatArray | None = None
     bogie_rates: FloatArray | None = None
     contact_angles: FloatArray | None = None
+    skipped_lines: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)
@@ -135,7 +145,7 @@ class RoverLog:
         n = t.size
         for f in fields(self):
             value = getattr(self, f.name)
-            if value is None:
+            if value is None or f.name not in _LAYOUT:  # skipped_lines: not a column
                 continue
             width = len(_LAYOUT[f.name])
             arr = np.asarray(value, dtype=float)
@@ -346,7 +356,9 @@ def read_rover_log_csv(path: str | os.PathLike[str]) -> RoverLog:
     while the others are not: that wheel never touched the ground.
     """
     p = Path(path)
-    table = read_csv_table(p, ROVER_REQUIRED_COLUMNS, _OPTIONAL_COLUMNS)
+    table = read_csv_table(
+        p, ROVER_REQUIRED_COLUMNS, _OPTIONAL_COLUMNS, (REQUIRED_COLUMNS, "traction estimate")
+    )
     for column in _ANGLE_COLUMNS:
         check_radians(table, column, p)
     data = table.columns
@@ -376,7 +388,7 @@ def read_rover_log_csv(path: str | os.PathLike[str]) -> RoverLog:
             )
         block = np.column_stack([data[c] for c in cols]) if len(cols) > 1 else data[cols[0]]
         values[name] = block
-    return RoverLog(**values)  # type: ignore[arg-type]
+    return RoverLog(**values, skipped_lines=table.skipped)  # type: ignore[arg-type]
 
 
 def estimate_rover_noise(log: RoverLog, slip_speed_std: float = 0.0) -> RoverNoise:

@@ -96,8 +96,9 @@ class RampProfile(Profile):
     """Flat ground, then a straight incline of angle ``incline`` [rad] from ``start`` [m].
 
     The corner is rounded over ``blend`` [m] (a cubic blend of the slope, so that y'' exists and is
-    bounded); ``blend = 0`` gives a sharp corner, which the planar truth rejects for r > 0 but the
-    PyBullet terrain accepts.
+    bounded); ``blend = 0`` gives a sharp corner, which the planar truth rejects for r > 0 and
+    the PyBullet world's tangent-plane contact too where it is concave (the foot of an
+    incline: a wheel there touches two faces); its mesh contact accepts it.
 
     Attributes:
         incline: Incline angle in [rad], in (−π/2, π/2).
