@@ -10,7 +10,14 @@ import pytest
 from traction.errors import ConfigError
 from traction.estimation import SensorNoise
 from traction.sim.planar import PairTruth, PlanarPair, measure
-from traction.sim.profiles import Bumps, FlatProfile, FractalProfile, RampProfile, Sines
+from traction.sim.profiles import (
+    Bumps,
+    FlatProfile,
+    FractalProfile,
+    RampProfile,
+    Sines,
+    StepProfile,
+)
 
 
 def test_wheel_centres_stay_one_wheelbase_apart(planar_truth: PairTruth) -> None:
@@ -134,3 +141,37 @@ def test_ramp_reaches_its_incline_and_fractal_its_slope() -> None:
 def test_bad_parameters(build: object, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         build()  # type: ignore[operator]
+
+
+@pytest.mark.parametrize(
+    ("profile", "radius", "match"),
+    [
+        # Accepted before, as a ground truth whose rear centre jumped 33 mm in one sample
+        # while the wheel cut 6 mm into the ground (a review's case).
+        (RampProfile(math.radians(20), start=2.0, blend=0.0), 0.1, "corner with no rounding"),
+        (
+            RampProfile(math.radians(20), start=2.0, blend=0.0, length=0.5),
+            0.1,
+            "corner with no rounding",
+        ),
+        (StepProfile(0.05, at=2.0), 0.0, "vertical face"),  # a raw brentq ValueError before
+        (StepProfile(0.05, at=2.0), 0.1, "vertical face"),
+        # Too tight a blend: the ODE used to fail first, with the solver's message.
+        (RampProfile(math.radians(20), start=2.0, blend=0.02), 0.1, "too sharply curved"),
+    ],
+)
+def test_a_terrain_the_wheels_cannot_follow_is_refused_before_integrating(
+    profile: object, radius: float, match: str
+) -> None:
+    pair = PlanarPair(profile, wheelbase=1.0, wheel_radius=radius)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=match):
+        pair.trajectory(np.linspace(0.0, 20.0, 2001), 0.25)
+
+
+def test_a_point_wheel_follows_a_sharp_ramp_corner() -> None:
+    ramp = RampProfile(math.radians(20), start=2.0, blend=0.0)
+    truth = PlanarPair(ramp, wheelbase=1.0, wheel_radius=0.0).trajectory(
+        np.linspace(0.0, 20.0, 2001), 0.25
+    )
+    steps = np.hypot(*np.diff(truth.rear_centre, axis=0).T)
+    assert float(steps.max()) < 0.25 * 0.01 * 1.01  # no jump: at most v·dt

@@ -29,7 +29,7 @@ from ..estimation.log import PairLog
 from ..estimation.rover_types import RoverMeasurement
 from ..estimation.types import SensorNoise
 from ..rover import RockerBogie, SidePose
-from .profiles import Profile
+from .profiles import Profile, StepProfile
 
 __all__ = [
     "PairTruth",
@@ -113,11 +113,33 @@ class PlanarPair:
         """Raise if the wheel cannot follow the terrain on ``[u_min, u_max]``.
 
         A wheel of radius r touches a dip at one point only if the terrain's curvature there is
-        below 1/r; beyond that the offset curve folds over and the wheel would touch twice.
+        below 1/r; beyond that the offset curve folds over and the wheel would touch twice. A
+        corner with no rounding (:meth:`~traction.sim.profiles.Profile.sharp_corners`) is
+        refused for r > 0 whether concave (two contacts) or convex (the centre would have to
+        swing round the edge, which the offset curve does not hold), and a vertical face
+        (:class:`~traction.sim.profiles.StepProfile`) for any r. The curvature is sampled at
+        ``samples`` points and wherever the profile says it peaks over a shorter stretch
+        (:meth:`~traction.sim.profiles.Profile.curvature_probes`, a ramp's blend).
         """
+        if isinstance(self.profile, StepProfile) and self.profile.rise != 0.0:
+            raise ConfigError(
+                "a step's vertical face cannot be followed by the planar truth's wheels (the "
+                "centres ride the offset curve of a smooth profile); simulate it in the PyBullet "
+                "world, or use a ramp with a rounded corner"
+            )
         if self.wheel_radius == 0.0:
             return
-        u = np.linspace(u_min, u_max, samples)
+        for at in self.profile.sharp_corners():
+            if u_min <= at <= u_max:
+                raise ConfigError(
+                    f"the terrain has a corner with no rounding at x = {at:.3f} m, which a wheel "
+                    f"of radius {self.wheel_radius} m cannot follow on the offset curve; round "
+                    "it (a ramp blend > 0) or use wheel_radius = 0"
+                )
+        probes = self.profile.curvature_probes()
+        u = np.concatenate(
+            [np.linspace(u_min, u_max, samples), probes[(probes >= u_min) & (probes <= u_max)]]
+        )
         kappa = self.profile.curvature(u)
         worst = float(np.max(kappa * self.wheel_radius))
         if worst >= 0.95:
@@ -181,9 +203,16 @@ class PlanarPair:
             v_rear: Signed rear wheel-centre speed in [m/s]: a constant or a function of t.
             u0: Initial rear contact coordinate in [m].
         """
+        # Checked before the integration, over all the rear wheel can reach (a corner the wheel
+        # cannot follow made the ODE fail first, with a solver's message).
+        times = np.asarray(t, dtype=float)
+        if times.ndim == 1 and times.size >= 2:
+            top = max(abs(v_rear(float(x))) for x in times) if callable(v_rear) else abs(v_rear)
+            reach = float(top) * float(times[-1] - times[0]) + 2 * self.wheel_radius
+            ahead = self.wheelbase + 2 * self.wheel_radius
+            low, high = u0 - reach, u0 + reach + ahead
+            self.check_radius(low, high, max(4001, math.ceil((high - low) / 1e-3) + 1))
         t, u1, v1 = self.progress(t, v_rear, u0)
-        span = (float(u1.min()), float(u1.max()) + self.wheelbase + 2 * self.wheel_radius)
-        self.check_radius(*span)
         u2 = np.array([self.front_contact(float(u)) for u in u1])
 
         c1, dc1 = self.centre(u1)

@@ -64,10 +64,14 @@ class Profile(abc.ABC):
         _, d1, d2 = self.derivatives(x)
         return d2 / (1.0 + d1 * d1) ** 1.5
 
+    def sharp_corners(self) -> tuple[float, ...]:
+        """Where the profile has a corner with no rounding, concave or convex, x in [m]: its
+        curvature there is infinite, which :meth:`curvature` (0 on either side) cannot show.
+        None by default."""
+        return ()
+
     def sharp_dips(self) -> tuple[float, ...]:
-        """Where the profile has a concave corner with no rounding, x in [m]: its curvature
-        there is infinite, which :meth:`curvature` (0 on either side) cannot show. None by
-        default."""
+        """The concave ones of :meth:`sharp_corners` (where a wheel would touch two faces)."""
         return ()
 
     def curvature_probes(self) -> FloatArray:
@@ -148,6 +152,9 @@ class RampProfile(Profile):
         if math.isfinite(self.length):
             out.append((self.start + self.blend + self.length, -m))
         return out
+
+    def sharp_corners(self) -> tuple[float, ...]:
+        return () if self.blend > 0.0 else tuple(x0 for x0, _ in self._corners())
 
     def sharp_dips(self) -> tuple[float, ...]:
         if self.blend > 0.0:
@@ -401,6 +408,12 @@ class StepProfile(Profile):
     def __post_init__(self) -> None:
         _finite("rise", self.rise)
         _finite("at", self.at)
+
+    def sharp_corners(self) -> tuple[float, ...]:
+        return (self.at,) if self.rise != 0.0 else ()
+
+    def sharp_dips(self) -> tuple[float, ...]:
+        return self.sharp_corners()  # the foot of the face, up or down
 
     def derivatives(self, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         x = np.asarray(x, dtype=float)
