@@ -139,6 +139,7 @@ HEADER = "t,pitch,v_rear,v_front\n"
             "milliseconds (a 2 Hz log) or microseconds (a 2000 Hz log)",
         ),
         (HEADER + "0,0,0.1,0.1\n0.02,0,0.1\n", "the last line looks cut off"),
+        (HEADER + "0,0,0.1,0.1\n0.02,0,0.1\n,,,\n,,,\n", "the last line looks cut off"),
         (HEADER + "0,0,,0.1\n0.02,0,nan,0.1\n", "column v_rear has no values"),
         (
             "# " + HEADER + "0,0,0.1,0.1\n",  # numpy.savetxt's header
@@ -175,6 +176,7 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "nanoseconds",
         "2-kHz-in-microseconds",
         "cut-off",
+        "cut-off-then-empty-rows",
         "empty-speed",
         "commented-header",
         "decimal-commas",
@@ -520,8 +522,9 @@ def test_time_gaps_are_not_blamed_on_units(tmp_path: Path, noisy_log: PairLog) -
     assert "unit mistake" not in text
 
 
+@pytest.mark.parametrize("estimator", ["ekf", "ekf-map", "ekf-paper"])
 def test_a_long_run_of_empty_rows_is_held_not_extrapolated(
-    tmp_path: Path, noisy_log: PairLog
+    tmp_path: Path, noisy_log: PairLog, estimator: str
 ) -> None:
     """Predicted through 30 s of rows with no reading, ekf's front angle drifted to 86° (a
     review's log). Past MAX_GAP the estimate is held, its σ at least 30°, and the row after
@@ -532,7 +535,7 @@ def test_a_long_run_of_empty_rows_is_held_not_extrapolated(
         values[gap] = np.nan
     path, out = tmp_path / "drop.csv", tmp_path / "est.csv"
     dataclasses.replace(noisy_log, **empty).to_csv(path)
-    code, text = _run("estimate", str(path), "-l", "1", "-o", str(out))
+    code, text = _run("estimate", str(path), "-l", "1", "-e", estimator, "-o", str(out))
     assert code == 0, text
     rows = list(csv.DictReader(out.open()))
     held = rows[200 + 5 * 50 + 1 : 700]  # past 5 s of the run
@@ -542,8 +545,67 @@ def test_a_long_run_of_empty_rows_is_held_not_extrapolated(
         assert float(r["gamma_front_std"]) >= math.radians(30.0) - 1e-12
         assert r["status"] == "dropout"
     assert len(held) > 200 and rows[700]["status"] == "restarted"
-    assert "1 after a time gap (or a run of rows with no reading)" in text
+    assert "1 after a time gap over 5 s or a run of rows with no reading" in text
     assert max(abs(float(r["gamma_front"])) for r in rows[gap]) < math.radians(60.0)
+
+
+def test_runs_of_empty_rows_shorter_than_the_gap_are_not_divergences(tmp_path: Path) -> None:
+    """ekf-map's spread passed 90° about 3 s into a run of rows with no reading: each of a
+    log's 4.5 s pauses counted as a divergence, and the summary blamed the units."""
+    rng = np.random.default_rng(0)
+    t, rows = 0.0, ["t,pitch,v_rear,v_front"]
+    for run in range(9):
+        for _ in range(300):  # 6 s of readings
+            pitch = 0.1 * math.sin(0.5 * t) + rng.normal(0, 0.005)
+            v = 0.1 + rng.normal(0, 0.003, 2)
+            rows.append(f"{t:.3f},{pitch:.5f},{v[0]:.5f},{v[1]:.5f}")
+            t += 0.02
+        for _ in range(225 if run < 8 else 0):  # 4.5 s of rows with no reading
+            rows.append(f"{t:.3f},,,")
+            t += 0.02
+    path = tmp_path / "pauses.csv"
+    path.write_text("\n".join(rows) + "\n")
+    for estimator in ("ekf", "ekf-map", "ekf-paper"):
+        out = tmp_path / f"{estimator}.csv"
+        code, text = _run("estimate", str(path), "-l", "0.2", "-e", estimator, "-o", str(out))
+        assert code == 0, text
+        assert "from a diverged estimate" not in text, (estimator, text)
+        assert "unit mistake" not in text
+        est = list(csv.DictReader(out.open()))
+        assert all(abs(float(r["gamma_front"])) < 0.5 * math.pi for r in est)
+
+
+def test_restarts_are_counted_by_cause(noisy_log: PairLog) -> None:
+    """A time gap counted as one; a reset forgets the counts."""
+    from traction.estimation import make_pair_estimator
+    from traction.estimation.kalman import GAP
+
+    ms = list(noisy_log.measurements())
+    later = [dataclasses.replace(m, t=m.t + 600.0) for m in ms[500:]]  # a 10-minute pause
+    for name in ("ekf", "ekf-map", "ekf-paper"):
+        est = make_pair_estimator(name, 1.0, NOISE)
+        for m in [*ms[:500], *later]:
+            est.step(m)
+        assert est.restart_causes == {GAP: 1}, name  # type: ignore[attr-defined]
+        est.reset()
+        assert est.restart_causes == {}  # type: ignore[attr-defined]
+
+
+def test_a_time_stamp_going_back_after_a_held_run_is_refused(noisy_log: PairLog) -> None:
+    """After a fresh start the filter's own last stamp was forgotten: a row stamped before the
+    held run's rows passed silently."""
+    from traction.errors import MeasurementError
+    from traction.estimation import make_pair_estimator
+
+    ms = list(noisy_log.measurements())
+    for name in ("ekf", "ekf-map", "ekf-paper"):
+        est = make_pair_estimator(name, 1.0, NOISE)
+        for m in ms[:300]:
+            est.step(m)
+        for k in range(300, 700):  # 8 s of rows with no reading
+            est.step(dataclasses.replace(ms[k], pitch=math.nan, v_rear=math.nan, v_front=math.nan))
+        with pytest.raises(MeasurementError, match="non-decreasing"):
+            est.step(ms[500])  # 4 s back
 
 
 def test_outputs_get_ordinary_file_permissions(log_csv: Path, tmp_path: Path) -> None:

@@ -750,3 +750,24 @@ def test_an_unknown_estimator_lists_what_runs_on_a_log(sensors_csv: Path) -> Non
     known = text.partition("(known: ")[2].partition(")")[0].split(", ")
     assert code != 0 and {"ekf", "ekf-map", "ekf-paper", "flat", "kinematic"} <= set(known)
     assert "truth" not in known  # the oracle needs the simulator
+
+
+def test_estimate_rover_counts_the_bogie_filters_restarts_by_cause(
+    sensors_csv: Path, tmp_path: Path
+) -> None:
+    """A paused log restarts both bogie filters; the summary says why, once, and does not
+    blame the units."""
+    import dataclasses
+
+    log = read_rover_log_csv(sensors_csv)
+    t = log.t.copy()
+    t[len(t) // 2 :] += 60.0
+    path = tmp_path / "paused.csv"
+    dataclasses.replace(log, t=t).to_csv(path)
+    code, text = _cli(
+        "estimate-rover", str(path), "-r", "fsrl-microrover", "-o", str(tmp_path / "o.csv")
+    )
+    assert code == 0, text
+    assert "the bogie filters started afresh 2 time(s): 2 after a time gap over 5 s" in text
+    assert "'restarted': a bogie filter started afresh" not in text  # said once
+    assert "unit mistake" not in text

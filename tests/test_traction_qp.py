@@ -396,6 +396,24 @@ def test_a_failing_fallback_keeps_the_osqp_iterate(monkeypatch: pytest.MonkeyPat
     np.testing.assert_array_equal(sol.traction, alone.traction)
 
 
+def test_the_fallbacks_distribution_beats_no_distribution(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where OSQP stalled with no distribution at all (NaN ratio) and the fallback found one
+    but did not converge, the NaN result was kept (NaN compares False)."""
+    rover = RockerBogie.preset("fsrl-microrover")
+    optimizer = TractionOptimizer(rover)
+    nothing = traction_qp._solution(
+        None, rover, False, "solver: stalled", 0.0, traction_qp._Tally()
+    )
+    monkeypatch.setattr(optimizer, "_solve", lambda *a: (nothing, "maximum iterations reached"))
+    reference = optimize_traction_qpsolvers(rover, *_STALL_CASE, solver="clarabel")
+    unconverged = replace(reference, found=False, status="solver: not converged")
+    monkeypatch.setattr(traction_qp, "optimize_traction_qpsolvers", lambda *a, **k: unconverged)
+    sol = optimizer.solve(*_STALL_CASE)
+    assert not sol.found and sol.reason == "solver"
+    np.testing.assert_array_equal(sol.traction, reference.traction)
+    assert math.isfinite(sol.max_ratio)
+
+
 def test_an_unknown_fallback_solver_is_refused_with_suggestions() -> None:
     with pytest.raises(ConfigError, match="clarabel"):
         TractionOptimizer(RockerBogie.preset("fsrl-microrover"), fallback="clarabl")

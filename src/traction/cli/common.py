@@ -184,31 +184,43 @@ def say_slip_tests(filters: Iterable[object], label: str = "slip test") -> None:
     )
 
 
-#: What a fresh start's cause reads as in the summary (see ``kalman.RESTART_CAUSES``).
-_CAUSE_TEXT = {
-    "time gap": "after a time gap (or a run of rows with no reading) over {gap:g} s",
-    "speed gap": "when the wheel speeds came back after over {speed_gap:g} s without them",
-    "speed check": "where the speeds back after over {check:g} s disagreed with the prediction",
-    "diverged": "from a diverged estimate",
-    "breakdown": "after a numerical breakdown",
-}
-
-
 def say_restarts(filters: Iterable[object], label: str = "the filter") -> None:
     """Say how often these pair filters started afresh, by cause (nothing where none did).
     Only restarts from divergence or a breakdown suggest a unit mistake; time gaps do not."""
-    from ..estimation.kalman import BREAKDOWN, DIVERGED_START, KalmanPairEstimator
+    from ..estimation.kalman import (
+        BREAKDOWN,
+        DIVERGED_START,
+        GAP,
+        SPEED_CHECK,
+        SPEED_GAP,
+        KalmanPairEstimator,
+    )
 
     causes: dict[str, int] = {}
+    timing: object = KalmanPairEstimator  # the gaps' lengths: the first filter's own
     for f in filters:
+        if f is None:
+            continue
+        if timing is KalmanPairEstimator:
+            timing = f
         for cause, n in getattr(f, "restart_causes", {}).items():
             causes[cause] = causes.get(cause, 0) + n
     total = sum(causes.values())
     if not total:
         return
-    k = KalmanPairEstimator
-    values = {"gap": k.MAX_GAP, "speed_gap": k.MAX_SPEED_GAP, "check": k.SPEED_CHECK_GAP}
-    parts = [f"{n} {_CAUSE_TEXT.get(cause, cause).format(**values)}" for cause, n in causes.items()]
+    gap = getattr(timing, "MAX_GAP", KalmanPairEstimator.MAX_GAP)
+    speed_gap = getattr(timing, "MAX_SPEED_GAP", KalmanPairEstimator.MAX_SPEED_GAP)
+    check = getattr(timing, "SPEED_CHECK_GAP", KalmanPairEstimator.SPEED_CHECK_GAP)
+    text = {
+        GAP: f"after a time gap over {gap:g} s or a run of rows with no reading (held past "
+        f"{gap:g} s, or where the prediction through it diverged)",
+        SPEED_GAP: f"when the wheel speeds came back after over {speed_gap:g} s without them",
+        SPEED_CHECK: f"where the speeds that came back after over {check:g} s disagreed with "
+        "the prediction",
+        DIVERGED_START: "from a diverged estimate",
+        BREAKDOWN: "after a numerical breakdown",
+    }
+    parts = [f"{n} {text.get(cause, cause)}" for cause, n in causes.items()]
     wild = causes.get(DIVERGED_START, 0) + causes.get(BREAKDOWN, 0)
     hint = (
         "; so many divergences suggest a unit mistake (pitch in rad? speeds in m/s? "

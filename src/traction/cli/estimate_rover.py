@@ -512,8 +512,10 @@ def estimate_rover(
             ),
             plot,
         )
-    _report(label, log, result, transient, smooth)
     sides = getattr(est, "sides", ())
+    # The built-in chains count their bogie filters' restarts by cause (say_restarts below).
+    counted = any(hasattr(getattr(side, "pair", None), "restart_causes") for side in sides)
+    _report(label, log, result, transient, smooth, counted)
     say_slip_tests((getattr(side, "pair", None) for side in sides), "slip test (bogie filters)")
     say_restarts((getattr(side, "pair", None) for side in sides), "the bogie filters")
     say(f"wrote {out}")
@@ -575,9 +577,15 @@ def _isolated(past: np.ndarray) -> bool:
 
 
 def _report(
-    estimator: str, log: RoverLog, result: RoverEstimates, transient: float, smooth: bool
+    estimator: str,
+    log: RoverLog,
+    result: RoverEstimates,
+    transient: float,
+    smooth: bool,
+    counted_restarts: bool = False,
 ) -> None:
-    """Print what the statuses say, a divergence warning and the scores against truth."""
+    """Print what the statuses say, a divergence warning and the scores against truth
+    (``counted_restarts``: the fresh starts are said by cause elsewhere)."""
     counts = Counter(result.status.ravel().tolist())
     unusual = {k: v for k, v in counts.items() if k != EstimateStatus.OK.value}
     if unusual:
@@ -585,7 +593,7 @@ def _report(
             "wheel-steps not 'ok': "
             + ", ".join(f"{v} {k}" for k, v in sorted(unusual.items(), key=lambda kv: -kv[1]))
         )
-    if unusual.get(EstimateStatus.RESTARTED.value):
+    if unusual.get(EstimateStatus.RESTARTED.value) and not counted_restarts:
         say(
             "'restarted': a bogie filter started afresh, after a time gap over "
             f"{KalmanPairEstimator.MAX_GAP:g} s, when the wheel rates came back after a long "

@@ -148,8 +148,12 @@ def _distribute(
             # A plugin that has the parameter but refuses the value says the most.
             unknown = ("has no parameter", "takes no parameters", "has no pair estimator")
             named = [e for e in errors if not any(u in e for u in unknown)]
+            # Else the one that suggests a close match (a typo), not the first plugin's
+            # "takes no parameters" (flat's, first in the default grid).
+            suggesting = [e for e in errors if "did you mean" in e]
             which = f" (no {kind} of {', '.join(names)} takes it)" if len(names) > 1 else ""
-            raise ConfigError((named or errors)[0].replace("--param", flag, 1) + which)
+            message = (named or suggesting or errors)[0]
+            raise ConfigError(message.replace("--param", flag, 1) + which)
         takers[f"{_SHORT[flag]} {item}"] = tuple(taking)
     out = {}
     for name in names:

@@ -898,7 +898,8 @@ class TractionOptimizer:
             status = f"{ref.status}: {how}" if ref.reason == OPTIMAL else f"{ref.status}; {how}"
             out = replace(ref, status=status)
         else:
-            better = ref if ref.max_ratio < sol.max_ratio else sol  # NaN compares False: sol
+            # The lower ratio; OSQP's NaN (no distribution at all) loses to any of the fallback's.
+            better = ref if math.isnan(sol.max_ratio) or ref.max_ratio < sol.max_ratio else sol
             status = f"{sol.status}; {solver}: {ref.status.split(': ', 1)[-1]}"
             out = replace(better, status=status, found=False)
         return replace(

@@ -109,6 +109,18 @@ def _plausible(estimate: PairEstimate) -> bool:
     )
 
 
+def _held(last: PairEstimate) -> PairEstimate:
+    """``last`` held through rows with no reading: flagged ``dropout``, with at least
+    :data:`UNKNOWN_ANGLE_STD` of spread."""
+    return PairEstimate(
+        last.gamma_rear,
+        last.gamma_front,
+        max(last.gamma_rear_std, UNKNOWN_ANGLE_STD),
+        max(last.gamma_front_std, UNKNOWN_ANGLE_STD),
+        EstimateStatus.DROPOUT,
+    )
+
+
 def _pitch_only(m: PairMeasurement, status: EstimateStatus) -> PairEstimate:
     """The estimate before any filter runs: the pitch (0 if missing) as both angles, with
     :data:`UNKNOWN_ANGLE_STD`."""
@@ -296,6 +308,7 @@ class KalmanPairEstimator(PairEstimator):
         #: The last estimate a step returned (held through a long run of empty rows).
         self._last_estimate: PairEstimate | None = None
         self._t_row = math.nan  # time of the last row stepped or held
+        self._holding = False  # whether rows are being held (see step())
         self._starting_afresh = False
         self._age = 0  # steps since the filter's (fresh) start
         self._ran_sanely = False  # whether any start has run sanely past its first two steps
@@ -376,30 +389,35 @@ class KalmanPairEstimator(PairEstimator):
         the log, not one reading, are at fault); so does :meth:`run` where the filter never
         ran sanely (see :meth:`check_run`). Counters (:data:`KEPT_COUNTERS`, the outlier
         gate's) carry over, as they stood before the step that failed (the fresh start's
-        step counts that row once). A run of rows with no reading at all (every cell empty)
-        counts as a gap between the rows around it."""
+        step counts that row once). Through a run of rows with no reading (every reading
+        empty, the time stamp given), the filter predicts for up to :data:`MAX_GAP`, or until
+        the prediction diverges or breaks down; from there it holds its last estimate (flagged
+        ``dropout``, with at least :data:`UNKNOWN_ANGLE_STD` of spread), and the next row with
+        a reading starts it afresh: the run counts as a gap. Fresh starts are counted by
+        cause in :attr:`restart_causes`."""
         m = measurement
+        # Every row, held or stepped: a fresh start forgets the filter's own last stamp.
+        check_time_stamp(self._t_row, m.t)
         has_data = not (
             math.isnan(m.pitch)
             and math.isnan(m.v_rear)
             and math.isnan(m.v_front)
             and math.isnan(m.pitch_rate)
         )
-        if not has_data and m.t - self._t_data > self.MAX_GAP and self._last_estimate is not None:
-            # Past MAX_GAP of rows with no reading, prediction is no estimate: hold the last
-            # one, at least UNKNOWN_ANGLE_STD (the filter is not stepped; the next row with a
-            # reading starts it afresh, a gap). Predicted on, ekf's front angle drifted to 86°
-            # over 30 s of empty rows.
-            check_time_stamp(self._t_row, m.t)
+        last = self._last_estimate
+        if (
+            not has_data
+            and last is not None
+            and (self._holding or m.t - self._t_data > self.MAX_GAP)
+        ):
+            # Past MAX_GAP of rows with no reading (or where predicting through them diverged
+            # sooner), prediction is no estimate: hold the last one, with at least
+            # UNKNOWN_ANGLE_STD. The filter is not stepped; the next row with a reading starts
+            # it afresh, a gap. Predicted on, ekf's front angle drifted to 86° over 30 s of
+            # empty rows, and ekf-map's spread passed 90° within 3 s (each a "divergence").
+            self._holding = True
             self._t_row = m.t
-            last = self._last_estimate
-            return PairEstimate(
-                last.gamma_rear,
-                last.gamma_front,
-                max(last.gamma_rear_std, UNKNOWN_ANGLE_STD),
-                max(last.gamma_front_std, UNKNOWN_ANGLE_STD),
-                EstimateStatus.DROPOUT,
-            )
+            return _held(last)
         estimate = self._guarded_step(m, has_data)
         self._t_row = m.t
         self._last_estimate = estimate
@@ -419,7 +437,7 @@ class KalmanPairEstimator(PairEstimator):
         since_data = m.t - self._t_data if has_data else 0.0
         since_speeds = m.t - self._t_speeds if self.has_speed(m) else 0.0
         if not self._starting_afresh:
-            if m.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP:
+            if m.t - self._t > self.MAX_GAP or since_data > self.MAX_GAP or self._holding:
                 return self._start_afresh(m, self._counters(), GAP)
             if since_speeds > self.MAX_SPEED_GAP:
                 return self._start_from_next(m, self._counters(), SPEED_GAP)
@@ -434,6 +452,9 @@ class KalmanPairEstimator(PairEstimator):
         except NumericalError:
             if self._starting_afresh or self._age < 2:
                 raise  # a filter fails at once even fresh: the settings or the log are wrong
+            if not has_data and self._last_estimate is not None:
+                self._holding = True  # predicting through empty rows broke down: hold
+                return _held(self._last_estimate)
             return self._start_afresh(m, counters, BREAKDOWN)
         self._age += 1
         if self._starting_afresh:
@@ -441,6 +462,11 @@ class KalmanPairEstimator(PairEstimator):
         if check and self._left_out_speeds(counters):
             return self._start_from_next(m, counters, SPEED_CHECK)
         if not _plausible(estimate):
+            if not has_data and self._last_estimate is not None:
+                # Diverged while predicting through rows with no reading: nothing was read
+                # wrong, the run is a gap. Hold until a reading comes, which starts afresh.
+                self._holding = True
+                return _held(self._last_estimate)
             return self._start_afresh(m, counters, DIVERGED_START)
         if self._age > 2:
             self._ran_sanely = True

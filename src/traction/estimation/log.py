@@ -496,7 +496,7 @@ def read_csv_table(
                     if row[0].lstrip().startswith("#")
                     else ""
                 )
-                if not comment and len(row) < width and next(records, None) is None:
+                if not comment and len(row) < width and all(_empty(r) for _, r in records):
                     comment = (
                         " (the last line looks cut off, as when a logger stops mid-write: "
                         "delete it)"

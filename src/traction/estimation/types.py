@@ -15,7 +15,8 @@ class EstimateStatus(StrEnum):
     """What an estimator could use at a step.
 
     ``OK`` means every measurement was used. ``DROPOUT`` means some input was NaN and the
-    estimator predicted through it. The closed-form cases
+    estimator predicted through it (the Kalman filters hold their last estimate instead past
+    5 s of rows with no reading at all). The closed-form cases
     (``STATIONARY``, ``PIVOT``, ``EQUAL_ANGLES``, ``INCONSISTENT``) mean the closed form was
     degenerate at this step: the kinematic estimator held its last value, the paper's EKF
     skipped its pseudo-measurements.

@@ -59,6 +59,11 @@ DEFAULT_X_RANGE = (-1.0, 4.0)
 #: Spacing [m] of the regular curvature samples of :func:`check_proxy_contact`.
 _CURVATURE_SPACING = 0.00025
 
+#: Most regular samples of :func:`check_proxy_contact` (50 m at 0.25 mm; a longer stretch is
+#: sampled more coarsely, then finely around its highest peaks, at most :data:`_MAX_PEAKS`).
+_MAX_CURVATURE_SAMPLES = 200_001
+_MAX_PEAKS = 2000
+
 #: Largest ``r · κ`` the tangent-plane contact accepts (1 is a dip as tight as the wheel).
 _MAX_R_KAPPA = 0.9
 
@@ -94,7 +99,8 @@ def check_proxy_contact(
     outright."""
     x0, x1 = x_range
     n = max(20001, math.ceil((x1 - x0) / _CURVATURE_SPACING) + 1)
-    x = np.linspace(x0, x1, n)
+    coarse = n > _MAX_CURVATURE_SAMPLES  # a long stretch: coarser, then fine near the peaks
+    x = np.linspace(x0, x1, min(n, _MAX_CURVATURE_SAMPLES))
     r = wheel_radius
     for side in (0, 1):
         profile = terrain.profile(side)
@@ -108,6 +114,14 @@ def check_proxy_contact(
         probes = profile.curvature_probes()
         xs = np.concatenate([x, probes[(probes >= x0) & (probes <= x1)]])
         kappa = np.asarray(profile.curvature(xs))
+        if coarse:  # every 0.25 mm around the highest coarse samples past half the limit
+            step = float(x[1] - x[0])
+            high = np.flatnonzero(kappa[: x.size] * r >= 0.5 * _MAX_R_KAPPA)
+            high = high[np.argsort(kappa[high])[::-1][:_MAX_PEAKS]]
+            offsets = np.arange(-step, step, _CURVATURE_SPACING)
+            fine = (x[high][:, None] + offsets[None, :]).ravel()
+            xs = np.concatenate([xs, fine])
+            kappa = np.concatenate([kappa, np.asarray(profile.curvature(fine))])
         worst = float(np.max(kappa)) * r
         if worst >= _MAX_R_KAPPA:
             at = float(xs[int(np.argmax(kappa))])
