@@ -529,3 +529,27 @@ def test_the_rear_gate_lets_directions_that_agree_in_after_its_hold(
 def test_rear_gate_settings_are_checked(key: str, value: float, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         SideChain(ROVER, NOISY, lambda b, n: PAIR_ESTIMATORS.make("ekf", b, n), **{key: value})
+
+
+def test_the_rear_filter_starts_again_after_a_gap() -> None:
+    """After 7 s of rows with no reading the bogie pair starts afresh but the rear filter
+    carried on, its spread frozen at 0.9°: the 3σ gate then left the right directions out,
+    16° off in the second after (a review's case). It starts again now, as the pair does."""
+    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
+    truth = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 30.0, 0.02), 0.05)
+    ms = _noisy(side_measurements(truth, ROVER), 0)
+    nan2 = np.full(2, math.nan)
+    blank = {
+        "body_pitch": math.nan,
+        "body_pitch_rate": math.nan,
+        "rocker_angles": nan2,
+        "bogie_angles": nan2,
+        "wheel_rates": np.full(6, math.nan),
+    }
+    est = ESTIMATORS.make("ekf", ROVER, NOISY)
+    out = [est.step(replace(m, **blank) if 500 <= k < 850 else m) for k, m in enumerate(ms)]  # type: ignore[arg-type]
+    assert [side.rear_restarts for side in est.sides] == [1, 1]  # type: ignore[attr-defined]
+    assert out[850].status[0] == out[850].status[3] == EstimateStatus.RESTARTED
+    angles = np.array([o.contact_angles for o in out[850:900]])
+    error = np.degrees(np.abs(angles[:, [0, 3]] - truth.contact_angles[850:900, [0]]))
+    assert float(error.max()) < 10.0

@@ -297,3 +297,19 @@ def test_a_short_drive_gives_no_radius_verdict(undulating: RoverLog) -> None:
     standing = replace(undulating, wheel_rates=np.zeros_like(undulating.wheel_rates))
     assert wheel_radius_fit(standing, ROVER) is None
     assert wheel_radius_warnings(standing, ROVER) == []
+
+
+def test_a_side_logged_too_briefly_does_not_veto_the_other_sides_radius(rough: RoverLog) -> None:
+    """The radius fit needs every side it is given judged at a radius; a side whose bogie
+    encoder died after 250 rows (too little travel at most radii) left every radius unjudged,
+    and a wheel radius 30 % small went unwarned (a review's case)."""
+    bogie = rough.bogie_angles.copy()
+    bogie[250:, 1] = np.nan  # the right bogie encoder dies
+    dead = replace(rough, bogie_angles=bogie)
+    for error, off in ((1.0, False), (0.7, True)):
+        given = replace(ROVER, wheel_radius=error * ROVER.wheel_radius)
+        check = check_track(dead, given)
+        assert check.radius is not None, error
+        assert check.radius.off == off, error
+        found = check.radius.best_scale * given.wheel_radius
+        assert found == pytest.approx(ROVER.wheel_radius, rel=0.07), error

@@ -55,6 +55,7 @@ _SPIKE_MIN_SAMPLES = 4  # fewer earlier samples in the window cannot tell a spik
 _SPIKE_RUN = 2  # longest run of samples left out of a fit as spikes
 _STOP_SIGMAS = 3.0  # the rear and middle wheels' stop test, as the pair filters' default
 _STOP_RELEASE_SIGMAS = 6.0  # ... and where a stopped wheel counts as moving again
+_REAR_MAX_GAP = 5.0  # [s] a gap after which the rear filter starts again (the pair's, if any)
 
 
 class RateFit:
@@ -248,6 +249,9 @@ class SideChain:
         self._gated_since = math.inf
         #: Velocity directions the rear gate left out since the reset (diagnostics).
         self.gated = 0
+        self._t_usable = math.nan  # time of the last row with the pose and both speeds
+        #: Rear-filter restarts after a gap (diagnostics).
+        self.rear_restarts = 0
 
     def rear_direction(
         self,
@@ -359,6 +363,21 @@ class SideChain:
             or math.isnan(v[REAR])
         )
         rear_status = EstimateStatus.OK if usable else EstimateStatus.DROPOUT
+        gap = getattr(self.pair, "MAX_GAP", _REAR_MAX_GAP)
+        if usable and t - self._t_usable > gap and math.isfinite(self._gamma_rear):
+            # After a gap longer than the pair filter's (rows missing, or none usable), the
+            # rear angle is as unknown as at a start: start its filter again from the next
+            # direction. Carried on instead, its spread had frozen at 0.9° over a 7 s gap,
+            # and the 3σ gate left the right directions out for 0.5 s (29° off).
+            self._gamma_rear = math.nan
+            self._var_rear = self.initial_rear_std**2
+            self._gated_since = math.inf
+            self._t_growth = math.nan
+            self.rear_restarts += 1
+            if rear_status == EstimateStatus.OK:
+                rear_status = EstimateStatus.RESTARTED
+        if usable:
+            self._t_usable = t
         stopped = abs(v[REAR]) < 3.0 * self.pair_noise.speed_std and abs(v[MIDDLE]) < (
             3.0 * self.pair_noise.speed_std
         )

@@ -591,7 +591,19 @@ def _radius_fit(log: RoverLog, rover: RockerBogie, candidates: Iterable[int]) ->
     if not sides:
         return None
     scales = [float(v) for v in RADIUS_SCALES]
-    residuals = [_radius_residual(log, rover, sides, v) for v in scales]
+    # Each side on the coarse grid alone; kept are the sides judged at the most radii (a side
+    # logged over too little travel, such as one whose bogie encoder died early, would leave
+    # every radius unjudged for both, vetoing the other side's verdict).
+    single = {k: [_radius_residual(log, rover, [k], v) for v in scales] for k in sides}
+    judged = {k: sum(math.isfinite(r) for r in values) for k, values in single.items()}
+    most = max(judged.values())
+    sides = [k for k in sides if judged[k] == most]
+    residuals = [
+        math.inf
+        if not all(math.isfinite(single[k][i]) for k in sides)
+        else float(np.sqrt(np.mean(np.square([single[k][i] for k in sides]))))
+        for i in range(len(scales))
+    ]
     if not any(math.isfinite(r) for r in residuals):
         return None
     k = int(np.argmin(residuals))
@@ -857,7 +869,11 @@ def check_track(log: RoverLog, rover: RockerBogie) -> TrackCheck:
     sides whose signs are not in doubt."""
     fits = joint_sign_fits(log, rover)
     doubted = {SIDES.index(f.side) for f in fits if not f.logged_fits}
-    sides = [k for k in range(len(SIDES)) if k not in doubted]
+    fitted = {SIDES.index(f.side) for f in fits}
+    # The radius on the sides whose signs fit; a side with no sign fit (too little of it
+    # logged) cannot be judged at any radius, and the radius fit needs every side it is given
+    # judged (a bogie encoder dead after 250 rows vetoed the other side's verdict).
+    sides = [k for k in range(len(SIDES)) if k in fitted and k not in doubted]
     radius = wheel_radius_fit(log, rover, sides) if sides else None
     suspicions = joint_sign_suspicions(log, rover, fits)
     return TrackCheck(tuple(fits), tuple(suspicions), radius, rover)
