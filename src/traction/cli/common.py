@@ -196,13 +196,10 @@ def say_restarts(filters: Iterable[object], label: str = "the filter") -> None:
         KalmanPairEstimator,
     )
 
+    present = [f for f in filters if f is not None]
+    timing = present[0] if present else KalmanPairEstimator  # the gaps' lengths: its own
     causes: dict[str, int] = {}
-    timing: object = KalmanPairEstimator  # the gaps' lengths: the first filter's own
-    for f in filters:
-        if f is None:
-            continue
-        if timing is KalmanPairEstimator:
-            timing = f
+    for f in present:
         for cause, n in getattr(f, "restart_causes", {}).items():
             causes[cause] = causes.get(cause, 0) + n
     total = sum(causes.values())

@@ -209,6 +209,8 @@ class SideChain:
             pitch_rate_std=rate_std,
         )
         self.pair = pair(rover.bogie_wheelbase, self.pair_noise)
+        #: The gap [s] after which the rear filter starts again: the pair filter's, if it has one.
+        self._rear_max_gap = float(getattr(self.pair, "MAX_GAP", _REAR_MAX_GAP))
         self.rear_filter = rear_filter
         self.angle_psd = angle_psd
         self.memory_inflation = memory_inflation
@@ -363,8 +365,7 @@ class SideChain:
             or math.isnan(v[REAR])
         )
         rear_status = EstimateStatus.OK if usable else EstimateStatus.DROPOUT
-        gap = getattr(self.pair, "MAX_GAP", _REAR_MAX_GAP)
-        if usable and t - self._t_usable > gap and math.isfinite(self._gamma_rear):
+        if usable and t - self._t_usable > self._rear_max_gap and math.isfinite(self._gamma_rear):
             # After a gap longer than the pair filter's (rows missing, or none usable), the
             # rear angle is as unknown as at a start: start its filter again from the next
             # direction. Carried on instead, its spread had frozen at 0.9° over a 7 s gap,

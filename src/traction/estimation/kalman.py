@@ -109,18 +109,6 @@ def _plausible(estimate: PairEstimate) -> bool:
     )
 
 
-def _held(last: PairEstimate) -> PairEstimate:
-    """``last`` held through rows with no reading: flagged ``dropout``, with at least
-    :data:`UNKNOWN_ANGLE_STD` of spread."""
-    return PairEstimate(
-        last.gamma_rear,
-        last.gamma_front,
-        max(last.gamma_rear_std, UNKNOWN_ANGLE_STD),
-        max(last.gamma_front_std, UNKNOWN_ANGLE_STD),
-        EstimateStatus.DROPOUT,
-    )
-
-
 def _pitch_only(m: PairMeasurement, status: EstimateStatus) -> PairEstimate:
     """The estimate before any filter runs: the pitch (0 if missing) as both angles, with
     :data:`UNKNOWN_ANGLE_STD`."""
@@ -415,9 +403,8 @@ class KalmanPairEstimator(PairEstimator):
             # UNKNOWN_ANGLE_STD. The filter is not stepped; the next row with a reading starts
             # it afresh, a gap. Predicted on, ekf's front angle drifted to 86° over 30 s of
             # empty rows, and ekf-map's spread passed 90° within 3 s (each a "divergence").
-            self._holding = True
             self._t_row = m.t
-            return _held(last)
+            return self._hold(last)
         estimate = self._guarded_step(m, has_data)
         self._t_row = m.t
         self._last_estimate = estimate
@@ -453,8 +440,7 @@ class KalmanPairEstimator(PairEstimator):
             if self._starting_afresh or self._age < 2:
                 raise  # a filter fails at once even fresh: the settings or the log are wrong
             if not has_data and self._last_estimate is not None:
-                self._holding = True  # predicting through empty rows broke down: hold
-                return _held(self._last_estimate)
+                return self._hold(self._last_estimate)  # predicting through empty rows
             return self._start_afresh(m, counters, BREAKDOWN)
         self._age += 1
         if self._starting_afresh:
@@ -465,8 +451,7 @@ class KalmanPairEstimator(PairEstimator):
             if not has_data and self._last_estimate is not None:
                 # Diverged while predicting through rows with no reading: nothing was read
                 # wrong, the run is a gap. Hold until a reading comes, which starts afresh.
-                self._holding = True
-                return _held(self._last_estimate)
+                return self._hold(self._last_estimate)
             return self._start_afresh(m, counters, DIVERGED_START)
         if self._age > 2:
             self._ran_sanely = True
@@ -545,6 +530,18 @@ class KalmanPairEstimator(PairEstimator):
     def keep_calibration(self, calibration: tuple[float, float] | None) -> None:
         """Start the next filter from ``calibration`` (from :meth:`calibration`)."""
         self._scale_start = calibration
+
+    def _hold(self, last: PairEstimate) -> PairEstimate:
+        """Hold ``last`` through the rows with no reading from here on (see :meth:`step`):
+        flagged ``dropout``, with at least :data:`UNKNOWN_ANGLE_STD` of spread."""
+        self._holding = True
+        return PairEstimate(
+            last.gamma_rear,
+            last.gamma_front,
+            max(last.gamma_rear_std, UNKNOWN_ANGLE_STD),
+            max(last.gamma_front_std, UNKNOWN_ANGLE_STD),
+            EstimateStatus.DROPOUT,
+        )
 
     def _count_restart(self, cause: str) -> None:
         """Count a fresh start in :attr:`fresh_starts` and, by ``cause``, in

@@ -487,7 +487,8 @@ def read_csv_table(
         skipped: list[int] = []
         width = len(header)
         for number, row in records:
-            if _empty(row):  # no time stamp: not a sample (a spreadsheet's trailing ,,,,)
+            # No time stamp, nor anything else: not a sample (a spreadsheet's trailing ,,,,).
+            if not row[0].strip() and _empty(row):
                 skipped.append(number)
                 continue
             if len(row) != width:
