@@ -729,6 +729,13 @@ def test_comment_lines_are_skipped(tmp_path: Path) -> None:
     path.write_text("# logged by rover 7\n# units: s, rad, m/s\nt,pitch,v_rear,v_front\n" + rows)
     log = read_log_csv(path)
     assert len(log) == 30 and log.t[1] == pytest.approx(0.02)
+    # A quote in a comment opened a quoted cell that ran to the end of the file ("empty").
+    quoted = tmp_path / "quoted.csv"
+    quoted.write_text('\n# note: "x, y\n\nt,pitch,v_rear,v_front\n' + rows + "0.6,x,0.1,0.1\n")
+    with pytest.raises(LogFormatError, match="row 35, column 'pitch'"):
+        read_log_csv(quoted)
+    quoted.write_text('# note: "x, y\nt,pitch,v_rear,v_front\n' + rows)
+    assert len(read_log_csv(quoted)) == 30
     # After the header a '#' cell is a bad cell, not a comment: no row may vanish.
     bad = tmp_path / "na.csv"
     bad.write_text("t,pitch,v_rear,v_front\n0,0.01,0.1,0.1\n#N/A,0.01,0.1,0.1\n")
@@ -1033,3 +1040,11 @@ def test_a_command_line_that_does_not_parse_is_one_line(
     code, text = _run("estimate", str(log_csv), *args)
     assert code == 2
     assert text.strip().splitlines() == [f"Error: {message} (see 'traction estimate --help')"], text
+
+
+def test_a_rerun_says_it_replaced_the_default_output(log_csv: Path) -> None:
+    # The earlier run's estimates at the default name (log.flat.csv) went without a word.
+    code, first = _run("estimate", str(log_csv), "-l", "1", "-e", "flat")
+    assert code == 0 and f"wrote {log_csv.with_name('log.flat.csv')}\n" in first, first
+    code, again = _run("estimate", str(log_csv), "-l", "1", "-e", "flat")
+    assert code == 0 and "log.flat.csv (replacing the file that was there)" in again, again

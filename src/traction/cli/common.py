@@ -526,9 +526,18 @@ def check_log_outputs(log_path: Path, out: Path, plot: Path | None) -> None:
             raise ConfigError(f"--plot {exc}") from None
 
 
-def write_named(writer: Callable[[Path], object], path: Path) -> None:
-    """Run ``writer(path)``, turning an operating-system failure into a one-line error."""
+def write_named(writer: Callable[[Path], object], path: Path) -> bool:
+    """Run ``writer(path)``, turning an operating-system failure into a one-line error; return
+    whether it replaced a file that was there (for :func:`say_wrote`)."""
+    replaced = path.exists()
     try:
         writer(path)
     except OSError as exc:
         raise ConfigError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    return replaced
+
+
+def say_wrote(path: Path, replaced: bool) -> None:
+    """Say that ``path`` was written, and where it ``replaced`` an earlier file (an earlier
+    run's output, written to the same default name, is gone)."""
+    say(f"wrote {path}{' (replacing the file that was there)' if replaced else ''}")

@@ -60,6 +60,7 @@ from .common import (
     say_restarts,
     say_skipped_lines,
     say_slip_tests,
+    say_wrote,
     write_named,
 )
 
@@ -379,11 +380,11 @@ def estimate(
     _check_result(estimator, result, len(log))
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
     # The files first: a summary line that cannot be printed must not cost the results.
-    write_named(result.to_csv, out)
+    replaced = write_named(result.to_csv, out)
     if plot is not None:
         from ..plots import plot_pair_estimates
 
-        write_named(
+        plot_replaced = write_named(
             lambda path: plot_pair_estimates(
                 log, {label: result}, path, title=f"{log_path.name}: {label}"
             ),
@@ -468,9 +469,9 @@ def estimate(
                 f"{label}: RMS error rear {_score(rear, n_rear, rows)}, "
                 f"front {_score(front, n_front, rows)}"
             )
-    say(f"wrote {out}")
+    say_wrote(out, replaced)
     if plot is not None:
-        say(f"wrote {plot}")
+        say_wrote(plot, plot_replaced)
 
 
 #: Mean squared normalised innovation of the pitch or the pitch rate above which ``estimate``

@@ -51,6 +51,7 @@ from .common import (
     say_restarts,
     say_skipped_lines,
     say_slip_tests,
+    say_wrote,
     write_named,
 )
 from .estimate import declared_types, parse_params, probe_settings
@@ -499,11 +500,11 @@ def estimate_rover(
             raise EstimatorError(f"estimator {estimator!r}: {exc}") from exc
     _check_result(estimator, result, len(log))
     label = f"{estimator}{' + RTS smoother' if smooth else ''}"
-    write_named(result.to_csv, out)
+    replaced = write_named(result.to_csv, out)
     if plot is not None:
         from ..plots import plot_rover_estimates
 
-        write_named(
+        plot_replaced = write_named(
             lambda path: plot_rover_estimates(
                 log,
                 result,
@@ -518,9 +519,9 @@ def estimate_rover(
     _report(label, log, result, transient, smooth, counted)
     say_slip_tests((getattr(side, "pair", None) for side in sides), "slip test (bogie filters)")
     say_restarts((getattr(side, "pair", None) for side in sides), "the bogie filters")
-    say(f"wrote {out}")
+    say_wrote(out, replaced)
     if plot is not None:
-        say(f"wrote {plot}")
+        say_wrote(plot, plot_replaced)
 
 
 def _rover_estimator(name: str) -> Callable[..., Estimator]:

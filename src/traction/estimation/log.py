@@ -368,15 +368,28 @@ def _records(p: Path) -> Generator[tuple[int, list[str]], None, None]:
     """
     try:
         with p.open(encoding="utf-8-sig", newline="") as f:
-            reader = csv.reader(f)
+            # The comment lines before the header are yielded whole, as one cell, not parsed:
+            # a quote in a comment (# note: "x) would open a quoted cell that runs on to the
+            # end of the file.
+            before = 0
+            head: list[str] = []
+            for line in f:
+                before += 1
+                if line.lstrip().startswith("#"):
+                    yield before, [line.rstrip("\r\n")]
+                elif line.strip():
+                    head = [line]
+                    break
+            reader = csv.reader(itertools.chain(head, f))
+            first = before - 1 if head else before
             try:
-                for number, r in enumerate(reader, start=1):
+                for number, r in enumerate(reader, start=first + 1):
                     if len(r) > 1 or (r and r[0].strip()):
                         yield number, r
             except csv.Error as exc:  # a cell past the csv module's size limit, a NUL byte
                 raise LogFormatError(
-                    f"{p}: line {reader.line_num} cannot be read as CSV ({exc}); is it a log of "
-                    "numbers?"
+                    f"{p}: line {first + reader.line_num} cannot be read as CSV ({exc}); is it "
+                    "a log of numbers?"
                 ) from None
     except UnicodeDecodeError:
         raise LogFormatError(f"{p}: not a UTF-8 text file{_binary_hint(p)}") from None
