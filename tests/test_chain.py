@@ -553,3 +553,12 @@ def test_the_rear_filter_starts_again_after_a_gap() -> None:
     angles = np.array([o.contact_angles for o in out[850:900]])
     error = np.degrees(np.abs(angles[:, [0, 3]] - truth.contact_angles[850:900, [0]]))
     assert float(error.max()) < 10.0
+
+
+def test_a_misspelt_pair_setting_is_named_with_its_close_match() -> None:
+    # Through the Python API it was a bare TypeError from the pair filter's constructor.
+    from traction.errors import UnknownParameterError
+
+    rover = RockerBogie.preset("fsrl-microrover")
+    with pytest.raises(UnknownParameterError, match="did you mean 'curvature_psd'"):
+        ESTIMATORS.make("ekf", rover, NOISY, pair_params={"curvature_pds": 1.0})

@@ -44,6 +44,9 @@ def test_unknown_preset_suggests() -> None:
 def test_overrides() -> None:
     rover = RockerBogie.preset("sojourner", gravity=3.71)
     assert rover.side_weight == pytest.approx(rover.side_mass * 3.71)
+    # A misspelt field was Python's bare TypeError from dataclasses.replace.
+    with pytest.raises(UnknownNameError, match="did you mean 'wheel_radius'"):
+        RockerBogie.preset("sojourner", wheel_radus=0.1)
 
 
 @pytest.mark.parametrize(

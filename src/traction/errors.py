@@ -11,6 +11,7 @@ from collections.abc import Iterable
 
 __all__ = [
     "ConfigError",
+    "ControllerError",
     "EstimatorError",
     "LogFormatError",
     "MeasurementError",
@@ -18,6 +19,7 @@ __all__ = [
     "SimulationError",
     "TractionError",
     "UnknownNameError",
+    "UnknownParameterError",
     "close_matches",
 ]
 
@@ -56,6 +58,36 @@ class UnknownNameError(ConfigError, KeyError):
 
     def __str__(self) -> str:  # KeyError would otherwise quote the message
         return self._message()
+
+
+class UnknownParameterError(ConfigError):
+    """A plugin (or other factory) has no parameter of the name given.
+
+    Attributes:
+        what: The factory, as named in the message (``"estimator 'ekf'"``).
+        key: The parameter that was given.
+        known: The parameters it takes (empty: none).
+        suggestions: Close matches of ``key`` among ``known`` (a typo, probably).
+    """
+
+    def __init__(self, what: str, key: str, known: Iterable[str], message: str = "") -> None:
+        self.what = what
+        self.key = key
+        self.known = list(known)
+        self.suggestions = difflib.get_close_matches(key, self.known, n=3)
+        if not message:
+            if not self.known:
+                message = f"{what} takes no parameters, got {key!r}"
+            else:
+                hint = (
+                    f"; did you mean {' or '.join(repr(c) for c in self.suggestions)}?"
+                    if self.suggestions
+                    else ""
+                )
+                message = (
+                    f"{what} has no parameter {key!r}{hint} (parameters: {', '.join(self.known)})"
+                )
+        super().__init__(message)
 
 
 class LogFormatError(TractionError, ValueError):

@@ -9,14 +9,13 @@ which are imported on demand. An unknown name raises
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import inspect
 from collections.abc import Callable, Iterator, Mapping
 from importlib.metadata import entry_points
 from typing import Any, Generic, TypeVar
 
-from .errors import ConfigError, UnknownNameError, close_matches
+from .errors import ConfigError, UnknownNameError, UnknownParameterError, close_matches
 
 __all__ = ["Registry", "check_parameters", "load_object"]
 
@@ -56,7 +55,7 @@ def load_object(spec: str) -> object:
 def check_parameters(
     what: str, factory: Callable[..., object], kwargs: Mapping[str, object], positional: int = 0
 ) -> None:
-    """Raise :class:`ConfigError` if ``factory`` accepts no keyword named like a key of
+    """Raise :class:`UnknownParameterError` if ``factory`` accepts no keyword named like a key of
     ``kwargs`` (factories taking ``**kwargs``, and those without a signature, accept any).
     The first ``positional`` parameters are taken by positional arguments and not offered."""
     try:
@@ -77,13 +76,7 @@ def check_parameters(
         if key in taken:
             raise ConfigError(f"{what}: {key!r} is given by its own argument, not as a setting")
         if key not in known:
-            if not known:
-                raise ConfigError(f"{what} takes no parameters, got {key!r}")
-            close = difflib.get_close_matches(key, known, n=3)
-            hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-            raise ConfigError(
-                f"{what} has no parameter {key!r}{hint} (parameters: {', '.join(known)})"
-            )
+            raise UnknownParameterError(what, key, known)
 
 
 class Registry(Generic[T]):

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -264,11 +264,15 @@ class RockerBogie:
         """A named preset (see :data:`PRESETS`), optionally with fields replaced.
 
         Raises:
-            UnknownNameError: for an unknown preset, with close matches.
+            UnknownNameError: for an unknown preset, with close matches, or an unknown field.
         """
         if name not in PRESETS:
             raise UnknownNameError("rover preset", name, PRESETS)
         rover = PRESETS[name]
+        names = {f.name for f in fields(cls)}
+        for key in overrides:
+            if key not in names:
+                raise UnknownNameError("RockerBogie field", key, names)
         return replace(rover, **overrides) if overrides else rover
 
     # -- derived quantities --------------------------------------------------------------------

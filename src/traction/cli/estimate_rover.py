@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..errors import ConfigError, EstimatorError, UnknownNameError
+from ..errors import ConfigError, EstimatorError, UnknownNameError, UnknownParameterError
 from ..estimation import (
     ESTIMATORS,
     PAIR_ESTIMATORS,
@@ -130,8 +130,11 @@ def rover_settings(
     check_parameters(f"estimator {estimator!r}", factory, settings, positional=2)  # type: ignore[arg-type]
     if nested:
         if not (isinstance(factory, type) and issubclass(factory, ChainEstimator)):
-            raise ConfigError(
-                f"--param pair_params.…: estimator {estimator!r} has no pair estimator to tune"
+            raise UnknownParameterError(
+                f"estimator {estimator!r}",
+                "pair_params",
+                (),
+                f"--param pair_params.…: estimator {estimator!r} has no pair estimator to tune",
             )
         pair = settings.get("pair", factory.pair_name)
         if not isinstance(pair, str):

@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from ..errors import ConfigError
+from ..errors import ConfigError, UnknownParameterError
 from ..estimation.log import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
 from .common import (
@@ -137,22 +137,23 @@ def _distribute(
     takers: dict[str, tuple[str, ...]] = {}
     for item in items:
         taking: list[str] = []
-        errors: list[str] = []
+        errors: list[ConfigError] = []
         for name in names:
             try:
                 parse(name, (item,))
                 taking.append(name)
             except ConfigError as exc:
-                errors.append(str(exc))
+                errors.append(exc)
         if not taking:
             # A plugin that has the parameter but refuses the value says the most.
-            unknown = ("has no parameter", "takes no parameters", "has no pair estimator")
-            named = [e for e in errors if not any(u in e for u in unknown)]
+            named = [e for e in errors if not isinstance(e, UnknownParameterError)]
             # Else the one that suggests a close match (a typo), not the first plugin's
             # "takes no parameters" (flat's, first in the default grid).
-            suggesting = [e for e in errors if "did you mean" in e]
+            suggesting = [
+                e for e in errors if isinstance(e, UnknownParameterError) and e.suggestions
+            ]
             which = f" (no {kind} of {', '.join(names)} takes it)" if len(names) > 1 else ""
-            message = (named or suggesting or errors)[0]
+            message = str((named or suggesting or errors)[0])
             raise ConfigError(message.replace("--param", flag, 1) + which)
         takers[f"{_SHORT[flag]} {item}"] = tuple(taking)
     out = {}

@@ -28,6 +28,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..errors import ConfigError
+from ..registry import check_parameters
 from ..rover import FRONT, MIDDLE, REAR, RockerBogie
 from .base import PairEstimator, is_real_number
 from .estimator import Estimator
@@ -565,6 +566,7 @@ class ChainEstimator(Estimator):
 
         name = pair or self.pair_name
         factory = PAIR_ESTIMATORS.get(name)
+        check_parameters(f"pair estimator {name!r} (pair_params)", factory, pair_params or {}, 2)
         # The class's tuning is for its own pair estimator only.
         defaults = self.default_pair_params if name == self.pair_name else {}
         params = {**defaults, **(pair_params or {})}
