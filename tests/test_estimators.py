@@ -818,6 +818,33 @@ def test_unknown_estimator_suggests_close_matches() -> None:
         PAIR_ESTIMATORS.get("ekff")
 
 
+def test_a_plugin_shadowed_by_a_built_in_name_is_warned_about(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # An installed plugin registering 'ekf' was never run, without a word.
+    import importlib.metadata
+    import warnings
+
+    from traction import registry
+    from traction.estimation.base import PairEstimator
+    from traction.registry import Registry
+
+    own = importlib.metadata.EntryPoint("ekf", "traction.estimation.ekf:ContactEKF", "g")
+    theirs = importlib.metadata.EntryPoint("ekf", "my_rover.filters:BetterEKF", "g")
+    installed = [own]
+    monkeypatch.setattr(registry, "entry_points", lambda group: installed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # traction's own entry point for its built-in: silent
+        assert Registry("e", "g", PairEstimator, {"ekf": ContactEKF}).get("ekf") is ContactEKF
+    installed.append(theirs)
+    fresh = Registry("pair estimator", "g", PairEstimator, {"ekf": ContactEKF})
+    with pytest.warns(UserWarning, match=r"registers the built-in name 'ekf' \(my_rover"):
+        assert fresh.get("ekf") is ContactEKF
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per name
+        fresh.get("ekf")
+
+
 def test_module_class_strings_load() -> None:
     est = PAIR_ESTIMATORS.make("traction.estimation.flat:FlatEstimator", 1.0, NOISE)
     assert est.name == "flat"

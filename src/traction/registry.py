@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from importlib.metadata import entry_points
 from typing import Any, Generic, TypeVar
@@ -102,12 +103,34 @@ class Registry(Generic[T]):
         self.group = group
         self.base = base
         self._builtins: dict[str, str | Callable[..., T]] = dict(builtins or {})
+        self._checked: set[str] = set()  # built-in names checked for a plugin they shadow
 
     def register(self, name: str, factory: str | Callable[..., T]) -> None:
         """Register a built-in under ``name``; ``factory`` may be a ``module:Class`` string."""
         if name in self._builtins:
             raise ConfigError(f"{self.kind} {name!r} is registered twice")
         self._builtins[name] = factory
+
+    def _warn_shadowed(self, name: str, factory: object) -> None:
+        """Warn (once per name) where an installed plugin registers a built-in's ``name`` for
+        another object: the built-in is used, and the plugin would otherwise never run
+        without a word."""
+        if name in self._checked:
+            return
+        self._checked.add(name)
+        own = f"{getattr(factory, '__module__', '')}:{getattr(factory, '__qualname__', '')}"
+        others = sorted(
+            ep.value
+            for ep in entry_points(group=self.group)
+            if ep.name == name and ep.value.replace(" ", "") != own
+        )
+        if others:
+            warnings.warn(
+                f"an installed {self.kind} plugin registers the built-in name {name!r} "
+                f"({', '.join(others)}); the built-in {own} is used: give the plugin another "
+                "name in its entry points",
+                stacklevel=3,
+            )
 
     def _entry_points(self) -> dict[str, object]:
         return {ep.name: ep for ep in entry_points(group=self.group)}
@@ -128,6 +151,7 @@ class Registry(Generic[T]):
         if name in self._builtins:
             entry = self._builtins[name]
             factory = load_object(entry) if isinstance(entry, str) else entry
+            self._warn_shadowed(name, factory)
         else:
             eps = self._entry_points()
             if name in eps:
