@@ -1073,7 +1073,14 @@ def optimize_traction(
     """The slip-minimising traction distribution of one side, from a fresh optimiser.
 
     Convenience for one-off calls; in a control loop keep a :class:`TractionOptimizer` per side
-    for its warm starts. ``options`` go to :class:`TractionOptimizer`.
+    for its warm starts.
+
+    Args:
+        rover: The rover's geometry and masses.
+        pose: The side's configuration.
+        contact_angles: Rear, middle and front contact angles in [rad].
+        net_force: Horizontal force to supply beyond gravity, positive forward, in [N].
+        options: Keyword arguments of :class:`TractionOptimizer`.
     """
     return TractionOptimizer(rover, **options).solve(pose, contact_angles, net_force)
 
@@ -1101,6 +1108,19 @@ def optimize_traction_qpsolvers(
     some LPs are slow for ADMM: with ``solver="osqp"`` 11 of the tests' 40 random sojourner
     cases fail (one LP needs about 22,000 iterations against ``max_iter`` 4,000); for a
     reference, use ``"clarabel"`` or ``"daqp"`` (installed with the package).
+
+    Args:
+        rover: The rover's geometry and masses.
+        pose: The side's configuration.
+        contact_angles: Rear, middle and front contact angles in [rad].
+        net_force: Horizontal force to supply beyond gravity, positive forward, in [N].
+        solver: A qpsolvers solver name.
+        ratio_limit: Largest acceptable ratio ``|T|/N`` (dimensionless), as for
+            :class:`TractionOptimizer`.
+        normal_force_cap: ``N_cap`` in [N]; default ten times the side's weight.
+        tolerance: Stop when two successive ratios agree to ``tolerance · (1 + ρ)``.
+        max_iterations: Largest number of subproblems.
+        solver_options: Keyword arguments of :func:`qpsolvers.solve_problem`.
     """
     start = time.perf_counter()
     _check_options(ratio_limit, tolerance, max_iterations)

@@ -210,8 +210,16 @@ def solve_pair(
     """Scalar twin of :func:`contact_angles` for per-step use in estimators (about 20× faster on
     one sample than the vectorised form). Same cases, same results; a test keeps them equal.
 
+    Args:
+        pitch: Pair pitch α in [rad].
+        pitch_rate: Pitch rate α̇ in [rad/s].
+        v_rear: Signed rear wheel-centre speed in [m/s].
+        v_front: Signed front wheel-centre speed in [m/s].
+        wheelbase: Wheel-centre distance l in [m].
+        tolerances: When a case counts as degenerate.
+
     Returns:
-        ``(gamma_rear, gamma_front, status)`` with NaN for undetermined angles.
+        ``(gamma_rear, gamma_front, status)``, the angles in [rad], NaN where undetermined.
     """
     nan = math.nan
     values = (pitch, pitch_rate, v_rear, v_front)

@@ -179,7 +179,7 @@ class PairEstimates:
 
     @classmethod
     def from_steps(cls, t: FloatArray, steps: list[PairEstimate]) -> PairEstimates:
-        """Stack per-step estimates."""
+        """Stack per-step estimates, with their time stamps ``t`` in [s]."""
         arr = np.array(
             [(e.gamma_rear, e.gamma_front, e.gamma_rear_std, e.gamma_front_std) for e in steps],
             dtype=float,

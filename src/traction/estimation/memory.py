@@ -56,7 +56,9 @@ class TerrainMemory:
         self._cells[wheel][round(x / self.cell)] = (gamma, gamma_var, kappa, kappa_var, height)
 
     def read(self, wheel: int, x: float) -> tuple[float, float, float, float] | None:
-        """The other wheel's remembered ``(γ, var γ, κ, var κ)`` at ``x`` for wheel ``wheel``."""
+        """The other wheel's remembered ``(γ, var γ, κ, var κ)`` at ``x`` for wheel ``wheel``
+        (0 rear, 1 front): the angle in [rad], its variance in [rad²], the curvature in [rad/m]
+        and its variance in [rad²/m²], at the horizontal odometry position ``x`` in [m]."""
         seen = self._at(1 - wheel, x)
         return None if seen is None else seen[:4]
 

@@ -48,11 +48,11 @@ class Profile(abc.ABC):
         """Return ``(y, dy/dx, d²y/dx²)`` at ``x`` [m]: height [m], slope [-], and [1/m]."""
 
     def height(self, x: ArrayLike) -> FloatArray:
-        """Terrain height y(x) in [m]."""
+        """Terrain height y(x) in [m], at horizontal positions ``x`` in [m]."""
         return self.derivatives(x)[0]
 
     def slope(self, x: ArrayLike) -> FloatArray:
-        """Terrain slope dy/dx (dimensionless)."""
+        """Terrain slope dy/dx (dimensionless), at horizontal positions ``x`` in [m]."""
         return self.derivatives(x)[1]
 
     def angle(self, x: ArrayLike) -> FloatArray:
