@@ -459,9 +459,10 @@ def test_the_chord_rule_counts_distance_with_a_correlation_length() -> None:
     assert after(0.02, 1.2e-3, 1.2e-3) == pytest.approx(0.05 / 0.000504 * std**2)
     # Partial travel does not survive a fresh start (a gap in the log longer than MAX_GAP).
     after(0.02, 1.2e-3, 1.2e-3)
-    assert est._chord_travel > 0.0
+    count = est._chord_count
+    assert count is not None and count.travel > 0.0
     est.step(PairMeasurement(t + 10.0, 0.1, 0.25, 0.25))
-    assert est._chord_travel == 0.0 and est._chord_var is None
+    assert count.travel == 0.0 and est._chord_var is None
     with pytest.raises(ConfigError, match="chord_length"):
         ContactEKF(0.5, NOISE, chord_length=0.0)
 
@@ -576,15 +577,17 @@ def test_standing_still_on_wrongly_remembered_ground_does_not_follow_it(
             est.memory.write(wheel, 0.0025 * k - 0.3, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
     angles = []  # rear, front [deg]
     spent = 0.0  # from the memory bucket while both wheels stood
+    bucket = est._memory_bucket
+    assert (bucket is None) == (counted["memory_burst"] is None)
     for speed, steps in ((0.01, 500), (0.0, 1500)):  # 10 s crawling, 30 s standing
         for _ in range(steps):
             v = speed + 0.002 * rng.standard_normal(2)
             pitch = noise.pitch_std * rng.standard_normal()
-            before = est._memory_tokens
+            before = 0.0 if bucket is None else bucket.tokens
             e = est.step(PairMeasurement(0.02 * len(angles), pitch, *v))
             angles.append((math.degrees(e.gamma_rear), math.degrees(e.gamma_front)))
-            if est.stops.both_stopped:
-                spent += abs(est._memory_tokens - before)
+            if est.stops.both_stopped and bucket is not None:
+                spent += abs(bucket.tokens - before)
         assert e.status is (EstimateStatus.STATIONARY if speed == 0 else EstimateStatus.OK)
     assert spent == 0.0
     path = np.array(angles)
@@ -602,8 +605,9 @@ def test_a_memory_bucket_that_keeps_up_reads_exactly_as_per_second(noisy_log: Pa
     bucket = default.run(noisy_log)
     alone = ContactEKF(1.0, NOISE, memory_length=0.008, memory_burst=None).run(noisy_log)
     # (and the bucket is still nearly full: the gain keeps up, it is not living on savings)
-    assert default.memory_bucket is not None
-    assert default._memory_tokens > 0.9 * default.memory_bucket, default._memory_tokens
+    bucket_state = default._memory_bucket
+    assert default.memory_bucket is not None and bucket_state is not None
+    assert bucket_state.tokens > 0.9 * default.memory_bucket, bucket_state.tokens
     np.testing.assert_array_equal(bucket.gamma_rear, plain.gamma_rear)
     np.testing.assert_array_equal(bucket.gamma_front, plain.gamma_front)
     # (while a length of two steps' travel without a bucket reads at half weight)
@@ -676,7 +680,8 @@ def test_a_memory_offset_learns_a_wrong_remembered_level_and_takes_it_off(
                 est.memory.write(1, spacing * k, wrong, math.radians(2.0) ** 2, 0.0, 1.0)
             e = _drive_flat(est, rng, iter(range(50)), 50)  # 0.2 m at 0.2 m/s
             pulled[length] = -math.degrees(e.gamma_rear)
-            offset[length] = math.degrees(est._memory_offset[0])
+            learned = est._memory_offset
+            offset[length] = 0.0 if learned is None else math.degrees(learned.offset[0])
         assert offset[None] == 0.0 and offset[0.25] == pytest.approx(-10.0, abs=1.5), offset
         if spacing < 0.003:  # (read on a third of the steps, the memory pulls less anyway)
             assert pulled[0.25] < pulled[None] - 0.5, (seed, pulled)
@@ -709,15 +714,18 @@ def test_a_memory_offset_fades_over_a_stretch_without_readings() -> None:
             est.memory.write(1, 0.0025 * k, math.radians(-10.0), 4e-4, 0.0, 1.0)
         clock = iter(range(1000))
         _drive_flat(est, rng, clock, 50)
-        learned = est._memory_offset[0]
+        learned = est._memory_offset.offset[0]
         assert math.degrees(learned) < -3.0, learned
         est.memory.clear()
         while est.memory.read(0, est._x_rear) is None:
             _drive_flat(est, rng, clock, 1)
         _drive_flat(est, rng, clock, 1)  # the first reading back
-        assert 0.3 < est._memory_offset[0] / learned < 0.45, (seed, est._memory_offset)
+        assert 0.3 < est._memory_offset.offset[0] / learned < 0.45, (
+            seed,
+            est._memory_offset.offset,
+        )
         est.reset()
-        assert est._memory_offset == [0.0, 0.0] and est._offset_travel == [0.0, 0.0]
+        assert est._memory_offset.offset == [0.0, 0.0] and est._memory_offset.travel == [0.0, 0.0]
 
 
 def test_a_memory_offset_starts_learning_at_the_first_reading() -> None:
@@ -731,13 +739,13 @@ def test_a_memory_offset_starts_learning_at_the_first_reading() -> None:
     est = ContactEKF(0.3, noise, memory_offset_length=1.0, sign_hypotheses=False)
     clock = iter(range(1000))
     _drive_flat(est, rng, clock, 70)
-    assert est.memory.read(0, est._x_rear) is None and est._memory_offset == [0.0, 0.0]
+    assert est.memory.read(0, est._x_rear) is None and est._memory_offset.offset == [0.0, 0.0]
     for j in range(200):  # the ground ahead of the rear wheel "remembered" 10 deg low
         est.memory.write(1, est._x_rear + 0.0025 * j, math.radians(-10.0), 4e-4, 0.0, 1.0)
     _drive_flat(est, rng, clock, 1)
-    assert -0.5 < math.degrees(est._memory_offset[0]) < 0.0, est._memory_offset
+    assert -0.5 < math.degrees(est._memory_offset.offset[0]) < 0.0, est._memory_offset
     _drive_flat(est, rng, clock, 50)
-    assert -7.0 < math.degrees(est._memory_offset[0]) < -3.0, est._memory_offset
+    assert -7.0 < math.degrees(est._memory_offset.offset[0]) < -3.0, est._memory_offset
 
 
 def test_a_memory_bucket_needs_a_length() -> None:

@@ -106,3 +106,47 @@ def test_chord_gate_is_checked() -> None:
     with pytest.raises(ConfigError, match="chord_gate"):
         ContactEKF(0.5, noise, chord_gate=0.0)
     assert ContactEKF(0.5, noise, chord_gate=2.0, memory=False).chord_gate is None
+
+
+def test_reading_budgets_count_per_distance_and_from_a_bucket() -> None:
+    from traction.estimation.budget import DistanceCount, ReadingBucket, reading_weakening
+
+    count = DistanceCount(0.05)
+    # No reading until 1/100 of the length, then as much of a reading as travelled.
+    assert [count.weakening(1e-4) for _ in range(4)] == [None] * 4
+    assert count.weakening(1e-4) == pytest.approx(0.05 / 5e-4)
+    assert count.travel == 0.0
+    assert count.weakening(0.2) == 1.0  # a step longer than the length: one reading
+    bucket = ReadingBucket(0.004, 250.0)
+    assert bucket.tokens == 250.0  # full at the start
+    # Steps paying for their own readings spend them, and the bucket stays full (less the
+    # one reading in hand: what it gains past its capacity is lost).
+    assert [bucket.spend(0.004, 1.0) for _ in range(3)] == [1.0] * 3
+    assert bucket.tokens == pytest.approx(249.0)
+    # Standing still (no travel) it lives on its savings, then stops reading.
+    spent = [bucket.spend(0.0, 1.0) for _ in range(250)]
+    assert spent[:249] == [1.0] * 249 and spent[249] is None
+    assert bucket.tokens == pytest.approx(0.0, abs=1e-9)
+    # Half a reading's travel: read at half weight (twice the variance).
+    assert bucket.spend(0.002, 1.0) == pytest.approx(2.0)
+    assert reading_weakening(0.005, 50.0) == pytest.approx(4.0)  # 200 Hz counted as 50 Hz
+    assert reading_weakening(0.02, 50.0) == 1.0 and reading_weakening(0.02, None) == 1.0
+
+
+def test_the_memory_offset_learns_the_mean_disagreement_over_its_length() -> None:
+    from traction.estimation.memory import MemoryOffset
+
+    offset = MemoryOffset(0.25, gap=0.02)
+    taken = []
+    for _ in range(500):  # 1 m in 2 mm steps, the memory reading 0.1 rad off every step
+        offset.advance(0.002)
+        taken.append(offset.learn(0, 0.1))
+    assert taken[0] == 0.0 and taken[-1] == pytest.approx(0.1 * (1 - math.exp(-4.0)), rel=0.02)
+    assert offset.offset[1] == 0.0  # per wheel
+    # After a stretch without readings the offset has faded, and only the step counts.
+    for _ in range(100):
+        offset.advance(0.002)  # 0.2 m unread
+    offset.advance(0.002)
+    faded = offset.learn(0, 0.1)
+    assert faded == pytest.approx(offset.offset[0] - (1 - math.exp(-0.002 / 0.25)) * (0.1 - faded))
+    assert faded < taken[-1] * math.exp(-0.19 / 0.25)

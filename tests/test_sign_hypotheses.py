@@ -181,3 +181,37 @@ def test_a_diverging_filter_raises_a_numerical_error(planar_truth: PairTruth) ->
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
     with pytest.raises(NumericalError, match="diverged"):
         ContactEKF(1.0, NOISE, curvature_psd=1e300).run(log)
+
+
+def test_a_split_preserves_the_moments_and_a_merge_takes_them() -> None:
+    from traction.estimation.kalman import PropagatedEKF
+    from traction.estimation.mixture import Hypothesis, merge, moments, normalise, split
+
+    rng = np.random.default_rng(3)
+    kf = PropagatedEKF(7, 3)
+    root = rng.standard_normal((7, 7))
+    kf.x, kf.P = rng.standard_normal((7, 1)), root @ root.T + 0.1 * np.eye(7)
+    halves = split(Hypothesis(kf, math.log(0.3), None), 4, 0, 0.6)
+    assert [math.exp(h.log_weight) for h in halves] == pytest.approx([0.15, 0.15])
+    normalise(halves)
+    x, P = moments(halves)
+    np.testing.assert_allclose(x, kf.x[:, 0], atol=1e-12)
+    np.testing.assert_allclose(P, kf.P, atol=1e-12)
+    # The halves sit at ±0.6σ of the relative angle θ = γ2 − α, with (1 − 0.36)σ² each.
+    sd = math.sqrt(kf.P[4, 4] + kf.P[0, 0] - 2.0 * kf.P[4, 0])
+    theta = [float(h.kf.x[4, 0] - h.kf.x[0, 0]) for h in halves]
+    base = float(kf.x[4, 0] - kf.x[0, 0])
+    assert theta == pytest.approx([base + 0.6 * sd, base - 0.6 * sd])
+    h = halves[0].kf.P
+    assert h[4, 4] + h[0, 0] - 2.0 * h[4, 0] == pytest.approx(0.64 * sd**2)
+    # Opposite signs of θ (or far apart) are not merged; the same side and close, merged into
+    # the mixture's moments.
+    assert len(merge(list(halves), 4, 0, 100.0)) == (1 if theta[0] * theta[1] > 0 else 2)
+    for hh in halves:
+        hh.kf.x[4, 0] = hh.kf.x[0, 0] + 0.5 + 1e-3 * hh.kf.x[4, 0]
+    x, P = moments(halves)
+    (one,) = merge(list(halves), 4, 0, 100.0)
+    np.testing.assert_allclose(one.kf.x[:, 0], x)
+    np.testing.assert_allclose(one.kf.P, P)
+    assert one.log_weight == 0.0
+    assert len(merge(list(halves), 4, 0, 1e-9)) == 2

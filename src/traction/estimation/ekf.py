@@ -43,7 +43,9 @@ kinematics into the model itself:
   reversing (the trailing wheel's sign comes with its terrain memory). Without the split the sign is
   left to the *sign gate*, which weakens Eq. (1) near θ ≈ 0 instead. The RTS smoother runs
   over the history of the component most probable at the end (a split counts as part of that
-  step's update, a merge replaces that step's posterior).
+  step's update, a merge replaces that step's posterior). The mixture's arithmetic is in
+  :mod:`traction.estimation.mixture`; the reading budgets (per second, per distance, the
+  bucket) in :mod:`traction.estimation.budget`.
 
 State ``x = [α, v1, v2, γ1, γ2, κ1, κ2, b]`` in [rad, m/s, m/s, rad, rad, 1/m, 1/m, 1], where
 ``b`` is the log of the front speed reading's scale against the rear's (``speed_scale_std``;
@@ -56,14 +58,14 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..checks import is_finite_number
-from ..errors import ConfigError, NumericalError
+from ..errors import ConfigError
 from .base import check_time_stamp, is_real_number
+from .budget import DistanceCount, ReadingBucket, reading_weakening
 from .gate import OutlierGate
 from .kalman import (
     SPEED_SCALE_STD,
@@ -73,9 +75,10 @@ from .kalman import (
     check_log_scale,
     step_status,
 )
-from .memory import TerrainMemory
+from .memory import MemoryOffset, TerrainMemory
+from .mixture import Hypothesis, merge, moments, normalise, relative_angle, split, weigh
 from .slip import Forkable, SlipTest
-from .stack import KalmanStep, MeasurementStack, Sensor, reading_weakening
+from .stack import KalmanStep, MeasurementStack, Sensor
 from .stops import StopDetector
 from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
 
@@ -91,10 +94,6 @@ _LOG_2PI = math.log(2.0 * math.pi)
 #: One terrain-memory reading: (angle index, curvature index, γ [rad], var γ, κ [1/m], var κ).
 _Reading = tuple[int, int, float, float, float, float]
 
-
-#: The most the chord rule's variance is inflated for a correlation length (see
-#: :meth:`ContactEKF._chord_step`).
-_CHORD_MAX_WEAKENING = 100.0
 
 #: Seconds without a wheel-speed reading after which the terrain memory's bucket
 #: (``memory_burst``) rests and the memory is read as counted per second: the filter's
@@ -115,15 +114,6 @@ def _pitch_density(stack: MeasurementStack, kf: ExtendedKalmanFilter) -> float |
         return None
     y, s = float(kf.y[0, 0]), float(kf.S[0, 0])
     return -0.5 * (y * y / s + math.log(s) + _LOG_2PI)
-
-
-@dataclass
-class _Hypothesis:
-    """One component of the sign mixture: its filter, log weight and recorded steps."""
-
-    kf: ExtendedKalmanFilter
-    log_weight: float
-    steps: list[KalmanStep] | None
 
 
 class ContactEKF(KalmanPairEstimator):
@@ -189,7 +179,7 @@ class ContactEKF(KalmanPairEstimator):
         memory_offset_length: Take each remembered angle less its learned offset: the
             travel, as a fraction of the wheelbase (dimensionless), over which a wheel's
             memory readings learn their mean disagreement with the filter's predicted angle
-            (an exponential mean, :meth:`_learn_offset`). The memory then hands the wheel
+            (an exponential mean, :class:`~.memory.MemoryOffset`). The memory then hands the wheel
             the terrain's shape and leaves its level to the wheel's own sensors; the loop it
             closes around the pair passes on slow errors, the level's, wheelbase after
             wheelbase. Over a stretch of more than four memory cells without readings (the
@@ -388,8 +378,10 @@ class ContactEKF(KalmanPairEstimator):
         #: The chord error's correlation length in [m] (``chord_length`` times the
         #: wheelbase; None: white).
         self.chord_distance = None if chord_length is None else float(chord_length) * wheelbase
-        #: Travel [m] since the chord rule was last read (with a correlation length).
-        self._chord_travel = 0.0
+        #: The chord rule's count per distance (None: white).
+        self._chord_count = (
+            None if self.chord_distance is None else DistanceCount(self.chord_distance)
+        )
         #: The chord rule's variance [rad²] this step, None where it is not read.
         self._chord_var: float | None = None
         self.chord_gate = None if chord_gate is None or not memory else float(chord_gate)
@@ -424,11 +416,27 @@ class ContactEKF(KalmanPairEstimator):
             if memory_burst is None or memory_length is None
             else float(memory_burst) / float(memory_length)
         )
+        #: The memory's bucket (``memory_burst``; None: none).
+        self._memory_bucket = (
+            None
+            if self.memory_bucket is None or self.memory_distance is None
+            else ReadingBucket(self.memory_distance, self.memory_bucket)
+        )
+        #: The memory's count per distance without a bucket (None: a bucket, or per second).
+        self._memory_count = (
+            DistanceCount(self.memory_distance)
+            if self.memory_distance is not None and self._memory_bucket is None
+            else None
+        )
+        #: The remembered angles' learned offsets (``memory_offset_length``; None: off).
+        self._memory_offset = (
+            None
+            if self.memory_offset_distance is None
+            else MemoryOffset(self.memory_offset_distance, _OFFSET_GAP_CELLS * self.memory.cell)
+        )
         #: Seconds since the last row with a wheel speed, 0 on a row with one (set by
         #: :meth:`filter_step`; NaN before any).
         self._speedless = 0.0
-        #: Travel [m] since the memory was last read (with a correlation length).
-        self._memory_travel = 0.0
         self.sign_gate = sign_gate
         self.sign_hypotheses = sign_hypotheses
         self.split_sigmas = split_sigmas
@@ -555,16 +563,11 @@ class ContactEKF(KalmanPairEstimator):
         #: The last step's time step [s] (:meth:`elapsed`).
         self._step_dt = 0.0
         self.memory.clear()
-        #: Readings saved up in the memory bucket (full at the start).
-        self._memory_tokens = 0.0 if self.memory_bucket is None else self.memory_bucket
-        #: Per wheel (rear, front): the remembered angles' learned offset from the filter's
-        #: [rad] (``memory_offset_length``), and the travel [m] since it was last updated.
-        self._memory_offset = [0.0, 0.0]
-        self._offset_travel = [0.0, 0.0]
-        #: This step's travel [m] (:meth:`elapsed`).
-        self._step_travel = 0.0
+        for budget in (self._memory_bucket, self._memory_count, self._memory_offset):
+            if budget is not None:
+                budget.clear()
         self.stops.clear()
-        self._hypotheses: list[_Hypothesis] = []
+        self._hypotheses: list[Hypothesis] = []
         #: The leading wheel's angle index (front going forward, rear reversing); it changes
         #: only once the rear speed is clearly past zero, so a stop does not make it flicker.
         self._lead = _G2
@@ -573,8 +576,8 @@ class ContactEKF(KalmanPairEstimator):
         #: Number of sign splits since the last reset (diagnostics).
         self.splits = 0
         self.gate.reset()
-        self._chord_travel = 0.0
-        self._memory_travel = 0.0
+        if self._chord_count is not None:
+            self._chord_count.clear()
         #: The time stamp [s] of the last step (NaN before the first), to tell a repeated one.
         self._memory_stamp = math.nan
         self._chord_var = None
@@ -776,7 +779,7 @@ class ContactEKF(KalmanPairEstimator):
         memory or before any record).
 
         With ``memory_offset_length`` each remembered angle is read less its learned offset
-        (:meth:`_learn_offset`)."""
+        (:class:`~.memory.MemoryOffset`)."""
         weaken = self._memory_weakening
         if not self.use_memory or weaken is None:
             return []
@@ -790,41 +793,12 @@ class ContactEKF(KalmanPairEstimator):
             seen = self.memory.read(wheel, pos)
             if seen is not None:
                 gamma, gvar, kappa, kvar = seen
-                if self.memory_offset_distance is not None:
-                    gamma -= self._learn_offset(wheel, gamma - angle, self.memory_offset_distance)
+                if self._memory_offset is not None:
+                    gamma -= self._memory_offset.learn(wheel, gamma - angle)
                 inflate = self.memory_inflation
                 gvar = weaken * (inflate * gvar + (kappa * lag) ** 2)
                 out.append((g, k, gamma, gvar, kappa, weaken * (inflate * kvar)))
         return out
-
-    def _learn_offset(self, wheel: int, disagreement: float, length: float) -> float:
-        """The remembered angles' offset [rad] for ``wheel`` (0 rear, 1 front) to take off
-        this step's reading, and learn from its ``disagreement`` [rad] (the remembered angle
-        less the predicted one): an exponential mean over ``length`` [m] of travel, each
-        reading weighted by the travel since the wheel's last one (see
-        :data:`_OFFSET_GAP_CELLS` for a gap between readings).
-
-        The memory closes a loop around the pair: the front wheel writes its estimate, the
-        rear wheel reads it a wheelbase later, and the pair's rules between the two angles
-        hand the rear wheel's error back to the front. An error the loop passes on whole,
-        wheelbase after wheelbase, is a slow one, the level of the remembered angles rather
-        than the terrain's shape under a wheel. Taking off their mean disagreement with the
-        filter over the last ``length`` of travel keeps the shape, which the memory is for,
-        and leaves the level to the wheels' own sensors. (The offset's own error, a small
-        share of the reading's when ``length`` spans many readings, is not added to its
-        variance.)"""
-        offset = self._memory_offset[wheel]
-        travel = self._offset_travel[wheel]
-        self._offset_travel[wheel] = 0.0
-        step = self._step_travel
-        if travel - step > _OFFSET_GAP_CELLS * self.memory.cell:
-            # A stretch without readings before this step: the offset has faded over it, and
-            # this first reading back counts only its own step's travel (alone it is noise).
-            offset *= math.exp(-(travel - step) / length)
-            travel = step
-        rate = -math.expm1(-travel / length)
-        self._memory_offset[wheel] = offset + rate * (disagreement - offset)
-        return offset
 
     def _checked_chord_var(self, pitch: float) -> float | None:
         """The chord rule's variance [rad²] this step after the terrain memory's check, given
@@ -917,25 +891,22 @@ class ContactEKF(KalmanPairEstimator):
         dt = super().elapsed(t)
         self._step_dt = dt
         counted = (
-            self.chord_distance is not None
-            or self.memory_distance is not None
-            or self.memory_offset_distance is not None
+            self._chord_count is not None
+            or self._memory_count is not None
+            or self._memory_bucket is not None
+            or self._memory_offset is not None
         )
         travel = self._travel(dt) if counted else 0.0
-        self._step_travel = travel
-        self._offset_travel[0] += travel
-        self._offset_travel[1] += travel
+        if self._memory_offset is not None:
+            self._memory_offset.advance(travel)
         self._chord_var = self._chord_step(travel)
         # A repeated time stamp (dt = 0 after the first step) reads the same ground again.
         repeated = t == self._memory_stamp
         self._memory_stamp = t
-        length, bucket = self.memory_distance, self.memory_bucket
-        if length is not None and bucket is not None:
-            self._memory_weakening = self._spend_memory(dt, travel, length, bucket, repeated)
-        elif length is not None:
-            self._memory_weakening, self._memory_travel = self._per_distance(
-                self._memory_travel + travel, length
-            )
+        if self._memory_bucket is not None:
+            self._memory_weakening = self._spend_memory(dt, travel, repeated)
+        elif self._memory_count is not None:
+            self._memory_weakening = self._memory_count.weakening(travel)
         else:
             # So does every step while both wheels stand still: weighed per second, such a
             # reading adds nothing (None: no memory reading this step).
@@ -955,12 +926,9 @@ class ContactEKF(KalmanPairEstimator):
         v2 = self._linearisation_speed(float(kf.x[_V2, 0]), 1)
         return 0.5 * (abs(v1) + abs(v2)) * dt
 
-    def _spend_memory(
-        self, dt: float, travel: float, length: float, bucket: float, repeated: bool
-    ) -> float | None:
+    def _spend_memory(self, dt: float, travel: float, repeated: bool) -> float | None:
         """The memory bucket (``memory_burst``) over a step of ``dt`` [s] and ``travel``
-        [m], for one reading per ``length`` [m]: gain ``travel / length`` readings (up to
-        ``bucket``) and spend this step's reading's weight, at most
+        [m]: gain its readings and spend this step's reading's weight, at most
         ``memory_rate · dt`` (1 at or below that rate). Return the factor on the reading's
         variance, one over its weight, or None not to read: both wheels standing, a
         ``repeated`` time stamp, or less than 1/100 of a reading in the bucket. A row
@@ -969,97 +937,28 @@ class ContactEKF(KalmanPairEstimator):
         :data:`BUCKET_GAP` without speeds, whose prediction drifts (its speeds fell by
         30 % over a 15.5 s gap, and the bucket ran dry), the memory is read as counted per
         second and the bucket left as it is. So is a filter's first step, with no travel yet."""
-        if repeated or self.stops.both_stopped:
+        bucket = self._memory_bucket
+        if bucket is None or repeated or self.stops.both_stopped:
             return None
         long_gap = not self._speedless <= BUCKET_GAP  # (NaN: no speed yet)
         if long_gap or dt <= 0.0:  # (dt 0 unrepeated: a filter's first step)
             return reading_weakening(dt, self.memory_rate)
-        tokens = min(bucket, self._memory_tokens + travel / length)
-        weight = min(1.0 / reading_weakening(dt, self.memory_rate), tokens)
-        if weight * _CHORD_MAX_WEAKENING < 1.0:
-            self._memory_tokens = tokens
-            return None
-        self._memory_tokens = tokens - weight
-        return 1.0 / weight
-
-    @staticmethod
-    def _per_distance(travel: float, length: float) -> tuple[float | None, float]:
-        """For a reading whose error is correlated over ``length`` [m] of travel, ``travel``
-        [m] after its last reading: the factor on its variance [-] (None not to read it yet)
-        and the travel left to count on from (0 once it is read). See :meth:`_chord_step`."""
-        if travel * _CHORD_MAX_WEAKENING < length:
-            return None, travel
-        return max(1.0, length / travel), 0.0
+        return bucket.spend(travel, 1.0 / reading_weakening(dt, self.memory_rate))
 
     def _chord_step(self, travel: float) -> float | None:
         """The chord rule's variance [rad²] for a step of ``travel`` [m] (:meth:`_travel`),
-        or None not to read it.
-
-        White, ``chord_std²`` every step, without :attr:`chord_distance`. With it (``L`` [m]),
-        the travel since the last reading, ``d``, grows by ``(|v1| + |v2|) dt / 2`` per step
-        (the current filter's speeds [m/s], zero for a stopped wheel); once ``d`` reaches
-        ``L / 100`` the rule is read with ``chord_std² · max(1, L / d)``, ``d / L`` of one
-        reading's information, and ``d`` starts again from zero. So the information per
-        distance is one reading per ``L`` for steps shorter than ``L`` (a longer step, only
-        possible across a gap in the log, counts as one reading), and no row ever carries
-        less than 1/100 of a reading (a nearly empty row with a huge variance would only make
-        the update's innovation covariance ill-conditioned).
-        """
+        or None not to read it: ``chord_std²`` every step (white), or without
+        :attr:`chord_distance` counted per distance (:class:`~.budget.DistanceCount`: one full
+        reading per ``chord_distance`` of travel, none while standing)."""
         if self.chord_std is None:
             return None
         var = self.chord_std**2
-        if self.chord_distance is None:
+        if self._chord_count is None:
             return var
-        weakening, self._chord_travel = self._per_distance(
-            self._chord_travel + travel, self.chord_distance
-        )
+        weakening = self._chord_count.weakening(travel)
         return None if weakening is None else var * weakening
 
-    # -- sign hypotheses ---------------------------------------------------------------------
-    @staticmethod
-    def _relative(kf: ExtendedKalmanFilter, g: int) -> tuple[float, float]:
-        """``θ̂ = γ̂ − α̂`` [rad] of the wheel whose angle is state ``g``, and its standard
-        deviation."""
-        x, P = kf.x, kf.P
-        var = float(P[g, g] + P[_A, _A] - 2.0 * P[g, _A])
-        return float(x[g, 0] - x[_A, 0]), math.sqrt(max(var, 1e-18))
-
-    def _split(self, h: _Hypothesis, g: int) -> list[_Hypothesis]:
-        """Two moment-preserving halves of ``h`` along the relative angle of state ``g``
-        (means ``±δσ``, variance ``(1 − δ²)σ²``), each with half the weight."""
-        kf, d = h.kf, self.split_delta
-        Ph = kf.P[:, g] - kf.P[:, _A]
-        var = max(float(Ph[g] - Ph[_A]), 1e-18)
-        shift = (d / math.sqrt(var)) * Ph.reshape(-1, 1)
-        P = kf.P - (d * d / var) * np.outer(Ph, Ph)
-        halves = []
-        for sign in (1.0, -1.0):
-            child = PropagatedEKF(self.dim, 3)
-            child.x, child.P = kf.x + sign * shift, P.copy()
-            steps = None if h.steps is None else (h.steps if sign > 0 else list(h.steps))
-            halves.append(_Hypothesis(child, h.log_weight - math.log(2.0), steps))
-        self.splits += 1
-        return halves
-
-    @staticmethod
-    def _moments(hs: list[_Hypothesis]) -> tuple[np.ndarray, np.ndarray]:
-        """Mean (flat) and covariance of the mixture (weights summing to one)."""
-        w = [math.exp(h.log_weight) for h in hs]
-        x = sum(wi * h.kf.x[:, 0] for wi, h in zip(w, hs, strict=True))
-        P = sum(
-            wi * (h.kf.P + np.outer(h.kf.x[:, 0] - x, h.kf.x[:, 0] - x))
-            for wi, h in zip(w, hs, strict=True)
-        )
-        return np.asarray(x), np.asarray(P)
-
-    @staticmethod
-    def _normalise(hs: list[_Hypothesis]) -> None:
-        """Rescale the log weights so that the weights sum to one."""
-        top = max(h.log_weight for h in hs)
-        total = top + math.log(sum(math.exp(h.log_weight - top) for h in hs))
-        for h in hs:
-            h.log_weight -= total
-
+    # -- sign hypotheses (traction.estimation.mixture) ---------------------------------------
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         self.stops.add(measurement.t, measurement.v_rear, measurement.v_front)
         # How long this row is past the last with a wheel speed (0 on a row with one; NaN
@@ -1079,7 +978,7 @@ class ContactEKF(KalmanPairEstimator):
                 )
             self._kf = self.start_filter(m)
             self._t = m.t
-            self._hypotheses = [_Hypothesis(self._kf, 0.0, self.recording)]
+            self._hypotheses = [Hypothesis(self._kf, 0.0, self.recording)]
         dt = self.elapsed(m.t)
         hs = self._hypotheses
         # Predict every component; the odometry follows the mixture.
@@ -1106,9 +1005,10 @@ class ContactEKF(KalmanPairEstimator):
         # Split a lone component whose leading sign is uncertain (the halves share its prior),
         # unless the leading wheel is back on remembered ground, whose reading fixes the sign.
         if len(hs) == 1 and not any(r[0] == self._lead for r in readings):
-            theta, sd = self._relative(hs[0].kf, self._lead)
+            theta, sd = relative_angle(hs[0].kf, self._lead, _A)
             if abs(theta) < self.split_sigmas * sd:
-                hs = self._split(hs[0], self._lead)
+                hs = split(hs[0], self._lead, _A, self.split_delta)
+                self.splits += 1
                 self._split_on = self._lead
                 priors = priors * 2
         # Update each component on its own side; weigh it by its measurement likelihood. A
@@ -1124,48 +1024,28 @@ class ContactEKF(KalmanPairEstimator):
         for h, stack in zip(hs, stacks, strict=True):
             rows = len(stack)
             if rows:
-                kf = h.kf
-                density = _pitch_density(stack, kf) if self.slip_test else None
+                density = _pitch_density(stack, h.kf) if self.slip_test else None
                 if density is not None:
                     densities.append(h.log_weight + density)
-                sign, logdet = np.linalg.slogdet(kf.S)
-                if sign <= 0:
-                    raise NumericalError(
-                        "ekf: an innovation covariance is not positive definite; the filter "
-                        "has diverged (check the noise settings against the log)"
-                    )
-                maha = float((kf.y.T @ kf.SI @ kf.y).item())
-                h.log_weight -= 0.5 * (maha + logdet + rows * _LOG_2PI)
+                weigh(h, rows, self.name)
         self.pitch_loglik = math.nan
         if densities:
             top = max(densities)
             self.pitch_loglik = top + math.log(sum(math.exp(v - top) for v in densities))
-        self._normalise(hs)
+        normalise(hs)
         for h, prior in zip(hs, priors, strict=True):
             if prior is not None and h.steps is not None:
                 h.steps.append(KalmanStep.of(*prior, h.kf.x.copy(), h.kf.P.copy()))
         hs = [h for h in hs if h.log_weight >= self.log_prune]
-        if len(hs) == 2:
-            # Merge only on the angle the pair was split on.
-            (ta, sa), (tb, sb) = (self._relative(h.kf, self._split_on) for h in hs)
-            if ta * tb > 0 and abs(ta - tb) < self.merge_sigmas * max(sa, sb):
-                self._normalise(hs)
-                x, P = self._moments(hs)
-                keep = max(hs, key=lambda h: h.log_weight)
-                keep.kf.x, keep.kf.P, keep.log_weight = x.reshape(-1, 1), P, 0.0
-                if keep.steps:
-                    last = keep.steps[-1]
-                    keep.steps[-1] = KalmanStep(
-                        last.transition, last.x_prior, last.P_prior, keep.kf.x.copy(), P.copy()
-                    )
-                hs = [keep]
-        self._normalise(hs)
+        if len(hs) == 2:  # merged only on the angle the pair was split on
+            hs = merge(hs, self._split_on, _A, self.merge_sigmas)
+        normalise(hs)
         self._hypotheses = hs
         best = max(hs, key=lambda h: h.log_weight)
         self._kf = best.kf
         if best.steps is not None:
             self.recording = best.steps
-        x, P = self._moments(hs) if len(hs) > 1 else (best.kf.x[:, 0], best.kf.P)
+        x, P = moments(hs) if len(hs) > 1 else (best.kf.x[:, 0], best.kf.P)
         self._remember(x, P.diagonal())
         status = step_status(m, rejected, self.stops.both_stopped)
         return PairEstimate(

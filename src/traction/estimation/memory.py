@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["TerrainMemory"]
+__all__ = ["MemoryOffset", "TerrainMemory"]
 
 
 class TerrainMemory:
@@ -116,3 +116,63 @@ class TerrainMemory:
         lo = math.floor(u)
         order = (lo, lo + 1) if u - lo < 0.5 else (lo + 1, lo)
         return next((cells[i] for i in order if i in cells), None)
+
+
+class MemoryOffset:
+    """The remembered angles' learned offset, per wheel: an exponential mean, over ``length``
+    of travel, of the disagreement between a wheel's memory readings and the filter's
+    predicted angle, each reading weighted by the travel since the wheel's last one.
+
+    The memory closes a loop around a pair: the front wheel writes its estimate, the rear
+    wheel reads it a wheelbase later, and the pair's rules between the two angles hand the
+    rear wheel's error back to the front. An error the loop passes on whole, wheelbase after
+    wheelbase, is a slow one, the level of the remembered angles rather than the terrain's
+    shape under a wheel. Taking off their mean disagreement with the filter over the last
+    ``length`` of travel keeps the shape, which the memory is for, and leaves the level to
+    the wheels' own sensors. (The offset's own error, a small share of the reading's when
+    ``length`` spans many readings, is not added to its variance.)
+
+    Args:
+        length: The travel [m] the mean is taken over.
+        gap: Readings of a wheel more than this travel [m] apart end a run of them: the
+            offset fades over the gap, and the first reading back counts only its own step's
+            travel (alone it is noise). Closer readings (a log whose step is longer than a
+            memory cell reads the memory only on some steps) count every metre between.
+    """
+
+    def __init__(self, length: float, gap: float) -> None:
+        self.length = length
+        self.gap = gap
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the offsets learned."""
+        #: Per wheel (rear, front): the learned offset [rad].
+        self.offset = [0.0, 0.0]
+        #: Per wheel: the travel [m] since its offset was last updated.
+        self.travel = [0.0, 0.0]
+        #: This step's travel [m] (:meth:`advance`).
+        self.step = 0.0
+
+    def advance(self, travel: float) -> None:
+        """Count a step of ``travel`` [m] (once per filter step, read or not)."""
+        self.step = travel
+        self.travel[0] += travel
+        self.travel[1] += travel
+
+    def learn(self, wheel: int, disagreement: float) -> float:
+        """The offset [rad] of ``wheel`` (0 rear, 1 front) to take off this step's reading,
+        and learn from its ``disagreement`` [rad] (the remembered angle less the predicted
+        one)."""
+        offset = self.offset[wheel]
+        travel = self.travel[wheel]
+        self.travel[wheel] = 0.0
+        step = self.step
+        if travel - step > self.gap:
+            # A stretch without readings before this step: the offset has faded over it, and
+            # this first reading back counts only its own step's travel.
+            offset *= math.exp(-(travel - step) / self.length)
+            travel = step
+        rate = -math.expm1(-travel / self.length)
+        self.offset[wheel] = offset + rate * (disagreement - offset)
+        return offset

@@ -22,7 +22,6 @@ __all__ = [
     "MeasurementStack",
     "Sensor",
     "SparseMatrix",
-    "reading_weakening",
 ]
 
 
@@ -295,22 +294,3 @@ class MeasurementStack:
                 f"the Kalman update failed ({exc}): the filter has diverged; check the noise "
                 "settings against the log and the estimator's tuning"
             ) from exc
-
-
-#: A step within 0.1 % of ``1 / rate`` counts as a whole reading (see :func:`reading_weakening`).
-_WHOLE_STEP = 0.999
-
-
-def reading_weakening(dt: float, rate: float | None) -> float:
-    """The factor on the variance of a reading whose error is correlated from step to step
-    (the terrain memory's), so that it carries at most ``rate`` [Hz] independent readings per
-    second: ``1 / (rate · dt)`` for a step of ``dt`` [s] shorter than ``1 / rate``, else 1
-    (and 1 always for ``rate`` None, or before the first step).
-
-    Read every sample as if independent, such a reading would be worth more the faster the
-    log: a 200 Hz log would lean four times as hard on the memory as a 50 Hz one of the same
-    run, and came out worse (docs/results/sample-rate.md).
-    """
-    if rate is None or dt <= 0.0 or rate * dt >= _WHOLE_STEP:
-        return 1.0
-    return 1.0 / (rate * dt)
