@@ -15,6 +15,7 @@ from traction.estimation import (
     PairMeasurement,
     RoverEstimate,
     RoverMeasurement,
+    SensorNoise,
 )
 from traction.estimation.log import PairEstimates, PairLog
 from traction.rover import RockerBogie
@@ -150,3 +151,13 @@ class BatchPairEstimator(PairEstimator):
         self.reset()
         steps = [self.step(m) for m in log.measurements()]
         return PairEstimates.from_steps(np.asarray(log.t, float), steps)
+
+
+class TunablePairEstimator(BatchPairEstimator):
+    """A pair estimator with a setting of its own, for a rover chain's ``pair_params``."""
+
+    name = "tunable"
+
+    def __init__(self, wheelbase: float, noise: SensorNoise, *, alpha: float = 0.5) -> None:
+        self.alpha = alpha
+        super().__init__(wheelbase, noise)

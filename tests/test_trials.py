@@ -441,6 +441,13 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
             "no estimator of flat, truth takes it",
         ),
         (["trial", "incline-20", "-E", "pair_params=x"], "as -E pair_params.KEY=VALUE"),
+        (
+            [
+                *("trial", "incline-20", "-E", "pair=tests.plugins:TunablePairEstimator"),
+                *("-E", "pair_params.alpah=0.7"),
+            ],
+            "(pair_params.…) has no parameter 'alpah'; did you mean 'alpha'",
+        ),
         (["compare", "incline-20", "-E", "initial_angle_std=abc"], "must be a number"),
     ],
 )
@@ -1053,3 +1060,18 @@ def test_the_example_scenarios_load(path: Path) -> None:
     """The scenarios the docs point to under examples/scenarios/ are valid as they stand."""
     scenario = load_scenario(str(path))
     assert scenario.description
+
+
+def test_a_chain_s_own_pair_estimator_takes_its_settings_in_trials() -> None:
+    # -E pair=… -E pair_params.KEY=… was checked against the chain's default pair estimator
+    # (ekf): a setting of the user's own pair estimator could never get through.
+    from traction.cli.trials import _plugin_settings
+
+    for items in (
+        ("pair=tests.plugins:TunablePairEstimator", "pair_params.alpha=0.7"),
+        ("pair_params.alpha=0.7", "pair=tests.plugins:TunablePairEstimator"),
+    ):
+        settings = _plugin_settings(("ekf", "flat"), ("traction-qp",), items, ())
+        assert settings.estimators["ekf"]["pair_params"] == {"alpha": 0.7}
+        assert settings.estimators["flat"] == {}
+        assert settings.takers["-E pair_params.alpha=0.7"] == ("ekf",)

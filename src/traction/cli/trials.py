@@ -133,14 +133,24 @@ def _distribute(
     parse: Callable[[str, tuple[str, ...]], dict[str, Any]],
 ) -> tuple[dict[str, dict[str, Any]], dict[str, tuple[str, ...]]]:
     """Give each item to the plugins of ``names`` that take it (``parse`` raises
-    :class:`ConfigError` for one that does not); an item no plugin takes is an error."""
+    :class:`ConfigError` for one that does not); an item no plugin takes is an error. A
+    ``pair_params.KEY=VALUE`` item is checked with the ``pair=NAME`` items of the run, for
+    the plugins that take them: its key is one of that pair estimator's."""
     takers: dict[str, tuple[str, ...]] = {}
+    context = tuple(i for i in items if i.partition("=")[0].strip() == "pair")
     for item in items:
         taking: list[str] = []
         errors: list[ConfigError] = []
         for name in names:
+            with_pair: tuple[str, ...] = ()
+            if context and item.strip().startswith("pair_params."):
+                try:
+                    parse(name, context)
+                    with_pair = context
+                except ConfigError:
+                    pass  # a plugin without a pair estimator: the item alone says so
             try:
-                parse(name, (item,))
+                parse(name, (*with_pair, item))
                 taking.append(name)
             except ConfigError as exc:
                 errors.append(exc)
