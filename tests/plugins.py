@@ -161,3 +161,31 @@ class TunablePairEstimator(BatchPairEstimator):
     def __init__(self, wheelbase: float, noise: SensorNoise, *, alpha: float = 0.5) -> None:
         self.alpha = alpha
         super().__init__(wheelbase, noise)
+
+
+class BufferEstimator(Estimator):
+    """Returns one buffer, updated in place, every step (the pitch as every angle)."""
+
+    name = "buffer"
+
+    def reset(self) -> None:
+        self._buf = np.zeros(6)
+
+    def step(self, measurement: RoverMeasurement) -> RoverEstimate:
+        if not math.isnan(measurement.body_pitch):
+            self._buf[:] = measurement.body_pitch
+        return RoverEstimate(self._buf, np.ones(6), (EstimateStatus.OK,) * 6)
+
+
+class InPlaceEstimator(Estimator):
+    """Scales its measurement's wheel rates in place (into wheel-centre speeds)."""
+
+    name = "in-place"
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, measurement: RoverMeasurement) -> RoverEstimate:
+        v = measurement.wheel_rates
+        v *= self.rover.wheel_radius
+        return RoverEstimate(np.zeros(6), np.ones(6), (EstimateStatus.OK,) * 6)

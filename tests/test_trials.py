@@ -75,6 +75,23 @@ def test_a_plugin_that_raises_is_recorded_and_the_rest_finish() -> None:
     assert out[1].outcome == "success"
 
 
+def test_a_plugin_cannot_corrupt_what_the_loop_records_or_hands_on() -> None:
+    # An estimator returning one buffer updated in place had every recorded step read its last
+    # value; one scaling its measurement's wheel rates in place fed the controller (and
+    # sensors.csv) wheel rates 20 times too small, and the trial "succeeded".
+    result = run_trial(TrialSpec(short(), "tests.plugins:BufferEstimator", "wheel-pi", 0))
+    assert result.summary.outcome == "success", result.summary.error
+    assert result.series is not None
+    angles = result.series.array("estimated_angles")
+    pitch = result.series.array("measured_pitch")
+    np.testing.assert_array_equal(angles[1:, 0], pitch[1:])  # each step its own pitch
+    assert len(set(angles[:, 0].tolist())) > 10
+    in_place = run_trial(TrialSpec(short(), "tests.plugins:InPlaceEstimator", "wheel-pi", 0))
+    assert in_place.summary.outcome == "error"
+    assert "read-only" in in_place.summary.error, in_place.summary.error
+    assert "copy them" in in_place.summary.error, in_place.summary.error
+
+
 def test_same_seeds_same_results_across_local_backends(tmp_path: Path) -> None:
     specs = [
         TrialSpec(short(), est, ctl, seed)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -45,6 +46,18 @@ class Command:
     fallback: bool = False
     solve_time: float = 0.0
     model_angles: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        # Copies, read-only, as a RoverEstimate's: a controller handing out one buffer every
+        # step must not rewrite the torques recorded before. (What cannot be read as numbers
+        # is left for the trial's check, which names the controller.)
+        for name in ("torques", "model_angles"):
+            value = getattr(self, name)
+            if value is not None:
+                with contextlib.suppress(TypeError, ValueError):
+                    copy = np.array(value, dtype=float)
+                    copy.flags.writeable = False
+                    object.__setattr__(self, name, copy)
 
 
 def check_period(dt: float) -> float:

@@ -6,6 +6,7 @@ right middle, right front. Arrays of two are (left, right).
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 
@@ -21,9 +22,17 @@ FloatArray = NDArray[np.float64]
 
 
 def _vector(name: str, value: object, size: int) -> FloatArray:
-    arr = np.asarray(value, dtype=float)
+    arr = _read_only(np.array(value, dtype=float))
     if arr.shape != (size,):
         raise ConfigError(f"{name} must have shape ({size},), got {arr.shape}")
+    return arr
+
+
+def _read_only(arr: FloatArray) -> FloatArray:
+    """``arr`` (a copy the caller owns), made read-only: a frozen measurement or estimate
+    whose arrays could be written would pass a plugin's in-place edit (``v *= r``) on to the
+    controller and the trial's records."""
+    arr.flags.writeable = False
     return arr
 
 
@@ -85,6 +94,24 @@ class RoverEstimate:
     contact_angles: FloatArray
     contact_angle_std: FloatArray
     status: tuple[EstimateStatus, ...]
+
+    def __post_init__(self) -> None:
+        # Copies, read-only: an estimator returning the same buffer every step, updated in
+        # place, had every recorded step read its last value. (What cannot be read as
+        # numbers is left for the trial's check, which names the estimator.)
+        for name in ("contact_angles", "contact_angle_std"):
+            with contextlib.suppress(TypeError, ValueError):
+                object.__setattr__(self, name, _read_only(np.array(getattr(self, name), float)))
+        if isinstance(self.status, tuple | list):
+            known = {s.value for s in EstimateStatus}
+            object.__setattr__(
+                self,
+                "status",
+                tuple(
+                    EstimateStatus(s) if isinstance(s, str) and s in known else s
+                    for s in self.status
+                ),
+            )
 
 
 @dataclass(frozen=True)

@@ -665,6 +665,11 @@ def run_trial(
         tb = traceback.extract_tb(exc.__traceback__)
         if tb:
             error += f" (at {tb[-1].filename}:{tb[-1].lineno})"
+        if isinstance(exc, ValueError) and "read-only" in str(exc):  # numpy's words
+            error += (
+                "; the arrays of a measurement and an estimate are read-only (the controller "
+                "and the trial's records read them too): copy them before changing them"
+            )
     finally:
         if world is not None:
             world.close()
