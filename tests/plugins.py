@@ -15,6 +15,7 @@ from traction.estimation import (
     PairMeasurement,
     RoverEstimate,
     RoverMeasurement,
+    RoverNoise,
     SensorNoise,
 )
 from traction.estimation.log import PairEstimates, PairLog
@@ -189,3 +190,30 @@ class InPlaceEstimator(Estimator):
         v = measurement.wheel_rates
         v *= self.rover.wheel_radius
         return RoverEstimate(np.zeros(6), np.ones(6), (EstimateStatus.OK,) * 6)
+
+
+class LateAttributeEstimator(Estimator):
+    """Sets what reset() uses after super().__init__() (which calls reset())."""
+
+    name = "late-attribute"
+
+    def __init__(self, rover: RockerBogie, noise: RoverNoise, *, gain: float = 1.0) -> None:
+        super().__init__(rover, noise)
+        self.gain = gain
+
+    def reset(self) -> None:
+        self._value = 0.0 * self.gain
+
+    def step(self, measurement: RoverMeasurement) -> RoverEstimate:
+        return RoverEstimate(np.zeros(6), np.ones(6), (EstimateStatus.OK,) * 6)
+
+
+class PickyController(EqualTorques):
+    """Refuses a gain <= 0 with a plain ValueError, as third-party code does."""
+
+    name = "picky"
+
+    def __init__(self, rover: RockerBogie, dt: float, *, gain: float = 1.0) -> None:
+        if not gain > 0:
+            raise ValueError(f"gain must be > 0, got {gain!r}")
+        super().__init__(rover, dt)

@@ -458,6 +458,15 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
             "no estimator of flat, truth takes it",
         ),
         (["trial", "incline-20", "-E", "pair_params=x"], "as -E pair_params.KEY=VALUE"),
+        # A plugin's own exception while it is built: one line, with what usually causes it.
+        (
+            ["trial", "incline-20", "-e", "tests.plugins:LateAttributeEstimator"],
+            "set the attributes reset() uses before calling super().__init__",
+        ),
+        (
+            ["compare", "incline-20", "-c", "tests.plugins:PickyController", "-C", "gain=0"],
+            "could not be built: ValueError: gain must be > 0, got 0",
+        ),
         (
             [
                 *("trial", "incline-20", "-E", "pair=tests.plugins:TunablePairEstimator"),

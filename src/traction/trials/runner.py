@@ -567,14 +567,47 @@ def check_plugins(spec: TrialSpec) -> None:
     rover = RockerBogie.preset(sc.rover)
     model = SensorModel(sc.sensors, sc.faults, np.random.default_rng(0), True)
     noise = assumed_noise(rover, model)
-    try:
-        ESTIMATORS.make(spec.estimator, rover, noise, **spec.estimator_params)
-    except ConfigError as exc:
-        raise ConfigError(f"estimator {spec.estimator!r}: {exc}") from None
-    try:
-        CONTROLLERS.make(spec.controller, rover, 1.0 / sc.rates.control, **spec.controller_params)
-    except ConfigError as exc:
-        raise ConfigError(f"controller {spec.controller!r}: {exc}") from None
+    for kind, name, build in (
+        (
+            "estimator",
+            spec.estimator,
+            lambda: ESTIMATORS.make(spec.estimator, rover, noise, **spec.estimator_params),
+        ),
+        (
+            "controller",
+            spec.controller,
+            lambda: CONTROLLERS.make(
+                spec.controller, rover, 1.0 / sc.rates.control, **spec.controller_params
+            ),
+        ),
+    ):
+        try:
+            build()
+        except ConfigError as exc:
+            raise ConfigError(f"{kind} {name!r}: {exc}") from None
+        except Exception as exc:  # a plugin's own error: one line, with what usually causes it
+            raise ConfigError(
+                f"{kind} {name!r} could not be built: {type(exc).__name__}: {exc}"
+                f"{_build_hint(kind, exc)}"
+            ) from exc
+
+
+def _build_hint(kind: str, exc: Exception) -> str:
+    """What usually causes a plugin's constructor to raise ``exc`` (or '')."""
+    flag = "-E" if kind == "estimator" else "-C"
+    text = str(exc)
+    if isinstance(exc, AttributeError):
+        return (
+            " (the base class's __init__ calls reset(): set the attributes reset() uses before "
+            "calling super().__init__(…), and do call it)"
+        )
+    if isinstance(exc, TypeError) and "abstract" in text:
+        return f" (a {kind} implements reset() and step())"
+    if isinstance(exc, TypeError) and "required" in text:
+        return f" (give it as {flag} KEY=VALUE, or give the parameter a default)"
+    if isinstance(exc, ValueError):
+        return f" (probably a setting the {kind} refuses: check the {flag} values)"
+    return ""
 
 
 def run_trial(

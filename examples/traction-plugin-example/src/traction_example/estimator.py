@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from traction.errors import ConfigError
 from traction.estimation import (
     EstimateStatus,
     Estimator,
@@ -28,8 +29,8 @@ class PitchLowPass(Estimator):
     name = "pitch-lowpass"
 
     def __init__(self, rover: RockerBogie, noise: RoverNoise, *, tau: float = 0.2) -> None:
-        if not tau > 0:
-            raise ValueError(f"tau must be > 0 s, got {tau!r}")
+        if not tau > 0:  # ConfigError: the command line shows it as one line
+            raise ConfigError(f"tau must be > 0 s, got {tau!r}")
         self.tau = tau
         super().__init__(rover, noise)  # calls reset()
 
