@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -109,6 +110,10 @@ class ContractBreakingEstimator(Estimator):
         if self.fault == "std":
             return RoverEstimate(np.zeros(6), -np.ones(6), ok.status)
         if self.fault == "status":
+            return RoverEstimate(np.zeros(6), np.ones(6), ("fine",) * 6)  # type: ignore[arg-type]
+        if self.fault == "degrees":
+            return RoverEstimate(np.full(6, 12.0), np.ones(6), ok.status)
+        if self.fault == "plain-status":  # EstimateStatus is a StrEnum: 'ok' reads as OK
             return RoverEstimate(np.zeros(6), np.ones(6), ("ok",) * 6)  # type: ignore[arg-type]
         return (np.zeros(6), np.ones(6))  # type: ignore[return-value]
 
@@ -217,3 +222,53 @@ class PickyController(EqualTorques):
         if not gain > 0:
             raise ValueError(f"gain must be > 0, got {gain!r}")
         super().__init__(rover, dt)
+
+
+class DitherController(EqualTorques):
+    """Equal torques with a random dither: a random plugin, drawing from the ``rng`` it is
+    given (a trial seeds it), which it rewinds on reset()."""
+
+    name = "dither"
+
+    def __init__(
+        self,
+        rover: RockerBogie,
+        dt: float,
+        *,
+        dither: float = 0.01,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.dither = dither
+        self._rng_start = copy.deepcopy(rng if rng is not None else np.random.default_rng())
+        super().__init__(rover, dt)
+
+    def reset(self) -> None:
+        super().reset()
+        self._rng = copy.deepcopy(self._rng_start)
+
+    def step(
+        self, measurement: RoverMeasurement, estimate: RoverEstimate, target_speed: float
+    ) -> Command:
+        cmd = super().step(measurement, estimate, target_speed)
+        noise = self.dither * self._rng.standard_normal(6)
+        return Command(torques=self.saturate(cmd.torques + noise))
+
+
+class JitterPairEstimator(BatchPairEstimator):
+    """The flat-ground answer plus a random jitter from the ``rng`` it is given."""
+
+    name = "jitter"
+
+    def __init__(
+        self, wheelbase: float, noise: SensorNoise, *, rng: np.random.Generator | None = None
+    ) -> None:
+        self._rng_start = copy.deepcopy(rng if rng is not None else np.random.default_rng())
+        super().__init__(wheelbase, noise)
+
+    def reset(self) -> None:
+        self._rng = copy.deepcopy(self._rng_start)
+
+    def step(self, measurement: PairMeasurement) -> PairEstimate:
+        e = super().step(measurement)
+        jitter = 0.01 * float(self._rng.standard_normal())
+        return PairEstimate(e.gamma_rear + jitter, e.gamma_front, 0.1, 0.1, e.status)

@@ -88,17 +88,23 @@ def test_contract(name: str, side_truth: SideTruth) -> None:
     ms = _noisy(side_measurements(side_truth, ROVER), seed=3)
     ms[50] = replace(ms[50], body_pitch=math.nan, wheel_rates=np.full(6, math.nan))
     ms[51] = replace(ms[51], bogie_angles=np.array([math.nan, 0.0]))
-    est = ESTIMATORS.make(name, ROVER, NOISY)
+    est = ESTIMATORS.make_seeded(0, name, ROVER, NOISY)  # a random plugin takes rng
     runs = [[est.step(m) for m in ms]]
     est.reset()  # the same instance, reset, must start afresh
     runs.append([est.step(m) for m in ms])
-    fresh = ESTIMATORS.make(name, ROVER, NOISY)
+    fresh = ESTIMATORS.make_seeded(0, name, ROVER, NOISY)
     runs.append([fresh.step(m) for m in ms])
-    for a, b, c in zip(*runs, strict=True):
+    for k, (a, b, c) in enumerate(zip(*runs, strict=True)):
         check_estimate(name, a)
-        np.testing.assert_array_equal(a.contact_angles, b.contact_angles)
-        np.testing.assert_array_equal(a.contact_angle_std, b.contact_angle_std)
-        np.testing.assert_array_equal(a.contact_angles, c.contact_angles)
+        forgot = f"step {k}: after reset() the estimator did not start afresh"
+        np.testing.assert_array_equal(a.contact_angles, b.contact_angles, err_msg=forgot)
+        np.testing.assert_array_equal(a.contact_angle_std, b.contact_angle_std, err_msg=forgot)
+        np.testing.assert_array_equal(
+            a.contact_angles,
+            c.contact_angles,
+            err_msg=f"step {k}: two estimators built alike differ (randomness not drawn from "
+            "the rng keyword argument, or state shared between instances)",
+        )
     angles = np.array([e.contact_angles for e in runs[0]])
     assert np.max(np.abs(angles)) <= math.pi  # radians
     if name != "truth":

@@ -12,6 +12,7 @@ import stat
 import subprocess
 import sys
 import time
+import typing
 import warnings
 from pathlib import Path
 
@@ -1048,3 +1049,45 @@ def test_a_rerun_says_it_replaced_the_default_output(log_csv: Path) -> None:
     assert code == 0 and f"wrote {log_csv.with_name('log.flat.csv')}\n" in first, first
     code, again = _run("estimate", str(log_csv), "-l", "1", "-e", "flat")
     assert code == 0 and "log.flat.csv (replacing the file that was there)" in again, again
+
+
+def test_a_random_pair_estimator_is_seeded_by_seed(log_csv: Path, tmp_path: Path) -> None:
+    def rear(seed: int) -> list[str]:
+        out = tmp_path / f"jitter-{seed}.csv"
+        code, text = _run(
+            "estimate", str(log_csv), "-l", "1", "-e", "tests.plugins:JitterPairEstimator",
+            "--seed", str(seed), "-o", str(out),
+        )  # fmt: skip
+        assert code == 0, text
+        with out.open() as f:
+            return [row["gamma_rear"] for row in csv.DictReader(f)]
+
+    assert rear(3) == rear(3) and rear(3) != rear(4)
+
+
+def test_settings_are_typed_by_defaults_and_literals_too() -> None:
+    # An unannotated `gain=1.0` took -p gain=abc as the text 'abc'; a Literal could not be
+    # given at all.
+    from traction.cli.estimate import declared_types
+
+    def factory(
+        wheelbase: float,
+        noise: object,
+        *,
+        gain=1.0,  # (unannotated on purpose)
+        mode: typing.Literal["lp", "proximal"] = "lp",
+        order: typing.Literal[1, 2] | None = 1,
+    ) -> None:
+        del wheelbase, noise, gain, mode, order
+
+    types = declared_types(factory)
+    assert parse_params(("gain=2", "mode=proximal", "order=2"), types) == {
+        "gain": 2.0,
+        "mode": "proximal",
+        "order": 2,
+    }
+    assert parse_params(("order=none",), types) == {"order": None}
+    with pytest.raises(ConfigError, match="--param gain must be a number, got 'abc'"):
+        parse_params(("gain=abc",), types)
+    with pytest.raises(ConfigError, match="--param mode must be one of lp, proximal, got 'qp'"):
+        parse_params(("mode=qp",), types)

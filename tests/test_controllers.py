@@ -40,7 +40,7 @@ def _estimate(angles: np.ndarray) -> RoverEstimate:
 def test_contract(name: str) -> None:
     """Same inputs → identical torques, and reset() forgets; NaN inputs → finite torques;
     shape (6,), saturated."""
-    _check_contract(lambda: make_controller(name, ROVER, 0.02))
+    _check_contract(lambda: CONTROLLERS.make_seeded(0, name, ROVER, 0.02))
 
 
 @pytest.mark.parametrize(
@@ -70,12 +70,21 @@ def _check_contract(make: object) -> None:
 
     controller = make()  # type: ignore[operator]
     first = run(controller)
+    assert first.shape == (30, 6), f"torques of shape {first.shape[1:]}, not (6,)"
+    assert np.all(np.isfinite(first)), "torques not finite (NaN inputs at step 10)"
+    assert np.all(np.abs(first) <= ROVER.motor_torque_limit + 1e-12), (
+        "torques past the motor limit: pass them through self.saturate()"
+    )
     controller.reset()
-    np.testing.assert_array_equal(first, run(controller))  # reset() forgets
-    np.testing.assert_array_equal(first, run(make()))  # type: ignore[operator]
-    assert first.shape == (30, 6)
-    assert np.all(np.isfinite(first))
-    assert np.all(np.abs(first) <= ROVER.motor_torque_limit + 1e-12)
+    np.testing.assert_array_equal(
+        first, run(controller), err_msg="after reset() the controller did not start afresh"
+    )
+    np.testing.assert_array_equal(
+        first,
+        run(make()),  # type: ignore[operator]
+        err_msg="two controllers built alike differ (randomness not drawn from the rng "
+        "keyword argument, or state shared between instances)",
+    )
 
 
 def test_rolling_rates_take_the_links_rotation_out_of_the_encoder_rates() -> None:

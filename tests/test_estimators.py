@@ -47,12 +47,17 @@ def _with_dropouts(log: PairLog) -> PairLog:
 def test_contract(name: str, noisy_log: PairLog) -> None:
     """Same seed → identical output; NaN in → finite out, flagged; right shapes and units."""
     log = _with_dropouts(noisy_log)
-    first = make_pair_estimator(name, 1.0, NOISE).run(log)
-    second = make_pair_estimator(name, 1.0, NOISE).run(log)
+    first = PAIR_ESTIMATORS.make_seeded(0, name, 1.0, NOISE).run(log)
+    second = PAIR_ESTIMATORS.make_seeded(0, name, 1.0, NOISE).run(log)
     for key in ("gamma_rear", "gamma_front", "gamma_rear_std", "gamma_front_std"):
         a, b = getattr(first, key), getattr(second, key)
         assert a.shape == (len(log),)
-        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(
+            a,
+            b,
+            err_msg=f"{key}: two estimators built alike differ (randomness not drawn from the "
+            "rng keyword argument, or state shared between instances)",
+        )
         assert np.all(np.isfinite(a)), key
     np.testing.assert_array_equal(first.status, second.status)
     assert np.all(first.gamma_rear_std >= 0)
@@ -63,9 +68,13 @@ def test_contract(name: str, noisy_log: PairLog) -> None:
     assert np.all(first.status[dropped] == EstimateStatus.DROPOUT.value)
     assert not np.any(first.status[~dropped] == EstimateStatus.DROPOUT.value)
     # reset() really forgets: a second run on the same object gives the same result
-    est = make_pair_estimator(name, 1.0, NOISE)
+    est = PAIR_ESTIMATORS.make_seeded(0, name, 1.0, NOISE)
     est.run(log)
-    np.testing.assert_array_equal(est.run(log).gamma_front, first.gamma_front)
+    np.testing.assert_array_equal(
+        est.run(log).gamma_front,
+        first.gamma_front,
+        err_msg="after reset() the estimator did not start afresh",
+    )
 
 
 @pytest.mark.parametrize("name", PAIR_ESTIMATORS.names())

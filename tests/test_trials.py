@@ -92,6 +92,21 @@ def test_a_plugin_cannot_corrupt_what_the_loop_records_or_hands_on() -> None:
     assert "copy them" in in_place.summary.error, in_place.summary.error
 
 
+def test_a_random_plugin_is_seeded_by_the_trial() -> None:
+    # Plugins were built without any seed: a random one could be either deterministic or
+    # seed-dependent, not both. One taking rng gets a generator from the trial's seed.
+    def torques(seed: int) -> np.ndarray:
+        spec = TrialSpec(short(), "flat", "tests.plugins:DitherController", seed)
+        result = run_trial(spec)
+        assert result.summary.outcome != "error", result.summary.error
+        assert result.series is not None
+        return result.series.array("torques")
+
+    a, b, other = torques(0), torques(0), torques(1)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape != other.shape or not np.array_equal(a, other)
+
+
 def test_same_seeds_same_results_across_local_backends(tmp_path: Path) -> None:
     specs = [
         TrialSpec(short(), est, ctl, seed)
@@ -919,8 +934,9 @@ def test_a_sweep_that_warns_at_every_value_prints_a_few_warnings(
         ("shape", "returned (4,) angles, (4,) standard deviations and 4 statuses"),
         ("nan", "returned contact angles [nan"),
         ("std", "returned standard deviations [-1."),
-        ("status", "returned statuses ('ok'"),
+        ("status", "returned statuses ('fine'"),
         ("tuple", "returned a tuple"),
+        ("degrees", "returned contact angles [12. 12. 12. 12. 12. 12.], past ±π: in degrees?"),
     ],
 )
 def test_an_estimator_breaking_its_contract_ends_the_trial_with_its_name(
@@ -932,6 +948,18 @@ def test_an_estimator_breaking_its_contract_ends_the_trial_with_its_name(
         s = run_trial(spec).summary
         assert s.outcome == "error" and f"estimator {name!r} {message}" in s.error, s.error
         assert "EstimatorError" in s.error and s.steps == 2  # the two good steps
+
+
+def test_an_estimator_s_plain_string_statuses_are_read_as_statuses() -> None:
+    spec = TrialSpec(
+        short(),
+        "tests.plugins:ContractBreakingEstimator",
+        "wheel-pi",
+        0,
+        estimator_params={"fault": "plain-status"},
+    )
+    s = run_trial(spec).summary
+    assert s.outcome != "error", s.error
 
 
 def test_a_controller_is_checked_and_its_torques_recorded_as_applied() -> None:

@@ -12,13 +12,15 @@ from __future__ import annotations
 import importlib
 import inspect
 import warnings
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib.metadata import entry_points
 from typing import Any, Generic, TypeVar
 
+import numpy as np
+
 from .errors import ConfigError, UnknownNameError, UnknownParameterError, close_matches
 
-__all__ = ["Registry", "check_parameters", "load_object"]
+__all__ = ["Registry", "check_parameters", "load_object", "takes_keyword"]
 
 T = TypeVar("T")
 
@@ -186,3 +188,26 @@ class Registry(Generic[T]):
         if kwargs:
             check_parameters(f"{self.kind} {name!r}", factory, kwargs, positional=len(args))
         return factory(*args, **kwargs)
+
+    def make_seeded(
+        self, seed: int | Sequence[int], name: str, *args: object, **kwargs: object
+    ) -> T:
+        """:meth:`make`, giving a plugin that takes an ``rng`` keyword (a random plugin: a
+        particle filter, a dithering controller) ``numpy.random.default_rng(seed)`` unless
+        ``kwargs`` holds one; a plugin without it is built as by :meth:`make`."""
+        if "rng" not in kwargs and takes_keyword(self.get(name), "rng"):
+            kwargs["rng"] = np.random.default_rng(seed)
+        return self.make(name, *args, **kwargs)
+
+
+def takes_keyword(factory: Callable[..., object], name: str) -> bool:
+    """Whether ``factory`` declares a parameter ``name`` that can be given by keyword (a
+    ``**kwargs`` does not count)."""
+    try:
+        param = inspect.signature(factory).parameters.get(name)
+    except (TypeError, ValueError):
+        return False
+    return param is not None and param.kind in (
+        inspect.Parameter.KEYWORD_ONLY,
+        inspect.Parameter.POSITIONAL_OR_KEYWORD,
+    )

@@ -61,6 +61,8 @@ from .common import (
     say_skipped_lines,
     say_slip_tests,
     say_wrote,
+    seed_option,
+    seeded,
     write_named,
 )
 
@@ -114,18 +116,22 @@ def parse_value(text: str) -> object:
 
 
 def declared_types(factory: object) -> dict[str, object]:
-    """The factory's parameter types: its resolved annotations or, where they cannot be
-    resolved, the type of a parameter's bool, int, float or str default."""
+    """The factory's parameter types: its resolved annotations and, for a parameter without
+    one (or where they cannot be resolved), the type of its bool, int, float or str default
+    (an unannotated ``gain=1.0`` takes numbers, not text)."""
     target = factory.__init__ if isinstance(factory, type) else factory  # type: ignore[misc]
     try:
-        return dict(typing.get_type_hints(target))
-    except Exception:  # unresolvable annotations: fall back to the defaults' types
-        pass
+        hints: dict[str, object] = dict(typing.get_type_hints(target))
+    except Exception:  # unresolvable annotations: the defaults' types alone
+        hints = {}
     try:
         params = inspect.signature(target).parameters.values()  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        return {}
-    return {p.name: type(p.default) for p in params if type(p.default) in (bool, int, float, str)}
+        return hints
+    defaults = {
+        p.name: type(p.default) for p in params if type(p.default) in (bool, int, float, str)
+    }
+    return {**defaults, **hints}
 
 
 def coerce_value(key: str, text: str, hint: object) -> object:
@@ -141,6 +147,17 @@ def coerce_value(key: str, text: str, hint: object) -> object:
     kinds = [k for k in options if k is not type(None)] if options else [hint]
     if len(kinds) == 1 and kinds[0] in (typing.Any, object):
         return parse_value(text)
+    if len(kinds) == 1 and typing.get_origin(kinds[0]) is typing.Literal:
+        choices = typing.get_args(kinds[0])
+        for choice in choices:  # a Literal of names (or numbers): one of them, as written
+            if isinstance(choice, str) and text.strip() == choice:
+                return choice
+            if not isinstance(choice, str | bool) and text.strip() == str(choice):
+                return choice
+        if allow_none and text.strip().lower() == "none":
+            return None
+        shown = ", ".join(str(c) for c in choices)
+        raise ConfigError(f"--param {key} must be one of {shown}, got {text!r}")
     if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
         raise ConfigError(
             f"--param {key} cannot be given on the command line (it takes a "
@@ -240,6 +257,7 @@ def parse_params(
     "Estimator setting, repeatable (e.g. -p sign_hypotheses=false -p curvature_psd=2). "
     "Values: true/false, none, numbers, or text.",
 )
+@seed_option("Seed of a random estimator's generator (one taking an rng argument).")
 def estimate(
     log_path: Path,
     estimator: str,
@@ -252,6 +270,7 @@ def estimate(
     pitch_rate_noise: float | None,
     params: tuple[str, ...],
     transient: float,
+    seed: int,
 ) -> None:
     """Estimate wheel-ground contact angles from a sensor log (CSV).
 
@@ -362,7 +381,7 @@ def estimate(
     )
     try:
         with running_estimator(estimator, log_path):
-            est = factory(wheelbase, noise, **settings)
+            est = factory(wheelbase, noise, **settings, **seeded(factory, seed))
             with progress_bar("estimating", len(log)) as update:
                 if smooth:
                     result = rts_smooth(est, log, update)

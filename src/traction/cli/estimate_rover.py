@@ -52,6 +52,8 @@ from .common import (
     say_skipped_lines,
     say_slip_tests,
     say_wrote,
+    seed_option,
+    seeded,
     write_named,
 )
 from .estimate import declared_types, parse_params, probe_settings
@@ -404,6 +406,7 @@ def _sign_warnings(log: RoverLog, rover: RockerBogie) -> list[str]:
     "Estimator setting, repeatable (e.g. -p rear_filter=false); the bogie pair's filter as "
     "-p pair_params.KEY=VALUE (e.g. -p pair_params.curvature_psd=0.3).",
 )
+@seed_option("Seed of a random estimator's generator (one taking an rng argument).")
 def estimate_rover(
     log_path: Path,
     rover_spec: str,
@@ -419,6 +422,7 @@ def estimate_rover(
     slip_noise: float | None,
     params: tuple[str, ...],
     transient: float,
+    seed: int,
 ) -> None:
     """Estimate all six wheels' contact angles from a rocker-bogie rover's sensor log (CSV).
 
@@ -493,7 +497,7 @@ def estimate_rover(
     )
     with running_estimator(estimator, log_path):
         try:
-            est = factory(rover, noise, **settings)
+            est = factory(rover, noise, **settings, **seeded(factory, seed))
             with progress_bar("estimating", len(log)) as update:
                 if smooth:
                     result = rts_smooth_rover(est, log, update)

@@ -553,6 +553,11 @@ def _summarise(
     )
 
 
+#: The random streams a trial's seed gives a random plugin (one taking ``rng``): the
+#: estimator's and the controller's, independent of each other and of the sensor noise.
+_ESTIMATOR_STREAM, _CONTROLLER_STREAM = 1, 2
+
+
 def check_plugins(spec: TrialSpec) -> None:
     """Build ``spec``'s estimator and controller once, without a world, so that a setting
     they refuse (``-C stall_hold_time=-1``) fails before any trial rather than in each.
@@ -571,13 +576,15 @@ def check_plugins(spec: TrialSpec) -> None:
         (
             "estimator",
             spec.estimator,
-            lambda: ESTIMATORS.make(spec.estimator, rover, noise, **spec.estimator_params),
+            lambda: ESTIMATORS.make_seeded(
+                spec.seed, spec.estimator, rover, noise, **spec.estimator_params
+            ),
         ),
         (
             "controller",
             spec.controller,
-            lambda: CONTROLLERS.make(
-                spec.controller, rover, 1.0 / sc.rates.control, **spec.controller_params
+            lambda: CONTROLLERS.make_seeded(
+                spec.seed, spec.controller, rover, 1.0 / sc.rates.control, **spec.controller_params
             ),
         ),
     ):
@@ -645,10 +652,16 @@ def run_trial(
         world = factory(rover, sc, spec.seed)
         world.reset(x=sc.start_x)
         series.sensor_noise = world.sensor_noise()
-        estimator = ESTIMATORS.make(
-            spec.estimator, rover, series.sensor_noise, **spec.estimator_params
+        estimator = ESTIMATORS.make_seeded(
+            (spec.seed, _ESTIMATOR_STREAM),
+            spec.estimator,
+            rover,
+            series.sensor_noise,
+            **spec.estimator_params,
         )
-        controller = CONTROLLERS.make(spec.controller, rover, dt, **spec.controller_params)
+        controller = CONTROLLERS.make_seeded(
+            (spec.seed, _CONTROLLER_STREAM), spec.controller, rover, dt, **spec.controller_params
+        )
         goal = sc.goal
         x0 = float(world.truth().body_position[0])
         window = max(1, round(goal.stuck_time / dt))
@@ -738,12 +751,20 @@ def check_estimate(name: str, estimate: object) -> None:
             f"deviations and {count} statuses{fix}"
         )
     # ±π, with room for an angle wrapped in float32 (whose π is 9e-8 past math.pi).
-    if not (np.all(np.isfinite(angles)) and np.all(np.abs(angles) <= math.pi + 1e-6)):
+    if not np.all(np.isfinite(angles)):
         raise EstimatorError(f"estimator {name!r} returned contact angles {angles}{fix}")
+    if not np.all(np.abs(angles) <= math.pi + 1e-6):
+        raise EstimatorError(
+            f"estimator {name!r} returned contact angles {angles}, past ±π: in degrees? "
+            f"Angles are in radians{fix}"
+        )
     if not (np.all(np.isfinite(std)) and np.all(std >= 0.0)):
         raise EstimatorError(f"estimator {name!r} returned standard deviations {std}{fix}")
     if not all(isinstance(s, EstimateStatus) for s in estimate.status):
-        raise EstimatorError(f"estimator {name!r} returned statuses {estimate.status}{fix}")
+        known = ", ".join(s.value for s in EstimateStatus)
+        raise EstimatorError(
+            f"estimator {name!r} returned statuses {estimate.status}{fix} (statuses: {known})"
+        )
 
 
 def applied_command(name: str, command: object, limit: float) -> Command:
