@@ -862,6 +862,21 @@ def test_a_plugin_shadowed_by_a_built_in_name_is_warned_about(
         fresh.get("ekf")
 
 
+def test_a_module_in_the_current_folder_gets_a_pythonpath_hint(
+    tmp_path: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pathlib import Path
+
+    folder = Path(str(tmp_path))
+    (folder / "my_pair_plugin_x.py").write_text("X = 1\n")
+    monkeypatch.chdir(folder)
+    with pytest.raises(ConfigError, match="in the current folder.*PYTHONPATH=."):
+        PAIR_ESTIMATORS.get("my_pair_plugin_x:X")
+    with pytest.raises(ConfigError) as missing:
+        PAIR_ESTIMATORS.get("no_such_module_here_x:X")
+    assert "PYTHONPATH" not in str(missing.value)
+
+
 def test_module_class_strings_load() -> None:
     est = PAIR_ESTIMATORS.make("traction.estimation.flat:FlatEstimator", 1.0, NOISE)
     assert est.name == "flat"

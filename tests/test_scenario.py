@@ -48,6 +48,8 @@ BASE = '[terrain]\nkind = "ramp"\nangle = 20.0\n'
             "start < end",
         ),
         (BASE + "[friction]\ndefault = 'high'\n", "friction.default: expected a number"),
+        (BASE + "[friction]\ndefault = 38\n", "must be in (0, 10], got 38.0 (a percentage?"),
+        (BASE + "[estimator]\nname = 'ekf'\n", "does not choose the estimator: give the plug"),
         (BASE + "[faults]\ndropout_rate = 1.5\n", "faults.dropout_rate"),
         (BASE + "[sensors]\npitch_noise = -1.0\n", "sensors.pitch_noise must be >= 0"),
         ("seed = 1\n", "missing [terrain]"),

@@ -468,6 +468,8 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
         (["trial", "incline-20", "-E", "pair_params.chord_lenght=0.2"], "'chord_length'"),
         (["trial", "incline-20", "-C", "speed_kp=fast"], "--controller-param speed_kp"),
         (["trial", "incline-20", "-C", "wheel_gian=1"], "did you mean 'wheel_gain'"),
+        (["trial", "incline-20", "-E", "wheel_gain=2"], "'traction-qp' takes it: give it with -C"),
+        (["trial", "incline-20", "-C", "rear_filter=false"], "'ekf' takes it: give it with -E"),
         (
             ["compare", "incline-20", "-e", "flat,truth", "-E", "rear_filter=false"],
             "no estimator of flat, truth takes it",

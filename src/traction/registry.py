@@ -14,6 +14,7 @@ import inspect
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 import numpy as np
@@ -38,7 +39,17 @@ def load_object(spec: str) -> object:
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
-        raise ConfigError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from exc
+        top = module_name.split(".")[0]
+        here = Path(f"{top}.py").is_file() or Path(top, "__init__.py").is_file()
+        hint = (
+            f" ({top} is in the current folder, which Python does not search here: run with "
+            "PYTHONPATH=. or install the package)"
+            if here and getattr(exc, "name", None) == top
+            else ""
+        )
+        raise ConfigError(
+            f"cannot import module {module_name!r} for {spec!r}: {exc}{hint}"
+        ) from exc
     except Exception as exc:  # the module's own code failed while importing
         raise ConfigError(
             f"importing module {module_name!r} for {spec!r} failed: {type(exc).__name__}: {exc}"

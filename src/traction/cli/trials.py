@@ -131,6 +131,7 @@ def _distribute(
     names: tuple[str, ...],
     items: tuple[str, ...],
     parse: Callable[[str, tuple[str, ...]], dict[str, Any]],
+    elsewhere: Callable[[str], str] = lambda item: "",
 ) -> tuple[dict[str, dict[str, Any]], dict[str, tuple[str, ...]]]:
     """Give each item to the plugins of ``names`` that take it (``parse`` raises
     :class:`ConfigError` for one that does not); an item no plugin takes is an error. A
@@ -164,10 +165,11 @@ def _distribute(
             ]
             which = f" (no {kind} of {', '.join(names)} takes it)" if len(names) > 1 else ""
             message = str((named or suggesting or errors)[0])
-            raise ConfigError(message.replace("--param", flag, 1) + which)
+            hint = elsewhere(item) if not named else ""
+            raise ConfigError(message.replace("--param", flag, 1) + which + hint)
         takers[f"{_SHORT[flag]} {item}"] = tuple(taking)
     out = {}
-    for name in names:
+    for name in names:  # (``elsewhere``: a hint where the other flag's plugins take an item)
         own = tuple(i for i in items if name in takers[f"{_SHORT[flag]} {i}"])
         try:
             out[name] = parse(name, own)
@@ -203,11 +205,35 @@ def _plugin_settings(
         check_parameters(f"controller {name!r}", factory, settings, positional=2)
         return settings
 
+    def taken_by(
+        kind: str, flag: str, names: tuple[str, ...], parse: Callable[..., object]
+    ) -> Callable[[str], str]:
+        def hint(item: str) -> str:
+            for name in names:
+                try:
+                    parse(name, (item,))
+                except ConfigError:
+                    continue
+                return f"; {kind} {name!r} takes it: give it with {flag}"
+            return ""
+
+        return hint
+
     est, est_takers = _distribute(
-        "--estimator-param", "estimator", estimators, estimator_items, estimator
+        "--estimator-param",
+        "estimator",
+        estimators,
+        estimator_items,
+        estimator,
+        taken_by("controller", "-C", controllers, controller),
     )
     ctrl, ctrl_takers = _distribute(
-        "--controller-param", "controller", controllers, controller_items, controller
+        "--controller-param",
+        "controller",
+        controllers,
+        controller_items,
+        controller,
+        taken_by("estimator", "-E", estimators, estimator),
     )
     return PluginSettings(est, ctrl, {**est_takers, **ctrl_takers})
 

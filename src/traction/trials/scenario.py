@@ -161,6 +161,17 @@ class TerrainSpec:
             raise ConfigError(f"terrain.terrain_seed must be >= 0, got {self.terrain_seed}")
 
 
+#: The largest friction coefficient a scenario accepts (rubber on rock is about 1).
+_MAX_FRICTION = 10.0
+
+
+def _mu_hint(mu: float) -> str:
+    """A hint for a friction coefficient past :data:`_MAX_FRICTION` (a percentage?)."""
+    if math.isfinite(mu) and _MAX_FRICTION < mu <= 100.0:
+        return f" (a percentage? {mu:g} % is {mu / 100.0:g})"
+    return ""
+
+
 @dataclass(frozen=True)
 class FrictionPatch:
     """A region of different friction: ``start`` ≤ x < ``end`` [m] has coefficient ``mu``."""
@@ -172,8 +183,11 @@ class FrictionPatch:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.start) and math.isfinite(self.end) and self.end > self.start):
             raise ConfigError(f"friction patch needs start < end, got {self.start}, {self.end}")
-        if not (math.isfinite(self.mu) and self.mu > 0):
-            raise ConfigError(f"friction patch mu must be > 0, got {self.mu}")
+        if not (math.isfinite(self.mu) and 0 < self.mu <= _MAX_FRICTION):
+            raise ConfigError(
+                f"friction patch mu must be in (0, {_MAX_FRICTION:g}], got {self.mu}"
+                f"{_mu_hint(self.mu)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -184,8 +198,11 @@ class FrictionSpec:
     patches: tuple[FrictionPatch, ...] = ()
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.default) and self.default > 0):
-            raise ConfigError(f"friction.default must be > 0, got {self.default}")
+        if not (math.isfinite(self.default) and 0 < self.default <= _MAX_FRICTION):
+            raise ConfigError(
+                f"friction.default must be in (0, {_MAX_FRICTION:g}], got {self.default}"
+                f"{_mu_hint(self.default)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -423,6 +440,10 @@ def _jsonable(obj: object) -> object:
     return obj
 
 
+#: Keys a scenario file might be given for the plugins, which the command line chooses.
+_PLUGIN_KEYS = frozenset({"estimator", "controller", "estimators", "controllers"})
+
+
 def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
     """Validate a parsed scenario mapping (terrain fields are checked per kind)."""
     terrain = data.get("terrain")
@@ -439,6 +460,13 @@ def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
         raise ConfigError(
             f"{where}terrain.kind {kind!r} is not accepted; use one of "
             f"{', '.join(TERRAIN_FIELDS)}" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+        )
+    plugins = [k for k in data if k in _PLUGIN_KEYS]
+    if plugins:
+        raise ConfigError(
+            f"{where}a scenario does not choose the {plugins[0]}: give the plugins on the "
+            "command line (-e ESTIMATOR -c CONTROLLER, their settings with -E/-C KEY=VALUE); "
+            f"remove {plugins[0]!r} from the file"
         )
     allowed = TERRAIN_FIELDS[kind]
     for key in terrain:
