@@ -952,6 +952,14 @@ def test_an_estimator_breaking_its_contract_ends_the_trial_with_its_name(
         assert "EstimatorError" in s.error and s.steps == 2  # the two good steps
 
 
+def test_a_fault_of_a_chain_s_own_pair_estimator_names_it() -> None:
+    pair = "tests.plugins:NaNPairEstimator"
+    spec = TrialSpec(short(), "ekf", "wheel-pi", 0, estimator_params={"pair": pair})
+    s = run_trial(spec).summary
+    assert s.outcome == "error", s.error
+    assert f"estimator 'ekf' (its pair estimator {pair!r}) returned" in s.error, s.error
+
+
 def test_an_estimator_s_plain_string_statuses_are_read_as_statuses() -> None:
     spec = TrialSpec(
         short(),

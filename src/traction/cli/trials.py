@@ -366,7 +366,6 @@ def trial(
             "config_hash": spec.config_hash(),
         },
     )
-    _json_dump(folder / "summary.json", asdict(s))
     label = f"{sc.name}: {controller} + {estimator}, seed {seed}" + (
         f" ({settings})" if settings else ""
     )
@@ -390,6 +389,8 @@ def trial(
             rover = RockerBogie.preset(sc.rover)
             terrain = sc.build_terrain(rover)
             animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
+    # Written last: a folder without it holds a run stopped while writing (a Ctrl-C).
+    _json_dump(folder / "summary.json", asdict(s))
     say(
         f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
         f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "

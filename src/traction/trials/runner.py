@@ -675,7 +675,8 @@ def run_trial(
             t1 = time.perf_counter()
             estimate = estimator.step(measurement)
             t2 = time.perf_counter()
-            check_estimate(spec.estimator, estimate)  # the harness's checks are not timed
+            # The harness's checks are not timed.
+            check_estimate(spec.estimator, estimate, spec.estimator_params.get("pair"))
             t2b = time.perf_counter()
             command = controller.step(measurement, estimate, sc.target_speed)
             t3 = time.perf_counter()
@@ -728,42 +729,44 @@ def run_trial(
     return TrialResult(spec, summary, series if record else None)
 
 
-def check_estimate(name: str, estimate: object) -> None:
+def check_estimate(name: str, estimate: object, pair: object = None) -> None:
     """Raise :class:`EstimatorError` unless ``estimate`` keeps the rover-estimator contract:
     a :class:`RoverEstimate` of six finite angles in [-π, π], six finite standard deviations
-    ≥ 0 and six :class:`EstimateStatus` values."""
+    ≥ 0 and six :class:`EstimateStatus` values. ``pair``, the chain's pair estimator where the
+    run chose one (``-E pair=…``), is named too: the fault may be its."""
+    name_text = f"{name!r} (its pair estimator {pair!r})" if isinstance(pair, str) else repr(name)
     fix = (
         "; a rover estimator's step() returns a RoverEstimate of six finite contact angles "
         "[rad], six standard deviations >= 0 and six EstimateStatus values, NaN inputs included"
     )
     if not isinstance(estimate, RoverEstimate):
-        raise EstimatorError(f"estimator {name!r} returned a {type(estimate).__name__}{fix}")
+        raise EstimatorError(f"estimator {name_text} returned a {type(estimate).__name__}{fix}")
     try:
         angles = np.asarray(estimate.contact_angles, dtype=float)
         std = np.asarray(estimate.contact_angle_std, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise EstimatorError(f"estimator {name!r} returned non-numbers ({exc}){fix}") from None
+        raise EstimatorError(f"estimator {name_text} returned non-numbers ({exc}){fix}") from None
     statuses = estimate.status
     count = len(statuses) if isinstance(statuses, tuple | list) else "not a sequence of"
     if angles.shape != (6,) or std.shape != (6,) or count != 6:
         raise EstimatorError(
-            f"estimator {name!r} returned {angles.shape} angles, {std.shape} standard "
+            f"estimator {name_text} returned {angles.shape} angles, {std.shape} standard "
             f"deviations and {count} statuses{fix}"
         )
     # ±π, with room for an angle wrapped in float32 (whose π is 9e-8 past math.pi).
     if not np.all(np.isfinite(angles)):
-        raise EstimatorError(f"estimator {name!r} returned contact angles {angles}{fix}")
+        raise EstimatorError(f"estimator {name_text} returned contact angles {angles}{fix}")
     if not np.all(np.abs(angles) <= math.pi + 1e-6):
         raise EstimatorError(
-            f"estimator {name!r} returned contact angles {angles}, past ±π: in degrees? "
+            f"estimator {name_text} returned contact angles {angles}, past ±π: in degrees? "
             f"Angles are in radians{fix}"
         )
     if not (np.all(np.isfinite(std)) and np.all(std >= 0.0)):
-        raise EstimatorError(f"estimator {name!r} returned standard deviations {std}{fix}")
+        raise EstimatorError(f"estimator {name_text} returned standard deviations {std}{fix}")
     if not all(isinstance(s, EstimateStatus) for s in estimate.status):
         known = ", ".join(s.value for s in EstimateStatus)
         raise EstimatorError(
-            f"estimator {name!r} returned statuses {estimate.status}{fix} (statuses: {known})"
+            f"estimator {name_text} returned statuses {estimate.status}{fix} (statuses: {known})"
         )
 
 
