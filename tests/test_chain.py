@@ -568,3 +568,10 @@ def test_a_misspelt_pair_setting_is_named_with_its_close_match() -> None:
     rover = RockerBogie.preset("fsrl-microrover")
     with pytest.raises(UnknownParameterError, match="did you mean 'curvature_psd'"):
         ESTIMATORS.make("ekf", rover, NOISY, pair_params={"curvature_pds": 1.0})
+
+
+def test_a_rover_estimator_given_as_the_chain_s_pair_is_named_as_such() -> None:
+    with pytest.raises(ConfigError, match="pair 'truth' is a rover \\(six-wheel\\) estimator"):
+        ESTIMATORS.make("ekf", ROVER, NOISY, pair="truth")
+    with pytest.raises(UnknownNameError, match="did you mean 'ekf'"):
+        ESTIMATORS.make("ekf", ROVER, NOISY, pair="ekff")

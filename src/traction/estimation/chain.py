@@ -27,7 +27,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, UnknownNameError
 from ..registry import check_parameters
 from ..rover import FRONT, MIDDLE, REAR, RockerBogie
 from .base import PairEstimator, is_real_number
@@ -565,7 +565,18 @@ class ChainEstimator(Estimator):
         from . import PAIR_ESTIMATORS
 
         name = pair or self.pair_name
-        factory = PAIR_ESTIMATORS.get(name)
+        try:
+            factory = PAIR_ESTIMATORS.get(name)
+        except UnknownNameError:
+            from . import ESTIMATORS
+
+            if name not in ESTIMATORS:
+                raise
+            raise ConfigError(
+                f"pair {name!r} is a rover (six-wheel) estimator; a chain's pair is a pair "
+                f"(two-wheel) estimator: {', '.join(PAIR_ESTIMATORS.names())}, or a "
+                "module:Class of a traction.estimation.PairEstimator"
+            ) from None
         check_parameters(f"pair estimator {name!r} (pair_params)", factory, pair_params or {}, 2)
         # The class's tuning is for its own pair estimator only.
         defaults = self.default_pair_params if name == self.pair_name else {}
