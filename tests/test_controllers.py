@@ -56,12 +56,15 @@ def test_traction_qp_settings_keep_the_contract(settings: dict[str, object]) -> 
     _check_contract(lambda: make_controller("traction-qp", ROVER, 0.02, **settings))
 
 
+_CONTRACT_STEPS = 250
+
+
 def _check_contract(make: object) -> None:
     def run(controller: object) -> np.ndarray:
         rng = np.random.default_rng(0)
         out = []
-        for k in range(30):
-            m = _measurement(0.02 * k, rng, nan=(k == 10))
+        for k in range(_CONTRACT_STEPS):  # 5 s: a fault that sets in after a while shows
+            m = _measurement(0.02 * k, rng, nan=(k == 10 or 150 <= k < 160))
             angles = np.full(6, 0.1) + 0.02 * rng.standard_normal(6)
             cmd = controller.step(m, _estimate(angles), 0.05)  # type: ignore[attr-defined]
             assert isinstance(cmd, Command)
@@ -70,8 +73,9 @@ def _check_contract(make: object) -> None:
 
     controller = make()  # type: ignore[operator]
     first = run(controller)
-    assert first.shape == (30, 6), f"torques of shape {first.shape[1:]}, not (6,)"
-    assert np.all(np.isfinite(first)), "torques not finite (NaN inputs at step 10)"
+    assert first.shape == (_CONTRACT_STEPS, 6), f"torques of shape {first.shape[1:]}, not (6,)"
+    bad = np.flatnonzero(~np.all(np.isfinite(first), axis=1))
+    assert not bad.size, f"torques not finite from step {bad[:1]} (NaN inputs at 10, 150-159)"
     assert np.all(np.abs(first) <= ROVER.motor_torque_limit + 1e-12), (
         "torques past the motor limit: pass them through self.saturate()"
     )

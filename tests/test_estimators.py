@@ -870,7 +870,7 @@ def test_a_module_in_the_current_folder_gets_a_pythonpath_hint(
     folder = Path(str(tmp_path))
     (folder / "my_pair_plugin_x.py").write_text("X = 1\n")
     monkeypatch.chdir(folder)
-    with pytest.raises(ConfigError, match="in the current folder.*PYTHONPATH=."):
+    with pytest.raises(ConfigError, match=r"in the current folder.*PYTHONPATH=\."):
         PAIR_ESTIMATORS.get("my_pair_plugin_x:X")
     with pytest.raises(ConfigError) as missing:
         PAIR_ESTIMATORS.get("no_such_module_here_x:X")
