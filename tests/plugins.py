@@ -272,3 +272,12 @@ class JitterPairEstimator(BatchPairEstimator):
         e = super().step(measurement)
         jitter = 0.01 * float(self._rng.standard_normal())
         return PairEstimate(e.gamma_rear + jitter, e.gamma_front, 0.1, 0.1, e.status)
+
+
+class NoSuperController(EqualTorques):
+    """Forgets to call the base class's __init__."""
+
+    name = "no-super"
+
+    def __init__(self, rover: RockerBogie, dt: float) -> None:
+        self.speed_kp = 4.0

@@ -589,7 +589,7 @@ def check_plugins(spec: TrialSpec) -> None:
         ),
     ):
         try:
-            build()
+            plugin = build()
         except ConfigError as exc:
             raise ConfigError(f"{kind} {name!r}: {exc}") from None
         except Exception as exc:  # a plugin's own error: one line, with what usually causes it
@@ -597,6 +597,12 @@ def check_plugins(spec: TrialSpec) -> None:
                 f"{kind} {name!r} could not be built: {type(exc).__name__}: {exc}"
                 f"{_build_hint(kind, exc)}"
             ) from exc
+        if not hasattr(plugin, "rover"):  # set by the base classes' __init__
+            raise ConfigError(
+                f"{kind} {name!r} was built without its base class's __init__: call "
+                "super().__init__(rover, …) in its __init__, after setting the attributes "
+                "reset() uses (it keeps the rover and calls reset())"
+            )
 
 
 def _build_hint(kind: str, exc: Exception) -> str:
