@@ -17,9 +17,11 @@ from click.testing import CliRunner
 from traction.cli import main
 from traction.control import CONTROLLERS
 from traction.errors import ConfigError
-from traction.estimation import ESTIMATORS, Estimator
+from traction.estimation import ESTIMATORS, Estimator, RoverMeasurement, RoverNoise
 from traction.registry import Registry
 from traction.rover import RockerBogie
+from traction.sim.backend import Backend
+from traction.sim.truth import Truth
 from traction.trials.parallel import TrialCache, environment_mismatch, run_many
 from traction.trials.runner import TrialSpec, dependency_fingerprint, run_trial
 from traction.trials.scenario import load_scenario
@@ -1143,3 +1145,69 @@ def test_a_chain_s_own_pair_estimator_takes_its_settings_in_trials() -> None:
         assert settings.estimators["ekf"]["pair_params"] == {"alpha": 0.7}
         assert settings.estimators["flat"] == {}
         assert settings.takers["-E pair_params.alpha=0.7"] == ("ekf",)
+
+
+class _RollingBackend(Backend):
+    """A rover rolling on flat ground without slip, with no physics engine: the six torques
+    push the body against its weight's rolling resistance (a backend of the Backend
+    interface alone, as a replayed or hardware backend would be)."""
+
+    def __init__(self, rover: RockerBogie, control_dt: float) -> None:
+        self.rover = rover
+        self.control_dt = control_dt
+        self.reset()
+
+    def reset(self, x: float = 0.0) -> None:
+        self.t, self.x, self.v = 0.0, x, 0.0
+        self.torques = np.zeros(6)
+
+    def step(self, torques: np.ndarray) -> None:
+        r, m = self.rover.wheel_radius, self.rover.total_mass
+        force = float(np.sum(torques)) / r - 0.05 * m * self.rover.gravity * np.sign(self.v)
+        self.v = max(0.0, self.v + force / m * self.control_dt)
+        self.x += self.v * self.control_dt
+        self.t += self.control_dt
+        self.torques = np.asarray(torques, float)
+
+    def sensors(self) -> RoverMeasurement:
+        rates = np.full(6, self.v / self.rover.wheel_radius)
+        return RoverMeasurement(self.t, 0.0, 0.0, np.zeros(2), np.zeros(2), rates)
+
+    def truth(self) -> Truth:
+        six, two = np.zeros(6), np.zeros(2)
+        weight = np.full(6, self.rover.total_mass * self.rover.gravity / 6.0)
+        velocity = np.zeros((6, 3))
+        velocity[:, 0] = self.v
+        return Truth(
+            self.t, np.array([self.x, 0.0, 0.1]), np.array([self.v, 0.0, 0.0]), 0.0, 0.0,
+            0.0, 0.0, two, two, two, two, np.full(6, self.v / self.rover.wheel_radius), six,
+            six, np.ones(6, bool), velocity, six, weight, self.torques / self.rover.wheel_radius,
+            self.torques,
+        )  # fmt: skip
+
+    def sensor_noise(self) -> RoverNoise:
+        return RoverNoise(1e-3, None, 1e-3, 1e-2)
+
+    def side_points(self) -> np.ndarray:
+        return np.zeros((2, 5, 2))
+
+    def close(self) -> None:
+        pass
+
+
+def test_the_loop_runs_on_any_backend() -> None:
+    # Nothing drove run_trial's world_factory: a backend of the interface alone, no PyBullet.
+    sc = short("undulating")
+    made: list[_RollingBackend] = []
+
+    def factory(rover: RockerBogie, scenario: object, seed: int) -> Backend:
+        made.append(_RollingBackend(rover, 1.0 / sc.rates.control))
+        return made[-1]
+
+    for controller in ("wheel-pi", "traction-qp"):
+        result = run_trial(TrialSpec(sc, "flat", controller, 0), world_factory=factory)
+        s = result.summary
+        assert s.outcome == "success", (controller, s.error)
+        assert s.distance >= sc.goal.distance and s.mean_slip_all == 0.0
+        assert result.series is not None and len(result.series) == s.steps
+    assert len(made) == 2

@@ -40,6 +40,7 @@ from ..estimation.log import atomic_write_text
 from ..estimation.rover_log import SIDES, WHEELS
 from ..registry import Registry, load_object
 from ..rover import RockerBogie
+from ..sim.backend import Backend
 from ..sim.truth import Truth
 from .scenario import Scenario
 
@@ -626,7 +627,7 @@ def _build_hint(kind: str, exc: Exception) -> str:
 def run_trial(
     spec: TrialSpec,
     record: bool = True,
-    world_factory: Callable[..., Any] | None = None,
+    world_factory: Callable[[RockerBogie, Scenario, int], Backend] | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> TrialResult:
     """Run one closed-loop trial.
@@ -636,7 +637,8 @@ def run_trial(
         record: Whether to keep the time series (the summary needs it internally anyway;
             ``False`` drops it from the result to save memory in sweeps).
         world_factory: Builds the simulation backend from ``(rover, scenario, seed)``; defaults
-            to the PyBullet :class:`~traction.sim.world.World`.
+            to the PyBullet :class:`~traction.sim.world.World`. The loop uses only the
+            :class:`~traction.sim.backend.Backend` interface.
         progress: Called with (progress along x [m], the goal distance [m]) every 50 control
             steps.
 
