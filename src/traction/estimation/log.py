@@ -727,8 +727,9 @@ def pitch_unit_warnings(
     top = float(np.nanmax(np.abs(pitch))) if np.any(np.isfinite(pitch)) else 0.0
     if pitch_noise > MAX_ANGLE_NOISE:
         out.append(
-            f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg: is it "
-            "in degrees? it must be in radians"
+            f"the pitch's sample-to-sample noise is {math.degrees(pitch_noise):.3g} deg, more "
+            "than an inclinometer's: is it in degrees? it must be in radians (if the IMU is "
+            "that noisy, this is not the cause)"
         )
     elif top > MAX_PITCH:
         out.append(
