@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Circle
 
-from .estimation.log import replaceable_target
+from .io import replaceable_target
 from .rover import RockerBogie
 from .sim.profiles import Profile
 

@@ -19,8 +19,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .errors import ConfigError
-from .estimation.log import PairEstimates, PairLog, give_file_mode, replaceable_target
+from .estimation.log import PairEstimates, PairLog
 from .estimation.rover_log import RoverEstimates, RoverLog
+from .io import give_file_mode, replaceable_target
 
 __all__ = ["plot_pair_estimates", "save_figure"]
 

@@ -39,7 +39,7 @@ def markdown_header(title: str, command: str) -> list[str]:
 def write_keeping_notes(path: str | os.PathLike[str], text: str) -> None:
     """Write a generated results page to ``path`` (atomically), keeping whatever the old page
     held below :data:`NOTES_MARKER`: the hand-written reading of the figures."""
-    from ..estimation.log import atomic_write_text
+    from ..io import atomic_write_text
 
     target = Path(path)
     text = text.rstrip("\n")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from ..estimation.log import atomic_write_text
+from ..io import atomic_write_text
 from .common import (
     check_output_file,
     count_option,

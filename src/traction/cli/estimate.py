@@ -460,11 +460,13 @@ def estimate(
                 "  to start another log's filter from it (worth it for ekf where the wheels "
                 "differ, driving the same way; docs/results/estimation-model-fit.md): "
                 f"-p speed_scale_mean={math.exp(calibration[0]):.6f} "
-                f"-p speed_scale_std={math.sqrt(calibration[1]):.2g}; the filter's model "
-                "errors move the scale too (on ground with features about a wheelbase long "
-                "or shorter it came out up to 1 % off on speeds that agreed, "
-                "docs/results/estimation-regimes.md): carry it over from a log of smooth "
-                "ground"
+                f"-p speed_scale_std={math.sqrt(calibration[1]):.2g}"
+            )
+            say(
+                "  (the filter's model errors move the scale too: on ground with features "
+                "about a wheelbase long or shorter it came out up to 1 % off on speeds that "
+                "agreed, docs/results/estimation-regimes.md; carry it over from a log of "
+                "smooth ground)"
             )
         if abs(learned[0] - 1.0) <= SCALE_AGREES_SIGMAS * learned[1]:
             say(

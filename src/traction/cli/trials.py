@@ -14,7 +14,7 @@ from typing import Any
 import click
 
 from ..errors import ConfigError, UnknownParameterError
-from ..estimation.log import atomic_write_text
+from ..io import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
 from .common import (
     SCENARIO_HASH,

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from ..errors import ConfigError
-from ..estimation.log import atomic_write_text
+from ..io import atomic_write_text
 from .runner import TrialSpec, TrialSummary, dependency_fingerprint, run_trial
 
 __all__ = ["TrialCache", "run_many", "summary_from_dict"]

@@ -36,8 +36,8 @@ from ..estimation import (
     RoverMeasurement,
     RoverNoise,
 )
-from ..estimation.log import atomic_write_text
 from ..estimation.rover_log import SIDES, WHEELS
+from ..io import atomic_write_text
 from ..registry import Registry, load_object
 from ..rover import RockerBogie
 from ..sim.backend import Backend
