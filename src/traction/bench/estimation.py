@@ -49,7 +49,7 @@ SMOOTHER = "ekf + RTS smoother (offline)"
 #: Label of the offline smoother row over the terrain-map model.
 MAP_SMOOTHER = "ekf-map + RTS smoother (offline)"
 #: Smoother rows and the estimator each one smooths.
-SMOOTHERS = {SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"}
+SMOOTHERS: Mapping[str, str] = MappingProxyType({SMOOTHER: "ekf", MAP_SMOOTHER: "ekf-map"})
 #: Label of the row for ``ekf`` without its sign hypotheses (one filter, the sign gate).
 SINGLE = "ekf, one hypothesis (sign gate)"
 #: Label of the row for ``ekf`` taking the two speed readings as equally scaled (it learns

@@ -13,9 +13,11 @@ import dataclasses
 import hashlib
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -45,23 +47,25 @@ __all__ = [
 TerrainKind = Literal["flat", "ramp", "undulating", "step", "bumps", "rough"]
 
 #: Fields each terrain kind accepts (besides ``kind``).
-TERRAIN_FIELDS: dict[str, tuple[str, ...]] = {
-    "flat": (),
-    "ramp": ("angle", "start", "blend", "length"),
-    "undulating": ("amplitudes", "wavelengths", "phases", "start", "fade"),
-    "step": ("height", "start"),
-    "bumps": ("centres", "heights", "widths"),
-    "rough": (
-        "slope_rms",
-        "longest",
-        "shortest",
-        "hurst",
-        "components",
-        "start",
-        "same_tracks",
-        "terrain_seed",
-    ),
-}
+TERRAIN_FIELDS: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        "flat": (),
+        "ramp": ("angle", "start", "blend", "length"),
+        "undulating": ("amplitudes", "wavelengths", "phases", "start", "fade"),
+        "step": ("height", "start"),
+        "bumps": ("centres", "heights", "widths"),
+        "rough": (
+            "slope_rms",
+            "longest",
+            "shortest",
+            "hurst",
+            "components",
+            "start",
+            "same_tracks",
+            "terrain_seed",
+        ),
+    }
+)
 
 
 #: Most sine components of a rough terrain (the presets use 24).
@@ -468,7 +472,7 @@ def scenario_from_dict(data: dict[str, Any], where: str = "") -> Scenario:
             "command line (-e ESTIMATOR -c CONTROLLER, their settings with -E/-C KEY=VALUE); "
             f"remove {plugins[0]!r} from the file"
         )
-    allowed = TERRAIN_FIELDS[kind]
+    allowed = TERRAIN_FIELDS[str(kind)]
     for key in terrain:
         if key != "kind" and key not in allowed:
             hint = close_matches(key, allowed)
