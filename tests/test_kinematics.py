@@ -84,6 +84,7 @@ def test_recovers_planar_truth_wherever_solved(
     # Exact data are never inconsistent; what is not solved is the equal-angles case (for
     # instance a terrain periodic with the wheelbase, the paper's Fig. 3c).
     assert set(sol.status[~ok].tolist()) <= {KinematicStatus.EQUAL_ANGLES}
+    assert ok.mean() > 0.9  # (and the check below is not vacuous)
     np.testing.assert_allclose(sol.gamma_rear[ok], truth.gamma_rear[ok], atol=1e-6)
     np.testing.assert_allclose(sol.gamma_front[ok], truth.gamma_front[ok], atol=1e-6)
 
@@ -310,3 +311,62 @@ def test_the_line_fit_agrees_with_numpy_least_squares() -> None:
         assert tm == pytest.approx(float(np.mean(t - t[-1])))
         assert sxx == pytest.approx(float(np.sum((t - t.mean()) ** 2)))
     assert _line([1.0, 1.0, 1.0], [0.0, 1.0, 2.0]) is None  # the times do not spread
+
+
+@pytest.mark.parametrize(
+    ("rate", "v_rear", "v_front", "rear", "front"),
+    [
+        # Front wheel stopped, rear driving: sin(γ1 − α) = −l α̇ / v1.
+        (-0.4, 0.2, 0.0, 0.2 + 0.5 * math.pi, math.nan),
+        (0.4, 0.2, 0.0, 0.2 - 0.5 * math.pi, math.nan),
+        # Reversing: rear stopped, front backing down: sin(γ2 − α) = l α̇ / v2.
+        (0.3, 0.0, -0.15, math.nan, 0.2 - 0.5 * math.pi),
+        (-0.3, 0.0, -0.15, math.nan, 0.2 + 0.5 * math.pi),
+        # Rear wheel reversing into a face, front stopped.
+        (0.4, -0.2, 0.0, 0.2 + 0.5 * math.pi, math.nan),
+    ],
+)
+def test_pivots_both_ways_in_both_forms(
+    rate: float, v_rear: float, v_front: float, rear: float, front: float
+) -> None:
+    # The scalar twin was only checked on rear-stopped pivots driving forward.
+    l, pitch = 0.5, 0.2
+    sol = contact_angles(pitch, rate, v_rear, v_front, l)
+    g1, g2, status = solve_pair(pitch, rate, v_rear, v_front, l, KinematicTolerances())
+    assert sol.status == status == KinematicStatus.PIVOT
+    np.testing.assert_allclose([sol.gamma_rear, sol.gamma_front], [rear, front], atol=1e-12)
+    np.testing.assert_allclose([g1, g2], [rear, front], atol=1e-12)
+    # Eq. (2) holds with the pivot angle: l α̇ = v2 sin(γ2 − α) − v1 sin(γ1 − α).
+    moving = (0.0 if math.isnan(front) else v_front * math.sin(front - pitch)) - (
+        0.0 if math.isnan(rear) else v_rear * math.sin(rear - pitch)
+    )
+    assert moving == pytest.approx(l * rate)
+
+
+def test_a_sine_just_past_its_tolerance_is_inconsistent_in_both_forms() -> None:
+    # |sin θ| = 1 + δ: clipped up to the tolerance, inconsistent past it (both forms).
+    tol = KinematicTolerances(sine=1e-6)
+    l, v1, v2 = 1.0, 0.2, 0.25
+    for overshoot, expected in (
+        (5e-7, KinematicStatus.SOLVED),
+        (5e-6, KinematicStatus.INCONSISTENT),
+    ):
+        # s = (p² + v2² − v1²) / (2 p v2) = 1 + δ: p² − 2 v2 (1 + δ) p + (v2² − v1²) = 0.
+        k = 1.0 + overshoot
+        p = v2 * k - math.sqrt((v2 * k) ** 2 - (v2**2 - v1**2))
+        sol = contact_angles(0.1, p / l, v1, v2, l, tol)
+        _, _, status = solve_pair(0.1, p / l, v1, v2, l, tol)
+        assert sol.status == status == expected, overshoot
+
+
+def test_the_printed_acos_form_agrees_where_both_relative_angles_are_positive() -> None:
+    # Its fault is only the sign: with θ = γ2 − α > 0 and β = α − γ1 > 0 it is right.
+    l, v1, pitch = 1.0, 0.2, 0.05
+    theta, beta = 0.3, 0.2
+    g1, g2 = pitch - beta, pitch + theta
+    v2 = v1 * math.cos(g1 - pitch) / math.cos(g2 - pitch)  # Eq. (1)
+    rate = (v2 * math.sin(g2 - pitch) - v1 * math.sin(g1 - pitch)) / l  # Eq. (2)
+    rear, front = contact_angles_acos(pitch, rate, v1, v2, l)
+    np.testing.assert_allclose([rear, front], [g1, g2], atol=1e-9)
+    signed = contact_angles(pitch, rate, v1, v2, l)
+    np.testing.assert_allclose([signed.gamma_rear, signed.gamma_front], [g1, g2], atol=1e-9)
