@@ -245,10 +245,13 @@ def test_ekf_scalar_step_matches_its_reference_model(scaled: bool) -> None:
     front speed's scale as an eighth state, read as ``e^b v2``)."""
     rng = np.random.default_rng(11)
     dim = 8 if scaled else 7
-    for speed, gyro in ((0.2, None), (-0.2, None), (0.2, 0.02)):
+    cases = ((0.2, None, True), (-0.2, None, True), (0.2, 0.02, True), (0.2, None, False))
+    for speed, gyro, mixture in cases:
         noise = SensorNoise(NOISE.pitch_std, NOISE.speed_std, gyro)
         scale_std = 0.05 if scaled else None
-        est = ContactEKF(1.3, noise, memory=False, speed_scale_std=scale_std)
+        est = ContactEKF(
+            1.3, noise, memory=False, speed_scale_std=scale_std, sign_hypotheses=mixture
+        )
         est.step(PairMeasurement(0.0, 0.1, speed, speed))
         kf = est._kf
         assert kf is not None and kf.x.shape == (dim, 1)
@@ -286,10 +289,20 @@ def test_ekf_scalar_step_matches_its_reference_model(scaled: bool) -> None:
         rows += [est.rigidity_jacobian(x1), est._chord_row]
         hx += [est.rigidity(x1), est._chord_row @ x1[:, 0]]
         z += [0.0, 0.0]
-        var += [est._rigidity_var(x1[:, 0].tolist(), P1), est.chord_std**2]
+        # Eq. (1)'s variance, weakened by 1 + sign_gate · var(θ) / θ² per wheel (sign_gate
+        # 1 without the mixture, 0 with it), var(θ) = h P hᵀ for θ = γ − α.
+        inflate = 1.0
+        for g in (3, 4):
+            h = eye[g] - eye[0]
+            rel = x1[g, 0] - x1[0, 0]
+            inflate += (0.0 if mixture else 1.0) * float(h @ P1 @ h) / (rel * rel + 1e-12)
+        var += [(3.0 * noise.speed_std) ** 2 * min(inflate, 1e6), est.chord_std**2]
         H, R = np.array(rows), np.diag(var)
         K = P1 @ H.T @ np.linalg.inv(H @ P1 @ H.T + R)
         np.testing.assert_allclose(kf.x[:, 0], x1[:, 0] + K @ (np.array(z) - hx), atol=1e-12)
+        # And the covariance (filterpy's Joseph form).
+        A = eye - K @ H
+        np.testing.assert_allclose(kf.P, A @ P1 @ A.T + K @ R @ K.T, atol=1e-14)
 
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])

@@ -150,3 +150,22 @@ def test_the_memory_offset_learns_the_mean_disagreement_over_its_length() -> Non
     faded = offset.learn(0, 0.1)
     assert faded == pytest.approx(offset.offset[0] - (1 - math.exp(-0.002 / 0.25)) * (0.1 - faded))
     assert faded < taken[-1] * math.exp(-0.19 / 0.25)
+
+
+def test_a_memory_reading_carries_its_inflated_and_odometry_widened_variance() -> None:
+    # var γ read = weakening · (inflation · var γ written + (κ · odometry_std · l)²): the
+    # odometry's lag moves the place read along a curved path (nothing checked it).
+    noise = SensorNoise(math.radians(1.0), 0.01)
+    est = ContactEKF(0.8, noise, memory_inflation=20.0, odometry_std=0.05, memory_rate=None)
+    est.reset()
+    gamma, var, kappa, kvar = 0.1, 1e-4, 0.7, 2e-3
+    for k in range(200):  # the front wheel's record of 0.4 m
+        est.memory.write(1, 0.002 * k, gamma, var, kappa, kvar, 0.0)
+    est._x_rear = 0.2
+    readings = est._memory_readings(0.0, 0.1, 0.1)
+    rear = [r for r in readings if r[0] == 3]  # (the rear angle's state index)
+    assert len(rear) == 1
+    _, _, value, gvar, kvalue, kvar_read = rear[0]
+    assert (value, kvalue) == pytest.approx((gamma, kappa))
+    assert gvar == pytest.approx(20.0 * var + (kappa * 0.05 * 0.8) ** 2)
+    assert kvar_read == pytest.approx(20.0 * kvar)

@@ -337,6 +337,35 @@ def test_ratio_limit_flags_unavoidable_slip_and_keeps_the_optimum() -> None:
     assert sol.max_ratio == pytest.approx(math.tan(0.3), abs=1e-7)  # still the minimiser
 
 
+@pytest.mark.parametrize(("factor", "found"), [(0.97, False), (1.03, True)])
+def test_the_ratio_limit_is_drawn_at_the_optimum(factor: float, found: bool) -> None:
+    # On a uniform slope s the optimum is |T|/N = tan s on every wheel: a limit 3 % below it
+    # is slip, 3 % above it is found (nothing tested near the limit before).
+    rover = RockerBogie.preset("sojourner")
+    flat = rover.settled_pose()
+    pose = SidePose(flat.body_pitch + 0.3, flat.rocker_angle, flat.bogie_angle)
+    sol = optimize_traction(rover, pose, np.full(3, 0.3), ratio_limit=factor * math.tan(0.3))
+    assert sol.found is found
+    assert sol.reason == ("optimal" if found else "ratio-limit")
+
+
+def test_a_looser_tolerance_stops_the_iterations_sooner() -> None:
+    rover = RockerBogie.preset("fsrl-microrover")
+    rng = np.random.default_rng(1)
+    counts = {1e-9: 0, 5e-3: 0}
+    for _ in range(12):
+        pose = SidePose(*rng.uniform(-0.3, 0.3, 3))
+        angles, force = rng.uniform(-0.5, 0.6, 3), rng.uniform(-2.0, 3.0)
+        ratios = []
+        for tolerance in counts:
+            sol = TractionOptimizer(rover, tolerance=tolerance).solve(pose, angles, force)
+            assert sol.found, sol.status
+            counts[tolerance] += sol.iterations
+            ratios.append(sol.max_ratio)
+        assert ratios[1] == pytest.approx(ratios[0], abs=5e-3 * (1.0 + ratios[0]))
+    assert counts[5e-3] < counts[1e-9], counts
+
+
 def test_a_stalling_solver_is_reported_not_raised() -> None:
     rover = RockerBogie.preset("fsrl-microrover")
     optimizer = TractionOptimizer(rover, max_iter=1, polishing=False, fallback=None)
