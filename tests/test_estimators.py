@@ -1465,3 +1465,73 @@ def test_names_moved_out_of_kalman_still_import_from_it() -> None:
     assert old.Sensor is stack.Sensor
     assert old.OutlierGate is gate.OutlierGate
     assert old.StopDetector is stops.StopDetector
+
+
+def _linear_gaussian_steps(
+    n: int, restart_at: int | None = None
+) -> tuple[list[KalmanStep], dict[str, np.ndarray]]:
+    """A Kalman filter run by hand on a constant-velocity model with position readings (its
+    steps as a recording filter keeps them) and the model, for the batch posterior."""
+    rng = np.random.default_rng(5)
+    dt = 0.1
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]) * 0.5
+    H, R = np.array([[1.0, 0.0]]), np.array([[0.04]])
+    m0, P0 = np.array([[0.0], [1.0]]), np.diag([0.5, 0.3])
+    z = rng.normal(0.0, 1.0, n)
+    steps, x, P = [], m0, P0
+    for k in range(n):
+        if k == 0 or k == restart_at:
+            x_prior, P_prior, F_k = m0.copy(), P0.copy(), np.eye(2)
+        else:
+            x_prior, P_prior, F_k = F @ x, F @ P @ F.T + Q, F
+        S = H @ P_prior @ H.T + R
+        K = P_prior @ H.T @ np.linalg.inv(S)
+        x = x_prior + K @ (z[k] - H @ x_prior)
+        P = (np.eye(2) - K @ H) @ P_prior
+        step = KalmanStep.of(F_k, x_prior, P_prior, x, P)
+        steps.append(dataclasses.replace(step, restart=(k == restart_at)))
+    return steps, {"F": F, "Q": Q, "H": H, "R": R, "m0": m0, "P0": P0, "z": z}
+
+
+def _batch_posterior(model: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of all n states given all readings, in information form."""
+    F, Q, H, R, m0, P0, z = (model[k] for k in ("F", "Q", "H", "R", "m0", "P0", "z"))
+    dim = 2 * n
+    info, vec = np.zeros((dim, dim)), np.zeros(dim)
+    Qi, Ri, P0i = np.linalg.inv(Q), np.linalg.inv(R), np.linalg.inv(P0)
+    info[:2, :2] += P0i
+    vec[:2] += (P0i @ m0)[:, 0]
+    for k in range(n):
+        s = slice(2 * k, 2 * k + 2)
+        info[s, s] += H.T @ Ri @ H
+        vec[s] += (H.T @ Ri)[:, 0] * z[k]
+        if k + 1 < n:
+            t = slice(2 * k + 2, 2 * k + 4)
+            info[s, s] += F.T @ Qi @ F
+            info[t, t] += Qi
+            info[s, t] -= F.T @ Qi
+            info[t, s] -= Qi @ F
+    cov = np.linalg.inv(info)
+    return cov @ vec, cov
+
+
+def test_the_rts_pass_is_the_batch_posterior_and_stops_at_a_restart() -> None:
+    # Nothing checked the smoothed covariances, nor the pass at a filter's fresh start.
+    n = 12
+    steps, model = _linear_gaussian_steps(n)
+    xs, Ps = smooth_steps(steps)
+    mean, cov = _batch_posterior(model, n)
+    for k in range(n):
+        s = slice(2 * k, 2 * k + 2)
+        np.testing.assert_allclose(xs[k][:, 0], mean[s], atol=1e-10)
+        np.testing.assert_allclose(Ps[k], cov[s, s], atol=1e-10)
+        assert np.all(np.diag(Ps[k]) <= np.diag(steps[k].P_post) + 1e-15)
+    # A restart at step 6: steps 0-5 are smoothed as a run of their own.
+    cut, _ = _linear_gaussian_steps(n, restart_at=6)
+    xs, Ps = smooth_steps(cut)
+    np.testing.assert_array_equal(xs[5], cut[5].x_post)
+    np.testing.assert_array_equal(Ps[5], cut[5].P_post)
+    head, _ = smooth_steps(cut[:6])
+    for k in range(6):
+        np.testing.assert_allclose(xs[k], head[k], atol=1e-14)
