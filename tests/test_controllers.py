@@ -288,3 +288,36 @@ def test_kinematic_targets_keep_every_wheel_on_the_ground() -> None:
 def test_kinematic_targets_do_not_combine_with_rolling_rates() -> None:
     with pytest.raises(ConfigError, match="leave rolling_rates off"):
         make_controller("traction-qp", ROVER, 0.02, kinematic_targets=True, rolling_rates=True)
+
+
+def test_wheel_pi_gains_dead_encoder_and_anti_windup() -> None:
+    # WheelPI had no test of its own beyond the contract (a mutation review).
+    from traction.control.wheel_pi import WheelPI
+
+    dt, r = 0.02, ROVER.wheel_radius
+    pi = WheelPI(ROVER, dt)
+    assert pi.kp == pytest.approx(0.25 * ROVER.spin_inertia / dt) and pi.ki == 2.0 * pi.kp
+    target = 0.05  # [m/s]
+    rates = np.array([0.0, 0.2, 0.4, math.nan, 0.3, 0.1]) * target / r
+
+    def measured(k: int, wheel_rates: np.ndarray) -> RoverMeasurement:
+        return RoverMeasurement(dt * k, 0.0, 0.0, np.zeros(2), np.zeros(2), wheel_rates)
+
+    first = pi.step(measured(0, rates), _estimate(np.zeros(6)), target).torques
+    error = target / r - np.nan_to_num(rates, nan=target / r)
+    np.testing.assert_allclose(first, pi.kp * error)  # from rest: the proportional part
+    assert first[3] == 0.0  # a dead encoder: no action on its wheel
+    second = pi.step(measured(1, rates), _estimate(np.zeros(6)), target).torques
+    np.testing.assert_allclose(second, pi.kp * error + pi.ki * error * dt)  # one step integrated
+    # Held against the motor limit (a large error) the integrator stops where the torque is
+    # saturated and grows where it is not; once the error turns it acts at once.
+    stalled = WheelPI(ROVER, dt, kp=ROVER.motor_torque_limit / (0.5 * target / r))
+    stuck = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.9]) * target / r
+    for k in range(50):
+        torques = stalled.step(measured(k, stuck), _estimate(np.zeros(6)), target).torques
+    assert np.all(torques[:5] == ROVER.motor_torque_limit)
+    np.testing.assert_array_equal(stalled._integral[:5], np.zeros(5))  # not wound up
+    assert stalled._integral[5] > 0.0
+    over = np.full(6, 1.5) * target / r  # now too fast: the torques reverse at once
+    released = stalled.step(measured(50, over), _estimate(np.zeros(6)), target).torques
+    assert np.all(released[:5] < 0.0)
