@@ -575,3 +575,18 @@ def test_a_rover_estimator_given_as_the_chain_s_pair_is_named_as_such() -> None:
         ESTIMATORS.make("ekf", ROVER, NOISY, pair="truth")
     with pytest.raises(UnknownNameError, match="did you mean 'ekf'"):
         ESTIMATORS.make("ekf", ROVER, NOISY, pair="ekff")
+
+
+def test_the_rear_filter_s_scalar_update_and_the_pair_s_noise() -> None:
+    # A mutation review: the rear filter's measurement variance doubled, or the pair pitch's
+    # joint noise counted once, passed every test (the rear's check was < 0.6 × flat).
+    side = SideChain(ROVER, NOISY, lambda b, n: PAIR_ESTIMATORS.make("ekf", b, n))
+    side._gamma_rear, side._var_rear = 0.1, 0.04
+    side._kalman(0.3, 0.01)  # prior 0.1 ± 0.2, reading 0.3 ± 0.1
+    assert side._gamma_rear == pytest.approx(0.1 + 0.8 * 0.2)
+    assert side._var_rear == pytest.approx(1.0 / (1.0 / 0.04 + 1.0 / 0.01))
+    # The bogie pair's pitch is body pitch + rocker + bogie encoder: their variances add.
+    expected = math.sqrt(NOISY.pitch_std**2 + 2.0 * NOISY.joint_std**2)
+    assert side.pair_noise.pitch_std == pytest.approx(expected)
+    wheel = math.hypot(ROVER.wheel_radius * NOISY.wheel_rate_std, NOISY.slip_speed_std)
+    assert side.pair_noise.speed_std == pytest.approx(wheel)
