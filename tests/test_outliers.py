@@ -637,3 +637,39 @@ def test_the_smoother_never_runs_off_past_vertical_ground(planar_truth: PairTrut
             result.gamma_front_std,
         ):
             assert np.all(np.abs(column) < 0.5 * math.pi), name
+
+
+def test_a_rear_wheel_slipping_alone_stays_left_out_too(planar_truth: PairTruth) -> None:
+    # The slipping-wheel rule was tested on the front wheel only: the rear's signed gap (its
+    # reading less the front's) went unchecked.
+    log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    slipping = (log.t >= 10.0) & (log.t < 10.4)
+    v_rear = np.where(slipping, 1.2 * log.v_rear, log.v_rear)
+    est = PAIR_ESTIMATORS.make("ekf", 1.0, NOISE.scaled(1.5))
+    result = est.run(dataclasses.replace(log, v_rear=v_rear))
+    assert est.gate.rejected[Sensor.V_REAR] == np.count_nonzero(slipping)  # type: ignore[attr-defined]
+    assert np.all(result.status[slipping] == EstimateStatus.OUTLIER.value)
+
+
+def test_the_gate_s_median_tests_and_their_motion_allowances() -> None:
+    gate = OutlierGate(5.0, 0.5)
+    tiny = 1e-10  # a reading's variance: the allowance is the motion's alone
+    speed = Sensor.V_FRONT
+
+    def readings(*values: float) -> None:
+        gate._recent[speed].clear()
+        gate._recent[speed].extend(values)
+
+    # While settling: off the median of itself and the two before by more than twice the
+    # smaller recent step (a lone large step, a spike or a start, does not widen it).
+    readings(0.0, 0.02, 0.5)
+    assert gate._off_median(speed, (0.7, tiny))  # 0.2 off, allowance 0.04
+    readings(0.0, 0.1, 0.2)
+    assert not gate._off_median(speed, (0.3, tiny))  # a ramp goes on
+    # Once settled (wheel speeds): off the median of the last three by more than three times
+    # their smallest difference, the first and last included (a spike in the middle).
+    readings(0.0, 0.5, 0.0)
+    assert gate._off_recent(speed, (0.5, tiny))  # a second spike like the one before
+    readings(0.0, 0.1, 0.2)
+    assert not gate._off_recent(speed, (0.35, tiny))  # a ramp: 0.25 off, allowance 0.3
+    assert gate._off_recent(speed, (0.45, tiny))  # 0.35 off
