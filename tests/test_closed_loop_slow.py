@@ -1,4 +1,5 @@
-"""Full-length closed-loop comparisons (-m slow); CI runs the short forms in test_trials."""
+"""Full-length closed-loop comparisons (-m slow); CI runs shorter forms in test_trials (two
+seeds of incline-20: traction-qp + ekf against the wheel-pi baseline)."""
 
 from __future__ import annotations
 

@@ -1211,3 +1211,19 @@ def test_the_loop_runs_on_any_backend() -> None:
         assert s.distance >= sc.goal.distance and s.mean_slip_all == 0.0
         assert result.series is not None and len(result.series) == s.steps
     assert len(made) == 2
+
+
+def test_traction_control_with_estimation_slips_less_than_the_baseline() -> None:
+    # The project's main claim, in CI (the full comparison is -m slow): on the quick start's
+    # incline (5 seeds: wheel-pi 0.0223, traction-qp + ekf 0.0029 mean slip) two seeds each.
+    sc = load_scenario("incline-20")
+    runs = {
+        (est, ctl): [
+            run_trial(TrialSpec(sc, est, ctl, seed), record=False).summary for seed in (0, 1)
+        ]
+        for est, ctl in (("flat", "wheel-pi"), ("ekf", "traction-qp"))
+    }
+    assert all(s.outcome == "success" for group in runs.values() for s in group)
+    baseline = np.mean([s.mean_slip_all for s in runs[("flat", "wheel-pi")]])
+    controlled = np.mean([s.mean_slip_all for s in runs[("ekf", "traction-qp")]])
+    assert controlled < 0.5 * baseline, (controlled, baseline)
