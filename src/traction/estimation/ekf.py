@@ -125,7 +125,10 @@ class ContactEKF(KalmanPairEstimator):
         curvature_psd: Growth of the curvature variance per distance travelled, in units of the
             wheelbase: ``curvature_psd / l³`` in [1/m³]. (Terrain features scale with the
             vehicle: curvature goes as 1/l and distance as l, so one default fits a 1 m test
-            vehicle and a 0.14 m bogie.)
+            vehicle and a 0.14 m bogie. Where the ground does not scale with the vehicle, set
+            it to ``1.5 · (1.6 l / λ)³`` for ground whose shortest features are λ long: a
+            0.2 m pair on the benchmark's 1.6 m waves took 4.16° to 1.80° front RMS with
+            0.012, docs/results/estimation-regimes.md.)
         angle_psd: Extra growth of the angle variance per distance travelled, in units of the
             wheelbase: ``angle_psd / l`` in [rad²/m].
         speed_psd: Spectral density of the speed random walk, in [(m/s)²/s].
