@@ -18,6 +18,9 @@ from .types import EstimateStatus
 
 __all__ = ["RoverEstimate", "RoverMeasurement", "RoverNoise"]
 
+#: The values of :class:`EstimateStatus`, for a status given as its plain string.
+_STATUS_VALUES = frozenset(s.value for s in EstimateStatus)
+
 FloatArray = NDArray[np.float64]
 
 
@@ -102,14 +105,16 @@ class RoverEstimate:
         for name in ("contact_angles", "contact_angle_std"):
             with contextlib.suppress(TypeError, ValueError):
                 object.__setattr__(self, name, _read_only(np.array(getattr(self, name), float)))
-        if isinstance(self.status, tuple | list):
-            known = {s.value for s in EstimateStatus}
+        status = self.status
+        if isinstance(status, list) or (
+            isinstance(status, tuple) and not all(type(s) is EstimateStatus for s in status)
+        ):
             object.__setattr__(
                 self,
                 "status",
                 tuple(
-                    EstimateStatus(s) if isinstance(s, str) and s in known else s
-                    for s in self.status
+                    EstimateStatus(s) if isinstance(s, str) and s in _STATUS_VALUES else s
+                    for s in status
                 ),
             )
 
