@@ -11,7 +11,8 @@ ramp, one bump a wheelbase wide, waves a quarter wheelbase long), stops, a slipp
 Logs come from :mod:`traction.sim.planar`; each is run through the command line exactly as a
 user would (``traction estimate LOG -e NAME -l L -o OUT``, the noise estimated from the log)
 for ``flat``, ``kinematic`` and ``ekf``, and scored after 5 s: RMS error per wheel, the share
-of samples within 2σ and the RMS of error/σ, and the innovation check's pitch figure.
+of samples within 2σ and the RMS of error/σ, the innovation check's pitch figure and the
+front speed scale ``ekf`` learned (the logs' speeds are equally scaled unless a wheel slips).
 
 Prints markdown tables (mean ± std over the seeds). docs/results/estimation-regimes.md holds
 the run; the working files go to a temporary folder (``--out`` to keep them).
@@ -226,6 +227,9 @@ def _run(job: tuple[int, Regime, int, str, tuple[str, ...]]) -> dict[str, Any]:
             result.update(_score(out, log_path))
             fit = re.search(r"innovation.*?pitch ([\d.]+)", text)
             result["innovation"] = float(fit.group(1)) if fit else math.nan
+            scale = re.search(r"the front speed reads ([\d.]+) ± ([\d.]+)", text)
+            result["scale"] = float(scale.group(1)) if scale else math.nan
+            result["scale_std"] = float(scale.group(2)) if scale else math.nan
             result["warned"] = "warning" in text.lower()
             out.unlink()
         else:
@@ -257,8 +261,9 @@ def tables(records: list[dict[str, Any]]) -> str:
             lines += [
                 f"\n**{group}**\n",
                 "| regime | flat rear / front | kinematic rear / front | ekf rear / front "
-                "| ekf within 2σ | ekf error/σ RMS | innovation (pitch) | warned |",
-                "|---|---|---|---|---|---|---|---|",
+                "| ekf within 2σ | ekf error/σ RMS | innovation (pitch) | speed scale learned "
+                "| warned |",
+                "|---|---|---|---|---|---|---|---|---|",
             ]
         cells = []
         for name in ESTIMATORS:
@@ -278,10 +283,12 @@ def tables(records: list[dict[str, Any]]) -> str:
             f"{np.mean([x['nees_front'] for x in ekf]):.2f}"
         )
         innovation = f"{np.nanmax([x['innovation'] for x in ekf]):.2f} (max)"
+        scales = [x["scale"] for x in ekf if np.isfinite(x["scale"])]
+        scale = f"{min(scales):.4f}–{max(scales):.4f}" if scales else "–"
         warned = f"{sum(x['warned'] for x in ekf)} of {len(ekf)}"
         lines.append(
             f"| {key[1]} | " + " | ".join(cells) + f" | {within} | {nees} | {innovation} | "
-            f"{warned} |"
+            f"{scale} | {warned} |"
         )
     return "\n".join(lines)
 
