@@ -281,3 +281,24 @@ class NoSuperController(EqualTorques):
 
     def __init__(self, rover: RockerBogie, dt: float) -> None:
         self.speed_kp = 4.0
+
+
+class SelfRoverController(EqualTorques):
+    """Keeps the rover itself but skips the base class's __init__ (and so its reset())."""
+
+    name = "self-rover"
+
+    def __init__(self, rover: RockerBogie, dt: float) -> None:
+        self.rover, self.dt, self.speed_kp = rover, dt, 4.0
+
+
+class NeedsRngPairEstimator(JitterPairEstimator):
+    """A random pair estimator whose rng has no default, with a setting of its own."""
+
+    name = "needs-rng"
+
+    def __init__(
+        self, wheelbase: float, noise: SensorNoise, *, rng: np.random.Generator, gain: float = 1.0
+    ) -> None:
+        self.gain = gain
+        super().__init__(wheelbase, noise, rng=rng)

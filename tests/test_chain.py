@@ -590,3 +590,22 @@ def test_the_rear_filter_s_scalar_update_and_the_pair_s_noise() -> None:
     assert side.pair_noise.pitch_std == pytest.approx(expected)
     wheel = math.hypot(ROVER.wheel_radius * NOISY.wheel_rate_std, NOISY.slip_speed_std)
     assert side.pair_noise.speed_std == pytest.approx(wheel)
+
+
+def test_a_random_pair_estimator_in_a_chain_is_seeded_through_it(side_truth: SideTruth) -> None:
+    # A chain built its pair estimators without an rng: a random one ran unseeded, and the
+    # same trial seed gave other results.
+    ms = _noisy(side_measurements(side_truth, ROVER), seed=3)[:200]
+    pair = "tests.plugins:JitterPairEstimator"
+
+    def run(seed: int) -> np.ndarray:
+        est = ESTIMATORS.make_seeded(seed, "ekf", ROVER, NOISY, pair=pair)
+        first = np.array([est.step(m).contact_angles for m in ms])
+        est.reset()
+        again = np.array([est.step(m).contact_angles for m in ms])
+        np.testing.assert_array_equal(first, again)  # reset() rewinds the streams
+        return first
+
+    a, b, other = run(0), run(0), run(1)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, other)

@@ -1091,3 +1091,14 @@ def test_settings_are_typed_by_defaults_and_literals_too() -> None:
         parse_params(("gain=abc",), types)
     with pytest.raises(ConfigError, match="--param mode must be one of lp, proximal, got 'qp'"):
         parse_params(("mode=qp",), types)
+
+
+def test_a_random_estimator_needing_its_rng_takes_settings_too(
+    log_csv: Path, tmp_path: Path
+) -> None:
+    # Its settings were checked by building it without the rng it needs.
+    code, text = _run(
+        "estimate", str(log_csv), "-l", "1", "-e", "tests.plugins:NeedsRngPairEstimator",
+        "-p", "gain=2", "-o", str(tmp_path / "n.csv"),
+    )  # fmt: skip
+    assert code == 0, text

@@ -745,6 +745,25 @@ def test_estimate_rover_reports_a_plugin_failure_in_one_line(
     assert not out.exists()
 
 
+def test_a_plugin_writing_into_its_measurement_is_told_to_copy(
+    sensors_csv: Path, tmp_path: Path
+) -> None:
+    plugin = "tests.plugins:InPlaceEstimator"
+    out = tmp_path / "out.csv"
+    code, text = _cli(
+        "estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-e", plugin, "-o", str(out)
+    )
+    assert code == 1 and "read-only" in text and "copy them before changing them" in text, text
+
+
+def test_a_rover_estimator_given_as_the_pair_is_named_as_such(sensors_csv: Path) -> None:
+    code, text = _cli(
+        "estimate-rover", str(sensors_csv), "-r", "fsrl-microrover",
+        "-p", "pair=truth", "-p", "pair_params.x=1",
+    )  # fmt: skip
+    assert code == 1 and "pair 'truth' is a rover (six-wheel) estimator" in text, text
+
+
 def test_an_unknown_estimator_lists_what_runs_on_a_log(sensors_csv: Path) -> None:
     code, text = _cli("estimate-rover", str(sensors_csv), "-r", "fsrl-microrover", "-e", "ekff")
     known = text.partition("(known: ")[2].partition(")")[0].split(", ")

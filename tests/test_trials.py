@@ -487,6 +487,10 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
             "was built without its base class's __init__: call super().__init__(rover, …)",
         ),
         (
+            ["trial", "incline-20", "-c", "tests.plugins:SelfRoverController"],
+            "was built without its base class's __init__: call super().__init__(rover, …)",
+        ),
+        (
             ["compare", "incline-20", "-c", "tests.plugins:PickyController", "-C", "gain=0"],
             "could not be built: ValueError: gain must be > 0, got 0",
         ),

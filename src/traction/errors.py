@@ -21,6 +21,7 @@ __all__ = [
     "UnknownNameError",
     "UnknownParameterError",
     "close_matches",
+    "read_only_hint",
 ]
 
 
@@ -128,3 +129,15 @@ def close_matches(name: str, known: Iterable[str], n: int = 3) -> list[str]:
         if k not in out:
             out.append(k)
     return out[:n]
+
+
+def read_only_hint(exc: BaseException) -> str:
+    """For a plugin's ``exc``: why numpy refused a write ('' for any other error). The arrays
+    of a measurement, an estimate and a command are read-only (the controller and the
+    records read them too)."""
+    if isinstance(exc, ValueError) and "read-only" in str(exc):  # numpy's words
+        return (
+            "; the arrays of a measurement and an estimate are read-only (the controller "
+            "and the trial's records read them too): copy them before changing them"
+        )
+    return ""

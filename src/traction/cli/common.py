@@ -17,7 +17,7 @@ import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from ..errors import ConfigError, EstimatorError, TractionError
+from ..errors import ConfigError, EstimatorError, TractionError, read_only_hint
 
 if TYPE_CHECKING:
     from ..trials.scenario import Scenario
@@ -81,6 +81,7 @@ class running_estimator:  # noqa: N801 (used as a context manager, like a functi
             return  # nothing raised, the package's own error, or KeyboardInterrupt & co
         raise EstimatorError(
             f"estimator {self.name!r} failed on {self.log_path}: {type(exc).__name__}: {exc}"
+            f"{read_only_hint(exc)}"
         ) from exc
 
 

@@ -128,9 +128,15 @@ def declared_types(factory: object) -> dict[str, object]:
         params = inspect.signature(target).parameters.values()  # type: ignore[arg-type]
     except (TypeError, ValueError):
         return hints
-    defaults = {
-        p.name: type(p.default) for p in params if type(p.default) in (bool, int, float, str)
+    # From a default alone, what it could plausibly take: an int default any number (an
+    # unannotated ``scale=1`` takes 0.5), and none too (as the untyped reading did).
+    inferred: dict[type, object] = {
+        bool: bool | None,
+        int: int | float | None,
+        float: float | None,
+        str: str | None,
     }
+    defaults = {p.name: inferred[type(p.default)] for p in params if type(p.default) in inferred}
     return {**defaults, **hints}
 
 
@@ -158,6 +164,8 @@ def coerce_value(key: str, text: str, hint: object) -> object:
             return None
         shown = ", ".join(str(c) for c in choices)
         raise ConfigError(f"--param {key} must be one of {shown}, got {text!r}")
+    if set(kinds) == {int, float}:  # a number: whole as int, else float
+        kinds = [float if not _whole(text) else int]
     if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
         raise ConfigError(
             f"--param {key} cannot be given on the command line (it takes a "
@@ -186,6 +194,15 @@ def coerce_value(key: str, text: str, hint: object) -> object:
     return number
 
 
+def _whole(text: str) -> bool:
+    """Whether ``text`` is a whole number as written (``3``, ``-2``; not ``3.0`` or ``1e3``)."""
+    try:
+        int(text.strip())
+    except ValueError:
+        return False
+    return True
+
+
 def probe_settings(
     estimator: str,
     factory: typing.Callable[..., object],
@@ -201,7 +218,7 @@ def probe_settings(
     if not settings:
         return
     try:
-        factory(*args, **settings)
+        factory(*args, **settings, **seeded(factory, 0))
     except TractionError:
         raise
     except (TypeError, ValueError, ArithmeticError) as exc:  # overflow: a value far too large

@@ -25,6 +25,7 @@ from ..estimation import (
     rts_smooth_rover,
     run_rover_estimator,
 )
+from ..estimation.chain import pair_estimator
 from ..estimation.kalman import DIVERGED, KalmanPairEstimator
 from ..estimation.log import (
     MAX_ANGLE_NOISE,
@@ -141,7 +142,7 @@ def rover_settings(
         pair = settings.get("pair", factory.pair_name)
         if not isinstance(pair, str):
             raise ConfigError(f"--param pair must be a pair estimator name, got {pair!r}")
-        pair_factory = PAIR_ESTIMATORS.get(pair)
+        pair_factory = pair_estimator(pair)
         try:
             pair_settings = parse_params(nested, declared_types(pair_factory))
         except ConfigError as exc:  # name the key as the user wrote it
@@ -448,7 +449,7 @@ def estimate_rover(
     probe = RoverNoise(0.01, None, 0.01, 0.01)
     probe_settings(estimator, factory, settings, rover, probe)
     if smooth:
-        check_smoothable(factory(rover, probe, **settings), estimator)
+        check_smoothable(factory(rover, probe, **settings, **seeded(factory, seed)), estimator)
     out = output or default_output(log_path, estimator, smooth)
     check_log_outputs(log_path, out, plot)
     log = read_rover_log_csv(log_path)

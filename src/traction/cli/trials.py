@@ -369,26 +369,31 @@ def trial(
     label = f"{sc.name}: {controller} + {estimator}, seed {seed}" + (
         f" ({settings})" if settings else ""
     )
-    if series is not None and len(series):
-        series.to_csv(folder / "series.csv")
-        comments = [
-            f"traction trial {sc.name}, {controller} + {estimator}, seed {seed}, rover "
-            f"{sc.rover} (estimate-rover --rover {sc.rover})"
-        ]
-        if estimator_items:
-            comments.append(
-                "the estimator's settings: " + " ".join(f"-p {item}" for item in estimator_items)
-            )
-        if series.sensor_noise is not None:
-            comments.append("the estimator assumed: " + noise_flags(series.sensor_noise))
-        series.sensor_log().to_csv(folder / "sensors.csv", comments)
-        plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
-        plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
-        plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
-        if not no_gif:
-            rover = RockerBogie.preset(sc.rover)
-            terrain = sc.build_terrain(rover)
-            animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
+    try:
+        if series is not None and len(series):
+            series.to_csv(folder / "series.csv")
+            comments = [
+                f"traction trial {sc.name}, {controller} + {estimator}, seed {seed}, rover "
+                f"{sc.rover} (estimate-rover --rover {sc.rover})"
+            ]
+            if estimator_items:
+                comments.append(
+                    "the estimator's settings: "
+                    + " ".join(f"-p {item}" for item in estimator_items)
+                )
+            if series.sensor_noise is not None:
+                comments.append("the estimator assumed: " + noise_flags(series.sensor_noise))
+            series.sensor_log().to_csv(folder / "sensors.csv", comments)
+            plot_trial_angles(series, folder / "angles.png", f"{label} — contact angles")
+            plot_trial_slip(series, folder / "slip.png", f"{label} — slip")
+            plot_trial_torques(series, folder / "torques.png", f"{label} — torques")
+            if not no_gif:
+                rover = RockerBogie.preset(sc.rover)
+                terrain = sc.build_terrain(rover)
+                animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
+    except Exception:  # a figure failed: the results are kept, the error shown
+        _json_dump(folder / "summary.json", asdict(s))
+        raise
     # Written last: a folder without it holds a run stopped while writing (a Ctrl-C).
     _json_dump(folder / "summary.json", asdict(s))
     say(

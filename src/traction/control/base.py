@@ -98,6 +98,8 @@ class Controller(abc.ABC):
             raise ConfigError(f"rover must be a RockerBogie, got {type(rover).__name__}")
         self.rover = rover
         self.dt = check_period(dt)
+        #: Set here, so that a trial can tell a plugin built without this __init__.
+        self.base_initialised = True
         self.reset()
 
     @abc.abstractmethod

@@ -28,7 +28,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..errors import ConfigError, UnknownNameError
-from ..registry import check_parameters
+from ..registry import check_parameters, takes_keyword
 from ..rover import FRONT, MIDDLE, REAR, RockerBogie
 from .base import PairEstimator, is_real_number
 from .estimator import Estimator
@@ -509,6 +509,27 @@ class SideChain:
         self._var_rear *= 1.0 - gain
 
 
+def pair_estimator(name: str) -> Callable[..., PairEstimator]:
+    """The pair estimator ``name`` for a chain's bogie pair (``pair=…``).
+
+    Raises:
+        UnknownNameError: for an unknown name, with close matches.
+        ConfigError: for a rover (six-wheel) estimator's name, saying so.
+    """
+    from . import ESTIMATORS, PAIR_ESTIMATORS
+
+    try:
+        return PAIR_ESTIMATORS.get(name)
+    except UnknownNameError:
+        if name not in ESTIMATORS:
+            raise
+        raise ConfigError(
+            f"pair {name!r} is a rover (six-wheel) estimator; a chain's pair is a pair "
+            f"(two-wheel) estimator: {', '.join(PAIR_ESTIMATORS.names())}, or a "
+            "module:Class of a traction.estimation.PairEstimator"
+        ) from None
+
+
 class ChainEstimator(Estimator):
     """Six wheels from two :class:`SideChain` s, one per side.
 
@@ -528,6 +549,9 @@ class ChainEstimator(Estimator):
             :class:`SideChain`; default: the class's; ``inf`` for none).
         rear_gate_hold: How long [s] of directions the gate leaves out on end before it lets
             one in (and shuts again).
+        rng: For a random pair estimator (one taking ``rng``): each side's bogie pair gets a
+            stream of its own spawned from it (trials and the commands pass one from their
+            seed); ignored by the others.
     """
 
     pair_name = "ekf"
@@ -561,22 +585,10 @@ class ChainEstimator(Estimator):
         initial_angle_std: float | None = None,
         rear_gate: float | None = None,
         rear_gate_hold: float = 0.5,
+        rng: np.random.Generator | None = None,
     ) -> None:
-        from . import PAIR_ESTIMATORS
-
         name = pair or self.pair_name
-        try:
-            factory = PAIR_ESTIMATORS.get(name)
-        except UnknownNameError:
-            from . import ESTIMATORS
-
-            if name not in ESTIMATORS:
-                raise
-            raise ConfigError(
-                f"pair {name!r} is a rover (six-wheel) estimator; a chain's pair is a pair "
-                f"(two-wheel) estimator: {', '.join(PAIR_ESTIMATORS.names())}, or a "
-                "module:Class of a traction.estimation.PairEstimator"
-            ) from None
+        factory = pair_estimator(name)
         check_parameters(f"pair estimator {name!r} (pair_params)", factory, pair_params or {}, 2)
         # The class's tuning is for its own pair estimator only.
         defaults = self.default_pair_params if name == self.pair_name else {}
@@ -591,8 +603,17 @@ class ChainEstimator(Estimator):
         if "speed_scale_std" in accepted:  # whichever pair estimator: not learned (EKFChain)
             params.setdefault("speed_scale_std", None)
 
+        # A random pair estimator (one taking rng): each side's its own stream of the chain's.
+        streams = (
+            list(rng.spawn(2))
+            if rng is not None and "rng" not in params and takes_keyword(factory, "rng")
+            else None
+        )
+
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
-            return factory(wheelbase, pair_noise, **params)
+            if streams is None:
+                return factory(wheelbase, pair_noise, **params)
+            return factory(wheelbase, pair_noise, **params, rng=streams.pop(0))
 
         use_filter = self.filter_rear if rear_filter is None else rear_filter
         self.sides = tuple(

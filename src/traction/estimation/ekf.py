@@ -378,12 +378,9 @@ class ContactEKF(KalmanPairEstimator):
         self.odometry_std = odometry_std
         self.memory = TerrainMemory(memory_cell * wheelbase)
         self.chord_std = chord_std
-        #: The chord error's correlation length in [m] (``chord_length`` times the
-        #: wheelbase; None: white).
-        self.chord_distance = None if chord_length is None else float(chord_length) * wheelbase
-        #: The chord rule's count per distance (None: white).
+        #: The chord rule's count per distance (None: white; :attr:`chord_distance`).
         self._chord_count = (
-            None if self.chord_distance is None else DistanceCount(self.chord_distance)
+            None if chord_length is None else DistanceCount(float(chord_length) * wheelbase)
         )
         #: The chord rule's variance [rad²] this step, None where it is not read.
         self._chord_var: float | None = None
@@ -393,8 +390,7 @@ class ContactEKF(KalmanPairEstimator):
         self._chord_var_checked: float | None = None
         #: The last chord-rule error [rad] the memory predicted (NaN: none; diagnostics).
         self.chord_error = math.nan
-        #: The memory's correlation length in [m] (None: counted per second).
-        self.memory_distance = None if memory_length is None else float(memory_length) * wheelbase
+        memory_distance = None if memory_length is None else float(memory_length) * wheelbase
         if memory_burst is not None and memory_length is None:
             raise ConfigError(
                 f"memory_burst is {memory_burst!r} (by default 1.0, in the rover chain too) and "
@@ -408,34 +404,27 @@ class ContactEKF(KalmanPairEstimator):
                 f"({memory_length!r}): a bucket that holds less than one reading would weaken "
                 "every reading (or never read the memory); pass memory_burst=none for no bucket"
             )
-        #: The travel [m] over which the remembered angles' offset is learned (None: read
-        #: them as remembered; ``memory_offset_length`` times the wheelbase).
-        self.memory_offset_distance = (
-            None if memory_offset_length is None else float(memory_offset_length) * wheelbase
-        )
-        #: The most memory readings the bucket holds (None: no bucket; ``memory_burst``).
-        self.memory_bucket = (
-            None
-            if memory_burst is None or memory_length is None
-            else float(memory_burst) / float(memory_length)
-        )
-        #: The memory's bucket (``memory_burst``; None: none).
+        #: The memory's bucket (``memory_burst``, holding ``memory_burst / memory_length``
+        #: readings; None: none).
         self._memory_bucket = (
             None
-            if self.memory_bucket is None or self.memory_distance is None
-            else ReadingBucket(self.memory_distance, self.memory_bucket)
+            if memory_burst is None or memory_length is None or memory_distance is None
+            else ReadingBucket(memory_distance, float(memory_burst) / float(memory_length))
         )
         #: The memory's count per distance without a bucket (None: a bucket, or per second).
         self._memory_count = (
-            DistanceCount(self.memory_distance)
-            if self.memory_distance is not None and self._memory_bucket is None
+            DistanceCount(memory_distance)
+            if memory_distance is not None and self._memory_bucket is None
             else None
         )
-        #: The remembered angles' learned offsets (``memory_offset_length``; None: off).
+        #: The remembered angles' learned offsets (``memory_offset_length`` times the
+        #: wheelbase; None: off).
         self._memory_offset = (
             None
-            if self.memory_offset_distance is None
-            else MemoryOffset(self.memory_offset_distance, _OFFSET_GAP_CELLS * self.memory.cell)
+            if memory_offset_length is None
+            else MemoryOffset(
+                float(memory_offset_length) * wheelbase, _OFFSET_GAP_CELLS * self.memory.cell
+            )
         )
         #: Seconds since the last row with a wheel speed, 0 on a row with one (set by
         #: :meth:`filter_step`; NaN before any).
@@ -470,6 +459,31 @@ class ContactEKF(KalmanPairEstimator):
         #: no slip test, which alone uses it; its twin has ``slip_test`` set too).
         self.pitch_loglik = math.nan
         super().__init__(wheelbase, noise)
+
+    # -- settings read back (fixed at construction) -----------------------------------------
+    @property
+    def chord_distance(self) -> float | None:
+        """The chord error's correlation length in [m] (``chord_length`` times the wheelbase;
+        None: white)."""
+        return None if self._chord_count is None else self._chord_count.length
+
+    @property
+    def memory_distance(self) -> float | None:
+        """The travel [m] that pays for one memory reading (``memory_length`` times the
+        wheelbase; None: counted per second)."""
+        counted = self._memory_bucket or self._memory_count
+        return None if counted is None else counted.length
+
+    @property
+    def memory_bucket(self) -> float | None:
+        """The most memory readings the bucket holds (None: no bucket; ``memory_burst``)."""
+        return None if self._memory_bucket is None else self._memory_bucket.capacity
+
+    @property
+    def memory_offset_distance(self) -> float | None:
+        """The travel [m] over which the remembered angles' offset is learned (None: read
+        them as remembered; ``memory_offset_length`` times the wheelbase)."""
+        return None if self._memory_offset is None else self._memory_offset.length
 
     # -- model -------------------------------------------------------------------------------
     def rates(self, x: np.ndarray) -> np.ndarray:

@@ -34,6 +34,8 @@ class Estimator(abc.ABC):
             raise ConfigError(f"noise must be a RoverNoise, got {type(noise).__name__}")
         self.rover = rover
         self.noise = noise
+        #: Set here, so that a trial can tell a plugin built without this __init__.
+        self.base_initialised = True
         self.reset()
 
     @abc.abstractmethod

@@ -28,7 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import LogFormatError
-from ..io import atomic_write_lines
+from ..io import atomic_write_lines, atomic_write_text
+from ..io import give_file_mode as give_file_mode
+from ..io import replaceable_target as replaceable_target
 from .types import PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = [
@@ -38,6 +40,8 @@ __all__ = [
     "CsvTable",
     "PairEstimates",
     "PairLog",
+    "atomic_write_lines",
+    "atomic_write_text",
     "check_radians",
     "estimate_noise",
     "implausible_speeds",
@@ -51,6 +55,9 @@ __all__ = [
     "unit_warnings",
     "white_noise_std",
 ]
+
+# atomic_write_lines, atomic_write_text, give_file_mode and replaceable_target live in
+# traction/io.py since session 31; they stay importable from here.
 
 FloatArray = NDArray[np.float64]
 

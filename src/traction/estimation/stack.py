@@ -16,13 +16,16 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from ..errors import ConfigError, NumericalError
+from .budget import reading_weakening
 
 __all__ = [
     "KalmanStep",
     "MeasurementStack",
     "Sensor",
     "SparseMatrix",
+    "reading_weakening",
 ]
+# reading_weakening lives in budget.py since session 31; it stays importable from here.
 
 
 class Sensor(IntEnum):

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import CONTROLLERS, Command
-from ..errors import ConfigError, ControllerError, EstimatorError
+from ..errors import ConfigError, ControllerError, EstimatorError, read_only_hint
 from ..estimation import (
     ESTIMATORS,
     EstimateStatus,
@@ -598,7 +598,7 @@ def check_plugins(spec: TrialSpec) -> None:
                 f"{kind} {name!r} could not be built: {type(exc).__name__}: {exc}"
                 f"{_build_hint(kind, exc)}"
             ) from exc
-        if not hasattr(plugin, "rover"):  # set by the base classes' __init__
+        if getattr(plugin, "base_initialised", False) is not True:  # set by the base __init__
             raise ConfigError(
                 f"{kind} {name!r} was built without its base class's __init__: call "
                 "super().__init__(rover, …) in its __init__, after setting the attributes "
@@ -616,7 +616,7 @@ def _build_hint(kind: str, exc: Exception) -> str:
             "calling super().__init__(…), and do call it)"
         )
     if isinstance(exc, TypeError) and "abstract" in text:
-        return f" (a {kind} implements reset() and step())"
+        return f" ({'an' if kind == 'estimator' else 'a'} {kind} implements reset() and step())"
     if isinstance(exc, TypeError) and "required" in text:
         return f" (give it as {flag} KEY=VALUE, or give the parameter a default)"
     if isinstance(exc, ValueError):
@@ -720,11 +720,7 @@ def run_trial(
         tb = traceback.extract_tb(exc.__traceback__)
         if tb:
             error += f" (at {tb[-1].filename}:{tb[-1].lineno})"
-        if isinstance(exc, ValueError) and "read-only" in str(exc):  # numpy's words
-            error += (
-                "; the arrays of a measurement and an estimate are read-only (the controller "
-                "and the trial's records read them too): copy them before changing them"
-            )
+        error += read_only_hint(exc)
     finally:
         if world is not None:
             world.close()
