@@ -481,7 +481,7 @@ def estimate(
             )
             say(
                 "  (the filter's model errors move the scale too: on ground with features "
-                "about a wheelbase long or shorter it came out up to 1 % off on speeds that "
+                "about a wheelbase long or shorter it came out 0.2-1.1 % off on speeds that "
                 "agreed, docs/results/estimation-regimes.md; carry it over from a log of "
                 "smooth ground)"
             )
