@@ -21,7 +21,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +45,7 @@ from ..sim.truth import Truth
 from .scenario import Scenario
 
 __all__ = [
+    "Outcome",
     "TrialResult",
     "TrialSeries",
     "TrialSpec",
@@ -400,6 +401,10 @@ class TrialSeries:
         atomic_write_text(path, "\n".join(lines) + "\n")
 
 
+#: How a trial ended.
+Outcome = Literal["success", "timeout", "tip-over", "stuck", "error"]
+
+
 @dataclass(frozen=True)
 class TrialSummary:
     """Scores of one trial.
@@ -427,7 +432,7 @@ class TrialSummary:
 
     label: str
     seed: int
-    outcome: str
+    outcome: Outcome
     error: str
     time: float
     distance: float
@@ -445,7 +450,7 @@ class TrialSummary:
 
     @classmethod
     def empty(
-        cls, label: str, seed: int, outcome: str, error: str, timing: dict[str, float]
+        cls, label: str, seed: int, outcome: Outcome, error: str, timing: dict[str, float]
     ) -> TrialSummary:
         """The summary of a trial that recorded no step (it failed before the first)."""
         nan6 = (math.nan,) * 6
@@ -493,7 +498,7 @@ class TrialResult:
 def _summarise(
     spec: TrialSpec,
     series: TrialSeries,
-    outcome: str,
+    outcome: Outcome,
     error: str,
     dt: float,
     timing: dict[str, float],
@@ -653,7 +658,8 @@ def run_trial(
     series = TrialSeries()
     timing = {"physics": 0.0, "sensors": 0.0, "estimator": 0.0, "controller": 0.0}
     solve_time = 0.0
-    outcome, error = "timeout", ""
+    outcome: Outcome = "timeout"
+    error = ""
     dt = 1.0 / sc.rates.control
     world = None
     try:
