@@ -302,3 +302,12 @@ class NeedsRngPairEstimator(JitterPairEstimator):
     ) -> None:
         self.gain = gain
         super().__init__(wheelbase, noise, rng=rng)
+
+
+class NoSuperPairEstimator(BatchPairEstimator):
+    """Skips PairEstimator.__init__ (and so its reset())."""
+
+    name = "no-super-pair"
+
+    def __init__(self, wheelbase: float, noise: SensorNoise) -> None:
+        self.noise = noise

@@ -1092,6 +1092,17 @@ def test_settings_are_typed_by_defaults_and_literals_too() -> None:
     with pytest.raises(ConfigError, match="--param mode must be one of lp, proximal, got 'qp'"):
         parse_params(("mode=qp",), types)
 
+    # An int default takes any number: whole ones (20.0, 1e2) as int, a count's needs.
+    def counted(wheelbase: float, noise: object, *, window=5, label="a") -> None:
+        del wheelbase, noise, window, label
+
+    types = declared_types(counted)
+    assert parse_params(("window=20.0", "label=none"), types) == {"window": 20, "label": "none"}
+    assert type(parse_params(("window=1e2",), types)["window"]) is int
+    assert parse_params(("window=0.5",), types) == {"window": 0.5}
+    with pytest.raises(ConfigError, match="must be a finite number"):
+        parse_params(("window=nan",), types)
+
 
 def test_a_random_estimator_needing_its_rng_takes_settings_too(
     log_csv: Path, tmp_path: Path
@@ -1102,3 +1113,11 @@ def test_a_random_estimator_needing_its_rng_takes_settings_too(
         "-p", "gain=2", "-o", str(tmp_path / "n.csv"),
     )  # fmt: skip
     assert code == 0, text
+
+
+def test_a_pair_estimator_built_without_its_base_init_is_named(log_csv: Path) -> None:
+    code, text = _run(
+        "estimate", str(log_csv), "-l", "1", "-e", "tests.plugins:NoSuperPairEstimator"
+    )
+    assert code == 1 and "was built without its base class's __init__" in text, text
+    assert "Traceback" not in text

@@ -487,6 +487,10 @@ def test_cli_sweep(tmp_path: Path, scenario_file: Path, monkeypatch: pytest.Monk
             "was built without its base class's __init__: call super().__init__(rover, …)",
         ),
         (
+            ["trial", "incline-20", "-E", "pair=tests.plugins:NoSuperPairEstimator"],
+            "pair estimator 'tests.plugins:NoSuperPairEstimator' was built without its base",
+        ),
+        (
             ["trial", "incline-20", "-c", "tests.plugins:SelfRoverController"],
             "was built without its base class's __init__: call super().__init__(rover, …)",
         ),
@@ -1231,3 +1235,19 @@ def test_traction_control_with_estimation_slips_less_than_the_baseline() -> None
     baseline = np.mean([s.mean_slip_all for s in runs[("flat", "wheel-pi")]])
     controlled = np.mean([s.mean_slip_all for s in runs[("ekf", "traction-qp")]])
     assert controlled < 0.5 * baseline, (controlled, baseline)
+
+
+def test_a_trial_whose_figures_fail_keeps_and_says_its_results(
+    scenario_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from traction import plots
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("figure backend exploded")
+
+    monkeypatch.setattr(plots, "plot_trial_slip", broken)
+    out = tmp_path / "run"
+    code, text = _cli("trial", str(scenario_file), "--no-gif", "-o", str(out))
+    assert code == 1 and "Traceback" not in text, text
+    assert "outcome success" in text and "figures failed (RuntimeError" in text, text
+    assert json.loads((out / "summary.json").read_text())["outcome"] == "success"

@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import ConfigError, UnknownNameError, UnknownParameterError, close_matches
 
-__all__ = ["Registry", "check_parameters", "load_object", "takes_keyword"]
+__all__ = ["Registry", "check_built", "check_parameters", "load_object", "takes_keyword"]
 
 T = TypeVar("T")
 
@@ -222,3 +222,15 @@ def takes_keyword(factory: Callable[..., object], name: str) -> bool:
         inspect.Parameter.KEYWORD_ONLY,
         inspect.Parameter.POSITIONAL_OR_KEYWORD,
     )
+
+
+def check_built(plugin: object, what: str, call: str) -> None:
+    """Raise :class:`ConfigError` unless ``plugin`` went through its base class's
+    ``__init__`` (which sets ``base_initialised``): ``what`` names it, ``call`` the call to
+    make (``"super().__init__(rover, …)"``)."""
+    if getattr(plugin, "base_initialised", False) is not True:
+        raise ConfigError(
+            f"{what} was built without its base class's __init__: call {call} in its __init__, "
+            "after setting the attributes reset() uses (it keeps its arguments and calls "
+            "reset())"
+        )

@@ -47,7 +47,7 @@ from ..estimation.log import (
     unit_warnings,
 )
 from ..estimation.stack import Sensor
-from ..registry import check_parameters
+from ..registry import check_built, check_parameters
 from .common import (
     check_log_numbers,
     check_log_outputs,
@@ -129,12 +129,13 @@ def declared_types(factory: object) -> dict[str, object]:
     except (TypeError, ValueError):
         return hints
     # From a default alone, what it could plausibly take: an int default any number (an
-    # unannotated ``scale=1`` takes 0.5), and none too (as the untyped reading did).
+    # unannotated ``scale=1`` takes 0.5, whole numbers as int), a number none too (as the
+    # untyped reading did); a text default text only ('none' may be a value of its own).
     inferred: dict[type, object] = {
-        bool: bool | None,
+        bool: bool,
         int: int | float | None,
         float: float | None,
-        str: str | None,
+        str: str,
     }
     defaults = {p.name: inferred[type(p.default)] for p in params if type(p.default) in inferred}
     return {**defaults, **hints}
@@ -164,8 +165,21 @@ def coerce_value(key: str, text: str, hint: object) -> object:
             return None
         shown = ", ".join(str(c) for c in choices)
         raise ConfigError(f"--param {key} must be one of {shown}, got {text!r}")
-    if set(kinds) == {int, float}:  # a number: whole as int, else float
-        kinds = [float if not _whole(text) else int]
+    if key == "rng":
+        raise ConfigError(
+            f"--param {key}: a random plugin's generator comes from --seed (in trials, from the "
+            "trial's seed), not from a setting"
+        )
+    if set(kinds) == {int, float} and text.strip().lower() != "none":  # a whole number as int
+        try:
+            number = float(text)
+        except ValueError:
+            raise ConfigError(f"--param {key} must be a number, got {text!r}") from None
+        if not math.isfinite(number):
+            raise ConfigError(f"--param {key} must be a finite number, got {text!r}")
+        return int(number) if number.is_integer() else number
+    if set(kinds) == {int, float}:
+        kinds = [float]  # (none, below)
     if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
         raise ConfigError(
             f"--param {key} cannot be given on the command line (it takes a "
@@ -176,6 +190,8 @@ def coerce_value(key: str, text: str, hint: object) -> object:
     if low == "none":
         if allow_none:
             return None
+        if kind is str:  # text that may say 'none' itself (a mode of that name)
+            return text
         raise ConfigError(f"--param {key} cannot be none: give a {kind.__name__}")
     if kind is bool:
         if low in ("true", "false"):
@@ -192,15 +208,6 @@ def coerce_value(key: str, text: str, hint: object) -> object:
             raise ConfigError(f"--param {key} must be a whole number, got {text!r}")
         return int(number)
     return number
-
-
-def _whole(text: str) -> bool:
-    """Whether ``text`` is a whole number as written (``3``, ``-2``; not ``3.0`` or ``1e3``)."""
-    try:
-        int(text.strip())
-    except ValueError:
-        return False
-    return True
 
 
 def probe_settings(
@@ -399,6 +406,7 @@ def estimate(
     try:
         with running_estimator(estimator, log_path):
             est = factory(wheelbase, noise, **settings, **seeded(factory, seed))
+            check_built(est, f"estimator {estimator!r}", "super().__init__(wheelbase, noise)")
             with progress_bar("estimating", len(log)) as update:
                 if smooth:
                     result = rts_smooth(est, log, update)
@@ -480,10 +488,10 @@ def estimate(
                 f"-p speed_scale_std={math.sqrt(calibration[1]):.2g}"
             )
             say(
-                "  (the filter's model errors move the scale too: on ground with features "
-                "about a wheelbase long or shorter it came out 0.2-1.1 % off on speeds that "
-                "agreed, docs/results/estimation-regimes.md; carry it over from a log of "
-                "smooth ground)"
+                "  (the filter's model errors move the scale too: on speeds that agreed it "
+                "came out up to 0.3 % off on smooth ground and 1.1 % off where the wheelbase "
+                "spanned the ground's waves, docs/results/estimation-regimes.md; carry it over "
+                "from a long log of smooth ground)"
             )
         if abs(learned[0] - 1.0) <= SCALE_AGREES_SIGMAS * learned[1]:
             say(

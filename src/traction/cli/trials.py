@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from ..errors import ConfigError, UnknownParameterError
+from ..errors import ConfigError, TractionError, UnknownParameterError
 from ..io import atomic_write_text
 from ..trials.report import COMPARE_ESTIMATORS
 from .common import (
@@ -243,6 +243,15 @@ _FOLDER_SAFE = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ01
 _FOLDER_PART_MAX = 60
 
 
+def _outcome_line(s: Any) -> str:
+    """A trial summary's line: outcome, time, distance, slip, energy, angle error."""
+    return (
+        f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
+        f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "
+        f"angle RMS {s.mean_angle_rms_deg:.2f} deg"
+    )
+
+
 def _folder_part(*names: str) -> str:
     """Names joined by ``-`` for a folder name. Characters other than letters, digits and
     ``._+-`` become ``_``; where that changed anything, or the result is longer than 60
@@ -391,16 +400,16 @@ def trial(
                 rover = RockerBogie.preset(sc.rover)
                 terrain = sc.build_terrain(rover)
                 animate_trial(series, rover, terrain.profile(0), folder / "climb.gif", label)
-    except Exception:  # a figure failed: the results are kept, the error shown
+    except Exception as exc:  # a figure failed: the results are kept and said
         _json_dump(folder / "summary.json", asdict(s))
-        raise
+        say(_outcome_line(s))
+        raise TractionError(
+            f"the trial's figures failed ({type(exc).__name__}: {exc}); its summary.json and "
+            f"CSVs are in {folder}/"
+        ) from exc
     # Written last: a folder without it holds a run stopped while writing (a Ctrl-C).
     _json_dump(folder / "summary.json", asdict(s))
-    say(
-        f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
-        f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "
-        f"angle RMS {s.mean_angle_rms_deg:.2f} deg"
-    )
+    say(_outcome_line(s))
     warn_overspeed([s], _top_speed(sc), sc.rover)
     say(f"wrote {folder}/")
     if s.outcome == "error":

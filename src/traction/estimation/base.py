@@ -82,6 +82,8 @@ class PairEstimator(abc.ABC):
             raise ConfigError(f"noise must be a SensorNoise, got {type(noise).__name__}")
         self.wheelbase = float(wheelbase)
         self.noise = noise
+        #: Set here, so that the commands can tell a plugin built without this __init__.
+        self.base_initialised = True
         self.reset()
 
     @abc.abstractmethod

@@ -28,7 +28,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..errors import ConfigError, UnknownNameError
-from ..registry import check_parameters, takes_keyword
+from ..registry import check_built, check_parameters, takes_keyword
 from ..rover import FRONT, MIDDLE, REAR, RockerBogie
 from .base import PairEstimator, is_real_number
 from .estimator import Estimator
@@ -611,9 +611,10 @@ class ChainEstimator(Estimator):
         )
 
         def build(wheelbase: float, pair_noise: SensorNoise) -> PairEstimator:
-            if streams is None:
-                return factory(wheelbase, pair_noise, **params)
-            return factory(wheelbase, pair_noise, **params, rng=streams.pop(0))
+            extra = {} if streams is None else {"rng": streams.pop(0)}
+            built = factory(wheelbase, pair_noise, **params, **extra)
+            check_built(built, f"pair estimator {name!r}", "super().__init__(wheelbase, noise)")
+            return built
 
         use_filter = self.filter_rear if rear_filter is None else rear_filter
         self.sides = tuple(

@@ -38,7 +38,7 @@ from ..estimation import (
 )
 from ..estimation.rover_log import SIDES, WHEELS
 from ..io import atomic_write_text
-from ..registry import Registry, load_object
+from ..registry import Registry, check_built, load_object
 from ..rover import RockerBogie
 from ..sim.backend import Backend
 from ..sim.truth import Truth
@@ -603,12 +603,7 @@ def check_plugins(spec: TrialSpec) -> None:
                 f"{kind} {name!r} could not be built: {type(exc).__name__}: {exc}"
                 f"{_build_hint(kind, exc)}"
             ) from exc
-        if getattr(plugin, "base_initialised", False) is not True:  # set by the base __init__
-            raise ConfigError(
-                f"{kind} {name!r} was built without its base class's __init__: call "
-                "super().__init__(rover, …) in its __init__, after setting the attributes "
-                "reset() uses (it keeps the rover and calls reset())"
-            )
+        check_built(plugin, f"{kind} {name!r}", "super().__init__(rover, …)")
 
 
 def _build_hint(kind: str, exc: Exception) -> str:
