@@ -21,7 +21,14 @@ import numpy as np
 
 from .errors import ConfigError, UnknownNameError, UnknownParameterError, close_matches
 
-__all__ = ["Registry", "check_built", "check_parameters", "load_object", "takes_keyword"]
+__all__ = [
+    "Registry",
+    "check_built",
+    "check_parameters",
+    "load_object",
+    "seeded",
+    "takes_keyword",
+]
 
 T = TypeVar("T")
 
@@ -206,9 +213,13 @@ class Registry(Generic[T]):
         """:meth:`make`, giving a plugin that takes an ``rng`` keyword (a random plugin: a
         particle filter, a dithering controller) ``numpy.random.default_rng(seed)`` unless
         ``kwargs`` holds one; a plugin without it is built as by :meth:`make`."""
-        if "rng" not in kwargs and takes_keyword(self.get(name), "rng"):
-            kwargs["rng"] = np.random.default_rng(seed)
-        return self.make(name, *args, **kwargs)
+        return self.make(name, *args, **{**seeded(self.get(name), seed), **kwargs})
+
+
+def seeded(factory: Callable[..., object], seed: int | Sequence[int]) -> dict[str, object]:
+    """``{"rng": numpy.random.default_rng(seed)}`` for a random plugin (one whose factory
+    takes an ``rng`` keyword), else nothing: the keyword arguments that seed it."""
+    return {"rng": np.random.default_rng(seed)} if takes_keyword(factory, "rng") else {}
 
 
 def takes_keyword(factory: Callable[..., object], name: str) -> bool:

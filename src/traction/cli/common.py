@@ -171,16 +171,6 @@ def seed_option(help: str) -> Callable[[Any], Any]:
     )
 
 
-def seeded(factory: Callable[..., object], seed: int) -> dict[str, object]:
-    """``{"rng": numpy.random.default_rng(seed)}`` for a random plugin (one whose factory
-    takes an ``rng`` keyword), else nothing."""
-    import numpy as np
-
-    from ..registry import takes_keyword
-
-    return {"rng": np.random.default_rng(seed)} if takes_keyword(factory, "rng") else {}
-
-
 def say_slip_tests(filters: Iterable[object], label: str = "slip test") -> None:
     """Say what the slip tests of these pair filters found (those with ``slip_test`` on;
     nothing where none has it)."""

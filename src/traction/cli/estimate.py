@@ -47,7 +47,7 @@ from ..estimation.log import (
     unit_warnings,
 )
 from ..estimation.stack import Sensor
-from ..registry import check_built, check_parameters
+from ..registry import check_built, check_parameters, seeded
 from .common import (
     check_log_numbers,
     check_log_outputs,
@@ -62,7 +62,6 @@ from .common import (
     say_slip_tests,
     say_wrote,
     seed_option,
-    seeded,
     write_named,
 )
 
@@ -170,16 +169,16 @@ def coerce_value(key: str, text: str, hint: object) -> object:
             f"--param {key}: a random plugin's generator comes from --seed (in trials, from the "
             "trial's seed), not from a setting"
         )
-    if set(kinds) == {int, float} and text.strip().lower() != "none":  # a whole number as int
-        try:
-            number = float(text)
-        except ValueError:
-            raise ConfigError(f"--param {key} must be a number, got {text!r}") from None
-        if not math.isfinite(number):
-            raise ConfigError(f"--param {key} must be a finite number, got {text!r}")
-        return int(number) if number.is_integer() else number
-    if set(kinds) == {int, float}:
-        kinds = [float]  # (none, below)
+    if set(kinds) == {int, float}:  # any number, a whole one as int (none: below)
+        if text.strip().lower() != "none":
+            try:
+                number = float(text)
+            except ValueError:
+                raise ConfigError(f"--param {key} must be a number, got {text!r}") from None
+            if not math.isfinite(number):
+                raise ConfigError(f"--param {key} must be a finite number, got {text!r}")
+            return int(number) if number.is_integer() else number
+        kinds = [float]
     if len(kinds) != 1 or kinds[0] not in (bool, int, float, str):
         raise ConfigError(
             f"--param {key} cannot be given on the command line (it takes a "

@@ -38,7 +38,7 @@ from ..estimation.rover_log import SIDES, WHEELS, RoverLog
 from ..estimation.rover_smoother import check_smoothable
 from ..estimation.rover_track import TrackCheck, check_track
 from ..estimation.truth import TruthEstimator
-from ..registry import check_parameters
+from ..registry import check_parameters, seeded
 from ..rover import SIDE_NAMES, RockerBogie, load_rover
 from .common import (
     check_log_numbers,
@@ -54,7 +54,6 @@ from .common import (
     say_slip_tests,
     say_wrote,
     seed_option,
-    seeded,
     write_named,
 )
 from .estimate import declared_types, parse_params, probe_settings

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import abc
-import contextlib
 import math
 from dataclasses import dataclass
 
@@ -12,7 +11,7 @@ from numpy.typing import NDArray
 
 from ..checks import is_finite_number
 from ..errors import ConfigError
-from ..estimation.rover_types import RoverEstimate, RoverMeasurement
+from ..estimation.rover_types import RoverEstimate, RoverMeasurement, freeze_field
 from ..rover import RockerBogie
 
 __all__ = ["Command", "Controller", "check_period", "check_target_speed"]
@@ -48,16 +47,8 @@ class Command:
     model_angles: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        # Copies, read-only, as a RoverEstimate's: a controller handing out one buffer every
-        # step must not rewrite the torques recorded before. (What cannot be read as numbers
-        # is left for the trial's check, which names the controller.)
-        for name in ("torques", "model_angles"):
-            value = getattr(self, name)
-            if value is not None:
-                with contextlib.suppress(TypeError, ValueError):
-                    copy = np.array(value, dtype=float)
-                    copy.flags.writeable = False
-                    object.__setattr__(self, name, copy)
+        freeze_field(self, "torques")
+        freeze_field(self, "model_angles")
 
 
 def check_period(dt: float) -> float:

@@ -39,6 +39,17 @@ def _read_only(arr: FloatArray) -> FloatArray:
     return arr
 
 
+def freeze_field(obj: object, name: str) -> None:
+    """Replace a frozen dataclass's array field ``name`` by a read-only copy, so that a
+    plugin returning one buffer updated in place does not rewrite what was recorded before
+    (a value that cannot be read as numbers is left for the trial's check, which names the
+    plugin)."""
+    value = getattr(obj, name)
+    if value is not None:
+        with contextlib.suppress(TypeError, ValueError):
+            object.__setattr__(obj, name, _read_only(np.array(value, dtype=float)))
+
+
 @dataclass(frozen=True)
 class RoverMeasurement:
     """One sample of a rocker-bogie rover's sensors.
@@ -99,12 +110,8 @@ class RoverEstimate:
     status: tuple[EstimateStatus, ...]
 
     def __post_init__(self) -> None:
-        # Copies, read-only: an estimator returning the same buffer every step, updated in
-        # place, had every recorded step read its last value. (What cannot be read as
-        # numbers is left for the trial's check, which names the estimator.)
-        for name in ("contact_angles", "contact_angle_std"):
-            with contextlib.suppress(TypeError, ValueError):
-                object.__setattr__(self, name, _read_only(np.array(getattr(self, name), float)))
+        freeze_field(self, "contact_angles")
+        freeze_field(self, "contact_angle_std")
         status = self.status
         if isinstance(status, list) or (
             isinstance(status, tuple) and not all(type(s) is EstimateStatus for s in status)
