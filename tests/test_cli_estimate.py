@@ -1121,3 +1121,9 @@ def test_a_pair_estimator_built_without_its_base_init_is_named(log_csv: Path) ->
     )
     assert code == 1 and "was built without its base class's __init__" in text, text
     assert "Traceback" not in text
+
+
+def test_rng_is_never_a_setting() -> None:
+    # Refused only where it was annotated; an unannotated rng=None took -p rng=3 as 3.
+    with pytest.raises(ConfigError, match="comes from --seed"):
+        parse_params(("rng=3",), {})

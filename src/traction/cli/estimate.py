@@ -164,11 +164,6 @@ def coerce_value(key: str, text: str, hint: object) -> object:
             return None
         shown = ", ".join(str(c) for c in choices)
         raise ConfigError(f"--param {key} must be one of {shown}, got {text!r}")
-    if key == "rng":
-        raise ConfigError(
-            f"--param {key}: a random plugin's generator comes from --seed (in trials, from the "
-            "trial's seed), not from a setting"
-        )
     if set(kinds) == {int, float}:  # any number, a whole one as int (none: below)
         if text.strip().lower() != "none":
             try:
@@ -244,6 +239,11 @@ def parse_params(
             raise ConfigError(f"--param must be KEY=VALUE with KEY a parameter name, got {item!r}")
         if key in out:
             raise ConfigError(f"--param {key} is given twice")
+        if key == "rng":  # whatever its annotation, or none
+            raise ConfigError(
+                f"--param {key}: a random plugin's generator comes from --seed (in trials, "
+                "from the trial's seed), not from a setting"
+            )
         hint = (declared or {}).get(key)
         out[key] = parse_value(value) if hint is None else coerce_value(key, value, hint)
     return out

@@ -583,14 +583,22 @@ def check_plugins(spec: TrialSpec) -> None:
             "estimator",
             spec.estimator,
             lambda: ESTIMATORS.make_seeded(
-                spec.seed, spec.estimator, rover, noise, **spec.estimator_params
+                (spec.seed, _ESTIMATOR_STREAM),
+                spec.estimator,
+                rover,
+                noise,
+                **spec.estimator_params,
             ),
         ),
         (
             "controller",
             spec.controller,
             lambda: CONTROLLERS.make_seeded(
-                spec.seed, spec.controller, rover, 1.0 / sc.rates.control, **spec.controller_params
+                (spec.seed, _CONTROLLER_STREAM),
+                spec.controller,
+                rover,
+                1.0 / sc.rates.control,
+                **spec.controller_params,
             ),
         ),
     ):
