@@ -14,6 +14,7 @@ RMS contact-angle error [deg]. The spike-free rows repeat the presets as they ar
 from __future__ import annotations
 
 import dataclasses
+import math
 import multiprocessing as mp
 import statistics
 
@@ -42,7 +43,7 @@ def run_one(job: Job) -> tuple[Job, float, float, str]:
     summary = run_trial(
         TrialSpec(sc, estimator, "traction-qp", seed, estimator_params=params), record=False
     ).summary
-    return job, summary.mean_slip_all, summary.mean_angle_rms_deg, summary.outcome
+    return job, summary.mean_slip_all, math.degrees(summary.mean_angle_rms), summary.outcome
 
 
 def main() -> None:

@@ -170,7 +170,7 @@ def run_one(job: tuple[str, int]) -> tuple[str, int, dict[str, Any]]:
         seed,
         {
             "slip": s.mean_slip_all,
-            "angle": statistics.fmean(s.angle_rms_deg),
+            "angle": math.degrees(statistics.fmean(s.angle_rms)),
             "success": s.outcome == "success",
             "time": s.time,
             "split": split,

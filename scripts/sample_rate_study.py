@@ -101,7 +101,7 @@ def run_one(job: Job) -> tuple[float, int, tuple[float, ...]]:
         rate,
         seed,
         (
-            result.summary.mean_angle_rms_deg,
+            math.degrees(result.summary.mean_angle_rms),
             float(np.nanmean(np.degrees(offline.rms_error(log)))),
             at_50,
             float(np.nanmean(np.degrees(smoothed.rms_error(log)))),

@@ -96,9 +96,7 @@ def test_replaying_a_trials_sensor_log_gives_its_estimates_exactly(
     np.testing.assert_array_equal(result.contact_angles, trial.series.array("estimated_angles"))
     np.testing.assert_array_equal(result.contact_angle_std, trial.series.array("estimated_std"))
     # Scored on the rows where a wheel touches the ground, as the trial's summary is.
-    np.testing.assert_allclose(
-        np.degrees(result.rms_error(log)), trial.summary.angle_rms_deg, rtol=1e-12
-    )
+    np.testing.assert_allclose(result.rms_error(log), trial.summary.angle_rms, rtol=1e-12)
 
 
 def test_a_rover_log_round_trips_through_csv(tmp_path: Path) -> None:
@@ -333,7 +331,7 @@ def test_estimate_rover_scores_a_trials_log_and_writes_its_files(
     assert "noise (given)" in text and "(2% of the top speed, 0.08 m/s; --slip-noise)" in text
     line = next(s for s in text.splitlines() if s.startswith("ekf: RMS error"))
     printed = [float(v) for v in line.split("]")[1].split(";")[0].replace(",", " ").split()[1::2]]
-    np.testing.assert_allclose(printed, trial.summary.angle_rms_deg, atol=0.006)
+    np.testing.assert_allclose(printed, np.degrees(trial.summary.angle_rms), atol=0.006)
     header, rows = _header_and_rows(out)
     assert header == [
         "t",

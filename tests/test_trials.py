@@ -43,7 +43,7 @@ def test_trial_reaches_the_goal_and_records_everything() -> None:
     assert series is not None and len(series) == s.steps > 10
     assert s.distance >= 0.15
     assert s.energy > 0 and math.isfinite(s.mean_slip_all)
-    assert all(math.isfinite(v) for v in s.angle_rms_deg)
+    assert all(math.isfinite(v) for v in s.angle_rms)
     assert s.qp_found_rate > 0.9
     assert set(s.timing) == {"physics", "sensors", "estimator", "controller"}
     assert series.array("true_angles").shape == (s.steps, 6)
@@ -205,12 +205,12 @@ def test_ray_backend_gives_identical_results() -> None:
     local = run_many(specs, workers=1)
     remote = run_many(specs, backend="ray")
     for a, b in zip(local, remote, strict=True):
-        assert (a.outcome, a.time, a.mean_slip_all, a.energy, a.angle_rms_deg) == (
+        assert (a.outcome, a.time, a.mean_slip_all, a.energy, a.angle_rms) == (
             b.outcome,
             b.time,
             b.mean_slip_all,
             b.energy,
-            b.angle_rms_deg,
+            b.angle_rms,
         )
 
 

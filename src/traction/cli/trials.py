@@ -248,7 +248,7 @@ def _outcome_line(s: Any) -> str:
     return (
         f"outcome {s.outcome}{': ' + s.error if s.error else ''}; time {s.time:.1f} s, "
         f"distance {s.distance:.2f} m, mean slip {s.mean_slip_all:.3f}, energy {s.energy:.2f} J, "
-        f"angle RMS {s.mean_angle_rms_deg:.2f} deg"
+        f"angle RMS {math.degrees(s.mean_angle_rms):.2f} deg"
     )
 
 

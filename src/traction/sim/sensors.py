@@ -113,11 +113,25 @@ class SensorModel:
     def __init__(
         self, spec: SensorSpec, faults: FaultSpec, rng: np.random.Generator, oracle: bool = True
     ) -> None:
-        self.spec = spec
+        self._spec = spec
         self.faults = faults
         self.rng = rng
         self.oracle = oracle
         self._stuck_value: float | None = None
+        # The spec is the scenario file's data, in degrees; the model works in radians,
+        # converted once here.
+        self._pitch_std = math.radians(spec.pitch_noise)
+        self._rate_std = math.radians(spec.rate_noise)
+        self._joint_std = math.radians(spec.joint_noise)
+        self._pitch_bias = math.radians(spec.pitch_bias)
+        self._roll_bias = math.radians(spec.roll_bias)
+        self._pitch_rate_bias = math.radians(spec.pitch_rate_bias)
+        self._roll_rate_bias = math.radians(spec.roll_rate_bias)
+
+    @property
+    def spec(self) -> SensorSpec:
+        """Noise levels and biases (read-only: the model converted them when it was built)."""
+        return self._spec
 
     def noise(self, slip_speed_std: float = 0.0) -> RoverNoise:
         """The noise an estimator should assume for these sensors.
@@ -130,10 +144,11 @@ class SensorModel:
         models humble when the sensors are noise-free.
         """
         s = self.spec
+        floor = math.radians(0.01)
         return RoverNoise(
-            pitch_std=max(math.radians(0.01), math.radians(s.pitch_noise)),
-            pitch_rate_std=max(math.radians(0.01), math.radians(s.rate_noise)) if s.gyro else None,
-            joint_std=max(math.radians(0.01), math.radians(s.joint_noise)),
+            pitch_std=max(floor, self._pitch_std),
+            pitch_rate_std=max(floor, self._rate_std) if s.gyro else None,
+            joint_std=max(floor, self._joint_std),
             wheel_rate_std=max(1e-4, s.wheel_rate_noise),
             slip_speed_std=slip_speed_std,
         )
@@ -141,19 +156,17 @@ class SensorModel:
     def measure(self, truth: Truth) -> RoverMeasurement:
         """One noisy sample of the sensors at ``truth``."""
         s, f, rng = self.spec, self.faults, self.rng
-        pitch_std = math.radians(s.pitch_noise)
-        rate_std = math.radians(s.rate_noise)
-        joint_std = math.radians(s.joint_noise)
+        pitch_std, rate_std, joint_std = self._pitch_std, self._rate_std, self._joint_std
         normal = rng.standard_normal(18)
-        pitch = truth.body_pitch + math.radians(s.pitch_bias) + pitch_std * normal[0]
-        roll = truth.body_roll + math.radians(s.roll_bias) + pitch_std * normal[1]
+        pitch = truth.body_pitch + self._pitch_bias + pitch_std * normal[0]
+        roll = truth.body_roll + self._roll_bias + pitch_std * normal[1]
         pitch_rate = (
-            truth.body_pitch_rate + math.radians(s.pitch_rate_bias) + rate_std * normal[2]
+            truth.body_pitch_rate + self._pitch_rate_bias + rate_std * normal[2]
             if s.gyro
             else math.nan
         )
         roll_rate = (
-            truth.body_roll_rate + math.radians(s.roll_rate_bias) + rate_std * normal[3]
+            truth.body_roll_rate + self._roll_rate_bias + rate_std * normal[3]
             if s.gyro
             else math.nan
         )

@@ -38,7 +38,7 @@ _SAME_VERSIONS_HINT = "install the same versions on every node, or run with --ba
 def summary_from_dict(data: dict[str, Any]) -> TrialSummary:
     """Inverse of ``dataclasses.asdict`` for a summary (JSON turns tuples into lists)."""
     fields = dict(data)
-    for key in ("mean_slip", "max_slip", "angle_rms_deg"):
+    for key in ("mean_slip", "max_slip", "angle_rms"):
         fields[key] = tuple(math.nan if v is None else float(v) for v in fields[key])
     for key in ("mean_slip_all", "qp_found_rate", "mean_solve_us"):
         if fields.get(key) is None:

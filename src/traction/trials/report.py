@@ -88,7 +88,7 @@ class CompareRow:
         slip_ci: Half-width of its 95 % confidence interval (Student t over trials).
         energy: Mean energy ∫Σ|τω|dt in [J].
         time: Mean time to the goal over successful trials in [s] (NaN if none).
-        angle_rms_deg: Mean estimator RMS error in [deg] (NaN for ``none``).
+        angle_rms: Mean estimator RMS error in [rad] (NaN for ``none``).
         distance: Mean progress in [m].
     """
 
@@ -101,7 +101,7 @@ class CompareRow:
     slip_ci: float
     energy: float
     time: float
-    angle_rms_deg: float
+    angle_rms: float
     distance: float
 
     @property
@@ -137,9 +137,7 @@ def aggregate(controller: str, estimator: str, summaries: Sequence[TrialSummary]
         slip_ci=ci,
         energy=_mean([s.energy for s in ok]),
         time=_mean([s.time for s in ok if s.success]),
-        angle_rms_deg=math.nan
-        if estimator == "none"
-        else _mean([s.mean_angle_rms_deg for s in ok]),
+        angle_rms=math.nan if estimator == "none" else _mean([s.mean_angle_rms for s in ok]),
         distance=_mean([s.distance for s in ok]),
     )
 
@@ -164,14 +162,15 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
         lines.append(
             f"| {r.label} | {r.trials}{error_note(r.errors)} | {r.success_rate:.0%} | "
             f"{_fmt(r.mean_slip, '.4f')} ± {_fmt(r.slip_ci, '.4f')} | {_fmt(r.energy, '.2f')} | "
-            f"{_fmt(r.time, '.1f')} | {_fmt(r.angle_rms_deg, '.2f')} |"
+            f"{_fmt(r.time, '.1f')} | {_fmt(math.degrees(r.angle_rms), '.2f')} |"
         )
     return "\n".join(lines)
 
 
 def compare_json(scenario: str, rows: Sequence[CompareRow]) -> dict[str, Any]:
     """The ``--json`` document: ``{"scenario": …, "rows": [{controller, estimator, trials,
-    success_rate, mean_slip, energy, time, angle_rms_deg}, …]}`` (NaN becomes null)."""
+    success_rate, mean_slip, energy, time, angle_rms_deg}, …]}`` (NaN becomes null; the angle
+    RMS in degrees, as in the markdown table)."""
 
     def clean(v: float) -> float | None:
         return v if math.isfinite(v) else None
@@ -188,7 +187,7 @@ def compare_json(scenario: str, rows: Sequence[CompareRow]) -> dict[str, Any]:
                 "mean_slip_ci95": clean(r.slip_ci),
                 "energy": clean(r.energy),
                 "time": clean(r.time),
-                "angle_rms_deg": clean(r.angle_rms_deg),
+                "angle_rms_deg": clean(math.degrees(r.angle_rms)),
                 "errors": r.errors,
             }
             for r in rows

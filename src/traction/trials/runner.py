@@ -421,7 +421,7 @@ class TrialSummary:
         mean_slip_all: Mean |slip ratio| over all wheels and steps in contact.
         slip_distance: ∫ Σ |rω − v| dt, the distance the wheel rims slid, in [m].
         energy: ∫ Σ |τ ω| dt in [J].
-        angle_rms_deg: Estimator RMS error per wheel (in contact) in [deg].
+        angle_rms: Estimator RMS error per wheel (in contact) in [rad].
         qp_found_rate: Share of QP solves that found a distribution (1 without a QP).
         fallback_steps: Steps where a fallback replaced the QP.
         mean_solve_us: Mean optimiser wall time per step, in [µs].
@@ -441,7 +441,7 @@ class TrialSummary:
     mean_slip_all: float
     slip_distance: float
     energy: float
-    angle_rms_deg: tuple[float, ...]
+    angle_rms: tuple[float, ...]
     qp_found_rate: float
     fallback_steps: int
     mean_solve_us: float
@@ -480,9 +480,9 @@ class TrialSummary:
         return self.outcome == "success"
 
     @property
-    def mean_angle_rms_deg(self) -> float:
-        """Estimator RMS error averaged over the wheels [deg]."""
-        finite = [v for v in self.angle_rms_deg if math.isfinite(v)]
+    def mean_angle_rms(self) -> float:
+        """Estimator RMS error averaged over the wheels, in [rad]."""
+        finite = [v for v in self.angle_rms if math.isfinite(v)]
         return float(np.mean(finite)) if finite else math.nan
 
 
@@ -550,7 +550,7 @@ def _summarise(
         mean_slip_all=mean_all,
         slip_distance=slip_distance,
         energy=energy,
-        angle_rms_deg=tuple(float(np.degrees(v)) for v in rms),
+        angle_rms=tuple(float(v) for v in rms),
         qp_found_rate=float(found.mean()),
         fallback_steps=int(np.sum(series.array("fallback"))),
         mean_solve_us=solve_time / n * 1e6,

@@ -4,7 +4,10 @@ A scenario fixes everything a trial needs except the estimator and controller: t
 terrain, friction, target speed, goal, sensor noise and faults, rates and seed. Every unknown
 field, wrong type or out-of-range value is an error naming the field and the accepted values.
 
-Angles in scenario files are in **degrees** (a display edge); they become radians on loading.
+Angles in scenario files are in **degrees** (a display edge), and so are the spec dataclasses
+that mirror the files field for field (``TerrainSpec.angle``, ``GoalSpec.tip_over``,
+``SensorSpec``'s noise and biases). What is built from them works in radians, converted once:
+the terrain (:meth:`TerrainSpec.angle_rad`), the sensor model, the tip-over check.
 """
 
 from __future__ import annotations
