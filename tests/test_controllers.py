@@ -241,6 +241,30 @@ def test_traction_qp_holds_the_last_angle_through_a_nan_estimate(stall_observer:
     np.testing.assert_array_equal(np.delete(cmd.model_angles, 2), np.delete(angles, 2))
 
 
+@pytest.mark.parametrize("stall_observer", [True, False])
+def test_traction_qp_holds_an_estimate_past_a_vertical_face_at_the_face(
+    stall_observer: bool,
+) -> None:
+    """A contact angle past ±π/2 from a caller's estimator (the ground above the axle) is held
+    at ±π/2 for the force model, which refuses such angles; the command is the one the limit
+    gives."""
+    rng = np.random.default_rng(5)
+    first, later = _measurement(0.0, rng), _measurement(0.02, rng)
+    angles = np.array([0.1, 0.15, 0.2, 0.1, 0.15, 0.2])
+    past, limit = angles.copy(), angles.copy()
+    past[[2, 3]] = 2.0, -1.8
+    limit[[2, 3]] = 0.5 * math.pi, -0.5 * math.pi
+    commands = []
+    for given in (past, limit):
+        controller = make_controller("traction-qp", ROVER, 0.02, stall_observer=stall_observer)
+        controller.step(first, _estimate(angles), 0.05)
+        commands.append(controller.step(later, _estimate(given), 0.05))
+    assert commands[0].model_angles is not None
+    np.testing.assert_array_equal(commands[0].model_angles, limit)
+    np.testing.assert_array_equal(commands[0].torques, commands[1].torques)
+    assert np.all(np.isfinite(commands[0].torques))
+
+
 @pytest.mark.parametrize("name", CONTROLLERS.names())
 @pytest.mark.parametrize("target", [math.nan, math.inf])
 def test_a_non_finite_target_speed_is_refused(name: str, target: float) -> None:

@@ -235,6 +235,10 @@ def test_contact_points_lie_on_the_rim_below_the_normal() -> None:
         ([0.0, math.nan, 0.0], "finite"),
         ([0.0, math.inf, 0.0], "finite"),
         (["a", "b", "c"], "three numbers"),
+        ([0.0, 0.0, 1.6], r"within ±π/2 rad .*got \[0\.0, 0\.0, 1\.6\]; they look like degrees"),
+        ([0.0, 0.0, 20.0], "look like degrees"),
+        ([0.0, -math.pi, 0.0], r"within ±π/2 rad"),
+        ([0.0, 0.0, 120.0], r"the ground is under the wheels\), got \[0\.0, 0\.0, 120\.0\]$"),
     ],
 )
 def test_malformed_contact_angles_are_rejected(angles: object, match: str) -> None:
@@ -264,3 +268,13 @@ def test_numpy_scalars_and_zero_d_arrays_are_numbers() -> None:
     np.testing.assert_array_equal(b, b2)
     with pytest.raises(ConfigError, match="net_force must be a number"):
         equilibrium(rover, SidePose(), np.zeros(3), np.array([2.0]))  # type: ignore[arg-type]
+
+
+def test_a_vertical_face_is_the_contact_angles_limit() -> None:
+    """±π/2 (the wheel against a vertical face) is accepted; the force model then finds a
+    distribution (before the check, 20 rad, a slope in degrees, was "optimal" too)."""
+    rover = RockerBogie.preset("fsrl-microrover")
+    pose = rover.settled_pose()
+    for limit in (0.5 * math.pi, -0.5 * math.pi):
+        A, _ = equilibrium(rover, pose, [0.0, 0.0, limit])
+        assert np.all(np.isfinite(A))

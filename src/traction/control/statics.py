@@ -93,11 +93,17 @@ FloatArray = NDArray[np.float64]
 ROWS, UNKNOWNS = 4, 6
 
 
-def validate_contact_angles(contact_angles: ArrayLike) -> FloatArray:
+def validate_contact_angles(contact_angles: ArrayLike, gravity_angle: float = 0.0) -> FloatArray:
     """Return the contact angles as a float array of shape (3,) in [rad].
 
+    Args:
+        contact_angles: Rear, middle and front contact angles in [rad].
+        gravity_angle: Rotation of the gravity vector from ``−z`` in [rad] (see
+            :func:`equilibrium`); the angles are bounded about it.
+
     Raises:
-        ConfigError: if they are not three finite numbers.
+        ConfigError: if they are not three finite numbers within ±π/2 of ``gravity_angle``
+            (the ground under each wheel; ±π/2 is a vertical face).
     """
     try:
         gamma = np.asarray(contact_angles, dtype=float)
@@ -114,6 +120,19 @@ def validate_contact_angles(contact_angles: ArrayLike) -> FloatArray:
         raise ConfigError(
             f"contact_angles must be finite [rad], got {gamma.tolist()}; replace a NaN from an "
             "estimator dropout by the last valid estimate before calling the force model"
+        )
+    # The ground touches a wheel below its axle: a contact angle past ±π/2 would put it above
+    # (the force model then finds a distribution against ground that cannot be there).
+    if np.any(np.abs(gamma - gravity_angle) > 0.5 * math.pi):
+        hint = (
+            "; they look like degrees: pass radians (math.radians)"
+            if np.all(np.abs(gamma) < 90.0)
+            else ""
+        )
+        about = f" of the gravity angle {gravity_angle}" if gravity_angle else ""
+        raise ConfigError(
+            f"contact_angles must be within ±π/2 rad{about} (±90°, a vertical face; the ground "
+            f"is under the wheels), got {gamma.tolist()}{hint}"
         )
     return gamma
 
@@ -176,13 +195,13 @@ def equilibrium(
         balances in [N], rows 3–4 moment balances about the rocker and bogie pivots in [N·m].
 
     Raises:
-        ConfigError: if the contact angles are not three finite numbers, or the pose, the net
-            force or the gravity angle are not finite.
+        ConfigError: if the contact angles are not three finite numbers within ±π/2 of the
+            gravity angle, or the pose, the net force or the gravity angle are not finite.
     """
-    gamma = validate_contact_angles(contact_angles)
+    delta = _finite("gravity_angle", gravity_angle, "rad")
+    gamma = validate_contact_angles(contact_angles, delta)
     _validate_pose(pose)
     force = _finite("net_force", net_force, "N")
-    delta = _finite("gravity_angle", gravity_angle, "rad")
     A, b = _equilibrium_rows(rover, pose, gamma.tolist(), force, delta)
     return np.array(A).reshape(ROWS, UNKNOWNS), np.array(b)
 

@@ -184,6 +184,9 @@ class TractionQPController(Controller):
             pitch = np.repeat([pose.body_pitch for pose in self._pose], 3)
             last = np.where(np.isfinite(self._angles), self._angles, pitch)
             contact_angles = np.where(np.isfinite(contact_angles), contact_angles, last)
+        # The force model takes the ground under each wheel, |γ| ≤ π/2 (a vertical face at
+        # the limit); an estimate past it is held at the limit.
+        contact_angles = np.clip(contact_angles, -0.5 * math.pi, 0.5 * math.pi)
         self._angles = contact_angles.copy()
         if self._stall is not None:
             contact_angles = self._stall.update(
