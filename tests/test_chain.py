@@ -111,6 +111,37 @@ def test_contract(name: str, side_truth: SideTruth) -> None:
         assert EstimateStatus.DROPOUT in runs[0][50].status
 
 
+@pytest.mark.parametrize("name", ESTIMATORS.names())
+@pytest.mark.parametrize("corrupt", [1e308, -1e308, 1e20])
+@pytest.mark.parametrize("wheel", [0, 1, 2])
+def test_a_corrupt_wheel_rate_burst_is_survived_quietly(
+    name: str, corrupt: float, wheel: int, side_truth: SideTruth
+) -> None:
+    """Three samples of an absurd wheel rate (a corrupt log cell, 1e308 rad/s) on one wheel:
+    finite estimates throughout, no numpy warning on the terminal (the innovation test
+    overflowed), and the estimates of the last 3 s are as good as without the burst."""
+    import warnings
+
+    clean = _noisy(side_measurements(side_truth, ROVER), seed=5)
+    burst = list(clean)
+    for k in range(100, 103):
+        rates = burst[k].wheel_rates.copy()
+        rates[wheel] = corrupt
+        burst[k] = replace(burst[k], wheel_rates=rates)
+    truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
+    rms = []
+    for ms in (clean, burst):
+        est = ESTIMATORS.make_seeded(0, name, ROVER, NOISY)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            outs = [est.step(m) for m in ms]
+        for out in outs:
+            check_estimate(name, out)
+        angles = np.array([o.contact_angles for o in outs])
+        rms.append(float(np.sqrt(np.mean((angles[-150:] - truth[-150:]) ** 2))))
+    assert rms[1] <= rms[0] + math.radians(0.2), np.degrees(rms)
+
+
 def test_ekf_chains_beat_no_estimation(side_truth: SideTruth) -> None:
     ms = _noisy(side_measurements(side_truth, ROVER), seed=4)
     truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)

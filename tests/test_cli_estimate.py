@@ -1127,3 +1127,41 @@ def test_rng_is_never_a_setting() -> None:
     # Refused only where it was annotated; an unannotated rng=None took -p rng=3 as 3.
     with pytest.raises(ConfigError, match="comes from --seed"):
         parse_params(("rng=3",), {})
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "ekf-paper", "kinematic"])
+def test_corrupt_speed_cells_are_warned_of_quietly(
+    tmp_path: Path, noisy_log: PairLog, estimator: str
+) -> None:
+    """Speeds of 1e20 and 1e308 m/s in a log (corrupt cells): one warning per column naming
+    the count and the largest, no numpy warning on the terminal, finite estimates, and the
+    noise estimated from the log as without them."""
+    v_rear, v_front = noisy_log.v_rear.copy(), noisy_log.v_front.copy()
+    v_rear[300:303] = 1e308
+    v_front[700] = -1e20
+    path, clean_path = tmp_path / "corrupt.csv", tmp_path / "clean.csv"
+    dataclasses.replace(noisy_log, v_rear=v_rear, v_front=v_front).to_csv(path)
+    noisy_log.to_csv(clean_path)
+    out = tmp_path / "out.csv"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        code, text = _run("estimate", str(path), "-e", estimator, "-l", "1", "-o", str(out))
+        clean_code, clean = _run("estimate", str(clean_path), "-e", estimator, "-l", "1")
+    assert code == 0, text
+    assert clean_code == 0 and "cell(s)" not in clean, clean
+    lines = text.splitlines()
+    rear = [s for s in lines if "v_rear cell(s)" in s]
+    front = [s for s in lines if "v_front cell(s)" in s]
+    assert len(rear) == 1 and "3 v_rear cell(s) give a wheel speed past 100 m/s" in rear[0]
+    assert "the largest 1e+308" in rear[0]
+    assert len(front) == 1 and "1 v_front cell(s)" in front[0] and "-1e+20" in front[0]
+
+    def noise(text: str) -> list[float]:
+        line = next(s for s in text.splitlines() if s.startswith("noise (from the log)"))
+        return [float(v) for v in re.findall(r"(\d+(?:\.\d+)?(?:e-?\d+)?) (?:deg|m/s)", line)]
+
+    # The differences beside the corrupt cells are left out: a robust estimate moves by a hair.
+    assert len(noise(text)) == 2
+    np.testing.assert_allclose(noise(text), noise(clean), rtol=0.02)
+    estimates = np.loadtxt(out, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
+    assert np.all(np.isfinite(estimates))

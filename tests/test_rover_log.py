@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from pathlib import Path
 
@@ -788,3 +789,38 @@ def test_estimate_rover_counts_the_bogie_filters_restarts_by_cause(
     assert "the bogie filters started afresh 2 time(s): 2 after a time gap over 5 s" in text
     assert "'restarted': a bogie filter started afresh" not in text  # said once
     assert "unit mistake" not in text
+
+
+def test_estimate_rover_warns_of_corrupt_wheel_rates_and_reads_them_as_missing(
+    sensors_csv: Path, tmp_path: Path
+) -> None:
+    """Three cells of 1e308 rad/s in the left middle wheel's column (a corrupt log): one
+    warning naming the column, no numpy warning on the terminal, and the RMS errors of the
+    log read with those cells blank (the chain reads them as missing; left in, the middle
+    wheel's odometry was thrown off for the rest of the run)."""
+    import warnings
+
+    log = read_rover_log_csv(sensors_csv)
+    k = WHEELS.index("lm")
+    rows = [60, 61, 62]
+    corrupt, blank = log.wheel_rates.copy(), log.wheel_rates.copy()
+    corrupt[rows, k] = 1e308
+    blank[rows, k] = math.nan
+    texts = []
+    for name, rates in (("corrupt", corrupt), ("blank", blank)):
+        path = tmp_path / f"{name}.csv"
+        dataclasses.replace(log, wheel_rates=rates).to_csv(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            code, text = _cli("estimate-rover", str(path), "-r", "fsrl-microrover")
+        assert code == 0, text
+        texts.append(text)
+    warned = [s for s in texts[0].splitlines() if "omega_lm cell(s)" in s]
+    assert len(warned) == 1 and "3 omega_lm cell(s) give a wheel speed past 100 m/s" in warned[0]
+    assert "1e+308" in warned[0] and "read them as missing" in warned[0]
+    assert "omega_lm cell(s)" not in texts[1]
+
+    def rms(text: str) -> str:
+        return next(s for s in text.splitlines() if s.startswith("ekf: RMS error"))
+
+    assert rms(texts[0]) == rms(texts[1])

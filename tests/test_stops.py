@@ -60,3 +60,20 @@ def test_clear_forgets_the_stop_and_its_hold() -> None:
 def test_a_release_inside_the_stop_test_is_refused() -> None:
     with pytest.raises(ConfigError, match="release_sigmas must be >= sigmas"):
         StopDetector(SIGMA, 3.0, release_sigmas=2.0)
+
+
+@pytest.mark.parametrize("corrupt", [1e20, 1e308, -1e300])
+def test_a_huge_reading_leaving_the_window_takes_no_other_reading_with_it(corrupt: float) -> None:
+    """A running sum loses the other readings' digits to a huge one (1e20 + 5 − 1e20 = 0):
+    before, a wheel rolling at 0.2 m/s looked stopped for the rest of the run once a corrupt
+    1e20 m/s reading had left the window."""
+    detector = StopDetector(speed_std=0.01, sigmas=3.0, window=0.5, release_sigmas=6.0)
+    for k in range(200):
+        t = 0.02 * k
+        detector.add(t, 0.2, corrupt if 50 <= k < 53 else 0.2)
+        if t > 1.6:  # the corrupt readings left the window at 1.56 s
+            assert not detector.stopped(1), t
+    # and it still stops: the sum over the window is right again
+    for k in range(200, 260):
+        detector.add(0.02 * k, 0.2, 0.0)
+    assert detector.stopped(1)

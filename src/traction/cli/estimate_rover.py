@@ -31,6 +31,7 @@ from ..estimation.log import (
     MAX_ANGLE_NOISE,
     MIN_ROWS_FOR_NOISE,
     FloatArray,
+    corrupt_speed_warning,
     pitch_unit_warnings,
     white_noise_std,
 )
@@ -237,6 +238,12 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie, track: TrackCheck) -> list
     * No complete row at all.
     """
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
+    for k, wheel in enumerate(WHEELS):
+        warning = corrupt_speed_warning(
+            log.t, log.wheel_rates[:, k], f"omega_{wheel}", rover.wheel_radius
+        )
+        if warning is not None:
+            out.append(f"{warning}: corrupt cells? The estimators read them as missing")
     for k, side in enumerate(SIDES):
         for name, values in (
             (f"rocker_{side}", log.rocker_angles[:, k]),

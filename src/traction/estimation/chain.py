@@ -36,7 +36,7 @@ from .kinematic import LineFit
 from .memory import TerrainMemory
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .stops import StopDetector
-from .types import EstimateStatus, PairMeasurement, SensorNoise
+from .types import MAX_WHEEL_SPEED, EstimateStatus, PairMeasurement, SensorNoise
 
 __all__ = [
     "ChainEstimator",
@@ -352,7 +352,13 @@ class SideChain:
         rocker_pitch_rate = body_w + rock_w
         bogie_pitch_rate = rocker_pitch_rate + bog_w
         parent = np.array([rocker_pitch_rate, bogie_pitch_rate, bogie_pitch_rate])
-        v = r * (np.asarray(wheel_rates, dtype=float) - parent)
+        # A wheel past MAX_WHEEL_SPEED is a corrupt reading: missing, as in a dropout. Left
+        # in, a 1e308 rad/s cell threw the middle wheel's odometry, and so the rear wheel's
+        # terrain memory, off for the rest of the run.
+        v = [
+            float(u) if abs(u) <= MAX_WHEEL_SPEED else math.nan  # (NaN stays NaN)
+            for u in r * (np.asarray(wheel_rates, dtype=float) - parent)
+        ]
         pair_est = self.pair.step(PairMeasurement(t, pair_pitch, v[MIDDLE], v[FRONT], pair_rate))
 
         dt = 0.0 if math.isnan(self._t) else t - self._t
@@ -445,7 +451,7 @@ class SideChain:
         self,
         t: float,
         dt: float,
-        v: np.ndarray,
+        v: list[float],
         x_offset: float,
         gamma_mid: float,
         gamma_mid_std: float,

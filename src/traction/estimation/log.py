@@ -31,7 +31,7 @@ from ..errors import LogFormatError
 from ..io import atomic_write_lines, atomic_write_text
 from ..io import give_file_mode as give_file_mode
 from ..io import replaceable_target as replaceable_target
-from .types import PairEstimate, PairMeasurement, SensorNoise
+from .types import MAX_WHEEL_SPEED, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = [
     "ESTIMATE_COLUMNS",
@@ -43,6 +43,7 @@ __all__ = [
     "atomic_write_lines",
     "atomic_write_text",
     "check_radians",
+    "corrupt_speed_warning",
     "estimate_noise",
     "implausible_speeds",
     "moving_rows",
@@ -567,7 +568,13 @@ def white_noise_std(values: FloatArray, floor: float) -> float:
     v = values[~np.isnan(values)]
     if v.size < 5:
         return floor
-    d2 = v[2:] - 2.0 * v[1:-1] + v[:-2]
+    # Around a corrupt 1e308 cell the differences overflow: left out (a NaN median made the
+    # estimate the floor), without numpy's warning.
+    with np.errstate(over="ignore", invalid="ignore"):
+        d2 = v[2:] - 2.0 * v[1:-1] + v[:-2]
+    d2 = d2[np.isfinite(d2)]
+    if d2.size < 3:
+        return floor
     mad = float(np.median(np.abs(d2 - np.median(d2))))
     return max(floor, 1.4826 * mad / math.sqrt(6.0))
 
@@ -628,13 +635,45 @@ def true_runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 def unit_warnings(log: PairLog) -> list[str]:
     """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none):
-    those of :func:`pitch_unit_warnings`, and a log without a single complete row."""
+    those of :func:`pitch_unit_warnings`, speed cells past :data:`MAX_WHEEL_SPEED`
+    (:func:`corrupt_speed_warning`), and a log without a single complete row."""
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
+    for column in ("v_rear", "v_front"):
+        warning = corrupt_speed_warning(log.t, getattr(log, column), column, 1.0)
+        if warning is not None:
+            out.append(
+                f"{warning}: corrupt cells? The estimators' tests leave such readings out, "
+                "but blank them (a dropout) to be sure"
+            )
     if np.all(log.dropout):
         out.append(
             "no row has a pitch and both speeds: every row is a dropout and nothing was estimated"
         )
     return out
+
+
+def corrupt_speed_warning(
+    t: FloatArray, values: FloatArray, column: str, radius: float
+) -> str | None:
+    """The start of a sentence about the cells of ``column`` whose wheel speed
+    ``radius · |value|`` passes :data:`MAX_WHEEL_SPEED` (none: None).
+
+    Args:
+        t: Time stamps in [s].
+        values: The column: speeds in [m/s] (``radius`` 1) or wheel rates in [rad/s].
+        column: Its name.
+        radius: Wheel radius in [m] that makes a speed of a value.
+    """
+    with np.errstate(over="ignore"):
+        fast = np.abs(values) * radius > MAX_WHEEL_SPEED
+    if not np.any(fast):
+        return None
+    rows = np.flatnonzero(fast)
+    top = int(rows[np.argmax(np.abs(values[rows]))])
+    return (
+        f"{rows.size} {column} cell(s) give a wheel speed past {MAX_WHEEL_SPEED:g} m/s, faster "
+        f"than any wheeled rover (the largest {values[top]:.3g} at t = {t[top]:g} s)"
+    )
 
 
 def pitch_unit_warnings(

@@ -8,6 +8,7 @@ recording filter keeps of a step for the RTS smoother, its transition matrix kep
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection
 from dataclasses import dataclass
 from enum import IntEnum
@@ -247,7 +248,9 @@ class MeasurementStack:
                 h = self._H[i]
                 spread = float(h @ P @ h)
             y = self.z[i] - self.hx[i]
-            ratio = y * y / (spread + self.var[i])
+            # A reading past 1e150 (a corrupt 1e308 wheel rate) is off the scale: inf, without
+            # numpy's overflow warning on the terminal.
+            ratio = y * y / (spread + self.var[i]) if abs(y) < 1e150 else math.inf
             out[sensor] = max(ratio, out.get(sensor, ratio))
         return out
 

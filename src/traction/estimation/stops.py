@@ -9,6 +9,10 @@ from ..errors import ConfigError
 
 __all__ = ["StopDetector"]
 
+#: Readings up to this speed [m/s] leave the running sum without a loss that matters (its
+#: rounding, 1e-13 m/s here); past it the sum is taken afresh when one leaves.
+_EXACT_SPEED = 1e3
+
 
 class StopDetector:
     """Whether each wheel stands still, from the mean of its raw speed readings over the last
@@ -67,8 +71,16 @@ class StopDetector:
             if math.isfinite(v):
                 readings.append((t, v))
                 self._sums[wheel] += v
+            refresh = False
             while readings and readings[0][0] < t - self.window - 1e-12:
-                self._sums[wheel] -= readings.popleft()[1]
+                old = readings.popleft()[1]
+                self._sums[wheel] -= old
+                refresh = refresh or abs(old) > _EXACT_SPEED
+            if refresh:
+                # A huge reading (a corrupt 1e20 m/s) leaving the window takes the others'
+                # digits with it from a running sum (1e20 + 5 − 1e20 = 0: the wheel then
+                # looked stopped for the rest of the run): sum the window afresh.
+                self._sums[wheel] = sum(v for _, v in readings)
             n = len(readings)
             if n == 0:
                 self._sums[wheel] = 0.0

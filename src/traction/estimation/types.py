@@ -8,7 +8,12 @@ from enum import StrEnum
 
 from ..errors import ConfigError
 
-__all__ = ["EstimateStatus", "PairEstimate", "PairMeasurement", "SensorNoise"]
+__all__ = ["MAX_WHEEL_SPEED", "EstimateStatus", "PairEstimate", "PairMeasurement", "SensorNoise"]
+
+#: Wheel speed (a rim's, r·|ω|) past which a reading is a corrupt value, not a speed, in
+#: [m/s]: no wheeled rover's rim moves at 360 km/h. The six-wheel chain reads such a wheel
+#: encoder as missing; the log commands warn of such cells.
+MAX_WHEEL_SPEED = 100.0
 
 
 class EstimateStatus(StrEnum):
