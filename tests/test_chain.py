@@ -142,6 +142,52 @@ def test_a_corrupt_wheel_rate_burst_is_survived_quietly(
     assert rms[1] <= rms[0] + math.radians(0.2), np.degrees(rms)
 
 
+@pytest.mark.parametrize("name", ESTIMATORS.names())
+@pytest.mark.parametrize(
+    ("channel", "corrupt"),
+    [
+        ("body_pitch", math.inf),
+        ("body_pitch", 1e6),
+        ("rocker_angles", 1e308),
+        ("bogie_angles", -math.inf),
+        ("bogie_angles", -1e20),
+        ("body_pitch_rate", math.inf),
+        ("rocker_rates", -math.inf),
+    ],
+)
+def test_a_corrupt_angle_or_rate_burst_is_survived_quietly(
+    name: str, channel: str, corrupt: float, side_truth: SideTruth
+) -> None:
+    """Three samples of an angle past ±π or a rate that is not finite (corrupt readings):
+    read as missing. Before, an infinite pitch or joint angle raised ValueError in most
+    chains and gave ``flat`` an infinite angle, and a 1e6 rad pitch threw ``ekf-paper``'s
+    rear wheels off for good."""
+    import warnings
+
+    clean = _noisy(side_measurements(side_truth, ROVER), seed=5)
+    burst = list(clean)
+    for k in range(100, 103):
+        m = burst[k]
+        if channel in ("body_pitch", "body_pitch_rate"):
+            burst[k] = replace(m, **{channel: corrupt})
+        else:
+            values = getattr(m, channel).copy()
+            values[0] = corrupt
+            burst[k] = replace(m, **{channel: values})
+    truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
+    rms = []
+    for ms in (clean, burst):
+        est = ESTIMATORS.make_seeded(0, name, ROVER, NOISY)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            outs = [est.step(m) for m in ms]
+        for out in outs:
+            check_estimate(name, out)
+        angles = np.array([o.contact_angles for o in outs])
+        rms.append(float(np.sqrt(np.mean((angles[-150:] - truth[-150:]) ** 2))))
+    assert rms[1] <= rms[0] + math.radians(0.2), np.degrees(rms)
+
+
 def test_ekf_chains_beat_no_estimation(side_truth: SideTruth) -> None:
     ms = _noisy(side_measurements(side_truth, ROVER), seed=4)
     truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)

@@ -345,3 +345,54 @@ def test_wheel_pi_gains_dead_encoder_and_anti_windup() -> None:
     over = np.full(6, 1.5) * target / r  # now too fast: the torques reverse at once
     released = stalled.step(measured(50, over), _estimate(np.zeros(6)), target).torques
     assert np.all(released[:5] < 0.0)
+
+
+def test_traction_qp_speed_loop_is_a_pi_on_the_median_wheel_speed() -> None:
+    dt, r, target = 0.02, ROVER.wheel_radius, 0.05
+    c = make_controller("traction-qp", ROVER, dt, stall_observer=False)
+    # Five wheels at 0.8 of the target's rate, one spinning at 10 times it: the body speed is
+    # the median, 0.8 · target (a mean would read 2.2 · target and brake).
+    rates = np.full(6, 0.8 * target / r)
+    rates[5] = 10 * target / r
+    error = 0.2 * target
+    net = []
+    for k in range(3):
+        m = RoverMeasurement(k * dt, 0.0, 0.0, np.zeros(2), np.zeros(2), rates)
+        net.append(c.step(m, _estimate(np.zeros(6)), target).net_force)
+    for k, f in enumerate(net):  # F = m (kp e + ki ∫e dt), shared by the two sides
+        want = ROVER.total_mass * (c.speed_kp * error + c.speed_ki * error * dt * k)
+        assert f == pytest.approx(want, rel=1e-12)
+    # The wheel feedback adds k_w (v*/r − ω) to each wheel's QP torque, wheel by wheel: the
+    # same controller without it differs by exactly that.
+    bare = make_controller("traction-qp", ROVER, dt, stall_observer=False, wheel_gain=0.0)
+    for k in range(4):
+        m = RoverMeasurement(k * dt, 0.0, 0.0, np.zeros(2), np.zeros(2), rates)
+        without = bare.step(m, _estimate(np.zeros(6)), target).torques
+    torques = c.step(m, _estimate(np.zeros(6)), target).torques
+    lag = c.wheel_gain * (target / r - rates)
+    assert np.all(np.abs(torques) < ROVER.motor_torque_limit)  # unsaturated: the sum shows
+    np.testing.assert_allclose(torques - without, lag, rtol=1e-6, atol=1e-9)
+
+
+def test_traction_qp_speed_integral_does_not_wind_up_at_the_acceleration_limit() -> None:
+    dt, r, target = 0.02, ROVER.wheel_radius, 0.05
+    c = make_controller("traction-qp", ROVER, dt, stall_observer=False, max_accel=0.01)
+    still = RoverMeasurement(0.0, 0.0, 0.0, np.zeros(2), np.zeros(2), np.zeros(6))
+    for _ in range(200):  # standing still, the demand held at the limit for 4 s
+        cmd = c.step(still, _estimate(np.zeros(6)), target)
+    assert cmd.net_force == pytest.approx(ROVER.total_mass * 0.01)
+    # Once too fast, the demand reverses at once: no integral wound up meanwhile.
+    fast = RoverMeasurement(4.0, 0.0, 0.0, np.zeros(2), np.zeros(2), np.full(6, 2 * target / r))
+    assert c.step(fast, _estimate(np.zeros(6)), target).net_force < 0.0
+
+
+def test_traction_qp_gives_each_side_its_own_contact_angles() -> None:
+    # Left wheels on a 17° slope, right ones on flat ground (a cross-slope ridge): the left side
+    # needs the traction that holds it on the slope, the right side none.
+    dt, r, target = 0.02, ROVER.wheel_radius, 0.05
+    c = make_controller("traction-qp", ROVER, dt, stall_observer=False, wheel_gain=0.0)
+    m = RoverMeasurement(0.0, 0.0, 0.0, np.zeros(2), np.zeros(2), np.full(6, target / r))
+    cmd = c.step(m, _estimate(np.array([0.3, 0.3, 0.3, 0.0, 0.0, 0.0])), target)
+    assert all(cmd.qp_found)
+    assert np.sum(cmd.torques[:3]) > 0.5 * r * ROVER.side_weight * math.sin(0.3)
+    assert abs(np.sum(cmd.torques[3:])) < 1e-3 * r * ROVER.side_weight

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from traction.bench.estimation import load_planar_scenario
 from traction.errors import ConfigError
 from traction.estimation import (
     EstimateStatus,
@@ -280,3 +281,27 @@ def test_a_guard_restart_on_a_dropout_row_is_flagged_as_a_dropout(
     assert est.restarts > 100
     assert set(status[200:205]) == {EstimateStatus.DROPOUT.value}
     assert set(status[1:200]) == {EstimateStatus.RESTARTED.value}
+
+
+def test_a_speed_its_gate_leaves_out_does_not_reach_its_twin() -> None:
+    """On the benchmark (no gyro, so the pitch-only twin runs), three samples of 50 m/s on
+    the rear speed: the filter's gate leaves them out, and so must its twin's. Reading the
+    rear speed alone, the twin took them for a jump of the pair's speed from the third on,
+    and the filter restarted from it: 0.75 / 4.67° became 1.20 / 9.93° for the rest of the
+    run."""
+    sc = load_planar_scenario()
+    truth = sc.truth()
+    noise = sc.true_noise(truth, "paper")
+    steps = list(measure(truth, noise, np.random.default_rng(0)).measurements())
+    burst = list(steps)
+    for k in range(1000, 1003):
+        burst[k] = dataclasses.replace(burst[k], v_rear=50.0)
+    true = np.column_stack([truth.gamma_rear, truth.gamma_front])
+    rms = []
+    for ms in (steps, burst):
+        est = TerrainMapEKF(1.0, noise.scaled(sc.noise.r_factor))
+        assert est.guard is not None
+        out = np.array([(e.gamma_rear, e.gamma_front) for e in map(est.step, ms)])
+        rms.append(np.sqrt(np.mean((out[1500:] - true[1500:]) ** 2, axis=0)))
+        assert est.restarts == 0
+    np.testing.assert_allclose(rms[1], rms[0], atol=math.radians(0.02))

@@ -78,6 +78,51 @@ def test_contract(name: str, noisy_log: PairLog) -> None:
 
 
 @pytest.mark.parametrize("name", PAIR_ESTIMATORS.names())
+@pytest.mark.parametrize(
+    ("channel", "corrupt"),
+    [
+        ("pitch", math.inf),
+        ("pitch", 1e308),
+        ("v_rear", -math.inf),
+        ("v_rear", 1e308),
+        ("v_rear", 50.0),
+        ("v_front", 50.0),
+        ("pitch_rate", math.inf),
+    ],
+)
+def test_a_corrupt_reading_burst_is_survived_quietly(
+    name: str, channel: str, corrupt: float, noisy_log: PairLog
+) -> None:
+    """Three samples of a corrupt reading (an infinite pitch, a speed of 1e308 or of 50 m/s,
+    250 times the pair's): finite estimates throughout, no numpy warning, and the last third
+    of the log estimated as well as without them. Before, an infinite pitch gave ``flat`` an
+    infinite angle and ``ekf-paper`` NaN, and 50 m/s on the rear speed restarted ``ekf-map``
+    from its pitch-only twin, which had believed it (0.75 / 4.67° became 1.20 / 9.93° for
+    the rest of the benchmark's run)."""
+    import warnings
+
+    clean = list(noisy_log.measurements())
+    burst = list(clean)
+    for k in range(400, 403):
+        burst[k] = dataclasses.replace(burst[k], **{channel: corrupt})
+    truth = np.column_stack([noisy_log.gamma_rear, noisy_log.gamma_front])  # type: ignore[arg-type]
+    tail = slice(2 * len(clean) // 3, None)
+    rms = []
+    for ms in (clean, burst):
+        est = PAIR_ESTIMATORS.make_seeded(0, name, 1.0, NOISE)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            outs = [est.step(m) for m in ms]
+        values = np.array(
+            [(o.gamma_rear, o.gamma_front, o.gamma_rear_std, o.gamma_front_std) for o in outs]
+        )
+        assert np.all(np.isfinite(values))
+        assert np.max(np.abs(values[:, :2])) <= math.pi  # (flat said 1e308 rad)
+        rms.append(np.sqrt(np.mean((values[tail, :2] - truth[tail]) ** 2, axis=0)))
+    np.testing.assert_array_less(rms[1], rms[0] + math.radians(0.1))
+
+
+@pytest.mark.parametrize("name", PAIR_ESTIMATORS.names())
 def test_leading_dropouts_give_finite_output(name: str) -> None:
     est = make_pair_estimator(name, 1.0, NOISE)
     out = est.step(PairMeasurement(0.0, math.nan, math.nan, math.nan))

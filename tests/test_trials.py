@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import traction.cli.trials as cli_trials
 from traction.cli import main
 from traction.control import CONTROLLERS
 from traction.errors import ConfigError
@@ -23,7 +24,7 @@ from traction.rover import RockerBogie
 from traction.sim.backend import Backend
 from traction.sim.truth import Truth
 from traction.trials.parallel import TrialCache, environment_mismatch, run_many
-from traction.trials.runner import TrialSpec, dependency_fingerprint, run_trial
+from traction.trials.runner import TrialSpec, TrialSummary, dependency_fingerprint, run_trial
 from traction.trials.scenario import load_scenario
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "traction-plugin-example" / "src"
@@ -1251,3 +1252,33 @@ def test_a_trial_whose_figures_fail_keeps_and_says_its_results(
     assert code == 1 and "Traceback" not in text, text
     assert "outcome success" in text and "figures failed (RuntimeError" in text, text
     assert json.loads((out / "summary.json").read_text())["outcome"] == "success"
+
+
+def test_compare_rows_hold_their_own_configuration_s_seeds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each row of ``traction compare`` aggregates its own configuration's trials (slicing the
+    run's summaries the wrong way mixed configurations, and every other test still passed)."""
+    (tmp_path / "s.toml").write_text(
+        'description = "d"\nstart_x = 0.25\n[terrain]\nkind = "ramp"\nangle = 20.0\n'
+        "start = 0.35\nblend = 0.06\n[goal]\ndistance = 0.12\ntimeout = 6.0\n"
+    )
+
+    def fake_run(specs: list[TrialSpec], *args: object, **kwargs: object) -> list[TrialSummary]:
+        # mean slip = the configuration's position in the grid + seed / 100
+        order = list(dict.fromkeys((s.controller, s.estimator) for s in specs))
+        base = TrialSummary.empty("x", 0, "success", "", {})
+        return [
+            dataclasses.replace(
+                base, seed=s.seed, mean_slip_all=order.index((s.controller, s.estimator))
+                + s.seed / 100, energy=1.0, time=1.0, distance=0.12, steps=1,
+            )
+            for s in specs
+        ]  # fmt: skip
+
+    monkeypatch.setattr(cli_trials, "_run", fake_run)
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(main, ["compare", "s.toml", "--seeds", "3", "--json", "o.json"])
+    assert result.exit_code == 0, result.output
+    rows = json.loads(Path("o.json").read_text())["rows"]
+    assert [round(r["mean_slip"], 6) for r in rows] == [0.01, 1.01, 2.01, 3.01]

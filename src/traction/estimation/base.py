@@ -60,9 +60,12 @@ class PairEstimator(abc.ABC):
 
     Subclasses implement :meth:`reset` and :meth:`step`. ``step`` must accept measurements holding
     NaN (a dropout): it predicts through them, reports ``EstimateStatus.DROPOUT`` and never returns
-    NaN. Time steps are taken from the measurements' time stamps, so irregular logs work; an
-    estimator that uses them raises :class:`~traction.errors.MeasurementError` on a stamp that is
-    not finite or goes back (see :func:`check_time_stamp`).
+    NaN. (The built-in estimators read their measurements through
+    :func:`~traction.estimation.types.usable_readings`, so that an infinite reading or a pitch
+    past ±π is missing too.) Time steps are taken from the measurements' time stamps, so
+    irregular logs work; an estimator that uses them raises
+    :class:`~traction.errors.MeasurementError` on a stamp that is not finite or goes back (see
+    :func:`check_time_stamp`).
 
     Subclasses that take tuning arguments store them before calling ``super().__init__``, which
     calls :meth:`reset`.

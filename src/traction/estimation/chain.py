@@ -144,6 +144,16 @@ class RateFit:
         return self._last, self._last_std
 
 
+def _angle(value: float) -> float:
+    """An angle reading [rad], or NaN where it is none (past ±π, or not finite)."""
+    return value if abs(value) <= math.pi else math.nan  # (NaN stays NaN)
+
+
+def _finite(value: float) -> float:
+    """A reading, or NaN where it is not finite."""
+    return value if math.isfinite(value) else math.nan
+
+
 class SideChain:
     """Contact angles of the three wheels of one side.
 
@@ -327,7 +337,22 @@ class SideChain:
         bogie_rate: float,
         wheel_rates: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, tuple[EstimateStatus, EstimateStatus, EstimateStatus]]:
-        """One step; returns (angles (3,), std (3,), statuses) in the wheel order."""
+        """One step; returns (angles (3,), std (3,), statuses) in the wheel order.
+
+        A reading that cannot be one is missing, as in a dropout: an angle past ±π, a rate
+        that is not finite, a wheel past :data:`~.types.MAX_WHEEL_SPEED`. (A 1e6 rad pitch
+        threw ``ekf-paper``'s rear wheels off for good, an infinite one raised.)
+        """
+        body_pitch, rocker_angle, bogie_angle = (
+            _angle(body_pitch),
+            _angle(rocker_angle),
+            _angle(bogie_angle),
+        )
+        body_pitch_rate, rocker_rate, bogie_rate = (
+            _finite(body_pitch_rate),
+            _finite(rocker_rate),
+            _finite(bogie_rate),
+        )
         r = self.rover.wheel_radius
         noise = self.noise
         body_w, body_w_std = self._body_rate.update(

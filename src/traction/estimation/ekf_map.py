@@ -522,10 +522,18 @@ class TerrainMapEKF(KalmanPairEstimator):
 
     def filter_step(self, measurement: PairMeasurement) -> PairEstimate:
         self.stops.add(measurement.t, measurement.v_rear, measurement.v_front)
+        self._left_out: frozenset[int] = frozenset()  # what this step's gate leaves out
         estimate = super().filter_step(measurement)
         guard = self.guard
         if guard is None:
             return estimate
+        # The twin reads a rear speed only where this filter's gate let it through: reading
+        # that speed alone, its gate takes a jump of it for the pair's, and believed a corrupt
+        # 50 m/s from its third sample; this filter then restarted from it (0.75 / 4.67° on
+        # the benchmark became 1.20 / 9.93° for the rest of the run). Its pitch stays its own:
+        # held out with this filter's, the twin lost its way after pauses in a log (one
+        # breakdown and 500 more readings left out on 4.5 s pauses).
+        guard.gate.held_out = self._left_out & {Sensor.V_REAR}
         # Eq. (1) cannot tell a relative angle from its mirror image; the pitch can. The
         # pitch-only twin cannot lock onto the mirrored terrain, so where this filter's angles
         # leave the twin's confidence region it has locked on: it restarts from the twin
@@ -626,6 +634,7 @@ class TerrainMapEKF(KalmanPairEstimator):
                 gyro_var = self.noise.pitch_rate_std**2
                 stack.add(row, m.pitch_rate, rate, self._rate_var, Sensor.PITCH_RATE, gyro_var)
         rejected = self.gate.update(m.t, ((stack, kf),))
+        self._left_out = rejected
         return step_status(m, rejected, self.stops.both_stopped)
 
     def has_speed(self, measurement: PairMeasurement) -> bool:

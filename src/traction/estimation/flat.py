@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .base import PairEstimator
-from .types import EstimateStatus, PairEstimate, PairMeasurement
+from .types import EstimateStatus, PairEstimate, PairMeasurement, usable_readings
 
 __all__ = ["FlatEstimator"]
 
@@ -24,8 +24,9 @@ class FlatEstimator(PairEstimator):
         self._pitch = 0.0
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
-        status = EstimateStatus.OK if measurement.complete else EstimateStatus.DROPOUT
-        if not math.isnan(measurement.pitch):
-            self._pitch = measurement.pitch
+        m = usable_readings(measurement)
+        status = EstimateStatus.OK if m.complete else EstimateStatus.DROPOUT
+        if not math.isnan(m.pitch):
+            self._pitch = m.pitch
         std = self.noise.pitch_std
         return PairEstimate(self._pitch, self._pitch, std, std, status)

@@ -26,7 +26,8 @@ class FlatRoverEstimator(Estimator):
         self._pitch = 0.0
 
     def step(self, measurement: RoverMeasurement) -> RoverEstimate:
-        ok = not math.isnan(measurement.body_pitch)
+        # A pitch past ±π (or ±inf) is a corrupt reading: missing, as NaN is.
+        ok = abs(measurement.body_pitch) <= math.pi
         if ok:
             self._pitch = measurement.body_pitch
         status = EstimateStatus.OK if ok else EstimateStatus.DROPOUT

@@ -29,7 +29,7 @@ from .gate import GateCounts, OutlierGate
 from .log import PairEstimates, PairLog
 from .stack import KalmanStep, MeasurementStack, Sensor, SparseMatrix
 from .stops import StopDetector
-from .types import EstimateStatus, PairEstimate, PairMeasurement
+from .types import EstimateStatus, PairEstimate, PairMeasurement, usable_readings
 
 __all__ = [
     "KalmanPairEstimator",
@@ -383,7 +383,7 @@ class KalmanPairEstimator(PairEstimator):
         ``dropout``, with at least :data:`UNKNOWN_ANGLE_STD` of spread), and the next row with
         a reading starts it afresh: the run counts as a gap. Fresh starts are counted by
         cause in :attr:`restart_causes`."""
-        m = measurement
+        m = usable_readings(measurement)
         # Every row, held or stepped: a fresh start forgets the filter's own last stamp.
         check_time_stamp(self._t_row, m.t)
         has_data = not (

@@ -15,7 +15,7 @@ from .kinematics import (
     closed_form_jacobian,
     solve_pair,
 )
-from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise
+from .types import EstimateStatus, PairEstimate, PairMeasurement, SensorNoise, usable_readings
 
 __all__ = ["KinematicEstimator", "LineFit"]
 
@@ -217,7 +217,7 @@ class KinematicEstimator(PairEstimator):
         )
 
     def step(self, measurement: PairMeasurement) -> PairEstimate:
-        m = measurement
+        m = usable_readings(measurement)
         check_time_stamp(self._t_last, m.t)
         self._t_last = m.t
         if not math.isnan(m.pitch):

@@ -8,7 +8,14 @@ from enum import StrEnum
 
 from ..errors import ConfigError
 
-__all__ = ["MAX_WHEEL_SPEED", "EstimateStatus", "PairEstimate", "PairMeasurement", "SensorNoise"]
+__all__ = [
+    "MAX_WHEEL_SPEED",
+    "EstimateStatus",
+    "PairEstimate",
+    "PairMeasurement",
+    "SensorNoise",
+    "usable_readings",
+]
 
 #: Wheel speed (a rim's, r·|ω|) past which a reading is a corrupt value, not a speed, in
 #: [m/s]: no wheeled rover's rim moves at 360 km/h. The six-wheel chain reads such a wheel
@@ -79,6 +86,27 @@ class PairMeasurement:
     def complete(self) -> bool:
         """Whether pitch and both speeds are present (no dropout)."""
         return not (math.isnan(self.pitch) or math.isnan(self.v_rear) or math.isnan(self.v_front))
+
+
+def usable_readings(measurement: PairMeasurement) -> PairMeasurement:
+    """``measurement`` with every reading that cannot be one as NaN: missing, as in a dropout
+    (``measurement`` itself where there is none). A reading that is not a finite number
+    (±inf) cannot, nor can a pitch past ±π. The built-in estimators read their measurements
+    through it: an infinite pitch had ``flat`` report an infinite angle and ``ekf-paper`` a
+    NaN."""
+    m = measurement
+    if not (
+        abs(m.pitch) > math.pi  # (False for NaN)
+        or math.isinf(m.v_rear)
+        or math.isinf(m.v_front)
+        or math.isinf(m.pitch_rate)
+    ):
+        return m
+    pitch = m.pitch if abs(m.pitch) <= math.pi else math.nan
+    v_rear, v_front, rate = (
+        v if math.isfinite(v) else math.nan for v in (m.v_rear, m.v_front, m.pitch_rate)
+    )
+    return PairMeasurement(m.t, pitch, v_rear, v_front, rate)
 
 
 @dataclass(frozen=True, slots=True)

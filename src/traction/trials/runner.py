@@ -416,7 +416,8 @@ class TrialSummary:
         error: The error message when ``outcome == "error"``.
         time: Simulated time at the end, in [s].
         distance: Progress along x, in [m].
-        mean_slip: Mean |slip ratio| per wheel over the steps in contact.
+        mean_slip: Mean |slip ratio| per wheel over the steps in contact where the wheel
+            moves (its centre or rim faster than 1e-4 m/s; standing, it has no slip ratio).
         max_slip: Largest |slip ratio| per wheel.
         mean_slip_all: Mean |slip ratio| over all wheels and steps in contact.
         slip_distance: ∫ Σ |rω − v| dt, the distance the wheel rims slid, in [m].
