@@ -396,3 +396,45 @@ def test_traction_qp_gives_each_side_its_own_contact_angles() -> None:
     assert all(cmd.qp_found)
     assert np.sum(cmd.torques[:3]) > 0.5 * r * ROVER.side_weight * math.sin(0.3)
     assert abs(np.sum(cmd.torques[3:])) < 1e-3 * r * ROVER.side_weight
+
+
+@pytest.mark.parametrize("name", CONTROLLERS.names())
+@pytest.mark.parametrize(
+    "channel",
+    [
+        "body_pitch",
+        "body_pitch_rate",
+        "rocker_angles",
+        "bogie_angles",
+        "wheel_rates",
+        "rocker_rates",
+        "estimate",
+    ],
+)
+@pytest.mark.parametrize("corrupt", [math.inf, 1e308])
+def test_corrupt_readings_give_finite_torques_quietly(
+    name: str, channel: str, corrupt: float
+) -> None:
+    """Three samples of an infinite or 1e308 reading on one channel (or contact angle):
+    finite torques throughout and no numpy warning on the terminal (the stall observer's
+    window mean overflowed on a 1e308 rad/s wheel rate)."""
+    import warnings
+    from dataclasses import replace
+
+    rng = np.random.default_rng(6)
+    controller = make_controller(name, ROVER, 0.02)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for k in range(60):
+            m, estimate = _measurement(0.02 * k, rng), _estimate(np.full(6, 0.05))
+            if 30 <= k < 33:
+                if channel == "estimate":
+                    estimate = _estimate(np.array([corrupt, 0.05, 0.05, 0.05, 0.05, 0.05]))
+                elif channel in ("body_pitch", "body_pitch_rate"):
+                    m = replace(m, **{channel: corrupt})
+                else:
+                    values = getattr(m, channel).copy()
+                    values[0] = corrupt
+                    m = replace(m, **{channel: values})
+            torques = controller.step(m, estimate, 0.05).torques
+            assert np.all(np.isfinite(torques)), (k, torques)

@@ -372,9 +372,10 @@ class StallObserver:
             still = False
             if target_speed != 0.0 and len(window) == window.maxlen:
                 recent = np.asarray(window)  # (window, 3), converted once for both tests
-                still = bool(np.isfinite(recent).all()) and bool(
-                    np.all(np.abs(recent.mean(axis=0)) < threshold)
-                )
+                with np.errstate(over="ignore"):  # a corrupt 1e308 rad/s reading: not still
+                    still = bool(np.isfinite(recent).all()) and bool(
+                        np.all(np.abs(recent.mean(axis=0)) < threshold)
+                    )
             pose = poses[side]
             episode = self._episode[side]
             if episode is None:
