@@ -15,7 +15,14 @@ from traction.sim.backend import Backend
 from traction.sim.truth import Truth
 from traction.trials.parallel import TrialCache
 from traction.trials.report import _t975, aggregate, compare_json, max_climbable
-from traction.trials.runner import TrialSeries, TrialSpec, TrialSummary, _summarise, run_trial
+from traction.trials.runner import (
+    LoopTiming,
+    TrialSeries,
+    TrialSpec,
+    TrialSummary,
+    _summarise,
+    run_trial,
+)
 from traction.trials.scenario import load_scenario
 
 nan = math.nan
@@ -54,7 +61,7 @@ def _series() -> TrialSeries:
 
 def test_the_summary_s_figures_are_the_documented_ones() -> None:
     spec = TrialSpec(load_scenario("incline-20"), "ekf", "traction-qp", seed=3)
-    timing = {"physics": 0.0, "sensors": 0.0, "estimator": 0.0, "controller": 0.0}
+    timing = LoopTiming(1.0, 2.0, 3.0, 4.0)
     s = _summarise(spec, _series(), "success", "", 0.1, timing, 0.003)
     # |slip| per wheel over the steps in contact: wheel 0 |−0.1|, 0.2, 0.9 (mean, not median)
     np.testing.assert_allclose(s.mean_slip[:5], [0.4, 0.2, 0.5, 0.2, 0.0], atol=1e-12)
@@ -74,6 +81,7 @@ def test_the_summary_s_figures_are_the_documented_ones() -> None:
     assert s.fallback_steps == 2
     assert s.mean_solve_us == pytest.approx(1000.0, rel=1e-12)
     assert s.steps == 3
+    assert s.timing == timing and s.timing.total == 10.0
 
 
 class _Scripted(Backend):
@@ -148,7 +156,7 @@ def test_tip_over_is_a_pitch_or_roll_past_the_limit_in_degrees(axis: str) -> Non
 
 
 def _summary(outcome: str, slip: float, energy: float, time: float, distance: float, rms: float):
-    empty = TrialSummary.empty("c+e", 0, "error", "", {})
+    empty = TrialSummary.empty("c+e", 0, "error", "")
     if outcome == "error":
         return empty
     return dataclasses.replace(

@@ -46,7 +46,8 @@ def test_trial_reaches_the_goal_and_records_everything() -> None:
     assert s.energy > 0 and math.isfinite(s.mean_slip_all)
     assert all(math.isfinite(v) for v in s.angle_rms)
     assert s.qp_found_rate > 0.9
-    assert set(s.timing) == {"physics", "sensors", "estimator", "controller"}
+    parts = (s.timing.physics, s.timing.sensors, s.timing.estimator, s.timing.controller)
+    assert all(v > 0 for v in parts) and s.timing.total == pytest.approx(sum(parts))
     assert series.array("true_angles").shape == (s.steps, 6)
     assert series.array("side_points").shape == (s.steps, 2, 5, 2)
 
@@ -898,7 +899,7 @@ def test_sweep_marks_trials_that_failed_with_an_error(
     def half_crashed(specs: list[Any], *_args: object) -> list[TrialSummary]:
         return [
             TrialSummary.empty(
-                s.label(), s.seed, "error" if s.scenario.seed == 2 else "timeout", "boom", {}
+                s.label(), s.seed, "error" if s.scenario.seed == 2 else "timeout", "boom"
             )
             for s in specs
         ]
@@ -1267,7 +1268,7 @@ def test_compare_rows_hold_their_own_configuration_s_seeds(
     def fake_run(specs: list[TrialSpec], *args: object, **kwargs: object) -> list[TrialSummary]:
         # mean slip = the configuration's position in the grid + seed / 100
         order = list(dict.fromkeys((s.controller, s.estimator) for s in specs))
-        base = TrialSummary.empty("x", 0, "success", "", {})
+        base = TrialSummary.empty("x", 0, "success", "")
         return [
             dataclasses.replace(
                 base, seed=s.seed, mean_slip_all=order.index((s.controller, s.estimator))

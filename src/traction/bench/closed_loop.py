@@ -10,7 +10,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 from ..trials.runner import TrialSpec, run_trial
 from ..trials.scenario import load_scenario
@@ -59,9 +59,8 @@ def run_closed_loop_bench(
             if s.outcome == "error":
                 raise RuntimeError(f"benchmark trial failed: {s.error}")
             rtf.append(s.time / wall)
-            physics_rtf.append(s.time / s.timing["physics"])
-            loop = sum(s.timing.values())
-            for key, value in (*s.timing.items(), ("total", loop)):
+            physics_rtf.append(s.time / s.timing.physics)
+            for key, value in (*asdict(s.timing).items(), ("total", s.timing.total)):
                 parts.setdefault(key, []).append(value / s.steps * 1e6)
             done += 1
             if progress is not None:

@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 from ..errors import ConfigError
 from ..io import atomic_write_text
-from .runner import TrialSpec, TrialSummary, dependency_fingerprint, run_trial
+from .runner import LoopTiming, TrialSpec, TrialSummary, dependency_fingerprint, run_trial
 
 __all__ = ["TrialCache", "run_many", "summary_from_dict"]
 
@@ -43,6 +43,7 @@ def summary_from_dict(data: dict[str, Any]) -> TrialSummary:
     for key in ("mean_slip_all", "qp_found_rate", "mean_solve_us"):
         if fields.get(key) is None:
             fields[key] = math.nan
+    fields["timing"] = LoopTiming(**fields["timing"])
     return TrialSummary(**fields)
 
 
@@ -161,7 +162,7 @@ def _check_ray_nodes(ray: Any, ours: str, timeout: float = NODE_CHECK_TIMEOUT) -
 
 def _crashed(spec: TrialSpec, exc: BaseException) -> TrialSummary:
     return TrialSummary.empty(
-        spec.label(), spec.seed, "error", f"worker failed: {type(exc).__name__}: {exc}", {}
+        spec.label(), spec.seed, "error", f"worker failed: {type(exc).__name__}: {exc}"
     )
 
 
@@ -375,7 +376,6 @@ def _run_ray(
                         "error",
                         f"the Ray worker's environment differs from this machine's ({differs}): "
                         + _SAME_VERSIONS_HINT,
-                        {},
                     )
                 finish(i, summary)
     finally:

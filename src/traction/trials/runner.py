@@ -45,6 +45,7 @@ from ..sim.truth import Truth
 from .scenario import Scenario
 
 __all__ = [
+    "LoopTiming",
     "Outcome",
     "TrialResult",
     "TrialSeries",
@@ -406,6 +407,29 @@ Outcome = Literal["success", "timeout", "tip-over", "stuck", "error"]
 
 
 @dataclass(frozen=True)
+class LoopTiming:
+    """Wall time a trial spent in each part of its loop, in [s] (the harness's own checks
+    and records are not counted).
+
+    Attributes:
+        physics: Stepping the simulation, in [s].
+        sensors: Reading the truth and the simulated sensors, in [s].
+        estimator: The estimator's steps, in [s].
+        controller: The controller's steps, in [s].
+    """
+
+    physics: float = 0.0
+    sensors: float = 0.0
+    estimator: float = 0.0
+    controller: float = 0.0
+
+    @property
+    def total(self) -> float:
+        """The four parts together, in [s]."""
+        return self.physics + self.sensors + self.estimator + self.controller
+
+
+@dataclass(frozen=True)
 class TrialSummary:
     """Scores of one trial.
 
@@ -426,8 +450,7 @@ class TrialSummary:
         qp_found_rate: Share of QP solves that found a distribution (1 without a QP).
         fallback_steps: Steps where a fallback replaced the QP.
         mean_solve_us: Mean optimiser wall time per step, in [µs].
-        timing: Wall time per part of the loop, in [s] (physics, sensors, estimator,
-            controller).
+        timing: Wall time per part of the loop (:class:`LoopTiming`).
         steps: Control steps run.
     """
 
@@ -446,14 +469,20 @@ class TrialSummary:
     qp_found_rate: float
     fallback_steps: int
     mean_solve_us: float
-    timing: dict[str, float]
+    timing: LoopTiming
     steps: int
 
     @classmethod
     def empty(
-        cls, label: str, seed: int, outcome: Outcome, error: str, timing: dict[str, float]
+        cls,
+        label: str,
+        seed: int,
+        outcome: Outcome,
+        error: str,
+        timing: LoopTiming | None = None,
     ) -> TrialSummary:
-        """The summary of a trial that recorded no step (it failed before the first)."""
+        """The summary of a trial that recorded no step (it failed before the first; no
+        time spent: ``timing`` None)."""
         nan6 = (math.nan,) * 6
         return cls(
             label,
@@ -471,7 +500,7 @@ class TrialSummary:
             math.nan,
             0,
             math.nan,
-            timing,
+            LoopTiming() if timing is None else timing,
             0,
         )
 
@@ -502,7 +531,7 @@ def _summarise(
     outcome: Outcome,
     error: str,
     dt: float,
-    timing: dict[str, float],
+    timing: LoopTiming,
     solve_time: float,
 ) -> TrialSummary:
     n = len(series)
@@ -660,7 +689,7 @@ def run_trial(
     rover = RockerBogie.preset(sc.rover)
     factory = world_factory or World.from_scenario
     series = TrialSeries()
-    timing = {"physics": 0.0, "sensors": 0.0, "estimator": 0.0, "controller": 0.0}
+    physics_time = sensors_time = estimator_time = controller_time = 0.0  # [s]
     solve_time = 0.0
     outcome: Outcome = "timeout"
     error = ""
@@ -704,10 +733,10 @@ def run_trial(
             world.step(command.torques)
             t4 = time.perf_counter()
             # -----------------------------------------------------------------------------
-            timing["sensors"] += t1 - t0
-            timing["estimator"] += t2 - t1
-            timing["controller"] += t3 - t2b
-            timing["physics"] += t4 - t3b
+            sensors_time += t1 - t0
+            estimator_time += t2 - t1
+            controller_time += t3 - t2b
+            physics_time += t4 - t3b
             solve_time += command.solve_time
             series.record(
                 truth, measurement, estimate, command, world.side_points(), rover.wheel_radius
@@ -734,6 +763,7 @@ def run_trial(
     finally:
         if world is not None:
             world.close()
+    timing = LoopTiming(physics_time, sensors_time, estimator_time, controller_time)
     try:
         summary = _summarise(spec, series, outcome, error, dt, timing, solve_time)
     except Exception as exc:  # pragma: no cover - the checks above keep the series sound
