@@ -118,7 +118,12 @@ HEADER = "t,pitch,v_rear,v_front\n"
         ("", "empty"),
         ("t,pitch,v_rear\n0,0,0.1\n", "missing column(s) v_front"),
         (HEADER, "no data rows"),
-        (HEADER + "0,0,0.1,0.1\n0,0,0.1,0.1\n", "not strictly increasing at row 3"),
+        (
+            HEADER + "0,0,0.1,0.1\n0,0,0.1,0.1\n",
+            "not strictly increasing at row 3 (0.0 after 0.0); 1 row(s) repeat the time "
+            "stamp before them: merge or drop",
+        ),
+        (HEADER + "1,0,0.1,0.1\n0.5,0,0.1,0.1\n", "(0.5 after 1.0); sort the log by time"),
         (HEADER + "0,0,0.1,0.1\n1,abc,0.1,0.1\n", "row 3, column 'pitch': 'abc' is not a number"),
         (HEADER + "0,15,0.1,0.1\n", "probably in degrees"),
         (HEADER + "0,0,0.1\n", "row 2 has 3 cells"),
@@ -159,6 +164,7 @@ HEADER = "t,pitch,v_rear,v_front\n"
         "missing",
         "no-rows",
         "non-monotonic",
+        "decreasing",
         "non-numeric",
         "degrees",
         "ragged",

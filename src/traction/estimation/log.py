@@ -474,9 +474,16 @@ def read_csv_table(
     steps = np.diff(t)
     if np.any(steps <= 0):
         k = int(np.argmax(steps <= 0))
+        repeats = int(np.count_nonzero(steps == 0))
+        why = (
+            f"; {repeats} row(s) repeat the time stamp before them: merge or drop rows logged "
+            "at the same time (one row per sample)"
+            if steps[k] == 0
+            else "; sort the log by time"
+        )
         raise LogFormatError(
             f"{p}: t is not strictly increasing at row {lines[k + 1]} "
-            f"({float(t[k + 1])!r} after {float(t[k])!r})"
+            f"({float(t[k + 1])!r} after {float(t[k])!r}){why}"
         )
     if steps.size and float(np.median(steps)) >= MAX_MEDIAN_STEP:
         step = float(np.median(steps))
