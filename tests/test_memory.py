@@ -169,3 +169,35 @@ def test_a_memory_reading_carries_its_inflated_and_odometry_widened_variance() -
     assert (value, kvalue) == pytest.approx((gamma, kappa))
     assert gvar == pytest.approx(20.0 * var + (kappa * 0.05 * 0.8) ** 2)
     assert kvar_read == pytest.approx(20.0 * kvar)
+
+
+def test_a_horizon_keeps_every_cell_within_it_and_bounds_the_memory() -> None:
+    """Driving 100 m with cells of 1 cm and a 2 m horizon: every cell within 2 m of the last
+    write is still there (read back exactly), none further than 4 m, and the memory never
+    holds more than 4 horizons of cells (without one it grew by a cell per write for ever)."""
+    import copy
+
+    memory = TerrainMemory(0.01, horizon=2.0)
+    sizes = []
+    for k in range(10_000):
+        x = 0.01 * k
+        memory.write(1, x, 1e-3 * k, 1e-6, 0.0, 0.0)
+        sizes.append(len(memory._cells[1]))
+    assert max(sizes) <= 4 * 200 + 1
+    x_last = 0.01 * 9_999
+    for k in range(9_999 - 200, 9_999):  # within the horizon: read back exactly
+        seen = memory.read(0, 0.01 * k + 0.004)  # the rear wheel reads what the front wrote
+        assert seen is not None and seen[0] == pytest.approx(1e-3 * (k + 0.4), abs=1e-12)
+    assert all(abs(i * 0.01 - x_last) <= 4.0 + 1e-9 for i in memory._cells[1])
+    assert memory.read(0, 10.0) is None  # 90 m back: forgotten
+    twin = copy.deepcopy(memory)  # a fork keeps the horizon
+    assert twin.horizon == 2.0 and twin._cells[1] == memory._cells[1]
+    everything = TerrainMemory(0.01)
+    for k in range(5_000):
+        everything.write(1, 0.01 * k, 0.0, 1e-6, 0.0, 0.0)
+    assert len(everything._cells[1]) == 5_000
+
+
+def test_the_pair_filter_memory_has_a_horizon_of_50_wheelbases() -> None:
+    est = ContactEKF(0.5, SensorNoise(0.01, 0.01))
+    assert est.memory.horizon == pytest.approx(25.0)

@@ -29,11 +29,11 @@ import numpy as np
 
 from ..errors import ConfigError, UnknownNameError
 from ..registry import check_built, check_parameters, takes_keyword
-from ..rover import FRONT, MIDDLE, REAR, RockerBogie
+from ..rover import FRONT, MIDDLE, REAR, RockerBogie, SidePose
 from .base import PairEstimator, is_real_number
 from .estimator import Estimator
 from .kinematic import LineFit
-from .memory import TerrainMemory
+from .memory import MEMORY_HORIZON, TerrainMemory
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .stops import StopDetector
 from .types import MAX_WHEEL_SPEED, EstimateStatus, PairMeasurement, SensorNoise
@@ -225,7 +225,10 @@ class SideChain:
         self.rear_filter = rear_filter
         self.angle_psd = angle_psd
         self.memory_inflation = memory_inflation
-        self.memory = TerrainMemory(memory_cell)
+        axles = rover.side_geometry(SidePose()).axles  # rear, middle, front (x, z) [m]
+        self.memory = TerrainMemory(
+            memory_cell, MEMORY_HORIZON * float(math.dist(axles[REAR], axles[FRONT]))
+        )
         # Whether the rear and middle wheels stand still, on their mean speeds over 0.5 s: the
         # rear filter reads neither the memory nor the velocity's direction while they do.
         self._stops = StopDetector(

@@ -75,7 +75,7 @@ from .kalman import (
     check_log_scale,
     step_status,
 )
-from .memory import MemoryOffset, TerrainMemory
+from .memory import MEMORY_HORIZON, MemoryOffset, TerrainMemory
 from .mixture import Hypothesis, merge, moments, normalise, relative_angle, split, weigh
 from .slip import Forkable, SlipTest
 from .stack import KalmanStep, MeasurementStack, Sensor
@@ -376,7 +376,7 @@ class ContactEKF(KalmanPairEstimator):
         #: not to read the memory this step.
         self._memory_weakening: float | None = 1.0
         self.odometry_std = odometry_std
-        self.memory = TerrainMemory(memory_cell * wheelbase)
+        self.memory = TerrainMemory(memory_cell * wheelbase, MEMORY_HORIZON * wheelbase)
         self.chord_std = chord_std
         #: The chord rule's count per distance (None: white; :attr:`chord_distance`).
         self._chord_count = (

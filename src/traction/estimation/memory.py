@@ -9,7 +9,15 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["MemoryOffset", "TerrainMemory"]
+__all__ = ["MEMORY_HORIZON", "MemoryOffset", "TerrainMemory"]
+
+#: How far from where a wheel writes its memory keeps what it wrote, in wheelbases (of the
+#: pair; of the rover's rear-to-front axle distance for the six-wheel chain's rear filter):
+#: the memory is read a wheelbase behind the leading wheel, and ground left much further
+#: behind is placed by odometry that has drifted since. Without a horizon the memory grew by
+#: a cell per step for ever (about 10 MB per 50,000 steps of ``ekf``), and so did the cost of
+#: copying it for a fork.
+MEMORY_HORIZON = 50.0
 
 
 class TerrainMemory:
@@ -18,13 +26,21 @@ class TerrainMemory:
     Positions are binned in cells of ``cell`` metres; a cell keeps the latest value written to
     it. :meth:`read` returns what the *other* wheel wrote, linearly interpolated between the two
     nearest written cells around the position (None when the other wheel has not been there).
+    With a ``horizon``, a wheel's cells further than that from where it writes are forgotten
+    (from time to time: every cell within the horizon is always kept), so the memory stays
+    bounded on a long run.
 
     Args:
         cell: Cell length in [m].
+        horizon: Distance [m] from a wheel's latest write within which its cells are kept;
+            None to keep every cell.
     """
 
-    def __init__(self, cell: float) -> None:
+    def __init__(self, cell: float, horizon: float | None = None) -> None:
         self.cell = cell
+        self.horizon = horizon
+        #: The horizon in cells (None: no horizon).
+        self._span = None if horizon is None else max(1, math.ceil(horizon / cell))
         self._cells: tuple[dict[int, tuple[float, float, float, float, float]], ...] = ({}, {})
 
     def clear(self) -> None:
@@ -34,9 +50,9 @@ class TerrainMemory:
 
     def __deepcopy__(self, memo: dict[int, object]) -> TerrainMemory:
         """A copy that shares the remembered values (immutable tuples): the cells' dicts are
-        copied, not their contents, so a fork (:meth:`ContactEKF.fork`) stays cheap however
-        far the vehicle has gone."""
-        twin = TerrainMemory(self.cell)
+        copied, not their contents, so a fork (:meth:`ContactEKF.fork`) costs at most the
+        cells within the horizon, however far the vehicle has gone."""
+        twin = TerrainMemory(self.cell, self.horizon)
         twin._cells = tuple(dict(cells) for cells in self._cells)
         return twin
 
@@ -53,7 +69,15 @@ class TerrainMemory:
         """Remember wheel ``wheel``'s (0 rear, 1 front) estimate at position ``x`` [m], and the
         height [m] of its centre there (from any datum the wheel keeps to; only differences
         are used, by :meth:`chord_error`)."""
-        self._cells[wheel][round(x / self.cell)] = (gamma, gamma_var, kappa, kappa_var, height)
+        cells = self._cells[wheel]
+        k = round(x / self.cell)
+        cells[k] = (gamma, gamma_var, kappa, kappa_var, height)
+        span = self._span
+        if span is not None and len(cells) > 4 * span:
+            # Keep ±span cells about this one: at most 2·span + 1, so the next pass is at
+            # least 2·span writes of new cells away (amortised, a constant cost per write).
+            for far in [i for i in cells if abs(i - k) > span]:
+                del cells[far]
 
     def read(self, wheel: int, x: float) -> tuple[float, float, float, float] | None:
         """The other wheel's remembered ``(γ, var γ, κ, var κ)`` at ``x`` for wheel ``wheel``
