@@ -141,6 +141,7 @@ def test_stuck_is_less_than_stuck_distance_over_exactly_stuck_time() -> None:
     # first at t = 2.76 s (0.04 · (2 − 1.76) = 9.6 mm; at 2.74 s 10.4 mm).
     s = _scripted_trial(lambda t: 0.04 * min(t, 2.0))
     assert s.outcome == "stuck"
+    assert math.isnan(s.slip_distance)  # this backend gives no slip speed: unknown, not 0
     assert s.time == pytest.approx(2.76, abs=1e-9)
     # Sliding back is no progress either: stuck once a full window has passed.
     s = _scripted_trial(lambda t: -0.05 * t)

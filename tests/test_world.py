@@ -107,6 +107,35 @@ def test_contact_normals_agree_with_the_exact_slope_while_driving() -> None:
             assert math.degrees(worst) < 1.0, contact
 
 
+def test_slip_speed_is_the_rims_sliding_speed_behind_the_slip_ratio() -> None:
+    """The slip speed |rω − v_t| and the slip ratio come from the same spin (relative to the
+    ground) and tangential speed: driving, |rω − v_t| = s·|v_t|/(1 − s); braking, −s·|v_t|
+    (climbing the incline, then braking against the wheels). The old figure took the
+    encoder's rate and |v|·sign(ω): a locked wheel sliding counted as no slip."""
+    with World(ROVER, Ramp(math.radians(20.0), start=0.3, blend=0.06)) as w:
+        w.reset(0.25)
+        controller = make_controller("wheel-pi", ROVER, w.control_dt)
+        est = make_estimator("flat", ROVER, w.sensor_noise())
+        checked = 0
+        for k in range(200):
+            m = w.sensors()
+            torques = controller.step(m, est.step(m), 0.05).torques
+            w.step(torques if k < 120 else -torques)  # drive, then brake against the wheels
+            tr = w.truth()
+            assert tr.slip_speed is not None
+            angles = np.nan_to_num(tr.contact_angles)
+            v_t = tr.wheel_velocity[:, 0] * np.cos(angles) + tr.wheel_velocity[:, 2] * np.sin(
+                angles
+            )
+            for i in np.flatnonzero(tr.in_contact & (np.abs(tr.slip) < 0.999)):
+                s, v = tr.slip[i], abs(v_t[i])
+                want = s * v / (1.0 - s) if s >= 0 else -s * v
+                assert tr.slip_speed[i] == pytest.approx(want, rel=1e-6, abs=1e-9), (k, i)
+                checked += 1
+            assert np.all(np.isnan(tr.slip_speed[~tr.in_contact]))
+        assert checked > 500
+
+
 def test_step_has_a_real_face() -> None:
     """Driving into a 30 mm step: the front wheel's contact normal tilts far up at the edge."""
     with World(ROVER, Step(0.03, start=0.25)) as w:

@@ -43,6 +43,9 @@ class Truth:
         normal_force: Total normal force on each wheel in [N].
         traction_force: Friction force along the path tangent on each wheel in [N].
         torques: Torques applied over the step in [N·m].
+        slip_speed: How fast each wheel's rim slides over the ground, ``|r ω − v_t|`` in
+            [m/s], from the same spin and tangential speed as ``slip`` (NaN off the ground);
+            None where a backend does not give it.
     """
 
     t: float
@@ -65,6 +68,7 @@ class Truth:
     normal_force: FloatArray
     traction_force: FloatArray
     torques: FloatArray
+    slip_speed: FloatArray | None = None
 
 
 def slip_ratio(v: FloatArray, r_omega: FloatArray, eps: float = 1e-4) -> FloatArray:

@@ -568,6 +568,7 @@ class World(Backend):
         )
         v_t = np.einsum("ij,ij->i", velocity[:, [0, 2]], tangent_xz)
         slip = np.where(in_contact, slip_ratio(v_t, rover.wheel_radius * spin), math.nan)
+        slip_speed = np.where(in_contact, np.abs(rover.wheel_radius * spin - v_t), math.nan)
         return Truth(
             t=self._t,
             body_position=np.array(pos),
@@ -586,6 +587,7 @@ class World(Backend):
             in_contact=in_contact,
             wheel_velocity=velocity,
             slip=slip,
+            slip_speed=slip_speed,
             normal_force=normal,
             traction_force=traction,
             torques=self._torques.copy(),

@@ -310,7 +310,6 @@ class TrialSeries:
         est: RoverEstimate,
         cmd: Command,
         side_points: FloatArray,
-        r: float,
     ) -> None:
         """Append one step; ``side_points`` (2, 5, 2) are each side's rocker pivot, bogie pivot
         and rear, middle, front axles in the side view (x, z) [m]."""
@@ -335,9 +334,8 @@ class TrialSeries:
         self.slip.append(truth.slip)
         self.normal_force.append(truth.normal_force)
         self.traction_force.append(truth.traction_force)
-        tangential = np.linalg.norm(truth.wheel_velocity[:, [0, 2]], axis=1)
         self.slip_speed.append(
-            np.abs(r * truth.wheel_rates - tangential * np.sign(truth.wheel_rates))
+            np.full(6, math.nan) if truth.slip_speed is None else truth.slip_speed.copy()
         )
         self.qp_found.append(cmd.qp_found)
         self.max_ratio.append(cmd.max_ratio)
@@ -444,7 +442,8 @@ class TrialSummary:
             moves (its centre or rim faster than 1e-4 m/s; standing, it has no slip ratio).
         max_slip: Largest |slip ratio| per wheel.
         mean_slip_all: Mean |slip ratio| over all wheels and steps in contact.
-        slip_distance: ∫ Σ |rω − v| dt, the distance the wheel rims slid, in [m].
+        slip_distance: ∫ Σ |rω − v_t| dt over the wheels on the ground, the distance their
+            rims slid, in [m] (NaN where the backend gives no slip speed).
         energy: ∫ Σ |τ ω| dt in [J].
         angle_rms: Estimator RMS error per wheel (in contact) in [rad].
         qp_found_rate: Share of QP solves that found a distribution (1 without a QP).
@@ -557,7 +556,10 @@ def _summarise(
     torques = series.array("torques")
     rates = series.array("wheel_rates")
     energy = float(np.sum(np.abs(torques * rates)) * dt)
-    slip_distance = float(np.nansum(series.array("slip_speed")) * dt)
+    slip_speed = series.array("slip_speed")
+    slip_distance = (
+        float(np.nansum(slip_speed) * dt) if np.any(np.isfinite(slip_speed)) else math.nan
+    )
     true = series.array("true_angles")
     est = series.array("estimated_angles")
     err = np.where(contact & np.isfinite(true), est - true, np.nan)
@@ -738,9 +740,7 @@ def run_trial(
             controller_time += t3 - t2b
             physics_time += t4 - t3b
             solve_time += command.solve_time
-            series.record(
-                truth, measurement, estimate, command, world.side_points(), rover.wheel_radius
-            )
+            series.record(truth, measurement, estimate, command, world.side_points())
             travelled = float(truth.body_position[0]) - x0
             if progress is not None and k % _PROGRESS_STEPS == 0:
                 progress(min(max(travelled, 0.0), goal.distance), goal.distance)
