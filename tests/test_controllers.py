@@ -398,6 +398,28 @@ def test_traction_qp_gives_each_side_its_own_contact_angles() -> None:
     assert abs(np.sum(cmd.torques[3:])) < 1e-3 * r * ROVER.side_weight
 
 
+def test_traction_qp_holds_its_pose_over_a_reading_that_is_no_angle() -> None:
+    """A body pitch or joint angle past ±π (a corrupt 1e6 rad reading) is held over, as a
+    NaN is: the force model is given the last pose, not one turned a million radians."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(7)
+    first, later = _measurement(0.0, rng), _measurement(0.02, rng)
+    corrupt = replace(later, body_pitch=1e6, rocker_angles=np.array([1e6, later.rocker_angles[1]]))
+    held = replace(
+        later,
+        body_pitch=math.nan,
+        rocker_angles=np.array([math.nan, later.rocker_angles[1]]),
+    )
+    estimate = _estimate(np.full(6, 0.1))
+    torques = []
+    for second in (corrupt, held):
+        controller = make_controller("traction-qp", ROVER, 0.02)
+        controller.step(first, estimate, 0.05)
+        torques.append(controller.step(second, estimate, 0.05).torques)
+    np.testing.assert_array_equal(torques[0], torques[1])
+
+
 @pytest.mark.parametrize("name", CONTROLLERS.names())
 @pytest.mark.parametrize(
     "channel",

@@ -122,6 +122,23 @@ def test_a_corrupt_reading_burst_is_survived_quietly(
     np.testing.assert_array_less(rms[1], rms[0] + math.radians(0.1))
 
 
+@pytest.mark.parametrize("name", ["ekf", "ekf-map"])
+@pytest.mark.parametrize("corrupt", [1e308, 1e6])
+def test_a_speed_past_any_wheels_is_missing_even_without_the_gate(
+    name: str, corrupt: float, noisy_log: PairLog
+) -> None:
+    """With the outlier gate off, a speed of 1e308 m/s raised from inside ``ekf``'s mixture
+    (ValueError) and ``ekf-map``'s window (NumericalError): a speed past MAX_WHEEL_SPEED is
+    now missing, as NaN is, whatever the gate."""
+    ms = list(noisy_log.measurements())
+    for k in range(400, 403):
+        ms[k] = dataclasses.replace(ms[k], v_rear=corrupt)
+    est = PAIR_ESTIMATORS.make(name, 1.0, NOISE, outlier_sigmas=None)
+    outs = [est.step(m) for m in ms]
+    assert all(outs[k].status == EstimateStatus.DROPOUT for k in range(400, 403))
+    assert all(math.isfinite(o.gamma_rear) and math.isfinite(o.gamma_front) for o in outs)
+
+
 @pytest.mark.parametrize("name", PAIR_ESTIMATORS.names())
 def test_leading_dropouts_give_finite_output(name: str) -> None:
     est = make_pair_estimator(name, 1.0, NOISE)
@@ -1081,14 +1098,24 @@ def test_a_step_that_diverges_is_counted_once(
 
 @pytest.mark.parametrize("name", ["ekf", "ekf-map"])
 def test_a_numerical_breakdown_starts_afresh(name: str, planar_truth: PairTruth) -> None:
-    # A speed glitch of 10 km/s while the filter settles, which reaches the filter with the gate
-    # off: ekf-map aborted the whole run ("the rear wheel would move 200 m in one step"). With
-    # the gate on (since session 9 it tests the speeds while the filter settles too) the
+    # A speed glitch of 99 m/s while the filter settles, before 1 s without rows, which
+    # reaches the filter with the gate off: ekf-map aborted the whole run ("the rear wheel
+    # would move 99 m in one step"; a glitch past MAX_WHEEL_SPEED is missing, not a glitch).
+    # With the gate on (since session 9 it tests the speeds while the filter settles too) the
     # glitch is left out and nothing restarts.
     log = measure(planar_truth, NOISE, np.random.default_rng(0))
+    keep = np.r_[0:4, 54 : len(log)]  # rows 4–53 missing: 1 s without a row
     v_rear = log.v_rear.copy()
-    v_rear[3] = 1e4
-    glitched = dataclasses.replace(log, v_rear=v_rear)
+    v_rear[3] = 99.0
+    glitched = dataclasses.replace(
+        log,
+        t=log.t[keep],
+        pitch=log.pitch[keep],
+        v_rear=v_rear[keep],
+        v_front=log.v_front[keep],
+        gamma_rear=None if log.gamma_rear is None else log.gamma_rear[keep],
+        gamma_front=None if log.gamma_front is None else log.gamma_front[keep],
+    )
     gated = PAIR_ESTIMATORS.make(name, 1.0, NOISE.scaled(1.5))
     gated.run(glitched)
     assert gated.fresh_starts == 0  # type: ignore[attr-defined]
@@ -1097,7 +1124,8 @@ def test_a_numerical_breakdown_starts_afresh(name: str, planar_truth: PairTruth)
     result = est.run(glitched)
     assert est.fresh_starts >= 1  # type: ignore[attr-defined]
     late = slice(500, None)
-    err = np.sqrt(np.mean((result.gamma_front[late] - planar_truth.gamma_front[late]) ** 2))
+    truth = planar_truth.gamma_front[keep]
+    err = np.sqrt(np.mean((result.gamma_front[late] - truth[late]) ** 2))
     assert err < math.radians(5.0)
 
 

@@ -201,3 +201,13 @@ def test_a_horizon_keeps_every_cell_within_it_and_bounds_the_memory() -> None:
 def test_the_pair_filter_memory_has_a_horizon_of_50_wheelbases() -> None:
     est = ContactEKF(0.5, SensorNoise(0.01, 0.01))
     assert est.memory.horizon == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize(
+    ("cell", "horizon"), [(0.0, None), (math.nan, None), (0.01, math.nan), (0.01, -1.0)]
+)
+def test_the_memory_refuses_a_cell_or_horizon_that_is_no_length(
+    cell: float, horizon: float | None
+) -> None:
+    with pytest.raises(ConfigError, match="must be a length > 0"):
+        TerrainMemory(cell, horizon)

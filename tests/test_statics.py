@@ -235,7 +235,8 @@ def test_contact_points_lie_on_the_rim_below_the_normal() -> None:
         ([0.0, math.nan, 0.0], "finite"),
         ([0.0, math.inf, 0.0], "finite"),
         (["a", "b", "c"], "three numbers"),
-        ([0.0, 0.0, 1.6], r"within ±π/2 rad .*got \[0\.0, 0\.0, 1\.6\]; they look like degrees"),
+        ([0.0, 0.0, 1.6], r"within ±π/2 rad .*got \[0\.0, 0\.0, 1\.6\]$"),  # radians: no hint
+        ([0.0, 3.0, -1.58], r"got \[0\.0, 3\.0, -1\.58\]$"),
         ([0.0, 0.0, 20.0], "look like degrees"),
         ([0.0, -math.pi, 0.0], r"within ±π/2 rad"),
         ([0.0, 0.0, 120.0], r"the ground is under the wheels\), got \[0\.0, 0\.0, 120\.0\]$"),
@@ -271,10 +272,14 @@ def test_numpy_scalars_and_zero_d_arrays_are_numbers() -> None:
 
 
 def test_a_vertical_face_is_the_contact_angles_limit() -> None:
-    """±π/2 (the wheel against a vertical face) is accepted; the force model then finds a
-    distribution (before the check, 20 rad, a slope in degrees, was "optimal" too)."""
+    """±π/2 (the front wheel against a vertical face) is accepted, and the traction QP finds
+    a distribution there (before the check, 20 rad, a slope in degrees, was "optimal" too)."""
+    from traction.control.traction_qp import optimize_traction
+
     rover = RockerBogie.preset("fsrl-microrover")
     pose = rover.settled_pose()
     for limit in (0.5 * math.pi, -0.5 * math.pi):
         A, _ = equilibrium(rover, pose, [0.0, 0.0, limit])
         assert np.all(np.isfinite(A))
+    solution = optimize_traction(rover, pose, [0.0, 0.0, 0.5 * math.pi])
+    assert solution.found, solution.status

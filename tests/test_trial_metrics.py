@@ -70,7 +70,8 @@ def test_the_summary_s_figures_are_the_documented_ones() -> None:
     # pooled over wheels and steps in contact: 2.7 / 12 (not the mean of the wheels' means)
     assert s.mean_slip_all == pytest.approx(2.7 / 12, abs=1e-12)
     assert s.energy == pytest.approx(3 * (0.5 + 1.0) * 0.1, abs=1e-12)  # ∫Σ|τω|dt
-    assert s.slip_distance == pytest.approx(3 * 6 * 0.01 * 0.1, abs=1e-12)
+    # over the 14 wheel-steps on the ground (the backend's finite values off it left out)
+    assert s.slip_distance == pytest.approx(14 * 0.01 * 0.1, abs=1e-12)
     # RMS (not mean absolute) error in radians, over the steps in contact
     assert s.angle_rms[0] == pytest.approx(math.sqrt(0.0025 / 3), rel=1e-12)
     np.testing.assert_allclose(s.angle_rms[1:5], 0.0, atol=1e-12)

@@ -126,7 +126,7 @@ def validate_contact_angles(contact_angles: ArrayLike, gravity_angle: float = 0.
     if np.any(np.abs(gamma - gravity_angle) > 0.5 * math.pi):
         hint = (
             "; they look like degrees: pass radians (math.radians)"
-            if np.all(np.abs(gamma) < 90.0)
+            if np.any(np.abs(gamma) > math.pi) and np.all(np.abs(gamma) < 90.0)
             else ""
         )
         about = f" of the gravity angle {gravity_angle}" if gravity_angle else ""

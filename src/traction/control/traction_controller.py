@@ -172,10 +172,11 @@ class TractionQPController(Controller):
             held = self._pose[side]
             rocker = float(m.rocker_angles[side])
             bogie = float(m.bogie_angles[side])
+            # A reading that is not an angle (NaN, ±inf, past ±π: corrupt) is held over.
             self._pose[side] = SidePose(
-                m.body_pitch if math.isfinite(m.body_pitch) else held.body_pitch,
-                rocker if math.isfinite(rocker) else held.rocker_angle,
-                bogie if math.isfinite(bogie) else held.bogie_angle,
+                m.body_pitch if abs(m.body_pitch) <= math.pi else held.body_pitch,
+                rocker if abs(rocker) <= math.pi else held.rocker_angle,
+                bogie if abs(bogie) <= math.pi else held.bogie_angle,
             )
         # A non-finite estimate (estimators promise none; a caller's own might) is held over,
         # like the pose: the last finite angle, else the side's body pitch (flat ground).

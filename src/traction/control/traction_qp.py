@@ -848,8 +848,8 @@ class TractionOptimizer:
             net_force: Horizontal force to supply beyond gravity, positive forward, in [N].
 
         Raises:
-            ConfigError: only for malformed inputs (wrong shape, non-finite values); numerical
-                trouble is reported in the result's ``status``.
+            ConfigError: only for malformed inputs (wrong shape, non-finite values, contact
+                angles past ±π/2); numerical trouble is reported in the result's ``status``.
         """
         start = time.perf_counter()
         A, b = equilibrium(self.rover, pose, contact_angles, net_force)

@@ -14,7 +14,14 @@ from ..errors import ConfigError, MeasurementError
 from .log import PairEstimates, PairLog
 from .types import PairEstimate, PairMeasurement, SensorNoise
 
-__all__ = ["PairEstimator", "Progress", "check_time_stamp", "is_real_number", "with_progress"]
+__all__ = [
+    "PairEstimator",
+    "Progress",
+    "check_time_stamp",
+    "check_wheelbase",
+    "is_real_number",
+    "with_progress",
+]
 
 Progress = Callable[[int, int], None]
 """A progress callback, called with (rows done, rows in all)."""
@@ -55,6 +62,13 @@ def check_time_stamp(previous: float, t: float) -> None:
         )
 
 
+def check_wheelbase(wheelbase: object) -> None:
+    """Raise :class:`~traction.errors.ConfigError` unless ``wheelbase`` is a length > 0 in
+    [m] (for a subclass that uses it before ``super().__init__``)."""
+    if not (is_finite_number(wheelbase) and wheelbase > 0):  # type: ignore[operator]
+        raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
+
+
 class PairEstimator(abc.ABC):
     """Estimates the contact angles of a planar wheel pair from a stream of measurements.
 
@@ -79,8 +93,7 @@ class PairEstimator(abc.ABC):
     name: str = ""
 
     def __init__(self, wheelbase: float, noise: SensorNoise) -> None:
-        if not (is_finite_number(wheelbase) and wheelbase > 0):
-            raise ConfigError(f"wheelbase must be a positive length in [m], got {wheelbase!r}")
+        check_wheelbase(wheelbase)
         if not isinstance(noise, SensorNoise):
             raise ConfigError(f"noise must be a SensorNoise, got {type(noise).__name__}")
         self.wheelbase = float(wheelbase)

@@ -64,7 +64,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from ..checks import is_finite_number
 from ..errors import ConfigError
-from .base import check_time_stamp, is_real_number
+from .base import check_time_stamp, check_wheelbase, is_real_number
 from .budget import DistanceCount, ReadingBucket, reading_weakening
 from .gate import OutlierGate
 from .kalman import (
@@ -376,6 +376,7 @@ class ContactEKF(KalmanPairEstimator):
         #: not to read the memory this step.
         self._memory_weakening: float | None = 1.0
         self.odometry_std = odometry_std
+        check_wheelbase(wheelbase)  # (the memory's sizes need it before the base's check)
         self.memory = TerrainMemory(memory_cell * wheelbase, MEMORY_HORIZON * wheelbase)
         self.chord_std = chord_std
         #: The chord rule's count per distance (None: white; :attr:`chord_distance`).

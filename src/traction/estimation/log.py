@@ -648,10 +648,7 @@ def unit_warnings(log: PairLog) -> list[str]:
     for column in ("v_rear", "v_front"):
         warning = corrupt_speed_warning(log.t, getattr(log, column), column, 1.0)
         if warning is not None:
-            out.append(
-                f"{warning}: corrupt cells? The estimators' tests leave such readings out, "
-                "but blank them (a dropout) to be sure"
-            )
+            out.append(f"{warning}: corrupt cells? The estimators read them as missing")
     if np.all(log.dropout):
         out.append(
             "no row has a pitch and both speeds: every row is a dropout and nothing was estimated"

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import math
 
+from ..checks import is_finite_number
+from ..errors import ConfigError
+
 __all__ = ["MEMORY_HORIZON", "MemoryOffset", "TerrainMemory"]
 
 #: How far from where a wheel writes its memory keeps what it wrote, in wheelbases (of the
@@ -37,6 +40,12 @@ class TerrainMemory:
     """
 
     def __init__(self, cell: float, horizon: float | None = None) -> None:
+        if not (is_finite_number(cell) and cell > 0):
+            raise ConfigError(f"the memory's cell must be a length > 0 in [m], got {cell!r}")
+        if horizon is not None and not (is_finite_number(horizon) and horizon > 0):
+            raise ConfigError(
+                f"the memory's horizon must be a length > 0 in [m] or None, got {horizon!r}"
+            )
         self.cell = cell
         self.horizon = horizon
         #: The horizon in cells (None: no horizon).

@@ -249,8 +249,8 @@ class MeasurementStack:
                 spread = float(h @ P @ h)
             y = self.z[i] - self.hx[i]
             # A reading past 1e150 (a corrupt 1e308 wheel rate) is off the scale: inf, without
-            # numpy's overflow warning on the terminal.
-            ratio = y * y / (spread + self.var[i]) if abs(y) < 1e150 else math.inf
+            # numpy's overflow warning on the terminal (NaN stays NaN).
+            ratio = math.inf if abs(y) >= 1e150 else y * y / (spread + self.var[i])
             out[sensor] = max(ratio, out.get(sensor, ratio))
         return out
 

@@ -91,21 +91,21 @@ class PairMeasurement:
 def usable_readings(measurement: PairMeasurement) -> PairMeasurement:
     """``measurement`` with every reading that cannot be one as NaN: missing, as in a dropout
     (``measurement`` itself where there is none). A reading that is not a finite number
-    (±inf) cannot, nor can a pitch past ±π. The built-in estimators read their measurements
-    through it: an infinite pitch had ``flat`` report an infinite angle and ``ekf-paper`` a
-    NaN."""
+    (±inf) cannot, nor can a pitch past ±π or a speed past :data:`MAX_WHEEL_SPEED`. The
+    built-in estimators read their measurements through it: an infinite pitch had ``flat``
+    report an infinite angle and ``ekf-paper`` a NaN, and a 1e308 m/s speed broke ``ekf``
+    and ``ekf-map`` where their outlier gate was off."""
     m = measurement
     if not (
         abs(m.pitch) > math.pi  # (False for NaN)
-        or math.isinf(m.v_rear)
-        or math.isinf(m.v_front)
+        or abs(m.v_rear) > MAX_WHEEL_SPEED
+        or abs(m.v_front) > MAX_WHEEL_SPEED
         or math.isinf(m.pitch_rate)
     ):
         return m
     pitch = m.pitch if abs(m.pitch) <= math.pi else math.nan
-    v_rear, v_front, rate = (
-        v if math.isfinite(v) else math.nan for v in (m.v_rear, m.v_front, m.pitch_rate)
-    )
+    v_rear, v_front = (v if abs(v) <= MAX_WHEEL_SPEED else math.nan for v in (m.v_rear, m.v_front))
+    rate = m.pitch_rate if math.isfinite(m.pitch_rate) else math.nan
     return PairMeasurement(m.t, pitch, v_rear, v_front, rate)
 
 

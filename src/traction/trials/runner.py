@@ -556,7 +556,7 @@ def _summarise(
     torques = series.array("torques")
     rates = series.array("wheel_rates")
     energy = float(np.sum(np.abs(torques * rates)) * dt)
-    slip_speed = series.array("slip_speed")
+    slip_speed = np.where(contact, series.array("slip_speed"), np.nan)
     slip_distance = (
         float(np.nansum(slip_speed) * dt) if np.any(np.isfinite(slip_speed)) else math.nan
     )
