@@ -686,3 +686,277 @@ def test_a_random_pair_estimator_in_a_chain_is_seeded_through_it(side_truth: Sid
     a, b, other = run(0), run(0), run(1)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, other)
+
+
+# --- from a mutation review (session 32): each test kills a mutation the suite missed ---
+
+
+def _resplit(ms):
+    """The same drive with part of the body pitch moved into the rockers (from t = 1 s): the
+    rocker pitch (body + rocker), and so every link and wheel, is unchanged."""
+    out = []
+    for m in ms:
+        t = m.t
+        d = 0.05 * math.sin(2.0 * (t - 1.0)) if t > 1.0 else 0.0
+        dr = 0.1 * math.cos(2.0 * (t - 1.0)) if t > 1.0 else 0.0
+        out.append(
+            replace(
+                m,
+                body_pitch=m.body_pitch - d,
+                body_pitch_rate=m.body_pitch_rate - dr,
+                rocker_angles=m.rocker_angles + d,
+                rocker_rates=m.rocker_rates + dr,
+            )
+        )
+    return out
+
+
+@pytest.mark.parametrize("name", ["ekf", "kinematic"])
+def test_only_the_rocker_pitch_matters_not_how_it_splits_into_body_and_rocker(
+    name: str, side_truth: SideTruth
+) -> None:
+    """A side's links hang from the rocker: body pitch and rocker angle enter only through
+    their sum (and their rates through theirs). Moving pitch from the body into both rockers
+    changes no estimate."""
+    ms = side_measurements(side_truth, ROVER)[:300]
+    a, b = ESTIMATORS.make(name, ROVER, EXACT), ESTIMATORS.make(name, ROVER, EXACT)
+    for m, n in zip(ms, _resplit(ms), strict=True):
+        ea, eb = a.step(m), b.step(n)
+        np.testing.assert_allclose(eb.contact_angles, ea.contact_angles, atol=1e-9, rtol=0)
+
+
+def test_each_side_is_estimated_from_its_own_columns(side_truth: SideTruth) -> None:
+    """Left and right on different ground (the right side a second behind): each side's
+    estimates are those of a chain fed that side's columns on the left."""
+    ms = side_measurements(side_truth, ROVER)
+    lag = 50
+    both, solo = ESTIMATORS.make("ekf", ROVER, EXACT), ESTIMATORS.make("ekf", ROVER, EXACT)
+    for k in range(lag, 300):
+        m, late = ms[k], ms[k - lag]
+        mixed = replace(
+            m,
+            rocker_angles=np.array([0.0, 0.02]),
+            bogie_angles=np.array([m.bogie_angles[0], late.bogie_angles[1]]),
+            bogie_rates=np.array([m.bogie_rates[0], late.bogie_rates[1]]),
+            wheel_rates=np.concatenate([m.wheel_rates[:3], late.wheel_rates[3:]]),
+        )
+        right = replace(
+            mixed,
+            rocker_angles=mixed.rocker_angles[::-1].copy(),
+            bogie_angles=mixed.bogie_angles[::-1].copy(),
+            bogie_rates=mixed.bogie_rates[::-1].copy(),
+            rocker_rates=mixed.rocker_rates[::-1].copy(),
+            wheel_rates=np.concatenate([mixed.wheel_rates[3:], mixed.wheel_rates[:3]]),
+        )
+        e, s = both.step(mixed), solo.step(right)
+        np.testing.assert_array_equal(e.contact_angles[3:], s.contact_angles[:3])
+        np.testing.assert_array_equal(e.contact_angles[:3], s.contact_angles[3:])
+
+
+def test_a_bogie_whose_axles_are_not_level_is_solved_exactly() -> None:
+    """The pair's pitch is the bogie pitch plus the axle line's offset (``bogie_pair_offset``):
+    both presets have level bogie axles (offset 0), so a rover whose front axle sits 1 cm
+    above the middle one checks that the offset is applied."""
+    from traction.estimation import EstimateStatus
+    from traction.sim.planar import PlanarSide
+    from traction.sim.profiles import Sines
+
+    rover = replace(ROVER, front_axle=(ROVER.front_axle[0], ROVER.front_axle[1] + 0.01))
+    assert abs(rover.bogie_pair_offset) > 0.05
+    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
+    truth = PlanarSide(profile, rover).trajectory(np.arange(0.0, 4.0, 0.02), 0.05)
+    est = ESTIMATORS.make("kinematic", rover, EXACT)
+    outs = [est.step(m) for m in side_measurements(truth, rover)]
+    angles = np.array([o.contact_angles for o in outs])
+    ok = np.array([[s == EstimateStatus.OK for s in o.status] for o in outs])
+    want = np.concatenate([truth.contact_angles] * 2, axis=1)
+    assert ok.mean() > 0.9
+    assert np.max(np.abs(angles - want)[ok]) < 1e-6
+
+
+def test_a_wheel_standing_on_the_ground_stands_whatever_its_bogie_does() -> None:
+    """Encoders read the spin relative to the wheel's link: a rover standing still with its
+    bogie rocking reads the bogie's rate on the middle and front encoders and nothing on the
+    rear one (on the rocker). Every wheel is standing: the rear wheel's status says so."""
+    from traction.estimation import EstimateStatus, RoverMeasurement
+
+    est = ESTIMATORS.make("ekf", ROVER, EXACT)
+    for k in range(100):
+        t = 0.02 * k
+        b = 0.05 * math.sin(3.0 * t)
+        db = 0.15 * math.cos(3.0 * t)
+        m = RoverMeasurement(
+            t=t,
+            body_pitch=0.0,
+            body_pitch_rate=0.0,
+            rocker_angles=np.zeros(2),
+            bogie_angles=np.full(2, b),
+            wheel_rates=np.array([0.0, db, db, 0.0, db, db]),
+            rocker_rates=np.zeros(2),
+            bogie_rates=np.full(2, db),
+        )
+        e = est.step(m)
+    assert e.status[0] == EstimateStatus.STATIONARY
+    assert e.status[3] == EstimateStatus.STATIONARY
+
+
+def test_a_restarted_rear_filter_states_the_initial_spread_and_grows_from_the_restart() -> None:
+    """After a gap longer than the pair's, the rear filter starts again as at a start: until a
+    direction comes in (the fitted joint rates need a new window) its spread is the initial
+    one (10° for ``ekf``), not the spread it had before the gap; and its spread then grows
+    only with the travel since the restart, as in a filter that never saw the gap."""
+    from tests.test_chain import NOISY, _noisy
+    from traction.estimation import EstimateStatus
+    from traction.sim.planar import PlanarSide
+    from traction.sim.profiles import Sines
+
+    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
+    truth = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 20.0, 0.02), 0.05)
+    ms = _noisy(side_measurements(truth, ROVER), 0)
+    nan2 = np.full(2, math.nan)
+    blank = {
+        "body_pitch": math.nan,
+        "body_pitch_rate": math.nan,
+        "rocker_angles": nan2,
+        "bogie_angles": nan2,
+        "wheel_rates": np.full(6, math.nan),
+    }
+    est = ESTIMATORS.make("ekf", ROVER, NOISY)
+    out = [est.step(replace(m, **blank) if 500 <= k < 850 else m) for k, m in enumerate(ms)]
+    assert out[850].status[0] == EstimateStatus.RESTARTED
+    assert out[499].contact_angle_std[0] < math.radians(3.0)
+    assert out[850].contact_angle_std[0] == pytest.approx(math.radians(10.0))
+    assert out[850].contact_angle_std[3] == pytest.approx(math.radians(10.0))
+    # The next row grows the spread by one row's travel, not by the 7 s of the gap.
+    assert out[851].contact_angle_std[0] == pytest.approx(math.radians(10.0), abs=math.radians(0.2))
+
+
+def _still(t: float, pitch: float = 0.0, rates=(0.0,) * 6, gyro: bool = True):
+    from traction.estimation import RoverMeasurement
+
+    return RoverMeasurement(
+        t=t,
+        body_pitch=pitch,
+        body_pitch_rate=0.0 if gyro else math.nan,
+        rocker_angles=np.zeros(2),
+        bogie_angles=np.zeros(2),
+        wheel_rates=np.array(rates, float),
+        rocker_rates=np.zeros(2),
+        bogie_rates=np.zeros(2),
+    )
+
+
+def test_standing_on_a_slope_the_rear_wheel_takes_the_body_pitch() -> None:
+    """With no direction to go by (standing still from the start) the rear angle is the
+    flat-ground guess, the body pitch: on a 10° slope, 10°."""
+    est = ESTIMATORS.make("ekf", ROVER, EXACT)
+    for k in range(20):
+        e = est.step(_still(0.02 * k, math.radians(10.0)))
+    assert e.contact_angles[0] == pytest.approx(math.radians(10.0))
+    assert e.contact_angles[3] == pytest.approx(math.radians(10.0))
+
+
+@pytest.mark.parametrize("speed", [0.05, -0.05])
+def test_the_rear_wheel_is_not_standing_while_the_middle_wheel_rolls(speed: float) -> None:
+    """The stop test needs the rear and the middle wheel both standing, either way of travel:
+    a rear encoder reading nothing while the middle wheel rolls is no stop."""
+    from traction.estimation import EstimateStatus
+
+    w = speed / ROVER.wheel_radius
+    est = ESTIMATORS.make("ekf", ROVER, EXACT)
+    for k in range(50):
+        e = est.step(_still(0.02 * k, rates=(0.0, w, w, 0.0, w, w)))
+    assert e.status[0] != EstimateStatus.STATIONARY
+    assert e.status[3] != EstimateStatus.STATIONARY
+
+
+def test_without_a_gyro_no_direction_is_taken_before_the_body_rate_fit_is_full() -> None:
+    """No gyro, encoder rates given: the joint rates are measured from the first row but the
+    body rate is a line fit, far noisier than stated over its first samples; the rear filter
+    keeps its prior (10° for ``ekf``) until that fit's window has filled (0.2 s)."""
+    noise = replace(EXACT, pitch_rate_std=None)
+    est = ESTIMATORS.make("ekf", ROVER, noise)
+    w = 0.05 / ROVER.wheel_radius
+    stds = [
+        est.step(_still(0.02 * k, rates=(w,) * 6, gyro=False)).contact_angle_std[0]
+        for k in range(8)
+    ]
+    np.testing.assert_allclose(stds[1:], math.radians(10.0), atol=math.radians(0.1))
+
+
+def test_the_rear_spread_grows_over_a_rear_encoder_dropout() -> None:
+    """The rear angle's variance grows with the rear wheel's travel; a second without its
+    encoder (the rear speed missing) leaves a gap that the next row covers: the spread stated
+    then is about twice the spread before the dropout, not one row's growth."""
+    from tests.test_chain import NOISY, _noisy
+    from traction.sim.planar import PlanarSide
+    from traction.sim.profiles import Sines
+
+    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
+    truth = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 6.0, 0.02), 0.05)
+    est = ESTIMATORS.make("ekf", ROVER, NOISY)
+    out = []
+    for k, m in enumerate(_noisy(side_measurements(truth, ROVER), 0)[:260]):
+        if 200 <= k < 250:
+            w = m.wheel_rates.copy()
+            w[[0, 3]] = math.nan
+            m = replace(m, wheel_rates=w)
+        out.append(est.step(m))
+    before, after = out[199].contact_angle_std[0], out[250].contact_angle_std[0]
+    assert after > 1.5 * before, (math.degrees(before), math.degrees(after))
+
+
+def test_a_run_of_two_spikes_is_left_out_and_a_run_of_three_is_a_change_of_level() -> None:
+    """``_SPIKE_RUN`` (2): two outlying samples in a row are spikes, left out of the fit; a
+    third in a row makes the run a change of level, from which the window restarts."""
+    from traction.estimation.chain import RateFit
+
+    std = math.radians(0.1)
+    two = RateFit(std)
+    for k in range(40):
+        a = 20.0 * std if k in (20, 21) else 0.0
+        rate, _ = two.update(0.02 * k, a, math.nan, None)
+    assert two.spikes == 2
+    assert rate == pytest.approx(0.0, abs=1e-9)  # the flat line, untouched by the spikes
+    three = RateFit(std)
+    for k in range(23):
+        three.update(0.02 * k, 20.0 * std if k >= 20 else 0.0, math.nan, None)
+    assert three.spikes == 0
+    assert three._fit.predict(0.44)[0] == pytest.approx(20.0 * std)  # type: ignore[index]
+
+
+def test_reset_forgets_a_stop_and_the_gate_s_count(side_truth: SideTruth) -> None:
+    """reset() forgets everything: after a drive that ends rocking on the spot (directions
+    gated) and then standing 2 s (a stop), a reset chain gives what a new one gives."""
+    from tests.test_chain import NOISY, _noisy, _rocking
+
+    ms = _noisy(side_measurements(side_truth, ROVER), 0)
+    rocking = _rocking(ms[150], 2.0, pitch_lag=1)
+    standing = [
+        replace(rocking[-1], t=rocking[-1].t + 0.02 * (k + 1), wheel_rates=np.zeros(6))
+        for k in range(100)
+    ]
+    used = ESTIMATORS.make("ekf", ROVER, NOISY)
+    for m in ms[:150] + rocking + standing:
+        used.step(m)
+    assert sum(side.gated for side in used.sides) > 0  # type: ignore[attr-defined]
+    used.reset()
+    assert [side.gated for side in used.sides] == [0, 0]  # type: ignore[attr-defined]
+    fresh = ESTIMATORS.make("ekf", ROVER, NOISY)
+    later = standing[-1].t + 0.02  # the clock runs on through the reset
+    for m in side_measurements(side_truth, ROVER)[:100]:  # measured rates: directions at once
+        m = replace(m, t=m.t + later)
+        a, b = used.step(m), fresh.step(m)
+        np.testing.assert_array_equal(a.contact_angles, b.contact_angles)
+        assert a.status == b.status
+
+
+def test_rate_fit_clear_forgets_the_last_measured_rate_s_spread() -> None:
+    """After clear() the first rate without a measurement or a fit has the initial spread, not
+    the last measured rate's (which clear() kept)."""
+    fit = RateFit(0.01)
+    first = fit.update(0.0, 0.0, math.nan, None)
+    for k in range(20):
+        fit.update(0.02 * k, 0.001 * k, 0.3, 0.123)
+    fit.clear()
+    assert fit.update(1.0, 0.0, math.nan, None) == first

@@ -547,3 +547,166 @@ def test_a_stall_keeps_a_pushing_speed_integral() -> None:
             m = RoverMeasurement(k * DT, 0.0, 0.0, np.zeros(2), np.zeros(2), np.zeros(6))
             outputs[observer].append(controller.step(m, estimate, 0.04).net_force)
     assert outputs[True] == outputs[False]
+
+
+# --- from a mutation review (session 32): each test kills a mutation the suite missed ---
+
+
+@pytest.mark.parametrize(("face_deg", "found"), [(60.3, True), (60.8, False)])
+def test_the_search_covers_the_partial_last_step_up_to_max_angle_and_no_further(
+    face_deg: float, found: bool
+) -> None:
+    """The grid runs up to max_angle in magnitude: a root in the last, partial step (60°..60.5°)
+    is found, and one beyond max_angle is not."""
+    face = math.radians(face_deg)
+    T, _ = _static_side(np.array([0.0, 0.0, face]), 2.0, 2)
+    got = stalled_contact_angle(
+        ROVER, POSE, np.zeros(3), T, 2, max_angle=math.radians(60.5), resolution=math.radians(1.0)
+    )
+    if found:
+        assert got is not None and got.angle == pytest.approx(face, abs=1e-6)
+    else:
+        assert got is None
+
+
+def _roll(observer: StallObserver, speed: float, distance: float) -> None:
+    """Roll at ``speed`` [m/s] (every wheel turning with it, no torques) for ``distance`` [m]."""
+    rates = np.full(6, speed / ROVER.wheel_radius)
+    for _ in range(round(distance / (abs(speed) * DT))):
+        observer.update((POSE, POSE), np.zeros(6), rates, np.zeros(6), speed, speed)
+
+
+def _face_torques(wheel: int, angle: float, push: float = 2.0) -> np.ndarray:
+    truth = np.where(np.arange(3) == wheel, angle, 0.0)
+    T, _ = _static_side(truth, push, wheel)
+    return T * ROVER.wheel_radius
+
+
+def test_each_side_is_solved_from_its_own_torques() -> None:
+    """The left side stands at a 60° face, the right side on flat ground barely pushing: only
+    the left side's angle changes."""
+    face = math.radians(60.0)
+    torques = np.concatenate([_face_torques(2, face), np.full(3, 1e-4)])
+    observer = StallObserver(ROVER, DT, hold_time=0.1)
+    for _ in range(5):
+        out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, 0.04, 0.0)
+    assert observer.active == (True, True)
+    assert out[2] == pytest.approx(face, abs=1e-6)
+    np.testing.assert_array_equal(out[3:], np.zeros(3))
+    assert observer.faces[1] == ()
+
+
+def test_a_stall_lasts_until_the_median_wheel_has_rolled() -> None:
+    """One wheel spinning in place (slipping at the face) does not end the stall: the median
+    wheel has not rolled."""
+    face = math.radians(60.0)
+    torques = np.tile(_face_torques(2, face), 2)
+    observer = StallObserver(ROVER, DT, hold_time=0.1)
+    for _ in range(5):
+        observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, 0.04, 0.0)
+    assert observer.active == (True, True)
+    spinning = np.array([0.0, 0.0, 5.0, 0.0, 0.0, 5.0])  # [rad/s]: 4 radii in 40 steps
+    for _ in range(40):
+        out = observer.update((POSE, POSE), np.zeros(6), spinning, torques, 0.04, 0.0)
+    assert observer.active == (True, True)
+    assert out[2] == pytest.approx(face, abs=1e-6)
+
+
+def test_a_reversing_stall_ends_after_rolling_back_and_survives_a_dropout() -> None:
+    """Reversing: the stall ends once the median wheel has rolled a wheel radius backwards; an
+    encoder dropout in between neither ends it nor stops the count."""
+    face = math.radians(-50.0)
+    torques = np.tile(_face_torques(0, face, push=-2.0), 2)
+    observer = StallObserver(ROVER, DT, hold_time=0.1)
+    for _ in range(5):
+        out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, -0.04, 0.0)
+    assert observer.active == (True, True)
+    assert out[0] == pytest.approx(face, abs=1e-6)
+    dropped = np.full(6, math.nan)
+    observer.update((POSE, POSE), np.zeros(6), dropped, torques, -0.04, math.nan)
+    assert observer.active == (True, True)
+    rates = np.full(6, -0.04 / ROVER.wheel_radius)
+    steps = 0
+    while observer.active[0] and steps < 200:
+        observer.update((POSE, POSE), np.zeros(6), rates, torques, -0.04, -0.04)
+        steps += 1
+    assert steps == math.ceil(ROVER.wheel_radius / (0.04 * DT) - 1e-9)
+
+
+def test_a_face_met_reversing_is_remembered_at_the_rear_wheel_by_signed_odometry() -> None:
+    """Odometry integrates the signed speed: 0.04 m backwards, then a reversing stall puts
+    the face at the rear wheel, 0.04 m behind where it stood at the start. reset() forgets
+    the odometry: the same stall after it is remembered from zero again."""
+    rear_x = float(ROVER.side_geometry(POSE).axles[0, 0])
+    torques = np.tile(_face_torques(0, math.radians(-50.0), push=-2.0), 2)
+    observer = StallObserver(ROVER, DT, hold_time=0.1)
+    for expected in (rear_x - 0.04, rear_x):
+        _roll(observer, -0.04, 0.04) if expected != rear_x else None
+        for _ in range(5):
+            observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, -0.04, 0.0)
+        assert observer.faces[0] == (pytest.approx(expected, abs=1e-9),)
+        observer.reset()
+
+
+def test_the_face_tolerance_grows_with_the_path_travelled_either_way() -> None:
+    """The odometry's error grows with the path, not the net distance: after a metre back and
+    a metre forth the middle wheel, 5 cm off the front wheel's face by odometry, is put on it
+    (tolerance 0.1 × path), though 0.1 × the net distance would not reach it."""
+    face = math.radians(60.0)
+    observer = StallObserver(ROVER, DT, hold_time=0.1, face_tolerance=0.0, odometry_slip=0.1)
+    for _ in range(5):
+        observer.update(
+            (POSE, POSE), np.zeros(6), np.zeros(6), np.tile(_face_torques(2, face), 2), 0.04, 0.0
+        )
+    assert len(observer.faces[0]) == 1
+    _roll(observer, 0.04, 0.14 + 0.05)  # the middle wheel 5 cm past the face
+    _roll(observer, -0.04, 1.0)
+    _roll(observer, 0.04, 1.0)
+    assert observer.active == (False, False)
+    for _ in range(5):
+        out = observer.update(
+            (POSE, POSE), np.zeros(6), np.zeros(6), np.tile(_face_torques(1, face), 2), 0.04, 0.0
+        )
+    assert observer.active == (True, True)
+    assert out[1] == pytest.approx(face, abs=1e-6)
+    assert len(observer.faces[0]) == 1  # the remembered face, not a new one
+
+
+def test_a_wheel_starting_to_roll_back_ends_the_solving_of_a_reversing_stall() -> None:
+    """Reversing: a reading far outside the window's noise (a wheel starting to roll backwards)
+    means statics no longer holds; the last solved angle is kept, not re-solved from this
+    step's torques."""
+    face = math.radians(-50.0)
+    observer = StallObserver(ROVER, DT, hold_time=0.5)
+    torques = np.tile(_face_torques(0, face, push=-2.0), 2)
+    for _ in range(25):
+        out = observer.update((POSE, POSE), np.zeros(6), np.zeros(6), torques, -0.04, 0.0)
+    assert out[0] == pytest.approx(face, abs=1e-6)
+    other = np.tile(_face_torques(0, math.radians(-40.0), push=-2.0), 2)
+    starting = np.zeros(6)
+    starting[[0, 3]] = -1.0  # [rad/s]
+    out = observer.update((POSE, POSE), np.zeros(6), starting, other, -0.04, 0.0)
+    assert observer.active == (True, True)
+    assert out[0] == pytest.approx(face, abs=1e-6)
+
+
+def test_the_tolerance_grows_only_with_the_path_since_the_face_was_met() -> None:
+    """After a metre of driving, a face met; 0.5 m of path later every wheel stands beyond the
+    tolerance r + 0.25 × 0.5 m of it (the rear wheel 0.22 m past it): a new face at the front
+    wheel, not the old one (the metre before the face does not count)."""
+    face = math.radians(60.0)
+    observer = StallObserver(ROVER, DT, hold_time=0.1)
+    _roll(observer, 0.04, 1.0)
+    for _ in range(5):
+        observer.update(
+            (POSE, POSE), np.zeros(6), np.zeros(6), np.tile(_face_torques(2, face), 2), 0.04, 0.0
+        )
+    assert len(observer.faces[0]) == 1
+    _roll(observer, 0.04, 0.5)
+    assert observer.active == (False, False)
+    for _ in range(5):
+        out = observer.update(
+            (POSE, POSE), np.zeros(6), np.zeros(6), np.tile(_face_torques(2, face), 2), 0.04, 0.0
+        )
+    assert out[2] == pytest.approx(face, abs=1e-6)
+    assert len(observer.faces[0]) == 2

@@ -71,12 +71,13 @@ class RateFit:
 
     def __init__(self, angle_std: float) -> None:
         self._fit = LineFit(_RATE_WINDOW, angle_std)
+        self._initial_std = angle_std / _RATE_WINDOW  # [rad/s], before any rate is known
         self._held: list[tuple[float, float]] = []  # the current run of spikes
         self._screened = False
         #: Angle samples left out of the fit as spikes since the last :meth:`clear`.
         self.spikes = 0
         self._last = 0.0
-        self._last_std = angle_std / _RATE_WINDOW
+        self._last_std = self._initial_std
         #: Whether the last value was measured or fitted over a full window: a fit over the
         #: first few samples is far noisier than the chain's pair noise assumes, and a spike in
         #: them makes a rate of tens of degrees per second. The window is full once its samples
@@ -91,6 +92,7 @@ class RateFit:
         self._screened = False  # whether the window's first samples were tested
         self.spikes = 0
         self._last = 0.0
+        self._last_std = self._initial_std  # (a measured rate's std was kept before)
         self.full = False
 
     def _add(self, t: float, angle: float) -> None:

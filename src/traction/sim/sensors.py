@@ -83,13 +83,13 @@ class FaultSpec:
     def __post_init__(self) -> None:
         for name in ("dropout_rate", "spike_rate"):
             v = getattr(self, name)
-            if not 0.0 <= v < 1.0:
-                raise ConfigError(f"faults.{name} must be in [0, 1), got {v}")
-        if not (math.isfinite(self.spike_size) and self.spike_size >= 0):
+            if not (is_finite_number(v) and 0.0 <= v < 1.0):
+                raise ConfigError(f"faults.{name} must be a number in [0, 1), got {v!r}")
+        if not (is_finite_number(self.spike_size) and self.spike_size >= 0):
             raise ConfigError(
-                f"faults.spike_size must be a finite number >= 0, got {self.spike_size}"
+                f"faults.spike_size must be a finite number >= 0, got {self.spike_size!r}"
             )
-        if not math.isfinite(self.stuck_after):
+        if not is_finite_number(self.stuck_after):
             raise ConfigError(
                 f"faults.stuck_after must be a finite time in [s], got {self.stuck_after}"
             )
