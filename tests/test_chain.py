@@ -111,57 +111,31 @@ def test_contract(name: str, side_truth: SideTruth) -> None:
         assert EstimateStatus.DROPOUT in runs[0][50].status
 
 
-@pytest.mark.parametrize("name", ESTIMATORS.names())
-@pytest.mark.parametrize("corrupt", [1e308, -1e308, 1e20])
-@pytest.mark.parametrize("wheel", [0, 1, 2])
-def test_a_corrupt_wheel_rate_burst_is_survived_quietly(
-    name: str, corrupt: float, wheel: int, side_truth: SideTruth
-) -> None:
-    """Three samples of an absurd wheel rate (a corrupt log cell, 1e308 rad/s) on one wheel:
-    finite estimates throughout, no numpy warning on the terminal (the innovation test
-    overflowed), and the estimates of the last 3 s are as good as without the burst."""
-    import warnings
-
-    clean = _noisy(side_measurements(side_truth, ROVER), seed=5)
-    burst = list(clean)
-    for k in range(100, 103):
-        rates = burst[k].wheel_rates.copy()
-        rates[wheel] = corrupt
-        burst[k] = replace(burst[k], wheel_rates=rates)
-    truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
-    rms = []
-    for ms in (clean, burst):
-        est = ESTIMATORS.make_seeded(0, name, ROVER, NOISY)
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            outs = [est.step(m) for m in ms]
-        for out in outs:
-            check_estimate(name, out)
-        angles = np.array([o.contact_angles for o in outs])
-        rms.append(float(np.sqrt(np.mean((angles[-150:] - truth[-150:]) ** 2))))
-    assert rms[1] <= rms[0] + math.radians(0.2), np.degrees(rms)
+#: Corrupt readings, three samples each: (channel, index in its array, value).
+_CORRUPT_BURSTS = [
+    *(("wheel_rates", wheel, value) for wheel in (0, 1, 2) for value in (1e308, -1e308, 1e20)),
+    ("body_pitch", 0, math.inf),
+    ("body_pitch", 0, 1e6),
+    ("rocker_angles", 0, 1e308),
+    ("bogie_angles", 0, -math.inf),
+    ("bogie_angles", 0, -1e20),
+    ("body_pitch_rate", 0, math.inf),
+    ("rocker_rates", 0, -math.inf),
+]
 
 
 @pytest.mark.parametrize("name", ESTIMATORS.names())
-@pytest.mark.parametrize(
-    ("channel", "corrupt"),
-    [
-        ("body_pitch", math.inf),
-        ("body_pitch", 1e6),
-        ("rocker_angles", 1e308),
-        ("bogie_angles", -math.inf),
-        ("bogie_angles", -1e20),
-        ("body_pitch_rate", math.inf),
-        ("rocker_rates", -math.inf),
-    ],
-)
-def test_a_corrupt_angle_or_rate_burst_is_survived_quietly(
-    name: str, channel: str, corrupt: float, side_truth: SideTruth
+@pytest.mark.parametrize(("channel", "index", "corrupt"), _CORRUPT_BURSTS)
+def test_a_corrupt_reading_burst_is_survived_quietly(
+    name: str, channel: str, index: int, corrupt: float, side_truth: SideTruth
 ) -> None:
-    """Three samples of an angle past ±π or a rate that is not finite (corrupt readings):
-    read as missing. Before, an infinite pitch or joint angle raised ValueError in most
-    chains and gave ``flat`` an infinite angle, and a 1e6 rad pitch threw ``ekf-paper``'s
-    rear wheels off for good."""
+    """Three samples of a reading that cannot be one (a wheel past 100 m/s, an angle past ±π,
+    a rate that is not finite) are missing, as in a dropout: finite estimates throughout, no
+    numpy warning on the terminal, and the last 3 s as good as without the burst. Before, a
+    1e308 rad/s middle wheel threw the chain's odometry and rear memory off (12.9° against
+    0.9°), an infinite pitch or joint angle raised ValueError in most chains and gave
+    ``flat`` an infinite angle, and a 1e6 rad pitch threw ``ekf-paper``'s rear wheels off for
+    good."""
     import warnings
 
     clean = _noisy(side_measurements(side_truth, ROVER), seed=5)
@@ -172,7 +146,7 @@ def test_a_corrupt_angle_or_rate_burst_is_survived_quietly(
             burst[k] = replace(m, **{channel: corrupt})
         else:
             values = getattr(m, channel).copy()
-            values[0] = corrupt
+            values[index] = corrupt
             burst[k] = replace(m, **{channel: values})
     truth = np.concatenate([side_truth.contact_angles] * 2, axis=1)
     rms = []
