@@ -610,6 +610,13 @@ def test_the_rear_filter_starts_again_after_a_gap() -> None:
     angles = np.array([o.contact_angles for o in out[850:900]])
     error = np.degrees(np.abs(angles[:, [0, 3]] - truth.contact_angles[850:900, [0]]))
     assert float(error.max()) < 10.0
+    # As at a start: until a direction comes in (the fitted joint rates need a new window)
+    # its spread is the initial one (10° for ekf), not the one before the gap; and it then
+    # grows by one row's travel, not by the 7 s of the gap (a mutation review's cases).
+    assert out[499].contact_angle_std[0] < math.radians(3.0)
+    assert out[850].contact_angle_std[0] == pytest.approx(math.radians(10.0))
+    assert out[850].contact_angle_std[3] == pytest.approx(math.radians(10.0))
+    assert out[851].contact_angle_std[0] == pytest.approx(math.radians(10.0), abs=math.radians(0.2))
 
 
 def test_a_misspelt_pair_setting_is_named_with_its_close_match() -> None:
@@ -731,9 +738,6 @@ def test_a_bogie_whose_axles_are_not_level_is_solved_exactly() -> None:
     """The pair's pitch is the bogie pitch plus the axle line's offset (``bogie_pair_offset``):
     both presets have level bogie axles (offset 0), so a rover whose front axle sits 1 cm
     above the middle one checks that the offset is applied."""
-    from traction.estimation import EstimateStatus
-    from traction.sim.planar import PlanarSide
-    from traction.sim.profiles import Sines
 
     rover = replace(ROVER, front_axle=(ROVER.front_axle[0], ROVER.front_axle[1] + 0.01))
     assert abs(rover.bogie_pair_offset) > 0.05
@@ -752,7 +756,6 @@ def test_a_wheel_standing_on_the_ground_stands_whatever_its_bogie_does() -> None
     """Encoders read the spin relative to the wheel's link: a rover standing still with its
     bogie rocking reads the bogie's rate on the middle and front encoders and nothing on the
     rear one (on the rocker). Every wheel is standing: the rear wheel's status says so."""
-    from traction.estimation import EstimateStatus, RoverMeasurement
 
     est = ESTIMATORS.make("ekf", ROVER, EXACT)
     for k in range(100):
@@ -774,39 +777,7 @@ def test_a_wheel_standing_on_the_ground_stands_whatever_its_bogie_does() -> None
     assert e.status[3] == EstimateStatus.STATIONARY
 
 
-def test_a_restarted_rear_filter_states_the_initial_spread_and_grows_from_the_restart() -> None:
-    """After a gap longer than the pair's, the rear filter starts again as at a start: until a
-    direction comes in (the fitted joint rates need a new window) its spread is the initial
-    one (10° for ``ekf``), not the spread it had before the gap; and its spread then grows
-    only with the travel since the restart, as in a filter that never saw the gap."""
-    from tests.test_chain import NOISY, _noisy
-    from traction.estimation import EstimateStatus
-    from traction.sim.planar import PlanarSide
-    from traction.sim.profiles import Sines
-
-    profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
-    truth = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 20.0, 0.02), 0.05)
-    ms = _noisy(side_measurements(truth, ROVER), 0)
-    nan2 = np.full(2, math.nan)
-    blank = {
-        "body_pitch": math.nan,
-        "body_pitch_rate": math.nan,
-        "rocker_angles": nan2,
-        "bogie_angles": nan2,
-        "wheel_rates": np.full(6, math.nan),
-    }
-    est = ESTIMATORS.make("ekf", ROVER, NOISY)
-    out = [est.step(replace(m, **blank) if 500 <= k < 850 else m) for k, m in enumerate(ms)]
-    assert out[850].status[0] == EstimateStatus.RESTARTED
-    assert out[499].contact_angle_std[0] < math.radians(3.0)
-    assert out[850].contact_angle_std[0] == pytest.approx(math.radians(10.0))
-    assert out[850].contact_angle_std[3] == pytest.approx(math.radians(10.0))
-    # The next row grows the spread by one row's travel, not by the 7 s of the gap.
-    assert out[851].contact_angle_std[0] == pytest.approx(math.radians(10.0), abs=math.radians(0.2))
-
-
 def _still(t: float, pitch: float = 0.0, rates=(0.0,) * 6, gyro: bool = True):
-    from traction.estimation import RoverMeasurement
 
     return RoverMeasurement(
         t=t,
@@ -834,7 +805,6 @@ def test_standing_on_a_slope_the_rear_wheel_takes_the_body_pitch() -> None:
 def test_the_rear_wheel_is_not_standing_while_the_middle_wheel_rolls(speed: float) -> None:
     """The stop test needs the rear and the middle wheel both standing, either way of travel:
     a rear encoder reading nothing while the middle wheel rolls is no stop."""
-    from traction.estimation import EstimateStatus
 
     w = speed / ROVER.wheel_radius
     est = ESTIMATORS.make("ekf", ROVER, EXACT)
@@ -862,9 +832,6 @@ def test_the_rear_spread_grows_over_a_rear_encoder_dropout() -> None:
     """The rear angle's variance grows with the rear wheel's travel; a second without its
     encoder (the rear speed missing) leaves a gap that the next row covers: the spread stated
     then is about twice the spread before the dropout, not one row's growth."""
-    from tests.test_chain import NOISY, _noisy
-    from traction.sim.planar import PlanarSide
-    from traction.sim.profiles import Sines
 
     profile = Sines.of([0.02, 0.006], [0.9, 0.37], [0.0, 1.0])
     truth = PlanarSide(profile, ROVER).trajectory(np.arange(0.0, 6.0, 0.02), 0.05)
@@ -902,7 +869,6 @@ def test_a_run_of_two_spikes_is_left_out_and_a_run_of_three_is_a_change_of_level
 def test_reset_forgets_a_stop_and_the_gate_s_count(side_truth: SideTruth) -> None:
     """reset() forgets everything: after a drive that ends rocking on the spot (directions
     gated) and then standing 2 s (a stop), a reset chain gives what a new one gives."""
-    from tests.test_chain import NOISY, _noisy, _rocking
 
     ms = _noisy(side_measurements(side_truth, ROVER), 0)
     rocking = _rocking(ms[150], 2.0, pitch_lag=1)
