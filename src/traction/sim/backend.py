@@ -37,7 +37,9 @@ class Backend(abc.ABC):
 
     @abc.abstractmethod
     def truth(self) -> Truth:
-        """The ground truth at the current state."""
+        """The ground truth at the current state (the trial's figures come from it: its
+        ``slip`` and ``in_contact`` make the mean slip; without a ``slip_speed`` the trial's
+        ``slip_distance`` is NaN)."""
 
     @abc.abstractmethod
     def sensor_noise(self) -> RoverNoise:
