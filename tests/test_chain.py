@@ -120,6 +120,7 @@ _CORRUPT_BURSTS = [
     ("bogie_angles", 0, -math.inf),
     ("bogie_angles", 0, -1e20),
     ("body_pitch_rate", 0, math.inf),
+    ("body_pitch_rate", 0, 1e20),
     ("rocker_rates", 0, -math.inf),
 ]
 

@@ -1171,3 +1171,25 @@ def test_corrupt_speed_cells_are_warned_of_quietly(
     np.testing.assert_allclose(noise(text), noise(clean), rtol=0.02)
     estimates = np.loadtxt(out, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
     assert np.all(np.isfinite(estimates))
+
+
+def test_a_corrupt_pitch_rate_is_warned_of_and_does_not_hang(
+    tmp_path: Path, noisy_log: PairLog
+) -> None:
+    """Three pitch-rate cells of 1e308 rad/s: the pitch-rate units check integrated them to
+    inf, and least squares on that column never returned (LAPACK looped: `traction estimate`
+    hung). Run in a child process with a time limit, so that a hang fails the test."""
+    rate = np.gradient(noisy_log.pitch, noisy_log.t)
+    rate[300:303] = 1e308
+    path = tmp_path / "rate.csv"
+    dataclasses.replace(noisy_log, pitch_rate=rate).to_csv(path)
+    done = subprocess.run(
+        [sys.executable, "-m", "traction", "estimate", str(path), "-e", "ekf", "-l", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "3 pitch_rate cell(s) are past 100 rad/s" in done.stdout
+    assert "read them as missing" in done.stdout

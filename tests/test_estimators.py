@@ -88,6 +88,7 @@ def test_contract(name: str, noisy_log: PairLog) -> None:
         ("v_rear", 50.0),
         ("v_front", 50.0),
         ("pitch_rate", math.inf),
+        ("pitch_rate", 1e308),
     ],
 )
 def test_a_corrupt_reading_burst_is_survived_quietly(

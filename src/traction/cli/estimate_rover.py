@@ -31,6 +31,7 @@ from ..estimation.log import (
     MAX_ANGLE_NOISE,
     MIN_ROWS_FOR_NOISE,
     FloatArray,
+    corrupt_rate_warning,
     corrupt_speed_warning,
     pitch_unit_warnings,
     white_noise_std,
@@ -242,6 +243,10 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie, track: TrackCheck) -> list
         warning = corrupt_speed_warning(
             log.t, log.wheel_rates[:, k], f"omega_{wheel}", rover.wheel_radius
         )
+        if warning is not None:
+            out.append(f"{warning}: corrupt cells? The estimators read them as missing")
+    if log.pitch_rate is not None:
+        warning = corrupt_rate_warning(log.t, log.pitch_rate, "pitch_rate")
         if warning is not None:
             out.append(f"{warning}: corrupt cells? The estimators read them as missing")
     for k, side in enumerate(SIDES):

@@ -36,7 +36,7 @@ from .kinematic import LineFit
 from .memory import MEMORY_HORIZON, TerrainMemory
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .stops import StopDetector
-from .types import MAX_WHEEL_SPEED, EstimateStatus, PairMeasurement, SensorNoise
+from .types import MAX_RATE, MAX_WHEEL_SPEED, EstimateStatus, PairMeasurement, SensorNoise
 
 __all__ = [
     "ChainEstimator",
@@ -151,9 +151,10 @@ def _angle(value: float) -> float:
     return value if abs(value) <= math.pi else math.nan  # (NaN stays NaN)
 
 
-def _finite(value: float) -> float:
-    """A reading, or NaN where it is not finite."""
-    return value if math.isfinite(value) else math.nan
+def _rate(value: float) -> float:
+    """A rate reading [rad/s], or NaN where it is none (past :data:`~.types.MAX_RATE`, or
+    not finite)."""
+    return value if abs(value) <= MAX_RATE else math.nan  # (NaN stays NaN)
 
 
 class SideChain:
@@ -345,8 +346,8 @@ class SideChain:
         """One step; returns (angles (3,), std (3,), statuses) in the wheel order.
 
         A reading that cannot be one is missing, as in a dropout: an angle past ±π, a rate
-        that is not finite, a wheel past :data:`~.types.MAX_WHEEL_SPEED`. (A 1e6 rad pitch
-        threw ``ekf-paper``'s rear wheels off for good, an infinite one raised.)
+        past :data:`~.types.MAX_RATE`, a wheel past :data:`~.types.MAX_WHEEL_SPEED`. (A 1e6
+        rad pitch threw ``ekf-paper``'s rear wheels off for good, an infinite one raised.)
         """
         body_pitch, rocker_angle, bogie_angle = (
             _angle(body_pitch),
@@ -354,9 +355,9 @@ class SideChain:
             _angle(bogie_angle),
         )
         body_pitch_rate, rocker_rate, bogie_rate = (
-            _finite(body_pitch_rate),
-            _finite(rocker_rate),
-            _finite(bogie_rate),
+            _rate(body_pitch_rate),
+            _rate(rocker_rate),
+            _rate(bogie_rate),
         )
         r = self.rover.wheel_radius
         noise = self.noise

@@ -31,7 +31,7 @@ from ..errors import LogFormatError
 from ..io import atomic_write_lines, atomic_write_text
 from ..io import give_file_mode as give_file_mode
 from ..io import replaceable_target as replaceable_target
-from .types import MAX_WHEEL_SPEED, PairEstimate, PairMeasurement, SensorNoise
+from .types import MAX_RATE, MAX_WHEEL_SPEED, PairEstimate, PairMeasurement, SensorNoise
 
 __all__ = [
     "ESTIMATE_COLUMNS",
@@ -43,6 +43,8 @@ __all__ = [
     "atomic_write_lines",
     "atomic_write_text",
     "check_radians",
+    "corrupt_cells_warning",
+    "corrupt_rate_warning",
     "corrupt_speed_warning",
     "estimate_noise",
     "implausible_speeds",
@@ -642,11 +644,15 @@ def true_runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 def unit_warnings(log: PairLog) -> list[str]:
     """Signs of a unit mistake the format checks cannot catch, as sentences (empty if none):
-    those of :func:`pitch_unit_warnings`, speed cells past :data:`MAX_WHEEL_SPEED`
-    (:func:`corrupt_speed_warning`), and a log without a single complete row."""
+    those of :func:`pitch_unit_warnings`, speed cells past :data:`MAX_WHEEL_SPEED` and pitch
+    rates past :data:`MAX_RATE` (:func:`corrupt_cells_warning`), and a log without a single
+    complete row."""
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
-    for column in ("v_rear", "v_front"):
-        warning = corrupt_speed_warning(log.t, getattr(log, column), column, 1.0)
+    warnings = [corrupt_speed_warning(log.t, log.v_rear, "v_rear", 1.0)]
+    warnings.append(corrupt_speed_warning(log.t, log.v_front, "v_front", 1.0))
+    if log.pitch_rate is not None:
+        warnings.append(corrupt_rate_warning(log.t, log.pitch_rate, "pitch_rate"))
+    for warning in warnings:
         if warning is not None:
             out.append(f"{warning}: corrupt cells? The estimators read them as missing")
     if np.all(log.dropout):
@@ -656,28 +662,49 @@ def unit_warnings(log: PairLog) -> list[str]:
     return out
 
 
-def corrupt_speed_warning(
-    t: FloatArray, values: FloatArray, column: str, radius: float
+def corrupt_cells_warning(
+    t: FloatArray, values: FloatArray, column: str, limit: float, what: str
 ) -> str | None:
-    """The start of a sentence about the cells of ``column`` whose wheel speed
-    ``radius · |value|`` passes :data:`MAX_WHEEL_SPEED` (none: None).
+    """The start of a sentence about the cells of ``column`` past ``limit`` in magnitude
+    (none: None): ``"<n> <column> cell(s) <what> (the largest … at t = … s)"``.
 
     Args:
         t: Time stamps in [s].
-        values: The column: speeds in [m/s] (``radius`` 1) or wheel rates in [rad/s].
+        values: The column.
+        column: Its name.
+        limit: The largest magnitude a reading can have, in the column's unit.
+        what: What such cells are, for the sentence.
+    """
+    past = np.abs(values) > limit  # (NaN: not past)
+    if not np.any(past):
+        return None
+    rows = np.flatnonzero(past)
+    top = int(rows[np.argmax(np.abs(values[rows]))])
+    return (
+        f"{rows.size} {column} cell(s) {what} (the largest {values[top]:.3g} at t = {t[top]:g} s)"
+    )
+
+
+def corrupt_speed_warning(
+    t: FloatArray, values: FloatArray, column: str, radius: float
+) -> str | None:
+    """:func:`corrupt_cells_warning` for speeds [m/s] (``radius`` 1) or wheel rates [rad/s]
+    whose wheel speed ``radius · |value|`` passes :data:`MAX_WHEEL_SPEED`.
+
+    Args:
+        t: Time stamps in [s].
+        values: The column.
         column: Its name.
         radius: Wheel radius in [m] that makes a speed of a value.
     """
-    with np.errstate(over="ignore"):
-        fast = np.abs(values) * radius > MAX_WHEEL_SPEED
-    if not np.any(fast):
-        return None
-    rows = np.flatnonzero(fast)
-    top = int(rows[np.argmax(np.abs(values[rows]))])
-    return (
-        f"{rows.size} {column} cell(s) give a wheel speed past {MAX_WHEEL_SPEED:g} m/s, faster "
-        f"than any wheeled rover (the largest {values[top]:.3g} at t = {t[top]:g} s)"
-    )
+    what = f"give a wheel speed past {MAX_WHEEL_SPEED:g} m/s, faster than any wheeled rover"
+    return corrupt_cells_warning(t, values, column, MAX_WHEEL_SPEED / radius, what)
+
+
+def corrupt_rate_warning(t: FloatArray, values: FloatArray, column: str) -> str | None:
+    """:func:`corrupt_cells_warning` for angular rates [rad/s] past :data:`MAX_RATE`."""
+    what = f"are past {MAX_RATE:g} rad/s, faster than any gyro reads"
+    return corrupt_cells_warning(t, values, column, MAX_RATE, what)
 
 
 def pitch_unit_warnings(
@@ -714,7 +741,9 @@ def pitch_unit_warnings(
     said_degrees = bool(out)
     if pitch_rate is None:
         return out
-    ok = ~(np.isnan(pitch) | np.isnan(pitch_rate))
+    # Rates that are no readings (past MAX_RATE) are left out: the integral overflowed, and
+    # least squares on an infinite column did not return (LAPACK ran for ever).
+    ok = ~np.isnan(pitch) & (np.abs(pitch_rate) <= MAX_RATE)
     if np.count_nonzero(ok) < 10:
         return out
     tt, pp, rate = t[ok], pitch[ok], pitch_rate[ok]

@@ -9,6 +9,7 @@ from enum import StrEnum
 from ..errors import ConfigError
 
 __all__ = [
+    "MAX_RATE",
     "MAX_WHEEL_SPEED",
     "EstimateStatus",
     "PairEstimate",
@@ -21,6 +22,10 @@ __all__ = [
 #: [m/s]: no wheeled rover's rim moves at 360 km/h. The six-wheel chain reads such a wheel
 #: encoder as missing; the log commands warn of such cells.
 MAX_WHEEL_SPEED = 100.0
+
+#: Angular rate past which a gyro's or a joint encoder's rate reading is a corrupt value, in
+#: [rad/s] (a MEMS gyro's range is about 35 rad/s): read as missing, as :data:`MAX_WHEEL_SPEED`.
+MAX_RATE = 100.0
 
 
 class EstimateStatus(StrEnum):
@@ -91,7 +96,8 @@ class PairMeasurement:
 def usable_readings(measurement: PairMeasurement) -> PairMeasurement:
     """``measurement`` with every reading that cannot be one as NaN: missing, as in a dropout
     (``measurement`` itself where there is none). A reading that is not a finite number
-    (±inf) cannot, nor can a pitch past ±π or a speed past :data:`MAX_WHEEL_SPEED`. The
+    (±inf) cannot, nor can a pitch past ±π, a speed past :data:`MAX_WHEEL_SPEED` or a pitch
+    rate past :data:`MAX_RATE`. The
     built-in estimators read their measurements through it: an infinite pitch had ``flat``
     report an infinite angle and ``ekf-paper`` a NaN, and a 1e308 m/s speed broke ``ekf``
     and ``ekf-map`` where their outlier gate was off."""
@@ -100,12 +106,12 @@ def usable_readings(measurement: PairMeasurement) -> PairMeasurement:
         abs(m.pitch) > math.pi  # (False for NaN)
         or abs(m.v_rear) > MAX_WHEEL_SPEED
         or abs(m.v_front) > MAX_WHEEL_SPEED
-        or math.isinf(m.pitch_rate)
+        or abs(m.pitch_rate) > MAX_RATE
     ):
         return m
     pitch = m.pitch if abs(m.pitch) <= math.pi else math.nan
     v_rear, v_front = (v if abs(v) <= MAX_WHEEL_SPEED else math.nan for v in (m.v_rear, m.v_front))
-    rate = m.pitch_rate if math.isfinite(m.pitch_rate) else math.nan
+    rate = m.pitch_rate if abs(m.pitch_rate) <= MAX_RATE else math.nan
     return PairMeasurement(m.t, pitch, v_rear, v_front, rate)
 
 
