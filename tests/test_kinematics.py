@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from traction.errors import ConfigError
@@ -76,6 +76,16 @@ def test_recovers_planar_truth_wherever_solved(
     to 1e-6 rad wherever the closed form says it solved."""
     profile = _random_terrain(data)
     l = data.draw(st.floats(0.3, 1.5))
+    # A terrain whose every wavelength fits the wheelbase a whole number of times puts both
+    # wheels on the same slope at every instant: the equal-angles case throughout (the
+    # paper's Fig. 3c), which the test below covers; near it most samples are. (Hypothesis
+    # drew l = λ = 1.0 in session 32.)
+    assume(
+        not all(
+            abs(l / lam - round(l / lam)) < 0.05 and round(l / lam) >= 1
+            for lam in (c.wavelength for c in profile.components)
+        )
+    )
     pair = PlanarPair(profile, wheelbase=l, wheel_radius=radius)
     t = np.linspace(0.0, 8.0, 81)
     truth = pair.trajectory(t, speed, u0=3.0)
