@@ -239,16 +239,13 @@ def _unit_warnings(log: RoverLog, rover: RockerBogie, track: TrackCheck) -> list
     * No complete row at all.
     """
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
-    for k, wheel in enumerate(WHEELS):
-        warning = corrupt_speed_warning(
-            log.t, log.wheel_rates[:, k], f"omega_{wheel}", rover.wheel_radius
-        )
-        if warning is not None:
-            out.append(f"{warning}: corrupt cells? The estimators read them as missing")
+    corrupt = [
+        corrupt_speed_warning(log.t, log.wheel_rates[:, k], f"omega_{w}", rover.wheel_radius)
+        for k, w in enumerate(WHEELS)
+    ]
     if log.pitch_rate is not None:
-        warning = corrupt_rate_warning(log.t, log.pitch_rate, "pitch_rate")
-        if warning is not None:
-            out.append(f"{warning}: corrupt cells? The estimators read them as missing")
+        corrupt.append(corrupt_rate_warning(log.t, log.pitch_rate, "pitch_rate"))
+    out += [warning for warning in corrupt if warning is not None]
     for k, side in enumerate(SIDES):
         for name, values in (
             (f"rocker_{side}", log.rocker_angles[:, k]),

@@ -36,7 +36,14 @@ from .kinematic import LineFit
 from .memory import MEMORY_HORIZON, TerrainMemory
 from .rover_types import RoverEstimate, RoverMeasurement, RoverNoise
 from .stops import StopDetector
-from .types import MAX_RATE, MAX_WHEEL_SPEED, EstimateStatus, PairMeasurement, SensorNoise
+from .types import (
+    MAX_RATE,
+    MAX_WHEEL_SPEED,
+    EstimateStatus,
+    PairMeasurement,
+    SensorNoise,
+    reading,
+)
 
 __all__ = [
     "ChainEstimator",
@@ -144,17 +151,6 @@ class RateFit:
             else:
                 self.full = covered > _RATE_WINDOW * (1.0 + 1e-6)
         return self._last, self._last_std
-
-
-def _angle(value: float) -> float:
-    """An angle reading [rad], or NaN where it is none (past ±π, or not finite)."""
-    return value if abs(value) <= math.pi else math.nan  # (NaN stays NaN)
-
-
-def _rate(value: float) -> float:
-    """A rate reading [rad/s], or NaN where it is none (past :data:`~.types.MAX_RATE`, or
-    not finite)."""
-    return value if abs(value) <= MAX_RATE else math.nan  # (NaN stays NaN)
 
 
 class SideChain:
@@ -350,14 +346,14 @@ class SideChain:
         rad pitch threw ``ekf-paper``'s rear wheels off for good, an infinite one raised.)
         """
         body_pitch, rocker_angle, bogie_angle = (
-            _angle(body_pitch),
-            _angle(rocker_angle),
-            _angle(bogie_angle),
+            reading(body_pitch, math.pi),
+            reading(rocker_angle, math.pi),
+            reading(bogie_angle, math.pi),
         )
         body_pitch_rate, rocker_rate, bogie_rate = (
-            _rate(body_pitch_rate),
-            _rate(rocker_rate),
-            _rate(bogie_rate),
+            reading(body_pitch_rate, MAX_RATE),
+            reading(rocker_rate, MAX_RATE),
+            reading(bogie_rate, MAX_RATE),
         )
         r = self.rover.wheel_radius
         noise = self.noise
@@ -387,7 +383,7 @@ class SideChain:
         # in, a 1e308 rad/s cell threw the middle wheel's odometry, and so the rear wheel's
         # terrain memory, off for the rest of the run.
         v = [
-            float(u) if abs(u) <= MAX_WHEEL_SPEED else math.nan  # (NaN stays NaN)
+            reading(float(u), MAX_WHEEL_SPEED)
             for u in r * (np.asarray(wheel_rates, dtype=float) - parent)
         ]
         pair_est = self.pair.step(PairMeasurement(t, pair_pitch, v[MIDDLE], v[FRONT], pair_rate))

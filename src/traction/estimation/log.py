@@ -648,13 +648,13 @@ def unit_warnings(log: PairLog) -> list[str]:
     rates past :data:`MAX_RATE` (:func:`corrupt_cells_warning`), and a log without a single
     complete row."""
     out = pitch_unit_warnings(log.t, log.pitch, log.pitch_rate)
-    warnings = [corrupt_speed_warning(log.t, log.v_rear, "v_rear", 1.0)]
-    warnings.append(corrupt_speed_warning(log.t, log.v_front, "v_front", 1.0))
+    corrupt = [
+        corrupt_speed_warning(log.t, log.v_rear, "v_rear", 1.0),
+        corrupt_speed_warning(log.t, log.v_front, "v_front", 1.0),
+    ]
     if log.pitch_rate is not None:
-        warnings.append(corrupt_rate_warning(log.t, log.pitch_rate, "pitch_rate"))
-    for warning in warnings:
-        if warning is not None:
-            out.append(f"{warning}: corrupt cells? The estimators read them as missing")
+        corrupt.append(corrupt_rate_warning(log.t, log.pitch_rate, "pitch_rate"))
+    out += [warning for warning in corrupt if warning is not None]
     if np.all(log.dropout):
         out.append(
             "no row has a pitch and both speeds: every row is a dropout and nothing was estimated"
@@ -665,8 +665,8 @@ def unit_warnings(log: PairLog) -> list[str]:
 def corrupt_cells_warning(
     t: FloatArray, values: FloatArray, column: str, limit: float, what: str
 ) -> str | None:
-    """The start of a sentence about the cells of ``column`` past ``limit`` in magnitude
-    (none: None): ``"<n> <column> cell(s) <what> (the largest … at t = … s)"``.
+    """A sentence about the cells of ``column`` past ``limit`` in magnitude (none: None):
+    ``"<n> <column> cell(s) <what> (the largest … at t = … s): corrupt cells? …"``.
 
     Args:
         t: Time stamps in [s].
@@ -682,6 +682,7 @@ def corrupt_cells_warning(
     top = int(rows[np.argmax(np.abs(values[rows]))])
     return (
         f"{rows.size} {column} cell(s) {what} (the largest {values[top]:.3g} at t = {t[top]:g} s)"
+        ": corrupt cells? The estimators read them as missing"
     )
 
 

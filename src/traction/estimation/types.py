@@ -15,12 +15,13 @@ __all__ = [
     "PairEstimate",
     "PairMeasurement",
     "SensorNoise",
+    "reading",
     "usable_readings",
 ]
 
 #: Wheel speed (a rim's, r·|ω|) past which a reading is a corrupt value, not a speed, in
-#: [m/s]: no wheeled rover's rim moves at 360 km/h. The six-wheel chain reads such a wheel
-#: encoder as missing; the log commands warn of such cells.
+#: [m/s]: no wheeled rover's rim moves at 360 km/h. The estimators read such a speed as
+#: missing (:func:`reading`); the log commands warn of such cells.
 MAX_WHEEL_SPEED = 100.0
 
 #: Angular rate past which a gyro's or a joint encoder's rate reading is a corrupt value, in
@@ -93,14 +94,19 @@ class PairMeasurement:
         return not (math.isnan(self.pitch) or math.isnan(self.v_rear) or math.isnan(self.v_front))
 
 
+def reading(value: float, limit: float) -> float:
+    """``value``, or NaN where it cannot be a reading: past ``limit`` in magnitude (π for an
+    angle [rad], :data:`MAX_WHEEL_SPEED` for a speed [m/s], :data:`MAX_RATE` for a rate
+    [rad/s]) or not finite. NaN stays NaN."""
+    return value if abs(value) <= limit else math.nan
+
+
 def usable_readings(measurement: PairMeasurement) -> PairMeasurement:
-    """``measurement`` with every reading that cannot be one as NaN: missing, as in a dropout
-    (``measurement`` itself where there is none). A reading that is not a finite number
-    (±inf) cannot, nor can a pitch past ±π, a speed past :data:`MAX_WHEEL_SPEED` or a pitch
-    rate past :data:`MAX_RATE`. The
-    built-in estimators read their measurements through it: an infinite pitch had ``flat``
-    report an infinite angle and ``ekf-paper`` a NaN, and a 1e308 m/s speed broke ``ekf``
-    and ``ekf-map`` where their outlier gate was off."""
+    """``measurement`` with every reading that cannot be one as NaN (:func:`reading`):
+    missing, as in a dropout (``measurement`` itself where there is none). The built-in
+    estimators read their measurements through it: an infinite pitch had ``flat`` report an
+    infinite angle and ``ekf-paper`` a NaN, and a 1e308 m/s speed broke ``ekf`` and
+    ``ekf-map`` where their outlier gate was off."""
     m = measurement
     if not (
         abs(m.pitch) > math.pi  # (False for NaN)
@@ -108,11 +114,14 @@ def usable_readings(measurement: PairMeasurement) -> PairMeasurement:
         or abs(m.v_front) > MAX_WHEEL_SPEED
         or abs(m.pitch_rate) > MAX_RATE
     ):
-        return m
-    pitch = m.pitch if abs(m.pitch) <= math.pi else math.nan
-    v_rear, v_front = (v if abs(v) <= MAX_WHEEL_SPEED else math.nan for v in (m.v_rear, m.v_front))
-    rate = m.pitch_rate if abs(m.pitch_rate) <= MAX_RATE else math.nan
-    return PairMeasurement(m.t, pitch, v_rear, v_front, rate)
+        return m  # (the common case, without a new measurement)
+    return PairMeasurement(
+        m.t,
+        reading(m.pitch, math.pi),
+        reading(m.v_rear, MAX_WHEEL_SPEED),
+        reading(m.v_front, MAX_WHEEL_SPEED),
+        reading(m.pitch_rate, MAX_RATE),
+    )
 
 
 @dataclass(frozen=True, slots=True)

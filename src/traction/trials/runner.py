@@ -335,7 +335,7 @@ class TrialSeries:
         self.normal_force.append(truth.normal_force)
         self.traction_force.append(truth.traction_force)
         self.slip_speed.append(
-            np.full(6, math.nan) if truth.slip_speed is None else truth.slip_speed.copy()
+            np.full(6, math.nan) if truth.slip_speed is None else truth.slip_speed
         )
         self.qp_found.append(cmd.qp_found)
         self.max_ratio.append(cmd.max_ratio)
